@@ -1,0 +1,254 @@
+"""TOML -> validated, typed, frozen configuration.
+
+The loader is generic over frozen dataclasses: every section is one dataclass whose
+fields carry their defaults, units (in the name) and, in ``field(metadata=...)``,
+optional bounds ``gt``/``ge``/``lt``/``le`` and a ``doc`` string. Adding a section
+is adding one dataclass field to :class:`Config` (or to a nested section).
+
+Errors are :class:`ConfigError` with one line naming the file, the dotted key and
+what was expected, e.g. ``cfg.toml: sensors.camera.rate_hz: must be > 0, got -30``.
+Cross-field checks live in a section's ``__post_init__`` and raise ``ValueError``
+whose message starts with the key name relative to that section; the loader
+prefixes the section path and the file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from control.params import ControllerParams, PathParams
+from ekf_reference.params import EkfParams
+from graphnav.sim.params import (
+    CameraParams,
+    EncoderParams,
+    GroundTruthParams,
+    GyroParams,
+    RobotParams,
+    RunParams,
+    WorldParams,
+)
+from graphnav.smoother.params import SmootherParams
+from vision.params import VisionParams
+
+
+class ConfigError(ValueError):
+    """A configuration problem, with a one-line message naming file and key."""
+
+
+@dataclass(frozen=True)
+class SensorsParams:
+    encoder: EncoderParams = field(default_factory=EncoderParams)
+    gyro: GyroParams = field(default_factory=GyroParams)
+    camera: CameraParams = field(default_factory=CameraParams)
+    groundtruth: GroundTruthParams = field(default_factory=GroundTruthParams)
+
+
+BackendName = Literal["ekf", "smoother", "oracle", "deadreckoning"]
+
+
+@dataclass(frozen=True)
+class DepthParams:
+    """Ceiling depth d* as the estimators see it.
+
+    ``estimate = false``: d* known, taken from ``world.d_star_m`` (a tight prior in
+    the smoother, a constant in the EKF). ``estimate = true``: start from
+    ``initial_m`` and estimate (EKF 7th state (19)-(20); smoother depth variable).
+    """
+
+    estimate: bool = False
+    initial_m: float = field(default=2.22, metadata={"gt": 0.0, "doc": "initial d* guess [m]"})
+    initial_std_m: float = field(default=1.0, metadata={"gt": 0.0, "doc": "prior std of d* [m]"})
+
+
+@dataclass(frozen=True)
+class EstimatorParams:
+    backend: BackendName = "ekf"
+    depth: DepthParams = field(default_factory=DepthParams)
+    ekf: EkfParams = field(default_factory=EkfParams)
+    smoother: SmootherParams = field(default_factory=SmootherParams)
+
+
+@dataclass(frozen=True)
+class Config:
+    run: RunParams = field(default_factory=RunParams)
+    world: WorldParams = field(default_factory=WorldParams)
+    robot: RobotParams = field(default_factory=RobotParams)
+    sensors: SensorsParams = field(default_factory=SensorsParams)
+    vision: VisionParams = field(default_factory=VisionParams)
+    path: PathParams = field(default_factory=PathParams)
+    controller: ControllerParams = field(default_factory=ControllerParams)
+    estimator: EstimatorParams = field(default_factory=EstimatorParams)
+    # Directory of the config file, for resolving relative paths (texture images, maps).
+    base_dir: str = "."
+
+
+# ----------------------------------------------------------------------------- loader
+
+
+def _type_name(tp: Any) -> str:
+    origin = typing.get_origin(tp)
+    if origin is Literal:
+        return " | ".join(repr(a) for a in typing.get_args(tp))
+    if origin in (types.UnionType, typing.Union):
+        return " | ".join(_type_name(a) for a in typing.get_args(tp))
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"array of {_type_name(args[0])}"
+        return f"array of {len(args)} ({', '.join(_type_name(a) for a in args)})"
+    if tp is type(None):
+        return "none"
+    return getattr(tp, "__name__", str(tp))
+
+
+def _convert(value: Any, tp: Any, key: str) -> Any:
+    """Convert a TOML value to the annotated type, raising ConfigError(key: ...)."""
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ConfigError(f"{key}: expected a table, got {type(value).__name__}")
+        return _build(tp, value, key)
+    if origin is Literal:
+        allowed = typing.get_args(tp)
+        if value not in allowed:
+            raise ConfigError(f"{key}: expected one of {_type_name(tp)}, got {value!r}")
+        return value
+    if origin in (types.UnionType, typing.Union):
+        errors = []
+        for arg in typing.get_args(tp):
+            try:
+                return _convert(value, arg, key)
+            except ConfigError as exc:
+                errors.append(str(exc))
+        raise ConfigError(f"{key}: expected {_type_name(tp)}, got {value!r}")
+    if origin is tuple:
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{key}: expected {_type_name(tp)}, got {value!r}")
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(v, args[0], f"{key}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ConfigError(f"{key}: expected {_type_name(tp)}, got {len(value)} items")
+        return tuple(_convert(v, a, f"{key}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
+    if tp is type(None):
+        raise ConfigError(f"{key}: expected none, got {value!r}")
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key}: expected true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key}: expected an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{key}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigError(f"{key}: expected a finite number, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key}: expected a string, got {value!r}")
+        return value
+    raise TypeError(f"config loader cannot handle type {tp!r} for {key}")
+
+
+def _check_bounds(value: Any, meta: typing.Mapping[str, Any], key: str) -> None:
+    if not isinstance(value, int | float) or isinstance(value, bool):
+        return
+    for name, op, text in (
+        ("gt", lambda a, b: a > b, ">"),
+        ("ge", lambda a, b: a >= b, ">="),
+        ("lt", lambda a, b: a < b, "<"),
+        ("le", lambda a, b: a <= b, "<="),
+    ):
+        if name in meta and not op(value, meta[name]):
+            raise ConfigError(f"{key}: must be {text} {meta[name]}, got {value!r}")
+
+
+def _build(cls: type, table: dict[str, Any], prefix: str) -> Any:
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    kwargs: dict[str, Any] = {}
+    for name, value in table.items():
+        key = f"{prefix}.{name}" if prefix else name
+        if name not in fields or name == "base_dir":
+            known = ", ".join(sorted(n for n in fields if n != "base_dir"))
+            raise ConfigError(f"{key}: unknown key (known keys here: {known})")
+        converted = _convert(value, hints[name], key)
+        _check_bounds(converted, fields[name].metadata, key)
+        kwargs[name] = converted
+    # Defaults are validated too (a default out of range is a programming error).
+    try:
+        return cls(**kwargs)
+    except ConfigError:
+        raise
+    except (ValueError, TypeError) as exc:
+        where = f"{prefix}." if prefix else ""
+        raise ConfigError(f"{where}{exc}") from None
+
+
+def from_dict(table: dict[str, Any], *, source: str = "<dict>", base_dir: str = ".") -> Config:
+    """Build a Config from a parsed TOML table; errors name ``source``."""
+    try:
+        cfg = _build(Config, {k: v for k, v in table.items()}, "")
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
+    return dataclasses.replace(cfg, base_dir=base_dir)
+
+
+def load(path: str | Path) -> Config:
+    """Load and validate a TOML config file."""
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            table = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such config file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    return from_dict(table, source=str(path), base_dir=str(path.resolve().parent))
+
+
+def override(cfg: Config, dotted_key: str, value: Any) -> Config:
+    """Return a copy of ``cfg`` with one dotted key replaced (validated)."""
+    parts = dotted_key.split(".")
+
+    def rec(obj: Any, i: int) -> Any:
+        name = parts[i]
+        if not dataclasses.is_dataclass(obj) or not hasattr(obj, name):
+            raise ConfigError(f"{dotted_key}: unknown key")
+        if i == len(parts) - 1:
+            hints = typing.get_type_hints(type(obj))
+            fld = {f.name: f for f in dataclasses.fields(obj)}[name]
+            conv = _convert(value, hints[name], dotted_key)
+            _check_bounds(conv, fld.metadata, dotted_key)
+            new = conv
+        else:
+            new = rec(getattr(obj, name), i + 1)
+        try:
+            return dataclasses.replace(obj, **{name: new})
+        except ConfigError:
+            raise
+        except (ValueError, TypeError) as exc:
+            raise ConfigError(f"{'.'.join(parts[:i])}.{exc}" if i else str(exc)) from None
+
+    return rec(cfg, 0)
+
+
+def to_dict(cfg: Any) -> dict[str, Any]:
+    """Config -> plain dict (for writing next to a run's outputs)."""
+    return dataclasses.asdict(cfg)
+
+
+def resolve_path(cfg: Config, relative: str) -> Path:
+    """Resolve a path given in the config relative to the config file's folder."""
+    p = Path(relative)
+    return p if p.is_absolute() else Path(cfg.base_dir) / p

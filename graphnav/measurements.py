@@ -1,0 +1,200 @@
+"""The shared contract: timestamped sensor samples, vision samples and estimates.
+
+Only numpy and dataclasses live here, so that the leaf packages (``vision``,
+``control``, ``ekf_reference``) may import these types without pulling in the rest
+of ``graphnav``.
+
+Conventions (``../shared/paper/NOTES.md``):
+
+* SI units; times ``t_s`` in seconds of simulated time since the run start.
+* World frame = initial robot pose; robot frame REP-103 (x forward, y left, z up).
+* Yaw rate is counter-clockwise positive: ``theta_dot = omega`` (1c).
+* Angles wrapped to (-pi, pi].
+* Quantities measured by vision only up to the ceiling depth d* carry ``_over_d``
+  in their names and are in units of d* (dimensionless for positions, 1/s for
+  velocities).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+
+def wrap_angle(angle_rad: float) -> float:
+    """Wrap an angle to (-pi, pi]."""
+    wrapped = math.remainder(angle_rad, 2.0 * math.pi)
+    return math.pi if wrapped == -math.pi else wrapped
+
+
+@dataclass(frozen=True, slots=True)
+class GroundTruthSample:
+    """True robot state from the simulator (the stand-in for the paper's Vicon)."""
+
+    t_s: float
+    x_m: float
+    y_m: float
+    theta_rad: float
+    v_mps: float
+    omega_radps: float
+    gyro_bias_radps: float
+
+
+@dataclass(frozen=True, slots=True)
+class EncoderSample:
+    """Wheel-encoder reading.
+
+    ``ticks_left``/``ticks_right`` are the cumulative quantised tick counts;
+    ``v_mps`` and ``omega_radps`` are the robot-frame velocities over the interval
+    ``dt_s`` ending at ``t_s``, from (2a) and (2b) with the CCW-positive sign of
+    NOTES erratum 1: ``omega = (v_R - v_L) / b``.
+    """
+
+    t_s: float
+    ticks_left: int
+    ticks_right: int
+    dt_s: float
+    v_mps: float
+    omega_radps: float
+
+
+@dataclass(frozen=True, slots=True)
+class GyroSample:
+    """Yaw-rate gyro reading: ``omega_g = omega + b + noise`` (H row 2, erratum 8)."""
+
+    t_s: float
+    omega_radps: float
+
+
+@dataclass(frozen=True, slots=True)
+class CameraFrame:
+    """One rendered 8-bit grayscale image of the ceiling, shape (H, W)."""
+
+    t_s: float
+    index: int
+    image: np.ndarray = field(repr=False)
+
+
+@dataclass(frozen=True, slots=True)
+class VisionSample:
+    """What the vision front-end reports for one camera frame (Section IV-A).
+
+    Discrete homography (pose), all in the ROBOT frame, translation in units of d*:
+
+    * ``anchor_id``: integer id of the current feature set; ``anchor_t_s`` the time
+      of the anchor frame where that set was acquired.
+    * ``rel_x_over_d``, ``rel_y_over_d``, ``rel_theta_rad``: pose of the robot now
+      relative to the robot at the anchor frame (expressed in the anchor robot frame).
+    * ``world_x_over_d``, ``world_y_over_d``, ``world_theta_rad``: the chained world
+      pose (17a), (17b): anchor world pose composed with the relative pose. Scaled
+      by 1/d*: the EKF multiplies by its d* (known or estimated).
+    * ``chain_event``: True on the first sample of a new feature set (the anchor
+      switched at this frame; the relative pose restarts from zero).
+
+    Continuous homography (velocity), robot frame: ``omega_radps`` yaw rate and
+    ``v_over_d_per_s`` forward velocity divided by d*; ``vy_over_d_per_s`` lateral
+    (zero for a unicycle, reported for diagnostics).
+
+    Quality: ``pose_valid``/``velocity_valid`` with ``reason`` ("" when valid), the
+    number of tracked features, the RANSAC inlier ratio and the RMS reprojection
+    error in pixels. Invalid fields may hold NaN; estimators must check the flags.
+    """
+
+    t_s: float
+    anchor_id: int
+    anchor_t_s: float
+    chain_event: bool
+    rel_x_over_d: float
+    rel_y_over_d: float
+    rel_theta_rad: float
+    world_x_over_d: float
+    world_y_over_d: float
+    world_theta_rad: float
+    omega_radps: float
+    v_over_d_per_s: float
+    vy_over_d_per_s: float
+    pose_valid: bool
+    velocity_valid: bool
+    reason: str = ""
+    n_features: int = 0
+    inlier_ratio: float = float("nan")
+    reproj_error_px: float = float("nan")
+
+
+@dataclass(frozen=True, slots=True)
+class ControlCommand:
+    """Command sent to the robot: forward speed and CCW yaw rate, plus the
+    controller's virtual-target arclength ``s_m`` (for logging)."""
+
+    t_s: float
+    v_mps: float
+    omega_radps: float
+    s_m: float = float("nan")
+
+
+Sample = EncoderSample | GyroSample | VisionSample
+
+
+class EstimatorMode(enum.Enum):
+    FULL = "full"
+    REDUCED = "reduced"
+
+
+@dataclass(frozen=True, slots=True)
+class StateEstimate:
+    """An estimator's belief at ``t_s``.
+
+    ``P_pose`` is the 3x3 covariance of (x_m, y_m, theta_rad) in the world frame;
+    ``d_star_var_m2`` the variance of the depth estimate (0 when known).
+    """
+
+    t_s: float
+    x_m: float
+    y_m: float
+    theta_rad: float
+    v_mps: float
+    omega_radps: float
+    gyro_bias_radps: float
+    d_star_m: float
+    P_pose: np.ndarray = field(repr=False, default_factory=lambda: np.full((3, 3), np.nan))
+    d_star_var_m2: float = 0.0
+    mode: EstimatorMode = EstimatorMode.FULL
+
+
+class SampleError(ValueError):
+    """A sample rejected at the estimator boundary (NaN, out of order, ...)."""
+
+
+@runtime_checkable
+class Estimator(Protocol):
+    """What every back-end implements (EKF, smoother, baselines).
+
+    * ``feed(sample)``: consume one sample; samples arrive in non-decreasing time
+      order. Raises :class:`SampleError` for a bad sample and leaves the state
+      unchanged.
+    * ``estimate(t_s)``: the current estimate, extrapolated with the motion model to
+      ``t_s`` (>= the last sample's time) when given; used by the controller.
+    * ``smoothed()``: the estimator's final trajectory for evaluation (the smoother's
+      smoothed window values; filters return their filtered estimates).
+    """
+
+    name: str
+
+    def feed(self, sample: Sample) -> None: ...
+
+    def estimate(self, t_s: float | None = None) -> StateEstimate: ...
+
+    def smoothed(self) -> list[StateEstimate]: ...
+
+
+def check_finite(stream: str, t_s: float, **values: float) -> None:
+    """Raise :class:`SampleError` naming stream and time if any value is not finite."""
+    if not math.isfinite(t_s):
+        raise SampleError(f"{stream} sample has non-finite time {t_s!r}")
+    for name, value in values.items():
+        if not math.isfinite(value):
+            raise SampleError(f"{stream} sample at t={t_s:.6f} s: {name} = {value!r} is not finite")

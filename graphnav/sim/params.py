@@ -1,0 +1,142 @@
+"""Config sections of the simulated lab: [run], [world], [robot], [sensors.*].
+
+Defaults model the paper's hardware (NOTES.md, "Hardware figures"): a Pioneer 3-DX,
+a consumer MEMS yaw gyro (Wiimote MotionPlus class), a 640x480 mvBlueFOX-class
+camera looking up at a ceiling d* = 2.22 m above it (the paper's first depth
+experiment). Noise figures are the single source for the simulator AND the
+estimators (issue 4 item 7): estimators read these same sections.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+
+@dataclass(frozen=True)
+class ScriptSegment:
+    """One segment of the scripted drive of ``graphnav simulate``."""
+
+    duration_s: float = field(default=1.0, metadata={"gt": 0.0})
+    v_mps: float = 0.0
+    omega_radps: float = 0.0
+
+
+def _default_script() -> tuple[ScriptSegment, ...]:
+    # 60 s at 0.15 m/s (the paper's speed class): straight, gentle arcs, straight.
+    return (
+        ScriptSegment(2.0, 0.0, 0.0),
+        ScriptSegment(14.0, 0.15, 0.0),
+        ScriptSegment(14.0, 0.15, 0.12),
+        ScriptSegment(14.0, 0.15, -0.12),
+        ScriptSegment(16.0, 0.15, 0.05),
+    )
+
+
+@dataclass(frozen=True)
+class RunParams:
+    duration_s: float = field(default=60.0, metadata={"gt": 0.0, "doc": "simulated time [s]"})
+    seed: int = field(default=0, metadata={"ge": 0, "doc": "master seed of all noise"})
+    script: tuple[ScriptSegment, ...] = field(default_factory=_default_script)
+
+
+@dataclass(frozen=True)
+class Patch:
+    """An axis-aligned texture-less rectangle of ceiling, world frame [m]."""
+
+    x_min_m: float = 0.0
+    y_min_m: float = 0.0
+    x_max_m: float = 1.0
+    y_max_m: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (self.x_max_m > self.x_min_m and self.y_max_m > self.y_min_m):
+            raise ValueError("x_max_m/y_max_m: must exceed x_min_m/y_min_m")
+
+
+@dataclass(frozen=True)
+class WorldParams:
+    d_star_m: float = field(
+        default=2.22, metadata={"gt": 0.0, "doc": "ceiling distance above the camera [m]"}
+    )
+    texture: Literal["procedural", "image"] = "procedural"
+    texture_seed: int = field(default=7, metadata={"ge": 0})
+    texture_image: str = ""  # path (relative to the config file) for texture = "image"
+    texture_size_m: float = field(
+        default=24.0, metadata={"gt": 0.0, "doc": "side of the (tiled) texture square [m]"}
+    )
+    metres_per_texel: float = field(
+        default=0.004, metadata={"gt": 0.0, "doc": "texture resolution [m/texel]"}
+    )
+    textureless_patches: tuple[Patch, ...] = ()
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    # Pioneer 3-DX: 195 mm wheels, 381 mm track (spec sheet figures).
+    wheel_radius_m: float = field(default=0.0975, metadata={"gt": 0.0})
+    axle_track_m: float = field(default=0.381, metadata={"gt": 0.0})
+    radius_m: float = field(default=0.26, metadata={"gt": 0.0, "doc": "footprint radius [m]"})
+    v_max_mps: float = field(default=0.75, metadata={"gt": 0.0})
+    omega_max_radps: float = field(default=1.5, metadata={"gt": 0.0})
+    # Actuation noise: white noise on the executed (v, omega), std per control tick.
+    actuation_v_std_mps: float = field(default=0.003, metadata={"ge": 0.0})
+    actuation_omega_std_radps: float = field(default=0.005, metadata={"ge": 0.0})
+    integration_rate_hz: float = field(default=400.0, metadata={"ge": 200.0})
+
+
+@dataclass(frozen=True)
+class StreamTiming:
+    """Common timing options of a sensor stream."""
+
+    jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
+    dropout_prob: float = field(default=0.0, metadata={"ge": 0.0, "lt": 1.0})
+
+
+@dataclass(frozen=True)
+class EncoderParams:
+    rate_hz: float = field(default=50.0, metadata={"gt": 0.0})
+    # P3-DX: 500-tick encoders behind a 38.3:1 gearbox -> 19150 ticks per wheel rev.
+    ticks_per_rev: int = field(default=19150, metadata={"gt": 0})
+    # Per-wheel slip: multiplicative white noise on each wheel's travel.
+    slip_std: float = field(default=0.01, metadata={"ge": 0.0})
+    # (16): encoder std = delta * dt * (|omega_w| + |v_w|) + floor (errata 7).
+    delta_v: float = field(default=2.0, metadata={"ge": 0.0})
+    delta_omega: float = field(default=4.0, metadata={"ge": 0.0})
+    v_std_floor_mps: float = field(default=0.002, metadata={"gt": 0.0})
+    omega_std_floor_radps: float = field(default=0.004, metadata={"gt": 0.0})
+    jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
+    dropout_prob: float = field(default=0.0, metadata={"ge": 0.0, "lt": 1.0})
+
+
+@dataclass(frozen=True)
+class GyroParams:
+    rate_hz: float = field(default=100.0, metadata={"gt": 0.0})
+    # Consumer MEMS (Wiimote MotionPlus class): ~0.2 deg/s/sqrt(Hz) rate noise.
+    noise_density_radps_sqrthz: float = field(default=0.0035, metadata={"ge": 0.0})
+    # Issue 4: initial bias 0.5 deg/s = 0.008727 rad/s.
+    bias_initial_radps: float = 0.008727
+    bias_rw_density_radps_sqrts: float = field(default=0.0002, metadata={"ge": 0.0})
+    jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
+    dropout_prob: float = field(default=0.0, metadata={"ge": 0.0, "lt": 1.0})
+
+
+@dataclass(frozen=True)
+class CameraParams:
+    rate_hz: float = field(default=30.0, metadata={"gt": 0.0})
+    width_px: int = field(default=640, metadata={"gt": 0})
+    height_px: int = field(default=480, metadata={"gt": 0})
+    fx_px: float = field(default=500.0, metadata={"gt": 0.0})
+    fy_px: float = field(default=500.0, metadata={"gt": 0.0})
+    cx_px: float = 319.5
+    cy_px: float = 239.5
+    pixel_noise_std: float = field(default=1.5, metadata={"ge": 0.0, "doc": "grey levels"})
+    blur_sigma_px: float = field(default=0.6, metadata={"ge": 0.0})
+    supersample: int = field(default=2, metadata={"ge": 1, "le": 4})
+    jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
+    dropout_prob: float = field(default=0.0, metadata={"ge": 0.0, "lt": 1.0})
+
+
+@dataclass(frozen=True)
+class GroundTruthParams:
+    rate_hz: float = field(default=100.0, metadata={"gt": 0.0})

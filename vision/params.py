@@ -1,0 +1,49 @@
+"""[vision] config section: front-end mode, ROIs, tracker and quality thresholds.
+
+Owned by the ``vision`` package; ``graphnav.config`` composes it into the config.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+
+@dataclass(frozen=True)
+class IdealVisionParams:
+    """``mode = "ideal"``: vision samples synthesised from ground truth (issue 4)."""
+
+    chain_distance_m: float = field(default=0.5, metadata={"gt": 0.0})
+    rel_pos_std_over_d: float = field(default=0.002, metadata={"ge": 0.0})
+    rel_theta_std_rad: float = field(default=0.002, metadata={"ge": 0.0})
+    omega_std_radps: float = field(default=0.01, metadata={"ge": 0.0})
+    v_std_over_d_per_s: float = field(default=0.004, metadata={"ge": 0.0})
+
+
+@dataclass(frozen=True)
+class VisionParams:
+    mode: Literal["real", "ideal"] = "real"
+    # Fig. 4: pixel margins of the inner and outer ROI from the image border.
+    inner_roi_margin_px: int = field(default=120, metadata={"ge": 0})
+    outer_roi_margin_px: int = field(default=30, metadata={"ge": 0})
+    max_features: int = field(default=200, metadata={"ge": 4})
+    quality_level: float = field(default=0.01, metadata={"gt": 0.0, "lt": 1.0})
+    min_distance_px: float = field(default=8.0, metadata={"gt": 0.0})
+    lk_window_px: int = field(default=21, metadata={"ge": 5})
+    lk_max_level: int = field(default=3, metadata={"ge": 0})
+    fb_max_error_px: float = field(default=1.0, metadata={"gt": 0.0})
+    min_features: int = field(default=12, metadata={"ge": 4})
+    min_inlier_ratio: float = field(default=0.5, metadata={"ge": 0.0, "le": 1.0})
+    ransac_threshold_px: float = field(default=2.0, metadata={"gt": 0.0})
+    max_reproj_error_px: float = field(default=2.5, metadata={"gt": 0.0})
+    continuous_method: Literal["known_normal", "general"] = "known_normal"
+    ideal: IdealVisionParams = field(default_factory=IdealVisionParams)
+    # Noise figures the estimators use for vision rows (std), shared by both back-ends.
+    sigma_theta_d_rad: float = field(default=0.01, metadata={"gt": 0.0})
+    sigma_xy_d_over_d: float = field(default=0.005, metadata={"gt": 0.0})
+    sigma_omega_c_radps: float = field(default=0.02, metadata={"gt": 0.0})
+    sigma_v_c_over_d_per_s: float = field(default=0.006, metadata={"gt": 0.0})
+
+    def __post_init__(self) -> None:
+        if self.outer_roi_margin_px >= self.inner_roi_margin_px:
+            raise ValueError("outer_roi_margin_px: must be smaller than inner_roi_margin_px")
