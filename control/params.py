@@ -30,6 +30,9 @@ class ControllerParams:
     saturate: bool = True
     lookahead_m: float = field(default=0.4, metadata={"gt": 0.0, "doc": "pure pursuit"})
     rate_hz: float = field(default=30.0, metadata={"gt": 0.0})
+    stop_radius_m: float = field(
+        default=0.05, metadata={"gt": 0.0, "doc": "stop when this close to the path's end [m]"}
+    )
 
     def __post_init__(self) -> None:
         # Theorem 1 with erratum 4: lambda3 / lambda2 <= u10.

@@ -1,17 +1,21 @@
 """[estimator.ekf] config section: the EKF's structural constants only.
 
 Sensor noise figures are NOT here: they come from [sensors.*] and [vision], shared
-with the simulator and the smoother (issue 4 item 7).
+with the simulator and the smoother (issue 4 item 7). The white-noise intensities
+q_omega, q_v (process model, erratum 6) and q_depth (19) are filter tuning, so they
+live here; the gyro-bias random walk comes from [sensors.gyro] unless
+``bias_q_from_gyro = false`` (then ``q_bias`` is used).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 
 @dataclass(frozen=True)
 class EkfParams:
-    paper_literal_F: bool = False
+    paper_literal_F: bool = False  # noqa: N815 (the paper's symbol F)
     # White-noise (random walk) intensities q per channel, Q discretisation (erratum 6).
     q_omega: float = field(default=0.5, metadata={"gt": 0.0, "doc": "[rad^2/s^3]"})
     q_v: float = field(default=0.05, metadata={"gt": 0.0, "doc": "[m^2/s^3]"})
@@ -20,3 +24,21 @@ class EkfParams:
     depth_converged_std_m: float = field(default=0.05, metadata={"gt": 0.0})
     depth_filter: bool = False  # the separate 1-D depth KF instead of the 7th state
     sigma_depth_meas_m: float = field(default=0.2, metadata={"gt": 0.0})
+    # --- added by the EKF owner (all with defaults) ---
+    # true: q_bias = sensors.gyro.bias_rw_density_radps_sqrts**2 (the shared figure).
+    bias_q_from_gyro: bool = True
+    # Initial 1-sigma of the state (world frame = initial pose, so the pose is ~known).
+    initial_pose_std_m: float = field(default=1e-3, metadata={"gt": 0.0})
+    initial_theta_std_rad: float = field(default=1e-3, metadata={"gt": 0.0})
+    initial_bias_std_radps: float = field(default=0.03, metadata={"gt": 0.0})
+    initial_velocity_std: float = field(default=0.1, metadata={"gt": 0.0, "doc": "m/s, rad/s"})
+    # Paper IV-B: sigma_x_d, sigma_y_d x this factor until d* converged (erratum 10).
+    depth_unconverged_inflation: float = field(default=10.0, metadata={"ge": 1.0})
+    # Also inflate the v_c row (v_c = v_over_d * d_hat has the same scale problem).
+    depth_inflate_v_c: bool = True
+    # (20) is used only when |T_d| >= this (T_d = 0 guard, erratum 10) [units of d*].
+    depth_min_baseline_over_d: float = field(default=0.05, metadata={"gt": 0.0})
+    # x_d, y_d, v_c rows carry d/d(d*) (natural EKF); false = paper (independent depth).
+    depth_coupled_jacobian: bool = False
+    # smoothed(): filtered estimate after every sample ("all"), vision samples only, none.
+    history: Literal["all", "vision", "none"] = "vision"

@@ -204,16 +204,42 @@ def from_dict(table: dict[str, Any], *, source: str = "<dict>", base_dir: str = 
     return dataclasses.replace(cfg, base_dir=base_dir)
 
 
-def load(path: str | Path) -> Config:
-    """Load and validate a TOML config file."""
-    path = Path(path)
+def _read_table(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """Parse ``path``; a top-level ``extends = "base.toml"`` (relative to the file)
+    is loaded first and this file's tables are merged over it, key by key."""
     try:
         with path.open("rb") as fh:
             table = tomllib.load(fh)
     except FileNotFoundError:
-        raise ConfigError(f"{path}: no such config file") from None
+        where = f" (extended by {chain[-1]})" if chain else ""
+        raise ConfigError(f"{path}: no such config file{where}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    base_name = table.pop("extends", None)
+    if base_name is None:
+        return table
+    if not isinstance(base_name, str):
+        raise ConfigError(f"{path}: extends: expected a file name, got {base_name!r}")
+    base_path = (path.parent / base_name).resolve()
+    if base_path in chain or base_path == path.resolve():
+        raise ConfigError(f"{path}: extends: circular chain through {base_path}")
+    return _merge(_read_table(base_path, (*chain, path.resolve())), table)
+
+
+def _merge(base: dict[str, Any], top: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in top.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def load(path: str | Path) -> Config:
+    """Load and validate a TOML config file (optionally ``extends`` another)."""
+    path = Path(path)
+    table = _read_table(path)
     return from_dict(table, source=str(path), base_dir=str(path.resolve().parent))
 
 

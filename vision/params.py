@@ -37,6 +37,16 @@ class VisionParams:
     ransac_threshold_px: float = field(default=2.0, metadata={"gt": 0.0})
     max_reproj_error_px: float = field(default=2.5, metadata={"gt": 0.0})
     continuous_method: Literal["known_normal", "general"] = "known_normal"
+    # Front-end details (vision/frontend.py, vision/tracker.py).
+    discrete_method: Literal["known_normal", "general"] = "known_normal"
+    homography_method: Literal["usac_default", "ransac", "usac_magsac"] = "usac_default"
+    # Absolute Shi-Tomasi min-eigenvalue floor (OpenCV's normalised cornerMinEigenVal units):
+    # a blank ceiling with 1.5 grey levels of noise gives ~1e-4, textured ~0.03-0.1.
+    min_corner_quality: float = field(default=0.002, metadata={"ge": 0.0})
+    # Chain (as on an ROI exit) when fewer tracked features than this remain.
+    refresh_min_features: int = field(default=40, metadata={"ge": 4})
+    # Smallest/largest singular value of the centred points below this: collinear.
+    min_spread_ratio: float = field(default=0.05, metadata={"ge": 0.0, "lt": 1.0})
     ideal: IdealVisionParams = field(default_factory=IdealVisionParams)
     # Noise figures the estimators use for vision rows (std), shared by both back-ends.
     sigma_theta_d_rad: float = field(default=0.01, metadata={"gt": 0.0})
@@ -47,3 +57,7 @@ class VisionParams:
     def __post_init__(self) -> None:
         if self.outer_roi_margin_px >= self.inner_roi_margin_px:
             raise ValueError("outer_roi_margin_px: must be smaller than inner_roi_margin_px")
+        if self.refresh_min_features < self.min_features:
+            raise ValueError("refresh_min_features: must be >= min_features")
+        if self.max_features < self.refresh_min_features:
+            raise ValueError("max_features: must be >= refresh_min_features")

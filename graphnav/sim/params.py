@@ -38,6 +38,9 @@ class RunParams:
     duration_s: float = field(default=60.0, metadata={"gt": 0.0, "doc": "simulated time [s]"})
     seed: int = field(default=0, metadata={"ge": 0, "doc": "master seed of all noise"})
     script: tuple[ScriptSegment, ...] = field(default_factory=_default_script)
+    # What ``graphnav simulate`` does once the script is exhausted before duration_s:
+    # "stop" commands (0, 0); "hold" keeps the last segment's command.
+    after_script: Literal["stop", "hold"] = "stop"
 
 
 @dataclass(frozen=True)
@@ -83,6 +86,9 @@ class RobotParams:
     actuation_v_std_mps: float = field(default=0.003, metadata={"ge": 0.0})
     actuation_omega_std_radps: float = field(default=0.005, metadata={"ge": 0.0})
     integration_rate_hz: float = field(default=400.0, metadata={"ge": 200.0})
+    # The actuation noise is held for 1 / actuation_noise_rate_hz (a fixed time grid,
+    # so it does not depend on when the controller calls the simulator).
+    actuation_noise_rate_hz: float = field(default=30.0, metadata={"gt": 0.0})
 
 
 @dataclass(frozen=True)
@@ -133,6 +139,10 @@ class CameraParams:
     pixel_noise_std: float = field(default=1.5, metadata={"ge": 0.0, "doc": "grey levels"})
     blur_sigma_px: float = field(default=0.6, metadata={"ge": 0.0})
     supersample: int = field(default=2, metadata={"ge": 1, "le": 4})
+    # true: per-frame pixel noise is a random window of a (2H, 2W) bank of white
+    # Gaussian noise drawn once from the camera's Generator (~0.1 ms per frame);
+    # false: fresh noise every frame (~3 ms per frame at 640x480).
+    pixel_noise_bank: bool = True
     jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
     dropout_prob: float = field(default=0.0, metadata={"ge": 0.0, "lt": 1.0})
 

@@ -1,4 +1,12 @@
-"""[estimator.smoother] config section: structural settings of the smoother only."""
+"""[estimator.smoother] config section: structural settings of the smoother only.
+
+Noise figures are NOT here: the smoother reads the same sections as the EKF
+([sensors.*], [vision] sigma_*, [estimator.depth] and the motion intensities
+q_v / q_omega / q_bias of [estimator.ekf], so that both back-ends use one
+continuous-time model, NOTES erratum 6). What is here is the smoother's own:
+window, keyframing, relinearisation, kernels, and the unicycle / prior settings
+that have no EKF counterpart.
+"""
 
 from __future__ import annotations
 
@@ -9,9 +17,33 @@ from typing import Literal
 @dataclass(frozen=True)
 class SmootherParams:
     kind: Literal["incremental", "batch"] = "incremental"
-    lag_s: float = field(default=2.0, metadata={"gt": 0.0})
-    keyframe_rate_hz: float = field(default=30.0, metadata={"gt": 0.0})
+    lag_s: float = field(default=2.0, metadata={"gt": 0.0, "doc": "fixed-lag window [s]"})
+    keyframe_rate_hz: float = field(
+        default=30.0,
+        metadata={"gt": 0.0, "doc": "keyframe rate when no vision samples arrive [Hz]"},
+    )
     relinearize_threshold: float = field(default=0.01, metadata={"gt": 0.0})
     relinearize_skip: int = field(default=1, metadata={"ge": 1})
     robust_kernel: Literal["none", "huber", "cauchy"] = "none"
-    robust_k: float = field(default=1.345, metadata={"gt": 0.0})
+    robust_k: float = field(default=1.345, metadata={"gt": 0.0, "doc": "kernel width [sigma]"})
+    # Unicycle: the body's lateral velocity is held at zero by a prior on each keyframe
+    # velocity, and its white-noise intensity in the motion prior is small.
+    lateral_velocity_std_mps: float = field(default=1e-3, metadata={"gt": 0.0})
+    q_lateral: float = field(default=1e-4, metadata={"gt": 0.0, "doc": "[m^2/s^3]"})
+    # Priors on the first keyframe (world frame = initial robot pose).
+    initial_pose_std_m: float = field(default=1e-4, metadata={"gt": 0.0})
+    initial_pose_std_rad: float = field(default=1e-4, metadata={"gt": 0.0})
+    initial_velocity_std_mps: float = field(default=1.0, metadata={"gt": 0.0})
+    initial_omega_std_radps: float = field(default=1.0, metadata={"gt": 0.0})
+    initial_bias_std_radps: float = field(default=0.02, metadata={"gt": 0.0})
+    # Known depth (estimator.depth.estimate = false): tight prior at world.d_star_m.
+    known_depth_std_m: float = field(default=1e-4, metadata={"gt": 0.0})
+    # Marginal covariance of the newest pose in estimate(): every N keyframes (0 = never,
+    # P_pose is NaN; Smoother.newest_covariance() computes it on request).
+    covariance_every_n_keyframes: int = field(default=0, metadata={"ge": 0})
+    # A vision sample older than this no longer counts for the FULL mode flag [s].
+    vision_timeout_s: float = field(default=0.2, metadata={"gt": 0.0})
+
+    def __post_init__(self) -> None:
+        if self.lag_s * self.keyframe_rate_hz < 2.0:
+            raise ValueError("lag_s: must hold at least 2 keyframes (lag_s * keyframe_rate_hz >= 2)")

@@ -1,0 +1,185 @@
+"""The Frenet-Serret path-following controller (Section III, (9), (12), (14); Appendix A (21)).
+
+Sign conventions (NOTES errata 1, 2):
+
+* This project's yaw rate is CCW positive (theta_dot = omega (1c)). The paper's (12c)
+  ``x3_dot = -omega - kappa s_dot`` and its proof hold for a CLOCKWISE-positive omega, so
+  ``omega_paper = -omega_ours`` and the commanded yaw rate is ``omega_cmd = -u2`` (erratum 1).
+  With that, (12c) holds exactly in our frame: ``x3_dot = omega_ours - kappa s_dot
+  = -u2 - kappa s_dot``.
+* The Frenet frame uses the LEFT normal, ``R = R(theta_f)`` in (9a), and the signed curvature
+  (erratum 2), so (12a), (12b) hold with kappa > 0 for CCW turns.
+
+Virtual target: ``s_dot = u3`` (14c). It is integrated in ONE place, :meth:`FrenetController.step`,
+as a zero-order hold: between calls the command (v, omega, s_dot) computed at the previous call
+is held, so ``s += s_dot_prev * dt`` is the exact ZOH integral (the robot holds v, omega the same
+way). The controller owns s (unwrapped arclength; the path gives its lap).
+
+Yaw-rate saturation (``ControllerParams.saturate``): ``omega_cmd`` is clipped to the robot's
+limit ``omega_max_radps``. This is OUTSIDE Theorem 1 (the proof assumes unbounded u2); s_dot is
+still u3 of the unsaturated law.
+
+Stopping: the target stops at the end (open path: s = L; closed path: s_start + total_length_m,
+i.e. ``laps`` circuits from where the robot joined). The robot is stopped (v = omega = 0, for
+good) once the target is at the end AND the robot is within ``stop_radius_m`` of the end point
+or has passed it (x1 >= 0 in the end point's Frenet frame). Until then the law runs with the
+target frozen (s_dot = 0), which drives the robot forward onto the end point.
+
+Gains: Theorem 1 with erratum 4 (lambda2, lambda3 > 0, lambda3 / lambda2 <= u10) is checked at
+config load in :class:`control.params.ControllerParams`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from control.params import ControllerParams
+from control.path import Path, PathSample
+from graphnav.measurements import ControlCommand
+
+
+def frenet_errors(
+    x_m: np.ndarray | float, y_m: np.ndarray | float, theta_rad: np.ndarray | float, g: PathSample
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Frenet errors (9a), (9b) of the robot pose w.r.t. the path point ``g`` (left normal).
+
+    Returns ``(x1, x2, x3)``: along-track and left-normal offset [m] of the robot from the
+    target, and heading error [rad] wrapped to (-pi, pi].
+    """
+    dx = np.asarray(x_m) - g.x_m
+    dy = np.asarray(y_m) - g.y_m
+    c, s = np.cos(g.theta_rad), np.sin(g.theta_rad)
+    x1 = c * dx + s * dy  # (9a): R(theta_f)^T (p_r - gamma)
+    x2 = -s * dx + c * dy
+    x3 = np.angle(np.exp(1j * (np.asarray(theta_rad) - g.theta_rad)))  # (9b), wrapped
+    return x1, x2, x3
+
+
+def frenet_control(
+    x1: np.ndarray | float,
+    x2: np.ndarray | float,
+    x3: np.ndarray | float,
+    kappa: np.ndarray | float,
+    u10: float,
+    lambda2: float,
+    lambda3: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The control law (14), in this project's CCW convention.
+
+    Returns ``(v_mps, omega_radps, s_dot_mps)`` with ``v = u1 = u10`` (14a),
+    ``omega = -u2`` (14b) (erratum 1) and ``s_dot = u3`` (14c). Vectorised over arrays.
+    """
+    x1 = np.asarray(x1, dtype=float)
+    u1 = np.full(np.broadcast(x1, x2, x3, kappa).shape, u10)  # (14a)
+    u2 = (
+        x2 - u10 * kappa * np.cos(x3) + lambda2 * u10 * np.sin(x3) - lambda3 * kappa * x1
+    )  # (14b)
+    u3 = u10 * np.cos(x3) + lambda3 * x1  # (14c)
+    return u1, -u2, u3
+
+
+def lyapunov_v(
+    x1: np.ndarray | float, x2: np.ndarray | float, x3: np.ndarray | float, u10: float
+) -> np.ndarray:
+    """Lyapunov function (21): ``V = (x1^2 + x2^2) / 2 + (1 - cos x3) u10``."""
+    return 0.5 * (np.asarray(x1) ** 2 + np.asarray(x2) ** 2) + (1.0 - np.cos(x3)) * u10
+
+
+def lyapunov_v_dot(
+    x1: np.ndarray | float, x3: np.ndarray | float, u10: float, lambda2: float, lambda3: float
+) -> np.ndarray:
+    """Closed-loop Lie derivative (23): ``V_dot = -lambda2 u10^2 sin(x3)^2 - lambda3 x1^2``."""
+    return -lambda2 * u10**2 * np.sin(x3) ** 2 - lambda3 * np.asarray(x1) ** 2
+
+
+class FrenetController:
+    """Stateful wrapper: owns the virtual target s (and its lap) and the stop logic.
+
+    Args:
+        path: the arclength path to follow.
+        params: gains and speed (``u10_mps``, ``lambda2``, ``lambda3``, ``saturate``,
+            ``stop_radius_m``).
+        omega_max_radps: robot yaw-rate limit used when ``params.saturate``.
+    """
+
+    name = "frenet"
+
+    def __init__(self, path: Path, params: ControllerParams, omega_max_radps: float) -> None:
+        if not omega_max_radps > 0.0:
+            raise ValueError(f"omega_max_radps: must be > 0, got {omega_max_radps}")
+        self.path = path
+        self.params = params
+        self.omega_max_radps = float(omega_max_radps)
+        self._s: float | None = None
+        self._s_end = math.nan
+        self._s_start = math.nan
+        self._s_dot = 0.0
+        self._t_prev = math.nan
+        self._done = False
+
+    @property
+    def s_m(self) -> float:
+        """Virtual-target arclength (unwrapped; NaN before the first step)."""
+        return math.nan if self._s is None else self._s
+
+    @property
+    def lap(self) -> int:
+        """Circuit index of the virtual target (0-based; 0 for open paths)."""
+        return 0 if self._s is None else self.path.lap(self._s)
+
+    @property
+    def s_start_m(self) -> float:
+        return self._s_start
+
+    @property
+    def done(self) -> bool:
+        return self._done
+
+    def _stop(self, t_s: float) -> ControlCommand:
+        self._done = True
+        self._s_dot = 0.0
+        return ControlCommand(t_s=t_s, v_mps=0.0, omega_radps=0.0, s_m=self.s_m)
+
+    def step(self, t_s: float, x_m: float, y_m: float, theta_rad: float) -> ControlCommand:
+        """One control tick at time ``t_s`` with the (estimated) robot pose, world frame."""
+        for name, val in (("t_s", t_s), ("x_m", x_m), ("y_m", y_m), ("theta_rad", theta_rad)):
+            if not math.isfinite(val):
+                raise ValueError(f"FrenetController.step: {name} = {val!r} is not finite")
+        p = self.params
+        if self._s is None:  # first call: join at the nearest point (global search)
+            self._s = float(self.path.project(np.array([x_m, y_m])))
+            self._s_start = self._s
+            self._s_end = self.path.length_m if not self.path.closed else (
+                self._s + self.path.total_length_m
+            )
+        else:
+            dt = t_s - self._t_prev
+            if dt < 0.0:
+                raise ValueError(
+                    f"FrenetController.step: time went backwards ({t_s} < {self._t_prev})"
+                )
+            self._s = min(self._s + self._s_dot * dt, self._s_end)  # s_dot = u3 (14c), ZOH
+            if not self.path.closed:
+                self._s = max(self._s, 0.0)
+        self._t_prev = t_s
+        if self._done:
+            return self._stop(t_s)
+        g = self.path.evaluate(self._s)
+        x1, x2, x3 = frenet_errors(x_m, y_m, theta_rad, g)
+        v, omega, s_dot = frenet_control(
+            x1, x2, x3, g.kappa_per_m, p.u10_mps, p.lambda2, p.lambda3
+        )
+        at_end = self._s >= self._s_end - 1e-9
+        if at_end:
+            if float(x1) >= 0.0 or math.hypot(float(x1), float(x2)) <= p.stop_radius_m:
+                return self._stop(t_s)
+            s_dot = 0.0 * s_dot  # target frozen at the end
+        if not self.path.closed and self._s <= 0.0:
+            s_dot = np.maximum(s_dot, 0.0)  # the target cannot run off the start
+        omega = float(omega)
+        if p.saturate:  # outside Theorem 1
+            omega = min(max(omega, -self.omega_max_radps), self.omega_max_radps)
+        self._s_dot = float(s_dot)
+        return ControlCommand(t_s=t_s, v_mps=float(v), omega_radps=omega, s_m=self._s)

@@ -1,0 +1,257 @@
+"""Waypoints -> C2 cubic spline, reparametrised by arclength (Section III, NOTES errata 2, 3).
+
+The paper fits a NURBS through the user's waypoints with SISL (Section V-A). Our stand-in is a
+C2 cubic spline from ``scipy.interpolate.CubicSpline`` over a chord-length parameter ``u``:
+
+* closed paths: periodic boundary conditions (the curve and its first two derivatives close);
+* open paths: clamped end tangents, i.e. the first derivative at each end is prescribed as the
+  unit vector of the given start/end heading (default: the direction of the first/last chord).
+  (A "clamped" NURBS interpolates its end points; we additionally fix the end tangent so that a
+  path that starts at the robot's start pose leaves it along the robot's heading.)
+
+Arclength (erratum 3: (12) assumes ``|gamma'(s)| = 1``). ``s(u)`` is tabulated with 6-point
+Gauss-Legendre quadrature on sub-intervals of at most ``table_step_m``; ``u(s)`` is the linear
+inverse of that table refined by two Newton steps on ``S(u) - s = 0``, with ``S(u)`` integrated
+by quadrature from the nearest table node. The residual is far below 1 um (tests check 1 mm).
+Curvature is the SIGNED planar curvature (erratum 2), parametrisation-invariant:
+``kappa = (x'y'' - y'x'') / |gamma'|^3`` (CCW turning positive), and
+``dkappa/ds = (dkappa/du) / |gamma'|`` with ``dkappa/du = c'/|g'|^3 - 3 c (g'.g'')/|g'|^5``,
+``c = x'y'' - y'x''``, ``c' = x'y''' - y'x'''``.
+
+Closed paths with ``laps = N``: ``s`` is an UNWRAPPED arclength (any real number); the geometry
+repeats with period ``length_m``; ``lap(s) = floor(s / length_m)``; the intended distance is
+``total_length_m = N * length_m`` ("three circuits" = 3L). Open paths: ``s`` in
+``[0, length_m]`` (queries are clipped), ``total_length_m = length_m``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(6)
+
+
+class PathError(ValueError):
+    """Bad waypoints (too few, repeated consecutive points, non-finite values)."""
+
+
+@dataclass(frozen=True)
+class PathSample:
+    """Path geometry at arclength(s) ``s_m``; every field has the shape of ``s_m``.
+
+    World frame, metres and radians: position ``(x_m, y_m)``, tangent heading ``theta_rad``
+    (8) wrapped to (-pi, pi], signed curvature ``kappa_per_m`` (erratum 2) and its arclength
+    derivative ``dkappa_ds_per_m2``.
+    """
+
+    s_m: np.ndarray
+    x_m: np.ndarray
+    y_m: np.ndarray
+    theta_rad: np.ndarray
+    kappa_per_m: np.ndarray
+    dkappa_ds_per_m2: np.ndarray
+
+
+def _validate_waypoints(waypoints_xy: np.ndarray, closed: bool) -> np.ndarray:
+    pts = np.asarray(waypoints_xy, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise PathError(f"waypoints: expected shape (N, 2), got {pts.shape}")
+    if not np.all(np.isfinite(pts)):
+        bad = int(np.argwhere(~np.isfinite(pts))[0, 0])
+        raise PathError(f"waypoints[{bad}]: not finite: {pts[bad].tolist()}")
+    need = 3 if closed else 2
+    if len(pts) < need:
+        kind = "closed" if closed else "open"
+        raise PathError(f"waypoints: a {kind} path needs at least {need} points, got {len(pts)}")
+    if closed and np.allclose(pts[0], pts[-1]):
+        pts = pts[:-1]  # a closing duplicate is implied by closed = true
+    ring = np.vstack([pts, pts[:1]]) if closed else pts
+    chords = np.linalg.norm(np.diff(ring, axis=0), axis=1)
+    if np.any(chords < 1e-9):
+        i = int(np.argmax(chords < 1e-9))
+        j = (i + 1) % len(pts)
+        raise PathError(f"waypoints[{i}] and waypoints[{j}]: consecutive points coincide")
+    return pts
+
+
+class Path:
+    """An arclength-parametrised planar C2 spline through waypoints (world frame, metres).
+
+    Args:
+        waypoints_xy: (N, 2) waypoints, world frame [m], visited in order.
+        closed: periodic spline through the points and back to the first one.
+        laps: number of circuits of a closed path (``total_length_m = laps * length_m``);
+            must be 1 for an open path.
+        start_heading_rad, end_heading_rad: open paths only: the clamped end tangents
+            (default: directions of the first / last chord).
+        table_step_m: maximum spacing of the arclength table (also the global-projection grid).
+    """
+
+    def __init__(
+        self,
+        waypoints_xy: np.ndarray,
+        *,
+        closed: bool,
+        laps: int = 1,
+        start_heading_rad: float | None = None,
+        end_heading_rad: float | None = None,
+        table_step_m: float = 0.01,
+    ) -> None:
+        pts = _validate_waypoints(waypoints_xy, closed)
+        if laps < 1 or (not closed and laps != 1):
+            raise PathError(f"laps: must be >= 1 (and 1 for an open path), got {laps}")
+        self.closed = bool(closed)
+        self.laps = int(laps)
+        self.waypoints_xy = pts
+        ring = np.vstack([pts, pts[:1]]) if closed else pts
+        u = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(ring, axis=0), axis=1))])
+        if closed:
+            self._spline = CubicSpline(u, ring, bc_type="periodic", axis=0)
+        else:
+            h0 = start_heading_rad
+            h1 = end_heading_rad
+            d0 = ring[1] - ring[0]
+            d1 = ring[-1] - ring[-2]
+            t0 = d0 / np.linalg.norm(d0) if h0 is None else np.array([math.cos(h0), math.sin(h0)])
+            t1 = d1 / np.linalg.norm(d1) if h1 is None else np.array([math.cos(h1), math.sin(h1)])
+            self._spline = CubicSpline(u, ring, bc_type=((1, t0), (1, t1)), axis=0)
+        self._d1 = self._spline.derivative(1)
+        self._d2 = self._spline.derivative(2)
+        self._d3 = self._spline.derivative(3)
+        # Arclength table: sub-intervals of each knot interval no longer than table_step_m.
+        nodes = [np.array([0.0])]
+        for a, b in zip(u[:-1], u[1:], strict=True):
+            n = max(2, math.ceil((b - a) / table_step_m * 1.5))
+            nodes.append(np.linspace(a, b, n + 1)[1:])
+        self._U = np.concatenate(nodes)
+        seg = self._arclength(self._U[:-1], self._U[1:])
+        self._S = np.concatenate([[0.0], np.cumsum(seg)])
+        self.length_m = float(self._S[-1])
+        self.total_length_m = self.length_m * self.laps
+        self._u_max = float(u[-1])
+        self._table_xy = self._spline(self._U)
+
+    # ------------------------------------------------------------------ arclength maths
+
+    def _speed(self, u: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(self._d1(u), axis=-1)
+
+    def _arclength(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Arclength from parameter a to b (elementwise), 6-point Gauss-Legendre."""
+        a = np.asarray(a, dtype=float)
+        b = np.asarray(b, dtype=float)
+        half = 0.5 * (b - a)
+        mid = 0.5 * (b + a)
+        uq = mid[..., None] + half[..., None] * _GL_X
+        return half * np.sum(self._speed(uq) * _GL_W, axis=-1)
+
+    def wrap(self, s_m: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+        """Split an (unwrapped) arclength into (s within the lap [0, L), lap index).
+
+        Open paths: ``s`` clipped to [0, L], lap 0.
+        """
+        s = np.asarray(s_m, dtype=float)
+        if not self.closed:
+            return np.clip(s, 0.0, self.length_m), np.zeros(s.shape, dtype=int)
+        lap = np.floor(s / self.length_m)
+        return s - lap * self.length_m, lap.astype(int)
+
+    def lap(self, s_m: float) -> int:
+        """Circuit index of an unwrapped arclength (0 for the first circuit)."""
+        return int(self.wrap(s_m)[1])
+
+    def u_of_s(self, s_m: np.ndarray | float) -> np.ndarray:
+        """Spline parameter at arclength(s) (erratum 3); shape of ``s_m``."""
+        s, _ = self.wrap(s_m)
+        k = np.clip(np.searchsorted(self._S, s, side="right") - 1, 0, len(self._S) - 2)
+        S0, S1 = self._S[k], self._S[k + 1]
+        U0, U1 = self._U[k], self._U[k + 1]
+        u = U0 + (s - S0) / (S1 - S0) * (U1 - U0)
+        for _ in range(2):  # Newton on S(u) - s = 0, dS/du = |gamma'(u)|
+            err = S0 + self._arclength(U0, u) - s
+            u = u - err / self._speed(u)
+        return np.clip(u, 0.0, self._u_max)
+
+    # ------------------------------------------------------------------ geometry
+
+    def position(self, s_m: np.ndarray | float) -> np.ndarray:
+        """Position gamma(s), world frame [m], shape ``s.shape + (2,)``."""
+        return self._spline(self.u_of_s(s_m))
+
+    def evaluate(self, s_m: np.ndarray | float) -> PathSample:
+        """Position, heading (8), signed curvature (erratum 2) and dkappa/ds at s."""
+        s = np.asarray(s_m, dtype=float)
+        u = self.u_of_s(s)
+        p = self._spline(u)
+        d1 = self._d1(u)
+        d2 = self._d2(u)
+        d3 = self._d3(u)
+        speed = np.linalg.norm(d1, axis=-1)
+        c = d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0]
+        c_prime = d1[..., 0] * d3[..., 1] - d1[..., 1] * d3[..., 0]
+        dot12 = np.sum(d1 * d2, axis=-1)
+        kappa = c / speed**3  # signed curvature (erratum 2)
+        dkappa_du = c_prime / speed**3 - 3.0 * c * dot12 / speed**5
+        return PathSample(
+            s_m=s,
+            x_m=p[..., 0],
+            y_m=p[..., 1],
+            theta_rad=np.arctan2(d1[..., 1], d1[..., 0]),  # (8)
+            kappa_per_m=kappa,
+            dkappa_ds_per_m2=dkappa_du / speed,
+        )
+
+    # ------------------------------------------------------------------ projection
+
+    def _newton_project(self, xy: np.ndarray, s: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+        """Refine s to a stationary point of |gamma(s) - p|^2 inside [lo, hi]."""
+        for _ in range(4):
+            g = self.evaluate(s)
+            dx = g.x_m - xy[..., 0]
+            dy = g.y_m - xy[..., 1]
+            c, sn = np.cos(g.theta_rad), np.sin(g.theta_rad)
+            f = dx * c + dy * sn  # (gamma - p) . t
+            fp = 1.0 + g.kappa_per_m * (-dx * sn + dy * c)  # 1 + kappa (gamma - p) . n_left
+            fp = np.where(fp > 0.1, fp, 1.0)
+            s = np.clip(s - f / fp, lo, hi)
+        return s
+
+    def project(
+        self, xy: np.ndarray, s_hint_m: np.ndarray | float | None = None, window_m: float = 0.5
+    ) -> np.ndarray:
+        """Arclength of the point of the path nearest to ``xy`` (shape (..., 2), world [m]).
+
+        Without a hint: global search over the whole (first) lap, result in [0, L).
+        With a hint: local search in ``[hint - window_m, hint + window_m]``; for closed paths
+        the result is unwrapped, in the same lap frame as the hint (so a self-crossing path,
+        like the figure eight, is not jumped across). Open paths: clipped to [0, L].
+        """
+        xy = np.asarray(xy, dtype=float)
+        if s_hint_m is None:
+            d2 = np.sum((xy[..., None, :] - self._table_xy) ** 2, axis=-1)
+            k = np.argmin(d2, axis=-1)
+            s0 = self._S[k]
+            step = np.max(np.diff(self._S))
+            lo, hi = s0 - step, s0 + step
+            if not self.closed:
+                lo, hi = np.maximum(lo, 0.0), np.minimum(hi, self.length_m)
+            s = self._newton_project(xy, s0, lo, hi)
+            return self.wrap(s)[0] if self.closed else s
+        hint = np.asarray(s_hint_m, dtype=float)
+        n = max(3, int(math.ceil(2.0 * window_m / 0.01)) + 1)
+        grid = hint[..., None] + np.linspace(-window_m, window_m, n)
+        if not self.closed:
+            grid = np.clip(grid, 0.0, self.length_m)
+        pos = self.position(grid)
+        d2 = np.sum((pos - xy[..., None, :]) ** 2, axis=-1)
+        k = np.argmin(d2, axis=-1)
+        s0 = np.take_along_axis(grid, k[..., None], axis=-1)[..., 0]
+        step = 2.0 * window_m / (n - 1)
+        lo, hi = s0 - step, s0 + step
+        if not self.closed:
+            lo, hi = np.maximum(lo, 0.0), np.minimum(hi, self.length_m)
+        return self._newton_project(xy, s0, lo, hi)

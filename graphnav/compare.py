@@ -1,0 +1,220 @@
+"""``graphnav compare``: N seeded closed-loop runs per back-end, in parallel processes.
+
+Each run is its own process (``multiprocessing`` "spawn" context) writing its own
+folder ``OUT/runs/<backend>/<seed>/`` exactly as ``graphnav run`` does; the parent
+keeps ``jobs`` processes busy, shows a progress bar and one line per finished run.
+A run that raises writes ``error.txt`` (its traceback) and is reported with its seed;
+a run that is killed (no metrics, non-zero exit code) is reported the same way. The
+other runs' results are never lost: the summary and report are built from whatever
+``metrics.json`` files exist.
+
+Fault injection for tests: the environment variable ``GRAPHNAV_FAIL_SEEDS``
+(comma-separated seeds, optionally ``backend:seed``) makes those runs raise, and
+``GRAPHNAV_KILL_SEEDS`` makes them die with ``os._exit(9)`` mid-run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import multiprocessing as mp
+import os
+import sys
+import time
+import traceback
+from pathlib import Path
+
+from graphnav import config as config_mod
+from graphnav.config import Config
+from graphnav.errors import UserError
+
+
+def _matches(env_name: str, backend: str, seed: int) -> bool:
+    raw = os.environ.get(env_name, "")
+    for item in (x.strip() for x in raw.split(",") if x.strip()):
+        b, sep, s = item.rpartition(":")
+        if s == str(seed) and (not sep or b == backend):
+            return True
+    return False
+
+
+def _worker(cfg: Config, backend: str, seed: int, run_dir: str, rerun: bool) -> None:
+    """Child-process entry: one closed-loop run; errors go to run_dir/error.txt."""
+    os.environ.setdefault("RERUN_TELEMETRY_ENABLED", "false")
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    out = Path(run_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        from graphnav.pipeline import run_closed_loop
+
+        if _matches("GRAPHNAV_FAIL_SEEDS", backend, seed):
+            raise RuntimeError(f"injected failure for {backend} seed {seed} (GRAPHNAV_FAIL_SEEDS)")
+        if _matches("GRAPHNAV_KILL_SEEDS", backend, seed):
+            os._exit(9)
+        cfg_b = config_mod.override(cfg, "estimator.backend", backend)
+        run_closed_loop(
+            cfg_b,
+            out,
+            seed=seed,
+            rerun_path=out / "run.rrd" if rerun else None,
+            progress=False,
+        )
+    except BaseException:  # noqa: BLE001 - everything is reported through error.txt
+        (out / "error.txt").write_text(traceback.format_exc())
+        sys.exit(1)
+
+
+@dataclasses.dataclass
+class RunOutcome:
+    backend: str
+    seed: int
+    run_dir: Path
+    ok: bool
+    error: str = ""
+    metrics: dict | None = None
+    wall_s: float = 0.0
+
+
+def _collect(backend: str, seed: int, run_dir: Path, exitcode: int | None, wall_s: float):
+    metrics_path = run_dir / "metrics.json"
+    if exitcode == 0 and metrics_path.exists():
+        return RunOutcome(backend, seed, run_dir, True, metrics=json.loads(metrics_path.read_text()), wall_s=wall_s)
+    err_path = run_dir / "error.txt"
+    if err_path.exists():
+        lines = [ln for ln in err_path.read_text().strip().splitlines() if ln.strip()]
+        error = lines[-1] if lines else "unknown error"
+    else:
+        error = f"process died with exit code {exitcode} (killed?) and wrote no metrics"
+    return RunOutcome(backend, seed, run_dir, False, error=error, wall_s=wall_s)
+
+
+def execute_runs(
+    cfg: Config,
+    out_dir: Path,
+    backends: list[str],
+    seeds: list[int],
+    *,
+    jobs: int,
+    rerun: bool,
+    progress: bool,
+) -> list[RunOutcome]:
+    """Run every (backend, seed) in its own process, ``jobs`` at a time."""
+    from tqdm import tqdm
+
+    ctx = mp.get_context("spawn")
+    queue = [(b, s) for s in seeds for b in backends]
+    running: dict = {}
+    outcomes: list[RunOutcome] = []
+    bar = tqdm(total=len(queue), desc="compare", unit="run", disable=not progress)
+    try:
+        while queue or running:
+            while queue and len(running) < max(1, jobs):
+                b, s = queue.pop(0)
+                run_dir = out_dir / "runs" / b / str(s)
+                for stale in ("metrics.json", "error.txt"):
+                    (run_dir / stale).unlink(missing_ok=True)
+                proc = ctx.Process(target=_worker, args=(cfg, b, s, str(run_dir), rerun))
+                proc.start()
+                running[proc] = (b, s, run_dir, time.perf_counter())
+            time.sleep(0.05)
+            for proc in [p for p in running if not p.is_alive()]:
+                b, s, run_dir, t0 = running.pop(proc)
+                proc.join()
+                out = _collect(b, s, run_dir, proc.exitcode, time.perf_counter() - t0)
+                outcomes.append(out)
+                bar.update(1)
+                bar.write(_run_line(out, len(outcomes), len(outcomes) + len(queue) + len(running)))
+    finally:
+        for proc in running:
+            proc.terminate()
+        bar.close()
+    return outcomes
+
+
+def _run_line(out: RunOutcome, i: int, n: int) -> str:
+    head = f"[{i}/{n}] {out.backend:<13} seed {out.seed:<4}"
+    if not out.ok:
+        return f"{head} FAILED: {out.error}"
+    m = out.metrics or {}
+    return (
+        f"{head} rms_l2 {1000 * m.get('rms_l2_m', float('nan')):7.1f} mm  "
+        f"theta {m.get('rms_theta_deg', float('nan')):6.2f} deg  "
+        f"path {1000 * m.get('path_rms_lateral_m', float('nan')):6.1f} mm  "
+        f"d* {m.get('depth_final_m', float('nan')):.3f} m  ({out.wall_s:.0f} s)"
+    )
+
+
+def run_compare(
+    cfg: Config,
+    *,
+    config_path: Path,
+    out_dir: Path,
+    backends: list[str],
+    runs: int = 8,
+    jobs: int | None = None,
+    first_seed: int | None = None,
+    rerun: bool = False,
+    progress: bool = True,
+    overrides: list[str] | None = None,
+) -> str:
+    """The whole experiment; returns the report's text (also written to report.md)."""
+    from graphnav.backends import BACKENDS
+    from graphnav.report import build_summary, write_report
+
+    unknown = [b for b in backends if b not in BACKENDS]
+    if unknown:
+        raise UserError(
+            f"--backends: unknown back-end(s) {', '.join(unknown)}; "
+            f"choose from {', '.join(sorted(BACKENDS))}"
+        )
+    if runs < 1:
+        raise UserError(f"--runs must be >= 1, got {runs}")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    start = cfg.run.seed if first_seed is None else first_seed
+    seeds = list(range(start, start + runs))
+    jobs = jobs or os.cpu_count() or 1
+    t0 = time.perf_counter()
+    outcomes = execute_runs(
+        cfg, out_dir, backends, seeds, jobs=jobs, rerun=rerun, progress=progress
+    )
+    wall_s = time.perf_counter() - t0
+    summary = build_summary(cfg, outcomes, backends, seeds)
+    summary["experiment"] = {
+        "config": str(config_path),
+        "overrides": overrides or [],
+        "backends": backends,
+        "seeds": seeds,
+        "jobs": jobs,
+        "wall_time_s": wall_s,
+        "date": time.strftime("%Y-%m-%d"),
+    }
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True))
+    figures: list[Path] = []
+    try:
+        from graphnav.figures import make_figures
+
+        walls, regions = _map_geometry(cfg)
+        ok_seeds = sorted({o.seed for o in outcomes if o.ok})
+        figures = make_figures(
+            out_dir,
+            backends,
+            [s for s in seeds if s in ok_seeds],
+            walls=walls,
+            regions=regions,
+            true_depth_m=cfg.world.d_star_m,
+        )
+    except Exception as exc:  # noqa: BLE001 - figures must not lose the tables
+        summary.setdefault("warnings", []).append(f"figures failed: {exc!r}")
+    return write_report(out_dir, summary, figures)
+
+
+def _map_geometry(cfg: Config):
+    if cfg.path.kind != "map":
+        return None, None
+    from control.factory import make_path
+
+    _, scene = make_path(cfg.path, cfg.base_dir)
+    walls = [((w[0][0], w[0][1]), (w[1][0], w[1][1])) for w in getattr(scene, "walls", [])]
+    regions = [r for r in getattr(scene, "forbidden_regions", [])]
+    return walls, regions

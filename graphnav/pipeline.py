@@ -1,0 +1,478 @@
+"""The closed loop (sim -> vision -> estimator -> controller -> sim) and log replay.
+
+Timing model. The controller runs at ``controller.rate_hz`` (the camera rate by
+default). At every control tick ``t_k`` the world is advanced from ``t_{k-1}`` to
+``t_k`` under the previous command; the samples it produced in (t_{k-1}, t_k] are
+delivered to the estimator in time order (camera frames pass through the vision
+front-end first); then the controller acts on ``estimator.estimate(t_k)``, the
+estimate extrapolated to the control time. Replay feeds a recorded run log's
+samples in the same order and queries the estimate at the recorded command times,
+so closed-loop and open-loop figures are computed the same way.
+
+Nothing is dropped: a sample the estimator rejects (:class:`SampleError`) is
+counted, logged as an event and kept in the run log.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from graphnav import config as config_mod
+from graphnav.backends import build_estimator
+from graphnav.config import Config
+from graphnav.errors import UserError
+from graphnav.measurements import (
+    CameraFrame,
+    ControlCommand,
+    EncoderSample,
+    Estimator,
+    EstimatorMode,
+    GroundTruthSample,
+    GyroSample,
+    SampleError,
+    StateEstimate,
+    VisionSample,
+)
+from graphnav.metrics import accuracy_summary, latency_stats_us, nees, rms
+
+# Per-sample outcome counters and latencies collected while feeding an estimator.
+
+
+@dataclass
+class FeedStats:
+    latencies_s: list[float] = field(default_factory=list)
+    kinds: list[str] = field(default_factory=list)
+    rejected: int = 0
+    chain_events: int = 0
+    vision_valid: int = 0
+    vision_total: int = 0
+
+
+@dataclass
+class Trace:
+    """Everything a run produces for evaluation (arrays built at the end)."""
+
+    truth: list[tuple] = field(default_factory=list)  # (t, x, y, theta, v, omega, bias)
+    estimates: list[StateEstimate] = field(default_factory=list)
+    commands: list[ControlCommand] = field(default_factory=list)
+    lateral_m: list[tuple[float, float, float]] = field(default_factory=list)  # (t, s, lat)
+
+
+def feed_sample(
+    estimator: Estimator, sample, stats: FeedStats, recorder, t_event: float | None = None
+) -> None:
+    """Feed one sample, timing it; a rejected sample is counted and logged."""
+    if isinstance(sample, GroundTruthSample) and not getattr(estimator, "wants_truth", False):
+        return
+    if isinstance(sample, VisionSample):
+        stats.vision_total += 1
+        stats.vision_valid += int(sample.pose_valid)
+        if sample.chain_event:
+            stats.chain_events += 1
+            recorder.log_event(sample.t_s, f"chain event: anchor {sample.anchor_id}", "INFO")
+    t0 = time.perf_counter()
+    try:
+        estimator.feed(sample)
+    except SampleError as exc:
+        stats.rejected += 1
+        recorder.log_event(sample.t_s, f"rejected sample: {exc}", "WARN")
+        return
+    dt = time.perf_counter() - t0
+    if not isinstance(sample, GroundTruthSample):
+        stats.latencies_s.append(dt)
+        stats.kinds.append(type(sample).__name__)
+
+
+def _null_recorder():
+    from graphnav.recording import NullRecorder
+
+    return NullRecorder()
+
+
+def _open_recorder(path: Path | None, spawn: bool, app_id: str):
+    if path is None:
+        return _null_recorder()
+    from graphnav.recording import Recorder
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return Recorder.create(path, spawn=spawn, app_id=app_id)
+
+
+def run_closed_loop(
+    cfg: Config,
+    out_dir: Path,
+    *,
+    seed: int | None = None,
+    rerun_path: Path | None = None,
+    spawn: bool = False,
+    progress: bool = True,
+    max_duration_s: float | None = None,
+) -> dict:
+    """One closed-loop run; writes the run folder and returns metrics.json's content."""
+    from control.factory import make_controller, make_path
+    from graphnav.runlog import RunLogWriter
+    from graphnav.sim.world import World
+
+    seed = cfg.run.seed if seed is None else seed
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    backend = cfg.estimator.backend
+    wall0 = time.perf_counter()
+
+    world = World(cfg, seed)
+    path, scene = make_path(cfg.path, cfg.base_dir)
+    controller = make_controller(path, cfg.controller, cfg.robot.omega_max_radps)
+    estimator = build_estimator(cfg)
+    frontend = None
+    if cfg.vision.mode == "real":
+        from vision.frontend import Frontend
+
+        cam = cfg.sensors.camera
+        frontend = Frontend(cfg.vision, world.camera.K, (cam.width_px, cam.height_px))
+    recorder = _open_recorder(rerun_path, spawn, app_id=f"graphnav-{backend}-{seed}")
+    recorder.log_map(*_scene_geometry(scene))
+    recorder.log_path(_path_points(path))
+    log = RunLogWriter()
+    stats = FeedStats()
+    trace = Trace()
+
+    dt_ctrl = 1.0 / cfg.controller.rate_hz
+    t_end = max_duration_s if max_duration_s is not None else _closed_loop_budget_s(cfg, path)
+    n_ticks = int(math.ceil(t_end / dt_ctrl - 1e-9))
+    command = ControlCommand(0.0, 0.0, 0.0)
+    bar = _progress(n_ticks, f"run {backend} seed {seed}", progress)
+    last_mode = EstimatorMode.FULL
+    try:
+        for k in range(1, n_ticks + 1):
+            t_k = k * dt_ctrl
+            samples = world.advance(t_k, command)
+            for sample in samples:
+                if isinstance(sample, CameraFrame):
+                    vs = frontend.process(sample)
+                    _record_camera(recorder, frontend, sample, vs)
+                    log.add(vs)
+                    feed_sample(estimator, vs, stats, recorder)
+                    continue
+                log.add(sample)
+                if isinstance(sample, GroundTruthSample):
+                    recorder.log_truth(sample.t_s, sample.x_m, sample.y_m, sample.theta_rad)
+                feed_sample(estimator, sample, stats, recorder)
+            est = estimator.estimate(t_k)
+            truth = world.truth()
+            if est.mode != last_mode:
+                recorder.log_event(t_k, f"estimator mode -> {est.mode.value}", "INFO")
+                last_mode = est.mode
+            command = controller.step(t_k, est.x_m, est.y_m, est.theta_rad)
+            log.add(command)
+            trace.estimates.append(est)
+            trace.commands.append(command)
+            _trace_truth(trace, truth, path)
+            recorder.log_estimate(backend, est, truth)
+            tx, ty = _target_xy(path, command.s_m)
+            recorder.log_target(t_k, tx, ty)
+            if hasattr(estimator, "graph_snapshot") and k % 15 == 0:
+                recorder.log_graph(t_k, *estimator.graph_snapshot())
+            if stats.latencies_s:
+                recorder.log_scalar(f"latency_us/{backend}", t_k, stats.latencies_s[-1] * 1e6)
+            bar.update(1)
+            if getattr(controller, "done", False):
+                break
+    finally:
+        bar.close()
+    wall_s = time.perf_counter() - wall0
+
+    log.write(out_dir, cfg=cfg, seed=seed)
+    metrics = _finish(
+        cfg, out_dir, backend, seed, estimator, trace, stats, scene_path=path, wall_s=wall_s
+    )
+    recorder.close()
+    return metrics
+
+
+def replay(
+    run_dir: Path,
+    backend: str,
+    out_dir: Path,
+    *,
+    cfg: Config | None = None,
+    rerun_path: Path | None = None,
+    spawn: bool = False,
+    progress: bool = True,
+) -> dict:
+    """Feed a recorded run log to ``backend`` open loop; same outputs as a run."""
+    from control.factory import make_path
+    from graphnav.runlog import read_meta, samples_from_runlog
+
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise UserError(f"{run_dir}: no such run folder")
+    meta = read_meta(run_dir)
+    if cfg is None:
+        cfg = config_mod.from_dict(meta["config"], source=str(run_dir / "meta.json"))
+    cfg = config_mod.override(cfg, "estimator.backend", backend)
+    seed = int(meta.get("seed", cfg.run.seed))
+    samples = samples_from_runlog(run_dir)
+    commands = [s for s in samples if isinstance(s, ControlCommand)]
+    if not commands:
+        raise UserError(f"{run_dir}: run log has no command stream (was it written by `run`?)")
+    if cfg.vision.mode == "real" and not any(isinstance(s, VisionSample) for s in samples):
+        raise UserError(f"{run_dir}: run log has no vision stream to replay")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path, scene = make_path(cfg.path, cfg.base_dir)
+    estimator = build_estimator(cfg)
+    recorder = _open_recorder(rerun_path, spawn, app_id=f"graphnav-replay-{backend}")
+    recorder.log_map(*_scene_geometry(scene))
+    recorder.log_path(_path_points(path))
+    stats = FeedStats()
+    trace = Trace()
+    wall0 = time.perf_counter()
+    bar = _progress(len(commands), f"replay {backend}", progress)
+    truth_last: GroundTruthSample | None = None
+    try:
+        for sample in samples:
+            if isinstance(sample, ControlCommand):
+                est = estimator.estimate(sample.t_s)
+                trace.estimates.append(est)
+                trace.commands.append(sample)
+                if truth_last is not None:
+                    _trace_truth(trace, truth_last, path)
+                    recorder.log_estimate(backend, est, truth_last)
+                bar.update(1)
+                continue
+            if isinstance(sample, GroundTruthSample):
+                truth_last = sample
+                recorder.log_truth(sample.t_s, sample.x_m, sample.y_m, sample.theta_rad)
+            feed_sample(estimator, sample, stats, recorder)
+    finally:
+        bar.close()
+    wall_s = time.perf_counter() - wall0
+    # The replay's own copy of the ground truth for the output folder.
+    from graphnav.runlog import copy_streams
+
+    copy_streams(run_dir, out_dir)
+    metrics = _finish(
+        cfg, out_dir, backend, seed, estimator, trace, stats, scene_path=path, wall_s=wall_s
+    )
+    metrics["replayed_from"] = str(run_dir)
+    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True))
+    recorder.close()
+    return metrics
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _closed_loop_budget_s(cfg: Config, path) -> float:
+    """Run until the controller is done, or 1.5x the nominal time plus 30 s."""
+    length = getattr(path, "total_length_m", None) or getattr(path, "length_m", 0.0)
+    return 1.5 * length / cfg.controller.u10_mps + 30.0
+
+
+def _progress(total: int, desc: str, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, disable=not enabled, unit="tick", leave=False)
+
+
+def _scene_geometry(scene) -> tuple[list, list]:
+    if scene is None:
+        return [], []
+    walls = [((w[0][0], w[0][1]), (w[1][0], w[1][1])) for w in getattr(scene, "walls", [])]
+    regions = [np.asarray(r) for r in getattr(scene, "forbidden_regions", [])]
+    return walls, regions
+
+
+def _path_points(path) -> np.ndarray:
+    s = np.linspace(0.0, path.length_m, 600)
+    return np.array([path.position(si) for si in s])
+
+
+def _target_xy(path, s_m: float) -> tuple[float, float]:
+    if not math.isfinite(s_m):
+        return float("nan"), float("nan")
+    p = path.position(s_m)
+    return float(p[0]), float(p[1])
+
+
+def _trace_truth(trace: Trace, truth: GroundTruthSample, path) -> None:
+    trace.truth.append(
+        (
+            truth.t_s,
+            truth.x_m,
+            truth.y_m,
+            truth.theta_rad,
+            truth.v_mps,
+            truth.omega_radps,
+            truth.gyro_bias_radps,
+        )
+    )
+    s_m, lateral_m = _lateral(path, truth.x_m, truth.y_m)
+    trace.lateral_m.append((truth.t_s, s_m, lateral_m))
+
+
+def _lateral(path, x_m: float, y_m: float) -> tuple[float, float]:
+    s_m = path.project(np.array([x_m, y_m]))
+    p = path.position(s_m)
+    return float(s_m), float(math.hypot(x_m - p[0], y_m - p[1]))
+
+
+def _record_camera(recorder, frontend, frame: CameraFrame, vs: VisionSample) -> None:
+    if not getattr(recorder, "enabled", False):
+        return
+    dbg = frontend.debug
+    recorder.log_camera(
+        frame.t_s,
+        frame.image,
+        dbg.points_by_set,
+        dbg.inner_roi,
+        dbg.outer_roi,
+        vs.chain_event,
+    )
+    recorder.log_scalar("vision/features_tracked", frame.t_s, vs.n_features)
+
+
+def estimates_array(estimates: Iterable[StateEstimate]) -> dict[str, np.ndarray]:
+    ests = list(estimates)
+    cols = {
+        "t_s": [e.t_s for e in ests],
+        "x_m": [e.x_m for e in ests],
+        "y_m": [e.y_m for e in ests],
+        "theta_rad": [e.theta_rad for e in ests],
+        "v_mps": [e.v_mps for e in ests],
+        "omega_radps": [e.omega_radps for e in ests],
+        "gyro_bias_radps": [e.gyro_bias_radps for e in ests],
+        "d_star_m": [e.d_star_m for e in ests],
+        "d_star_var_m2": [e.d_star_var_m2 for e in ests],
+        "reduced": [e.mode is EstimatorMode.REDUCED for e in ests],
+    }
+    out = {k: np.asarray(v) for k, v in cols.items()}
+    out["P_pose"] = (
+        np.stack([np.asarray(e.P_pose, dtype=float) for e in ests]) if ests else np.zeros((0, 3, 3))
+    )
+    return out
+
+
+def _finish(
+    cfg: Config,
+    out_dir: Path,
+    backend: str,
+    seed: int,
+    estimator: Estimator,
+    trace: Trace,
+    stats: FeedStats,
+    *,
+    scene_path,
+    wall_s: float,
+) -> dict:
+    from graphnav.runlog import write_npz, write_tum
+
+    est = estimates_array(trace.estimates)
+    truth_ctrl = np.asarray(trace.truth, dtype=float).reshape(-1, 7)
+    write_npz(out_dir / "estimate.npz", est)
+    write_npz(
+        out_dir / "truth_at_control.npz",
+        {
+            "t_s": truth_ctrl[:, 0],
+            "x_m": truth_ctrl[:, 1],
+            "y_m": truth_ctrl[:, 2],
+            "theta_rad": truth_ctrl[:, 3],
+            "v_mps": truth_ctrl[:, 4],
+            "omega_radps": truth_ctrl[:, 5],
+            "gyro_bias_radps": truth_ctrl[:, 6],
+        },
+    )
+    write_tum(out_dir / "estimate.tum", est["t_s"], est["x_m"], est["y_m"], est["theta_rad"])
+    smoothed = estimates_array(estimator.smoothed())
+    write_tum(
+        out_dir / "smoothed.tum",
+        smoothed["t_s"],
+        smoothed["x_m"],
+        smoothed["y_m"],
+        smoothed["theta_rad"],
+    )
+    lat = np.asarray(trace.lateral_m, dtype=float).reshape(-1, 3)
+    write_npz(out_dir / "path_error.npz", {"t_s": lat[:, 0], "s_m": lat[:, 1], "lateral_m": lat[:, 2]})
+    write_npz(out_dir / "path.npz", {"xy_m": _path_points(scene_path)})
+    write_npz(
+        out_dir / "latency.npz",
+        {"latency_s": np.asarray(stats.latencies_s), "kind": np.asarray(stats.kinds, dtype=str)},
+    )
+
+    metrics = evaluate_run_dir(out_dir, cfg)
+    first_lap = getattr(scene_path, "length_m", 0.0)
+    after = lat[:, 1] >= first_lap if getattr(scene_path, "closed", False) else lat[:, 1] >= 0
+    # Projection onto a closed path returns s within one lap; use the controller's
+    # virtual target arclength (monotone over laps) to find "after the first circuit".
+    s_cmd = np.array([c.s_m for c in trace.commands], dtype=float)
+    if getattr(scene_path, "closed", False) and s_cmd.size == lat.shape[0]:
+        after = s_cmd >= first_lap
+    metrics.update(
+        {
+            "backend": backend,
+            "seed": seed,
+            "vision_mode": cfg.vision.mode,
+            "depth_estimated": cfg.estimator.depth.estimate,
+            "path_rms_lateral_m": rms(lat[after, 2]) if np.any(after) else float("nan"),
+            "path_rms_lateral_all_m": rms(lat[:, 2]),
+            "latency_us": latency_stats_us(np.asarray(stats.latencies_s)),
+            "latency_us_by_kind": {
+                kind: latency_stats_us(
+                    np.asarray([x for x, k in zip(stats.latencies_s, stats.kinds) if k == kind])
+                )
+                for kind in sorted(set(stats.kinds))
+            },
+            "rejected_samples": stats.rejected,
+            "chain_events": stats.chain_events,
+            "vision_valid_fraction": stats.vision_valid / stats.vision_total
+            if stats.vision_total
+            else float("nan"),
+            "wall_time_s": wall_s,
+            "realtime_factor": (float(truth_ctrl[-1, 0]) / wall_s) if truth_ctrl.size else 0.0,
+        }
+    )
+    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True))
+    return metrics
+
+
+def evaluate_run_dir(out_dir: Path, cfg: Config) -> dict:
+    """Accuracy figures from the files a run wrote (groundtruth.tum, estimate.tum).
+
+    Estimates are associated with the nearest ground-truth sample within half the
+    ground-truth period (evo's rule); see :mod:`graphnav.metrics`.
+    """
+    from graphnav.runlog import read_npz, read_tum
+
+    gt = read_tum(out_dir / "groundtruth.tum")
+    es = read_tum(out_dir / "estimate.tum")
+    max_diff = 0.5 / cfg.sensors.groundtruth.rate_hz + 1e-9
+    acc = accuracy_summary(gt, es, max_diff)
+    est = read_npz(out_dir / "estimate.npz")
+    sm = read_tum(out_dir / "smoothed.tum")
+    acc["smoothed_rms_l2_m"] = (
+        accuracy_summary(gt, sm, max_diff)["rms_l2_m"] if sm.shape[0] else float("nan")
+    )
+    # NEES of (x, y, theta) at the estimate times against truth at the same times.
+    truth = read_npz(out_dir / "truth_at_control.npz")
+    e = np.stack(
+        [
+            est["x_m"] - truth["x_m"],
+            est["y_m"] - truth["y_m"],
+            np.angle(np.exp(1j * (est["theta_rad"] - truth["theta_rad"]))),
+        ],
+        axis=1,
+    )
+    n = nees(e, est["P_pose"])
+    acc["nees_pose_mean"] = float(np.nanmean(n)) if np.any(np.isfinite(n)) else float("nan")
+    acc["duration_s"] = float(truth["t_s"][-1]) if truth["t_s"].size else 0.0
+    acc["depth_final_m"] = float(est["d_star_m"][-1]) if est["d_star_m"].size else float("nan")
+    acc["depth_true_m"] = cfg.world.d_star_m
+    acc["reduced_fraction"] = float(np.mean(est["reduced"])) if est["reduced"].size else 0.0
+    return acc

@@ -1,0 +1,310 @@
+"""Summary statistics and the paper-style report of a comparison experiment.
+
+Layout of Tables I/II (Tick et al. 2013): per-run RMS of X, Y, theta and the L2
+position error, as mean and STD over the runs; the RMS of the "average path" (the
+runs averaged sample by sample); and percentages: L2 RMS / distance travelled and
+theta RMS / total rotation. The paper's own figures (NOTES.md; the text gives only
+the L2 and theta ones) are printed beside ours, labelled as the paper's.
+
+Consistency: the average NEES of the pose (x, y, theta; 3 dof) over all control
+ticks and runs, against the two-sided 95 % band of the average of ``n_runs``
+chi-square(3) variables at one time step (Bar-Shalom's Monte-Carlo test). Above
+the band = over-confident, below = under-confident.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from graphnav.config import Config
+from graphnav.metrics import chi2_band, latency_stats_us, rms, wrap
+
+# The paper's figures (NOTES.md "Experiment protocol"); X and Y are not in the text.
+PAPER = {
+    "known": {
+        "table": "Table I (known d*)",
+        "rms_l2_mm": 124.147,
+        "avg_path_rms_l2_mm": 89.186,
+        "rms_theta_deg": 9.231,
+        "avg_path_rms_theta_deg": 7.448,
+        "pct_l2": 0.69,
+        "pct_avg_l2": 0.50,
+        "pct_theta": 0.85,
+        "pct_avg_theta": 0.69,
+    },
+    "estimated": {
+        "table": "Table II (estimated d*)",
+        "rms_l2_mm": 227.903,
+        "avg_path_rms_l2_mm": 168.386,
+        "rms_theta_deg": 16.869,
+        "avg_path_rms_theta_deg": 9.629,
+        "pct_l2": 1.26,
+        "pct_avg_l2": 0.94,
+        "pct_theta": 1.56,
+        "pct_avg_theta": 0.89,
+    },
+}
+
+PER_RUN_KEYS = ("rms_x_m", "rms_y_m", "rms_theta_deg", "rms_l2_m")
+
+
+def _load_run(run_dir: Path) -> dict:
+    from graphnav.runlog import read_npz
+
+    est = read_npz(run_dir / "estimate.npz")
+    tru = read_npz(run_dir / "truth_at_control.npz")
+    lat_path = run_dir / "latency.npz"
+    lat = read_npz(lat_path)["latency_s"] if lat_path.exists() else np.zeros(0)
+    return {"est": est, "truth": tru, "latency_s": lat}
+
+
+def average_path_errors(runs: list[dict]) -> dict[str, np.ndarray]:
+    """Errors of the average path: estimates and truths averaged over runs, per tick.
+
+    Runs are truncated to the shortest; angles are averaged as unit vectors.
+    """
+    n = min(r["est"]["t_s"].size for r in runs)
+
+    def avg(key: str, src: str) -> np.ndarray:
+        return np.mean([r[src][key][:n] for r in runs], axis=0)
+
+    def avg_angle(src: str) -> np.ndarray:
+        th = np.array([r[src]["theta_rad"][:n] for r in runs])
+        return np.arctan2(np.mean(np.sin(th), axis=0), np.mean(np.cos(th), axis=0))
+
+    ex = avg("x_m", "est") - avg("x_m", "truth")
+    ey = avg("y_m", "est") - avg("y_m", "truth")
+    eth = wrap(avg_angle("est") - avg_angle("truth"))
+    return {"ex_m": ex, "ey_m": ey, "etheta_rad": eth}
+
+
+def depth_convergence_s(t_s: np.ndarray, d_m: np.ndarray, truth_m: float, tol: float) -> float:
+    """First time after which |d - truth| <= tol * truth holds for the rest of the run."""
+    bad = np.abs(d_m - truth_m) > tol * truth_m
+    if not bad.any():
+        return float(t_s[0]) if t_s.size else float("nan")
+    last_bad = int(np.nonzero(bad)[0][-1])
+    return float(t_s[last_bad + 1]) if last_bad + 1 < t_s.size else float("nan")
+
+
+def _mean_std(values: list[float]) -> tuple[float, float]:
+    a = np.asarray(values, dtype=float)
+    if a.size == 0:
+        return math.nan, math.nan
+    return float(np.mean(a)), float(np.std(a, ddof=1)) if a.size > 1 else 0.0
+
+
+def build_summary(cfg: Config, outcomes, backends: list[str], seeds: list[int]) -> dict:
+    """summary.json content: per back-end statistics over the successful runs."""
+    out: dict = {"backends": {}, "failed_runs": [], "protocol": _protocol(cfg)}
+    for o in outcomes:
+        if not o.ok:
+            out["failed_runs"].append({"backend": o.backend, "seed": o.seed, "error": o.error})
+    for b in backends:
+        ok = sorted((o for o in outcomes if o.backend == b and o.ok), key=lambda o: o.seed)
+        entry: dict = {"runs_ok": len(ok), "seeds_ok": [o.seed for o in ok]}
+        if not ok:
+            out["backends"][b] = entry
+            continue
+        ms = [o.metrics for o in ok]
+        for key in (*PER_RUN_KEYS, "path_rms_lateral_m", "smoothed_rms_l2_m", "nees_pose_mean"):
+            mean, std = _mean_std([m.get(key, math.nan) for m in ms])
+            entry[f"{key}_mean"], entry[f"{key}_std"] = mean, std
+        runs = [_load_run(o.run_dir) for o in ok]
+        avg = average_path_errors(runs)
+        dist = float(np.mean([m["distance_m"] for m in ms]))
+        rot = float(np.mean([m["rotation_deg"] for m in ms]))
+        entry.update(
+            {
+                "distance_m_mean": dist,
+                "rotation_deg_mean": rot,
+                "avg_path_rms_x_m": rms(avg["ex_m"]),
+                "avg_path_rms_y_m": rms(avg["ey_m"]),
+                "avg_path_rms_l2_m": rms(np.hypot(avg["ex_m"], avg["ey_m"])),
+                "avg_path_rms_theta_deg": math.degrees(rms(avg["etheta_rad"])),
+            }
+        )
+        entry["pct_l2_of_distance"] = 100 * entry["rms_l2_m_mean"] / dist
+        entry["pct_theta_of_rotation"] = 100 * entry["rms_theta_deg_mean"] / rot
+        entry["pct_avg_path_l2_of_distance"] = 100 * entry["avg_path_rms_l2_m"] / dist
+        entry["pct_avg_path_theta_of_rotation"] = 100 * entry["avg_path_rms_theta_deg"] / rot
+        entry["latency_us"] = latency_stats_us(np.concatenate([r["latency_s"] for r in runs]))
+        lo, hi = chi2_band(3, len(ok))
+        entry["nees_band_95"] = [lo, hi]
+        entry["nees_verdict"] = _verdict(entry["nees_pose_mean_mean"], lo, hi)
+        d_true = cfg.world.d_star_m
+        finals = [m["depth_final_m"] for m in ms]
+        entry["depth_final_m_mean"] = float(np.mean(finals))
+        entry["depth_final_error_pct_mean"] = float(
+            np.mean([100 * abs(d - d_true) / d_true for d in finals])
+        )
+        t5 = [depth_convergence_s(r["est"]["t_s"], r["est"]["d_star_m"], d_true, 0.05) for r in runs]
+        t2 = [depth_convergence_s(r["est"]["t_s"], r["est"]["d_star_m"], d_true, 0.02) for r in runs]
+        entry["depth_within_5pct_s_max"] = float(np.max(t5))
+        entry["depth_within_2pct_s_max"] = float(np.max(t2))
+        entry["depth_within_2pct_s_mean"] = float(np.mean(t2))
+        out["backends"][b] = entry
+    if "ekf" in out["backends"] and "smoother" in out["backends"]:
+        e, s = out["backends"]["ekf"], out["backends"]["smoother"]
+        if e.get("runs_ok") and s.get("runs_ok"):
+            out["smoother_over_ekf_rms_l2"] = s["rms_l2_m_mean"] / e["rms_l2_m_mean"]
+    return out
+
+
+def _protocol(cfg: Config) -> str:
+    return "estimated" if cfg.estimator.depth.estimate else "known"
+
+
+def _verdict(value: float, lo: float, hi: float) -> str:
+    if not math.isfinite(value):
+        return "no covariance"
+    if value > hi:
+        return "over-confident"
+    if value < lo:
+        return "under-confident"
+    return "consistent"
+
+
+def _f(x: float, scale: float = 1.0, digits: int = 1) -> str:
+    return "n/a" if x is None or not math.isfinite(x) else f"{x * scale:.{digits}f}"
+
+
+def paper_table(name: str, e: dict, paper: dict) -> list[str]:
+    """One back-end's table in the layout of Tables I/II (mm and degrees)."""
+    rows = [
+        f"### {name}: average RMS error and RMS error of the average path",
+        "",
+        "| | X [mm] | Y [mm] | theta [deg] | L2 [mm] | paper theta [deg] | paper L2 [mm] |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+        f"| mean of per-run RMS | {_f(e['rms_x_m_mean'], 1000)} | {_f(e['rms_y_m_mean'], 1000)} "
+        f"| {_f(e['rms_theta_deg_mean'], 1, 3)} | {_f(e['rms_l2_m_mean'], 1000)} "
+        f"| {paper['rms_theta_deg']:.3f} | {paper['rms_l2_mm']:.3f} |",
+        f"| STD of per-run RMS | {_f(e['rms_x_m_std'], 1000)} | {_f(e['rms_y_m_std'], 1000)} "
+        f"| {_f(e['rms_theta_deg_std'], 1, 3)} | {_f(e['rms_l2_m_std'], 1000)} | - | - |",
+        f"| RMS of the average path | {_f(e['avg_path_rms_x_m'], 1000)} "
+        f"| {_f(e['avg_path_rms_y_m'], 1000)} | {_f(e['avg_path_rms_theta_deg'], 1, 3)} "
+        f"| {_f(e['avg_path_rms_l2_m'], 1000)} | {paper['avg_path_rms_theta_deg']:.3f} "
+        f"| {paper['avg_path_rms_l2_mm']:.3f} |",
+        f"| % (mean RMS / distance or rotation) | | | {_f(e['pct_theta_of_rotation'], 1, 2)} "
+        f"| {_f(e['pct_l2_of_distance'], 1, 2)} | {paper['pct_theta']:.2f} | {paper['pct_l2']:.2f} |",
+        f"| % (average path) | | | {_f(e['pct_avg_path_theta_of_rotation'], 1, 2)} "
+        f"| {_f(e['pct_avg_path_l2_of_distance'], 1, 2)} | {paper['pct_avg_theta']:.2f} "
+        f"| {paper['pct_avg_l2']:.2f} |",
+        "",
+        f"Runs: {e['runs_ok']}; distance travelled {_f(e['distance_m_mean'], 1, 2)} m, "
+        f"total rotation {_f(e['rotation_deg_mean'], 1, 0)} deg (means over runs).",
+        "",
+    ]
+    return rows
+
+
+def side_by_side(summary: dict) -> list[str]:
+    bs = [b for b, e in summary["backends"].items() if e.get("runs_ok")]
+    paper = PAPER[summary["protocol"]]
+    lines = [
+        "## Side by side",
+        "",
+        "| metric | " + " | ".join(bs) + f" | paper, {paper['table']} |",
+        "|---|" + "---:|" * (len(bs) + 1),
+    ]
+
+    def row(label: str, key: str, scale: float, digits: int, paper_val: str = "-") -> str:
+        vals = " | ".join(_f(summary["backends"][b].get(key, math.nan), scale, digits) for b in bs)
+        return f"| {label} | {vals} | {paper_val} |"
+
+    lines += [
+        row("mean RMS X [mm]", "rms_x_m_mean", 1000, 1),
+        row("mean RMS Y [mm]", "rms_y_m_mean", 1000, 1),
+        row("mean RMS theta [deg]", "rms_theta_deg_mean", 1, 3, f"{paper['rms_theta_deg']:.3f}"),
+        row("mean RMS L2 [mm]", "rms_l2_m_mean", 1000, 1, f"{paper['rms_l2_mm']:.3f}"),
+        row("STD RMS L2 [mm]", "rms_l2_m_std", 1000, 1),
+        row("average-path RMS L2 [mm]", "avg_path_rms_l2_m", 1000, 1, f"{paper['avg_path_rms_l2_mm']:.3f}"),
+        row(
+            "average-path RMS theta [deg]",
+            "avg_path_rms_theta_deg",
+            1,
+            3,
+            f"{paper['avg_path_rms_theta_deg']:.3f}",
+        ),
+        row("L2 % of distance", "pct_l2_of_distance", 1, 2, f"{paper['pct_l2']:.2f}"),
+        row("theta % of rotation", "pct_theta_of_rotation", 1, 2, f"{paper['pct_theta']:.2f}"),
+        row("smoothed-window RMS L2 [mm]", "smoothed_rms_l2_m_mean", 1000, 1),
+        row("path following, lateral RMS after lap 1 [mm]", "path_rms_lateral_m_mean", 1000, 1),
+        row("final depth [m]", "depth_final_m_mean", 1, 3),
+        row("final depth error [%]", "depth_final_error_pct_mean", 1, 2),
+        row("depth within 5 % after [s] (worst run)", "depth_within_5pct_s_max", 1, 2),
+        row("depth within 2 % after [s] (worst run)", "depth_within_2pct_s_max", 1, 2),
+        row("average NEES (x, y, theta)", "nees_pose_mean_mean", 1, 2),
+        "",
+    ]
+    return lines
+
+
+def write_report(out_dir: Path, summary: dict, figures: list[Path]) -> str:
+    paper = PAPER[summary["protocol"]]
+    exp = summary.get("experiment", {})
+    lines = [
+        f"# Comparison: {exp.get('config', '')}",
+        "",
+        f"Protocol: {paper['table']}; back-ends {', '.join(exp.get('backends', []))}; "
+        f"seeds {exp.get('seeds', [])}; {exp.get('jobs', '?')} parallel jobs; "
+        f"wall time {_f(exp.get('wall_time_s', math.nan), 1, 0)} s; date {exp.get('date', '')}.",
+        "Paper columns are the paper's own figures (Tick et al. 2013, as quoted in NOTES.md), "
+        "measured on a real robot with Vicon; ours come from the simulator.",
+        "",
+    ]
+    if summary["failed_runs"]:
+        lines += ["## Failed runs", ""]
+        lines += [
+            f"- {f['backend']} seed {f['seed']}: {f['error']}" for f in summary["failed_runs"]
+        ]
+        lines.append("")
+    if "smoother_over_ekf_rms_l2" in summary:
+        lines += [
+            f"**Smoother / EKF mean RMS L2 ratio: {summary['smoother_over_ekf_rms_l2']:.3f}**",
+            "",
+        ]
+    lines += side_by_side(summary)
+    for b, e in summary["backends"].items():
+        if e.get("runs_ok"):
+            lines += paper_table(b, e, paper)
+        else:
+            lines += [f"### {b}: no successful run", ""]
+    lines += [
+        "## Latency per estimator update (all samples, all runs) [us]",
+        "",
+        "| back-end | median | p95 | p99 | max | updates |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for b, e in summary["backends"].items():
+        if e.get("runs_ok"):
+            lat = e["latency_us"]
+            lines.append(
+                f"| {b} | {_f(lat['median'])} | {_f(lat['p95'])} | {_f(lat['p99'])} "
+                f"| {_f(lat['max'])} | {lat['n']} |"
+            )
+    lines += [
+        "",
+        "## Consistency (average NEES of x, y, theta; 3 dof)",
+        "",
+        "| back-end | average NEES | 95 % band | verdict |",
+        "|---|---:|---|---|",
+    ]
+    for b, e in summary["backends"].items():
+        if e.get("runs_ok"):
+            lo, hi = e["nees_band_95"]
+            lines.append(
+                f"| {b} | {_f(e['nees_pose_mean_mean'], 1, 2)} | [{lo:.2f}, {hi:.2f}] "
+                f"| {e['nees_verdict']} |"
+            )
+    if figures:
+        lines += ["", "## Figures", ""]
+        lines += [f"- [{p.name}](figures/{p.name})" for p in figures]
+    for w in summary.get("warnings", []):
+        lines += ["", f"Warning: {w}"]
+    text = "\n".join(lines) + "\n"
+    (Path(out_dir) / "report.md").write_text(text)
+    return text

@@ -1,0 +1,276 @@
+"""Factors of the sliding-window smoother: pure residuals with analytic Jacobians,
+and builders that wrap them (or GTSAM built-ins) as GTSAM factors.
+
+Variables (GTSAM keys, see :mod:`graphnav.smoother.keys`):
+
+* ``x_k``: ``gtsam.Pose2`` T_world_robot at keyframe k (x_m, y_m, theta_rad).
+* ``v_k``: ``Vector3`` body twist [v_x_mps, v_y_mps, omega_radps] in the robot frame
+  (the WNOA velocity of ``gtsam.WnoaMotionFactorPose2``; v_y is held at zero).
+* ``b_k``: ``Vector1`` gyro bias [rad/s].
+* ``d0``: ``Vector1`` ceiling depth d* [m].
+
+Pose2 Jacobians are w.r.t. GTSAM's local coordinates: a right perturbation
+``X * Exp([dx, dy, dtheta])`` with (dx, dy) in the robot frame. Vector variables
+are perturbed additively.
+
+Only the vision factors are Python ``CustomFactor`` s (one per kind and keyframe,
+their maths in plain floats); motion, random walk, encoder, gyro and lateral priors
+are GTSAM built-ins or ``LinearContainerFactor`` s (exact for linear models over
+vector-space variables), so they cost no Python call when relinearised.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import gtsam
+import numpy as np
+
+from graphnav.measurements import wrap_angle
+
+# ----------------------------------------------------------------------------- pure maths
+
+
+def discrete_homography_residual(
+    pose_anchor: tuple[float, float, float],
+    pose_k: tuple[float, float, float],
+    d_m: float,
+    z_rel: tuple[float, float, float],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Residual of an anchor-relative discrete-homography measurement.
+
+    The measurement (VisionSample.rel_*) is the robot pose now in the robot frame
+    at the anchor, translation over d*: the camera->robot form of R^k_j, T^k_j of
+    (17a)/(17b) before chaining. Model: T_rel = T_world_anchor^-1 T_world_k, so
+    ``t_rel = R_a^T (t_k - t_a)``, ``theta_rel = theta_k - theta_a``, and
+
+        e = [t_rel / d - z_xy ; wrap(theta_rel - z_theta)]      (3,)
+
+    Args: poses as (x_m, y_m, theta_rad) in the world frame, ``d_m`` depth [m],
+    ``z_rel`` = (rel_x_over_d, rel_y_over_d, rel_theta_rad).
+    Returns (e (3,), J_anchor (3, 3), J_k (3, 3), J_d (3, 1)).
+    """
+    xa, ya, tha = pose_anchor
+    xk, yk, thk = pose_k
+    ca, sa = math.cos(tha), math.sin(tha)
+    dx, dy = xk - xa, yk - ya
+    tx = ca * dx + sa * dy
+    ty = -sa * dx + ca * dy
+    th_rel = thk - tha
+    cr, sr = math.cos(th_rel), math.sin(th_rel)
+    inv_d = 1.0 / d_m
+    e = np.array([tx * inv_d - z_rel[0], ty * inv_d - z_rel[1], wrap_angle(th_rel - z_rel[2])])
+    # d t_rel / d(anchor local) = [-I, (ty, -tx)]; d theta_rel = -1.
+    j_a = np.array(
+        [[-inv_d, 0.0, ty * inv_d], [0.0, -inv_d, -tx * inv_d], [0.0, 0.0, -1.0]], dtype=float
+    )
+    # d t_rel / d(k local) = [R(theta_rel), 0]; d theta_rel = +1.
+    j_k = np.array(
+        [[cr * inv_d, -sr * inv_d, 0.0], [sr * inv_d, cr * inv_d, 0.0], [0.0, 0.0, 1.0]],
+        dtype=float,
+    )
+    j_d = np.array([[-tx * inv_d * inv_d], [-ty * inv_d * inv_d], [0.0]])
+    return e, j_a, j_k, j_d
+
+
+def chained_pose_residual(
+    pose_k: tuple[float, float, float], d_m: float, z_world: tuple[float, float, float]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Residual of the chained world pose (VisionSample.world_*), the EKF's form.
+
+    Used only as a fallback when the anchor frame of a feature set is not a keyframe
+    of the window (e.g. the set was acquired before the smoother started). It is the
+    discrete-homography residual with the identity as anchor pose:
+    e = [t_k / d - z_xy ; wrap(theta_k - z_theta)].
+    Returns (e (3,), J_k (3, 3), J_d (3, 1)).
+    """
+    e, _, j_k, j_d = discrete_homography_residual((0.0, 0.0, 0.0), pose_k, d_m, z_world)
+    return e, j_k, j_d
+
+
+def continuous_homography_residual(
+    twist: Sequence[float], d_m: float, z_omega_radps: float, z_v_over_d_per_s: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Residual of the continuous-homography velocity: omega_c and v_c / d*.
+
+    ``twist`` = [v_x_mps, v_y_mps, omega_radps] (robot frame).
+    e = [omega - z_omega ; v_x / d - z_v]   (2,). Returns (e, J_twist (2, 3), J_d (2, 1)).
+    """
+    v, omega = float(twist[0]), float(twist[2])
+    inv_d = 1.0 / d_m
+    e = np.array([omega - z_omega_radps, v * inv_d - z_v_over_d_per_s])
+    j_v = np.array([[0.0, 0.0, 1.0], [inv_d, 0.0, 0.0]])
+    j_d = np.array([[0.0], [-v * inv_d * inv_d]])
+    return e, j_v, j_d
+
+
+def _pose_tuple(p: gtsam.Pose2) -> tuple[float, float, float]:
+    return (p.x(), p.y(), p.theta())
+
+
+# ----------------------------------------------------------------------------- noise models
+
+
+def gaussian(sigmas: Sequence[float]) -> gtsam.noiseModel.Base:
+    return gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigmas, dtype=float))
+
+
+def robustify(model: gtsam.noiseModel.Base, kernel: str, k: float) -> gtsam.noiseModel.Base:
+    """Wrap ``model`` in a Huber / Cauchy M-estimator (``kernel`` in none|huber|cauchy)."""
+    if kernel == "none":
+        return model
+    if kernel == "huber":
+        return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(k), model)
+    if kernel == "cauchy":
+        return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Cauchy.Create(k), model)
+    raise ValueError(f"robust_kernel: unknown kernel {kernel!r}")
+
+
+# ----------------------------------------------------------------------------- custom factors
+
+
+def discrete_homography_factor(
+    key_anchor: int,
+    key_pose: int,
+    key_depth: int,
+    z_rel: tuple[float, float, float],
+    model: gtsam.noiseModel.Base,
+) -> gtsam.CustomFactor:
+    """(X_anchor, X_k, D) factor of :func:`discrete_homography_residual`."""
+
+    def error(_: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
+        e, j_a, j_k, j_d = discrete_homography_residual(
+            _pose_tuple(values.atPose2(key_anchor)),
+            _pose_tuple(values.atPose2(key_pose)),
+            float(values.atVector(key_depth)[0]),
+            z_rel,
+        )
+        if H is not None:
+            H[0], H[1], H[2] = j_a, j_k, j_d
+        return e
+
+    return gtsam.CustomFactor(model, [key_anchor, key_pose, key_depth], error)
+
+
+def chained_pose_factor(
+    key_pose: int, key_depth: int, z_world: tuple[float, float, float], model: gtsam.noiseModel.Base
+) -> gtsam.CustomFactor:
+    """(X_k, D) factor of :func:`chained_pose_residual` (fallback, see there)."""
+
+    def error(_: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
+        e, j_k, j_d = chained_pose_residual(
+            _pose_tuple(values.atPose2(key_pose)), float(values.atVector(key_depth)[0]), z_world
+        )
+        if H is not None:
+            H[0], H[1] = j_k, j_d
+        return e
+
+    return gtsam.CustomFactor(model, [key_pose, key_depth], error)
+
+
+def continuous_homography_factor(
+    key_velocity: int,
+    key_depth: int,
+    z_omega_radps: float,
+    z_v_over_d_per_s: float,
+    model: gtsam.noiseModel.Base,
+) -> gtsam.CustomFactor:
+    """(V_k, D) factor of :func:`continuous_homography_residual`."""
+
+    def error(_: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
+        e, j_v, j_d = continuous_homography_residual(
+            values.atVector(key_velocity),
+            float(values.atVector(key_depth)[0]),
+            z_omega_radps,
+            z_v_over_d_per_s,
+        )
+        if H is not None:
+            H[0], H[1] = j_v, j_d
+        return e
+
+    return gtsam.CustomFactor(model, [key_velocity, key_depth], error)
+
+
+# ----------------------------------------------------------------------------- built-ins
+
+
+def linear_factor(
+    terms: Sequence[tuple[int, np.ndarray]], z: Sequence[float], sigmas: Sequence[float]
+) -> gtsam.LinearContainerFactor:
+    """Exact nonlinear factor for a LINEAR model ``sum_i A_i x_i = z`` over vector keys.
+
+    A ``JacobianFactor`` linearised at x = 0 inside a ``LinearContainerFactor``: for
+    vector-space variables re-linearisation is exact (the container shifts b by A dx).
+    ``terms`` = [(key, A_i (m, n_i))], ``z`` (m,), ``sigmas`` (m,).
+    """
+    model = gaussian(sigmas)
+    z_arr = np.asarray(z, dtype=float)
+    lin = gtsam.Values()
+    for key, a in terms:
+        lin.insert(key, np.zeros(a.shape[1]))
+    if len(terms) == 1:
+        jf = gtsam.JacobianFactor(terms[0][0], terms[0][1], z_arr, model)
+    elif len(terms) == 2:
+        jf = gtsam.JacobianFactor(terms[0][0], terms[0][1], terms[1][0], terms[1][1], z_arr, model)
+    else:
+        raise ValueError("linear_factor: 1 or 2 terms supported")
+    return gtsam.LinearContainerFactor(jf, lin)
+
+
+_ROW_V = np.array([[1.0, 0.0, 0.0]])
+_ROW_VY = np.array([[0.0, 1.0, 0.0]])
+_ROW_OMEGA = np.array([[0.0, 0.0, 1.0]])
+_ONE = np.array([[1.0]])
+
+
+def encoder_factor(
+    key_velocity: int, v_mps: float, omega_radps: float, sigma_v: float, sigma_omega: float
+) -> gtsam.LinearContainerFactor:
+    """Wheel encoders (2a)/(2b) on the keyframe twist: [v_x, omega] = [v_w, omega_w]."""
+    a = np.vstack([_ROW_V, _ROW_OMEGA])
+    return linear_factor([(key_velocity, a)], [v_mps, omega_radps], [sigma_v, sigma_omega])
+
+
+def gyro_factor(
+    key_velocity: int, key_bias: int, omega_g_radps: float, sigma: float
+) -> gtsam.LinearContainerFactor:
+    """Gyro: omega_g = omega + b (H row 2, NOTES erratum 8)."""
+    return linear_factor([(key_velocity, _ROW_OMEGA), (key_bias, _ONE)], [omega_g_radps], [sigma])
+
+
+def lateral_velocity_factor(key_velocity: int, sigma: float) -> gtsam.LinearContainerFactor:
+    """Unicycle non-holonomic constraint: body lateral velocity v_y = 0."""
+    return linear_factor([(key_velocity, _ROW_VY)], [0.0], [sigma])
+
+
+def motion_factor(
+    key_pose_prev: int,
+    key_vel_prev: int,
+    t_prev_s: float,
+    key_pose: int,
+    key_vel: int,
+    t_s: float,
+    q_psd: Sequence[float],
+) -> gtsam.NonlinearFactor:
+    """White-noise-on-acceleration motion prior between consecutive keyframes.
+
+    GTSAM 4.3's ``WnoaMotionFactorPose2``: e = [Log(X_1^-1 X_2) - dt V_1 ;
+    J_r^-1 V_2 - V_1] with covariance q (x) [[dt^3/3, dt^2/2], [dt^2/2, dt]] per
+    body-twist channel. That is the EKF's Q of NOTES erratum 6 (pose / velocity
+    random walk pair per channel), on the manifold; ``q_psd`` = [q_v, q_lateral,
+    q_omega]. Constant twist (v, 0, omega) gives the unicycle arc exactly.
+    """
+    return gtsam.WnoaMotionFactorPose2(
+        gtsam.StateData(key_pose_prev, key_vel_prev, t_prev_s),
+        gtsam.StateData(key_pose, key_vel, t_s),
+        np.asarray(q_psd, dtype=float),
+    )
+
+
+def bias_random_walk_factor(
+    key_prev: int, key: int, dt_s: float, q_bias: float
+) -> gtsam.NonlinearFactor:
+    """Gyro bias random walk: b_k - b_{k-1} ~ N(0, q_bias dt) (the EKF's Q bias entry)."""
+    sigma = math.sqrt(max(q_bias * dt_s, 1e-18))
+    return gtsam.BetweenFactorVector(key_prev, key, np.zeros(1), gaussian([sigma]))

@@ -1,0 +1,70 @@
+"""The config loader: defaults, typing, bounds and one-line errors naming file and key."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from graphnav import config
+from tests.conftest import CONFIGS
+
+
+def test_default_toml_matches_dataclass_defaults_where_given():
+    cfg = config.load(CONFIGS / "default.toml")
+    assert cfg.world.d_star_m == pytest.approx(2.22)
+    assert cfg.sensors.camera.width_px == 640 and cfg.sensors.camera.height_px == 480
+    assert cfg.sensors.gyro.rate_hz == 100.0
+    assert cfg.estimator.backend in ("ekf", "smoother")
+
+
+@pytest.mark.parametrize("path", sorted(CONFIGS.glob("*.toml")), ids=lambda p: p.name)
+def test_every_shipped_config_loads(path: Path):
+    config.load(path)
+
+
+@pytest.mark.parametrize(
+    ("table", "needle"),
+    [
+        ({"world": {"foo": 1}}, "world.foo: unknown key"),
+        ({"sensors": {"camera": {"rate_hz": -30.0}}}, "sensors.camera.rate_hz: must be > 0"),
+        ({"sensors": {"gyro": {"rate_hz": "fast"}}}, "sensors.gyro.rate_hz: expected a number"),
+        ({"sensors": {"camera": {"width_px": 640.5}}}, "sensors.camera.width_px: expected an integer"),
+        ({"estimator": {"backend": "ukf"}}, "estimator.backend: expected one of"),
+        ({"controller": {"lambda2": 1.0, "lambda3": 1.0}}, "controller.lambda3"),
+        ({"run": {"script": [{"duration_s": -1.0}]}}, "run.script[0].duration_s: must be > 0"),
+    ],
+)
+def test_bad_values_are_rejected_with_the_key_named(table, needle):
+    with pytest.raises(config.ConfigError) as info:
+        config.from_dict(table, source="bad.toml")
+    msg = str(info.value)
+    assert msg.startswith("bad.toml: ")
+    assert needle in msg
+    assert "\n" not in msg
+
+
+def test_override_validates():
+    cfg = config.from_dict({})
+    assert config.override(cfg, "world.d_star_m", 4.34).world.d_star_m == 4.34
+    with pytest.raises(config.ConfigError, match="world.d_star_m"):
+        config.override(cfg, "world.d_star_m", -1.0)
+    with pytest.raises(config.ConfigError, match="unknown key"):
+        config.override(cfg, "world.nope", 1.0)
+
+
+@pytest.mark.parametrize(
+    ("text", "key"),
+    [("[world]\nfoo = 1\n", "world.foo"), ("[sensors.camera]\nrate_hz = -30\n", "rate_hz")],
+)
+def test_cli_exits_2_naming_the_key_without_traceback(tmp_path, text, key):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text)
+    proc = subprocess.run(
+        [sys.executable, "-m", "graphnav.cli", "simulate", str(bad), "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2
+    assert key in proc.stderr
+    assert "Traceback" not in proc.stderr

@@ -1,0 +1,65 @@
+"""Camera-frame homography pose -> robot-frame relative pose, and chaining (17).
+
+Conventions (NOTES "Frames", erratum 9): the discrete homography gives
+``m = R m* + T`` (anchor camera frame -> current camera frame), so the current camera
+sits at ``p = -R^T T`` with orientation ``R^T`` in the anchor camera frame. The camera
+centre is on the robot's rotation centre and ``v_robot = R_robot_camera @ v_cam``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+R_ROBOT_CAMERA = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+
+Pose2 = tuple[float, float, float]  # (x_over_d, y_over_d, theta_rad)
+
+
+def _wrap(a: float) -> float:
+    w = math.remainder(a, 2.0 * math.pi)
+    return math.pi if w == -math.pi else w
+
+
+def relative_robot_pose(
+    R: np.ndarray, t_over_d: np.ndarray, R_robot_camera: np.ndarray = R_ROBOT_CAMERA
+) -> Pose2:
+    """Pose of the robot now in the robot frame at the anchor, translation / d*.
+
+    Camera: R_anchorcam_cam = R^T, p_anchorcam / d* = -R^T T / d*. Robot (same centre):
+    R_anchor_robot = Rrc R^T Rrc^T, p / d* = Rrc (-R^T T / d*); yaw from the rotation.
+    """
+    Rrc = np.asarray(R_robot_camera, dtype=float)
+    R_ar = Rrc @ R.T @ Rrc.T
+    p = Rrc @ (-R.T @ np.asarray(t_over_d, dtype=float))
+    return float(p[0]), float(p[1]), float(math.atan2(R_ar[1, 0], R_ar[0, 0]))
+
+
+def chain_pose(anchor_world: Pose2, rel: Pose2) -> Pose2:
+    """World pose from the anchor's world pose and the anchor-relative pose (17).
+
+    Planar form of (17a) R_k = R_j (R^k_j)^T and (17b) T_k = -R_j (R^k_j)^T T^k_j + T_j
+    after the camera -> robot rotation: the relative pose (x, y, theta) is the robot
+    pose in the anchor frame, i.e. (R^k_j)^T and -(R^k_j)^T T^k_j conjugated by Rrc,
+    and the composition is the SE(2) product anchor * rel.
+    """
+    ax, ay, ath = anchor_world
+    rx, ry, rth = rel
+    c, s = math.cos(ath), math.sin(ath)
+    return ax + c * rx - s * ry, ay + s * rx + c * ry, _wrap(ath + rth)  # (17b), (17a)
+
+
+def robot_velocity_from_camera(
+    omega_cam: np.ndarray, v_over_d_cam: np.ndarray, R_robot_camera: np.ndarray = R_ROBOT_CAMERA
+) -> tuple[float, float, float]:
+    """(omega_z, v_x / d*, v_y / d*) of the robot from the continuous-homography output.
+
+    The continuous homography gives the apparent scene motion w = -Omega, vt = -V/d
+    (camera frame); the robot's rates are Rrc (-w) and Rrc (-vt). The robot's yaw rate
+    is the z component (camera z = robot z).
+    """
+    Rrc = np.asarray(R_robot_camera, dtype=float)
+    Om = Rrc @ (-np.asarray(omega_cam, dtype=float))
+    V = Rrc @ (-np.asarray(v_over_d_cam, dtype=float))
+    return float(Om[2]), float(V[0]), float(V[1])

@@ -1,0 +1,148 @@
+"""Continuous Euclidean homography (5): camera velocity from points and optical flow.
+
+Camera frame conventions (VISION-NOTES): a static scene point seen from a camera with
+body rates (Omega, V) moves as  Xdot = [w]x X + v  with  w = -Omega, v = -V  (5). For
+points on the plane N^T X = d (N from the camera to the plane, |N| = 1, d > 0):
+
+    Xdot = Hc X,   Hc = [w]x + v N^T / d            (paper's Hc, Section II-D)
+
+and a normalised image point x (x3 = 1) has image velocity u (u3 = 0)
+
+    u = (I - x e3^T) Hc x  =  (I - x e3^T)(-[x]x w + (N^T x) v / d).
+
+The functions below return ``omega = w`` and ``v_over_d = v / d`` in the CAMERA frame
+(the scene's apparent motion); the camera's own velocity is (-w, -v/d).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def skew(a: np.ndarray) -> np.ndarray:
+    """[a]x for a (3,) vector."""
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
+def _skew_batch(x: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) stack of [x_j]x."""
+    S = np.zeros((x.shape[0], 3, 3))
+    S[:, 0, 1], S[:, 0, 2] = -x[:, 2], x[:, 1]
+    S[:, 1, 0], S[:, 1, 2] = x[:, 2], -x[:, 0]
+    S[:, 2, 0], S[:, 2, 1] = -x[:, 1], x[:, 0]
+    return S
+
+
+def _check_xu(x: np.ndarray, u: np.ndarray, n_min: int) -> tuple[np.ndarray, np.ndarray]:
+    x = np.asarray(x, dtype=float)
+    u = np.asarray(u, dtype=float)
+    if x.ndim != 2 or x.shape[1] != 3 or u.shape != x.shape:
+        raise ValueError(f"x, u: expected two (N, 3) arrays, got {x.shape} and {u.shape}")
+    if x.shape[0] < n_min:
+        raise ValueError(f"x: need >= {n_min} points, got {x.shape[0]}")
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
+        raise ValueError("x, u: non-finite values")
+    return x, u
+
+
+def estimate_continuous_homography(x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Linear estimate of Hc from normalised points and their image velocities.
+
+    Each point gives [x]x Hc x = [x]x u, i.e. (x^T kron [x]x) vec(Hc) = [x]x u
+    (column-stacked vec). vec(I) is always in the null space, so the least-squares
+    minimum-norm solution H_L is trace-free and Hc = H_L + xi I; xi is fixed by the
+    middle eigenvalue of Hc + Hc^T being zero (its eigenvalues are
+    (v^T N +- |v|)/d and 0):  Hc = H_L - 0.5 * gamma2(H_L + H_L^T) I.
+
+    Args:
+        x: (N, 3) normalised image points (x3 = 1), N >= 4 in general position.
+        u: (N, 3) image velocities (u3 = 0) [1/s].
+
+    Returns:
+        (3, 3) continuous homography Hc [1/s].
+    """
+    x, u = _check_xu(x, u, 4)
+    S = _skew_batch(x)
+    # A[j, a, 3c + r] = S[j, a, r] x[j, c]  ->  (S_j Hc x_j)_a
+    A = np.einsum("jar,jc->jacr", S, x).reshape(-1, 9)
+    b = np.einsum("jar,jr->ja", S, u).reshape(-1)
+    h, *_ = np.linalg.lstsq(A, b, rcond=None)
+    H_L = h.reshape(3, 3, order="F")
+    gamma = np.linalg.eigvalsh(H_L + H_L.T)
+    return H_L - 0.5 * gamma[1] * np.eye(3)
+
+
+def decompose_continuous(Hc: np.ndarray, n_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Decompose Hc = [w]x + vt N^T into (w, vt = v/d), camera frame.
+
+    H + H^T = V diag(l1, 0, l3) V^T, l1 >= 0 >= l3, alpha = |vt| = (l1 - l3)/2,
+    a = sqrt(l1) v1, b = sqrt(-l3) v3. The four solutions are
+    (vt, N) = +-(sqrt(alpha/2)(a + b), (a - b)/sqrt(2 alpha)) and the same with b -> -b;
+    the one whose N is closest to ``n_ref`` is returned, and [w]x = H - vt N^T (its
+    skew part, for robustness to noise). Pure rotation (alpha ~ 0): vt = 0, w from
+    the skew part of H.
+
+    Args:
+        Hc: (3, 3) continuous homography [1/s].
+        n_ref: (3,) expected plane normal (camera frame).
+
+    Returns:
+        omega (3,) = w [rad/s], v_over_d (3,) = v / d [1/s], camera frame.
+    """
+    Hc = np.asarray(Hc, dtype=float)
+    n_ref = np.asarray(n_ref, dtype=float)
+    n_ref = n_ref / np.linalg.norm(n_ref)
+    lam, V = np.linalg.eigh(Hc + Hc.T)
+    l3, l1 = min(lam[0], 0.0), max(lam[2], 0.0)
+    alpha = 0.5 * (l1 - l3)
+    scale = max(1.0, float(np.abs(Hc).max()))
+    if alpha <= 1e-12 * scale:
+        vt = np.zeros(3)
+    else:
+        a = np.sqrt(l1) * V[:, 2]
+        b = np.sqrt(-l3) * V[:, 0]
+        best = None
+        for bb in (b, -b):
+            for sgn in (1.0, -1.0):
+                vt_i = sgn * np.sqrt(alpha / 2.0) * (a + bb)
+                N_i = sgn * (a - bb) / np.sqrt(2.0 * alpha)
+                score = float(N_i @ n_ref)
+                if best is None or score > best[0]:
+                    best = (score, vt_i, N_i)
+        _, vt, N = best
+        Hc = Hc - np.outer(vt, N)
+    W = 0.5 * (Hc - Hc.T)
+    omega = np.array([W[2, 1], W[0, 2], W[1, 0]])
+    return omega, vt
+
+
+def estimate_velocity_known_normal(
+    x: np.ndarray, u: np.ndarray, n: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares (w, v/d) from flow with the plane normal n KNOWN (VISION-NOTES).
+
+    u_j = (I - x_j e3^T)(-[x_j]x w + (n^T x_j) vt) is linear in (w, vt): two
+    equations per point (the third row is identically zero), six unknowns, N >= 3
+    non-collinear points.
+
+    Args:
+        x: (N, 3) normalised image points (x3 = 1).
+        u: (N, 3) image velocities (u3 = 0) [1/s].
+        n: (3,) unit plane normal in the camera frame (from camera to plane).
+
+    Returns:
+        omega (3,) = w [rad/s], v_over_d (3,) = v / d [1/s], camera frame.
+    """
+    x, u = _check_xu(x, u, 3)
+    n = np.asarray(n, dtype=float)
+    n = n / np.linalg.norm(n)
+    N = x.shape[0]
+    P = np.zeros((N, 2, 3))  # rows 0, 1 of (I - x e3^T)
+    P[:, 0, 0] = 1.0
+    P[:, 1, 1] = 1.0
+    P[:, :, 2] = -x[:, :2]
+    M = np.concatenate([-_skew_batch(x), (x @ n)[:, None, None] * np.eye(3)[None]], axis=2)
+    A = np.einsum("jab,jbc->jac", P, M).reshape(-1, 6)
+    b = u[:, :2].reshape(-1)
+    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
+    return sol[:3], sol[3:]

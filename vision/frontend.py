@@ -1,0 +1,376 @@
+"""Vision front-end: CameraFrame -> VisionSample (Section IV-A, Fig. 4, (3)-(5), (17)).
+
+Per frame:
+
+1. Track the current feature set from the previous frame (pyramidal KLT with a
+   forward-backward check, :mod:`vision.tracker`); drop failed or drifting points.
+2. Velocity: continuous homography from the consecutive-frame flow, u = (x_k - x_{k-1})
+   / dt placed at the midpoint (x_{k-1} + x_k)/2 in normalised coordinates; known-normal
+   least squares by default ([vision] continuous_method). The result is the mean
+   velocity over [t_{k-1}, t_k], reported at t_k.
+3. Pose: robust homography anchor -> current (:func:`vision.homography.fit_homography`),
+   decomposed with the ceiling normal n* = +e3 (camera frame), converted to the robot
+   frame and chained (17) with the anchor's world pose. Homography outliers are
+   dropped from the set (drifting points).
+4. ROI chaining (Fig. 4): if any tracked point has left the outer ROI, or fewer than
+   ``refresh_min_features`` remain, a new set is detected inside the inner ROI. If
+   detection fails the old set is kept and detection retried next frame. On success
+   the anchor switches at this frame: the relative pose restarts from zero and the new
+   anchor's world pose is the chained pose (17) of the old set at this frame.
+
+Loss of features (texture-less ceiling): when fewer than ``min_features`` remain the set
+is dropped and detection is retried every frame. A set found after such a gap starts
+a new anchor whose world pose is the LAST VALID chained pose (the motion during the gap
+is lost: the estimators bridge gaps with odometry). To re-seed it, pass
+``anchor_pose_callback(t_s) -> (x_over_d, y_over_d, theta_rad) | None`` to the
+constructor (called when an anchor starts after a gap; None keeps the default) or
+call :meth:`Frontend.set_anchor_world_pose_over_d` afterwards (affects later samples).
+``debug.new_anchor_after_gap`` flags such anchors.
+
+The first anchor (first frame with enough features) has world pose identity and is
+reported with ``chain_event=True`` (first sample of a new feature set).
+
+Bad input never raises: a frame with a wrong type/shape/dtype, non-finite values or
+non-increasing time gives an invalid sample with a reason and leaves the state as it was.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from graphnav.measurements import CameraFrame, VisionSample
+from vision.chain import (
+    R_ROBOT_CAMERA,
+    Pose2,
+    chain_pose,
+    relative_robot_pose,
+    robot_velocity_from_camera,
+)
+from vision.continuous import (
+    decompose_continuous,
+    estimate_continuous_homography,
+    estimate_velocity_known_normal,
+)
+from vision.homography import (
+    collinearity_ratio,
+    decompose_discrete,
+    decompose_known_normal,
+    fit_homography,
+    pixels_to_normalised,
+)
+from vision.params import VisionParams
+from vision.tracker import (
+    Rect,
+    build_pyramid,
+    detect_corners,
+    inside,
+    roi_rects,
+    track_forward_backward,
+)
+
+N_CEILING_CAM = np.array([0.0, 0.0, 1.0])  # ceiling normal in the camera frame (NOTES)
+_HOMOGRAPHY_METHODS = {
+    "usac_default": cv2.USAC_DEFAULT,
+    "ransac": cv2.RANSAC,
+    "usac_magsac": cv2.USAC_MAGSAC,
+}
+_NAN = float("nan")
+
+
+@dataclass
+class FrontendDebug:
+    """What the last processed frame looked like (for graphnav.recording to draw).
+
+    ``points_px``: feature-set id -> (N, 2) tracked pixel points in this frame (on a
+    chain frame both the old and the new set). ROIs are (x0, y0, x1, y1) pixels.
+    """
+
+    t_s: float = _NAN
+    points_px: dict[int, np.ndarray] = field(default_factory=dict)
+    inner_roi_px: Rect = (0, 0, 0, 0)
+    outer_roi_px: Rect = (0, 0, 0, 0)
+    chain_event: bool = False
+    new_anchor_after_gap: bool = False
+    reason: str = ""
+
+
+@dataclass
+class _Quality:
+    valid: bool = False
+    reason: str = ""
+
+
+class Frontend:
+    """Stateful vision front-end; see the module docstring.
+
+    Args:
+        params: [vision] section.
+        K: (3, 3) pinhole camera matrix [px].
+        image_size: (W, H) of the frames [px].
+        anchor_pose_callback: optional re-seed of anchors that start after a gap.
+        R_robot_camera: camera -> robot rotation (NOTES default).
+    """
+
+    def __init__(
+        self,
+        params: VisionParams,
+        K: np.ndarray,
+        image_size: tuple[int, int] = (640, 480),
+        anchor_pose_callback: Callable[[float], Pose2 | None] | None = None,
+        R_robot_camera: np.ndarray = R_ROBOT_CAMERA,
+    ) -> None:
+        K = np.asarray(K, dtype=float)
+        if K.shape != (3, 3) or not np.all(np.isfinite(K)) or K[0, 0] <= 0 or K[1, 1] <= 0:
+            raise ValueError(f"K: expected a finite 3x3 camera matrix, got {K!r}")
+        self.params = params
+        self.K = K
+        self.width_px, self.height_px = int(image_size[0]), int(image_size[1])
+        self.inner_roi_px, self.outer_roi_px = roi_rects(self.width_px, self.height_px, params)
+        self.anchor_pose_callback = anchor_pose_callback
+        self.R_robot_camera = np.asarray(R_robot_camera, dtype=float)
+        self.debug = FrontendDebug(inner_roi_px=self.inner_roi_px, outer_roi_px=self.outer_roi_px)
+        # State.
+        self._prev_pyr: list[np.ndarray] | None = None
+        self._prev_t_s = -math.inf
+        self._anchor_px = np.zeros((0, 2), np.float32)  # set's points in the anchor frame
+        self._cur_px = np.zeros((0, 2), np.float32)  # same points in the previous frame
+        self._anchor_id = -1
+        self._anchor_t_s = _NAN
+        self._anchor_world: Pose2 = (0.0, 0.0, 0.0)
+        self._last_world: Pose2 = (0.0, 0.0, 0.0)  # last valid chained pose
+        self._in_gap = False  # set lost since the last valid pose
+
+    # -- public ------------------------------------------------------------------------
+
+    @property
+    def anchor_id(self) -> int:
+        return self._anchor_id
+
+    def set_anchor_world_pose_over_d(self, x_over_d: float, y_over_d: float, theta: float) -> None:
+        """Re-seed the CURRENT anchor's world pose (x/d*, y/d*, theta); affects later samples."""
+        vals = (float(x_over_d), float(y_over_d), float(theta))
+        if not all(math.isfinite(v) for v in vals):
+            raise ValueError(f"set_anchor_world_pose_over_d: non-finite pose {vals}")
+        self._anchor_world = vals
+
+    def process(self, frame: CameraFrame) -> VisionSample:
+        """One camera frame -> one VisionSample. Never raises on bad frames."""
+        t_s = _frame_time(frame)
+        self.debug = FrontendDebug(
+            t_s=t_s, inner_roi_px=self.inner_roi_px, outer_roi_px=self.outer_roi_px
+        )
+        problem = self._check_frame(frame, t_s)
+        if problem:
+            return self._invalid(t_s, f"invalid frame: {problem}")
+        try:
+            return self._process(frame.image, t_s)
+        except (cv2.error, ValueError, np.linalg.LinAlgError, FloatingPointError) as exc:
+            return self._invalid(t_s, f"internal error: {type(exc).__name__}: {exc}")
+
+    # -- internals ---------------------------------------------------------------------
+
+    def _check_frame(self, frame: object, t_s: float) -> str:
+        if not isinstance(frame, CameraFrame):
+            return f"expected CameraFrame, got {type(frame).__name__}"
+        if not math.isfinite(t_s):
+            return f"non-finite time {t_s!r}"
+        if t_s <= self._prev_t_s:
+            return f"time {t_s:.6f} s not after previous frame {self._prev_t_s:.6f} s"
+        img = frame.image
+        if not isinstance(img, np.ndarray):
+            return f"image is {type(img).__name__}, not a numpy array"
+        if img.shape != (self.height_px, self.width_px):
+            return f"image shape {img.shape}, expected ({self.height_px}, {self.width_px})"
+        if img.dtype != np.uint8:
+            return f"image dtype {img.dtype}, expected uint8"
+        return ""
+
+    def _invalid(self, t_s: float, reason: str, n: int = 0) -> VisionSample:
+        self.debug.reason = reason
+        return VisionSample(
+            t_s=t_s,
+            anchor_id=self._anchor_id,
+            anchor_t_s=self._anchor_t_s,
+            chain_event=False,
+            rel_x_over_d=_NAN,
+            rel_y_over_d=_NAN,
+            rel_theta_rad=_NAN,
+            world_x_over_d=_NAN,
+            world_y_over_d=_NAN,
+            world_theta_rad=_NAN,
+            omega_radps=_NAN,
+            v_over_d_per_s=_NAN,
+            vy_over_d_per_s=_NAN,
+            pose_valid=False,
+            velocity_valid=False,
+            reason=reason,
+            n_features=n,
+        )
+
+    def _geometry_problem(self, pts_px: np.ndarray, n_min: int) -> str:
+        n = pts_px.shape[0]
+        if n < n_min:
+            return f"too few features ({n} < {n_min})"
+        ratio = collinearity_ratio(pts_px)
+        if ratio < self.params.min_spread_ratio:
+            return f"degenerate geometry (collinear features, spread ratio {ratio:.3g})"
+        return ""
+
+    def _velocity(
+        self, prev_px: np.ndarray, cur_px: np.ndarray, dt_s: float
+    ) -> tuple[_Quality, tuple[float, float, float]]:
+        """Robot (omega, v/d*, vy/d*) from consecutive-frame flow at midpoints."""
+        nan3 = (_NAN, _NAN, _NAN)
+        problem = self._geometry_problem(cur_px, self.params.min_features)
+        if problem:
+            return _Quality(False, problem), nan3
+        if not dt_s > 0.0:
+            return _Quality(False, f"non-positive frame interval {dt_s!r}"), nan3
+        x0 = pixels_to_normalised(prev_px, self.K)
+        x1 = pixels_to_normalised(cur_px, self.K)
+        x_mid = 0.5 * (x0 + x1)
+        u = (x1 - x0) / dt_s
+        if self.params.continuous_method == "general":
+            Hc = estimate_continuous_homography(x_mid, u)
+            omega_c, vt_c = decompose_continuous(Hc, N_CEILING_CAM)
+        else:
+            omega_c, vt_c = estimate_velocity_known_normal(x_mid, u, N_CEILING_CAM)
+        return _Quality(True), robot_velocity_from_camera(omega_c, vt_c, self.R_robot_camera)
+
+    def _pose(
+        self, anchor_px: np.ndarray, cur_px: np.ndarray
+    ) -> tuple[_Quality, Pose2, np.ndarray, float, float]:
+        """Anchor-relative robot pose from the robust homography; inlier mask, ratio, RMS."""
+        p = self.params
+        nan3 = (_NAN, _NAN, _NAN)
+        all_in = np.ones(cur_px.shape[0], bool)
+        problem = self._geometry_problem(cur_px, p.min_features)
+        if problem:
+            return _Quality(False, problem), nan3, all_in, _NAN, _NAN
+        fit = fit_homography(
+            anchor_px, cur_px, self.K, p.ransac_threshold_px, _HOMOGRAPHY_METHODS[p.homography_method]
+        )
+        q = _Quality(True)
+        if fit.inlier_ratio < p.min_inlier_ratio:
+            q = _Quality(False, f"low inlier ratio ({fit.inlier_ratio:.2f} < {p.min_inlier_ratio})")
+        elif fit.reproj_rms_px > p.max_reproj_error_px:
+            q = _Quality(
+                False,
+                f"large reprojection error ({fit.reproj_rms_px:.2f} > {p.max_reproj_error_px} px)",
+            )
+        if not q.valid:
+            return q, nan3, fit.inlier_mask, fit.inlier_ratio, fit.reproj_rms_px
+        if p.discrete_method == "general":
+            x_anchor = pixels_to_normalised(anchor_px[fit.inlier_mask], self.K)
+            R, t_over_d = decompose_discrete(fit.H, N_CEILING_CAM, x_anchor)
+        else:
+            R, t_over_d = decompose_known_normal(fit.H, N_CEILING_CAM)
+        rel = relative_robot_pose(R, t_over_d, self.R_robot_camera)
+        return q, rel, fit.inlier_mask, fit.inlier_ratio, fit.reproj_rms_px
+
+    def _start_anchor(self, pts_px: np.ndarray, t_s: float, world: Pose2, after_gap: bool) -> None:
+        if after_gap and self.anchor_pose_callback is not None:
+            seeded = self.anchor_pose_callback(t_s)
+            if seeded is not None:
+                world = (float(seeded[0]), float(seeded[1]), float(seeded[2]))
+        self._anchor_id += 1
+        self._anchor_t_s = t_s
+        self._anchor_px = pts_px.copy()
+        self._cur_px = pts_px.copy()
+        self._anchor_world = world
+        self._last_world = world
+        self._in_gap = False
+        self.debug.chain_event = True
+        self.debug.new_anchor_after_gap = after_gap
+        self.debug.points_px[self._anchor_id] = pts_px.copy()
+
+    def _process(self, image: np.ndarray, t_s: float) -> VisionSample:
+        p = self.params
+        pyr = build_pyramid(image, p)
+        have_set = self._prev_pyr is not None and self._cur_px.shape[0] > 0
+        vel_q, vel = _Quality(False, "no previous frame"), (_NAN, _NAN, _NAN)
+        pose_q, rel = _Quality(False, "no feature set (texture-less view?)"), (_NAN, _NAN, _NAN)
+        world: Pose2 = (_NAN, _NAN, _NAN)
+        ratio, rms, n = _NAN, _NAN, 0
+
+        if have_set:
+            new_px, keep, _ = track_forward_backward(self._prev_pyr, pyr, self._cur_px, p)
+            prev_px, cur_px, anchor_px = self._cur_px[keep], new_px[keep], self._anchor_px[keep]
+            pose_q, rel, inl, ratio, rms = self._pose(anchor_px, cur_px)
+            if pose_q.valid:  # drop drifting points: outliers of the anchor homography
+                prev_px, cur_px, anchor_px = prev_px[inl], cur_px[inl], anchor_px[inl]
+                world = chain_pose(self._anchor_world, rel)  # (17a), (17b)
+                self._last_world = world
+            vel_q, vel = self._velocity(prev_px, cur_px, t_s - self._prev_t_s)
+            self._anchor_px, self._cur_px = anchor_px, cur_px
+            n = cur_px.shape[0]
+            self.debug.points_px[self._anchor_id] = cur_px.copy()
+            if n < p.min_features:  # set lost: retry detection every frame from now on
+                self._anchor_px = self._cur_px = np.zeros((0, 2), np.float32)
+                self._in_gap = True
+        elif self._anchor_id >= 0:
+            self._in_gap = True
+
+        has_set_now = self._cur_px.shape[0] > 0
+        roi_exit = has_set_now and not bool(np.all(inside(self._cur_px, self.outer_roi_px)))
+        refresh = has_set_now and self._cur_px.shape[0] < p.refresh_min_features
+        if not has_set_now or roi_exit or refresh:
+            new_pts = detect_corners(image, self.inner_roi_px, p)
+            needed = p.refresh_min_features if (refresh and not roi_exit) else p.min_features
+            geometry = self._geometry_problem(new_pts, needed)
+            if not geometry:
+                first = self._anchor_id < 0
+                if pose_q.valid:
+                    self._start_anchor(new_pts, t_s, world, after_gap=False)
+                else:
+                    base = (0.0, 0.0, 0.0) if first else self._last_world
+                    self._start_anchor(new_pts, t_s, base, after_gap=not first)
+                    world = self._anchor_world
+                    pose_q, ratio, rms = _Quality(True), 1.0, 0.0
+                rel = (0.0, 0.0, 0.0)
+                world = self._anchor_world
+                n = new_pts.shape[0]
+            elif not has_set_now:
+                pose_q = _Quality(False, f"no feature set: detection found {geometry}")
+
+        self._prev_pyr, self._prev_t_s = pyr, t_s
+        reasons = []
+        if not pose_q.valid:
+            reasons.append(f"pose: {pose_q.reason}")
+        if not vel_q.valid:
+            reasons.append(f"velocity: {vel_q.reason}")
+        reason = "; ".join(reasons)
+        self.debug.reason = reason
+        return VisionSample(
+            t_s=t_s,
+            anchor_id=self._anchor_id,
+            anchor_t_s=self._anchor_t_s,
+            chain_event=self.debug.chain_event,
+            rel_x_over_d=rel[0] if pose_q.valid else _NAN,
+            rel_y_over_d=rel[1] if pose_q.valid else _NAN,
+            rel_theta_rad=rel[2] if pose_q.valid else _NAN,
+            world_x_over_d=world[0] if pose_q.valid else _NAN,
+            world_y_over_d=world[1] if pose_q.valid else _NAN,
+            world_theta_rad=world[2] if pose_q.valid else _NAN,
+            omega_radps=vel[0],
+            v_over_d_per_s=vel[1],
+            vy_over_d_per_s=vel[2],
+            pose_valid=pose_q.valid,
+            velocity_valid=vel_q.valid,
+            reason=reason,
+            n_features=n,
+            inlier_ratio=ratio,
+            reproj_error_px=rms,
+        )
+
+
+def _frame_time(frame: object) -> float:
+    try:
+        return float(frame.t_s)  # type: ignore[attr-defined]
+    except (AttributeError, TypeError, ValueError):
+        return _NAN

@@ -1,0 +1,204 @@
+"""Discrete Euclidean homography (3), (4): robust fit and decomposition.
+
+Convention (paper (3), NOTES erratum 9): points of the ANCHOR camera frame ``m*`` map
+to the CURRENT camera frame as ``m = R m* + T``; the plane is ``n*^T m* = d*`` with
+``n*`` the unit normal in the anchor camera frame pointing from the camera to the
+plane (about +e3 for the upward camera). In normalised image coordinates (K removed)
+
+    H = R + (T / d*) n*^T                                                      (4)
+
+and the pixel homography is ``G ~ K H K^-1``. ``H`` is only known up to scale; the
+Euclidean scale is fixed by its middle singular value (= 1 for any R + t n^T), and
+the sign by ``det(H) > 0`` (= 1 - n*^T p / d* with p the camera displacement, positive
+while the camera stays on its side of the plane).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+PURE_ROTATION_TOL = 1e-9  # |H^T H - I| below this: t/d is numerically zero
+
+
+def normalise_homography(H: np.ndarray) -> np.ndarray:
+    """Scale a 3x3 homography so its middle singular value is 1 and det(H) > 0."""
+    H = np.asarray(H, dtype=float)
+    s = np.linalg.svd(H, compute_uv=False)
+    if not np.all(np.isfinite(s)) or s[1] <= 0.0:
+        raise ValueError("homography: singular or non-finite matrix")
+    Hn = H / s[1]
+    if np.linalg.det(Hn) < 0.0:
+        Hn = -Hn
+    return Hn
+
+
+def _proper_procrustes(M: np.ndarray) -> np.ndarray:
+    """Closest rotation (det +1) to M in the Frobenius sense."""
+    U, _, Vt = np.linalg.svd(M)
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0])
+    return U @ D @ Vt
+
+
+def decompose_known_normal(H: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Decompose H = R + t n^T with the plane normal n KNOWN (VISION-NOTES).
+
+    For m orthogonal to n, H m = R m, so R is the proper Procrustes fit of
+    H (I - n n^T) to (I - n n^T) (least squares over R of |H - R - t n^T|_F with t
+    free), and t = H n - R n. No pure-rotation branch is needed: t -> 0 is regular.
+
+    Args:
+        H: (3, 3) homography in normalised coordinates, any scale.
+        n: (3,) unit normal in the anchor camera frame.
+
+    Returns:
+        R (3, 3) rotation anchor camera -> current camera; t_over_d (3,) = T / d*.
+    """
+    Hn = normalise_homography(H)
+    n = np.asarray(n, dtype=float)
+    n = n / np.linalg.norm(n)
+    P = np.eye(3) - np.outer(n, n)
+    R = _proper_procrustes(Hn @ P)
+    t_over_d = Hn @ n - R @ n  # (4)
+    return R, t_over_d
+
+
+def decompose_discrete(
+    H: np.ndarray,
+    n_ref: np.ndarray,
+    x_anchor: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Decompose a Euclidean homography H = R + T n^T / d (4), general normal.
+
+    Uses ``cv2.decomposeHomographyMat`` with identity K (Malis-Vargas analytic form) on
+    H normalised by its middle singular value. Of the up-to-4 solutions keep those
+    with positive depth (``n^T x > 0`` for every anchor point ``x_anchor`` if given,
+    else ``n^T n_ref > 0``) and return the one whose normal is closest to ``n_ref``.
+    Pure-rotation branch: when H^T H = I (t/d numerically zero, or OpenCV reports a
+    single t = 0 solution) the normal is unobservable and the known-normal form with
+    ``n_ref`` is returned (R = closest rotation, t/d from (4)).
+
+    Args:
+        H: (3, 3) homography in normalised coordinates (anchor -> current), any scale.
+        n_ref: (3,) expected unit normal in the anchor camera frame (ceiling: +e3).
+        x_anchor: optional (N, 3) normalised anchor points (x3 = 1) for the visibility test.
+
+    Returns:
+        R (3, 3) rotation anchor camera -> current camera; t_over_d (3,) = T / d*.
+
+    Raises:
+        ValueError: singular/non-finite H, or no solution passes the visibility test.
+    """
+    Hn = normalise_homography(H)
+    n_ref = np.asarray(n_ref, dtype=float)
+    n_ref = n_ref / np.linalg.norm(n_ref)
+    if np.abs(Hn.T @ Hn - np.eye(3)).max() < PURE_ROTATION_TOL:
+        return decompose_known_normal(Hn, n_ref)
+    count, Rs, ts, ns = cv2.decomposeHomographyMat(Hn, np.eye(3))
+    best: tuple[float, np.ndarray, np.ndarray] | None = None
+    for i in range(count):
+        n_i = np.asarray(ns[i], dtype=float).ravel()
+        t_i = np.asarray(ts[i], dtype=float).ravel()
+        if not np.any(n_i):  # OpenCV's pure-rotation answer (t = 0, n = 0)
+            return decompose_known_normal(Hn, n_ref)
+        if x_anchor is not None:
+            if np.any(np.asarray(x_anchor, dtype=float) @ n_i <= 0.0):
+                continue
+        elif n_i @ n_ref <= 0.0:
+            continue
+        score = float(n_i @ n_ref)
+        if best is None or score > best[0]:
+            best = (score, np.asarray(Rs[i], dtype=float), t_i)
+    if best is None:
+        raise ValueError("homography: no decomposition has all points in front of the camera")
+    return best[1], best[2]
+
+
+def rotation_yaw_rad(R: np.ndarray) -> float:
+    """Yaw angle (about z) of a rotation matrix: atan2(R[1, 0], R[0, 0])."""
+    return float(np.arctan2(R[1, 0], R[0, 0]))
+
+
+@dataclass(frozen=True)
+class HomographyFit:
+    """Robust anchor -> current homography fit.
+
+    ``G_px``: (3, 3) pixel homography; ``H``: (3, 3) normalised Euclidean homography
+    K^-1 G K scaled to middle singular value 1; ``inlier_mask``: (N,) bool;
+    ``inlier_ratio`` in [0, 1]; ``reproj_rms_px``: RMS of |G x* - x| over inliers [px].
+    """
+
+    G_px: np.ndarray
+    H: np.ndarray
+    inlier_mask: np.ndarray
+    inlier_ratio: float
+    reproj_rms_px: float
+
+
+def collinearity_ratio(pts: np.ndarray) -> float:
+    """Smallest / largest singular value of the centred (N, 2) point cloud (0 = collinear)."""
+    pts = np.asarray(pts, dtype=float)
+    if pts.shape[0] < 3:
+        return 0.0
+    s = np.linalg.svd(pts - pts.mean(axis=0), compute_uv=False)
+    return float(s[-1] / s[0]) if s[0] > 0 else 0.0
+
+
+def reprojection_errors_px(G_px: np.ndarray, src_px: np.ndarray, dst_px: np.ndarray) -> np.ndarray:
+    """Per-point |G src - dst| [px] for (N, 2) pixel arrays."""
+    src_h = np.hstack([src_px, np.ones((src_px.shape[0], 1))])
+    proj = src_h @ G_px.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        proj = proj[:, :2] / proj[:, 2:3]
+    return np.linalg.norm(proj - dst_px, axis=1)
+
+
+def fit_homography(
+    anchor_px: np.ndarray,
+    current_px: np.ndarray,
+    K: np.ndarray,
+    threshold_px: float,
+    method: int = cv2.USAC_DEFAULT,
+) -> HomographyFit:
+    """Robust homography anchor -> current from matched pixel points.
+
+    Args:
+        anchor_px, current_px: (N, 2) matched points in pixels (undistorted), N >= 4.
+        K: (3, 3) camera matrix.
+        threshold_px: RANSAC reprojection threshold ([vision] ransac_threshold_px).
+        method: cv2 robust method; USAC_DEFAULT (deterministic seed, LO-RANSAC)
+            by default, cv2.RANSAC or cv2.USAC_MAGSAC also work.
+
+    Raises:
+        ValueError: fewer than 4 points or the robust fit failed.
+    """
+    src = np.ascontiguousarray(anchor_px, dtype=np.float64).reshape(-1, 2)
+    dst = np.ascontiguousarray(current_px, dtype=np.float64).reshape(-1, 2)
+    if src.shape[0] < 4 or src.shape != dst.shape:
+        raise ValueError(f"homography fit: need >= 4 matched points, got {src.shape[0]}")
+    G, mask = cv2.findHomography(src, dst, method, float(threshold_px), maxIters=2000)
+    if G is None or mask is None or not np.all(np.isfinite(G)):
+        raise ValueError("homography fit: robust estimation failed")
+    inliers = mask.ravel().astype(bool)
+    err = reprojection_errors_px(G, src[inliers], dst[inliers])
+    rms = float(np.sqrt(np.mean(err**2))) if err.size else float("inf")
+    K = np.asarray(K, dtype=float)
+    H = normalise_homography(np.linalg.solve(K, G) @ K)
+    return HomographyFit(
+        G_px=G,
+        H=H,
+        inlier_mask=inliers,
+        inlier_ratio=float(inliers.mean()),
+        reproj_rms_px=rms,
+    )
+
+
+def pixels_to_normalised(pts_px: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """(N, 2) pixels -> (N, 3) normalised homogeneous points (x3 = 1) with K^-1."""
+    pts = np.asarray(pts_px, dtype=float).reshape(-1, 2)
+    K = np.asarray(K, dtype=float)
+    x = (pts[:, 0] - K[0, 2] - K[0, 1] * (pts[:, 1] - K[1, 2]) / K[1, 1]) / K[0, 0]
+    y = (pts[:, 1] - K[1, 2]) / K[1, 1]
+    return np.column_stack([x, y, np.ones_like(x)])
