@@ -73,9 +73,7 @@ def frenet_control(
     """
     x1 = np.asarray(x1, dtype=float)
     u1 = np.full(np.broadcast(x1, x2, x3, kappa).shape, u10)  # (14a)
-    u2 = (
-        x2 - u10 * kappa * np.cos(x3) + lambda2 * u10 * np.sin(x3) - lambda3 * kappa * x1
-    )  # (14b)
+    u2 = x2 - u10 * kappa * np.cos(x3) + lambda2 * u10 * np.sin(x3) - lambda3 * kappa * x1  # (14b)
     u3 = u10 * np.cos(x3) + lambda3 * x1  # (14c)
     return u1, -u2, u3
 
@@ -151,8 +149,8 @@ class FrenetController:
         if self._s is None:  # first call: join at the nearest point (global search)
             self._s = float(self.path.project(np.array([x_m, y_m])))
             self._s_start = self._s
-            self._s_end = self.path.length_m if not self.path.closed else (
-                self._s + self.path.total_length_m
+            self._s_end = (
+                self.path.length_m if not self.path.closed else (self._s + self.path.total_length_m)
             )
         else:
             dt = t_s - self._t_prev
@@ -168,9 +166,7 @@ class FrenetController:
             return self._stop(t_s)
         g = self.path.evaluate(self._s)
         x1, x2, x3 = frenet_errors(x_m, y_m, theta_rad, g)
-        v, omega, s_dot = frenet_control(
-            x1, x2, x3, g.kappa_per_m, p.u10_mps, p.lambda2, p.lambda3
-        )
+        v, omega, s_dot = frenet_control(x1, x2, x3, g.kappa_per_m, p.u10_mps, p.lambda2, p.lambda3)
         at_end = self._s >= self._s_end - 1e-9
         if at_end:
             if float(x1) >= 0.0 or math.hypot(float(x1), float(x2)) <= p.stop_radius_m:

@@ -14,10 +14,11 @@ distance). The right lobe is traversed clockwise, the left lobe counter-clockwis
 Frame: the world frame is the robot's initial pose (robot starts at (0, 0), heading 0). The
 paper starts the robot at [-4524, -1524] mm, "approximately 1.5 m away along both the X and Y
 axes" from C; we read that as C = start + (1.5, 1.5) m, i.e. ``start_offset_m = (1.5, 1.5)``
-is C's position in the world frame. With that sign the nearest part of the curve to the start
-is the bottom of the left lobe, where the path heads along +x: the robot, starting with heading
-0, joins the path naturally. The path's s = 0 is C (first waypoint); the controller joins at
-the nearest point and runs ``circuits`` circuits from there (``total_length_m``).
+is C's position in the world frame. With that sign the nearest point of the curve to the start
+is (0.73, 1.04) m, just before the bottom of the left lobe, where the path heads -35 deg (and
++x a little further on): the robot, starting with heading 0, joins the path naturally.
+The path's s = 0 is C (first waypoint); the controller joins at the nearest point and runs
+``circuits`` circuits from there (``total_length_m``).
 """
 
 from __future__ import annotations

@@ -17,16 +17,30 @@ class PathParams:
     # kind = "waypoints": explicit points [[x, y], ...] in the world frame.
     waypoints: tuple[tuple[float, float], ...] = ()
     closed: bool = False
-    # kind = "map": a map TOML file with walls, forbidden regions and a waypoint path.
+    # kind = "map": a map TOML file with walls, forbidden regions and a waypoint path
+    # (relative to the config file's folder); the map's [path] table sets closed/laps.
     map_file: str = ""
+    # Note: for kind = "waypoints" with closed = true, ``circuits`` is the number of laps.
+
+    def __post_init__(self) -> None:
+        if self.kind == "waypoints" and len(self.waypoints) < (3 if self.closed else 2):
+            raise ValueError(
+                f"waypoints: kind = 'waypoints' needs at least {3 if self.closed else 2} "
+                f"points, got {len(self.waypoints)}"
+            )
+        if self.kind == "map" and not self.map_file:
+            raise ValueError("map_file: required when kind = 'map'")
 
 
 @dataclass(frozen=True)
 class ControllerParams:
     kind: Literal["frenet", "pure_pursuit"] = "frenet"
     u10_mps: float = field(default=0.15, metadata={"gt": 0.0, "doc": "constant speed (14a)"})
-    lambda2: float = field(default=1.0, metadata={"gt": 0.0})
-    lambda3: float = field(default=0.1, metadata={"gt": 0.0})
+    # Gains (14b), (14c). The paper gives none. lambda2 = 8, lambda3 = 0.5 converge from 3 m off
+    # the Lissajous path in < 70 s at u10 = 0.15 m/s (tests/control); with lambda2 = 1 the robot
+    # spins in place whenever |x2| > lambda2 * u10 = 0.15 m and needs minutes to converge.
+    lambda2: float = field(default=8.0, metadata={"gt": 0.0})
+    lambda3: float = field(default=0.5, metadata={"gt": 0.0})
     saturate: bool = True
     lookahead_m: float = field(default=0.4, metadata={"gt": 0.0, "doc": "pure pursuit"})
     rate_hz: float = field(default=30.0, metadata={"gt": 0.0})
@@ -35,7 +49,14 @@ class ControllerParams:
     )
 
     def __post_init__(self) -> None:
-        # Theorem 1 with erratum 4: lambda3 / lambda2 <= u10.
+        # Theorem 1 with erratum 4: lambda2, lambda3 > 0 and lambda3 / lambda2 <= u10
+        # (the condition that makes (0, 0, pi) unstable, Appendix A, Table III). Note: the
+        # constant term of p(s), -u10 (lambda3 + kappa^2 lambda2 u10^2), is always < 0, so
+        # (0, 0, pi) is a saddle for ANY positive gains; the check is sufficient, kept as the
+        # paper states it (tests/control: test_linearisation_at_x_pi_...).
+        for name in ("u10_mps", "lambda2", "lambda3"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"{name}: must be > 0 (Theorem 1), got {getattr(self, name)!r}")
         if self.lambda3 / self.lambda2 > self.u10_mps:
             raise ValueError(
                 f"lambda3: lambda3/lambda2 = {self.lambda3 / self.lambda2:.4g} must be "

@@ -11,7 +11,7 @@ C2 cubic spline from ``scipy.interpolate.CubicSpline`` over a chord-length param
 
 Arclength (erratum 3: (12) assumes ``|gamma'(s)| = 1``). ``s(u)`` is tabulated with 6-point
 Gauss-Legendre quadrature on sub-intervals of at most ``table_step_m``; ``u(s)`` is the linear
-inverse of that table refined by two Newton steps on ``S(u) - s = 0``, with ``S(u)`` integrated
+inverse of that table refined by one Newton step on ``S(u) - s = 0``, with ``S(u)`` integrated
 by quadrature from the nearest table node. The residual is far below 1 um (tests check 1 mm).
 Curvature is the SIGNED planar curvature (erratum 2), parametrisation-invariant:
 ``kappa = (x'y'' - y'x'') / |gamma'|^3`` (CCW turning positive), and
@@ -32,7 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-_GL_X, _GL_W = np.polynomial.legendre.leggauss(6)
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(6)  # arclength table
+_GL3_X, _GL3_W = np.polynomial.legendre.leggauss(3)  # partial sub-interval (<= 1 cm) in Newton
 
 
 class PathError(ValueError):
@@ -120,14 +121,19 @@ class Path:
             t1 = d1 / np.linalg.norm(d1) if h1 is None else np.array([math.cos(h1), math.sin(h1)])
             self._spline = CubicSpline(u, ring, bc_type=((1, t0), (1, t1)), axis=0)
         self._d1 = self._spline.derivative(1)
-        self._d2 = self._spline.derivative(2)
-        self._d3 = self._spline.derivative(3)
         # Arclength table: sub-intervals of each knot interval no longer than table_step_m.
         nodes = [np.array([0.0])]
         for a, b in zip(u[:-1], u[1:], strict=True):
             n = max(2, math.ceil((b - a) / table_step_m * 1.5))
             nodes.append(np.linspace(a, b, n + 1)[1:])
         self._U = np.concatenate(nodes)
+        self._knots = u
+        # local power-basis coefficients, (n_intervals, 4, 2), highest power first
+        self._coef = np.ascontiguousarray(np.moveaxis(self._spline.c, 0, 1))
+        # knot interval of every table sub-interval [U_k, U_k+1]
+        self._U_interval = np.clip(
+            np.searchsorted(u, 0.5 * (self._U[:-1] + self._U[1:]), side="right") - 1, 0, len(u) - 2
+        )
         seg = self._arclength(self._U[:-1], self._U[1:])
         self._S = np.concatenate([[0.0], np.cumsum(seg)])
         self.length_m = float(self._S[-1])
@@ -140,6 +146,22 @@ class Path:
     def _speed(self, u: np.ndarray) -> np.ndarray:
         return np.linalg.norm(self._d1(u), axis=-1)
 
+    def _poly(self, u: np.ndarray, interval: np.ndarray, order: int):
+        """Position and derivatives 1..order of the spline at u (known knot interval).
+
+        Direct Horner evaluation of the local cubic (faster than four PPoly calls).
+        """
+        c = self._coef[interval]  # (..., 4, 2)
+        c0, c1, c2, c3 = c[..., 0, :], c[..., 1, :], c[..., 2, :], c[..., 3, :]
+        t = (u - self._knots[interval])[..., None]
+        out = [((c0 * t + c1) * t + c2) * t + c3]
+        out.append((3.0 * c0 * t + 2.0 * c1) * t + c2)
+        if order >= 2:
+            out.append(6.0 * c0 * t + 2.0 * c1)
+        if order >= 3:
+            out.append(6.0 * c0 + 0.0 * t)
+        return out
+
     def _arclength(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Arclength from parameter a to b (elementwise), 6-point Gauss-Legendre."""
         a = np.asarray(a, dtype=float)
@@ -148,6 +170,27 @@ class Path:
         mid = 0.5 * (b + a)
         uq = mid[..., None] + half[..., None] * _GL_X
         return half * np.sum(self._speed(uq) * _GL_W, axis=-1)
+
+    def _locate(self, s_m: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+        """(u, knot interval) at arclength(s): table inverse + one Newton step (erratum 3).
+
+        The table spacing h <= table_step_m makes the linear inverse accurate to
+        O(h^2 |d|g'|/du|) ~ 1e-5 m; one Newton step on S(u) - s takes it to ~1e-10 m.
+        """
+        s, _ = self.wrap(s_m)
+        k = np.clip(np.searchsorted(self._S, s, side="right") - 1, 0, len(self._S) - 2)
+        S0, S1 = self._S[k], self._S[k + 1]
+        U0, U1 = self._U[k], self._U[k + 1]
+        iv = self._U_interval[k]
+        u = U0 + (s - S0) / (S1 - S0) * (U1 - U0)
+        half = 0.5 * (u - U0)
+        uq = (0.5 * (u + U0))[..., None] + half[..., None] * _GL3_X
+        ivq = np.broadcast_to(iv[..., None], uq.shape)
+        speed_q = np.linalg.norm(self._poly(uq, ivq, 1)[1], axis=-1)
+        err = S0 + half * np.sum(speed_q * _GL3_W, axis=-1) - s
+        speed = np.linalg.norm(self._poly(u, iv, 1)[1], axis=-1)
+        u = np.clip(u - err / speed, self._knots[iv], self._knots[iv + 1])
+        return u, iv
 
     def wrap(self, s_m: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         """Split an (unwrapped) arclength into (s within the lap [0, L), lap index).
@@ -166,30 +209,18 @@ class Path:
 
     def u_of_s(self, s_m: np.ndarray | float) -> np.ndarray:
         """Spline parameter at arclength(s) (erratum 3); shape of ``s_m``."""
-        s, _ = self.wrap(s_m)
-        k = np.clip(np.searchsorted(self._S, s, side="right") - 1, 0, len(self._S) - 2)
-        S0, S1 = self._S[k], self._S[k + 1]
-        U0, U1 = self._U[k], self._U[k + 1]
-        u = U0 + (s - S0) / (S1 - S0) * (U1 - U0)
-        for _ in range(2):  # Newton on S(u) - s = 0, dS/du = |gamma'(u)|
-            err = S0 + self._arclength(U0, u) - s
-            u = u - err / self._speed(u)
-        return np.clip(u, 0.0, self._u_max)
+        return self._locate(s_m)[0]
 
     # ------------------------------------------------------------------ geometry
 
     def position(self, s_m: np.ndarray | float) -> np.ndarray:
         """Position gamma(s), world frame [m], shape ``s.shape + (2,)``."""
-        return self._spline(self.u_of_s(s_m))
+        return self._poly(*self._locate(np.asarray(s_m, dtype=float)), 1)[0]
 
     def evaluate(self, s_m: np.ndarray | float) -> PathSample:
         """Position, heading (8), signed curvature (erratum 2) and dkappa/ds at s."""
         s = np.asarray(s_m, dtype=float)
-        u = self.u_of_s(s)
-        p = self._spline(u)
-        d1 = self._d1(u)
-        d2 = self._d2(u)
-        d3 = self._d3(u)
+        p, d1, d2, d3 = self._poly(*self._locate(s), 3)
         speed = np.linalg.norm(d1, axis=-1)
         c = d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0]
         c_prime = d1[..., 0] * d3[..., 1] - d1[..., 1] * d3[..., 0]
@@ -209,7 +240,7 @@ class Path:
 
     def _newton_project(self, xy: np.ndarray, s: np.ndarray, lo: np.ndarray, hi: np.ndarray):
         """Refine s to a stationary point of |gamma(s) - p|^2 inside [lo, hi]."""
-        for _ in range(4):
+        for _ in range(4):  # quadratic convergence: 1-3 iterations from the grid point
             g = self.evaluate(s)
             dx = g.x_m - xy[..., 0]
             dy = g.y_m - xy[..., 1]
@@ -217,7 +248,10 @@ class Path:
             f = dx * c + dy * sn  # (gamma - p) . t
             fp = 1.0 + g.kappa_per_m * (-dx * sn + dy * c)  # 1 + kappa (gamma - p) . n_left
             fp = np.where(fp > 0.1, fp, 1.0)
-            s = np.clip(s - f / fp, lo, hi)
+            s_new = np.clip(s - f / fp, lo, hi)
+            if np.all(np.abs(s_new - s) < 1e-10):
+                return s_new
+            s = s_new
         return s
 
     def project(
@@ -232,9 +266,12 @@ class Path:
         """
         xy = np.asarray(xy, dtype=float)
         if s_hint_m is None:
-            d2 = np.sum((xy[..., None, :] - self._table_xy) ** 2, axis=-1)
-            k = np.argmin(d2, axis=-1)
-            s0 = self._S[k]
+            flat = xy.reshape(-1, 2)
+            k = np.empty(len(flat), dtype=int)
+            for i in range(0, len(flat), 256):  # chunks bound the (n, table) distance array
+                d2 = np.sum((flat[i : i + 256, None, :] - self._table_xy) ** 2, axis=-1)
+                k[i : i + 256] = np.argmin(d2, axis=-1)
+            s0 = self._S[k.reshape(xy.shape[:-1])]
             step = np.max(np.diff(self._S))
             lo, hi = s0 - step, s0 + step
             if not self.closed:
@@ -242,7 +279,7 @@ class Path:
             s = self._newton_project(xy, s0, lo, hi)
             return self.wrap(s)[0] if self.closed else s
         hint = np.asarray(s_hint_m, dtype=float)
-        n = max(3, int(math.ceil(2.0 * window_m / 0.01)) + 1)
+        n = max(3, int(math.ceil(2.0 * window_m / 0.02)) + 1)  # 2 cm grid, then Newton
         grid = hint[..., None] + np.linspace(-window_m, window_m, n)
         if not self.closed:
             grid = np.clip(grid, 0.0, self.length_m)

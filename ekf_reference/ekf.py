@@ -10,6 +10,8 @@
   filter unchanged (validation happens before any state is touched).
 * ``estimate(t_s)``: the current estimate extrapolated with the motion model to
   ``t_s`` (>= the last sample's time); the filter state is not changed.
+* Encoder samples carry the mean velocity over (t_s - dt_s, t_s]; the filter uses it
+  as the velocity at t_s (the paper does the same: no interval model).
 * ``smoothed()``: the filtered history, one StateEstimate after every vision sample
   (``history = "vision"``, default), after every sample (``"all"``) or none.
 
@@ -28,6 +30,13 @@ the anchor time, stored on a chain event or when ``anchor_id`` changes (looked u
 short pose buffer when ``anchor_t_s`` lies in the past). "Converged" means the depth
 std <= ``depth_converged_std_m``, latched once reached; until then sigma_x_d, sigma_y_d
 (and, a documented addition, sigma_v_c) are inflated (erratum 10).
+
+A property of the paper's choice (depth independent of the other states, the default):
+once sigma_x_d is no longer inflated, the filter's pose follows the vision pose
+world_x_over_d * d_hat, so the estimated T in (20) scales with d_hat and y_d carries
+little information about d* any more; d_hat then drifts slowly (a few % per minute in
+simulation). ``depth_coupled_jacobian`` (x_d, y_d, v_c rows with their d/d(d*) terms)
+keeps d* observable through every vision row and does not drift.
 """
 
 from __future__ import annotations
@@ -41,7 +50,7 @@ from typing import Literal
 import numpy as np
 
 from ekf_reference import depth as depth_mod
-from ekf_reference.filter import predict, update_rows
+from ekf_reference.filter import predict, update_rows_inplace
 from ekf_reference.model import (
     TH,
     B,
@@ -114,9 +123,15 @@ class EkfOptions:
     initial_bias_std_radps: float = 0.03
     initial_velocity_std: float = 0.1
     t0_s: float = 0.0
+    # Initial mean (6 or 7 values, (15a) order); None = at rest at the world origin, zero
+    # bias (world frame = initial robot pose) and d* = d_star_m.
+    initial_state: tuple[float, ...] | None = None
 
 
 _POSE_BUFFER_LEN = 1024
+# Lower clamp of the depth estimate [m] (not in the paper): a wild (20) measurement must
+# not drive d_hat <= 0, which would flip or zero the scaling of every vision row.
+D_MIN_M = 0.05
 
 
 class Ekf:
@@ -145,6 +160,12 @@ class Ekf:
             self._x[D] = opt.d_star_m
             p0.append(opt.d_star_std_m)
         self._P = np.diag(np.square(p0))
+        if opt.initial_state is not None:
+            if len(opt.initial_state) != n:
+                raise ValueError(
+                    f"initial_state: expected {n} values, got {len(opt.initial_state)}"
+                )
+            self._x = np.array(opt.initial_state, dtype=float)
         self._d_m = opt.d_star_m  # known depth, or the 1-D KF's estimate
         self._d_var = opt.d_star_std_m**2 if self._depth_kf else 0.0
         self._t = opt.t0_s
@@ -155,6 +176,7 @@ class Ekf:
         self._pose_t: deque[float] = deque(maxlen=_POSE_BUFFER_LEN)
         self._pose_buf: deque[tuple[float, float, float]] = deque(maxlen=_POSE_BUFFER_LEN)
         self._history: list[StateEstimate] = []
+        self._pose_idx = np.ix_([X, Y, TH], [X, Y, TH])
         self._q = (noise.q_omega, noise.q_v, noise.q_bias, noise.q_depth, opt.paper_literal_F)
 
     # ------------------------------------------------------------------ accessors
@@ -202,7 +224,11 @@ class Ekf:
             if y_d is not None and self._depth_kf:
                 d_new, d_var = depth_mod.depth_kf_update(self._d_m, d_var, *y_d)
         if rows:
-            x, P = update_rows(x, P, rows)
+            update_rows_inplace(x, P, rows, x.copy())  # x, P are fresh arrays from predict
+        if self._depth_state and x[D] < D_MIN_M:
+            x[D] = D_MIN_M
+        if self._depth_kf:
+            d_new = max(d_new, D_MIN_M)
         # ---- commit (nothing above mutates self)
         self._x, self._P, self._t = x, P, t
         self._d_m, self._d_var = d_new, d_var
@@ -353,7 +379,6 @@ class Ekf:
         return self._pose_buf[i]
 
     def _make_estimate(self, x: np.ndarray, P: np.ndarray, t_s: float) -> StateEstimate:
-        idx = [X, Y, TH]
         d_m = float(x[D]) if self._depth_state else self._d_m
         d_var = float(P[D, D]) if self._depth_state else self._d_var
         return StateEstimate(
@@ -365,7 +390,7 @@ class Ekf:
             omega_radps=float(x[W]),
             gyro_bias_radps=float(x[B]),
             d_star_m=d_m,
-            P_pose=P[np.ix_(idx, idx)].copy(),
+            P_pose=P[self._pose_idx],  # fancy indexing: a copy
             d_star_var_m2=d_var,
             mode=self._mode,
         )

@@ -70,39 +70,51 @@ def update(
 
 
 def update_rows(x: np.ndarray, P: np.ndarray, rows: list[Row]) -> tuple[np.ndarray, np.ndarray]:
-    """Sequential scalar updates, one per row, in place on copies of x and P.
+    """Sequential scalar updates, one per row; returns new (x, P) (inputs untouched).
 
     Each row's residual is re-evaluated after the previous rows as
     ``z - (hx + H_row (x - x_prior))`` (first order about the prior at which ``hx`` and
     the coefficients were computed), so for sparse linear rows with diagonal R the
     result equals the dense :func:`update` exactly. Angle residuals are wrapped.
     """
-    x = x.copy()
-    P = P.copy()
-    x0 = x.copy()
+    x_new, P_new = x.copy(), P.copy()
+    update_rows_inplace(x_new, P_new, rows, x)
+    return x_new, P_new
+
+
+def update_rows_inplace(x: np.ndarray, P: np.ndarray, rows: list[Row], x_prior: np.ndarray) -> None:
+    """:func:`update_rows` writing into ``x`` and ``P``.
+
+    ``x_prior``: the prior state the rows were linearised at, a different array from
+    ``x`` (read only). P stays bitwise symmetric: the correction is
+    outer(P h', P h') * (1 / S), and P h' is taken as row j of the symmetric P.
+    """
+    first = True
     for r in rows:
         coeffs = r.coeffs
         if len(coeffs) == 1:
             j, c = coeffs[0]
-            PHt = P[:, j] * c
-            pred = r.hx + c * (x[j] - x0[j])
+            PHt = P[j].copy() if c == 1.0 else P[j] * c  # P h' (row j of symmetric P)
+            S = r.var + c * PHt[j]  # S = h P h' + r
+            pred = r.hx if first else r.hx + c * (x[j] - x_prior[j])
         else:
             PHt = np.zeros(x.shape[0])
             pred = r.hx
             for j, c in coeffs:
-                PHt += c * P[:, j]
-                pred += c * (x[j] - x0[j])
-        S = r.var
-        for j, c in coeffs:
-            S += c * PHt[j]  # S = h P h' + r
-        y = r.z - pred
+                PHt += c * P[j]
+                if not first:
+                    pred += c * (x[j] - x_prior[j])
+            S = r.var
+            for j, c in coeffs:
+                S += c * PHt[j]
+        y = r.z - pred  # y = z - h(x)
         if r.angle:
             y = math.remainder(y, 2.0 * math.pi)
-        K = PHt / S  # K = P h' / S
-        x += K * y
-        P -= np.outer(K, PHt)  # P = P - K h P
+        inv_s = 1.0 / S
+        x += PHt * (y * inv_s)  # x = x + K y,  K = P h' / S
+        P -= (PHt[:, None] * PHt) * inv_s  # P = P - K h P
+        first = False
     x[TH] = math.remainder(x[TH], 2.0 * math.pi)
-    return x, 0.5 * (P + P.T)
 
 
 def nees(x_true: np.ndarray, x_est: np.ndarray, P: np.ndarray) -> float:

@@ -14,7 +14,7 @@ of rows into (z, hx, H, R) for the dense (15b) form.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -23,13 +23,13 @@ TH, B, W, X, Y, V, D = 0, 1, 2, 3, 4, 5, 6
 STATE_NAMES = ("theta_rad", "b_omega_radps", "omega_z_radps", "x_r_m", "y_r_m", "v_x_mps", "d_m")
 
 
-@dataclass(frozen=True, slots=True)
-class Row:
+class Row(NamedTuple):
     """One scalar measurement row of (15b).
 
     ``z``: measured value; ``hx``: predicted value h(x); ``coeffs``: the non-zero
     entries (state index, dh/dx_i) of the H row; ``var``: the R entry (a VARIANCE);
-    ``angle``: the residual z - hx is wrapped to (-pi, pi].
+    ``angle``: the residual z - hx is wrapped to (-pi, pi]. (A NamedTuple: cheap to
+    build on the per-sample hot path.)
     """
 
     name: str
@@ -69,7 +69,8 @@ def motion_jacobian(x: np.ndarray, dt_s: float, paper_literal_F: bool = False) -
     step with theta held fixed. Otherwise the true Jacobian of the midpoint model.
     """
     n = x.shape[0]
-    F = np.eye(n)
+    F = np.zeros((n, n))
+    F.flat[:: n + 1] = 1.0  # identity (cheaper than np.eye on the hot path)
     th, w, v = x[TH], x[W], x[V]
     F[TH, W] = dt_s
     if paper_literal_F:

@@ -239,13 +239,14 @@ def replay(
     try:
         for sample in samples:
             if isinstance(sample, ControlCommand):
+                bar.update(1)
+                if truth_last is None:
+                    continue  # nothing to evaluate against yet
                 est = estimator.estimate(sample.t_s)
                 trace.estimates.append(est)
                 trace.commands.append(sample)
-                if truth_last is not None:
-                    _trace_truth(trace, truth_last, path)
-                    recorder.log_estimate(backend, est, truth_last)
-                bar.update(1)
+                _trace_truth(trace, truth_last, path)
+                recorder.log_estimate(backend, est, truth_last)
                 continue
             if isinstance(sample, GroundTruthSample):
                 truth_last = sample

@@ -9,12 +9,15 @@ Conventions of what is logged:
 * One timeline, ``sim_time`` (:data:`TIMELINE`): simulated seconds since the run
   start (``rr.set_time(..., duration=t_s)``). The SDK's wall-clock ``log_time`` and
   ``log_tick`` timelines are disabled. Map, path and series styles are static.
-* World view (``/world``): world frame = initial robot pose, metres, x right, y up
-  as seen from above (REP-103 x forward / y left at t = 0). Trails are logged as
-  one point per sample (never the whole trail again); the blueprint shows ``/world``
-  with a visible time range from -inf to the time cursor, so trails and 2-sigma
-  ellipses accumulate, while ``/world/current`` (heading arrows of every source) is
-  overridden to a short window, i.e. shows only the latest poses.
+* World view (``/world``): world frame = initial robot pose, metres (REP-103: x
+  forward / y left at t = 0). Values are logged in world coordinates; a static
+  ``Transform3D(scale=(1, -1, 1))`` at ``/world`` makes the 2D view (origin ``/``)
+  draw y up, i.e. a top view with counter-clockwise turns drawn counter-clockwise.
+  Trails are logged as one point per sample (never the whole trail again); the
+  blueprint shows ``/world/**`` with a visible time range from -inf to the time
+  cursor, so trails and 2-sigma ellipses accumulate, while ``/world/current``
+  (heading arrows of every source) is overridden to a short window, i.e. shows only
+  the latest poses.
 * Camera view (``/camera``): image pixels (u right, v down), latest-at.
 * Factor graph (``/graph/window``): variables and factors are all nodes; each factor
   node is labelled with its type and joined by undirected edges to its variables.
@@ -48,7 +51,7 @@ import shutil  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import zlib  # noqa: E402
-from collections.abc import Mapping, Sequence  # noqa: E402
+from collections.abc import Callable, Mapping, Sequence  # noqa: E402
 from dataclasses import dataclass, field  # noqa: E402
 from pathlib import Path  # noqa: E402
 from types import MappingProxyType  # noqa: E402
@@ -86,14 +89,32 @@ TEXT_LOG_LEVELS = ("TRACE", "DEBUG", "INFO", "WARN", "ERROR", "CRITICAL")
 
 Rgb = tuple[int, int, int]
 _SOURCE_COLORS: Mapping[str, Rgb] = MappingProxyType(
-    {"truth": (30, 30, 30), "target": (200, 0, 200), "ekf": (230, 120, 0), "smoother": (0, 110, 220)}
+    {
+        "truth": (30, 30, 30),
+        "target": (200, 0, 200),
+        "ekf": (230, 120, 0),
+        "smoother": (0, 110, 220),
+    }
 )
 _PALETTE: tuple[Rgb, ...] = (
-    (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
-    (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207),
-)  # fmt: skip
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
+    (188, 189, 34),
+    (23, 190, 207),
+)
 _KIND_COLORS: Mapping[str, Rgb] = MappingProxyType(
-    {"pose": (31, 119, 180), "velocity": (44, 160, 44), "bias": (255, 127, 14), "depth": (148, 103, 189)}
+    {
+        "pose": (31, 119, 180),
+        "velocity": (44, 160, 44),
+        "bias": (255, 127, 14),
+        "depth": (148, 103, 189),
+    }
 )
 _KIND_ROW = MappingProxyType({"pose": 0.0, "velocity": 1.0, "bias": 2.0, "depth": 3.0})
 _NAME_RE = re.compile(r"^[A-Za-z0-9_\-]+(/[A-Za-z0-9_\-]+)*$")
@@ -107,14 +128,19 @@ Roi = tuple[float, float, float, float]  # (u_min, v_min, u_max, v_max) [px]
 class RecordingOptions:
     """Rates and sizes of a recording. Periods are in simulated seconds (0 = every call).
 
-    Defaults keep a 180 s default run (30 Hz 640x480 camera) near 120 MB: images are
-    JPEG-encoded (``jpeg_quality``) every ``image_every``-th camera frame (chain frames
-    always), optionally downscaled by ``image_scale``.
+    Time series and trails are buffered per entity and sent as columns every
+    ``flush_rows`` rows or ``flush_s`` simulated seconds (a live viewer lags by that).
+    Images are JPEG-encoded (``jpeg_quality``) every ``image_every``-th camera frame
+    (chain frames always), optionally downscaled by ``image_scale``; a token bucket
+    caps the JPEG bytes at ``image_kbytes_per_s`` per simulated second on average (0 =
+    no cap; frames over budget are skipped), so that a 180 s run stays below ~110 MB
+    of images whatever the ceiling texture.
     """
 
     image_every: int = field(default=2, metadata={"ge": 1})
     jpeg_quality: int = field(default=70, metadata={"ge": 1, "le": 100})
     image_scale: float = field(default=1.0, metadata={"gt": 0.0, "le": 1.0})
+    image_kbytes_per_s: float = field(default=600.0, metadata={"ge": 0.0})
     truth_period_s: float = field(default=0.05, metadata={"ge": 0.0})
     trail_period_s: float = field(default=0.0, metadata={"ge": 0.0})
     ellipse_period_s: float = field(default=0.5, metadata={"ge": 0.0})
@@ -122,6 +148,8 @@ class RecordingOptions:
     current_period_s: float = field(default=0.1, metadata={"gt": 0.0})
     chain_marker_s: float = field(default=0.5, metadata={"ge": 0.0})
     truth_match_tol_s: float = field(default=0.05, metadata={"gt": 0.0})
+    flush_rows: int = field(default=256, metadata={"ge": 1})
+    flush_s: float = field(default=1.0, metadata={"ge": 0.0})
     graph_layout: Literal["time", "force"] = "time"
 
     def __post_init__(self) -> None:
@@ -144,6 +172,13 @@ class RecordingOptions:
 def source_color(name: str) -> Rgb:
     """Stable RGB colour of a source (``truth``, ``target``, a back-end name)."""
     return _SOURCE_COLORS.get(name, _PALETTE[zlib.crc32(name.encode()) % len(_PALETTE)])
+
+
+def factor_color(factor_type: str) -> Rgb:
+    """Colour of a factor node: fixed for :data:`FACTOR_TYPES`, hashed otherwise."""
+    if factor_type in FACTOR_TYPES:
+        return _PALETTE[FACTOR_TYPES.index(factor_type) % len(_PALETTE)]
+    return source_color(factor_type)
 
 
 def covariance_ellipse_xy(
@@ -231,7 +266,9 @@ def graph_drawing(
     positions = None
     if layout == "time":
         col_x, row_y = 100.0, 120.0
-        pose_t = sorted(t_of[k] for k in var_keys if kind_of[k] == "pose" and math.isfinite(t_of[k]))
+        pose_t = sorted(
+            t_of[k] for k in var_keys if kind_of[k] == "pose" and math.isfinite(t_of[k])
+        )
         pose_t_arr = np.asarray(pose_t) if pose_t else np.zeros(1)
         n_col = len(pose_t_arr)
         var_xy: dict[str, np.ndarray] = {}
@@ -256,8 +293,7 @@ def graph_drawing(
         node_ids=var_keys + factor_ids,
         labels=var_keys + factor_types,
         colors=[_KIND_COLORS[kind_of[k]] for k in var_keys]
-        + [source_color(f) if f not in FACTOR_TYPES else _PALETTE[FACTOR_TYPES.index(f)]
-           for f in factor_types],  # fmt: skip
+        + [factor_color(f) for f in factor_types],
         radii=[9.0] * len(var_keys) + [5.0] * len(factor_ids),
         positions=positions,
         edges=[(fid, k) for fid, keys in zip(factor_ids, factor_keys, strict=True) for k in keys],
@@ -345,9 +381,12 @@ def read_component(path: str | Path, entity_path: str, column: str) -> list:
 # --------------------------------------------------------------------------- blueprint
 
 
-def default_blueprint() -> rrb.Blueprint:
+def default_blueprint(options: RecordingOptions | None = None) -> rrb.Blueprint:
     """World + events on the left; camera and factor graph over tabs of time series on
-    the right. The world view accumulates history (trails, ellipses) up to the cursor."""
+    the right. The world view (origin ``/``, contents ``/world/**``, so that the static
+    y-flip logged at ``/world`` shows y up) accumulates history (trails, ellipses) up to
+    the cursor; ``/world/current`` shows only the last 1.5 ``current_period_s``."""
+    options = options or RecordingOptions()
     everything = rrb.VisibleTimeRange(
         TIMELINE,
         start=rrb.TimeRangeBoundary.infinite(),
@@ -357,26 +396,28 @@ def default_blueprint() -> rrb.Blueprint:
         [
             rrb.VisibleTimeRange(
                 TIMELINE,
-                start=rrb.TimeRangeBoundary.cursor_relative(seconds=-0.15),
+                start=rrb.TimeRangeBoundary.cursor_relative(
+                    seconds=-1.5 * options.current_period_s
+                ),
                 end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0),
             )
         ]
     )
     world = rrb.Spatial2DView(
-        origin="/world", name="World (top view, m)", time_ranges=everything,
+        origin="/",
+        contents="/world/**",
+        name="World (top view, m)",
+        time_ranges=everything,
         overrides={"/world/current": latest},
-    )  # fmt: skip
+    )
 
     def series(quantity: str, title: str) -> rrb.TimeSeriesView:
         return rrb.TimeSeriesView(origin=f"/series/{quantity}", name=title)
 
     known = ("position_error_m", "heading_error_rad", "depth_m", "gyro_bias_radps")
     known += ("features_tracked", "latency_ms")
-    other = rrb.TimeSeriesView(
-        origin="/series",
-        contents=["$origin/**"] + [f"- /series/{q}/**" for q in known] + ["- /series/" + known[4]],
-        name="Other",
-    )
+    excluded = [f"- /series/{q}" for q in known] + [f"- /series/{q}/**" for q in known]
+    other = rrb.TimeSeriesView(origin="/series", contents=["$origin/**", *excluded], name="Other")
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
@@ -432,20 +473,28 @@ class NullRecorder:
     """Recording off: every hook is a no-op (same signatures as :class:`Recorder`)."""
 
     enabled = False
+    path: Path | None = None
+    spawned = False
+    spawn_message = ""
 
     def log_map(self, walls, regions=()) -> None: ...
     def log_path(self, points_xy, t_s: float | None = None) -> None: ...
     def log_truth(self, truth: GroundTruthSample, *, name: str = "truth") -> None: ...
-    def log_target(self, t_s: float, x_m: float, y_m: float) -> None: ...
+    def log_target(self, t_s: float, x_m: float, y_m: float, *, name: str = "target") -> None: ...
     def log_estimate(
         self, backend: str, est: StateEstimate, truth: GroundTruthSample | None = None
     ) -> None: ...
     def log_depth_truth(self, t_s: float, d_star_m: float, *, name: str = "truth") -> None: ...
     def log_camera(
-        self, t_s: float, image: np.ndarray, points_by_set: Mapping[int, np.ndarray],
-        inner_roi: Roi | None = None, outer_roi: Roi | None = None,
-        chain_event: bool = False, anchor_id: int | None = None,
-    ) -> None: ...  # fmt: skip
+        self,
+        t_s: float,
+        image: np.ndarray,
+        points_by_set: Mapping[int, np.ndarray],
+        inner_roi: Roi | None = None,
+        outer_roi: Roi | None = None,
+        chain_event: bool = False,
+        anchor_id: int | None = None,
+    ) -> None: ...
     def wants_graph(self, t_s: float) -> bool:
         return False
 
@@ -454,10 +503,467 @@ class NullRecorder:
 
     def log_scalar(self, name: str, t_s: float, value: float) -> None: ...
     def log_event(self, t_s: float, text: str, level: str = "INFO") -> None: ...
+    def flush(self) -> None: ...
     def close(self) -> None: ...
 
-    def __enter__(self):
+    def __enter__(self) -> NullRecorder:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class Recorder:
+    """Writes a Rerun recording of one run; see the module docstring for the layout.
+
+    Build with :meth:`create`. Hooks may be called at any rate: decimation to the
+    rates of :class:`RecordingOptions` happens here, per source, on simulated time.
+    Times must be finite; hooks validate their inputs and raise ValueError naming
+    the argument. Not thread-safe (one caller, the pipeline loop).
+    """
+
+    enabled = True
+
+    def __init__(self, stream: rr.RecordingStream, path: Path, options: RecordingOptions):
+        self._rec = stream
+        self.path = path
+        self.options = options
+        self._next_due: dict[str, float] = {}
+        self._buffers: dict[str, tuple[list[float], list]] = {}
+        self._t_s = 0.0
+        self._t_set_s: float | None = None
+        self._rois: dict[str, tuple[float, ...] | None] = {}
+        self._current: dict[str, tuple[float, float, float]] = {}
+        self._modes: dict[str, EstimatorMode] = {}
+        self._camera_calls = 0
+        self._image_tokens_b = 0.0
+        self._image_token_t_s: float | None = None
+        self._chain_clear_at_s: float | None = None
+        self._closed = False
+        self.spawned = False
+        self.spawn_message = ""
+
+    @classmethod
+    def create(
+        cls,
+        path: str | Path,
+        *,
+        spawn: bool = False,
+        app_id: str = "graphnav",
+        recording_name: str | None = None,
+        options: RecordingOptions | None = None,
+    ) -> Recorder:
+        """Open ``path`` (parent directories created) for writing, with the default
+        blueprint. With ``spawn``, also open a viewer when one is installed and a
+        display exists; otherwise log a warning saying why and only write the file
+        (``spawned`` / ``spawn_message`` tell the caller)."""
+        path = Path(path)
+        if path.suffix != ".rrd":
+            raise ValueError(f"recording path {path}: must end in .rrd")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        stream = rr.RecordingStream(app_id, send_properties=True)
+        stream.set_log_time_enabled(False)
+        stream.set_log_tick_enabled(False)
+        recorder = cls(stream, path, options or RecordingOptions())
+        blueprint = default_blueprint(recorder.options)
+        if spawn:
+            ok, reason = viewer_status(os.environ, sys.platform, rerun_cli_path())
+            if ok:
+                try:
+                    stream.spawn(connect=False)
+                    stream.set_sinks(rr.GrpcSink(), rr.FileSink(path), default_blueprint=blueprint)
+                    recorder.spawned = True
+                except Exception as err:  # any viewer failure: fall back to the file
+                    reason = f"spawning the viewer failed: {err}"
+            recorder.spawn_message = (
+                "Rerun viewer spawned" if recorder.spawned else f"not spawning a viewer: {reason}"
+            )
+            if not recorder.spawned:
+                log.warning("%s; writing %s only", recorder.spawn_message, path)
+        if not recorder.spawned:
+            stream.save(path, default_blueprint=blueprint)
+        if recording_name:
+            stream.send_recording_name(recording_name)
+        # Display only: 2D views draw y down; mirror the world so that y (left) points up.
+        stream.log("world", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
+        return recorder
+
+    # ------------------------------------------------------------------ internals
+
+    def _due(self, key: str, t_s: float, period_s: float) -> bool:
+        """True (and re-arm) when ``t_s`` reached the next slot of ``key``."""
+        if t_s < self._next_due.get(key, -math.inf):
+            return False
+        self._next_due[key] = t_s + period_s
+        return True
+
+    def _time(self, what: str, t_s: float) -> None:
+        """Validate ``t_s`` and make it the time of the following logs and buffer rows."""
+        if not math.isfinite(t_s):
+            raise ValueError(f"{what}: time t_s = {t_s!r} is not finite")
+        self._t_s = float(t_s)
+
+    def _log(self, entity: str, *archetypes: object) -> None:
+        """Log at the current time (``set_time`` only when it changed)."""
+        if self._t_s != self._t_set_s:
+            self._rec.set_time(TIMELINE, duration=self._t_s)
+            self._t_set_s = self._t_s
+        self._rec.log(entity, *archetypes)
+
+    def _buffer(
+        self, entity: str, value: float | tuple[float, float], style: Callable[[], object]
+    ) -> None:
+        """Append one row (scalar or 2D point) at the current time to ``entity``'s column
+        buffer, logging ``style()`` statically the first time; flushed with send_columns."""
+        buf = self._buffers.get(entity)
+        if buf is None:
+            self._rec.log(entity, style(), static=True)
+            buf = self._buffers[entity] = ([], [])
+        times, values = buf
+        times.append(self._t_s)
+        values.append(value)
+        if len(times) >= self.options.flush_rows or self._t_s - times[0] >= self.options.flush_s:
+            self._flush(entity)
+
+    def _flush(self, entity: str) -> None:
+        times, values = self._buffers[entity]
+        if not times:
+            return
+        index = [rr.TimeColumn(TIMELINE, duration=np.asarray(times))]
+        if isinstance(values[0], tuple):
+            columns = rr.Points2D.columns(positions=np.asarray(values, float))
+        else:
+            columns = rr.Scalars.columns(scalars=np.asarray(values, float))
+        self._rec.send_columns(entity, indexes=index, columns=columns)
+        times.clear()
+        values.clear()
+
+    def _series(self, entity: str, value: float, color: Rgb, label: str) -> None:
+        self._buffer(entity, float(value), lambda: rr.SeriesLines(colors=[color], names=[label]))
+
+    def _trail(self, entity: str, x_m: float, y_m: float, color: Rgb, radius_m: float) -> None:
+        style = lambda: rr.Points2D.from_fields(colors=[color], radii=[radius_m])  # noqa: E731
+        self._buffer(entity, (float(x_m), float(y_m)), style)
+
+    def _update_current(self, source: str, t_s: float, x: float, y: float, theta: float) -> None:
+        self._current[source] = (x, y, theta)
+        if not self._due("current", t_s, self.options.current_period_s):
+            return
+        names = list(self._current)
+        pose = np.array([self._current[n] for n in names], float)
+        length_m = 0.3
+        vectors = length_m * np.stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])], axis=1)
+        self._log(
+            "world/current",
+            rr.Arrows2D(
+                origins=pose[:, :2],
+                vectors=vectors,
+                colors=[source_color(n.split("/")[-1]) for n in names],
+                labels=names,
+                radii=0.015,
+            ),
+        )
+
+    # ------------------------------------------------------------------ static scene
+
+    def log_map(self, walls, regions=()) -> None:
+        """Walls as segments ``((x0, y0), (x1, y1))`` [m] (any (N, 2, 2) array-like) and
+        forbidden regions as polygons, each (K, 2) [m] (closed here). Static."""
+        segs = np.asarray(walls, float).reshape(-1, 2, 2) if len(walls) else np.zeros((0, 2, 2))
+        if not np.all(np.isfinite(segs)):
+            raise ValueError("log_map: walls hold non-finite coordinates")
+        self._rec.log(
+            "world/walls", rr.LineStrips2D(segs, colors=[(0, 0, 0)], radii=0.03), static=True
+        )
+        polys = []
+        for i, region in enumerate(regions):
+            poly = np.asarray(region, float)
+            if poly.ndim != 2 or poly.shape[1] != 2 or len(poly) < 3 or not np.isfinite(poly).all():
+                raise ValueError(f"log_map: region {i} must be a finite (K>=3, 2) polygon")
+            polys.append(np.vstack([poly, poly[:1]]))
+        self._rec.log(
+            "world/regions",
+            rr.LineStrips2D(
+                polys, colors=[(220, 40, 40)], radii=0.02, labels=["forbidden"] * len(polys)
+            ),
+            static=True,
+        )
+
+    def log_path(self, points_xy, t_s: float | None = None) -> None:
+        """The intended path, (N, 2) world points [m]; static unless ``t_s`` (re-plan)."""
+        pts = np.asarray(points_xy, float)
+        if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2 or not np.isfinite(pts).all():
+            raise ValueError(f"log_path: expected finite (N>=2, 2) points, got shape {pts.shape}")
+        strip = rr.LineStrips2D([pts], colors=[(120, 120, 120)], radii=0.01, labels=["path"])
+        if t_s is None:
+            self._rec.log("world/path", strip, static=True)
+        else:
+            self._time("log_path", t_s)
+            self._log("world/path", strip)
+
+    # ------------------------------------------------------------------ world + series
+
+    def log_truth(self, truth: GroundTruthSample, *, name: str = "truth") -> None:
+        """Ground truth: trail point (every ``truth_period_s``), gyro-bias truth series,
+        heading arrow in ``/world/current``. ``name`` separates several truths (closed-loop
+        compare: one robot per back-end, e.g. ``truth_ekf``)."""
+        _check_name("truth name", name)
+        t_s = truth.t_s
+        self._time("log_truth", t_s)
+        if not self._due(f"truth/{name}", t_s, self.options.truth_period_s):
+            return
+        color = source_color(name)
+        self._trail(f"world/{name}/trail", truth.x_m, truth.y_m, color, 0.02)
+        self._series(f"series/gyro_bias_radps/{name}", truth.gyro_bias_radps, color, name)
+        self._update_current(name, t_s, truth.x_m, truth.y_m, truth.theta_rad)
+
+    def log_target(self, t_s: float, x_m: float, y_m: float, *, name: str = "target") -> None:
+        """The controller's virtual target point on the path [m] (a trail at
+        ``/world/<name>/trail``; ``name`` as for :meth:`log_truth`)."""
+        _check_name("target name", name)
+        self._time("log_target", t_s)
+        self._trail(f"world/{name}/trail", x_m, y_m, source_color(name), 0.015)
+
+    def log_estimate(
+        self, backend: str, est: StateEstimate, truth: GroundTruthSample | None = None
+    ) -> None:
+        """One back-end estimate: trail point, 2-sigma ellipse of P_pose[:2, :2] every
+        ``ellipse_period_s``, bias and depth series, and, with ``truth`` (at est.t_s within
+        ``truth_match_tol_s``), position/heading error series. A change of ``est.mode``
+        is logged as a WARN event."""
+        _check_name("backend", backend)
+        t_s = est.t_s
+        if truth is not None and abs(truth.t_s - t_s) > self.options.truth_match_tol_s:
+            raise ValueError(
+                f"log_estimate({backend}): truth at t={truth.t_s:.4f} s does not match the "
+                f"estimate at t={t_s:.4f} s (tolerance {self.options.truth_match_tol_s} s)"
+            )
+        self._time(f"log_estimate({backend})", t_s)
+        color = source_color(backend)
+        base = f"world/estimate/{backend}"
+        if self._due(f"trail/{backend}", t_s, self.options.trail_period_s):
+            self._trail(f"{base}/trail", est.x_m, est.y_m, color, 0.015)
+        P_xy = np.asarray(est.P_pose, float)[:2, :2]
+        if np.isfinite(P_xy).all() and self._due(
+            f"ellipse/{backend}", t_s, self.options.ellipse_period_s
+        ):
+            outline = covariance_ellipse_xy(np.array([est.x_m, est.y_m]), P_xy)
+            self._log(f"{base}/ellipse", rr.LineStrips2D([outline], colors=[color], radii=0.005))
+        if truth is not None:
+            pos_err_m, heading_err_rad = pose_errors(est, truth)
+            self._series(f"series/position_error_m/{backend}", pos_err_m, color, backend)
+            self._series(f"series/heading_error_rad/{backend}", heading_err_rad, color, backend)
+        self._series(f"series/gyro_bias_radps/{backend}", est.gyro_bias_radps, color, backend)
+        self._series(f"series/depth_m/{backend}", est.d_star_m, color, backend)
+        previous = self._modes.get(backend)
+        self._modes[backend] = est.mode
+        if previous is not None and previous != est.mode:
+            self.log_event(t_s, f"{backend}: mode {previous.value} -> {est.mode.value}", "WARN")
+        self._update_current(f"estimate/{backend}", t_s, est.x_m, est.y_m, est.theta_rad)
+
+    def log_depth_truth(self, t_s: float, d_star_m: float, *, name: str = "truth") -> None:
+        """True ceiling depth d* [m] (plot beside the estimates in ``/series/depth_m``)."""
+        _check_name("truth name", name)
+        self._time("log_depth_truth", t_s)
+        self._series(f"series/depth_m/{name}", d_star_m, source_color("truth"), name)
+
+    # ------------------------------------------------------------------ camera
+
+    def log_camera(
+        self,
+        t_s: float,
+        image: np.ndarray,
+        points_by_set: Mapping[int, np.ndarray],
+        inner_roi: Roi | None = None,
+        outer_roi: Roi | None = None,
+        chain_event: bool = False,
+        anchor_id: int | None = None,
+    ) -> None:
+        """One camera frame. ``image`` (H, W) or (H, W, 3) uint8 [grey / RGB];
+        ``points_by_set`` feature-set id -> (N, 2) tracked points (u, v) [px]; ROIs as
+        (u_min, v_min, u_max, v_max) [px]. The image and overlays are logged every
+        ``image_every``-th call and on every chain event (JPEG, ``jpeg_quality``);
+        ``/series/features_tracked`` every call. A chain event shows a marker for
+        ``chain_marker_s`` and logs an INFO event (``anchor_id`` = the new set)."""
+        img = np.asarray(image)
+        if img.dtype != np.uint8 or not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] == 3)):
+            raise ValueError(
+                f"log_camera: image must be uint8 (H, W) or (H, W, 3), got {img.dtype} {img.shape}"
+            )
+        sets = {}
+        for set_id, pts in points_by_set.items():
+            arr = np.asarray(pts, float)
+            if arr.size == 0:
+                arr = np.zeros((0, 2))
+            elif arr.ndim != 2 or arr.shape[1] != 2:
+                raise ValueError(
+                    f"log_camera: points of feature set {set_id} must be (N, 2) px, got {arr.shape}"
+                )
+            sets[int(set_id)] = arr
+        inner, outer = _check_roi("inner_roi", inner_roi), _check_roi("outer_roi", outer_roi)
+        self._time("log_camera", t_s)
+        n_tracked = sum(len(p) for p in sets.values())
+        self._series("series/features_tracked", n_tracked, (60, 60, 60), "features tracked")
+        if chain_event:
+            new = "" if anchor_id is None else f" -> feature set {anchor_id}"
+            self.log_event(t_s, f"chain event{new}", "INFO")
+        call, self._camera_calls = self._camera_calls, self._camera_calls + 1
+        if self._chain_clear_at_s is not None and t_s >= self._chain_clear_at_s:
+            self._log("camera/chain", rr.Clear(recursive=False))
+            self._chain_clear_at_s = None
+        budget_bps = 1000.0 * self.options.image_kbytes_per_s
+        if budget_bps > 0.0:  # token bucket: starts with 1 s of budget, saves up at most 2 s
+            if self._image_token_t_s is None:
+                self._image_token_t_s, self._image_tokens_b = t_s, budget_bps
+            dt_s = max(0.0, t_s - self._image_token_t_s)
+            self._image_token_t_s = t_s
+            self._image_tokens_b = min(self._image_tokens_b + budget_bps * dt_s, 2.0 * budget_bps)
+        if not chain_event and (
+            call % self.options.image_every != 0
+            or (budget_bps > 0.0 and self._image_tokens_b < 0.0)
+        ):
+            return
+        h, w = img.shape[:2]
+        scale = self.options.image_scale
+        if scale != 1.0:
+            img = cv2.resize(
+                img,
+                (max(1, round(w * scale)), max(1, round(h * scale))),
+                interpolation=cv2.INTER_AREA,
+            )
+        bgr = img if img.ndim == 2 else img[:, :, ::-1]
+        ok, jpeg = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, self.options.jpeg_quality])
+        if not ok:
+            raise RuntimeError(f"log_camera: JPEG encoding failed at t={t_s:.4f} s")
+        self._image_tokens_b -= jpeg.nbytes
+        self._log("camera/image", rr.EncodedImage(contents=jpeg.tobytes(), media_type="image/jpeg"))
+        if scale != 1.0:  # the image is smaller; keep overlays in its pixel frame
+            sets = {k: v * scale for k, v in sets.items()}
+            inner = None if inner is None else inner * scale
+            outer = None if outer is None else outer * scale
+        ids = sorted(sets)
+        pts = np.concatenate([sets[i] for i in ids]) if ids else np.zeros((0, 2))
+        colors = [_PALETTE[i % len(_PALETTE)] for i in ids for _ in range(len(sets[i]))]
+        class_ids = [i for i in ids for _ in range(len(sets[i]))]
+        self._log(
+            "camera/features", rr.Points2D(pts, colors=colors, class_ids=class_ids, radii=2.0)
+        )
+        for name, roi, color in (("inner", inner, (0, 200, 0)), ("outer", outer, (230, 200, 0))):
+            key = None if roi is None else tuple(roi.tolist())
+            if name in self._rois and self._rois[name] == key:
+                continue  # unchanged ROI: latest-at keeps showing it
+            self._rois[name] = key
+            if roi is None:
+                self._log(f"camera/roi/{name}", rr.Clear(recursive=False))
+            else:
+                self._log(
+                    f"camera/roi/{name}",
+                    rr.Boxes2D(
+                        mins=[roi[:2]],
+                        sizes=[roi[2:] - roi[:2]],
+                        colors=[color],
+                        labels=[f"{name} ROI"],
+                    ),
+                )
+        if chain_event:
+            hs, ws = img.shape[:2]
+            label = "CHAIN" if anchor_id is None else f"CHAIN -> set {anchor_id}"
+            self._log(
+                "camera/chain",
+                rr.Boxes2D(
+                    mins=[[2, 2]],
+                    sizes=[[ws - 4, hs - 4]],
+                    colors=[(255, 0, 0)],
+                    labels=[label],
+                    radii=3.0,
+                ),
+            )
+            self._chain_clear_at_s = t_s + self.options.chain_marker_s
+
+    # ------------------------------------------------------------------ factor graph
+
+    def wants_graph(self, t_s: float) -> bool:
+        """Whether :meth:`log_graph` at ``t_s`` would log (check before building a
+        snapshot); does not consume the slot."""
+        return t_s >= self._next_due.get("graph", -math.inf)
+
+    def log_graph(self, t_s: float, nodes: Sequence[Node], edges: Sequence[Edge]) -> bool:
+        """The smoother's current window (``graph_snapshot()``): ``nodes`` = (key, kind,
+        t_s), ``edges`` = (factor type, keys). Logged every ``graph_period_s``; returns
+        whether it was logged. Validated as in :func:`graph_drawing`."""
+        if not math.isfinite(t_s):
+            raise ValueError(f"log_graph: time t_s = {t_s!r} is not finite")
+        if not self.wants_graph(t_s):
+            return False
+        drawing = graph_drawing(nodes, edges, self.options.graph_layout)
+        self._due("graph", t_s, self.options.graph_period_s)
+        self._time("log_graph", t_s)
+        self._log(
+            "graph/window",
+            rr.GraphNodes(
+                drawing.node_ids,
+                positions=drawing.positions,
+                labels=drawing.labels,
+                colors=drawing.colors,
+                radii=drawing.radii,
+                show_labels=True,
+            ),
+            rr.GraphEdges(drawing.edges, graph_type="undirected"),
+        )
+        return True
+
+    # ------------------------------------------------------------------ misc
+
+    def log_scalar(self, name: str, t_s: float, value: float) -> None:
+        """A time series ``/series/<name>``, e.g. ``latency_ms/ekf`` (its last part
+        picks the colour when it names a source)."""
+        _check_name("scalar name", name)
+        self._time(f"log_scalar({name})", t_s)
+        last = name.split("/")[-1]
+        self._series(f"series/{name}", value, source_color(last), last)
+
+    def log_event(self, t_s: float, text: str, level: str = "INFO") -> None:
+        """A text-log line in ``/events``; ``level`` one of :data:`TEXT_LOG_LEVELS`."""
+        if level not in TEXT_LOG_LEVELS:
+            raise ValueError(f"log_event: level {level!r} not in {TEXT_LOG_LEVELS}")
+        self._time("log_event", t_s)
+        self._log("events", rr.TextLog(text, level=level))
+
+    def flush(self) -> None:
+        """Send all buffered rows (series, trails) now."""
+        for entity in self._buffers:
+            self._flush(entity)
+        self._rec.flush()
+
+    def close(self) -> None:
+        """Flush everything to the file (and viewer) and detach. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        self.flush()
+        self._rec.disconnect()
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+RunRecorder = Recorder | NullRecorder  # what the pipeline holds
+
+
+def open_recorder(
+    path: str | Path | None,
+    *,
+    spawn: bool = False,
+    app_id: str = "graphnav",
+    recording_name: str | None = None,
+    options: RecordingOptions | None = None,
+) -> RunRecorder:
+    """:meth:`Recorder.create` for a path, :class:`NullRecorder` for None (recording off)."""
+    if path is None:
+        return NullRecorder()
+    return Recorder.create(
+        path, spawn=spawn, app_id=app_id, recording_name=recording_name, options=options
+    )

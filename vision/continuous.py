@@ -133,7 +133,48 @@ def estimate_velocity_known_normal(
     Returns:
         omega (3,) = w [rad/s], v_over_d (3,) = v / d [1/s], camera frame.
     """
-    x, u = _check_xu(x, u, 3)
+    A, b = _known_normal_system(*_check_xu(x, u, 3), n)
+    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
+    return sol[:3], sol[3:]
+
+
+def estimate_velocity_planar(
+    x: np.ndarray, u: np.ndarray, n: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Known-normal least squares restricted to planar motion: w || n, v/d _|_ n.
+
+    For a level camera on a ground robot under a level ceiling the only rotation is
+    about the plane normal and the translation is parallel to the plane. Imposing this
+    (3 unknowns: w along n, v/d in the plane) removes the near-ambiguity between
+    translation parallel to the image and rotation about a parallel axis, which in a
+    ~65 deg field of view amplifies flow noise into v/d. A deviation from the paper
+    (which decomposes the general Hc, Section II-D); selected by
+    ``[vision] continuous_method = "planar"``.
+
+    Returns:
+        omega (3,) = w [rad/s], v_over_d (3,) = v / d [1/s], camera frame.
+    """
+    x, u = _check_xu(x, u, 2)
+    n = np.asarray(n, dtype=float)
+    n = n / np.linalg.norm(n)
+    A, b = _known_normal_system(x, u, n)
+    # Orthonormal basis of the plane orthogonal to n.
+    e = np.eye(3)[int(np.argmin(np.abs(n)))]
+    b1 = np.cross(n, e)
+    b1 /= np.linalg.norm(b1)
+    b2 = np.cross(n, b1)
+    C = np.zeros((6, 3))
+    C[:3, 0] = n
+    C[3:, 1], C[3:, 2] = b1, b2
+    sol, *_ = np.linalg.lstsq(A @ C, b, rcond=None)
+    full = C @ sol
+    return full[:3], full[3:]
+
+
+def _known_normal_system(
+    x: np.ndarray, u: np.ndarray, n: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Stacked (2N, 6) design matrix and (2N,) right side of the known-normal flow model."""
     n = np.asarray(n, dtype=float)
     n = n / np.linalg.norm(n)
     N = x.shape[0]
@@ -143,6 +184,4 @@ def estimate_velocity_known_normal(
     P[:, :, 2] = -x[:, :2]
     M = np.concatenate([-_skew_batch(x), (x @ n)[:, None, None] * np.eye(3)[None]], axis=2)
     A = np.einsum("jab,jbc->jac", P, M).reshape(-1, 6)
-    b = u[:, :2].reshape(-1)
-    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
-    return sol[:3], sol[3:]
+    return A, u[:, :2].reshape(-1)

@@ -55,6 +55,7 @@ from vision.continuous import (
     decompose_continuous,
     estimate_continuous_homography,
     estimate_velocity_known_normal,
+    estimate_velocity_planar,
 )
 from vision.homography import (
     collinearity_ratio,
@@ -66,9 +67,9 @@ from vision.homography import (
 from vision.params import VisionParams
 from vision.tracker import (
     Rect,
-    build_pyramid,
     detect_corners,
     inside,
+    refine_against_anchor,
     roi_rects,
     track_forward_backward,
 )
@@ -135,7 +136,8 @@ class Frontend:
         self.R_robot_camera = np.asarray(R_robot_camera, dtype=float)
         self.debug = FrontendDebug(inner_roi_px=self.inner_roi_px, outer_roi_px=self.outer_roi_px)
         # State.
-        self._prev_pyr: list[np.ndarray] | None = None
+        self._prev_img: np.ndarray | None = None
+        self._anchor_img: np.ndarray | None = None
         self._prev_t_s = -math.inf
         self._anchor_px = np.zeros((0, 2), np.float32)  # set's points in the anchor frame
         self._cur_px = np.zeros((0, 2), np.float32)  # same points in the previous frame
@@ -143,7 +145,6 @@ class Frontend:
         self._anchor_t_s = _NAN
         self._anchor_world: Pose2 = (0.0, 0.0, 0.0)
         self._last_world: Pose2 = (0.0, 0.0, 0.0)  # last valid chained pose
-        self._in_gap = False  # set lost since the last valid pose
 
     # -- public ------------------------------------------------------------------------
 
@@ -238,6 +239,8 @@ class Frontend:
         if self.params.continuous_method == "general":
             Hc = estimate_continuous_homography(x_mid, u)
             omega_c, vt_c = decompose_continuous(Hc, N_CEILING_CAM)
+        elif self.params.continuous_method == "planar":
+            omega_c, vt_c = estimate_velocity_planar(x_mid, u, N_CEILING_CAM)
         else:
             omega_c, vt_c = estimate_velocity_known_normal(x_mid, u, N_CEILING_CAM)
         return _Quality(True), robot_velocity_from_camera(omega_c, vt_c, self.R_robot_camera)
@@ -252,9 +255,8 @@ class Frontend:
         problem = self._geometry_problem(cur_px, p.min_features)
         if problem:
             return _Quality(False, problem), nan3, all_in, _NAN, _NAN
-        fit = fit_homography(
-            anchor_px, cur_px, self.K, p.ransac_threshold_px, _HOMOGRAPHY_METHODS[p.homography_method]
-        )
+        method = _HOMOGRAPHY_METHODS[p.homography_method]
+        fit = fit_homography(anchor_px, cur_px, self.K, p.ransac_threshold_px, method)
         q = _Quality(True)
         if fit.inlier_ratio < p.min_inlier_ratio:
             q = _Quality(False, f"low inlier ratio ({fit.inlier_ratio:.2f} < {p.min_inlier_ratio})")
@@ -273,34 +275,43 @@ class Frontend:
         rel = relative_robot_pose(R, t_over_d, self.R_robot_camera)
         return q, rel, fit.inlier_mask, fit.inlier_ratio, fit.reproj_rms_px
 
-    def _start_anchor(self, pts_px: np.ndarray, t_s: float, world: Pose2, after_gap: bool) -> None:
+    def _start_anchor(
+        self, image: np.ndarray, pts_px: np.ndarray, t_s: float, world: Pose2, after_gap: bool
+    ) -> None:
         if after_gap and self.anchor_pose_callback is not None:
             seeded = self.anchor_pose_callback(t_s)
             if seeded is not None:
                 world = (float(seeded[0]), float(seeded[1]), float(seeded[2]))
         self._anchor_id += 1
         self._anchor_t_s = t_s
+        self._anchor_img = image
         self._anchor_px = pts_px.copy()
         self._cur_px = pts_px.copy()
         self._anchor_world = world
         self._last_world = world
-        self._in_gap = False
         self.debug.chain_event = True
         self.debug.new_anchor_after_gap = after_gap
         self.debug.points_px[self._anchor_id] = pts_px.copy()
 
     def _process(self, image: np.ndarray, t_s: float) -> VisionSample:
         p = self.params
-        pyr = build_pyramid(image, p)
-        have_set = self._prev_pyr is not None and self._cur_px.shape[0] > 0
+        have_set = self._prev_img is not None and self._cur_px.shape[0] > 0
         vel_q, vel = _Quality(False, "no previous frame"), (_NAN, _NAN, _NAN)
         pose_q, rel = _Quality(False, "no feature set (texture-less view?)"), (_NAN, _NAN, _NAN)
         world: Pose2 = (_NAN, _NAN, _NAN)
         ratio, rms, n = _NAN, _NAN, 0
 
         if have_set:
-            new_px, keep, _ = track_forward_backward(self._prev_pyr, pyr, self._cur_px, p)
+            method = _HOMOGRAPHY_METHODS[p.homography_method]
+            new_px, keep, _ = track_forward_backward(self._prev_img, image, self._cur_px, p)
             prev_px, cur_px, anchor_px = self._cur_px[keep], new_px[keep], self._anchor_px[keep]
+            if p.anchor_refine and not self._geometry_problem(cur_px, p.min_features):
+                fit0 = fit_homography(anchor_px, cur_px, self.K, p.ransac_threshold_px, method)
+                cur_px, ok = refine_against_anchor(
+                    self._anchor_img, image, anchor_px, cur_px, fit0.G_px, p
+                )
+                ok &= fit0.inlier_mask
+                prev_px, cur_px, anchor_px = prev_px[ok], cur_px[ok], anchor_px[ok]
             pose_q, rel, inl, ratio, rms = self._pose(anchor_px, cur_px)
             if pose_q.valid:  # drop drifting points: outliers of the anchor homography
                 prev_px, cur_px, anchor_px = prev_px[inl], cur_px[inl], anchor_px[inl]
@@ -312,9 +323,6 @@ class Frontend:
             self.debug.points_px[self._anchor_id] = cur_px.copy()
             if n < p.min_features:  # set lost: retry detection every frame from now on
                 self._anchor_px = self._cur_px = np.zeros((0, 2), np.float32)
-                self._in_gap = True
-        elif self._anchor_id >= 0:
-            self._in_gap = True
 
         has_set_now = self._cur_px.shape[0] > 0
         roi_exit = has_set_now and not bool(np.all(inside(self._cur_px, self.outer_roi_px)))
@@ -326,10 +334,10 @@ class Frontend:
             if not geometry:
                 first = self._anchor_id < 0
                 if pose_q.valid:
-                    self._start_anchor(new_pts, t_s, world, after_gap=False)
+                    self._start_anchor(image, new_pts, t_s, world, after_gap=False)
                 else:
                     base = (0.0, 0.0, 0.0) if first else self._last_world
-                    self._start_anchor(new_pts, t_s, base, after_gap=not first)
+                    self._start_anchor(image, new_pts, t_s, base, after_gap=not first)
                     world = self._anchor_world
                     pose_q, ratio, rms = _Quality(True), 1.0, 0.0
                 rel = (0.0, 0.0, 0.0)
@@ -338,7 +346,7 @@ class Frontend:
             elif not has_set_now:
                 pose_q = _Quality(False, f"no feature set: detection found {geometry}")
 
-        self._prev_pyr, self._prev_t_s = pyr, t_s
+        self._prev_img, self._prev_t_s = image, t_s
         reasons = []
         if not pose_q.valid:
             reasons.append(f"pose: {pose_q.reason}")

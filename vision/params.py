@@ -29,22 +29,28 @@ class VisionParams:
     max_features: int = field(default=200, metadata={"ge": 4})
     quality_level: float = field(default=0.01, metadata={"gt": 0.0, "lt": 1.0})
     min_distance_px: float = field(default=8.0, metadata={"gt": 0.0})
-    lk_window_px: int = field(default=21, metadata={"ge": 5})
-    lk_max_level: int = field(default=3, metadata={"ge": 0})
+    lk_window_px: int = field(default=15, metadata={"ge": 5})
+    lk_max_level: int = field(default=2, metadata={"ge": 0})
     fb_max_error_px: float = field(default=1.0, metadata={"gt": 0.0})
     min_features: int = field(default=12, metadata={"ge": 4})
     min_inlier_ratio: float = field(default=0.5, metadata={"ge": 0.0, "le": 1.0})
     ransac_threshold_px: float = field(default=2.0, metadata={"gt": 0.0})
     max_reproj_error_px: float = field(default=2.5, metadata={"gt": 0.0})
-    continuous_method: Literal["known_normal", "general"] = "known_normal"
+    continuous_method: Literal["known_normal", "general", "planar"] = "known_normal"
     # Front-end details (vision/frontend.py, vision/tracker.py).
     discrete_method: Literal["known_normal", "general"] = "known_normal"
-    homography_method: Literal["usac_default", "ransac", "usac_magsac"] = "usac_default"
+    # cv2.RANSAC is deterministic (fixed internal seed) and ~5x faster than USAC here.
+    homography_method: Literal["usac_default", "ransac", "usac_magsac"] = "ransac"
     # Absolute Shi-Tomasi min-eigenvalue floor (OpenCV's normalised cornerMinEigenVal units):
     # a blank ceiling with 1.5 grey levels of noise gives ~1e-4, textured ~0.03-0.1.
     min_corner_quality: float = field(default=0.002, metadata={"ge": 0.0})
     # Chain (as on an ROI exit) when fewer tracked features than this remain.
     refresh_min_features: int = field(default=40, metadata={"ge": 4})
+    # Re-track each point from the anchor image (removes frame-to-frame KLT drift); points
+    # whose anchor track differs from the chained track by more than this are dropped.
+    anchor_refine: bool = True
+    anchor_refine_max_px: float = field(default=2.0, metadata={"gt": 0.0})
+    refine_window_px: int = field(default=11, metadata={"ge": 5})
     # Smallest/largest singular value of the centred points below this: collinear.
     min_spread_ratio: float = field(default=0.05, metadata={"ge": 0.0, "lt": 1.0})
     ideal: IdealVisionParams = field(default_factory=IdealVisionParams)

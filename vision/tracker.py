@@ -61,26 +61,20 @@ def detect_corners(gray: np.ndarray, rect: Rect, params: VisionParams) -> np.nda
     return pts
 
 
-def build_pyramid(gray: np.ndarray, params: VisionParams) -> list[np.ndarray]:
-    """Image pyramid for KLT, built once per frame and reused forward and backward."""
-    win = (params.lk_window_px, params.lk_window_px)
-    _, pyr = cv2.buildOpticalFlowPyramid(gray, win, params.lk_max_level)
-    return list(pyr)
-
-
 _LK_CRITERIA = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
 
 
 def track_forward_backward(
-    prev_pyr: list[np.ndarray],
-    cur_pyr: list[np.ndarray],
+    prev_img: np.ndarray,
+    cur_img: np.ndarray,
     pts_px: np.ndarray,
     params: VisionParams,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pyramidal KLT prev -> cur with a forward-backward check.
 
     Args:
-        prev_pyr, cur_pyr: pyramids from :func:`build_pyramid`.
+        prev_img, cur_img: (H, W) uint8 frames. (OpenCV's Python binding does not take
+            prebuilt pyramids here, so each call builds them internally.)
         pts_px: (N, 2) points in the previous frame [px].
 
     Returns:
@@ -94,13 +88,64 @@ def track_forward_backward(
         return np.zeros((0, 2), np.float32), np.zeros(0, bool), np.zeros(0)
     win = (params.lk_window_px, params.lk_window_px)
     kw = {"winSize": win, "maxLevel": params.lk_max_level, "criteria": _LK_CRITERIA}
-    p1, st1, _ = cv2.calcOpticalFlowPyrLK(prev_pyr, cur_pyr, p0, None, **kw)
-    p0b, st2, _ = cv2.calcOpticalFlowPyrLK(cur_pyr, prev_pyr, p1, None, **kw)
+    p1, st1, _ = cv2.calcOpticalFlowPyrLK(prev_img, cur_img, p0, None, **kw)
+    # Backward pass started at the original points (they should come back there), so
+    # one pyramid level suffices; a drifted point does not converge back to p0.
+    p0b, st2, _ = cv2.calcOpticalFlowPyrLK(
+        cur_img, prev_img, p1, p0.copy(), winSize=win, maxLevel=min(1, params.lk_max_level),
+        criteria=_LK_CRITERIA, flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+    )  # fmt: skip
     fb = np.linalg.norm((p0b - p0).reshape(-1, 2), axis=1).astype(float)
     ok = (st1.ravel() == 1) & (st2.ravel() == 1) & np.isfinite(fb)
     fb[~ok] = np.inf
     new = p1.reshape(-1, 2)
-    h, w = cur_pyr[0].shape[:2]
+    h, w = cur_img.shape[:2]
     in_img = inside(new, (0, 0, w, h))
     keep = ok & (fb <= params.fb_max_error_px) & in_img
     return new, keep, fb
+
+
+def refine_against_anchor(
+    anchor_img: np.ndarray,
+    cur_img: np.ndarray,
+    anchor_pts_px: np.ndarray,
+    cur_pts_px: np.ndarray,
+    G_px: np.ndarray,
+    params: VisionParams,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Re-measure each point against its ANCHOR appearance, warped into the current view.
+
+    Frame-to-frame translational KLT is biased under rotation (a rotated window is not a
+    shifted one; ~0.04 px per frame at 0.01 rad/frame here) and the bias adds up over the
+    life of a feature set. Warping the anchor image with the current anchor -> current
+    homography ``G_px`` and tracking the predicted points G x* from the warped anchor to
+    the current image (initial guess: the frame-to-frame track, no pyramid)
+    leaves only a small residual motion, so the result neither drifts nor depends on
+    rotation. The distance between the two answers is the per-point drift monitor of
+    Section IV-A: points that differ by more than ``anchor_refine_max_px`` are dropped.
+
+    Args:
+        anchor_img, cur_img: (H, W) uint8 frames.
+        anchor_pts_px, cur_pts_px: (N, 2) the set's points in the anchor / current frame.
+        G_px: (3, 3) pixel homography anchor -> current (e.g. a first robust fit).
+
+    Returns:
+        refined (N, 2) float32 current-frame points [px]; keep (N,) bool.
+    """
+    n = np.asarray(anchor_pts_px).reshape(-1, 2).shape[0]
+    if n == 0:
+        return np.zeros((0, 2), np.float32), np.zeros(0, bool)
+    h, w = cur_img.shape[:2]
+    warped = cv2.warpPerspective(anchor_img, G_px, (w, h), flags=cv2.INTER_LINEAR)
+    src = np.ascontiguousarray(anchor_pts_px, dtype=np.float64).reshape(-1, 1, 2)
+    pred = cv2.perspectiveTransform(src, G_px).astype(np.float32)
+    init = np.ascontiguousarray(cur_pts_px, dtype=np.float32).reshape(-1, 1, 2)
+    win = (params.refine_window_px, params.refine_window_px)
+    p1, st, _ = cv2.calcOpticalFlowPyrLK(
+        warped, cur_img, pred, init.copy(), winSize=win, maxLevel=0,
+        criteria=_LK_CRITERIA, flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+    )  # fmt: skip
+    refined = p1.reshape(-1, 2)
+    moved = np.linalg.norm(refined - init.reshape(-1, 2), axis=1)
+    ok = (st.ravel() == 1) & np.isfinite(moved) & (moved <= params.anchor_refine_max_px)
+    return refined, ok & inside(refined, (0, 0, w, h))

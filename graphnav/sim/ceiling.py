@@ -110,7 +110,9 @@ class Ceiling:
         """(N, 2) world (X, Y) [m] -> (N, 2) texel (a, b) (not wrapped)."""
         c_a, c_b = self.centre_texel
         xy = np.asarray(xy_world_m, dtype=float)
-        return np.column_stack([xy[:, 0] / self.metres_per_texel + c_a, xy[:, 1] / self.metres_per_texel + c_b])
+        return np.column_stack(
+            [xy[:, 0] / self.metres_per_texel + c_a, xy[:, 1] / self.metres_per_texel + c_b]
+        )
 
     def texel_to_world(self, ab_texel: np.ndarray) -> np.ndarray:
         """(N, 2) texel (a, b) -> (N, 2) world (X, Y) [m] (one tile, the one at the origin)."""

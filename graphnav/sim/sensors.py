@@ -79,10 +79,18 @@ class EncoderModel:
         if dropped:
             return None
         r, tpr = self.wheel_radius_m, self.params.ticks_per_rev
-        ticks = (ticks_from_travel(self._meas_left_m, r, tpr), ticks_from_travel(self._meas_right_m, r, tpr))
+        ticks = (
+            ticks_from_travel(self._meas_left_m, r, tpr),
+            ticks_from_travel(self._meas_right_m, r, tpr),
+        )
         dt = t_s - self._last_t_s
         v, w = twist_from_ticks(
-            ticks[0] - self._last_ticks[0], ticks[1] - self._last_ticks[1], dt, r, self.axle_track_m, tpr
+            ticks[0] - self._last_ticks[0],
+            ticks[1] - self._last_ticks[1],
+            dt,
+            r,
+            self.axle_track_m,
+            tpr,
         )
         self._last_t_s, self._last_ticks = t_s, ticks
         return EncoderSample(
@@ -99,7 +107,9 @@ class GyroModel:
         self.bias_radps = float(params.bias_initial_radps)
         self._last_t_s = 0.0
 
-    def sample(self, t_s: float, omega_true_radps: float, dropped: bool = False) -> GyroSample | None:
+    def sample(
+        self, t_s: float, omega_true_radps: float, dropped: bool = False
+    ) -> GyroSample | None:
         """Gyro tick at t_s: bias random-walk step, then omega_g = omega + b + n."""
         n = self._rng.standard_normal(2).tolist()
         dt = max(t_s - self._last_t_s, 0.0)

@@ -29,7 +29,11 @@ class StreamClock:
     """
 
     def __init__(
-        self, rate_hz: float, rng: np.random.Generator, jitter_std_s: float = 0.0, dropout_prob: float = 0.0
+        self,
+        rate_hz: float,
+        rng: np.random.Generator,
+        jitter_std_s: float = 0.0,
+        dropout_prob: float = 0.0,
     ) -> None:
         if not rate_hz > 0:
             raise ValueError(f"rate_hz: must be > 0, got {rate_hz!r}")

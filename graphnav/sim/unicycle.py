@@ -53,5 +53,9 @@ def wheel_speeds(v_mps: float, omega_radps: float, axle_track_m: float) -> tuple
 
 
 def body_twist(v_left_mps: float, v_right_mps: float, axle_track_m: float) -> tuple[float, float]:
-    """(v, omega) from wheel speeds: v = (v_R + v_L)/2 (2a), omega = (v_R - v_L)/b (2b, erratum 1)."""
+    """(v, omega) from wheel speeds.
+
+    v = (v_R + v_L) / 2 (2a); omega = (v_R - v_L) / b (2b with NOTES erratum 1: the
+    paper's (v_L - v_R) / b is clockwise-positive; this project is CCW-positive).
+    """
     return 0.5 * (v_right_mps + v_left_mps), (v_right_mps - v_left_mps) / axle_track_m

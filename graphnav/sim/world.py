@@ -46,6 +46,9 @@ from graphnav.sim.unicycle import apply_limits, integrate_arc, wheel_speeds
 
 WorldSample = GroundTruthSample | EncoderSample | GyroSample | CameraFrame | VisionSample
 STREAM_ORDER = ("groundtruth", "encoder", "gyro", "camera")
+# The gyro tick (bias random-walk step) is processed first so that a ground-truth
+# sample at the same time reports the bias the gyro reading contains.
+_PROCESS_ORDER = ("gyro", "encoder", "camera", "groundtruth")
 _EMPTY_IMAGE = np.zeros((0, 0), dtype=np.uint8)
 
 
@@ -61,7 +64,9 @@ class World:
         self._v_exec = self._w_exec = 0.0
         s, r = cfg.sensors, cfg.robot
         self._clocks = {
-            "groundtruth": StreamClock(s.groundtruth.rate_hz, stream_rng(self.seed, "groundtruth.timing")),
+            "groundtruth": StreamClock(
+                s.groundtruth.rate_hz, stream_rng(self.seed, "groundtruth.timing")
+            ),
             "encoder": StreamClock(
                 s.encoder.rate_hz, stream_rng(self.seed, "encoder.timing"),
                 s.encoder.jitter_std_s, s.encoder.dropout_prob,
@@ -114,12 +119,15 @@ class World:
         """Hold ``command`` over (t_s, until_t_s]; return the samples of that interval in order."""
         if not math.isfinite(until_t_s) or until_t_s < self.t_s:
             raise ValueError(
-                f"advance: until_t_s = {until_t_s!r} must be finite and >= current time {self.t_s!r}"
+                f"advance: until_t_s = {until_t_s!r} must be finite and >= "
+                f"the current time {self.t_s!r}"
             )
         if not (math.isfinite(command.v_mps) and math.isfinite(command.omega_radps)):
             raise ValueError(f"advance: command at t={command.t_s} is not finite: {command!r}")
         r = self.cfg.robot
-        v_cmd, w_cmd = apply_limits(command.v_mps, command.omega_radps, r.v_max_mps, r.omega_max_radps)
+        v_cmd, w_cmd = apply_limits(
+            command.v_mps, command.omega_radps, r.v_max_mps, r.omega_max_radps
+        )
         moving = v_cmd != 0.0 or w_cmd != 0.0
         act_period = 1.0 / r.actuation_noise_rate_hz
         out: list[tuple[float, int, WorldSample]] = []
@@ -135,14 +143,17 @@ class World:
             self._v_exec, self._w_exec = v, w
             dt = t_next - self.t_s
             if dt > 0:
-                self._x, self._y, self._theta = integrate_arc(self._x, self._y, self._theta, v, w, dt)
+                self._x, self._y, self._theta = integrate_arc(
+                    self._x, self._y, self._theta, v, w, dt
+                )
                 v_left, v_right = wheel_speeds(v, w, r.axle_track_m)
                 self._encoder.accumulate(v_left * dt, v_right * dt)
             self.t_s = t_next
             if t_next >= next_act:
                 self._act_tick += 1
                 self._act_noise = self._draw_actuation()
-            for order, name in enumerate(STREAM_ORDER):
+            for name in _PROCESS_ORDER:
+                order = STREAM_ORDER.index(name)
                 clock = self._clocks[name]
                 while clock.next_t_s <= self.t_s:
                     tick, t_k, dropped = clock.pop()

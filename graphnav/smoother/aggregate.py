@@ -1,44 +1,18 @@
-"""Combining the encoder / gyro samples between two keyframes into one factor.
+"""Encoder / gyro samples between two keyframes: noise (16) and sample times.
 
-Every sample reaches the graph: the samples since the previous keyframe are fused
-into one measurement on the new keyframe k by inverse-variance weighting. A sample
-taken at t_i measures the velocity at t_i, not at the keyframe time t_k; under the
-motion prior's white-noise acceleration (intensity q, NOTES erratum 6) the velocity
-changes by a random walk of variance q |t_k - t_i|, which is added to the sample's
-own variance before weighting. (The time-offset errors of samples in one interval
-are correlated; treating them as independent makes the fused variance slightly
-optimistic, by at most q * interval, which is small against the sensor variances.)
+Every sample reaches the graph: the samples since the previous keyframe k-1 go into
+one encoder and one gyro factor on keyframe k, one row per sample, each measuring
+the twist at the sample's own time, linearly interpolated between the twists of
+keyframes k-1 and k (``factors.interpolation_weight``). Linear interpolation is
+the white-noise-on-acceleration mean to first order over one keyframe period
+(<= 1 / keyframe_rate_hz); a plain average attached to keyframe k would instead
+need a time-offset variance q |t_k - t_i| that, with the EKF's loose q_omega,
+would swamp the encoders' precision.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Sequence
-
 from graphnav.measurements import EncoderSample
-
-
-def fuse(
-    values: Sequence[float],
-    sigmas: Sequence[float],
-    times_s: Sequence[float],
-    t_key_s: float,
-    q: float,
-) -> tuple[float, float]:
-    """Inverse-variance fusion of scalar samples of one channel into one at ``t_key_s``.
-
-    var_i = sigma_i^2 + q |t_key - t_i|; z = sum(z_i / var_i) / sum(1 / var_i);
-    sigma = 1 / sqrt(sum(1 / var_i)). Returns (z, sigma). Needs >= 1 sample.
-    """
-    if not values:
-        raise ValueError("fuse: no samples")
-    w_sum = 0.0
-    wz_sum = 0.0
-    for z, s, t in zip(values, sigmas, times_s, strict=True):
-        w = 1.0 / (s * s + q * abs(t_key_s - t))
-        w_sum += w
-        wz_sum += w * z
-    return wz_sum / w_sum, 1.0 / math.sqrt(w_sum)
 
 
 def encoder_sigmas(
@@ -66,3 +40,8 @@ def encoder_sigmas(
 def encoder_time_s(sample: EncoderSample) -> float:
     """An encoder sample averages the velocity over [t - dt, t]: its time is the midpoint."""
     return sample.t_s - 0.5 * sample.dt_s
+
+
+def mean(values: list[float]) -> float:
+    """Plain mean (initial values only)."""
+    return sum(values) / len(values)

@@ -13,8 +13,9 @@ Pose2 Jacobians are w.r.t. GTSAM's local coordinates: a right perturbation
 ``X * Exp([dx, dy, dtheta])`` with (dx, dy) in the robot frame. Vector variables
 are perturbed additively.
 
-Only the vision factors are Python ``CustomFactor`` s (one per kind and keyframe,
-their maths in plain floats); motion, random walk, encoder, gyro and lateral priors
+Only the vision factors with an estimated depth are Python ``CustomFactor`` s (one
+per kind and keyframe, their maths in plain floats; with a known depth they are
+built-ins, see "known depth" below); motion, random walk, encoder, gyro and lateral priors
 are GTSAM built-ins or ``LinearContainerFactor`` s (exact for linear models over
 vector-space variables), so they cost no Python call when relinearised.
 """
@@ -60,18 +61,27 @@ def discrete_homography_residual(
     th_rel = thk - tha
     cr, sr = math.cos(th_rel), math.sin(th_rel)
     inv_d = 1.0 / d_m
-    e = np.array([tx * inv_d - z_rel[0], ty * inv_d - z_rel[1], wrap_angle(th_rel - z_rel[2])])
-    # d t_rel / d(anchor local) = [-I, (ty, -tx)]; d theta_rel = -1.
-    j_a = np.array(
-        [[-inv_d, 0.0, ty * inv_d], [0.0, -inv_d, -tx * inv_d], [0.0, 0.0, -1.0]], dtype=float
-    )
-    # d t_rel / d(k local) = [R(theta_rel), 0]; d theta_rel = +1.
-    j_k = np.array(
-        [[cr * inv_d, -sr * inv_d, 0.0], [sr * inv_d, cr * inv_d, 0.0], [0.0, 0.0, 1.0]],
-        dtype=float,
-    )
-    j_d = np.array([[-tx * inv_d * inv_d], [-ty * inv_d * inv_d], [0.0]])
-    return e, j_a, j_k, j_d
+    inv_d2 = inv_d * inv_d
+    # One numpy allocation (the Python cost of a CustomFactor is the point here); the
+    # blocks are contiguous views of it.
+    buf = np.array(
+        [
+            tx * inv_d - z_rel[0],
+            ty * inv_d - z_rel[1],
+            wrap_angle(th_rel - z_rel[2]),
+            # J_anchor: d t_rel / d(anchor local) = [-I, (ty, -tx)]; d theta_rel = -1.
+            -inv_d, 0.0, ty * inv_d,
+            0.0, -inv_d, -tx * inv_d,
+            0.0, 0.0, -1.0,
+            # J_k: d t_rel / d(k local) = [R(theta_rel), 0]; d theta_rel = +1.
+            cr * inv_d, -sr * inv_d, 0.0,
+            sr * inv_d, cr * inv_d, 0.0,
+            0.0, 0.0, 1.0,
+            # J_d
+            -tx * inv_d2, -ty * inv_d2, 0.0,
+        ]
+    )  # fmt: skip
+    return buf[0:3], buf[3:12].reshape(3, 3), buf[12:21].reshape(3, 3), buf[21:24].reshape(3, 1)
 
 
 def chained_pose_residual(
@@ -99,10 +109,14 @@ def continuous_homography_residual(
     """
     v, omega = float(twist[0]), float(twist[2])
     inv_d = 1.0 / d_m
-    e = np.array([omega - z_omega_radps, v * inv_d - z_v_over_d_per_s])
-    j_v = np.array([[0.0, 0.0, 1.0], [inv_d, 0.0, 0.0]])
-    j_d = np.array([[0.0], [-v * inv_d * inv_d]])
-    return e, j_v, j_d
+    buf = np.array(
+        [
+            omega - z_omega_radps, v * inv_d - z_v_over_d_per_s,
+            0.0, 0.0, 1.0, inv_d, 0.0, 0.0,  # J_twist
+            0.0, -v * inv_d * inv_d,  # J_d
+        ]
+    )  # fmt: skip
+    return buf[0:2], buf[2:8].reshape(2, 3), buf[8:10].reshape(2, 1)
 
 
 def _pose_tuple(p: gtsam.Pose2) -> tuple[float, float, float]:
@@ -192,6 +206,74 @@ def continuous_homography_factor(
     return gtsam.CustomFactor(model, [key_velocity, key_depth], error)
 
 
+# ----------------------------------------------------------------------------- known depth
+#
+# With d* known (estimator.depth.estimate = false) the vision models are the same with
+# D fixed at d*, and GTSAM built-ins (C++, no Python call when relinearised) express
+# them: the discrete homography becomes a BetweenFactorPose2 on the metric relative
+# pose, the chained pose a PriorFactorPose2, the continuous homography a prior on the
+# twist. Between/Prior use the Pose2 logarithm at the measurement instead of
+# [t_rel - z_t ; theta_rel - z_theta]; the two agree to first order in the residual
+# and exactly in the noise (isotropic in x, y). The depth variable keeps its tight
+# prior. Stds are scaled by d*: sigma_xy_m = d* sigma_xy_over_d, sigma_v = d* sigma_v/d.
+
+_UNCONSTRAINED_STD = 1e3  # std of a component that a "prior" does not measure
+
+
+def _scaled_model(sigmas: Sequence[float], kernel: str, k: float) -> gtsam.noiseModel.Base:
+    return robustify(gaussian(sigmas), kernel, k)
+
+
+def discrete_homography_factor_known_depth(
+    key_anchor: int,
+    key_pose: int,
+    z_rel: tuple[float, float, float],
+    d_star_m: float,
+    sigma_xy_over_d: float,
+    sigma_theta_rad: float,
+    kernel: str = "none",
+    k: float = 1.345,
+) -> gtsam.NonlinearFactor:
+    """Known-d* form of :func:`discrete_homography_factor`: BetweenFactorPose2."""
+    z = gtsam.Pose2(z_rel[0] * d_star_m, z_rel[1] * d_star_m, z_rel[2])
+    s_xy = sigma_xy_over_d * d_star_m
+    model = _scaled_model([s_xy, s_xy, sigma_theta_rad], kernel, k)
+    return gtsam.BetweenFactorPose2(key_anchor, key_pose, z, model)
+
+
+def chained_pose_factor_known_depth(
+    key_pose: int,
+    z_world: tuple[float, float, float],
+    d_star_m: float,
+    sigma_xy_over_d: float,
+    sigma_theta_rad: float,
+    kernel: str = "none",
+    k: float = 1.345,
+) -> gtsam.NonlinearFactor:
+    """Known-d* form of :func:`chained_pose_factor`: PriorFactorPose2."""
+    z = gtsam.Pose2(z_world[0] * d_star_m, z_world[1] * d_star_m, z_world[2])
+    s_xy = sigma_xy_over_d * d_star_m
+    model = _scaled_model([s_xy, s_xy, sigma_theta_rad], kernel, k)
+    return gtsam.PriorFactorPose2(key_pose, z, model)
+
+
+def continuous_homography_factor_known_depth(
+    key_velocity: int,
+    z_omega_radps: float,
+    z_v_over_d_per_s: float,
+    d_star_m: float,
+    sigma_omega_radps: float,
+    sigma_v_over_d_per_s: float,
+    kernel: str = "none",
+    k: float = 1.345,
+) -> gtsam.NonlinearFactor:
+    """Known-d* form of :func:`continuous_homography_factor`: a prior on the twist
+    [v_x, v_y, omega] = [d* z_v, (unmeasured), z_omega]."""
+    z = np.array([z_v_over_d_per_s * d_star_m, 0.0, z_omega_radps])
+    sig = [sigma_v_over_d_per_s * d_star_m, _UNCONSTRAINED_STD, sigma_omega_radps]
+    return gtsam.PriorFactorVector(key_velocity, z, _scaled_model(sig, kernel, k))
+
+
 # ----------------------------------------------------------------------------- built-ins
 
 
@@ -202,41 +284,79 @@ def linear_factor(
 
     A ``JacobianFactor`` linearised at x = 0 inside a ``LinearContainerFactor``: for
     vector-space variables re-linearisation is exact (the container shifts b by A dx).
-    ``terms`` = [(key, A_i (m, n_i))], ``z`` (m,), ``sigmas`` (m,).
+    ``terms`` = [(key, A_i (m, n_i))] (1 to 3 terms), ``z`` (m,), ``sigmas`` (m,).
     """
     model = gaussian(sigmas)
     z_arr = np.asarray(z, dtype=float)
     lin = gtsam.Values()
     for key, a in terms:
         lin.insert(key, np.zeros(a.shape[1]))
-    if len(terms) == 1:
-        jf = gtsam.JacobianFactor(terms[0][0], terms[0][1], z_arr, model)
-    elif len(terms) == 2:
-        jf = gtsam.JacobianFactor(terms[0][0], terms[0][1], terms[1][0], terms[1][1], z_arr, model)
-    else:
-        raise ValueError("linear_factor: 1 or 2 terms supported")
-    return gtsam.LinearContainerFactor(jf, lin)
+    flat = [x for term in terms for x in term]
+    if not 1 <= len(terms) <= 3:
+        raise ValueError("linear_factor: 1 to 3 terms supported")
+    return gtsam.LinearContainerFactor(gtsam.JacobianFactor(*flat, z_arr, model), lin)
 
 
 _ROW_V = np.array([[1.0, 0.0, 0.0]])
 _ROW_VY = np.array([[0.0, 1.0, 0.0]])
 _ROW_OMEGA = np.array([[0.0, 0.0, 1.0]])
-_ONE = np.array([[1.0]])
+
+
+def interpolation_weight(t_s: float, t_prev_s: float, t_key_s: float) -> float:
+    """Weight a of the newer keyframe for a sample at ``t_s`` in [t_prev, t_key] (clipped)."""
+    if t_key_s <= t_prev_s:
+        return 1.0
+    return min(max((t_s - t_prev_s) / (t_key_s - t_prev_s), 0.0), 1.0)
 
 
 def encoder_factor(
-    key_velocity: int, v_mps: float, omega_radps: float, sigma_v: float, sigma_omega: float
+    key_vel_prev: int | None,
+    key_vel: int,
+    weights: Sequence[float],
+    v_mps: Sequence[float],
+    omega_radps: Sequence[float],
+    sigma_v: Sequence[float],
+    sigma_omega: Sequence[float],
 ) -> gtsam.LinearContainerFactor:
-    """Wheel encoders (2a)/(2b) on the keyframe twist: [v_x, omega] = [v_w, omega_w]."""
-    a = np.vstack([_ROW_V, _ROW_OMEGA])
-    return linear_factor([(key_velocity, a)], [v_mps, omega_radps], [sigma_v, sigma_omega])
+    """All encoder samples (2a)/(2b) since the previous keyframe, one row pair each.
+
+    Sample i (time t_i, weight a_i = :func:`interpolation_weight`) measures the twist
+    at t_i, linearly interpolated between the keyframes:
+    [v_w, omega_w]_i = (1 - a_i) [v_x, omega]_{k-1} + a_i [v_x, omega]_k.
+    ``key_vel_prev`` None (first keyframe): the samples measure V_k directly.
+    """
+    rows = np.vstack([_ROW_V, _ROW_OMEGA])
+    a = np.asarray(weights, dtype=float)
+    n = len(a)
+    a_k = np.vstack([rows * w for w in a])
+    z = np.ravel(np.column_stack([v_mps, omega_radps]))
+    sig = np.ravel(np.column_stack([sigma_v, sigma_omega]))
+    if key_vel_prev is None:
+        return linear_factor([(key_vel, np.tile(rows, (n, 1)))], z, sig)
+    a_p = np.vstack([rows * (1.0 - w) for w in a])
+    return linear_factor([(key_vel_prev, a_p), (key_vel, a_k)], z, sig)
 
 
 def gyro_factor(
-    key_velocity: int, key_bias: int, omega_g_radps: float, sigma: float
+    key_vel_prev: int | None,
+    key_vel: int,
+    key_bias: int,
+    weights: Sequence[float],
+    omega_g_radps: Sequence[float],
+    sigma: float,
 ) -> gtsam.LinearContainerFactor:
-    """Gyro: omega_g = omega + b (H row 2, NOTES erratum 8)."""
-    return linear_factor([(key_velocity, _ROW_OMEGA), (key_bias, _ONE)], [omega_g_radps], [sigma])
+    """All gyro samples since the previous keyframe: omega_g = omega + b (H row 2,
+    NOTES erratum 8), omega interpolated as in :func:`encoder_factor`, bias b_k."""
+    a = np.asarray(weights, dtype=float)
+    n = len(a)
+    z = np.asarray(omega_g_radps, dtype=float)
+    sig = np.full(n, sigma)
+    a_b = np.ones((n, 1))
+    if key_vel_prev is None:
+        return linear_factor([(key_vel, np.tile(_ROW_OMEGA, (n, 1))), (key_bias, a_b)], z, sig)
+    a_p = np.vstack([_ROW_OMEGA * (1.0 - w) for w in a])
+    a_k = np.vstack([_ROW_OMEGA * w for w in a])
+    return linear_factor([(key_vel_prev, a_p), (key_vel, a_k), (key_bias, a_b)], z, sig)
 
 
 def lateral_velocity_factor(key_velocity: int, sigma: float) -> gtsam.LinearContainerFactor:

@@ -22,6 +22,12 @@ class SmootherParams:
         default=30.0,
         metadata={"gt": 0.0, "doc": "keyframe rate when no vision samples arrive [Hz]"},
     )
+    # Keyframe keys are stamped with the end of their marginalisation chunk, so that
+    # the fixed-lag smoother marginalises a chunk of keyframes at once every
+    # marginalize_every_s (0 = every keyframe). Marginalising touches the oldest
+    # (deepest) cliques and re-eliminates the whole window; chunking makes most
+    # updates cheap. The window then holds between lag_s and lag_s + chunk.
+    marginalize_every_s: float = field(default=0.25, metadata={"ge": 0.0})
     relinearize_threshold: float = field(default=0.01, metadata={"gt": 0.0})
     relinearize_skip: int = field(default=1, metadata={"ge": 1})
     robust_kernel: Literal["none", "huber", "cauchy"] = "none"
@@ -38,6 +44,10 @@ class SmootherParams:
     initial_bias_std_radps: float = field(default=0.02, metadata={"gt": 0.0})
     # Known depth (estimator.depth.estimate = false): tight prior at world.d_star_m.
     known_depth_std_m: float = field(default=1e-4, metadata={"gt": 0.0})
+    # Known depth: vision factors as GTSAM built-ins with d* fixed (fast; see
+    # smoother/factors.py "known depth"); false = the (X, D) custom factors with the
+    # tight depth prior (the literal form, ~4x slower marginalisation updates).
+    known_depth_builtin_factors: bool = True
     # Marginal covariance of the newest pose in estimate(): every N keyframes (0 = never,
     # P_pose is NaN; Smoother.newest_covariance() computes it on request).
     covariance_every_n_keyframes: int = field(default=0, metadata={"ge": 0})
@@ -46,4 +56,6 @@ class SmootherParams:
 
     def __post_init__(self) -> None:
         if self.lag_s * self.keyframe_rate_hz < 2.0:
-            raise ValueError("lag_s: must hold at least 2 keyframes (lag_s * keyframe_rate_hz >= 2)")
+            raise ValueError(
+                "lag_s: must hold at least 2 keyframes (lag_s * keyframe_rate_hz >= 2)"
+            )

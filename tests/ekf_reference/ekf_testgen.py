@@ -57,8 +57,13 @@ def generate(
     script: list[tuple[float, float, float]] | None = None,
     duration_s: float | None = None,
     blackout_s: tuple[float, float] | None = None,
+    odometry_scale: float = 1.0,
 ) -> tuple[list, Truth]:
-    """Samples in time order (gyro, encoder, vision at equal times in that order) and truth."""
+    """Samples in time order (gyro, encoder, vision at equal times in that order) and truth.
+
+    ``odometry_scale``: systematic encoder scale error (a miscalibrated wheel radius),
+    which makes dead reckoning drift during a vision blackout.
+    """
     rng = np.random.default_rng(seed)
     if script is None:
         script = [(s.duration_s, s.v_mps, s.omega_radps) for s in cfg.run.script]
@@ -107,8 +112,8 @@ def generate(
             samples.append(GyroSample(t, w_exec + b + gyro_std * rng.standard_normal()))
         arr["b"][k] = b
         if k > 0 and k % (RATE_HZ // 50) == 0:
-            dl = travel_l * (1.0 + enc.slip_std * rng.standard_normal())
-            dr = travel_r * (1.0 + enc.slip_std * rng.standard_normal())
+            dl = odometry_scale * travel_l * (1.0 + enc.slip_std * rng.standard_normal())
+            dr = odometry_scale * travel_r * (1.0 + enc.slip_std * rng.standard_normal())
             travel_l = travel_r = 0.0
             samples.append(
                 EncoderSample(

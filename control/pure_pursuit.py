@@ -1,0 +1,107 @@
+"""Pure-pursuit baseline tracker (Coulter 1992), same path, limits and interface as Frenet.
+
+Not in the paper: a standard geometric baseline for comparison runs. Each tick:
+
+1. project the robot onto the path (global on the first call, then local around the previous
+   projection, so a self-crossing path is not jumped across);
+2. goal point = gamma(s_proj + L_d), ``L_d = ControllerParams.lookahead_m`` (clipped to the end);
+3. goal in the robot frame (x forward, y left): ``(gx, gy)``; arc curvature through it
+   ``k = 2 gy / (gx^2 + gy^2)``; command ``v = u10``, ``omega = v k`` (CCW positive, (1c)),
+   clipped to ``omega_max_radps`` when ``saturate``.
+
+Stopping: like :class:`control.frenet.FrenetController`: the end is s = L (open) or
+s_start + total_length_m (closed, ``laps`` circuits from the joining point); the robot stops
+for good when its projection reaches the end, or the goal is the end point and the robot is
+within ``stop_radius_m`` of it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from control.params import ControllerParams
+from control.path import Path
+from graphnav.measurements import ControlCommand
+
+
+def pure_pursuit_omega(
+    x_m: float,
+    y_m: float,
+    theta_rad: float,
+    goal_xy_m: np.ndarray,
+    v_mps: float,
+) -> float:
+    """Yaw rate [rad/s, CCW] of the circular arc from the robot pose through the goal point."""
+    dx = float(goal_xy_m[0]) - x_m
+    dy = float(goal_xy_m[1]) - y_m
+    c, s = math.cos(theta_rad), math.sin(theta_rad)
+    gx = c * dx + s * dy  # goal in the robot frame
+    gy = -s * dx + c * dy
+    d2 = gx * gx + gy * gy
+    if d2 < 1e-12:
+        return 0.0
+    return v_mps * 2.0 * gy / d2
+
+
+class PurePursuitController:
+    """Stateful pure pursuit; ``step(t_s, x, y, theta) -> ControlCommand``, ``done``, ``s_m``."""
+
+    name = "pure_pursuit"
+
+    def __init__(self, path: Path, params: ControllerParams, omega_max_radps: float) -> None:
+        if not omega_max_radps > 0.0:
+            raise ValueError(f"omega_max_radps: must be > 0, got {omega_max_radps}")
+        self.path = path
+        self.params = params
+        self.omega_max_radps = float(omega_max_radps)
+        self._s: float | None = None
+        self._s_start = math.nan
+        self._s_end = math.nan
+        self._done = False
+
+    @property
+    def s_m(self) -> float:
+        """Arclength of the robot's projection on the path (unwrapped; NaN before step 1)."""
+        return math.nan if self._s is None else self._s
+
+    @property
+    def lap(self) -> int:
+        return 0 if self._s is None else self.path.lap(self._s)
+
+    @property
+    def done(self) -> bool:
+        return self._done
+
+    def step(self, t_s: float, x_m: float, y_m: float, theta_rad: float) -> ControlCommand:
+        for name, val in (("t_s", t_s), ("x_m", x_m), ("y_m", y_m), ("theta_rad", theta_rad)):
+            if not math.isfinite(val):
+                raise ValueError(f"PurePursuitController.step: {name} = {val!r} is not finite")
+        p = self.params
+        xy = np.array([x_m, y_m])
+        if self._s is None:
+            self._s = float(self.path.project(xy))
+            self._s_start = self._s
+            self._s_end = (
+                self._s + self.path.total_length_m if self.path.closed else self.path.length_m
+            )
+        elif not self._done:
+            window = 0.3  # the robot moves millimetres per tick
+            s_new = float(self.path.project(xy, s_hint_m=self._s, window_m=window))
+            self._s = min(max(s_new, self._s - window), self._s_end)
+        if self._done:
+            return ControlCommand(t_s=t_s, v_mps=0.0, omega_radps=0.0, s_m=self._s)
+        s_goal = min(self._s + p.lookahead_m, self._s_end)
+        goal = self.path.position(s_goal)
+        near_end = s_goal >= self._s_end - 1e-9 and (
+            math.hypot(goal[0] - x_m, goal[1] - y_m) <= p.stop_radius_m
+        )
+        if self._s >= self._s_end - 1e-9 or near_end:
+            self._done = True
+            return ControlCommand(t_s=t_s, v_mps=0.0, omega_radps=0.0, s_m=self._s)
+        v = p.u10_mps
+        omega = pure_pursuit_omega(x_m, y_m, theta_rad, goal, v)
+        if p.saturate:
+            omega = min(max(omega, -self.omega_max_radps), self.omega_max_radps)
+        return ControlCommand(t_s=t_s, v_mps=v, omega_radps=omega, s_m=self._s)

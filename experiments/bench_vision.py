@@ -1,0 +1,94 @@
+"""Benchmark: time per frame of the whole vision front-end, 640x480, one core.
+
+Frames are pre-rendered (not timed) along a 10 s drive at 0.15 m/s with a gentle arc,
+then ``Frontend.process`` is timed per frame for 100, 200 and 300 features
+(cv2.setNumThreads(1)). Prints median, p95 and max per frame, and the median on
+chain-event frames (they also run the corner detector).
+
+    .venv/bin/python experiments/bench_vision.py [--renderer sim|test] [--frames 300]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests" / "vision"))
+
+from ceiling_render import CeilingRenderer  # noqa: E402
+
+from graphnav.measurements import CameraFrame  # noqa: E402
+from vision.frontend import Frontend  # noqa: E402
+from vision.params import VisionParams  # noqa: E402
+
+
+def render_frames(renderer: str, n_frames: int, rate_hz: float = 30.0):
+    rng = np.random.default_rng(0)
+    if renderer == "sim":
+        from graphnav.sim.camera import CeilingCamera
+        from graphnav.sim.params import CameraParams, WorldParams
+
+        cam = CeilingCamera(WorldParams(), CameraParams(), str(REPO))
+    else:
+        cam = CeilingRenderer.make(rng)
+    t = np.arange(n_frames) / rate_hz
+    v, om = 0.15, 0.1
+    x, y, th = v / om * np.sin(om * t), v / om * (1 - np.cos(om * t)), om * t
+    frames = [
+        CameraFrame(float(ti), i, cam.render(float(xi), float(yi), float(ti_), rng))
+        for i, (ti, xi, yi, ti_) in enumerate(zip(t, x, y, th, strict=True))
+    ]
+    return cam.K, frames
+
+
+def bench(K: np.ndarray, frames: list[CameraFrame], params: VisionParams) -> dict:
+    fe = Frontend(params, K, (640, 480))
+    times, chain = [], []
+    for f in frames:
+        t0 = time.perf_counter()
+        s = fe.process(f)
+        times.append(time.perf_counter() - t0)
+        chain.append(s.chain_event)
+    ms = 1e3 * np.array(times[1:])  # the first frame only detects
+    ch = np.array(chain[1:])
+    return {
+        "median": float(np.median(ms)),
+        "p95": float(np.percentile(ms, 95)),
+        "max": float(ms.max()),
+        "chain_median": float(np.median(ms[ch])) if ch.any() else float("nan"),
+        "n_chain": int(ch.sum()),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--renderer", choices=["sim", "test"], default="sim")
+    ap.add_argument("--frames", type=int, default=300)
+    args = ap.parse_args()
+    cv2.setNumThreads(1)
+    K, frames = render_frames(args.renderer, args.frames)
+    print(f"vision front-end, 640x480, {len(frames)} frames, cv2 threads = 1, "
+          f"renderer = {args.renderer}")  # fmt: skip
+    header = f"{'features':>8} {'refine':>6} {'continuous':>12} {'median ms':>10} {'p95 ms':>8} "
+    print(header + f"{'max ms':>8} {'chain ms':>9} {'chains':>6}")
+    for n in (100, 200, 300):
+        for refine in (True, False):
+            for method in ("known_normal", "planar"):
+                if not refine and method == "planar":
+                    continue
+                p = VisionParams(max_features=n, anchor_refine=refine, continuous_method=method)
+                r = bench(K, frames, p)
+                print(
+                    f"{n:>8} {refine!s:>6} {method:>12} {r['median']:>10.2f} {r['p95']:>8.2f} "
+                    f"{r['max']:>8.2f} {r['chain_median']:>9.2f} {r['n_chain']:>6}"
+                )
+
+
+if __name__ == "__main__":
+    main()

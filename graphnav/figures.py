@@ -1,0 +1,655 @@
+"""Paper-style figures of a comparison experiment (Section V, Figs. 7-18).
+
+Input is a ``graphnav compare`` output folder ``DIR`` with one folder per run,
+``DIR/runs/<backend>/<seed>/``, holding the files :func:`graphnav.pipeline._finish`
+writes: ``estimate.npz`` and ``truth_at_control.npz`` (same control ticks), ``path.npz``
+(``xy_m`` (M, 2), the intended path), ``path_error.npz``, ``metrics.json`` and, when
+present, ``latency.npz`` (``latency_s``, one entry per estimator update).
+
+Layers. :func:`load_run` and :func:`average_path` are data functions; each ``fig_*``
+function is pure (arrays in, a :class:`matplotlib.figure.Figure` out, nothing written);
+:func:`make_figures` loads the runs, builds every figure and writes the PNGs into
+``DIR/figures/``. Figures are built on :class:`~matplotlib.figure.Figure` with an
+explicit Agg canvas (the Agg backend without touching the process-wide backend
+``matplotlib.use`` sets), never through ``pyplot``: no GUI, no global figure registry.
+
+Conventions on the plots: world frame (initial robot pose), x and y in metres, theta
+in degrees unwrapped to a continuous curve, time in seconds since the run start.
+Single-back-end plots follow the paper's styling (truth blue dashed, estimate red
+dotted); multi-back-end plots give each back-end one colour.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import re
+import zipfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Polygon
+
+from graphnav.errors import UserError
+
+log = logging.getLogger(__name__)
+
+Columns = dict[str, np.ndarray]
+
+TRUTH_STYLE = {"color": "tab:blue", "linestyle": "--", "linewidth": 1.4, "label": "truth"}
+EST_STYLE = {"color": "tab:red", "linestyle": ":", "linewidth": 1.8, "label": "estimate"}
+DPI = 120
+DEPTH_BAND_FRACTION = 0.05  # the +-5 % band of the depth figure (Figs. 13, 14)
+_TIME_TOL_S = 1e-6  # estimate and truth rows are paired when their stamps agree this well
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def _read_npz(path: Path) -> Columns:
+    """All arrays of an ``.npz`` file as a dict; a clear error naming the file."""
+    try:
+        from graphnav.runlog import read_npz  # the project's reader, once it exists
+    except ImportError:
+        read_npz = None
+    try:
+        if read_npz is not None:
+            return {k: np.asarray(v) for k, v in read_npz(path).items()}
+        with np.load(path, allow_pickle=False) as z:
+            return {k: np.asarray(z[k]) for k in z.files}
+    except FileNotFoundError as exc:
+        raise UserError(f"{path}: no such file") from exc
+    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+        raise UserError(f"{path}: not a readable .npz file ({exc})") from exc
+
+
+def _require(cols: Columns, names: Sequence[str], path: Path) -> None:
+    missing = [n for n in names if n not in cols]
+    if missing:
+        raise UserError(f"{path}: missing column(s) {', '.join(missing)}")
+    n = {cols[k].shape[0] for k in names}
+    if len(n) > 1:
+        raise UserError(f"{path}: columns {', '.join(names)} differ in length ({sorted(n)})")
+
+
+_POSE_COLS = ("t_s", "x_m", "y_m", "theta_rad", "v_mps", "omega_radps")
+
+
+def _align(est: Columns, truth: Columns) -> tuple[Columns, Columns]:
+    """Keep the rows of ``est`` and ``truth`` whose ``t_s`` agree (within 1 us).
+
+    The two files normally hold the same control ticks row for row; a replay may
+    lack truth for the first tick(s), so rows are paired by time stamp.
+    """
+    te, tt = est["t_s"], truth["t_s"]
+    if te.shape == tt.shape and np.allclose(te, tt, atol=_TIME_TOL_S, rtol=0.0):
+        return est, truth
+    j = np.clip(np.searchsorted(tt, te), 0, max(tt.size - 1, 0))
+    jm = np.clip(j - 1, 0, max(tt.size - 1, 0))
+    if tt.size == 0:
+        keep = np.zeros(te.size, dtype=bool)
+        pick = np.zeros(0, dtype=int)
+    else:
+        pick = np.where(np.abs(tt[j] - te) <= np.abs(tt[jm] - te), j, jm)
+        keep = np.abs(tt[pick] - te) <= _TIME_TOL_S
+    n_e = est["t_s"].shape[0]
+    n_t = truth["t_s"].shape[0]
+    e2 = {k: v[keep] if v.shape[:1] == (n_e,) else v for k, v in est.items()}
+    t2 = {k: v[pick[keep]] if v.shape[:1] == (n_t,) else v for k, v in truth.items()}
+    return e2, t2
+
+
+def load_run(run_dir: Path) -> dict:
+    """One run folder as a dict (what the ``fig_*`` helpers and :func:`average_path` take).
+
+    Keys: ``dir`` (Path); ``estimate`` and ``truth`` (column dicts, rows paired by
+    ``t_s``, see ``estimate.npz`` / ``truth_at_control.npz``); ``path_xy_m`` ((M, 2)
+    intended path, m, or None); ``metrics`` (dict, {} when absent); ``latency_s``
+    (1-D array of per-update latencies in s, or None when ``latency.npz`` is absent).
+    Raises :class:`UserError` naming the file when a required file or column is missing.
+    """
+    run_dir = Path(run_dir)
+    est_path, truth_path = run_dir / "estimate.npz", run_dir / "truth_at_control.npz"
+    est = _read_npz(est_path)
+    truth = _read_npz(truth_path)
+    _require(est, _POSE_COLS, est_path)
+    _require(truth, _POSE_COLS, truth_path)
+    est, truth = _align(est, truth)
+    path_xy = None
+    if (run_dir / "path.npz").exists():
+        p = _read_npz(run_dir / "path.npz")
+        if "xy_m" not in p or p["xy_m"].ndim != 2 or p["xy_m"].shape[1] != 2:
+            raise UserError(f"{run_dir / 'path.npz'}: expected column xy_m of shape (M, 2)")
+        path_xy = np.asarray(p["xy_m"], dtype=float)
+    metrics: dict = {}
+    if (run_dir / "metrics.json").exists():
+        try:
+            metrics = json.loads((run_dir / "metrics.json").read_text())
+        except json.JSONDecodeError as exc:
+            raise UserError(f"{run_dir / 'metrics.json'}: not valid JSON ({exc})") from exc
+    latency = None
+    if (run_dir / "latency.npz").exists():
+        lat = _read_npz(run_dir / "latency.npz")
+        if "latency_s" not in lat:
+            raise UserError(f"{run_dir / 'latency.npz'}: missing column latency_s")
+        latency = np.asarray(lat["latency_s"], dtype=float).ravel()
+    return {
+        "dir": run_dir,
+        "estimate": est,
+        "truth": truth,
+        "path_xy_m": path_xy,
+        "metrics": metrics,
+        "latency_s": latency,
+    }
+
+
+# --------------------------------------------------------------------------- maths
+
+
+def circular_mean(angles_rad: np.ndarray, axis: int = 0) -> np.ndarray:
+    """atan2(mean sin, mean cos) along ``axis``, wrapped to (-pi, pi]."""
+    a = np.asarray(angles_rad, dtype=float)
+    m = np.arctan2(np.mean(np.sin(a), axis=axis), np.mean(np.cos(a), axis=axis))
+    return np.where(m == -np.pi, np.pi, m)
+
+
+def unwrap_nan(angles_rad: np.ndarray) -> np.ndarray:
+    """``np.unwrap`` over the finite entries only (NaNs stay NaN and do not spread)."""
+    a = np.asarray(angles_rad, dtype=float).copy()
+    ok = np.isfinite(a)
+    a[ok] = np.unwrap(a[ok])
+    return a
+
+
+def _unwrap_like(est_rad: np.ndarray, truth_unwrapped_rad: np.ndarray) -> np.ndarray:
+    """Unwrap ``est_rad`` and shift it by 2 pi k to start next to the unwrapped truth."""
+    e = unwrap_nan(est_rad)
+    both = np.isfinite(e) & np.isfinite(truth_unwrapped_rad)
+    if np.any(both):
+        i = int(np.argmax(both))
+        e = e - 2 * np.pi * np.round((e[i] - truth_unwrapped_rad[i]) / (2 * np.pi))
+    return e
+
+
+def _is_angle(name: str) -> bool:
+    return name.endswith("_rad")
+
+
+def _average_columns(cols: Sequence[Columns], n: int) -> Columns:
+    keys = [k for k in cols[0] if all(k in c for c in cols)]
+    out: Columns = {}
+    for k in keys:
+        arrs = [np.asarray(c[k]) for c in cols]
+        if any(a.ndim != 1 or a.dtype.kind not in "biuf" for a in arrs):
+            continue  # P_pose (N, 3, 3), strings: not averaged
+        stack = np.stack([a[:n].astype(float) for a in arrs])
+        out[k] = circular_mean(stack, axis=0) if _is_angle(k) else np.mean(stack, axis=0)
+    return out
+
+
+def average_path(runs: Sequence[Mapping]) -> dict:
+    """The "average path" of the paper (Figs. 10, 11, 17, 18; Tables I, II).
+
+    ``runs``: dicts with ``estimate`` and ``truth`` column dicts (as from
+    :func:`load_run`). Runs are averaged sample by sample (row i with row i; all runs
+    are truncated to the shortest), estimate and truth separately. Columns whose name
+    ends in ``_rad`` (``theta_rad``) take the circular mean atan2(mean sin, mean cos),
+    wrapped to (-pi, pi], so headings near +-pi average correctly; other 1-D numeric
+    columns take the arithmetic mean (a boolean such as ``reduced`` becomes the
+    fraction of runs); columns that are not 1-D numeric (``P_pose``) are dropped.
+
+    Returns ``{"estimate": Columns, "truth": Columns, "n_runs": int, "n_samples": int}``.
+    """
+    if not runs:
+        raise ValueError("average_path: no runs given")
+    for i, r in enumerate(runs):
+        for part in ("estimate", "truth"):
+            if part not in r or "t_s" not in r[part]:
+                raise ValueError(f"average_path: run {i} has no {part}['t_s']")
+    n = min(min(r["estimate"]["t_s"].shape[0], r["truth"]["t_s"].shape[0]) for r in runs)
+    return {
+        "estimate": _average_columns([r["estimate"] for r in runs], n),
+        "truth": _average_columns([r["truth"] for r in runs], n),
+        "n_runs": len(runs),
+        "n_samples": int(n),
+    }
+
+
+def _rms(a: np.ndarray) -> float:
+    a = np.asarray(a, dtype=float)
+    a = a[np.isfinite(a)]
+    return float(np.sqrt(np.mean(a**2))) if a.size else float("nan")
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return np.angle(np.exp(1j * np.asarray(a, dtype=float)))
+
+
+# --------------------------------------------------------------------------- figures
+
+
+def _new_figure(width_in: float, height_in: float) -> Figure:
+    fig = Figure(figsize=(width_in, height_in), dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _rms_note(ax, text: str) -> None:
+    ax.text(
+        0.01,
+        0.97,
+        text,
+        transform=ax.transAxes,
+        va="top",
+        ha="left",
+        fontsize=9,
+        bbox={"boxstyle": "round", "facecolor": "white", "alpha": 0.8, "edgecolor": "0.7"},
+    )
+
+
+def fig_xy_theta_vs_time(estimate: Columns, truth: Columns, *, title: str) -> Figure:
+    """X, Y and theta against time, estimate vs truth, one panel each (Figs. 7, 10, 15, 17).
+
+    ``estimate``/``truth``: columns ``t_s``, ``x_m``, ``y_m``, ``theta_rad`` (same rows).
+    Theta is shown unwrapped in degrees; each panel states the RMS error (theta error
+    wrapped to (-180, 180] deg).
+    """
+    t = np.asarray(truth["t_s"], dtype=float)
+    fig = _new_figure(10.0, 8.0)
+    axes = fig.subplots(3, 1, sharex=True)
+    th_truth = unwrap_nan(truth["theta_rad"])
+    th_est = _unwrap_like(estimate["theta_rad"], th_truth)
+    panels = [
+        ("X position [m]", truth["x_m"], estimate["x_m"], 1000.0, "mm"),
+        ("Y position [m]", truth["y_m"], estimate["y_m"], 1000.0, "mm"),
+        ("orientation theta [deg]", np.degrees(th_truth), np.degrees(th_est), None, "deg"),
+    ]
+    for ax, (label, tr, es, scale, unit) in zip(axes, panels, strict=True):
+        ax.plot(t, tr, **TRUTH_STYLE)
+        ax.plot(np.asarray(estimate["t_s"], dtype=float), es, **EST_STYLE)
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize=9)
+        if scale is None:
+            err = np.degrees(_wrap(np.radians(es) - np.radians(tr)))
+        else:
+            err = scale * (np.asarray(es) - np.asarray(tr))
+        _rms_note(ax, f"RMS error {_rms(err):.1f} {unit}")
+    axes[-1].set_xlabel("time t [s]")
+    fig.suptitle(title)
+    return fig
+
+
+def fig_velocities(estimate: Columns, truth: Columns, *, title: str) -> Figure:
+    """Linear and angular velocity, estimate vs truth (Fig. 9). Truth is the simulator's."""
+    fig = _new_figure(10.0, 6.0)
+    axes = fig.subplots(2, 1, sharex=True)
+    t_e = np.asarray(estimate["t_s"], dtype=float)
+    t_t = np.asarray(truth["t_s"], dtype=float)
+    panels = [
+        ("linear velocity v [m/s]", "v_mps", 1000.0, "mm/s"),
+        ("angular velocity omega [rad/s]", "omega_radps", 1.0, "rad/s"),
+    ]
+    for ax, (label, key, scale, unit) in zip(axes, panels, strict=True):
+        ax.plot(t_t, truth[key], **TRUTH_STYLE)
+        ax.plot(t_e, estimate[key], **EST_STYLE)
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize=9)
+        err = scale * (np.asarray(estimate[key], dtype=float) - np.asarray(truth[key]))
+        _rms_note(ax, f"RMS error {_rms(err):.3g} {unit}")
+    axes[-1].set_xlabel("time t [s]")
+    fig.suptitle(title)
+    return fig
+
+
+def _path_panel(ax, path_xy_m, est_xy, truth_xy, est_style=EST_STYLE) -> None:
+    if path_xy_m is not None:
+        ax.plot(path_xy_m[:, 0], path_xy_m[:, 1], color="black", lw=1.2, label="intended path")
+    ax.plot(truth_xy[:, 0], truth_xy[:, 1], **TRUTH_STYLE)
+    ax.plot(est_xy[:, 0], est_xy[:, 1], **est_style)
+    ok = np.isfinite(truth_xy).all(axis=1)
+    if np.any(ok):
+        x0, y0 = truth_xy[np.argmax(ok)]
+        ax.plot([x0], [y0], "o", color="tab:green", ms=7, label="start", zorder=5)
+    ax.set_aspect("equal", adjustable="box")  # "datalim" is refused for shared axes
+    ax.set_xlabel("X [m]")
+    ax.set_ylabel("Y [m]")
+    ax.grid(True, alpha=0.3)
+
+
+def _data_aspect(xys: Sequence[np.ndarray]) -> float:
+    """Height / width of the finite extent of (N, 2) point sets, clamped to [0.3, 1.5]."""
+    pts = np.concatenate([np.asarray(p, dtype=float).reshape(-1, 2) for p in xys] or [np.eye(2)])
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    if pts.shape[0] < 2:
+        return 1.0
+    w, h = np.ptp(pts[:, 0]), np.ptp(pts[:, 1])
+    return float(np.clip(h / w, 0.3, 1.5)) if w > 0 else 1.5
+
+
+def fig_path_xy(
+    path_xy_m: np.ndarray | None,
+    tracks: Mapping[str, tuple[np.ndarray, np.ndarray]],
+    *,
+    title: str,
+) -> Figure:
+    """XY plot per back-end: intended path, truth and estimate (Figs. 8, 11, 16, 18).
+
+    ``tracks``: back-end name -> (estimate xy (N, 2) m, truth xy (N, 2) m); one panel
+    per back-end, equal axes, with the RMS of the L2 position error in each panel.
+    """
+    n = max(len(tracks), 1)
+    panel_w = min(6.5, 20.0 / n)
+    pts = [xy for pair in tracks.values() for xy in pair]
+    if path_xy_m is not None:
+        pts.append(path_xy_m)
+    fig = _new_figure(panel_w * n, panel_w * _data_aspect(pts) + 1.6)
+    axes = np.atleast_1d(fig.subplots(1, n, sharex=True, sharey=True))
+    for ax, (name, (est_xy, truth_xy)) in zip(axes, tracks.items(), strict=False):
+        _path_panel(ax, path_xy_m, est_xy, truth_xy)
+        ax.set_title(f"back-end: {name}")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=max(len(labels), 1), fontsize=9)
+    for ax, (est_xy, truth_xy) in zip(axes, tracks.values(), strict=False):
+        m = min(len(est_xy), len(truth_xy))
+        l2_mm = 1000.0 * np.hypot(*(est_xy[:m] - truth_xy[:m]).T)
+        _rms_note(ax, f"RMS L2 error {_rms(l2_mm):.1f} mm")
+    fig.suptitle(title)
+    return fig
+
+
+def fig_depth_vs_time(
+    depth_tracks: Mapping[str, Sequence[tuple[np.ndarray, np.ndarray]]],
+    *,
+    true_depth_m: float | None,
+    title: str,
+) -> Figure:
+    """Estimated ceiling distance d* against time, every run of every back-end (Figs. 13, 14).
+
+    ``depth_tracks``: back-end -> list of (t_s (N,), d_star_m (N,)) per run (thin lines,
+    one colour per back-end). With ``true_depth_m`` the truth line and a +-5 % band.
+    """
+    fig = _new_figure(10.0, 5.5)
+    ax = fig.subplots()
+    colors = matplotlib.colormaps["tab10"].colors
+    for i, (name, runs) in enumerate(depth_tracks.items()):
+        c = colors[i % len(colors)]
+        for j, (t, d) in enumerate(runs):
+            label = f"{name} estimate ({len(runs)} run{'s' if len(runs) != 1 else ''})"
+            ax.plot(t, d, color=c, lw=0.9, alpha=0.75, label=label if j == 0 else None)
+    if true_depth_m is not None and math.isfinite(true_depth_m):
+        lo, hi = (1 - DEPTH_BAND_FRACTION) * true_depth_m, (1 + DEPTH_BAND_FRACTION) * true_depth_m
+        ax.axhspan(lo, hi, color="0.5", alpha=0.2, label=f"truth +-{100 * DEPTH_BAND_FRACTION:g} %")
+        ax.axhline(
+            true_depth_m, color="black", lw=1.5, ls="--", label=f"true d* {true_depth_m:g} m"
+        )
+    ax.set_xlabel("time t [s]")
+    ax.set_ylabel("ceiling distance d* [m]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=9)
+    ax.set_title(title)
+    return fig
+
+
+def fig_map_path(
+    walls: Sequence | None,
+    regions: Sequence | None,
+    path_xy_m: np.ndarray | None,
+    driven: Mapping[str, np.ndarray],
+    *,
+    title: str,
+) -> Figure:
+    """Map: walls (thick lines), forbidden regions (filled), intended and driven paths (Fig. 12).
+
+    ``walls``: ((x0, y0), (x1, y1)) segments, m; ``regions``: (K, 2) polygons, m;
+    ``driven``: back-end -> true xy (N, 2) of the run shown.
+    """
+    pts = [np.asarray(w, dtype=float).reshape(-1, 2) for w in walls or []]
+    pts += [np.asarray(r, dtype=float).reshape(-1, 2) for r in regions or []]
+    pts += list(driven.values()) + ([path_xy_m] if path_xy_m is not None else [])
+    fig = _new_figure(10.0, 10.0 * _data_aspect(pts) + 1.8)
+    ax = fig.subplots()
+    for i, poly in enumerate(regions or []):
+        p = np.asarray(poly, dtype=float).reshape(-1, 2)
+        ax.add_patch(
+            Polygon(
+                p,
+                closed=True,
+                facecolor="tab:pink",
+                edgecolor="tab:red",
+                alpha=0.5,
+                label="forbidden region" if i == 0 else None,
+            )
+        )
+    for i, w in enumerate(walls or []):
+        (x0, y0), (x1, y1) = w
+        ax.plot(
+            [x0, x1],
+            [y0, y1],
+            color="0.3",
+            lw=4,
+            solid_capstyle="butt",
+            label="wall" if i == 0 else None,
+        )
+    colors = matplotlib.colormaps["tab10"].colors
+    for i, (name, xy) in enumerate(driven.items()):
+        # Later back-ends drawn thinner on top, so overlapping paths all stay visible.
+        ax.plot(
+            xy[:, 0],
+            xy[:, 1],
+            color=colors[i % len(colors)],
+            lw=max(3.0 - 0.8 * i, 1.0),
+            label=f"driven path (truth), {name}",
+        )
+    if path_xy_m is not None:
+        ax.plot(
+            path_xy_m[:, 0],
+            path_xy_m[:, 1],
+            color="black",
+            ls="--",
+            lw=1.0,
+            label="intended path",
+            zorder=4,
+        )
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.autoscale_view()
+    ax.set_xlabel("X [m]")
+    ax.set_ylabel("Y [m]")
+    ax.grid(True, alpha=0.3)
+    fig.legend(loc="outside lower center", ncol=3, fontsize=9)
+    ax.set_title(title)
+    return fig
+
+
+def fig_latency_hist(latencies_s: Mapping[str, np.ndarray], *, title: str) -> Figure:
+    """Histogram of per-update estimator latency per back-end, log-spaced bins in us.
+
+    ``latencies_s``: back-end -> 1-D latencies (s) pooled over its runs. Heights are
+    the fraction of that back-end's updates per bin (back-ends with different update
+    counts compare directly). The legend gives median / p99 / max per back-end;
+    dashed lines mark the medians.
+    """
+    fig = _new_figure(10.0, 5.5)
+    ax = fig.subplots()
+    us = {k: 1e6 * np.asarray(v, dtype=float) for k, v in latencies_s.items()}
+    us = {k: v[np.isfinite(v) & (v > 0)] for k, v in us.items()}
+    allv = np.concatenate([v for v in us.values() if v.size] or [np.array([1.0])])
+    lo, hi = max(allv.min(), 1e-3), max(allv.max(), allv.min() * 10)
+    bins = np.geomspace(lo / 1.05, hi * 1.05, 60)
+    colors = matplotlib.colormaps["tab10"].colors
+    for i, (name, v) in enumerate(us.items()):
+        if not v.size:
+            continue
+        c = colors[i % len(colors)]
+        med, p99 = np.percentile(v, [50, 99])
+        ax.hist(
+            v,
+            bins=bins,
+            weights=np.full(v.size, 1.0 / v.size),
+            histtype="step",
+            lw=1.6,
+            color=c,
+            label=f"{name}: median {med:.0f}, p99 {p99:.0f}, max {v.max():.0f} us (n={v.size})",
+        )
+        ax.axvline(med, color=c, ls="--", lw=1.0)
+    ax.set_xscale("log")
+    ax.set_xlabel("estimator update latency [us] (log scale)")
+    ax.set_ylabel("fraction of updates per bin [-]")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="upper right", fontsize=9)
+    ax.set_title(title)
+    return fig
+
+
+# --------------------------------------------------------------------------- writer
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
+
+
+def _xy(cols: Columns) -> np.ndarray:
+    return np.column_stack([cols["x_m"], cols["y_m"]]).astype(float)
+
+
+def _save(fig: Figure, path: Path, written: list[Path]) -> None:
+    fig.savefig(path, dpi=DPI)
+    fig.clear()
+    written.append(path)
+
+
+def _load_all(compare_dir: Path, backends: Sequence[str], seeds: Sequence[int]) -> dict:
+    runs: dict[str, list[tuple[int, dict]]] = {}
+    for b in backends:
+        for s in seeds:
+            d = compare_dir / "runs" / b / str(s)
+            if not (d / "estimate.npz").exists():
+                log.warning("figures: %s has no estimate.npz; run %s/%s left out", d, b, s)
+                continue
+            runs.setdefault(b, []).append((s, load_run(d)))
+    return runs
+
+
+def make_figures(
+    compare_dir: Path,
+    backends: list[str],
+    seeds: list[int],
+    *,
+    walls=None,
+    regions=None,
+    true_depth_m: float | None = None,
+) -> list[Path]:
+    """Write the comparison figures into ``compare_dir/figures/``; return the PNG paths.
+
+    Per back-end: ``xy_theta_vs_time_<b>.png`` (first seed; Figs. 7, 15),
+    ``xy_theta_average_<b>.png`` (average path; Figs. 10, 17), ``velocities_<b>.png``
+    (first seed; Fig. 9). All back-ends: ``path_xy.png`` (Figs. 8, 16),
+    ``path_xy_average.png`` (Figs. 11, 18), ``depth_vs_time.png`` (Figs. 13, 14),
+    ``map_path.png`` (Fig. 12; only with ``walls`` or ``regions``), ``latency_hist.png``
+    (only if some run has ``latency.npz``). "First seed" is the first of ``seeds`` the
+    back-end has a run for; runs without ``estimate.npz`` are left out with a logged
+    warning, as are figures without data. ``true_depth_m`` defaults to the
+    ``depth_true_m`` of the first run's ``metrics.json``.
+
+    Raises :class:`UserError` when no run folder has data.
+    """
+    compare_dir = Path(compare_dir)
+    runs = _load_all(compare_dir, backends, seeds)
+    if not runs:
+        raise UserError(
+            f"{compare_dir / 'runs'}: no run with estimate.npz for back-ends "
+            f"{', '.join(backends)} and seeds {', '.join(map(str, seeds))}"
+        )
+    out = compare_dir / "figures"
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    first = {b: r[0] for b, r in runs.items()}
+    path_xy = next((r["path_xy_m"] for _, r in first.values() if r["path_xy_m"] is not None), None)
+    averages = {b: average_path([r for _, r in rs]) for b, rs in runs.items()}
+
+    for b, (seed, run) in first.items():
+        est, tru = run["estimate"], run["truth"]
+        fig = fig_xy_theta_vs_time(
+            est, tru, title=f"Fig. 7/15 analogue: X, Y, theta vs time - back-end {b}, seed {seed}"
+        )
+        _save(fig, out / f"xy_theta_vs_time_{_safe(b)}.png", written)
+        avg = averages[b]
+        fig = fig_xy_theta_vs_time(
+            avg["estimate"],
+            avg["truth"],
+            title=f"Fig. 10/17 analogue: average X, Y, theta vs time - back-end {b}, "
+            f"mean of {avg['n_runs']} runs (circular mean for theta)",
+        )
+        _save(fig, out / f"xy_theta_average_{_safe(b)}.png", written)
+        fig = fig_velocities(
+            est,
+            tru,
+            title=f"Fig. 9 analogue: linear and angular velocity - back-end {b}, seed {seed}",
+        )
+        _save(fig, out / f"velocities_{_safe(b)}.png", written)
+
+    tracks = {
+        f"{b} (seed {s})": (_xy(r["estimate"]), _xy(r["truth"])) for b, (s, r) in first.items()
+    }
+    fig = fig_path_xy(path_xy, tracks, title="Fig. 8/16 analogue: XY path, one run per back-end")
+    _save(fig, out / "path_xy.png", written)
+    tracks = {
+        f"{b} (mean of {a['n_runs']} runs)": (_xy(a["estimate"]), _xy(a["truth"]))
+        for b, a in averages.items()
+    }
+    fig = fig_path_xy(path_xy, tracks, title="Fig. 11/18 analogue: XY of the average path")
+    _save(fig, out / "path_xy_average.png", written)
+
+    if true_depth_m is None:
+        true_depth_m = next(iter(first.values()))[1]["metrics"].get("depth_true_m")
+    depth = {
+        b: [
+            (r["estimate"]["t_s"], r["estimate"]["d_star_m"])
+            for _, r in rs
+            if "d_star_m" in r["estimate"]
+        ]
+        for b, rs in runs.items()
+    }
+    depth = {b: v for b, v in depth.items() if v}
+    if depth:
+        fig = fig_depth_vs_time(
+            depth,
+            true_depth_m=None if true_depth_m is None else float(true_depth_m),
+            title="Fig. 13/14 analogue: ceiling distance d* estimate vs time, all runs",
+        )
+        _save(fig, out / "depth_vs_time.png", written)
+    else:
+        log.warning("figures: no d_star_m column in any estimate.npz; depth_vs_time.png skipped")
+
+    if walls or regions:
+        driven = {f"{b}, seed {s}": _xy(r["truth"]) for b, (s, r) in first.items()}
+        fig = fig_map_path(
+            walls,
+            regions,
+            path_xy,
+            driven,
+            title="Fig. 12 analogue: deployment map and driven path",
+        )
+        _save(fig, out / "map_path.png", written)
+
+    lat = {
+        b: np.concatenate([r["latency_s"] for _, r in rs if r["latency_s"] is not None])
+        for b, rs in runs.items()
+        if any(r["latency_s"] is not None for _, r in rs)
+    }
+    if lat:
+        n_runs = {b: sum(r["latency_s"] is not None for _, r in runs[b]) for b in lat}
+        fig = fig_latency_hist(
+            {f"{b} ({n_runs[b]} runs)": v for b, v in lat.items()},
+            title="Estimator update latency per back-end (no paper analogue)",
+        )
+        _save(fig, out / "latency_hist.png", written)
+    else:
+        log.warning("figures: no latency.npz in any run folder; latency_hist.png skipped")
+    return written

@@ -1,0 +1,101 @@
+"""``graphnav simulate``: drive the robot open loop with the [run] script, log the run.
+
+The script is a list of (duration_s, v_mps, omega_radps) segments executed in order
+from t = 0; when it ends before ``run.duration_s`` the robot either stops
+(``run.after_script = "stop"``, the default: command (0, 0)) or holds the last
+segment's command (``"hold"``). The world is advanced in steps of one camera period
+(and at segment boundaries), so commands are logged once per segment change.
+
+Outputs in DIR: the run log (:mod:`graphnav.runlog`: meta.json, groundtruth.npz,
+encoder.npz, gyro.npz, camera.npz or vision.npz, command.npz),
+DIR/groundtruth.tum, and with ``save_images_every = N > 0`` every N-th camera frame
+as DIR/images/frame_<index:06d>.png (frames are only rendered then).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import cv2
+
+from graphnav.config import Config
+from graphnav.measurements import CameraFrame, ControlCommand
+from graphnav.runlog import RunLogWriter
+from graphnav.sim.params import ScriptSegment
+from graphnav.sim.world import World
+
+
+def command_at(
+    script: tuple[ScriptSegment, ...], t_s: float, after_script: str = "stop"
+) -> tuple[float, float, float]:
+    """(v_mps, omega_radps, segment end time [s]) of the script at time t_s.
+
+    After the script: (0, 0) for "stop", the last command for "hold"; end = inf.
+    """
+    start = 0.0
+    for seg in script:
+        end = start + seg.duration_s
+        if t_s < end:
+            return seg.v_mps, seg.omega_radps, end
+        start = end
+    if after_script == "hold" and script:
+        return script[-1].v_mps, script[-1].omega_radps, math.inf
+    return 0.0, 0.0, math.inf
+
+
+def simulate(
+    cfg: Config,
+    out_dir: str | Path,
+    *,
+    seed: int | None = None,
+    save_images_every: int = 0,
+    progress: bool = True,
+) -> Path:
+    """Run the scripted drive for cfg.run.duration_s; write the run log to ``out_dir``.
+
+    ``seed`` overrides cfg.run.seed. Returns the output directory.
+    """
+    if save_images_every < 0:
+        raise ValueError(f"save_images_every: must be >= 0, got {save_images_every}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    seed = cfg.run.seed if seed is None else int(seed)
+    render = save_images_every > 0 and cfg.vision.mode == "real"
+    world = World(cfg, seed, render=render)
+    writer = RunLogWriter(cfg, seed)
+    writer.add(world.truth())
+    images_dir = out / "images"
+    if render:
+        images_dir.mkdir(exist_ok=True)
+    step = 1.0 / cfg.sensors.camera.rate_hz
+    duration = cfg.run.duration_s
+    bar = None
+    if progress and duration >= 10.0:
+        from tqdm import tqdm
+
+        bar = tqdm(total=round(duration, 3), unit="sim s", file=sys.stderr, desc="simulate")
+    last_cmd: tuple[float, float] | None = None
+    k = 0  # next step boundary: k * step
+    t = 0.0
+    while t < duration:
+        v, w, seg_end = command_at(cfg.run.script, t, cfg.run.after_script)
+        if last_cmd != (v, w):
+            writer.add(ControlCommand(t_s=t, v_mps=v, omega_radps=w))
+            last_cmd = (v, w)
+        while k * step <= t:
+            k += 1
+        t_next = min(k * step, seg_end, duration)
+        for sample in world.advance(t_next, ControlCommand(t_s=t, v_mps=v, omega_radps=w)):
+            if isinstance(sample, CameraFrame) and render and sample.index % save_images_every == 0:
+                path = images_dir / f"frame_{sample.index:06d}.png"
+                cv2.imwrite(str(path), sample.image, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+            writer.add(sample)
+        if bar is not None:
+            bar.update(round(t_next, 3) - bar.n)
+        t = t_next
+    if bar is not None:
+        bar.close()
+    writer.write(out)  # also DIR/groundtruth.tum
+    return out

@@ -1,0 +1,533 @@
+"""The sliding-window smoother back-end (ARCHITECTURE.md "The smoother, in words").
+
+A thin stateful wrapper over a GTSAM fixed-lag smoother; the factor maths lives in
+:mod:`graphnav.smoother.factors`, the sample fusion in :mod:`graphnav.smoother.aggregate`.
+
+Keyframing: a keyframe at every vision sample (the camera rate); when no vision
+sample has arrived for 1.5 camera periods, a keyframe at the first encoder/gyro
+sample at least 1 / keyframe_rate_hz after the previous keyframe. Encoder and gyro
+samples since the previous keyframe are fused into one encoder and one gyro factor
+on the new keyframe (no sample is dropped).
+
+Vision: the continuous homography gives a (V_k, D) factor; the discrete homography
+an (X_anchor, X_k, D) factor with the anchor-relative pose (rel_*). With a known
+depth (and ``known_depth_builtin_factors``) they are the equivalent GTSAM built-ins
+with D fixed at d* on (V_k) and (X_anchor, X_k) (factors.py "known depth"): custom
+Python factors dominate the cost of the marginalisation updates, where iSAM2
+relinearises the whole window. The anchor is
+the keyframe of the chain-event sample of the current feature set; its pose key is
+re-stamped with the newest time at every update so that the fixed-lag smoother does
+not marginalise it while the set is tracked (the depth key likewise). A feature set
+whose anchor frame is not a keyframe of the window falls back to the EKF's chained
+world pose (world_*) on (X_k, D). Depth: one Vector1 variable ``d0`` with a prior;
+known depth = tight prior at world.d_star_m, unknown = (initial_m, initial_std_m).
+Depth is modelled as constant (no random walk: the EKF's q_depth (19) is not used).
+
+Covariance: the newest pose's marginal is costly (a Bayes-tree query, or a full
+``gtsam.Marginals`` for the batch smoother), so ``estimate()`` fills ``P_pose`` only
+every ``covariance_every_n_keyframes`` keyframes (0 = never: NaN); call
+:meth:`Smoother.newest_covariance` to compute it on request. Its extrapolation to
+``t_s`` adds no process noise (the window is at most one keyframe period old).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import TYPE_CHECKING
+
+import gtsam
+import numpy as np
+
+from graphnav.measurements import (
+    EncoderSample,
+    EstimatorMode,
+    GyroSample,
+    Sample,
+    SampleError,
+    StateEstimate,
+    VisionSample,
+    check_finite,
+    wrap_angle,
+)
+from graphnav.smoother import aggregate, factors
+from graphnav.smoother.keys import (
+    bias_key,
+    depth_key,
+    key_index,
+    key_kind,
+    key_name,
+    pose_key,
+    velocity_key,
+)
+
+if TYPE_CHECKING:
+    from graphnav.config import Config
+
+_SAME_TIME_S = 1e-9
+_ANCHOR_MATCH_S = 1e-6
+
+
+class Smoother:
+    """GTSAM fixed-lag smoother implementing the Estimator protocol.
+
+    Attributes: ``last_update_latency_s`` wall time of the last keyframe update
+    (factor building + smoother update + bookkeeping); ``update_latencies_s`` all of
+    them; ``update_cpu_s`` the process CPU time of each (robust to machine load).
+    """
+
+    name = "smoother"
+
+    def __init__(self, cfg: Config) -> None:
+        sp = cfg.estimator.smoother
+        self._sp = sp
+        self._cfg = cfg
+        enc = cfg.sensors.encoder
+        self._enc = (enc.delta_v, enc.delta_omega, enc.v_std_floor_mps, enc.omega_std_floor_radps)
+        self._gyro_sigma = cfg.sensors.gyro.noise_density_radps_sqrthz * math.sqrt(
+            cfg.sensors.gyro.rate_hz
+        )
+        ekf = cfg.estimator.ekf
+        self._q_v, self._q_omega, self._q_bias = ekf.q_v, ekf.q_omega, ekf.q_bias
+        self._q_psd = np.array([ekf.q_v, sp.q_lateral, ekf.q_omega])
+        vis = cfg.vision
+        kern, k = sp.robust_kernel, sp.robust_k
+        self._m_discrete = factors.robustify(
+            factors.gaussian([vis.sigma_xy_d_over_d, vis.sigma_xy_d_over_d, vis.sigma_theta_d_rad]),
+            kern,
+            k,
+        )
+        self._m_continuous = factors.robustify(
+            factors.gaussian([vis.sigma_omega_c_radps, vis.sigma_v_c_over_d_per_s]), kern, k
+        )
+        depth = cfg.estimator.depth
+        self._depth_estimated = depth.estimate
+        if depth.estimate:
+            self._depth_prior = (depth.initial_m, depth.initial_std_m)
+        else:
+            self._depth_prior = (cfg.world.d_star_m, sp.known_depth_std_m)
+        self._vision_gap_s = 1.5 / cfg.sensors.camera.rate_hz
+        self._kf_period_s = 1.0 / sp.keyframe_rate_hz
+
+        if sp.kind == "incremental":
+            isam = gtsam.ISAM2Params()
+            isam.setRelinearizeThreshold(sp.relinearize_threshold)
+            isam.relinearizeSkip = sp.relinearize_skip
+            isam.findUnusedFactorSlots = True
+            self._fls: gtsam.FixedLagSmoother = gtsam.IncrementalFixedLagSmoother(sp.lag_s, isam)
+        else:
+            self._fls = gtsam.BatchFixedLagSmoother(sp.lag_s, gtsam.LevenbergMarquardtParams())
+
+        self._dkey = depth_key(0)
+        self._last_t: float | None = None
+        self._t_now = -math.inf  # largest smoother timestamp so far
+        self._pending_enc: list[EncoderSample] = []
+        self._pending_gyro: list[GyroSample] = []
+        self._kf_t: list[float] = []  # time of every keyframe ever made
+        self._kf_mode: list[EstimatorMode] = []
+        self._stamps: dict[int, float] = {}  # live keys -> smoother timestamp (mirror)
+        self._final: dict[int, object] = {}  # values of keys that left the window
+        # (factor keys, factor class name) -> the types of the factors added with them
+        self._registry: dict[tuple[tuple[int, ...], str], list[str]] = {}
+        self._anchor_id: int | None = None
+        self._anchor_key: int | None = None  # None: chained-pose fallback
+        self._last_vision_t = -math.inf
+        self._last_vision_ok = False
+        # Newest keyframe estimate: Pose2, twist (3,), bias, depth.
+        self._pose = gtsam.Pose2()
+        self._twist = np.zeros(3)
+        self._bias = 0.0
+        self._depth = self._depth_prior[0]
+        self._cov: tuple[np.ndarray, float] | None = None
+        self._cov_k = 0  # number of keyframes when self._cov was computed
+        self.last_update_latency_s = float("nan")
+        self.update_latencies_s: list[float] = []
+        self.update_cpu_s: list[float] = []
+
+    # ------------------------------------------------------------------ protocol
+
+    def feed(self, sample: Sample) -> None:
+        """Consume one sample (non-decreasing time); SampleError on a bad one."""
+        self._validate(sample)
+        t = sample.t_s
+        self._last_t = t
+        if isinstance(sample, VisionSample):
+            self._last_vision_t = t
+            self._last_vision_ok = sample.pose_valid or sample.velocity_valid
+            if self._kf_t and t - self._kf_t[-1] <= _SAME_TIME_S:
+                self._update(t, None, sample)  # vision factors on the existing keyframe
+            else:
+                self._update(t, len(self._kf_t), sample)
+            return
+        if isinstance(sample, EncoderSample):
+            self._pending_enc.append(sample)
+        else:
+            self._pending_gyro.append(sample)
+        if not self._kf_t:
+            self._update(t, 0, None)
+        elif (
+            t - self._kf_t[-1] >= self._kf_period_s - _SAME_TIME_S
+            and t - self._last_vision_t > self._vision_gap_s
+        ):
+            self._update(t, len(self._kf_t), None)
+
+    def estimate(self, t_s: float | None = None) -> StateEstimate:
+        """Newest keyframe extrapolated with constant twist (the WNOA mean) to ``t_s``."""
+        t_kf = self._kf_t[-1] if self._kf_t else (self._last_t or 0.0)
+        t_default = self._last_t if self._last_t is not None else t_kf
+        t = t_s if t_s is not None else t_default
+        dt = max(t - t_kf, 0.0)
+        pose = self._pose.compose(gtsam.Pose2.Expmap(self._twist * dt)) if dt > 0 else self._pose
+        n = self._sp.covariance_every_n_keyframes
+        if n and self._kf_t and (self._cov is None or len(self._kf_t) - self._cov_k >= n):
+            self.newest_covariance()
+        P = np.full((3, 3), np.nan)
+        d_var = float("nan")
+        if self._cov is not None and (n or self._cov_k == len(self._kf_t)):
+            P, d_var = self._cov
+        recent = t - self._last_vision_t <= self._sp.vision_timeout_s
+        mode = EstimatorMode.FULL if (recent and self._last_vision_ok) else EstimatorMode.REDUCED
+        return StateEstimate(
+            t_s=t,
+            x_m=pose.x(),
+            y_m=pose.y(),
+            theta_rad=wrap_angle(pose.theta()),
+            v_mps=float(self._twist[0]),
+            omega_radps=float(self._twist[2]),
+            gyro_bias_radps=self._bias,
+            d_star_m=self._depth,
+            P_pose=P,
+            d_star_var_m2=d_var if self._depth_estimated else 0.0,
+            mode=mode,
+        )
+
+    def smoothed(self) -> list[StateEstimate]:
+        """Every keyframe's final smoothed value (values kept as keys leave the window)."""
+        live = self._fls.calculateEstimate() if self._kf_t else gtsam.Values()
+
+        def get(key: int):
+            if key in self._final:
+                return self._final[key]
+            if key_kind(key) == "pose":
+                return live.atPose2(key)
+            return live.atVector(key)
+
+        depth = float(get(self._dkey)[0]) if self._kf_t else self._depth
+        out = []
+        for k, t in enumerate(self._kf_t):
+            p = get(pose_key(k))
+            tw = get(velocity_key(k))
+            out.append(
+                StateEstimate(
+                    t_s=t,
+                    x_m=p.x(),
+                    y_m=p.y(),
+                    theta_rad=wrap_angle(p.theta()),
+                    v_mps=float(tw[0]),
+                    omega_radps=float(tw[2]),
+                    gyro_bias_radps=float(get(bias_key(k))[0]),
+                    d_star_m=depth,
+                    mode=self._kf_mode[k],
+                )
+            )
+        return out
+
+    # ------------------------------------------------------------------ extras
+
+    def newest_covariance(self) -> tuple[np.ndarray, float]:
+        """Marginal covariance of the newest pose (3x3, world-frame x, y, theta) and the
+        depth variance [m^2]. GTSAM's Pose2 marginal is in body-frame local coordinates;
+        it is rotated to the world frame: P_w = J P J^T, J = blockdiag(R(theta), 1)."""
+        if not self._kf_t:
+            raise RuntimeError("smoother: no keyframe yet, no covariance")
+        k = len(self._kf_t) - 1
+        if isinstance(self._fls, gtsam.IncrementalFixedLagSmoother):
+            P_local = self._fls.marginalCovariance(pose_key(k))
+            d_var = float(self._fls.marginalCovariance(self._dkey)[0, 0])
+        else:
+            marg = gtsam.Marginals(self._fls.getFactors(), self._fls.calculateEstimate())
+            P_local = marg.marginalCovariance(pose_key(k))
+            d_var = float(marg.marginalCovariance(self._dkey)[0, 0])
+        c, s = math.cos(self._pose.theta()), math.sin(self._pose.theta())
+        J = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        P = J @ P_local @ J.T
+        self._cov = (P, d_var)
+        self._cov_k = len(self._kf_t)
+        return P, d_var
+
+    def graph_snapshot(self) -> tuple[list[tuple[str, str, float]], list[tuple[str, list[str]]]]:
+        """The current window as (nodes, edges) for the Rerun factor-graph view.
+
+        nodes: (key_name, kind in pose|velocity|bias|depth, t_s) for every live variable;
+        edges: (factor_type, [key_names]) for every factor of the smoother's graph, with
+        factor_type in motion|encoder|gyro|continuous_homography|discrete_homography|
+        prior|marginal (marginal = a factor GTSAM made when marginalising).
+        """
+        t_new = self._kf_t[-1] if self._kf_t else 0.0
+        nodes = []
+        for key in sorted(self._stamps):
+            kind = key_kind(key)
+            t = t_new if kind == "depth" else self._kf_t[key_index(key)]
+            nodes.append((key_name(key), kind, t))
+        edges = []
+        graph = self._fls.getFactors()
+        seen: dict[tuple[tuple[int, ...], str], int] = {}
+        for i in range(graph.size()):
+            f = graph.at(i)
+            if f is None:
+                continue
+            keys = tuple(f.keys())
+            ident = (keys, type(f).__name__)
+            kinds = self._registry.get(ident, [])
+            n = seen.get(ident, 0)
+            seen[ident] = n + 1
+            kind = kinds[n] if n < len(kinds) else "marginal"
+            edges.append((kind, [key_name(x) for x in keys]))
+        return nodes, edges
+
+    # ------------------------------------------------------------------ internals
+
+    def _validate(self, s: Sample) -> None:
+        if isinstance(s, EncoderSample):
+            stream = "encoder"
+            check_finite(stream, s.t_s, v_mps=s.v_mps, omega_radps=s.omega_radps, dt_s=s.dt_s)
+            if s.dt_s <= 0.0:
+                raise SampleError(f"encoder sample at t={s.t_s:.6f} s: dt_s = {s.dt_s} must be > 0")
+        elif isinstance(s, GyroSample):
+            stream = "gyro"
+            check_finite(stream, s.t_s, omega_radps=s.omega_radps)
+        elif isinstance(s, VisionSample):
+            stream = "vision"
+            check_finite(stream, s.t_s)
+            if s.pose_valid:
+                check_finite(
+                    stream,
+                    s.t_s,
+                    anchor_t_s=s.anchor_t_s,
+                    rel_x_over_d=s.rel_x_over_d,
+                    rel_y_over_d=s.rel_y_over_d,
+                    rel_theta_rad=s.rel_theta_rad,
+                    world_x_over_d=s.world_x_over_d,
+                    world_y_over_d=s.world_y_over_d,
+                    world_theta_rad=s.world_theta_rad,
+                )
+            if s.velocity_valid:
+                check_finite(
+                    stream, s.t_s, omega_radps=s.omega_radps, v_over_d_per_s=s.v_over_d_per_s
+                )
+        else:
+            raise SampleError(f"smoother: unknown sample type {type(s).__name__}")
+        if self._last_t is not None and s.t_s < self._last_t:
+            raise SampleError(
+                f"{stream} sample at t={s.t_s:.6f} s is out of order "
+                f"(last sample at t={self._last_t:.6f} s)"
+            )
+
+    def _add(self, graph: gtsam.NonlinearFactorGraph, factor, kind: str) -> None:
+        graph.add(factor)
+        self._registry.setdefault((tuple(factor.keys()), type(factor).__name__), []).append(kind)
+
+    def _update(self, t: float, k: int | None, vision: VisionSample | None) -> None:
+        """Make keyframe ``k`` at ``t`` (k None: add vision factors to the newest one)."""
+        t0 = time.perf_counter()
+        c0 = time.process_time()
+        graph = gtsam.NonlinearFactorGraph()
+        values = gtsam.Values()
+        stamps: dict[int, float] = {}
+        if k is not None:
+            self._new_keyframe(t, k, graph, values, stamps)
+            mode = EstimatorMode.REDUCED
+            self._kf_mode.append(mode)
+        k_cur = len(self._kf_t) - 1
+        if vision is not None and self._vision_factors(vision, k_cur, graph):
+            self._kf_mode[k_cur] = EstimatorMode.FULL
+        # Re-stamp what must stay: depth, the tracked anchor, and (if a gap longer than
+        # the lag occurred) the previous keyframe that the new factors still touch.
+        # The smoother's "now" is its largest timestamp (FixedLagSmoother).
+        now = max([self._t_now, t, *stamps.values()])
+        self._t_now = now
+        cutoff = now - self._sp.lag_s
+        stamps[self._dkey] = now
+        if self._anchor_key is not None:
+            stamps[self._anchor_key] = now
+        if k is not None and k > 0:
+            for key in (pose_key(k - 1), velocity_key(k - 1), bias_key(k - 1)):
+                if self._stamps.get(key, now) < cutoff:
+                    stamps[key] = now
+        self._stamps.update(stamps)
+        # Keys that this update will marginalise (FixedLagSmoother: stamp < now - lag):
+        # keep their last smoothed value.
+        leaving = [key for key, st in self._stamps.items() if st < cutoff]
+        for key in leaving:
+            self._final[key] = (
+                self._fls.calculateEstimatePose2(key)
+                if key_kind(key) == "pose"
+                else self._fls.calculateEstimateVector(key)
+            )
+            del self._stamps[key]
+        try:
+            self._fls.update(graph, values, stamps)
+        except RuntimeError as exc:
+            raise RuntimeError(f"smoother: GTSAM update at t={t:.6f} s failed: {exc}") from exc
+        k_new = len(self._kf_t) - 1
+        self._pose = self._fls.calculateEstimatePose2(pose_key(k_new))
+        self._twist = np.asarray(self._fls.calculateEstimateVector(velocity_key(k_new)))
+        self._bias = float(self._fls.calculateEstimateVector(bias_key(k_new))[0])
+        self._depth = float(self._fls.calculateEstimateVector(self._dkey)[0])
+        if leaving and len(self._registry) > 4000:
+            self._registry = {
+                ident: v
+                for ident, v in self._registry.items()
+                if all(x in self._stamps for x in ident[0])
+            }
+        self.last_update_latency_s = time.perf_counter() - t0
+        self.update_latencies_s.append(self.last_update_latency_s)
+        self.update_cpu_s.append(time.process_time() - c0)
+
+    def _new_keyframe(
+        self,
+        t: float,
+        k: int,
+        graph: gtsam.NonlinearFactorGraph,
+        values: gtsam.Values,
+        stamps: dict[int, float],
+    ) -> None:
+        xk, vk, bk = pose_key(k), velocity_key(k), bias_key(k)
+        sp = self._sp
+        t_prev = self._kf_t[-1] if k > 0 else t
+        vk_prev = velocity_key(k - 1) if k > 0 else None
+        enc, gyro = self._pending_enc, self._pending_gyro
+        twist0 = self._twist.copy()
+        twist = twist0.copy()
+        twist[1] = 0.0
+        if enc:
+            twist[0] = aggregate.mean([s.v_mps for s in enc])
+            twist[2] = aggregate.mean([s.omega_radps for s in enc])
+        elif gyro:
+            twist[2] = aggregate.mean([g.omega_radps for g in gyro]) - self._bias
+        if k == 0:
+            pose = gtsam.Pose2()
+            model = factors.gaussian([sp.initial_pose_std_m] * 2 + [sp.initial_pose_std_rad])
+            self._add(graph, gtsam.PriorFactorPose2(xk, pose, model), "prior")
+            vmodel = factors.gaussian(
+                [sp.initial_velocity_std_mps, 1.0, sp.initial_omega_std_radps]
+            )
+            self._add(graph, gtsam.PriorFactorVector(vk, np.zeros(3), vmodel), "prior")
+            bmodel = factors.gaussian([sp.initial_bias_std_radps])
+            self._add(graph, gtsam.PriorFactorVector(bk, np.zeros(1), bmodel), "prior")
+            d0, dstd = self._depth_prior
+            dmodel = factors.gaussian([dstd])
+            self._add(graph, gtsam.PriorFactorVector(self._dkey, np.array([d0]), dmodel), "prior")
+            values.insert(self._dkey, np.array([d0]))
+            bias0 = 0.0
+        else:
+            dt = t - t_prev
+            pose = self._pose.compose(gtsam.Pose2.Expmap(0.5 * (twist0 + twist) * dt))
+            kp = k - 1
+            self._add(
+                graph,
+                factors.motion_factor(
+                    pose_key(kp), velocity_key(kp), t_prev, xk, vk, t, self._q_psd
+                ),
+                "motion",
+            )
+            self._add(
+                graph, factors.bias_random_walk_factor(bias_key(kp), bk, dt, self._q_bias), "motion"
+            )
+            bias0 = self._bias
+        self._add(graph, factors.lateral_velocity_factor(vk, sp.lateral_velocity_std_mps), "prior")
+        if enc:
+            sig = [aggregate.encoder_sigmas(s, *self._enc) for s in enc]
+            w = [factors.interpolation_weight(aggregate.encoder_time_s(s), t_prev, t) for s in enc]
+            f = factors.encoder_factor(
+                vk_prev,
+                vk,
+                w,
+                [s.v_mps for s in enc],
+                [s.omega_radps for s in enc],
+                [x[0] for x in sig],
+                [x[1] for x in sig],
+            )
+            self._add(graph, f, "encoder")
+        if gyro:
+            w = [factors.interpolation_weight(g.t_s, t_prev, t) for g in gyro]
+            f = factors.gyro_factor(
+                vk_prev, vk, bk, w, [g.omega_radps for g in gyro], self._gyro_sigma
+            )
+            self._add(graph, f, "gyro")
+        self._pending_enc = []
+        self._pending_gyro = []
+        values.insert(xk, pose)
+        values.insert(vk, twist)
+        values.insert(bk, np.array([bias0]))
+        chunk = sp.marginalize_every_s
+        stamp = math.ceil(t / chunk - 1e-9) * chunk if chunk > 0 else t
+        for key in (xk, vk, bk):
+            stamps[key] = stamp
+        self._kf_t.append(t)
+
+    def _vision_factors(self, s: VisionSample, k: int, graph: gtsam.NonlinearFactorGraph) -> bool:
+        """Add the vision factors of ``s`` on keyframe ``k``; True if any was added."""
+        vis, sp = self._cfg.vision, self._sp
+        builtin = not self._depth_estimated and sp.known_depth_builtin_factors
+        d_star, kern, kw = self._cfg.world.d_star_m, sp.robust_kernel, sp.robust_k
+        added = False
+        if s.velocity_valid:
+            if builtin:
+                f = factors.continuous_homography_factor_known_depth(
+                    velocity_key(k),
+                    s.omega_radps,
+                    s.v_over_d_per_s,
+                    d_star,
+                    vis.sigma_omega_c_radps,
+                    vis.sigma_v_c_over_d_per_s,
+                    kern,
+                    kw,
+                )
+            else:
+                f = factors.continuous_homography_factor(
+                    velocity_key(k), self._dkey, s.omega_radps, s.v_over_d_per_s, self._m_continuous
+                )
+            self._add(graph, f, "continuous_homography")
+            added = True
+        if not s.pose_valid:
+            return added
+        xk = pose_key(k)
+        if s.anchor_id != self._anchor_id:
+            self._anchor_id = s.anchor_id
+            self._anchor_key = self._find_anchor(s, k)
+        sig = (vis.sigma_xy_d_over_d, vis.sigma_theta_d_rad, kern, kw)
+        if self._anchor_key is None:
+            z = (s.world_x_over_d, s.world_y_over_d, s.world_theta_rad)
+            if builtin:
+                f = factors.chained_pose_factor_known_depth(xk, z, d_star, *sig)
+            else:
+                f = factors.chained_pose_factor(xk, self._dkey, z, self._m_discrete)
+            self._add(graph, f, "discrete_homography")
+            return True
+        if self._anchor_key == xk:
+            return True  # the anchor frame itself: rel pose is the identity by definition
+        z = (s.rel_x_over_d, s.rel_y_over_d, s.rel_theta_rad)
+        if builtin:
+            f = factors.discrete_homography_factor_known_depth(
+                self._anchor_key, xk, z, d_star, *sig
+            )
+        else:
+            f = factors.discrete_homography_factor(
+                self._anchor_key, xk, self._dkey, z, self._m_discrete
+            )
+        self._add(graph, f, "discrete_homography")
+        return True
+
+    def _find_anchor(self, s: VisionSample, k: int) -> int | None:
+        """Pose key of the anchor frame of a new feature set, or None if not in the window."""
+        if s.chain_event or abs(s.anchor_t_s - self._kf_t[k]) <= _ANCHOR_MATCH_S:
+            return pose_key(k)
+        for j in range(k - 1, -1, -1):
+            tj = self._kf_t[j]
+            if abs(tj - s.anchor_t_s) <= _ANCHOR_MATCH_S:
+                key = pose_key(j)
+                return key if key in self._stamps else None
+            if tj < s.anchor_t_s:
+                break
+        return None

@@ -1,0 +1,201 @@
+"""The smoother against simulator truth (ideal vision), and its boundary behaviour."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from graphnav.config import from_dict
+from graphnav.measurements import (
+    EncoderSample,
+    Estimator,
+    EstimatorMode,
+    GyroSample,
+    SampleError,
+    VisionSample,
+)
+from graphnav.smoother import Smoother, build_smoother
+
+from .scenario import l2_errors, make_cfg, rms, run, smoothed_l2_errors
+
+D_TRUE = 2.22
+
+
+@pytest.fixture(scope="module")
+def known_depth_run():
+    return run(make_cfg(duration_s=15.0))
+
+
+def test_protocol():
+    sm = build_smoother(from_dict({}))
+    assert isinstance(sm, Estimator)
+    assert isinstance(sm, Smoother)
+    assert sm.name == "smoother"
+
+
+def test_accuracy_known_depth(known_depth_run):
+    res = known_depth_run
+    assert sum(v.chain_event for v in res.vision) >= 5  # chained over several anchors
+    e = l2_errors(res)
+    assert np.all(np.isfinite(e))
+    assert rms(e) < 0.02, rms(e)
+    s = smoothed_l2_errors(res)
+    assert len(s) == len(res.smoother.smoothed()) and len(s) > 400
+    assert rms(s) < 0.02, rms(s)
+    last, truth = res.estimates[-1], res.truth[-1]
+    assert abs(math.remainder(last.theta_rad - truth.theta_rad, 2 * math.pi)) < 0.02
+    assert abs(last.v_mps - truth.v_mps) < 0.03
+    assert last.mode is EstimatorMode.FULL
+    assert last.d_star_m == pytest.approx(D_TRUE, abs=1e-3)
+
+
+def test_smoothed_keeps_final_values(known_depth_run):
+    sm = known_depth_run.smoother
+    out = sm.smoothed()
+    times = [e.t_s for e in out]
+    assert times == sorted(times) and times[0] < 0.05 and times[-1] > 14.9
+    # Keyframes long gone from the window keep their values: calling again changes nothing.
+    again = sm.smoothed()
+    key = [(e.t_s, e.x_m, e.y_m, e.theta_rad, e.v_mps, e.gyro_bias_radps) for e in out[:100]]
+    assert key == [
+        (e.t_s, e.x_m, e.y_m, e.theta_rad, e.v_mps, e.gyro_bias_radps) for e in again[:100]
+    ]
+
+
+def test_graph_snapshot(known_depth_run):
+    nodes, edges = known_depth_run.smoother.graph_snapshot()
+    kinds = {k for _, k, _ in nodes}
+    assert kinds == {"pose", "velocity", "bias", "depth"}
+    types = {t for t, _ in edges}
+    expected = {"motion", "encoder", "gyro", "continuous_homography", "discrete_homography"}
+    assert expected <= types
+    assert types <= expected | {"prior", "marginal"}
+    names = {n for n, _, _ in nodes}
+    for _, keys in edges:
+        assert set(keys) <= names
+
+
+def test_unknown_depth_converges():
+    cfg = make_cfg(
+        {"estimator.depth": {"estimate": True, "initial_m": 1.5 * D_TRUE, "initial_std_m": 1.0}},
+        duration_s=5.0,
+    )
+    res = run(cfg)
+    assert res.estimates[0] is None or res.estimates[5].d_star_m > 3.0  # starts 50 % off
+    last = res.estimates[-1]
+    assert abs(last.d_star_m - D_TRUE) < 0.02 * D_TRUE, last.d_star_m
+    P, d_var = res.smoother.newest_covariance()
+    assert 0.0 < d_var < 0.05**2
+    assert np.all(np.linalg.eigvalsh(P) > 0.0)
+
+
+def test_vision_blackout_recovers():
+    def blackout(s: VisionSample) -> VisionSample:
+        if 6.0 <= s.t_s < 16.0:
+            return dataclasses.replace(
+                s, pose_valid=False, velocity_valid=False, reason="blackout", rel_x_over_d=math.nan
+            )
+        return s
+
+    res = run(make_cfg(duration_s=22.0), vision_filter=blackout)
+    modes = {(round(g.t_s, 2)): e.mode for g, e in zip(res.truth, res.estimates, strict=True) if e}
+    assert modes[10.0] is EstimatorMode.REDUCED and modes[20.0] is EstimatorMode.FULL
+    e = l2_errors(res)
+    assert np.all(np.isfinite(e))
+    during = l2_errors(res, 6.0, 16.0)
+    after = l2_errors(res, 19.0, 22.0)
+    assert during.max() < 0.1  # encoders + gyro keep it bounded over 10 s
+    assert rms(after) < max(0.5 * during.max(), 0.01)
+    assert all(math.isfinite(x.x_m) for x in res.smoother.smoothed())
+
+
+def test_anchor_kept_across_long_segment():
+    cfg = make_cfg(
+        {"vision.ideal": {"chain_distance_m": 50.0}, "estimator.smoother": {"lag_s": 1.0}},
+        duration_s=6.0,
+    )
+    res = run(cfg)
+    assert sum(v.chain_event for v in res.vision) == 1  # one anchor for the whole run
+    nodes, edges = res.smoother.graph_snapshot()
+    names = {n: t for n, _, t in nodes}
+    anchors = {keys[0] for t, keys in edges if t == "discrete_homography"}
+    assert len(anchors) == 1
+    anchor = anchors.pop()
+    assert names[anchor] < 0.1  # the anchor (first vision frame) is ~6 s old, lag 1 s
+    assert min(t for n, t in names.items() if n.startswith("v")) > 4.5  # the rest is windowed
+    newest = max((t, n) for n, t in names.items() if n.startswith("x"))[1]
+    assert any(t == "discrete_homography" and k[:2] == [anchor, newest] for t, k in edges)
+    assert rms(l2_errors(res)) < 0.01
+
+
+def test_chain_event_starts_new_anchor(known_depth_run):
+    nodes, edges = known_depth_run.smoother.graph_snapshot()
+    times = {n: t for n, _, t in nodes}
+    newest = max((t, n) for n, t in times.items() if n.startswith("x"))[1]
+    last_chain_t = max(v.t_s for v in known_depth_run.vision if v.chain_event)
+    (anchor,) = [k[0] for t, k in edges if t == "discrete_homography" and k[1] == newest]
+    assert times[anchor] == pytest.approx(last_chain_t)
+    # Anchors of earlier sets are released: none older than lag + chunk + one segment.
+    assert all(times[k[0]] > 15.0 - 2.25 - 3.0 for t, k in edges if t == "discrete_homography")
+
+
+@pytest.mark.parametrize(("kind", "builtin"), [("batch", True), ("incremental", False)])
+def test_options_run(kind, builtin):
+    cfg = make_cfg(
+        {
+            "estimator.smoother": {
+                "kind": kind,
+                "known_depth_builtin_factors": builtin,
+                "lag_s": 0.5,
+                "robust_kernel": "huber",
+                "covariance_every_n_keyframes": 10,
+            }
+        },
+        duration_s=3.0,
+    )
+    res = run(cfg)
+    assert rms(l2_errors(res)) < 0.02
+    last = res.estimates[-1]
+    assert np.all(np.isfinite(last.P_pose))
+    assert np.all(np.linalg.eigvalsh(last.P_pose) > 0.0)
+
+
+def test_sample_errors():
+    sm = build_smoother(make_cfg())
+    sm.feed(GyroSample(0.01, 0.0))
+    with pytest.raises(SampleError, match="gyro.*omega_radps"):
+        sm.feed(GyroSample(0.02, math.nan))
+    with pytest.raises(SampleError, match="encoder.*out of order"):
+        sm.feed(EncoderSample(0.005, 0, 0, 0.02, 0.0, 0.0))
+    with pytest.raises(SampleError, match="encoder.*dt_s"):
+        sm.feed(EncoderSample(0.03, 0, 0, 0.0, 0.0, 0.0))
+    bad = VisionSample(
+        0.04, 0, 0.04, True, math.nan, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, True, False
+    )
+    with pytest.raises(SampleError, match="vision.*rel_x_over_d"):
+        sm.feed(bad)
+    # State unchanged: a good sample is still accepted, estimate finite.
+    sm.feed(EncoderSample(0.05, 0, 0, 0.02, 0.0, 0.0))
+    est = sm.estimate(0.1)
+    assert est.t_s == 0.1 and math.isfinite(est.x_m)
+
+
+def test_anchor_outside_window_falls_back_to_chained_pose():
+    """A feature set whose anchor frame the smoother never saw uses world_* (EKF form)."""
+
+    def late_start(s: VisionSample) -> VisionSample:
+        if s.t_s < 0.5:
+            return dataclasses.replace(s, pose_valid=False, velocity_valid=False, reason="off")
+        return s
+
+    cfg = make_cfg({"vision.ideal": {"chain_distance_m": 0.3}}, duration_s=3.0)
+    res = run(cfg, vision_filter=late_start)
+    # Anchor 0 (acquired at t = 1/30 s, kept until t ~ 2.5 s) was never a keyframe ->
+    # chained-pose factors on one pose; later anchors are keyframes -> anchor-relative.
+    nodes, edges = res.smoother.graph_snapshot()
+    sizes = {len(k) for t, k in edges if t == "discrete_homography"}
+    assert sizes == {1, 2}
+    assert rms(l2_errors(res)) < 0.01

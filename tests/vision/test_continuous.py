@@ -1,0 +1,100 @@
+"""Continuous homography (5): exact flows of plane points -> (w, v/d) by both methods."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+from vision.chain import robot_velocity_from_camera
+from vision.continuous import (
+    decompose_continuous,
+    estimate_continuous_homography,
+    estimate_velocity_known_normal,
+    estimate_velocity_planar,
+    skew,
+)
+
+unit = st.floats(-1.0, 1.0, allow_nan=False)
+vec3 = st.tuples(unit, unit, unit).map(np.array)
+
+
+def exact_flow(Hc: np.ndarray, n: np.ndarray, seed: int = 0, count: int = 30):
+    """Normalised plane points x (x3 = 1) and u = (I - x e3^T) Hc x (VISION-NOTES)."""
+    rng = np.random.default_rng(seed)
+    x = np.column_stack([rng.uniform(-0.6, 0.6, (count, 2)), np.ones(count)])
+    x = x[x @ n > 0.05]
+    Hx = x @ Hc.T
+    u = Hx - x * Hx[:, 2:3]
+    return x, u
+
+
+normal = st.tuples(unit, unit).map(
+    lambda a: np.array([0.5 * a[0], 0.5 * a[1], 1.0]) / np.hypot(0.5 * np.hypot(*a), 1)
+)
+
+
+@settings(max_examples=50, deadline=None)
+@given(w=vec3, v=vec3, n=normal, d=st.floats(0.5, 5.0))
+def test_continuous_round_trip_both_methods(w, v, n, d):
+    # The general decomposition takes square roots of the eigenvalues of H + H^T;
+    # keep v away from the plane normal so both are well separated from zero.
+    assume(np.linalg.norm(v) > 0.1 and np.linalg.norm(np.cross(v, n)) > 0.3 * np.linalg.norm(v))
+    Hc = skew(w) + np.outer(v, n) / d
+    x, u = exact_flow(Hc, n)
+    np.testing.assert_allclose(estimate_continuous_homography(x, u), Hc, atol=1e-9)
+    om, vt = decompose_continuous(estimate_continuous_homography(x, u), n)
+    np.testing.assert_allclose(om, w, atol=1e-9)
+    np.testing.assert_allclose(vt, v / d, atol=1e-9)
+    om2, vt2 = estimate_velocity_known_normal(x, u, n)
+    np.testing.assert_allclose(om2, w, atol=1e-9)
+    np.testing.assert_allclose(vt2, v / d, atol=1e-9)
+
+
+@settings(max_examples=50, deadline=None)
+@given(wz=unit, vx=unit, vy=unit, n=normal, d=st.floats(0.5, 5.0))
+def test_planar_round_trip(wz, vx, vy, n, d):
+    # Planar motion: rotation about n, translation orthogonal to n.
+    v = np.array([vx, vy, 0.0])
+    v = v - (v @ n) * n
+    w = wz * n
+    x, u = exact_flow(skew(w) + np.outer(v, n) / d, n)
+    om, vt = estimate_velocity_planar(x, u, n)
+    np.testing.assert_allclose(om, w, atol=1e-9)
+    np.testing.assert_allclose(vt, v / d, atol=1e-9)
+
+
+def test_pure_rotation_general_method():
+    w = np.array([0.01, -0.02, 0.3])
+    n = np.array([0.0, 0.0, 1.0])
+    x, u = exact_flow(skew(w), n)
+    om, vt = decompose_continuous(estimate_continuous_homography(x, u), n)
+    np.testing.assert_allclose(om, w, atol=1e-9)
+    np.testing.assert_allclose(vt, 0.0, atol=1e-9)
+
+
+def test_robot_velocity_sign_conventions():
+    # Robot driving forward (+x robot = +y camera) at 0.3 m/s and turning CCW at 0.2
+    # rad/s under a ceiling at d = 2: the scene's apparent motion is w = -Omega, v = -V.
+    R_rc = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    V_cam = R_rc.T @ np.array([0.3, 0.0, 0.0])
+    Om_cam = np.array([0.0, 0.0, 0.2])
+    n = np.array([0.0, 0.0, 1.0])
+    x, u = exact_flow(skew(-Om_cam) + np.outer(-V_cam, n) / 2.0, n)
+    om, v, vy = robot_velocity_from_camera(*estimate_velocity_known_normal(x, u, n))
+    assert om == pytest.approx(0.2, abs=1e-12)
+    assert v == pytest.approx(0.15, abs=1e-12)
+    assert vy == pytest.approx(0.0, abs=1e-12)
+
+
+def test_bad_input_raises_clear_errors():
+    with pytest.raises(ValueError, match="need >= 3"):
+        estimate_velocity_known_normal(np.ones((2, 3)), np.zeros((2, 3)), np.array([0, 0, 1.0]))
+    x = np.ones((5, 3))
+    u = np.zeros((5, 3))
+    u[0, 0] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        estimate_continuous_homography(x, u)
+    with pytest.raises(ValueError, match=r"\(N, 3\)"):
+        estimate_continuous_homography(np.ones((5, 2)), np.ones((5, 2)))
