@@ -87,7 +87,7 @@ class PurePursuitController:
                 self._s + self.path.total_length_m if self.path.closed else self.path.length_m
             )
         elif not self._done:
-            window = 0.3  # the robot moves millimetres per tick
+            window = 0.1  # the robot moves millimetres per tick
             s_new = float(self.path.project(xy, s_hint_m=self._s, window_m=window))
             self._s = min(max(s_new, self._s - window), self._s_end)
         if self._done:

@@ -3,7 +3,8 @@
 Frames are pre-rendered (not timed) along a 10 s drive at 0.15 m/s with a gentle arc,
 then ``Frontend.process`` is timed per frame for 100, 200 and 300 features
 (cv2.setNumThreads(1)). Prints median, p95 and max per frame, and the median on
-chain-event frames (they also run the corner detector).
+chain-event frames (they also run the corner detector) and the median thread CPU
+time (less sensitive to a loaded machine than wall time).
 
     .venv/bin/python experiments/bench_vision.py [--renderer sim|test] [--frames 300]
 """
@@ -11,6 +12,7 @@ chain-event frames (they also run the corner detector).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -49,15 +51,17 @@ def render_frames(renderer: str, n_frames: int, rate_hz: float = 30.0):
 
 def bench(K: np.ndarray, frames: list[CameraFrame], params: VisionParams) -> dict:
     fe = Frontend(params, K, (640, 480))
-    times, chain = [], []
+    times, cpu, chain = [], [], []
     for f in frames:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         s = fe.process(f)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
         chain.append(s.chain_event)
     ms = 1e3 * np.array(times[1:])  # the first frame only detects
     ch = np.array(chain[1:])
     return {
+        "cpu_median": float(np.median(1e3 * np.array(cpu[1:]))),
         "median": float(np.median(ms)),
         "p95": float(np.percentile(ms, 95)),
         "max": float(ms.max()),
@@ -75,8 +79,11 @@ def main() -> None:
     K, frames = render_frames(args.renderer, args.frames)
     print(f"vision front-end, 640x480, {len(frames)} frames, cv2 threads = 1, "
           f"renderer = {args.renderer}")  # fmt: skip
+    load = os.getloadavg()[0]
+    print(f"load average at start: {load:.2f} on {os.cpu_count()} cores (wall times include")
+    print("waiting for the CPU; 'cpu ms' is this thread's CPU time)")
     header = f"{'features':>8} {'refine':>6} {'continuous':>12} {'median ms':>10} {'p95 ms':>8} "
-    print(header + f"{'max ms':>8} {'chain ms':>9} {'chains':>6}")
+    print(header + f"{'max ms':>8} {'chain ms':>9} {'chains':>6} {'cpu ms':>7}")
     for n in (100, 200, 300):
         for refine in (True, False):
             for method in ("known_normal", "planar"):
@@ -86,7 +93,8 @@ def main() -> None:
                 r = bench(K, frames, p)
                 print(
                     f"{n:>8} {refine!s:>6} {method:>12} {r['median']:>10.2f} {r['p95']:>8.2f} "
-                    f"{r['max']:>8.2f} {r['chain_median']:>9.2f} {r['n_chain']:>6}"
+                    f"{r['max']:>8.2f} {r['chain_median']:>9.2f} {r['n_chain']:>6} "
+                    f"{r['cpu_median']:>7.2f}"
                 )
 
 

@@ -113,7 +113,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--continuous", choices=["known_normal", "general", "planar"], default="known_normal")
+    ap.add_argument(
+        "--continuous", choices=["known_normal", "general", "planar"], default="known_normal"
+    )
     ap.add_argument("--discrete", choices=["known_normal", "general"], default="known_normal")
     ap.add_argument("--renderer", choices=["sim", "test"], default="sim")
     args = ap.parse_args()

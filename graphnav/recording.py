@@ -122,6 +122,7 @@ _NAME_RE = re.compile(r"^[A-Za-z0-9_\-]+(/[A-Za-z0-9_\-]+)*$")
 Node = tuple[str, str, float]  # (key name, kind in VARIABLE_KINDS, t_s; NaN if none)
 Edge = tuple[str, Sequence[str]]  # (factor type, key names of its variables)
 Roi = tuple[float, float, float, float]  # (u_min, v_min, u_max, v_max) [px]
+Segment = tuple[tuple[float, float], tuple[float, float]]  # ((x0, y0), (x1, y1)) [m]
 
 
 @dataclass(frozen=True)
@@ -477,8 +478,10 @@ class NullRecorder:
     spawned = False
     spawn_message = ""
 
-    def log_map(self, walls, regions=()) -> None: ...
-    def log_path(self, points_xy, t_s: float | None = None) -> None: ...
+    def log_map(
+        self, walls: Sequence[Segment] | np.ndarray, regions: Sequence[np.ndarray] = ()
+    ) -> None: ...
+    def log_path(self, points_xy: np.ndarray, t_s: float | None = None) -> None: ...
     def log_truth(self, truth: GroundTruthSample, *, name: str = "truth") -> None: ...
     def log_target(self, t_s: float, x_m: float, y_m: float, *, name: str = "target") -> None: ...
     def log_estimate(
@@ -530,6 +533,7 @@ class Recorder:
         self.options = options
         self._next_due: dict[str, float] = {}
         self._buffers: dict[str, tuple[list[float], list]] = {}
+        self._names: set[str] = set()
         self._t_s = 0.0
         self._t_set_s: float | None = None
         self._rois: dict[str, tuple[float, ...] | None] = {}
@@ -596,6 +600,12 @@ class Recorder:
             return False
         self._next_due[key] = t_s + period_s
         return True
+
+    def _name(self, what: str, name: str) -> None:
+        """Validate an entity-path part once per distinct name."""
+        if name not in self._names:
+            _check_name(what, name)
+            self._names.add(name)
 
     def _time(self, what: str, t_s: float) -> None:
         """Validate ``t_s`` and make it the time of the following logs and buffer rows."""
@@ -666,7 +676,9 @@ class Recorder:
 
     # ------------------------------------------------------------------ static scene
 
-    def log_map(self, walls, regions=()) -> None:
+    def log_map(
+        self, walls: Sequence[Segment] | np.ndarray, regions: Sequence[np.ndarray] = ()
+    ) -> None:
         """Walls as segments ``((x0, y0), (x1, y1))`` [m] (any (N, 2, 2) array-like) and
         forbidden regions as polygons, each (K, 2) [m] (closed here). Static."""
         segs = np.asarray(walls, float).reshape(-1, 2, 2) if len(walls) else np.zeros((0, 2, 2))
@@ -689,7 +701,7 @@ class Recorder:
             static=True,
         )
 
-    def log_path(self, points_xy, t_s: float | None = None) -> None:
+    def log_path(self, points_xy: np.ndarray, t_s: float | None = None) -> None:
         """The intended path, (N, 2) world points [m]; static unless ``t_s`` (re-plan)."""
         pts = np.asarray(points_xy, float)
         if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2 or not np.isfinite(pts).all():
@@ -707,7 +719,7 @@ class Recorder:
         """Ground truth: trail point (every ``truth_period_s``), gyro-bias truth series,
         heading arrow in ``/world/current``. ``name`` separates several truths (closed-loop
         compare: one robot per back-end, e.g. ``truth_ekf``)."""
-        _check_name("truth name", name)
+        self._name("truth name", name)
         t_s = truth.t_s
         self._time("log_truth", t_s)
         if not self._due(f"truth/{name}", t_s, self.options.truth_period_s):
@@ -720,7 +732,7 @@ class Recorder:
     def log_target(self, t_s: float, x_m: float, y_m: float, *, name: str = "target") -> None:
         """The controller's virtual target point on the path [m] (a trail at
         ``/world/<name>/trail``; ``name`` as for :meth:`log_truth`)."""
-        _check_name("target name", name)
+        self._name("target name", name)
         self._time("log_target", t_s)
         self._trail(f"world/{name}/trail", x_m, y_m, source_color(name), 0.015)
 
@@ -731,7 +743,7 @@ class Recorder:
         ``ellipse_period_s``, bias and depth series, and, with ``truth`` (at est.t_s within
         ``truth_match_tol_s``), position/heading error series. A change of ``est.mode``
         is logged as a WARN event."""
-        _check_name("backend", backend)
+        self._name("backend", backend)
         t_s = est.t_s
         if truth is not None and abs(truth.t_s - t_s) > self.options.truth_match_tol_s:
             raise ValueError(
@@ -763,7 +775,7 @@ class Recorder:
 
     def log_depth_truth(self, t_s: float, d_star_m: float, *, name: str = "truth") -> None:
         """True ceiling depth d* [m] (plot beside the estimates in ``/series/depth_m``)."""
-        _check_name("truth name", name)
+        self._name("truth name", name)
         self._time("log_depth_truth", t_s)
         self._series(f"series/depth_m/{name}", d_star_m, source_color("truth"), name)
 
@@ -917,7 +929,7 @@ class Recorder:
     def log_scalar(self, name: str, t_s: float, value: float) -> None:
         """A time series ``/series/<name>``, e.g. ``latency_ms/ekf`` (its last part
         picks the colour when it names a source)."""
-        _check_name("scalar name", name)
+        self._name("scalar name", name)
         self._time(f"log_scalar({name})", t_s)
         last = name.split("/")[-1]
         self._series(f"series/{name}", value, source_color(last), last)

@@ -18,9 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 
-def depth_measurement(
-    T_d_over_d: np.ndarray, T_est_m: np.ndarray, eps: float = 1e-6
-) -> float:
+def depth_measurement(T_d_over_d: np.ndarray, T_est_m: np.ndarray, eps: float = 1e-6) -> float:
     """Depth measurement y_d (20) [m].
 
     Args:

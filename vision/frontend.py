@@ -25,7 +25,9 @@ is lost: the estimators bridge gaps with odometry). To re-seed it, pass
 ``anchor_pose_callback(t_s) -> (x_over_d, y_over_d, theta_rad) | None`` to the
 constructor (called when an anchor starts after a gap; None keeps the default) or
 call :meth:`Frontend.set_anchor_world_pose_over_d` afterwards (affects later samples).
-``debug.new_anchor_after_gap`` flags such anchors.
+``debug.new_anchor_after_gap`` flags such anchors, and their first (valid) sample carries
+the reason :data:`REACQUIRED` (as the sim's ideal mode does after a texture-less patch),
+so estimators can treat that world pose with care.
 
 The first anchor (first frame with enough features) has world pose identity and is
 reported with ``chain_event=True`` (first sample of a new feature set).
@@ -81,6 +83,9 @@ _HOMOGRAPHY_METHODS = {
     "usac_magsac": cv2.USAC_MAGSAC,
 }
 _NAN = float("nan")
+# Reason on the (valid) first sample of an anchor opened after a feature loss; the same
+# wording family as the ideal mode's "reacquired after textureless patch".
+REACQUIRED = "reacquired after feature loss (world pose = last valid chained pose)"
 
 
 @dataclass
@@ -348,6 +353,8 @@ class Frontend:
 
         self._prev_img, self._prev_t_s = image, t_s
         reasons = []
+        if pose_q.valid and self.debug.new_anchor_after_gap:
+            reasons.append(REACQUIRED)
         if not pose_q.valid:
             reasons.append(f"pose: {pose_q.reason}")
         if not vel_q.valid:

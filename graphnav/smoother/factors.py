@@ -206,6 +206,54 @@ def continuous_homography_factor(
     return gtsam.CustomFactor(model, [key_velocity, key_depth], error)
 
 
+def vision_factor(
+    key_anchor: int | None,
+    key_pose: int,
+    key_velocity: int,
+    key_depth: int,
+    z_pose: tuple[float, float, float],
+    z_omega_radps: float,
+    z_v_over_d_per_s: float,
+    model: gtsam.noiseModel.Base,
+) -> gtsam.CustomFactor:
+    """Discrete AND continuous homography of one frame in one CustomFactor.
+
+    Residual (5,) = [discrete (3) ; continuous (2)], i.e. the two factors above
+    stacked: with a diagonal Gaussian ``model`` (5 sigmas) this is exactly their sum,
+    at half the Python calls (the cost that matters when iSAM2 relinearises the
+    window). ``key_anchor`` None: the discrete part is the chained world pose
+    (:func:`chained_pose_residual`), ``z_pose`` then holds world_*, else rel_*.
+    Keys: [anchor,] pose, velocity, depth. Not for robust kernels (one kernel
+    weight would couple the two measurements); the smoother keeps them separate then.
+    """
+    keys = ([] if key_anchor is None else [key_anchor]) + [key_pose, key_velocity, key_depth]
+    zero3 = np.zeros((2, 3))
+
+    def error(_: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
+        d = float(values.atVector(key_depth)[0])
+        pose_k = _pose_tuple(values.atPose2(key_pose))
+        if key_anchor is None:
+            e_p, j_k, j_dp = chained_pose_residual(pose_k, d, z_pose)
+            j_a = None
+        else:
+            pose_a = _pose_tuple(values.atPose2(key_anchor))
+            e_p, j_a, j_k, j_dp = discrete_homography_residual(pose_a, pose_k, d, z_pose)
+        e_c, j_v, j_dc = continuous_homography_residual(
+            values.atVector(key_velocity), d, z_omega_radps, z_v_over_d_per_s
+        )
+        if H is not None:
+            i = 0
+            if j_a is not None:
+                H[0] = np.vstack([j_a, zero3])
+                i = 1
+            H[i] = np.vstack([j_k, zero3])
+            H[i + 1] = np.vstack([np.zeros((3, 3)), j_v])
+            H[i + 2] = np.vstack([j_dp, j_dc])
+        return np.concatenate([e_p, e_c])
+
+    return gtsam.CustomFactor(model, keys, error)
+
+
 # ----------------------------------------------------------------------------- known depth
 #
 # With d* known (estimator.depth.estimate = false) the vision models are the same with

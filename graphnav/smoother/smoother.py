@@ -282,7 +282,12 @@ class Smoother:
             n = seen.get(ident, 0)
             seen[ident] = n + 1
             kind = kinds[n] if n < len(kinds) else "marginal"
-            edges.append((kind, [key_name(x) for x in keys]))
+            if kind == "vision":  # the stacked discrete + continuous factor: two edges
+                names = [key_name(x) for x in keys]
+                edges.append(("continuous_homography", names[-2:]))
+                edges.append(("discrete_homography", names[:-2] + names[-1:]))
+            else:
+                edges.append((kind, [key_name(x) for x in keys]))
         return nodes, edges
 
     # ------------------------------------------------------------------ internals
@@ -471,11 +476,38 @@ class Smoother:
         vis, sp = self._cfg.vision, self._sp
         builtin = not self._depth_estimated and sp.known_depth_builtin_factors
         d_star, kern, kw = self._cfg.world.d_star_m, sp.robust_kernel, sp.robust_k
-        added = False
-        if s.velocity_valid:
+        xk, vk = pose_key(k), velocity_key(k)
+        # Discrete homography: (anchor key or None for the chained fallback, z) or None.
+        pose_meas: tuple[int | None, tuple[float, float, float]] | None = None
+        if s.pose_valid:
+            if s.anchor_id != self._anchor_id:
+                self._anchor_id = s.anchor_id
+                self._anchor_key = self._find_anchor(s, k)
+            if self._anchor_key is None:
+                pose_meas = (None, (s.world_x_over_d, s.world_y_over_d, s.world_theta_rad))
+            elif self._anchor_key != xk:  # at the anchor frame itself rel = identity
+                pose_meas = (self._anchor_key, (s.rel_x_over_d, s.rel_y_over_d, s.rel_theta_rad))
+        vel = s.velocity_valid
+        if not builtin and kern == "none" and vel and pose_meas is not None:
+            # One CustomFactor for both (exactly their sum): half the Python calls.
+            sig = [vis.sigma_xy_d_over_d] * 2 + [vis.sigma_theta_d_rad]
+            sig += [vis.sigma_omega_c_radps, vis.sigma_v_c_over_d_per_s]
+            f = factors.vision_factor(
+                pose_meas[0],
+                xk,
+                vk,
+                self._dkey,
+                pose_meas[1],
+                s.omega_radps,
+                s.v_over_d_per_s,
+                factors.gaussian(sig),
+            )
+            self._add(graph, f, "vision")
+            return True
+        if vel:
             if builtin:
                 f = factors.continuous_homography_factor_known_depth(
-                    velocity_key(k),
+                    vk,
                     s.omega_radps,
                     s.v_over_d_per_s,
                     d_star,
@@ -486,38 +518,22 @@ class Smoother:
                 )
             else:
                 f = factors.continuous_homography_factor(
-                    velocity_key(k), self._dkey, s.omega_radps, s.v_over_d_per_s, self._m_continuous
+                    vk, self._dkey, s.omega_radps, s.v_over_d_per_s, self._m_continuous
                 )
             self._add(graph, f, "continuous_homography")
-            added = True
-        if not s.pose_valid:
-            return added
-        xk = pose_key(k)
-        if s.anchor_id != self._anchor_id:
-            self._anchor_id = s.anchor_id
-            self._anchor_key = self._find_anchor(s, k)
-        sig = (vis.sigma_xy_d_over_d, vis.sigma_theta_d_rad, kern, kw)
-        if self._anchor_key is None:
-            z = (s.world_x_over_d, s.world_y_over_d, s.world_theta_rad)
-            if builtin:
-                f = factors.chained_pose_factor_known_depth(xk, z, d_star, *sig)
-            else:
+        if pose_meas is not None:
+            anchor, z = pose_meas
+            sig2 = (vis.sigma_xy_d_over_d, vis.sigma_theta_d_rad, kern, kw)
+            if anchor is None and builtin:
+                f = factors.chained_pose_factor_known_depth(xk, z, d_star, *sig2)
+            elif anchor is None:
                 f = factors.chained_pose_factor(xk, self._dkey, z, self._m_discrete)
+            elif builtin:
+                f = factors.discrete_homography_factor_known_depth(anchor, xk, z, d_star, *sig2)
+            else:
+                f = factors.discrete_homography_factor(anchor, xk, self._dkey, z, self._m_discrete)
             self._add(graph, f, "discrete_homography")
-            return True
-        if self._anchor_key == xk:
-            return True  # the anchor frame itself: rel pose is the identity by definition
-        z = (s.rel_x_over_d, s.rel_y_over_d, s.rel_theta_rad)
-        if builtin:
-            f = factors.discrete_homography_factor_known_depth(
-                self._anchor_key, xk, z, d_star, *sig
-            )
-        else:
-            f = factors.discrete_homography_factor(
-                self._anchor_key, xk, self._dkey, z, self._m_discrete
-            )
-        self._add(graph, f, "discrete_homography")
-        return True
+        return vel or s.pose_valid
 
     def _find_anchor(self, s: VisionSample, k: int) -> int | None:
         """Pose key of the anchor frame of a new feature set, or None if not in the window."""

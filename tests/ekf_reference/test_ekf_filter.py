@@ -260,7 +260,7 @@ def test_nees_consistent_on_linear_gaussian_toy() -> None:
     runs = 50
     nees_runs = np.array([_toy_run(rng, noise, opt, 500) for _ in range(runs)])  # (50, 10)
     anees = nees_runs.mean(axis=0)
-    lo, hi = chi2.ppf([0.025, 0.975], 6 * runs) / runs
+    lo, hi = (float(v) for v in chi2.ppf([0.025, 0.975], 6 * runs) / runs)
     inside = (anees > lo) & (anees < hi)
     print("ANEES per check time:", np.round(anees, 2), "band", (round(lo, 2), round(hi, 2)))
     assert inside.mean() >= 0.8, (anees, lo, hi)

@@ -63,7 +63,8 @@ def command_at(cfg: Config, t_s: float) -> ControlCommand:
 
 
 def run(cfg: Config, vision_filter=None, step_s: float = 1.0 / 30.0) -> RunResult:
-    """Open-loop scripted run; ``vision_filter(sample) -> sample`` may edit vision samples."""
+    """Open-loop scripted run; ``vision_filter(sample) -> sample | None`` may edit (or,
+    returning None, drop) vision samples."""
     world = World(cfg, render=False)
     est = build_smoother(cfg)
     res = RunResult(smoother=est)
@@ -82,6 +83,8 @@ def run(cfg: Config, vision_filter=None, step_s: float = 1.0 / 30.0) -> RunResul
             elif isinstance(s, VisionSample):
                 if vision_filter is not None:
                     s = vision_filter(s)
+                    if s is None:  # dropped frame
+                        continue
                 res.vision.append(s)
                 est.feed(s)
     return res

@@ -210,3 +210,30 @@ def test_known_depth_builtins_match_custom(xa, ya, tha, xk, yk, thk, ex, eth):
         velocity_key(1), xa, ya, d, 0.02, 0.006
     )
     assert math.isclose(cont.error(values), cont_b.error(values), rel_tol=1e-6, abs_tol=1e-9)
+
+
+@settings(max_examples=50, deadline=None)
+@given(finite, finite, angle, finite, finite, angle, depth, finite, finite, st.booleans())
+def test_stacked_vision_factor_jacobians_and_sum(xa, ya, tha, xk, yk, thk, d, v, w, chained):
+    values = gtsam.Values()
+    values.insert(pose_key(0), gtsam.Pose2(xa, ya, tha))
+    values.insert(pose_key(1), gtsam.Pose2(xk, yk, thk))
+    values.insert(velocity_key(1), np.array([v, 0.01, w]))
+    values.insert(depth_key(), np.array([d]))
+    anchor = None if chained else pose_key(0)
+    z, zw, zv = (0.1, -0.2, 0.3), 0.05, 0.07
+    f = factors.vision_factor(anchor, pose_key(1), velocity_key(1), depth_key(), z, zw, zv, unit(5))
+    keys = ([] if chained else [pose_key(0)]) + [pose_key(1), velocity_key(1), depth_key()]
+    num = numerical_jacobians(f, values, keys)
+    for a, n in zip(analytic_jacobians(f, values), num, strict=True):
+        np.testing.assert_allclose(a, n, atol=1e-6, rtol=1e-5)
+    # Exactly the sum of the separate factors.
+    if chained:
+        pose_f = factors.chained_pose_factor(pose_key(1), depth_key(), z, unit(3))
+    else:
+        pose_f = factors.discrete_homography_factor(
+            pose_key(0), pose_key(1), depth_key(), z, unit(3)
+        )
+    cont_f = factors.continuous_homography_factor(velocity_key(1), depth_key(), zw, zv, unit(2))
+    total = pose_f.error(values) + cont_f.error(values)
+    assert math.isclose(f.error(values), total, rel_tol=1e-12, abs_tol=1e-12)

@@ -89,6 +89,10 @@ def test_unknown_depth_converges():
     assert abs(last.d_star_m - D_TRUE) < 0.02 * D_TRUE, last.d_star_m
     P, d_var = res.smoother.newest_covariance()
     assert 0.0 < d_var < 0.05**2
+    _, edges = res.smoother.graph_snapshot()  # stacked vision factors shown as two edges
+    types = {t for t, _ in edges}
+    assert {"continuous_homography", "discrete_homography"} <= types
+    assert all(k[-1] == "d0" for t, k in edges if t.endswith("homography"))
     assert np.all(np.linalg.eigvalsh(P) > 0.0)
 
 
@@ -186,10 +190,8 @@ def test_sample_errors():
 def test_anchor_outside_window_falls_back_to_chained_pose():
     """A feature set whose anchor frame the smoother never saw uses world_* (EKF form)."""
 
-    def late_start(s: VisionSample) -> VisionSample:
-        if s.t_s < 0.5:
-            return dataclasses.replace(s, pose_valid=False, velocity_valid=False, reason="off")
-        return s
+    def late_start(s: VisionSample) -> VisionSample | None:
+        return None if s.t_s < 0.5 else s  # camera frames before 0.5 s never arrive
 
     cfg = make_cfg({"vision.ideal": {"chain_distance_m": 0.3}}, duration_s=3.0)
     res = run(cfg, vision_filter=late_start)

@@ -91,7 +91,10 @@ class CeilingRenderer:
         ss = self.supersample
         G = self.homography(x_m, y_m, theta_rad)
         big = cv2.warpPerspective(
-            self.texture, G, (W * ss, Hh * ss), flags=cv2.INTER_LINEAR,
+            self.texture,
+            G,
+            (W * ss, Hh * ss),
+            flags=cv2.INTER_LINEAR,
             borderMode=cv2.BORDER_WRAP,
         )
         img = cv2.resize(big, (W, Hh), interpolation=cv2.INTER_AREA).astype(np.float32)

@@ -30,15 +30,16 @@ def test_scripted_drive_accuracy(method):
 
 @pytest.mark.slow
 def test_sim_textureless_patch_invalid_then_valid():
-    # Texture-less patch x in [1, 3.5] m across the path: the first straight (x up to
-    # 2.1 m) and the start of the left arc run under it.
-    run = run_drive(30.0, seed=1, patches_m=((1.0, -3.0, 3.5, 3.0),))
+    # Texture-less patch x in [0.9, 2.6] m across the first straight (x up to 2.1 m at
+    # t = 16 s, then a left arc of radius 1.25 m).
+    run = run_drive(30.0, seed=1, patches_m=((0.9, -1.5, 2.6, 1.5),))
     s = run["samples"]
     x = run["truth"][:, 0]
     valid = np.array([q.pose_valid for q in s])
     assert valid[x < 1.8].all() and valid[-300:].all()
     invalid = np.flatnonzero(~valid)
-    assert invalid.size > 60 and (invalid == np.arange(invalid[0], invalid[-1] + 1)).all()
+    assert invalid.size > 30 and (invalid == np.arange(invalid[0], invalid[-1] + 1)).all()
     assert all(s[i].reason.startswith("pose:") for i in invalid)
     back = invalid[-1] + 1
     assert s[back].chain_event and math.isfinite(s[back].world_x_over_d)
+    assert s[back].reason.startswith("reacquired")

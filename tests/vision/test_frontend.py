@@ -138,6 +138,7 @@ def test_black_frames_lose_features_then_recover_with_gap_anchor(ceiling):
     s = fe.process(CameraFrame(0.166, 5, ceiling.render(0.3, 0, 0, rng)))
     assert s.pose_valid and s.chain_event and s.anchor_id == 1 and fe.debug.new_anchor_after_gap
     assert seeded == [0.166] and (s.world_x_over_d, s.world_y_over_d) == (1.0, 2.0)
+    assert s.reason.startswith("reacquired after feature loss")
     fe.set_anchor_world_pose_over_d(0.0, 0.0, 0.0)
     s = fe.process(CameraFrame(0.2, 6, ceiling.render(0.3, 0, 0, rng)))
     assert s.pose_valid and abs(s.world_x_over_d) < 1e-3 and not s.chain_event
@@ -181,6 +182,7 @@ def test_textureless_patch_invalidates_then_recovers():
     assert reasons <= {"too few features", "no feature set", "low inlier ratio"}, reasons
     first_back = int(np.flatnonzero(~valid)[-1]) + 1
     assert samples[first_back].chain_event and gap_flags[first_back]
+    assert samples[first_back].reason.startswith("reacquired")
     # Before the gap the chained pose is good; after it, it restarts from the last valid pose.
     last_good = int(np.flatnonzero(~valid)[0]) - 1
     assert abs(samples[last_good].world_x_over_d * D - x[last_good]) < 0.01 * x[last_good]

@@ -42,7 +42,9 @@ def plane_points(n: np.ndarray, rng: np.random.Generator, count: int = 20) -> np
     return x[x @ n > 0.05]
 
 
-normal = st.tuples(unit, unit).map(lambda a: np.array([a[0], a[1], 1.0]) / np.hypot(np.hypot(*a), 1))
+normal = st.tuples(unit, unit).map(
+    lambda a: np.array([a[0], a[1], 1.0]) / np.hypot(np.hypot(*a), 1)
+)
 direction = vec3.filter(lambda a: np.linalg.norm(a) > 0.1).map(lambda a: a / np.linalg.norm(a))
 
 
