@@ -9,7 +9,12 @@ of the smoothed keyframes vs truth. Wall times include the machine's load: the
 1-minute load average is printed alongside.
 
     .venv/bin/python experiments/bench_smoother.py [--duration 60] [--lag 2.0]
-        [--kinds incremental,batch] [--estimate-depth] [--config experiments/configs/x.toml]
+        [--kinds incremental,batch] [--estimate-depth] [--covariance-every N]
+        [--config experiments/configs/x.toml]
+
+With --covariance-every N, estimate() (called at the ground-truth rate) computes the
+newest pose's marginal every N keyframes; that time is in "wall_s" and in the
+"cov_*" rows (per estimate() call that computed it), not in the update latencies.
 """
 
 from __future__ import annotations
@@ -47,14 +52,18 @@ def bench(cfg: gconfig.Config) -> dict[str, float]:
     world = World(cfg, render=False)
     sm = build_smoother(cfg)
     step = 1.0 / 30.0
-    err2, truth = [], []
+    err2, truth, cov_cpu = [], [], []
     t_wall = time.perf_counter()
     for i in range(int(round(cfg.run.duration_s / step))):
         for s in world.advance((i + 1) * step, command_at(cfg, i * step)):
             if isinstance(s, GroundTruthSample):
                 truth.append(s)
                 if sm.update_latencies_s:
+                    c0 = time.process_time()
+                    n_cov = sm._cov_k
                     e = sm.estimate(s.t_s)
+                    if sm._cov_k != n_cov:
+                        cov_cpu.append(time.process_time() - c0)
                     err2.append((e.x_m - s.x_m) ** 2 + (e.y_m - s.y_m) ** 2)
             elif isinstance(s, EncoderSample | GyroSample | VisionSample):
                 sm.feed(s)
@@ -79,6 +88,8 @@ def bench(cfg: gconfig.Config) -> dict[str, float]:
         "rms_est_mm": 1e3 * math.sqrt(float(np.mean(err2))),
         "rms_smoothed_mm": 1e3 * math.sqrt(float(np.mean(sm_err2))),
         "d_star_m": sm.estimate().d_star_m,
+        "cov_calls": float(len(cov_cpu)),
+        "cov_cpu_median_ms": 1e3 * float(np.median(cov_cpu)) if cov_cpu else math.nan,
         "wall_s": wall,
     }
 
@@ -90,11 +101,21 @@ def main() -> None:
     ap.add_argument("--lag", type=float, default=2.0, help="smoother lag [s]")
     ap.add_argument("--kinds", default="incremental", help="comma list: incremental,batch")
     ap.add_argument("--estimate-depth", action="store_true", help="unknown d*, start 50 % off")
+    ap.add_argument(
+        "--covariance-every",
+        type=int,
+        default=None,
+        help="P_pose every N keyframes (0: never; default: the config's)",
+    )
     args = ap.parse_args()
     cfg = gconfig.load(args.config) if args.config else gconfig.from_dict({})
     cfg = gconfig.override(cfg, "vision.mode", "ideal")
     cfg = gconfig.override(cfg, "run.duration_s", args.duration)
     cfg = gconfig.override(cfg, "estimator.smoother.lag_s", args.lag)
+    if args.covariance_every is not None:
+        cfg = gconfig.override(
+            cfg, "estimator.smoother.covariance_every_n_keyframes", args.covariance_every
+        )
     if args.estimate_depth:
         cfg = gconfig.override(cfg, "estimator.depth.estimate", True)
         cfg = gconfig.override(cfg, "estimator.depth.initial_m", 1.5 * cfg.world.d_star_m)
@@ -105,6 +126,7 @@ def main() -> None:
     )
     cols = ["updates", "median_ms", "p95_ms", "p99_ms", "max_ms", "cpu_median_ms"]
     cols += ["cpu_p99_ms", "rms_est_mm", "rms_smoothed_mm", "d_star_m", "wall_s"]
+    cols += ["cov_calls", "cov_cpu_median_ms"]
     kinds = args.kinds.split(",")
     rows = {}
     for kind in kinds:

@@ -2,9 +2,9 @@
 
 Frames are pre-rendered (not timed) along a 10 s drive at 0.15 m/s with a gentle arc,
 then ``Frontend.process`` is timed per frame for 100, 200 and 300 features
-(cv2.setNumThreads(1)). Prints median, p95 and max per frame, and the median on
-chain-event frames (they also run the corner detector) and the median thread CPU
-time (less sensitive to a loaded machine than wall time).
+(cv2.setNumThreads(1)), best of ``--repeats`` runs. Prints median, p95 and max per
+frame, the median on chain-event frames (they also run the corner detector) and the
+median thread CPU time (less sensitive to a loaded machine than wall time).
 
     .venv/bin/python experiments/bench_vision.py [--renderer sim|test] [--frames 300]
 """
@@ -70,10 +70,15 @@ def bench(K: np.ndarray, frames: list[CameraFrame], params: VisionParams) -> dic
     }
 
 
+def _median(r: dict) -> float:
+    return r["median"]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--renderer", choices=["sim", "test"], default="sim")
     ap.add_argument("--frames", type=int, default=300)
+    ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     cv2.setNumThreads(1)
     K, frames = render_frames(args.renderer, args.frames)
@@ -90,7 +95,9 @@ def main() -> None:
                 if not refine and method == "planar":
                     continue
                 p = VisionParams(max_features=n, anchor_refine=refine, continuous_method=method)
-                r = bench(K, frames, p)
+                # Best of `repeats` runs: the machine is shared; the minimum is the least
+                # disturbed measurement.
+                r = min((bench(K, frames, p) for _ in range(args.repeats)), key=_median)
                 print(
                     f"{n:>8} {refine!s:>6} {method:>12} {r['median']:>10.2f} {r['p95']:>8.2f} "
                     f"{r['max']:>8.2f} {r['chain_median']:>9.2f} {r['n_chain']:>6} "

@@ -58,7 +58,9 @@ class OracleEstimator:
 
     def estimate(self, t_s: float | None = None) -> StateEstimate:
         if self._truth is None:
-            return StateEstimate(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, self._d_star_m, np.zeros((3, 3)))
+            return StateEstimate(
+                0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, self._d_star_m, np.zeros((3, 3))
+            )
         est = self._from_truth(self._truth)
         return _extrapolate(est, t_s)
 

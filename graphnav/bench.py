@@ -39,7 +39,8 @@ def run_bench(cfg: Config, *, duration_s: float, backends: list[str]) -> str:
         f"Per-update latency on one replayed log ({duration_s:.0f} s simulated, "
         f"log from the {backends[0]} closed loop) [us]",
         "",
-        f"{'back-end':<14}{'sample kind':<16}{'median':>10}{'p95':>10}{'p99':>10}{'max':>11}{'n':>8}",
+        f"{'back-end':<14}{'sample kind':<16}{'median':>10}{'p95':>10}{'p99':>10}"
+        f"{'max':>11}{'n':>8}",
     ]
     for b, m in replayed.items():
         rows = [("all", m["latency_us"])] + sorted(m["latency_us_by_kind"].items())

@@ -61,7 +61,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=2))
         return 0
     print(f"run log: {args.dir}")
-    streams = summary["streams"] if "streams" in summary else summary
+    streams = summary.get("streams", summary)
     print(f"{'stream':<14}{'samples':>9}{'start [s]':>12}{'end [s]':>12}{'rate [Hz]':>12}")
     for name, s in streams.items():
         print(
@@ -168,7 +168,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     def common(sp: argparse.ArgumentParser, with_config: bool = True) -> None:
         if with_config:
-            sp.add_argument("config", help="TOML config file, e.g. experiments/configs/default.toml")
+            sp.add_argument(
+                "config", help="TOML config file, e.g. experiments/configs/default.toml"
+            )
         sp.add_argument(
             "--set",
             action="append",
@@ -181,7 +183,9 @@ def build_parser() -> argparse.ArgumentParser:
     common(s)
     s.add_argument("--out", required=True, help="output folder for the run log")
     s.add_argument("--seed", type=int, default=None, help="override run.seed")
-    s.add_argument("--save-images", type=int, default=0, metavar="EVERY", help="save every N-th frame")
+    s.add_argument(
+        "--save-images", type=int, default=0, metavar="EVERY", help="save every N-th frame"
+    )
     s.set_defaults(func=_cmd_simulate)
 
     i = sub.add_parser("info", help="what a run log holds, like rosbag info")

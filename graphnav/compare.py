@@ -78,7 +78,14 @@ class RunOutcome:
 def _collect(backend: str, seed: int, run_dir: Path, exitcode: int | None, wall_s: float):
     metrics_path = run_dir / "metrics.json"
     if exitcode == 0 and metrics_path.exists():
-        return RunOutcome(backend, seed, run_dir, True, metrics=json.loads(metrics_path.read_text()), wall_s=wall_s)
+        return RunOutcome(
+            backend,
+            seed,
+            run_dir,
+            True,
+            metrics=json.loads(metrics_path.read_text()),
+            wall_s=wall_s,
+        )
     err_path = run_dir / "error.txt"
     if err_path.exists():
         lines = [ln for ln in err_path.read_text().strip().splitlines() if ln.strip()]

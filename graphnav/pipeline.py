@@ -31,11 +31,9 @@ from graphnav.errors import UserError
 from graphnav.measurements import (
     CameraFrame,
     ControlCommand,
-    EncoderSample,
     Estimator,
     EstimatorMode,
     GroundTruthSample,
-    GyroSample,
     SampleError,
     StateEstimate,
     VisionSample,
@@ -66,7 +64,7 @@ class Trace:
 
 
 def feed_sample(
-    estimator: Estimator, sample, stats: FeedStats, recorder, t_event: float | None = None
+    estimator: Estimator, sample, stats: FeedStats, recorder, *, log_chain_events: bool = True
 ) -> None:
     """Feed one sample, timing it; a rejected sample is counted and logged."""
     if isinstance(sample, GroundTruthSample) and not getattr(estimator, "wants_truth", False):
@@ -76,7 +74,8 @@ def feed_sample(
         stats.vision_valid += int(sample.pose_valid)
         if sample.chain_event:
             stats.chain_events += 1
-            recorder.log_event(sample.t_s, f"chain event: anchor {sample.anchor_id}", "INFO")
+            if log_chain_events:  # with real vision the camera view logs them
+                recorder.log_event(sample.t_s, f"chain event: anchor {sample.anchor_id}", "INFO")
     t0 = time.perf_counter()
     try:
         estimator.feed(sample)
@@ -148,7 +147,6 @@ def run_closed_loop(
     n_ticks = int(math.ceil(t_end / dt_ctrl - 1e-9))
     command = ControlCommand(0.0, 0.0, 0.0)
     bar = _progress(n_ticks, f"run {backend} seed {seed}", progress)
-    last_mode = EstimatorMode.FULL
     try:
         for k in range(1, n_ticks + 1):
             t_k = k * dt_ctrl
@@ -158,7 +156,7 @@ def run_closed_loop(
                     vs = frontend.process(sample)
                     _record_camera(recorder, frontend, sample, vs)
                     log.add(vs)
-                    feed_sample(estimator, vs, stats, recorder)
+                    feed_sample(estimator, vs, stats, recorder, log_chain_events=False)
                     continue
                 log.add(sample)
                 if isinstance(sample, GroundTruthSample):
@@ -166,9 +164,7 @@ def run_closed_loop(
                 feed_sample(estimator, sample, stats, recorder)
             est = estimator.estimate(t_k)
             truth = world.truth()
-            if est.mode != last_mode:
-                recorder.log_event(t_k, f"estimator mode -> {est.mode.value}", "INFO")
-                last_mode = est.mode
+            recorder.log_depth_truth(t_k, cfg.world.d_star_m)
             command = controller.step(t_k, est.x_m, est.y_m, est.theta_rad)
             log.add(command)
             trace.estimates.append(est)
@@ -177,7 +173,7 @@ def run_closed_loop(
             recorder.log_estimate(backend, est, truth)
             tx, ty = _target_xy(path, command.s_m)
             recorder.log_target(t_k, tx, ty)
-            if hasattr(estimator, "graph_snapshot") and k % 15 == 0:
+            if hasattr(estimator, "graph_snapshot") and recorder.wants_graph(t_k):
                 recorder.log_graph(t_k, *estimator.graph_snapshot())
             if stats.latencies_s:
                 recorder.log_scalar(f"latency_us/{backend}", t_k, stats.latencies_s[-1] * 1e6)
@@ -235,18 +231,21 @@ def replay(
     trace = Trace()
     wall0 = time.perf_counter()
     bar = _progress(len(commands), f"replay {backend}", progress)
+    truth_at = _truth_at_control(run_dir)
     truth_last: GroundTruthSample | None = None
     try:
         for sample in samples:
             if isinstance(sample, ControlCommand):
                 bar.update(1)
-                if truth_last is None:
+                truth = truth_at.get(round(sample.t_s, 6), truth_last)
+                if truth is None:
                     continue  # nothing to evaluate against yet
                 est = estimator.estimate(sample.t_s)
                 trace.estimates.append(est)
                 trace.commands.append(sample)
-                _trace_truth(trace, truth_last, path)
-                recorder.log_estimate(backend, est, truth_last)
+                _trace_truth(trace, truth, path)
+                if abs(truth.t_s - sample.t_s) < 1e-6:
+                    recorder.log_estimate(backend, est, truth)
                 continue
             if isinstance(sample, GroundTruthSample):
                 truth_last = sample
@@ -269,6 +268,31 @@ def replay(
 
 
 # --------------------------------------------------------------------------- helpers
+
+
+def _truth_at_control(run_dir: Path) -> dict[float, GroundTruthSample]:
+    """Exact truth at the control ticks of a closed-loop run (``truth_at_control.npz``);
+    empty for a ``simulate`` log, where the latest 100 Hz truth sample is used."""
+    from graphnav.runlog import read_npz
+
+    p = run_dir / "truth_at_control.npz"
+    if not p.exists():
+        return {}
+    c = read_npz(p)
+    return {
+        round(float(t), 6): GroundTruthSample(
+            float(t), float(x), float(y), float(th), float(v), float(w), float(b)
+        )
+        for t, x, y, th, v, w, b in zip(
+            c["t_s"],
+            c["x_m"],
+            c["y_m"],
+            c["theta_rad"],
+            c["v_mps"],
+            c["omega_radps"],
+            c["gyro_bias_radps"],
+        )
+    }
 
 
 def _closed_loop_budget_s(cfg: Config, path) -> float:
@@ -332,9 +356,9 @@ def _record_camera(recorder, frontend, frame: CameraFrame, vs: VisionSample) -> 
     recorder.log_camera(
         frame.t_s,
         frame.image,
-        dbg.points_by_set,
-        dbg.inner_roi,
-        dbg.outer_roi,
+        dbg.points_px,
+        dbg.inner_roi_px,
+        dbg.outer_roi_px,
         vs.chain_event,
     )
     recorder.log_scalar("vision/features_tracked", frame.t_s, vs.n_features)
@@ -400,7 +424,9 @@ def _finish(
         smoothed["theta_rad"],
     )
     lat = np.asarray(trace.lateral_m, dtype=float).reshape(-1, 3)
-    write_npz(out_dir / "path_error.npz", {"t_s": lat[:, 0], "s_m": lat[:, 1], "lateral_m": lat[:, 2]})
+    write_npz(
+        out_dir / "path_error.npz", {"t_s": lat[:, 0], "s_m": lat[:, 1], "lateral_m": lat[:, 2]}
+    )
     write_npz(out_dir / "path.npz", {"xy_m": _path_points(scene_path)})
     write_npz(
         out_dir / "latency.npz",

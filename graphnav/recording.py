@@ -32,9 +32,9 @@ Entity paths (``<b>`` a back-end name, ``<src>`` a truth name, default ``truth``
 ``/world/current``, ``/camera/image``, ``/camera/features``, ``/camera/roi/inner``,
 ``/camera/roi/outer``, ``/camera/chain``, ``/graph/window``,
 ``/series/position_error_m/<b>``, ``/series/heading_error_rad/<b>``,
-``/series/depth_m/{<b>,<src>}``, ``/series/gyro_bias_radps/{<b>,<src>}``,
+``/series/depth_m/{<b>,<src>}``, ``/series/gyro_bias_radps/{<b>,truth}``,
 ``/series/features_tracked``, ``/series/<name>`` for :meth:`Recorder.log_scalar`
-(e.g. ``latency_ms/<b>``), ``/events``.
+(e.g. ``latency_us/<b>``, ``vision/features_tracked``), ``/events``.
 """
 
 from __future__ import annotations
@@ -145,7 +145,7 @@ class RecordingOptions:
     truth_period_s: float = field(default=0.05, metadata={"ge": 0.0})
     trail_period_s: float = field(default=0.0, metadata={"ge": 0.0})
     ellipse_period_s: float = field(default=0.5, metadata={"ge": 0.0})
-    graph_period_s: float = field(default=0.25, metadata={"ge": 0.0})
+    graph_period_s: float = field(default=0.5, metadata={"ge": 0.0})
     current_period_s: float = field(default=0.1, metadata={"gt": 0.0})
     chain_marker_s: float = field(default=0.5, metadata={"ge": 0.0})
     truth_match_tol_s: float = field(default=0.05, metadata={"gt": 0.0})
@@ -210,17 +210,17 @@ def pose_errors(est: StateEstimate, truth: GroundTruthSample) -> tuple[float, fl
 class GraphDrawing:
     """A factor-graph snapshot ready for ``rr.GraphNodes`` / ``rr.GraphEdges``.
 
-    ``node_ids``/``labels``/``colors``/``radii`` per node (variables first, then one
-    node per factor); ``positions`` (N, 2) or None for a force layout; ``edges`` are
-    (factor node id, variable key) pairs.
+    ``node_ids``/``labels`` per node (variables first, then one node per factor);
+    ``colors`` (N, 3) uint8, ``radii`` (N,); ``positions`` (N, 2) or None for a force
+    layout; ``edges`` (E, 2) str array of (factor node id, variable key) pairs.
     """
 
     node_ids: list[str]
     labels: list[str]
-    colors: list[Rgb]
-    radii: list[float]
+    colors: np.ndarray
+    radii: np.ndarray
     positions: np.ndarray | None
-    edges: list[tuple[str, str]]
+    edges: np.ndarray
 
 
 def graph_drawing(
@@ -231,8 +231,8 @@ def graph_drawing(
     Factor node ids are ``"<type>[k1,k2,...]#n"`` (n counts repeats of the same type on
     the same keys), so a factor keeps its id while it stays in the window. In the
     ``"time"`` layout a keyframe column is assigned by sorting the pose nodes by t_s;
-    velocity/bias nodes take the column of the pose with the nearest t_s; nodes with
-    NaN t_s (the depth variable) go to the middle column. Raises ValueError naming the
+    velocity/bias nodes take the column of the pose with the nearest t_s; depth nodes
+    (and nodes with NaN t_s) go to the middle column. Raises ValueError naming the
     node or factor for an unknown kind, a duplicate key or a factor on an unknown key.
     """
     kind_of: dict[str, str] = {}
@@ -247,6 +247,7 @@ def graph_drawing(
     factor_ids: list[str] = []
     factor_types: list[str] = []
     factor_keys: list[list[str]] = []
+    factor_repeat: list[int] = []
     seen: dict[str, int] = {}
     for i, (ftype, keys) in enumerate(edges):
         keys = list(keys)
@@ -258,46 +259,56 @@ def graph_drawing(
             if key not in kind_of:
                 raise ValueError(f"graph factor {i} ({ftype}): unknown key {key!r}")
         base = f"{ftype}[{','.join(keys)}]"
-        seen[base] = seen.get(base, 0) + 1
-        factor_ids.append(f"{base}#{seen[base] - 1}")
+        n = seen.get(base, 0)
+        seen[base] = n + 1
+        factor_ids.append(f"{base}#{n}")
         factor_types.append(ftype)
         factor_keys.append(keys)
+        factor_repeat.append(n)
 
     var_keys = list(kind_of)
     positions = None
     if layout == "time":
         col_x, row_y = 100.0, 120.0
-        pose_t = sorted(
-            t_of[k] for k in var_keys if kind_of[k] == "pose" and math.isfinite(t_of[k])
-        )
-        pose_t_arr = np.asarray(pose_t) if pose_t else np.zeros(1)
-        n_col = len(pose_t_arr)
-        var_xy: dict[str, np.ndarray] = {}
+        pose_t = np.sort([t_of[k] for k in var_keys if kind_of[k] == "pose"])
+        pose_t = pose_t[np.isfinite(pose_t)] if len(pose_t) else pose_t
+        if len(pose_t) == 0:
+            pose_t = np.zeros(1)
+        n_col = len(pose_t)
+        var_xy: dict[str, tuple[float, float]] = {}
         for key in var_keys:
             t_s = t_of[key]
-            col = (
-                int(np.argmin(np.abs(pose_t_arr - t_s))) if math.isfinite(t_s) else (n_col - 1) / 2
-            )
-            var_xy[key] = np.array([(col - (n_col - 1)) * col_x, _KIND_ROW[kind_of[key]] * row_y])
-        fac_xy = []
-        for fid, keys in zip(factor_ids, factor_keys, strict=True):
-            xy = np.mean([var_xy[k] for k in keys], axis=0)
-            rows = {kind_of[k] for k in keys}
-            if len(keys) == 1 or rows == {"pose"}:  # unary or pose-pose: above its row
-                xy = xy + np.array([0.0, -0.45 * row_y])
-            else:
-                xy = xy + np.array([0.0, 0.15 * row_y])
-            repeat = int(fid.rsplit("#", 1)[1])
-            fac_xy.append(xy + np.array([12.0 * repeat, 8.0 * (zlib.crc32(fid.encode()) % 5 - 2)]))
-        positions = np.array([var_xy[k] for k in var_keys] + fac_xy, float).reshape(-1, 2)
+            if kind_of[key] == "depth" or not math.isfinite(t_s):
+                col = (n_col - 1) / 2
+            else:  # the pose column nearest in time
+                i = int(np.searchsorted(pose_t, t_s))
+                col = (
+                    i if i == 0 or (i < n_col and pose_t[i] - t_s < t_s - pose_t[i - 1]) else i - 1
+                )
+            var_xy[key] = ((col - (n_col - 1)) * col_x, _KIND_ROW[kind_of[key]] * row_y)
+        xy = np.empty((len(var_keys) + len(factor_ids), 2))
+        xy[: len(var_keys)] = [var_xy[k] for k in var_keys]
+        for j, (fid, keys, repeat) in enumerate(
+            zip(factor_ids, factor_keys, factor_repeat, strict=True), start=len(var_keys)
+        ):
+            pts = [var_xy[k] for k in keys]
+            x = sum(p[0] for p in pts) / len(pts) + 12.0 * repeat
+            y = sum(p[1] for p in pts) / len(pts)
+            one_row = all(kind_of[k] == "pose" for k in keys)
+            y += (
+                -0.45 * row_y if len(keys) == 1 or one_row else 0.15 * row_y
+            )  # unary/pose-pose: above
+            xy[j] = (x, y + 8.0 * (zlib.crc32(fid.encode()) % 5 - 2))
+        positions = xy
+    colors = [_KIND_COLORS[kind_of[k]] for k in var_keys] + [factor_color(f) for f in factor_types]
+    pairs = [(fid, k) for fid, keys in zip(factor_ids, factor_keys, strict=True) for k in keys]
     return GraphDrawing(
         node_ids=var_keys + factor_ids,
         labels=var_keys + factor_types,
-        colors=[_KIND_COLORS[kind_of[k]] for k in var_keys]
-        + [factor_color(f) for f in factor_types],
-        radii=[9.0] * len(var_keys) + [5.0] * len(factor_ids),
+        colors=np.asarray(colors, np.uint8).reshape(-1, 3),
+        radii=np.array([9.0] * len(var_keys) + [5.0] * len(factor_ids), np.float32),
         positions=positions,
-        edges=[(fid, k) for fid, keys in zip(factor_ids, factor_keys, strict=True) for k in keys],
+        edges=np.array(pairs, dtype=str).reshape(-1, 2),
     )
 
 
@@ -416,7 +427,7 @@ def default_blueprint(options: RecordingOptions | None = None) -> rrb.Blueprint:
         return rrb.TimeSeriesView(origin=f"/series/{quantity}", name=title)
 
     known = ("position_error_m", "heading_error_rad", "depth_m", "gyro_bias_radps")
-    known += ("features_tracked", "latency_ms")
+    known += ("features_tracked", "vision", "latency_ms", "latency_us")
     excluded = [f"- /series/{q}" for q in known] + [f"- /series/{q}/**" for q in known]
     other = rrb.TimeSeriesView(origin="/series", contents=["$origin/**", *excluded], name="Other")
     return rrb.Blueprint(
@@ -438,8 +449,16 @@ def default_blueprint(options: RecordingOptions | None = None) -> rrb.Blueprint:
                     series("depth_m", "Depth d* [m]"),
                     series("gyro_bias_radps", "Gyro bias [rad/s]"),
                     rrb.Vertical(
-                        series("features_tracked", "Features tracked"),
-                        series("latency_ms", "Update latency [ms]"),
+                        rrb.TimeSeriesView(
+                            origin="/series",
+                            contents=["$origin/features_tracked", "$origin/vision/**"],
+                            name="Features tracked",
+                        ),
+                        rrb.TimeSeriesView(
+                            origin="/series",
+                            contents=["$origin/latency_ms/**", "$origin/latency_us/**"],
+                            name="Update latency",
+                        ),
                         name="Vision / latency",
                     ),
                     other,
@@ -465,9 +484,9 @@ def _check_roi(what: str, roi: Roi | None) -> np.ndarray | None:
     if roi is None:
         return None
     arr = np.asarray(roi, float).reshape(-1)
-    if arr.shape != (4,) or not np.all(np.isfinite(arr)) or arr[2] <= arr[0] or arr[3] <= arr[1]:
+    if arr.shape != (4,) or not np.all(np.isfinite(arr)) or arr[2] < arr[0] or arr[3] < arr[1]:
         raise ValueError(f"{what}: expected finite (u_min, v_min, u_max, v_max) px, got {roi!r}")
-    return arr
+    return None if arr[2] == arr[0] or arr[3] == arr[1] else arr  # empty ROI: not drawn
 
 
 class NullRecorder:
@@ -482,7 +501,9 @@ class NullRecorder:
         self, walls: Sequence[Segment] | np.ndarray, regions: Sequence[np.ndarray] = ()
     ) -> None: ...
     def log_path(self, points_xy: np.ndarray, t_s: float | None = None) -> None: ...
-    def log_truth(self, truth: GroundTruthSample, *, name: str = "truth") -> None: ...
+    def log_truth(
+        self, t_s: float, x_m: float, y_m: float, theta_rad: float, *, name: str = "truth"
+    ) -> None: ...
     def log_target(self, t_s: float, x_m: float, y_m: float, *, name: str = "target") -> None: ...
     def log_estimate(
         self, backend: str, est: StateEstimate, truth: GroundTruthSample | None = None
@@ -534,6 +555,7 @@ class Recorder:
         self._next_due: dict[str, float] = {}
         self._buffers: dict[str, tuple[list[float], list]] = {}
         self._names: set[str] = set()
+        self._bias_truth_t_s = -math.inf
         self._t_s = 0.0
         self._t_set_s: float | None = None
         self._rois: dict[str, tuple[float, ...] | None] = {}
@@ -715,25 +737,27 @@ class Recorder:
 
     # ------------------------------------------------------------------ world + series
 
-    def log_truth(self, truth: GroundTruthSample, *, name: str = "truth") -> None:
-        """Ground truth: trail point (every ``truth_period_s``), gyro-bias truth series,
-        heading arrow in ``/world/current``. ``name`` separates several truths (closed-loop
-        compare: one robot per back-end, e.g. ``truth_ekf``)."""
+    def log_truth(
+        self, t_s: float, x_m: float, y_m: float, theta_rad: float, *, name: str = "truth"
+    ) -> None:
+        """Ground-truth pose [m, rad]: trail point (every ``truth_period_s``) and heading
+        arrow in ``/world/current``. ``name`` separates several truths (closed-loop
+        compare: one robot per back-end, e.g. ``truth_ekf``). The gyro-bias truth series
+        comes from the ``truth`` passed to :meth:`log_estimate`."""
         self._name("truth name", name)
-        t_s = truth.t_s
         self._time("log_truth", t_s)
         if not self._due(f"truth/{name}", t_s, self.options.truth_period_s):
             return
-        color = source_color(name)
-        self._trail(f"world/{name}/trail", truth.x_m, truth.y_m, color, 0.02)
-        self._series(f"series/gyro_bias_radps/{name}", truth.gyro_bias_radps, color, name)
-        self._update_current(name, t_s, truth.x_m, truth.y_m, truth.theta_rad)
+        self._trail(f"world/{name}/trail", x_m, y_m, source_color(name), 0.02)
+        self._update_current(name, t_s, x_m, y_m, theta_rad)
 
     def log_target(self, t_s: float, x_m: float, y_m: float, *, name: str = "target") -> None:
         """The controller's virtual target point on the path [m] (a trail at
-        ``/world/<name>/trail``; ``name`` as for :meth:`log_truth`)."""
+        ``/world/<name>/trail``; ``name`` as for :meth:`log_truth`); NaN is skipped."""
         self._name("target name", name)
         self._time("log_target", t_s)
+        if not (math.isfinite(x_m) and math.isfinite(y_m)):
+            return  # no target yet (controller arclength NaN)
         self._trail(f"world/{name}/trail", x_m, y_m, source_color(name), 0.015)
 
     def log_estimate(
@@ -741,8 +765,8 @@ class Recorder:
     ) -> None:
         """One back-end estimate: trail point, 2-sigma ellipse of P_pose[:2, :2] every
         ``ellipse_period_s``, bias and depth series, and, with ``truth`` (at est.t_s within
-        ``truth_match_tol_s``), position/heading error series. A change of ``est.mode``
-        is logged as a WARN event."""
+        ``truth_match_tol_s``), position/heading error series and the gyro-bias truth.
+        A change of ``est.mode`` is logged as a WARN event naming the back-end."""
         self._name("backend", backend)
         t_s = est.t_s
         if truth is not None and abs(truth.t_s - t_s) > self.options.truth_match_tol_s:
@@ -762,6 +786,14 @@ class Recorder:
             outline = covariance_ellipse_xy(np.array([est.x_m, est.y_m]), P_xy)
             self._log(f"{base}/ellipse", rr.LineStrips2D([outline], colors=[color], radii=0.005))
         if truth is not None:
+            if truth.t_s > self._bias_truth_t_s:  # once per truth time, whatever the back-ends
+                self._bias_truth_t_s = truth.t_s
+                self._series(
+                    "series/gyro_bias_radps/truth",
+                    truth.gyro_bias_radps,
+                    source_color("truth"),
+                    "truth",
+                )
             pos_err_m, heading_err_rad = pose_errors(est, truth)
             self._series(f"series/position_error_m/{backend}", pos_err_m, color, backend)
             self._series(f"series/heading_error_rad/{backend}", heading_err_rad, color, backend)
@@ -796,7 +828,8 @@ class Recorder:
         (u_min, v_min, u_max, v_max) [px]. The image and overlays are logged every
         ``image_every``-th call and on every chain event (JPEG, ``jpeg_quality``);
         ``/series/features_tracked`` every call. A chain event shows a marker for
-        ``chain_marker_s`` and logs an INFO event (``anchor_id`` = the new set)."""
+        ``chain_marker_s`` (labelled with ``anchor_id``, the new set, when given) and
+        logs an INFO event ``"chain event: anchor <id>"`` in ``/events``."""
         img = np.asarray(image)
         if img.dtype != np.uint8 or not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] == 3)):
             raise ValueError(
@@ -817,7 +850,7 @@ class Recorder:
         n_tracked = sum(len(p) for p in sets.values())
         self._series("series/features_tracked", n_tracked, (60, 60, 60), "features tracked")
         if chain_event:
-            new = "" if anchor_id is None else f" -> feature set {anchor_id}"
+            new = "" if anchor_id is None else f": anchor {anchor_id}"
             self.log_event(t_s, f"chain event{new}", "INFO")
         call, self._camera_calls = self._camera_calls, self._camera_calls + 1
         if self._chain_clear_at_s is not None and t_s >= self._chain_clear_at_s:
@@ -855,8 +888,8 @@ class Recorder:
             outer = None if outer is None else outer * scale
         ids = sorted(sets)
         pts = np.concatenate([sets[i] for i in ids]) if ids else np.zeros((0, 2))
-        colors = [_PALETTE[i % len(_PALETTE)] for i in ids for _ in range(len(sets[i]))]
-        class_ids = [i for i in ids for _ in range(len(sets[i]))]
+        class_ids = np.repeat(np.asarray(ids, np.int64), [len(sets[i]) for i in ids])
+        colors = np.asarray(_PALETTE, np.uint8)[class_ids % len(_PALETTE)]
         self._log(
             "camera/features", rr.Points2D(pts, colors=colors, class_ids=class_ids, radii=2.0)
         )
@@ -902,13 +935,19 @@ class Recorder:
     def log_graph(self, t_s: float, nodes: Sequence[Node], edges: Sequence[Edge]) -> bool:
         """The smoother's current window (``graph_snapshot()``): ``nodes`` = (key, kind,
         t_s), ``edges`` = (factor type, keys). Logged every ``graph_period_s``; returns
-        whether it was logged. Validated as in :func:`graph_drawing`."""
+        whether it was logged. A snapshot that :func:`graph_drawing` rejects is skipped
+        with an ERROR event in ``/events`` and a logging warning (no exception)."""
         if not math.isfinite(t_s):
             raise ValueError(f"log_graph: time t_s = {t_s!r} is not finite")
         if not self.wants_graph(t_s):
             return False
-        drawing = graph_drawing(nodes, edges, self.options.graph_layout)
         self._due("graph", t_s, self.options.graph_period_s)
+        try:
+            drawing = graph_drawing(nodes, edges, self.options.graph_layout)
+        except ValueError as err:  # a bad snapshot must not end a run: report it, skip it
+            self.log_event(t_s, f"graph snapshot skipped: {err}", "ERROR")
+            log.warning("t=%.3f s: graph snapshot skipped: %s", t_s, err)
+            return False
         self._time("log_graph", t_s)
         self._log(
             "graph/window",

@@ -141,8 +141,12 @@ def build_summary(cfg: Config, outcomes, backends: list[str], seeds: list[int]) 
         entry["depth_final_error_pct_mean"] = float(
             np.mean([100 * abs(d - d_true) / d_true for d in finals])
         )
-        t5 = [depth_convergence_s(r["est"]["t_s"], r["est"]["d_star_m"], d_true, 0.05) for r in runs]
-        t2 = [depth_convergence_s(r["est"]["t_s"], r["est"]["d_star_m"], d_true, 0.02) for r in runs]
+        t5 = [
+            depth_convergence_s(r["est"]["t_s"], r["est"]["d_star_m"], d_true, 0.05) for r in runs
+        ]
+        t2 = [
+            depth_convergence_s(r["est"]["t_s"], r["est"]["d_star_m"], d_true, 0.02) for r in runs
+        ]
         entry["depth_within_5pct_s_max"] = float(np.max(t5))
         entry["depth_within_2pct_s_max"] = float(np.max(t2))
         entry["depth_within_2pct_s_mean"] = float(np.mean(t2))
@@ -189,7 +193,8 @@ def paper_table(name: str, e: dict, paper: dict) -> list[str]:
         f"| {_f(e['avg_path_rms_l2_m'], 1000)} | {paper['avg_path_rms_theta_deg']:.3f} "
         f"| {paper['avg_path_rms_l2_mm']:.3f} |",
         f"| % (mean RMS / distance or rotation) | | | {_f(e['pct_theta_of_rotation'], 1, 2)} "
-        f"| {_f(e['pct_l2_of_distance'], 1, 2)} | {paper['pct_theta']:.2f} | {paper['pct_l2']:.2f} |",
+        f"| {_f(e['pct_l2_of_distance'], 1, 2)} | {paper['pct_theta']:.2f} "
+        f"| {paper['pct_l2']:.2f} |",
         f"| % (average path) | | | {_f(e['pct_avg_path_theta_of_rotation'], 1, 2)} "
         f"| {_f(e['pct_avg_path_l2_of_distance'], 1, 2)} | {paper['pct_avg_theta']:.2f} "
         f"| {paper['pct_avg_l2']:.2f} |",
@@ -221,7 +226,13 @@ def side_by_side(summary: dict) -> list[str]:
         row("mean RMS theta [deg]", "rms_theta_deg_mean", 1, 3, f"{paper['rms_theta_deg']:.3f}"),
         row("mean RMS L2 [mm]", "rms_l2_m_mean", 1000, 1, f"{paper['rms_l2_mm']:.3f}"),
         row("STD RMS L2 [mm]", "rms_l2_m_std", 1000, 1),
-        row("average-path RMS L2 [mm]", "avg_path_rms_l2_m", 1000, 1, f"{paper['avg_path_rms_l2_mm']:.3f}"),
+        row(
+            "average-path RMS L2 [mm]",
+            "avg_path_rms_l2_m",
+            1000,
+            1,
+            f"{paper['avg_path_rms_l2_mm']:.3f}",
+        ),
         row(
             "average-path RMS theta [deg]",
             "avg_path_rms_theta_deg",

@@ -29,7 +29,10 @@ def test_every_shipped_config_loads(path: Path):
         ({"world": {"foo": 1}}, "world.foo: unknown key"),
         ({"sensors": {"camera": {"rate_hz": -30.0}}}, "sensors.camera.rate_hz: must be > 0"),
         ({"sensors": {"gyro": {"rate_hz": "fast"}}}, "sensors.gyro.rate_hz: expected a number"),
-        ({"sensors": {"camera": {"width_px": 640.5}}}, "sensors.camera.width_px: expected an integer"),
+        (
+            {"sensors": {"camera": {"width_px": 640.5}}},
+            "sensors.camera.width_px: expected an integer",
+        ),
         ({"estimator": {"backend": "ukf"}}, "estimator.backend: expected one of"),
         ({"controller": {"lambda2": 1.0, "lambda3": 1.0}}, "controller.lambda3"),
         ({"run": {"script": [{"duration_s": -1.0}]}}, "run.script[0].duration_s: must be > 0"),

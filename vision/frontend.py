@@ -4,9 +4,16 @@ Per frame:
 
 1. Track the current feature set from the previous frame (pyramidal KLT with a
    forward-backward check, :mod:`vision.tracker`); drop failed or drifting points.
+   Then each point is re-measured against its anchor appearance warped into the current
+   view (:func:`vision.tracker.refine_against_anchor`, [vision] anchor_refine): this
+   removes the rotation bias and random-walk drift of frame-to-frame KLT (reprojection
+   RMS ~1 px -> ~0.02 px on rendered images) and is the per-point drift monitor of
+   Section IV-A (points whose two answers differ by > anchor_refine_max_px are dropped).
+   (An addition to the paper, which tracks frame to frame only.)
 2. Velocity: continuous homography from the consecutive-frame flow, u = (x_k - x_{k-1})
    / dt placed at the midpoint (x_{k-1} + x_k)/2 in normalised coordinates; known-normal
-   least squares by default ([vision] continuous_method). The result is the mean
+   least squares by default ([vision] continuous_method; "planar" also imposes w || n,
+   v _|_ n and is ~7x less noisy in v). The result is the mean
    velocity over [t_{k-1}, t_k], reported at t_k.
 3. Pose: robust homography anchor -> current (:func:`vision.homography.fit_homography`),
    decomposed with the ceiling normal n* = +e3 (camera frame), converted to the robot
@@ -175,7 +182,7 @@ class Frontend:
             return self._invalid(t_s, f"invalid frame: {problem}")
         try:
             return self._process(frame.image, t_s)
-        except (cv2.error, ValueError, np.linalg.LinAlgError, FloatingPointError) as exc:
+        except Exception as exc:  # noqa: BLE001 - boundary: a bad frame must not stop the run
             return self._invalid(t_s, f"internal error: {type(exc).__name__}: {exc}")
 
     # -- internals ---------------------------------------------------------------------

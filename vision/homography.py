@@ -65,6 +65,38 @@ def decompose_known_normal(H: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np
     return R, t_over_d
 
 
+def homography_solutions(H: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The four (R, t/d, n) with H = R + t n^T (Ma, Soatto, Kosecka, Sastry, ch. 5).
+
+    ``H`` must be normalised (middle singular value 1, det > 0) and not a pure rotation.
+    With H = U diag(s1, 1, s3) V^T, v1..v3 the columns of V,
+    u+- = (sqrt(1 - s3^2) v1 +- sqrt(s1^2 - 1) v3) / sqrt(s1^2 - s3^2):
+    for each sign, U = [v2, u, v2 x u], W = [H v2, H u, H v2 x H u], R = W U^T,
+    n = v2 x u, t = (H - R) n; and the same with (n, t) -> (-n, -t).
+    Precision is ~1e-15 except when t is nearly along n (s1 or s3 -> 1), where the
+    square roots reduce it to ~sqrt(eps) |t|; planar robot motion (t _|_ n) is far from it.
+    """
+    _, sv, Vt = np.linalg.svd(H)
+    s1, s3 = sv[0] ** 2, sv[2] ** 2
+    v1, v2, v3 = Vt[0], Vt[1], Vt[2]
+    a = np.sqrt(max(1.0 - s3, 0.0))
+    b = np.sqrt(max(s1 - 1.0, 0.0))
+    c = np.sqrt(s1 - s3)
+    out = []
+    Hv2 = H @ v2
+    for sgn in (1.0, -1.0):
+        u = (a * v1 + sgn * b * v3) / c
+        U = np.column_stack([v2, u, np.cross(v2, u)])
+        Hu = H @ u
+        W = np.column_stack([Hv2, Hu, np.cross(Hv2, Hu)])
+        R = W @ U.T
+        n = np.cross(v2, u)
+        t = (H - R) @ n
+        out.append((R, t, n))
+        out.append((R, -t, -n))
+    return out
+
+
 def decompose_discrete(
     H: np.ndarray,
     n_ref: np.ndarray,
@@ -72,13 +104,14 @@ def decompose_discrete(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Decompose a Euclidean homography H = R + T n^T / d (4), general normal.
 
-    Uses ``cv2.decomposeHomographyMat`` with identity K (Malis-Vargas analytic form) on
-    H normalised by its middle singular value. Of the up-to-4 solutions keep those
-    with positive depth (``n^T x > 0`` for every anchor point ``x_anchor`` if given,
-    else ``n^T n_ref > 0``) and return the one whose normal is closest to ``n_ref``.
-    Pure-rotation branch: when H^T H = I (t/d numerically zero, or OpenCV reports a
-    single t = 0 solution) the normal is unobservable and the known-normal form with
-    ``n_ref`` is returned (R = closest rotation, t/d from (4)).
+    H is normalised by its middle singular value (sign: det > 0); the four analytic
+    solutions of :func:`homography_solutions` are filtered by positive depth
+    (``n^T x > 0`` for every anchor point ``x_anchor`` if given, else ``n^T n_ref > 0``)
+    and the one whose normal is closest to ``n_ref`` is returned. (Own SVD form rather
+    than cv2.decomposeHomographyMat, which returned NaN for some exact inputs, e.g.
+    a 180 deg rotation, and treats |H^T H - I| < 1e-3 as a pure rotation.)
+    Pure-rotation branch: when H^T H = I (t/d numerically zero) the normal is
+    unobservable and the known-normal form with ``n_ref`` is returned.
 
     Args:
         H: (3, 3) homography in normalised coordinates (anchor -> current), any scale.
@@ -94,15 +127,11 @@ def decompose_discrete(
     Hn = normalise_homography(H)
     n_ref = np.asarray(n_ref, dtype=float)
     n_ref = n_ref / np.linalg.norm(n_ref)
-    if np.abs(Hn.T @ Hn - np.eye(3)).max() < PURE_ROTATION_TOL:
+    sv = np.linalg.svd(Hn, compute_uv=False)
+    if sv[0] - sv[2] < PURE_ROTATION_TOL:
         return decompose_known_normal(Hn, n_ref)
-    count, Rs, ts, ns = cv2.decomposeHomographyMat(Hn, np.eye(3))
     best: tuple[float, np.ndarray, np.ndarray] | None = None
-    for i in range(count):
-        n_i = np.asarray(ns[i], dtype=float).ravel()
-        t_i = np.asarray(ts[i], dtype=float).ravel()
-        if not np.any(n_i):  # OpenCV's pure-rotation answer (t = 0, n = 0)
-            return decompose_known_normal(Hn, n_ref)
+    for R_i, t_i, n_i in homography_solutions(Hn):
         if x_anchor is not None:
             if np.any(np.asarray(x_anchor, dtype=float) @ n_i <= 0.0):
                 continue
@@ -110,7 +139,7 @@ def decompose_discrete(
             continue
         score = float(n_i @ n_ref)
         if best is None or score > best[0]:
-            best = (score, np.asarray(Rs[i], dtype=float), t_i)
+            best = (score, R_i, t_i)
     if best is None:
         raise ValueError("homography: no decomposition has all points in front of the camera")
     return best[1], best[2]

@@ -89,10 +89,11 @@ def track_forward_backward(
     win = (params.lk_window_px, params.lk_window_px)
     kw = {"winSize": win, "maxLevel": params.lk_max_level, "criteria": _LK_CRITERIA}
     p1, st1, _ = cv2.calcOpticalFlowPyrLK(prev_img, cur_img, p0, None, **kw)
-    # Backward pass started at the original points (they should come back there), so
-    # one pyramid level suffices; a drifted point does not converge back to p0.
+    # Backward pass started at the original points (a good track comes back there), so
+    # no pyramid is needed (building one costs more than the tracking itself); a point
+    # that drifted does not converge back to p0 and fails the check.
     p0b, st2, _ = cv2.calcOpticalFlowPyrLK(
-        cur_img, prev_img, p1, p0.copy(), winSize=win, maxLevel=min(1, params.lk_max_level),
+        cur_img, prev_img, p1, p0.copy(), winSize=win, maxLevel=0,
         criteria=_LK_CRITERIA, flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
     )  # fmt: skip
     fb = np.linalg.norm((p0b - p0).reshape(-1, 2), axis=1).astype(float)

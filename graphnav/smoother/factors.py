@@ -13,11 +13,12 @@ Pose2 Jacobians are w.r.t. GTSAM's local coordinates: a right perturbation
 ``X * Exp([dx, dy, dtheta])`` with (dx, dy) in the robot frame. Vector variables
 are perturbed additively.
 
-Only the vision factors with an estimated depth are Python ``CustomFactor`` s (one
-per kind and keyframe, their maths in plain floats; with a known depth they are
-built-ins, see "known depth" below); motion, random walk, encoder, gyro and lateral priors
-are GTSAM built-ins or ``LinearContainerFactor`` s (exact for linear models over
-vector-space variables), so they cost no Python call when relinearised.
+Only the vision factors with an estimated depth are Python ``CustomFactor`` s (at
+most one per keyframe, :func:`vision_factor`; their maths in plain floats, one
+numpy allocation each); with a known depth they are built-ins ("known depth"
+below). Motion, random walk, encoder, gyro and lateral priors are GTSAM built-ins
+or ``LinearContainerFactor`` s (exact for linear models over vector-space
+variables), so they cost no Python call when relinearised.
 """
 
 from __future__ import annotations
@@ -345,9 +346,15 @@ def linear_factor(
     return gtsam.LinearContainerFactor(gtsam.JacobianFactor(*flat, z_arr, model), lin)
 
 
-_ROW_V = np.array([[1.0, 0.0, 0.0]])
-_ROW_VY = np.array([[0.0, 1.0, 0.0]])
-_ROW_OMEGA = np.array([[0.0, 0.0, 1.0]])
+def _const(rows: list[list[float]]) -> np.ndarray:
+    a = np.array(rows, dtype=float)
+    a.setflags(write=False)  # module constants stay constant
+    return a
+
+
+_ROW_V = _const([[1.0, 0.0, 0.0]])
+_ROW_VY = _const([[0.0, 1.0, 0.0]])
+_ROW_OMEGA = _const([[0.0, 0.0, 1.0]])
 
 
 def interpolation_weight(t_s: float, t_prev_s: float, t_key_s: float) -> float:

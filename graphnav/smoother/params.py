@@ -28,6 +28,10 @@ class SmootherParams:
     # (deepest) cliques and re-eliminates the whole window; chunking makes most
     # updates cheap. The window then holds between lag_s and lag_s + chunk.
     marginalize_every_s: float = field(default=0.25, metadata={"ge": 0.0})
+    # A vision sample closer than this to the newest keyframe is attached to it (its
+    # pose moved back with the motion model) instead of making a keyframe: two
+    # keyframes ms apart make the motion prior ill-conditioned (see smoother.py).
+    min_keyframe_interval_s: float = field(default=0.01, metadata={"gt": 0.0})
     relinearize_threshold: float = field(default=0.01, metadata={"gt": 0.0})
     relinearize_skip: int = field(default=1, metadata={"ge": 1})
     robust_kernel: Literal["none", "huber", "cauchy"] = "none"
@@ -35,7 +39,7 @@ class SmootherParams:
     # Unicycle: the body's lateral velocity is held at zero by a prior on each keyframe
     # velocity, and its white-noise intensity in the motion prior is small.
     lateral_velocity_std_mps: float = field(default=1e-3, metadata={"gt": 0.0})
-    q_lateral: float = field(default=1e-4, metadata={"gt": 0.0, "doc": "[m^2/s^3]"})
+    q_lateral: float = field(default=1e-2, metadata={"gt": 0.0, "doc": "[m^2/s^3]"})
     # Priors on the first keyframe (world frame = initial robot pose).
     initial_pose_std_m: float = field(default=1e-4, metadata={"gt": 0.0})
     initial_pose_std_rad: float = field(default=1e-4, metadata={"gt": 0.0})
@@ -48,13 +52,17 @@ class SmootherParams:
     # smoother/factors.py "known depth"); false = the (X, D) custom factors with the
     # tight depth prior (the literal form, ~4x slower marginalisation updates).
     known_depth_builtin_factors: bool = True
-    # Marginal covariance of the newest pose in estimate(): every N keyframes (0 = never,
-    # P_pose is NaN; Smoother.newest_covariance() computes it on request).
-    covariance_every_n_keyframes: int = field(default=0, metadata={"ge": 0})
+    # Marginal covariance of the newest pose in estimate(): at most once per N keyframes
+    # (0 = never, P_pose is NaN; Smoother.newest_covariance() computes it on request).
+    # iSAM2 gives it in ~0.15 ms (bench_smoother.py --covariance-every 1); the batch
+    # smoother needs a full gtsam.Marginals (~window-size cost): raise N or use 0 there.
+    covariance_every_n_keyframes: int = field(default=1, metadata={"ge": 0})
     # A vision sample older than this no longer counts for the FULL mode flag [s].
     vision_timeout_s: float = field(default=0.2, metadata={"gt": 0.0})
 
     def __post_init__(self) -> None:
+        if self.keyframe_rate_hz * self.min_keyframe_interval_s > 1.0:
+            raise ValueError("keyframe_rate_hz: must be <= 1 / min_keyframe_interval_s")
         if self.lag_s * self.keyframe_rate_hz < 2.0:
             raise ValueError(
                 "lag_s: must hold at least 2 keyframes (lag_s * keyframe_rate_hz >= 2)"

@@ -1,33 +1,63 @@
 """The sliding-window smoother back-end (ARCHITECTURE.md "The smoother, in words").
 
-A thin stateful wrapper over a GTSAM fixed-lag smoother; the factor maths lives in
-:mod:`graphnav.smoother.factors`, the sample fusion in :mod:`graphnav.smoother.aggregate`.
+A thin stateful wrapper over a GTSAM fixed-lag smoother (``IncrementalFixedLagSmoother``
+by default, ``BatchFixedLagSmoother`` with ``kind = "batch"``); the factor maths lives
+in :mod:`graphnav.smoother.factors`, the sample handling in
+:mod:`graphnav.smoother.aggregate`.
 
-Keyframing: a keyframe at every vision sample (the camera rate); when no vision
-sample has arrived for 1.5 camera periods, a keyframe at the first encoder/gyro
-sample at least 1 / keyframe_rate_hz after the previous keyframe. Encoder and gyro
-samples since the previous keyframe are fused into one encoder and one gyro factor
-on the new keyframe (no sample is dropped).
+Variables per keyframe k: pose x_k (Pose2), body twist v_k = [v_x, v_y, omega]
+(Vector3), gyro bias b_k; one depth d0 for the (single) ceiling plane.
 
-Vision: the continuous homography gives a (V_k, D) factor; the discrete homography
-an (X_anchor, X_k, D) factor with the anchor-relative pose (rel_*). With a known
-depth (and ``known_depth_builtin_factors``) they are the equivalent GTSAM built-ins
-with D fixed at d* on (V_k) and (X_anchor, X_k) (factors.py "known depth"): custom
-Python factors dominate the cost of the marginalisation updates, where iSAM2
-relinearises the whole window. The anchor is
-the keyframe of the chain-event sample of the current feature set; its pose key is
-re-stamped with the newest time at every update so that the fixed-lag smoother does
-not marginalise it while the set is tracked (the depth key likewise). A feature set
-whose anchor frame is not a keyframe of the window falls back to the EKF's chained
-world pose (world_*) on (X_k, D). Depth: one Vector1 variable ``d0`` with a prior;
-known depth = tight prior at world.d_star_m, unknown = (initial_m, initial_std_m).
-Depth is modelled as constant (no random walk: the EKF's q_depth (19) is not used).
+Factors (noise figures shared with the EKF: [sensors.*], [vision] sigma_*,
+[estimator.depth], and q_v / q_omega / q_bias of [estimator.ekf]):
 
-Covariance: the newest pose's marginal is costly (a Bayes-tree query, or a full
-``gtsam.Marginals`` for the batch smoother), so ``estimate()`` fills ``P_pose`` only
-every ``covariance_every_n_keyframes`` keyframes (0 = never: NaN); call
-:meth:`Smoother.newest_covariance` to compute it on request. Its extrapolation to
-``t_s`` adds no process noise (the window is at most one keyframe period old).
+* motion (x_{k-1}, v_{k-1}, x_k, v_k): GTSAM's ``WnoaMotionFactorPose2``, white noise
+  on acceleration = the EKF's Q of (15a) as discretised in NOTES erratum 6, on SE(2);
+  a lateral-velocity prior v_y = 0 per keyframe makes it a unicycle (1a)-(1c).
+* bias random walk (b_{k-1}, b_k), variance q_bias dt.
+* encoders (v_{k-1}, v_k): one row pair per sample since the previous keyframe,
+  std (16a)/(16b) with |.| and floors (NOTES erratum 7), the twist linearly
+  interpolated to the sample time (every sample reaches the graph; aggregate.py).
+* gyro (v_{k-1}, v_k, b_k): omega_g = omega + b (NOTES erratum 8), one row per
+  sample, std = noise_density sqrt(rate).
+* continuous homography (v_k, d0): omega_c and v_c / d*.
+* discrete homography (x_anchor, x_k, d0): rel_* = anchor-relative pose, translation
+  over d* (the camera->robot form of (17a)/(17b) before chaining). This relative form
+  is what the smoother gains over the EKF, which uses the chained world pose.
+  Fallback: a feature set whose anchor frame is not a keyframe of the window (never
+  seen, or marginalised) uses the chained world pose world_* on (x_k, d0).
+* priors on the first keyframe and on d0: known depth (estimate = false) = tight prior
+  at world.d_star_m; unknown = (initial_m, initial_std_m), estimated jointly (no (20)).
+  d* is a constant (no random walk (19)).
+
+Keyframing: a keyframe at every vision sample (valid or not: the camera rate); when
+no vision sample has arrived for 1.5 camera periods, a keyframe at the first
+encoder/gyro sample at least 1 / keyframe_rate_hz after the previous keyframe.
+Reduced mode (EstimatorMode.REDUCED) = no vision factors: the last vision sample is
+invalid or older than vision_timeout_s.
+
+Anchor: the keyframe of the chain-event sample of the current feature set (or the
+keyframe at its ``anchor_t_s``). Its pose key is re-stamped with the smoother's
+newest time at every update so the fixed-lag smoother does not marginalise it while
+the set is tracked (depth likewise); a new ``anchor_id`` starts a new anchor and the
+old one then leaves the window normally.
+
+Cost (measured; see experiments/bench_smoother.py): iSAM2 re-eliminates and
+relinearises the whole window when it marginalises (the marginalised keys are the
+deepest cliques), so (a) keyframe keys are stamped with the end of a
+``marginalize_every_s`` chunk, making one update in ~8 pay that and the rest cheap;
+(b) with a known depth the vision factors are GTSAM built-ins with d0 fixed at d*
+(factors.py "known depth"; ``known_depth_builtin_factors = false`` keeps the
+custom (x, d0) factors with the tight prior); (c) with an estimated depth and no
+robust kernel the two homography factors of a frame are one stacked CustomFactor.
+Robust kernels (Huber / Cauchy) apply to each vision factor separately.
+
+Covariance: the newest pose's marginal (an iSAM2 Bayes-tree query, ~0.15 ms here;
+a full ``gtsam.Marginals`` of the window for the batch smoother) is computed lazily by
+``estimate()`` at most once per ``covariance_every_n_keyframes`` keyframes (default 1;
+0 = never: P_pose NaN) and reused between; :meth:`Smoother.newest_covariance`
+computes it on request. Its extrapolation to
+``t_s`` adds no process noise (the newest keyframe is at most one period old).
 """
 
 from __future__ import annotations
@@ -44,19 +74,15 @@ from graphnav.measurements import (
     EstimatorMode,
     GyroSample,
     Sample,
-    SampleError,
     StateEstimate,
     VisionSample,
-    check_finite,
     wrap_angle,
 )
-from graphnav.smoother import aggregate, factors
+from graphnav.smoother import aggregate, factors, samples, snapshot
 from graphnav.smoother.keys import (
     bias_key,
     depth_key,
-    key_index,
     key_kind,
-    key_name,
     pose_key,
     velocity_key,
 )
@@ -88,7 +114,7 @@ class Smoother:
             cfg.sensors.gyro.rate_hz
         )
         ekf = cfg.estimator.ekf
-        self._q_v, self._q_omega, self._q_bias = ekf.q_v, ekf.q_omega, ekf.q_bias
+        self._q_bias = ekf.q_bias
         self._q_psd = np.array([ekf.q_v, sp.q_lateral, ekf.q_omega])
         vis = cfg.vision
         kern, k = sp.robust_kernel, sp.robust_k
@@ -147,14 +173,18 @@ class Smoother:
     # ------------------------------------------------------------------ protocol
 
     def feed(self, sample: Sample) -> None:
-        """Consume one sample (non-decreasing time); SampleError on a bad one."""
-        self._validate(sample)
+        """Consume one sample (non-decreasing time).
+
+        Raises SampleError (state unchanged) for a non-finite / out-of-order sample;
+        RuntimeError naming the time if GTSAM fails (the instance is then unusable).
+        """
+        samples.validate(sample, self._last_t)
         t = sample.t_s
         self._last_t = t
         if isinstance(sample, VisionSample):
             self._last_vision_t = t
             self._last_vision_ok = sample.pose_valid or sample.velocity_valid
-            if self._kf_t and t - self._kf_t[-1] <= _SAME_TIME_S:
+            if self._kf_t and t - self._kf_t[-1] < self._sp.min_keyframe_interval_s:
                 self._update(t, None, sample)  # vision factors on the existing keyframe
             else:
                 self._update(t, len(self._kf_t), sample)
@@ -255,78 +285,24 @@ class Smoother:
         self._cov_k = len(self._kf_t)
         return P, d_var
 
-    def graph_snapshot(self) -> tuple[list[tuple[str, str, float]], list[tuple[str, list[str]]]]:
-        """The current window as (nodes, edges) for the Rerun factor-graph view.
+    @property
+    def fixed_lag_smoother(self) -> gtsam.FixedLagSmoother:
+        """The underlying GTSAM smoother (for inspection and tests; do not update it)."""
+        return self._fls
 
-        nodes: (key_name, kind in pose|velocity|bias|depth, t_s) for every live variable;
-        edges: (factor_type, [key_names]) for every factor of the smoother's graph, with
-        factor_type in motion|encoder|gyro|continuous_homography|discrete_homography|
-        prior|marginal (marginal = a factor GTSAM made when marginalising).
-        """
-        t_new = self._kf_t[-1] if self._kf_t else 0.0
-        nodes = []
-        for key in sorted(self._stamps):
-            kind = key_kind(key)
-            t = t_new if kind == "depth" else self._kf_t[key_index(key)]
-            nodes.append((key_name(key), kind, t))
-        edges = []
-        graph = self._fls.getFactors()
-        seen: dict[tuple[tuple[int, ...], str], int] = {}
-        for i in range(graph.size()):
-            f = graph.at(i)
-            if f is None:
-                continue
-            keys = tuple(f.keys())
-            ident = (keys, type(f).__name__)
-            kinds = self._registry.get(ident, [])
-            n = seen.get(ident, 0)
-            seen[ident] = n + 1
-            kind = kinds[n] if n < len(kinds) else "marginal"
-            if kind == "vision":  # the stacked discrete + continuous factor: two edges
-                names = [key_name(x) for x in keys]
-                edges.append(("continuous_homography", names[-2:]))
-                edges.append(("discrete_homography", names[:-2] + names[-1:]))
-            else:
-                edges.append((kind, [key_name(x) for x in keys]))
-        return nodes, edges
+    @property
+    def pending_samples(self) -> int:
+        """Encoder + gyro samples received since the newest keyframe (not yet in the graph)."""
+        return len(self._pending_enc) + len(self._pending_gyro)
+
+    def graph_snapshot(self) -> tuple[list[tuple[str, str, float]], list[tuple[str, list[str]]]]:
+        """The current window as (nodes, edges) for the Rerun factor-graph view; see
+        :func:`graphnav.smoother.snapshot.graph_snapshot`."""
+        return snapshot.graph_snapshot(
+            self._fls.getFactors(), self._stamps, self._kf_t, self._registry
+        )
 
     # ------------------------------------------------------------------ internals
-
-    def _validate(self, s: Sample) -> None:
-        if isinstance(s, EncoderSample):
-            stream = "encoder"
-            check_finite(stream, s.t_s, v_mps=s.v_mps, omega_radps=s.omega_radps, dt_s=s.dt_s)
-            if s.dt_s <= 0.0:
-                raise SampleError(f"encoder sample at t={s.t_s:.6f} s: dt_s = {s.dt_s} must be > 0")
-        elif isinstance(s, GyroSample):
-            stream = "gyro"
-            check_finite(stream, s.t_s, omega_radps=s.omega_radps)
-        elif isinstance(s, VisionSample):
-            stream = "vision"
-            check_finite(stream, s.t_s)
-            if s.pose_valid:
-                check_finite(
-                    stream,
-                    s.t_s,
-                    anchor_t_s=s.anchor_t_s,
-                    rel_x_over_d=s.rel_x_over_d,
-                    rel_y_over_d=s.rel_y_over_d,
-                    rel_theta_rad=s.rel_theta_rad,
-                    world_x_over_d=s.world_x_over_d,
-                    world_y_over_d=s.world_y_over_d,
-                    world_theta_rad=s.world_theta_rad,
-                )
-            if s.velocity_valid:
-                check_finite(
-                    stream, s.t_s, omega_radps=s.omega_radps, v_over_d_per_s=s.v_over_d_per_s
-                )
-        else:
-            raise SampleError(f"smoother: unknown sample type {type(s).__name__}")
-        if self._last_t is not None and s.t_s < self._last_t:
-            raise SampleError(
-                f"{stream} sample at t={s.t_s:.6f} s is out of order "
-                f"(last sample at t={self._last_t:.6f} s)"
-            )
 
     def _add(self, graph: gtsam.NonlinearFactorGraph, factor, kind: str) -> None:
         graph.add(factor)
@@ -344,6 +320,9 @@ class Smoother:
             mode = EstimatorMode.REDUCED
             self._kf_mode.append(mode)
         k_cur = len(self._kf_t) - 1
+        if vision is not None and k is None:
+            dt_back = t - self._kf_t[k_cur]
+            vision = samples.shift_to_keyframe(vision, dt_back, self._twist, self._depth)
         if vision is not None and self._vision_factors(vision, k_cur, graph):
             self._kf_mode[k_cur] = EstimatorMode.FULL
         # Re-stamp what must stay: depth, the tracked anchor, and (if a gap longer than

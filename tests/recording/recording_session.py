@@ -143,7 +143,8 @@ def run_session(
     anchor = 0
     for i in range(n_truth + 1):
         t_s = i / 100.0
-        rec.log_truth(truth_at(t_s))
+        tr = truth_at(t_s)
+        rec.log_truth(t_s, tr.x_m, tr.y_m, tr.theta_rad)
         counts.truth += 1
         if t_s + 1e-9 < next_cam:
             continue

@@ -80,8 +80,9 @@ def test_graph_nodes_and_edges_carry_factor_types(session) -> None:
     ids = read_component(path, "/graph/window", "GraphNodes:node_ids")
     edges = read_component(path, "/graph/window", "GraphEdges:edges")
     assert len(labels) == len(ids) == len(edges) == counts.graph_logged
-    # 4 Hz over 3 s of 30 Hz calls: about 12 snapshots, not 91.
-    assert counts.graph_logged == pytest.approx(DURATION_S / 0.25, abs=1.5)
+    # 2 Hz (graph_period_s) over 3 s of 30 Hz calls: about 7 snapshots, not 91.
+    period_s = RecordingOptions().graph_period_s
+    assert counts.graph_logged == pytest.approx(DURATION_S / period_s + 1, abs=1.0)
     last_labels, last_ids, last_edges = labels[-1], ids[-1], edges[-1]
     for ftype in ("motion", "encoder", "gyro", "continuous_homography", "discrete_homography"):
         assert ftype in last_labels
@@ -146,6 +147,10 @@ def test_images_are_jpeg_at_reduced_rate(session) -> None:
     blob = bytes(blobs[0][0])
     assert blob[:2] == b"\xff\xd8"  # JPEG SOI marker
     assert len(blob) < 640 * 480 / 3
+    # Tracked points carry their feature-set id (the session's sets: anchor, anchor + 7).
+    class_ids = read_component(path, "/camera/features", "Points2D:class_ids")
+    assert len(class_ids) == len(media) and sorted(set(class_ids[0])) == [0, 7]
+    assert class_ids[0].count(0) == 40 and class_ids[0].count(7) == 10
 
 
 def test_image_budget_caps_jpeg_bytes(tmp_path) -> None:
@@ -165,12 +170,19 @@ def test_events_and_chain_marker(session) -> None:
     path, counts = session
     texts = [r[0] for r in read_component(path, "/events", "TextLog:text")]
     levels = [r[0] for r in read_component(path, "/events", "TextLog:level")]
-    chains = [t for t in texts if t.startswith("chain event")]
+    chains = [t for t in texts if t.startswith("chain event: anchor")]
     assert len(chains) == counts.chain_events == 2
     assert "ekf: mode full -> reduced" in texts and "ekf: mode reduced -> full" in texts
     assert levels[texts.index("ekf: mode full -> reduced")] == "WARN"
     boxes = read_component(path, "/camera/chain", "Boxes2D:labels")
     assert [b for b in boxes if b] == [["CHAIN -> set 1"], ["CHAIN -> set 2"]]
+
+
+def test_gyro_bias_truth_once_per_truth_time(session) -> None:
+    path, counts = session
+    rows = read_component(path, "/series/gyro_bias_radps/truth", "Scalars:scalars")
+    assert len(rows) == counts.camera_frames  # two back-ends, one truth row per time
+    assert rows[0][0] == pytest.approx(truth_at(0.0).gyro_bias_radps)
 
 
 def test_ellipses_at_reduced_rate(session) -> None:
@@ -329,6 +341,25 @@ def test_bad_inputs_raise_clear_errors(tmp_path) -> None:
             rec.log_event(0.0, "x", level="LOUD")
         with pytest.raises(ValueError, match="region 0"):
             rec.log_map([], [np.zeros((2, 2))])
+
+
+def test_robust_to_run_time_glitches(tmp_path) -> None:
+    """A bad graph snapshot, an empty ROI and a NaN target do not end a run."""
+    path = tmp_path / "glitch.rrd"
+    with Recorder.create(path) as rec:
+        bad = rec.log_graph(1.0, [("x0", "pose", 0.0)], [("motion", ["x0", "x9"])])
+        assert bad is False
+        assert rec.log_graph(1.0, *graph_window(1.0)) is False  # the failed one used the slot
+        assert rec.log_graph(1.5, *graph_window(1.5)) is True
+        rec.log_camera(1.0, np.zeros((8, 8), np.uint8), {}, (0, 0, 0, 0), (1, 1, 7, 7))
+        rec.log_target(1.0, math.nan, math.nan)
+        rec.log_target(1.1, 0.5, 0.25)
+    texts = [r[0] for r in read_component(path, "/events", "TextLog:text")]
+    levels = [r[0] for r in read_component(path, "/events", "TextLog:level")]
+    assert levels == ["ERROR"] and "unknown key 'x9'" in texts[0]
+    assert read_component(path, "/world/target/trail", "Points2D:positions") == [[[0.5, 0.25]]]
+    assert "/camera/roi/outer" in list_entity_paths(path)
+    assert read_component(path, "/camera/roi/inner", "Boxes2D:half_sizes") == []
 
 
 def test_verify_rejects_a_corrupt_file(tmp_path) -> None:

@@ -50,6 +50,7 @@ class RunResult:
     truth: list[GroundTruthSample] = field(default_factory=list)
     estimates: list[StateEstimate] = field(default_factory=list)  # estimate(t) at each truth t
     vision: list[VisionSample] = field(default_factory=list)
+    fed: list[Any] = field(default_factory=list)  # every sample fed, in order
     smoother: Any = None
 
 
@@ -80,6 +81,7 @@ def run(cfg: Config, vision_filter=None, step_s: float = 1.0 / 30.0) -> RunResul
                     res.estimates.append(None)
             elif isinstance(s, EncoderSample | GyroSample):
                 est.feed(s)
+                res.fed.append(s)
             elif isinstance(s, VisionSample):
                 if vision_filter is not None:
                     s = vision_filter(s)
@@ -87,6 +89,7 @@ def run(cfg: Config, vision_filter=None, step_s: float = 1.0 / 30.0) -> RunResul
                         continue
                 res.vision.append(s)
                 est.feed(s)
+                res.fed.append(s)
     return res
 
 

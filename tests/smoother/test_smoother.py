@@ -155,7 +155,7 @@ def test_options_run(kind, builtin):
                 "known_depth_builtin_factors": builtin,
                 "lag_s": 0.5,
                 "robust_kernel": "huber",
-                "covariance_every_n_keyframes": 10,
+                "covariance_every_n_keyframes": 10,  # default 1; batch: reduced rate
             }
         },
         duration_s=3.0,
@@ -201,3 +201,50 @@ def test_anchor_outside_window_falls_back_to_chained_pose():
     sizes = {len(k) for t, k in edges if t == "discrete_homography"}
     assert sizes == {1, 2}
     assert rms(l2_errors(res)) < 0.01
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_jitter_dropouts_and_textureless_patch(seed):
+    """Regression: late frames right after timer keyframes once made iSAM2 fail
+    (indeterminate system); now they attach to the keyframe. Unknown depth, 30 %
+    camera dropouts, jitter on every stream, a textureless patch (reduced mode)."""
+    cfg = make_cfg(
+        {
+            "sensors.camera": {"jitter_std_s": 0.003, "dropout_prob": 0.3},
+            "sensors.encoder": {"jitter_std_s": 0.002, "dropout_prob": 0.1},
+            "sensors.gyro": {"jitter_std_s": 0.001, "dropout_prob": 0.1},
+            "world": {
+                "textureless_patches": [
+                    {"x_min_m": 0.6, "y_min_m": -1.0, "x_max_m": 1.0, "y_max_m": 1.0}
+                ]
+            },
+            "estimator.depth": {"estimate": True, "initial_m": 1.5 * D_TRUE},
+        },
+        duration_s=15.0,
+    )
+    res = run(dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, seed=seed)))
+    modes = {e.mode for e in res.estimates if e}
+    assert modes == {EstimatorMode.FULL, EstimatorMode.REDUCED}
+    assert rms(l2_errors(res)) < 0.02
+    assert abs(res.estimates[-1].d_star_m - D_TRUE) < 0.02 * D_TRUE
+
+
+def test_every_sample_reaches_the_graph():
+    """Within the lag nothing is marginalised: the encoder / gyro factors hold exactly
+    one row pair / row per sample fed (no sample dropped, none counted twice)."""
+    res = run(make_cfg(duration_s=1.5))
+    sm = res.smoother
+    n_enc = sum(1 for s in res.fed if isinstance(s, EncoderSample))
+    n_gyro = sum(1 for s in res.fed if isinstance(s, GyroSample))
+    graph = sm.fixed_lag_smoother.getFactors()
+    factors_ = [graph.at(i) for i in range(graph.size()) if graph.at(i) is not None]
+    _, edges = sm.graph_snapshot()
+    assert len(edges) == len(factors_)  # known depth: one edge per factor
+    rows = {"encoder": 0, "gyro": 0}
+    for (kind, _), f in zip(edges, factors_, strict=True):
+        if kind in rows:
+            rows[kind] += f.dim()
+    assert "marginal" not in {k for k, _ in edges}
+    assert rows["encoder"] % 2 == 0
+    assert rows["encoder"] // 2 + rows["gyro"] + sm.pending_samples == n_enc + n_gyro
+    assert n_enc > 50 and n_gyro > 100

@@ -179,7 +179,8 @@ def test_textureless_patch_invalidates_then_recovers():
     assert valid[x < 1.5].all() and valid[x > 5.5].all()
     assert not valid[(x > 3.0) & (x < 4.0)].any()
     reasons = {s.reason.split(":")[1].split("(")[0].strip() for s in samples if not s.pose_valid}
-    assert reasons <= {"too few features", "no feature set", "low inlier ratio"}, reasons
+    allowed = {"too few features", "no feature set", "low inlier ratio", "degenerate geometry"}
+    assert reasons <= allowed, reasons
     first_back = int(np.flatnonzero(~valid)[-1]) + 1
     assert samples[first_back].chain_event and gap_flags[first_back]
     assert samples[first_back].reason.startswith("reacquired")
@@ -187,3 +188,19 @@ def test_textureless_patch_invalidates_then_recovers():
     last_good = int(np.flatnonzero(~valid)[0]) - 1
     assert abs(samples[last_good].world_x_over_d * D - x[last_good]) < 0.01 * x[last_good]
     assert samples[first_back].world_x_over_d == pytest.approx(samples[last_good].world_x_over_d)
+
+
+@pytest.mark.parametrize(
+    ("continuous", "discrete"), [("general", "general"), ("planar", "known_normal")]
+)
+def test_other_methods_agree_with_truth(ceiling, continuous, discrete):
+    t = np.arange(0.0, 1.5, 1 / 30)
+    poses = _arc(t, 0.4, 0.3)
+    p = VisionParams(continuous_method=continuous, discrete_method=discrete)
+    _, samples = _drive(ceiling, poses, t, params=p)
+    om = np.array([s.omega_radps for s in samples[1:]])
+    v = np.array([s.v_over_d_per_s for s in samples[1:]]) * D
+    assert np.sqrt(np.mean((om - 0.3) ** 2)) < 0.01 and np.sqrt(np.mean((v - 0.4) ** 2)) < 0.01
+    wx = np.array([s.world_x_over_d for s in samples]) * D
+    wth = np.array([s.world_theta_rad for s in samples])
+    assert np.max(np.abs(wx - poses[:, 0])) < 0.005 and np.max(np.abs(wth - poses[:, 2])) < 0.005

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from vision.homography import (
@@ -61,6 +61,9 @@ direction = vec3.filter(lambda a: np.linalg.norm(a) > 0.1).map(lambda a: a / np.
 def test_decompose_discrete_round_trip(q, T_dir, t_over_d, n, d, scale, flip):
     R = rotation_from_quat(q)
     T = T_dir * t_over_d * d  # |T|/d <= 0.7 keeps 1 + n^T R^T T / d > 0 (camera side)
+    # The plane is seen in both views, and T is not (nearly) along n: there an extreme
+    # singular value of H is 1 and the analytic form loses precision to ~sqrt(eps).
+    assume((R @ n)[2] > 0.3 and np.linalg.norm(np.cross(T_dir, n)) > 0.3)
     scale = -scale if flip else scale
     H = scale * (R + np.outer(T, n) / d)  # (4), arbitrary scale and sign
     R_est, t_est = decompose_discrete(H, n)

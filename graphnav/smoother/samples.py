@@ -1,0 +1,92 @@
+"""Samples at the smoother's boundary: validation, and moving a late frame onto a
+keyframe. Pure functions (no smoother state)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gtsam
+import numpy as np
+
+from graphnav.measurements import (
+    EncoderSample,
+    GyroSample,
+    Sample,
+    SampleError,
+    VisionSample,
+    check_finite,
+)
+
+
+def validate(s: Sample, last_t_s: float | None) -> None:
+    """Raise SampleError naming stream and time for a non-finite field (vision: only the
+    fields flagged valid), a non-positive encoder dt, an unknown type, or a sample
+    older than ``last_t_s`` (samples must come in non-decreasing time order)."""
+    if isinstance(s, EncoderSample):
+        stream = "encoder"
+        check_finite(stream, s.t_s, v_mps=s.v_mps, omega_radps=s.omega_radps, dt_s=s.dt_s)
+        if s.dt_s <= 0.0:
+            raise SampleError(f"encoder sample at t={s.t_s:.6f} s: dt_s = {s.dt_s} must be > 0")
+    elif isinstance(s, GyroSample):
+        stream = "gyro"
+        check_finite(stream, s.t_s, omega_radps=s.omega_radps)
+    elif isinstance(s, VisionSample):
+        stream = "vision"
+        check_finite(stream, s.t_s)
+        if s.pose_valid:
+            check_finite(
+                stream,
+                s.t_s,
+                anchor_t_s=s.anchor_t_s,
+                rel_x_over_d=s.rel_x_over_d,
+                rel_y_over_d=s.rel_y_over_d,
+                rel_theta_rad=s.rel_theta_rad,
+                world_x_over_d=s.world_x_over_d,
+                world_y_over_d=s.world_y_over_d,
+                world_theta_rad=s.world_theta_rad,
+            )
+        if s.velocity_valid:
+            check_finite(stream, s.t_s, omega_radps=s.omega_radps, v_over_d_per_s=s.v_over_d_per_s)
+    else:
+        raise SampleError(f"smoother: unknown sample type {type(s).__name__}")
+    if last_t_s is not None and s.t_s < last_t_s:
+        raise SampleError(
+            f"{stream} sample at t={s.t_s:.6f} s is out of order "
+            f"(last sample at t={last_t_s:.6f} s)"
+        )
+
+
+def shift_to_keyframe(
+    s: VisionSample, dt_s: float, twist: np.ndarray, d_star_m: float
+) -> VisionSample:
+    """A vision sample ``dt_s`` (< min_keyframe_interval_s) after the newest keyframe,
+    moved back to the keyframe's time with the newest twist estimate ``twist``
+    ([v_x, v_y, omega], robot frame).
+
+    Two keyframes a few ms apart make the motion prior's information ~1/dt^3 and the
+    system numerically indeterminate (seen with camera dropouts + jitter, when a timer
+    keyframe precedes a late frame). Instead the frame's poses (rel_* and world_*) are
+    mapped back: X(t_kf) = X(t_vis) Exp(-V dt) (the WNOA mean), converted with the
+    current d* estimate ``d_star_m``; velocities are kept (they change by O(accel dt)).
+    The error is second order: (twist error) x dt.
+    """
+    if dt_s <= 0.0 or not s.pose_valid:
+        return s
+    d = d_star_m
+    back = gtsam.Pose2.Expmap(-np.asarray(twist, dtype=float) * dt_s)
+
+    def shift(x_over_d: float, y_over_d: float, th: float) -> tuple[float, float, float]:
+        p = gtsam.Pose2(x_over_d * d, y_over_d * d, th).compose(back)
+        return p.x() / d, p.y() / d, p.theta()
+
+    rx, ry, rth = shift(s.rel_x_over_d, s.rel_y_over_d, s.rel_theta_rad)
+    wx, wy, wth = shift(s.world_x_over_d, s.world_y_over_d, s.world_theta_rad)
+    return dataclasses.replace(
+        s,
+        rel_x_over_d=rx,
+        rel_y_over_d=ry,
+        rel_theta_rad=rth,
+        world_x_over_d=wx,
+        world_y_over_d=wy,
+        world_theta_rad=wth,
+    )
