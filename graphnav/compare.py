@@ -143,11 +143,15 @@ def _run_line(out: RunOutcome, i: int, n: int) -> str:
     if not out.ok:
         return f"{head} FAILED: {out.error}"
     m = out.metrics or {}
+
+    def num(key: str, scale: float = 1.0) -> str:
+        v = m.get(key)
+        return "   n/a" if v is None else f"{scale * v:6.1f}"
+
     return (
-        f"{head} rms_l2 {1000 * m.get('rms_l2_m', float('nan')):7.1f} mm  "
-        f"theta {m.get('rms_theta_deg', float('nan')):6.2f} deg  "
-        f"path {1000 * m.get('path_rms_lateral_m', float('nan')):6.1f} mm  "
-        f"d* {m.get('depth_final_m', float('nan')):.3f} m  ({out.wall_s:.0f} s)"
+        f"{head} rms_l2 {num('rms_l2_m', 1000)} mm  theta {num('rms_theta_deg')} deg  "
+        f"path {num('path_rms_lateral_m', 1000)} mm  d* {num('depth_final_m')} m  "
+        f"({out.wall_s:.0f} s)"
     )
 
 
@@ -196,6 +200,9 @@ def run_compare(
         "wall_time_s": wall_s,
         "date": time.strftime("%Y-%m-%d"),
     }
+    from graphnav.pipeline import json_safe
+
+    summary = json_safe(summary)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True))
     figures: list[Path] = []
     try:

@@ -15,6 +15,7 @@ counted, logged as an event and kept in the run log.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -89,6 +90,19 @@ def feed_sample(
         stats.kinds.append(type(sample).__name__)
 
 
+def apply_blackouts(sample, windows: tuple[tuple[float, float], ...]):
+    """Camera covered during ``windows``: a black frame, or an invalid ideal sample."""
+    if not windows or not isinstance(sample, CameraFrame | VisionSample):
+        return sample
+    if not any(t0 <= sample.t_s <= t1 for t0, t1 in windows):
+        return sample
+    if isinstance(sample, CameraFrame):
+        return CameraFrame(sample.t_s, sample.index, np.zeros_like(sample.image))
+    return dataclasses.replace(
+        sample, pose_valid=False, velocity_valid=False, reason="camera blackout", n_features=0
+    )
+
+
 def _null_recorder():
     from graphnav.recording import NullRecorder
 
@@ -134,7 +148,19 @@ def run_closed_loop(
         from vision.frontend import Frontend
 
         cam = cfg.sensors.camera
-        frontend = Frontend(cfg.vision, world.camera.K, (cam.width_px, cam.height_px))
+
+        def anchor_after_gap(t_s: float) -> tuple[float, float, float]:
+            # A feature set found after a gap is chained to the estimator's current
+            # state (Section IV-A: "chains it to the system's current state").
+            est = estimator.estimate(t_s)
+            return est.x_m / est.d_star_m, est.y_m / est.d_star_m, est.theta_rad
+
+        frontend = Frontend(
+            cfg.vision,
+            world.camera.K,
+            (cam.width_px, cam.height_px),
+            anchor_pose_callback=anchor_after_gap,
+        )
     recorder = _open_recorder(rerun_path, spawn, app_id=f"graphnav-{backend}-{seed}")
     recorder.log_map(*_scene_geometry(scene))
     recorder.log_path(_path_points(path))
@@ -143,6 +169,8 @@ def run_closed_loop(
     trace = Trace()
 
     dt_ctrl = 1.0 / cfg.controller.rate_hz
+    if max_duration_s is None and cfg.run.closed_loop_max_s > 0:
+        max_duration_s = cfg.run.closed_loop_max_s
     t_end = max_duration_s if max_duration_s is not None else _closed_loop_budget_s(cfg, path)
     n_ticks = int(math.ceil(t_end / dt_ctrl - 1e-9))
     command = ControlCommand(0.0, 0.0, 0.0)
@@ -152,6 +180,7 @@ def run_closed_loop(
             t_k = k * dt_ctrl
             samples = world.advance(t_k, command)
             for sample in samples:
+                sample = apply_blackouts(sample, cfg.world.camera_blackouts_s)
                 if isinstance(sample, CameraFrame):
                     vs = frontend.process(sample)
                     _record_camera(recorder, frontend, sample, vs)
@@ -262,7 +291,7 @@ def replay(
         cfg, out_dir, backend, seed, estimator, trace, stats, scene_path=path, wall_s=wall_s
     )
     metrics["replayed_from"] = str(run_dir)
-    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True))
+    (out_dir / "metrics.json").write_text(json.dumps(json_safe(metrics), indent=2, sort_keys=True))
     recorder.close()
     return metrics
 
@@ -415,6 +444,13 @@ def _finish(
         },
     )
     write_tum(out_dir / "estimate.tum", est["t_s"], est["x_m"], est["y_m"], est["theta_rad"])
+    write_tum(
+        out_dir / "truth_at_control.tum",
+        truth_ctrl[:, 0],
+        truth_ctrl[:, 1],
+        truth_ctrl[:, 2],
+        truth_ctrl[:, 3],
+    )
     smoothed = estimates_array(estimator.smoothed())
     write_tum(
         out_dir / "smoothed.tum",
@@ -465,24 +501,42 @@ def _finish(
             "realtime_factor": (float(truth_ctrl[-1, 0]) / wall_s) if truth_ctrl.size else 0.0,
         }
     )
+    metrics = json_safe(metrics)
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True))
     return metrics
 
 
-def evaluate_run_dir(out_dir: Path, cfg: Config) -> dict:
-    """Accuracy figures from the files a run wrote (groundtruth.tum, estimate.tum).
+def json_safe(obj):
+    """Non-finite floats -> None (JSON null), numpy scalars -> Python, recursively."""
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
 
-    Estimates are associated with the nearest ground-truth sample within half the
-    ground-truth period (evo's rule); see :mod:`graphnav.metrics`.
+
+def evaluate_run_dir(out_dir: Path, cfg: Config) -> dict:
+    """Accuracy figures from the TUM files a run wrote.
+
+    The estimate the controller used (``estimate.tum``, at the control ticks) is
+    compared with the exact truth at the same ticks (``truth_at_control.tum``), so
+    timestamps match exactly (association tolerance 1 us). The smoother's final
+    trajectory (``smoothed.tum``, at keyframe times) is compared with the 100 Hz
+    ``groundtruth.tum`` by nearest timestamp within half its period (evo's rule).
     """
     from graphnav.runlog import read_npz, read_tum
 
-    gt = read_tum(out_dir / "groundtruth.tum")
+    truth_tum = read_tum(out_dir / "truth_at_control.tum")
     es = read_tum(out_dir / "estimate.tum")
-    max_diff = 0.5 / cfg.sensors.groundtruth.rate_hz + 1e-9
-    acc = accuracy_summary(gt, es, max_diff)
+    acc = accuracy_summary(truth_tum, es, 1e-6)
     est = read_npz(out_dir / "estimate.npz")
     sm = read_tum(out_dir / "smoothed.tum")
+    gt = read_tum(out_dir / "groundtruth.tum")
+    max_diff = 0.5 / cfg.sensors.groundtruth.rate_hz + 1e-9
     acc["smoothed_rms_l2_m"] = (
         accuracy_summary(gt, sm, max_diff)["rms_l2_m"] if sm.shape[0] else float("nan")
     )

@@ -90,8 +90,9 @@ def depth_convergence_s(t_s: np.ndarray, d_m: np.ndarray, truth_m: float, tol: f
     return float(t_s[last_bad + 1]) if last_bad + 1 < t_s.size else float("nan")
 
 
-def _mean_std(values: list[float]) -> tuple[float, float]:
-    a = np.asarray(values, dtype=float)
+def _mean_std(values: list[float | None]) -> tuple[float, float]:
+    a = np.asarray([math.nan if v is None else v for v in values], dtype=float)
+    a = a[np.isfinite(a)]
     if a.size == 0:
         return math.nan, math.nan
     return float(np.mean(a)), float(np.std(a, ddof=1)) if a.size > 1 else 0.0
@@ -172,7 +173,7 @@ def _verdict(value: float, lo: float, hi: float) -> str:
     return "consistent"
 
 
-def _f(x: float, scale: float = 1.0, digits: int = 1) -> str:
+def _f(x: float | None, scale: float = 1.0, digits: int = 1) -> str:
     return "n/a" if x is None or not math.isfinite(x) else f"{x * scale:.{digits}f}"
 
 

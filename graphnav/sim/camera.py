@@ -9,14 +9,22 @@ is the plane Z_world = d*. Camera z = optical axis = up,
 so R_world_camera = Rz(theta) R_robot_camera and a world point P projects to
 pixel ~ K R_camera_world (P - p), p = (x, y, 0) (pinhole model).
 
+Tilt (graphnav.sim.tilt): a not-quite-level camera has R_world_camera =
+Rz(theta) R_robot_tilt R_robot_camera with R_robot_tilt = R_tilt(roll, pitch)
+R_tilt(mount_roll, mount_pitch) (roll about robot x, pitch about robot y, in the
+robot frame); the camera centre stays at p. All functions below take this
+optional ``R_robot_tilt`` (3, 3); None = level (the untilted code path, exactly).
+
 Rendering (VISION-NOTES "Rendering the ceiling"): texel -> pixel is the plane
 homography
 
     G ~ K (R + t n^T / d) K_tex^-1,  R = R_camera_world, t = -R p, n = e3, d = d*,
 
-with K_tex the virtual texture camera of :class:`graphnav.sim.ceiling.Ceiling`.
-Because the optical axis stays vertical, G is a similarity (last row [0, 0, 1])
-and is applied with cv2.warpAffine on a crop of the tile around the footprint.
+with K_tex the virtual texture camera of :class:`graphnav.sim.ceiling.Ceiling`
+(valid for any R: a ceiling point P = (X, Y, d*) has e3^T P / d* = 1, so
+R (P - p) = (R + t e3^T / d*) P). For a level camera G is a similarity (last row
+[0, 0, 1]) and is applied with cv2.warpAffine on a crop of the tile around the
+footprint; a tilted camera gives a general homography (cv2.warpPerspective).
 Anti-aliasing: render at ``supersample`` times the resolution with
 K_ss = S K, S = [[f, 0, (f-1)/2], [0, f, (f-1)/2], [0, 0, 1]] (pixel centres on
 integers), shrink with cv2.resize(INTER_AREA); then a Gaussian blur of
@@ -32,6 +40,7 @@ import numpy as np
 
 from graphnav.sim.ceiling import Ceiling, make_ceiling
 from graphnav.sim.params import CameraParams, WorldParams
+from graphnav.sim.tilt import camera_tilt_rotation
 
 R_ROBOT_CAMERA = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 
@@ -41,22 +50,34 @@ def camera_matrix(cam: CameraParams) -> np.ndarray:
     return np.array([[cam.fx_px, 0.0, cam.cx_px], [0.0, cam.fy_px, cam.cy_px], [0.0, 0.0, 1.0]])
 
 
-def R_world_camera(theta_rad: float) -> np.ndarray:
-    """Camera orientation in the world for robot yaw theta: Rz(theta) R_robot_camera."""
+def R_world_camera(theta_rad: float, R_robot_tilt: np.ndarray | None = None) -> np.ndarray:
+    """Camera orientation (3, 3) in the world: Rz(theta) [R_robot_tilt] R_robot_camera.
+
+    ``R_robot_tilt`` (3, 3): roll / pitch of the camera in the robot frame
+    (:func:`graphnav.sim.tilt.camera_tilt_rotation`); None = level camera.
+    """
     c, s = math.cos(theta_rad), math.sin(theta_rad)
     Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    return Rz @ R_ROBOT_CAMERA
+    if R_robot_tilt is None:
+        return Rz @ R_ROBOT_CAMERA
+    return Rz @ np.asarray(R_robot_tilt, dtype=float) @ R_ROBOT_CAMERA
 
 
 def project_points(
-    K: np.ndarray, x_m: float, y_m: float, theta_rad: float, P_world: np.ndarray
+    K: np.ndarray,
+    x_m: float,
+    y_m: float,
+    theta_rad: float,
+    P_world: np.ndarray,
+    R_robot_tilt: np.ndarray | None = None,
 ) -> np.ndarray:
     """Pinhole projection of world points (N, 3) [m] to pixels (N, 2) for robot pose (x, y, theta).
 
-    Points at or behind the camera plane give NaN.
+    ``R_robot_tilt`` as in :func:`R_world_camera`. Points at or behind the camera
+    plane give NaN.
     """
     P = np.asarray(P_world, dtype=float).reshape(-1, 3)
-    R_cw = R_world_camera(theta_rad).T
+    R_cw = R_world_camera(theta_rad, R_robot_tilt).T
     P_cam = (P - np.array([x_m, y_m, 0.0])) @ R_cw.T
     z = P_cam[:, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -67,10 +88,19 @@ def project_points(
 
 
 def texel_to_pixel_homography(
-    K: np.ndarray, K_tex: np.ndarray, d_star_m: float, x_m: float, y_m: float, theta_rad: float
+    K: np.ndarray,
+    K_tex: np.ndarray,
+    d_star_m: float,
+    x_m: float,
+    y_m: float,
+    theta_rad: float,
+    R_robot_tilt: np.ndarray | None = None,
 ) -> np.ndarray:
-    """G (3, 3) with pixel ~ G (a, b, 1): G = K (R + t e3^T / d*) K_tex^-1 (VISION-NOTES)."""
-    R = R_world_camera(theta_rad).T  # R_camera_world
+    """G (3, 3) with pixel ~ G (a, b, 1): G = K (R + t e3^T / d*) K_tex^-1 (VISION-NOTES).
+
+    R = R_camera_world (with ``R_robot_tilt``, see :func:`R_world_camera`), t = -R p.
+    """
+    R = R_world_camera(theta_rad, R_robot_tilt).T  # R_camera_world
     t = -R @ np.array([x_m, y_m, 0.0])
     H = R + np.outer(t, [0.0, 0.0, 1.0]) / d_star_m
     G = K @ H @ np.linalg.inv(K_tex)
@@ -81,6 +111,9 @@ class CeilingCamera:
     """Renders 8-bit grayscale images (height_px, width_px) of the ceiling from a robot pose.
 
     ``texture`` (optional 2-D uint8) replaces the configured texture (tests).
+    Pose methods take the chassis tilt ``roll_rad``, ``pitch_rad`` (default 0:
+    level chassis; the time process lives in :class:`graphnav.sim.world.World`);
+    the fixed mounting misalignment of [sensors.camera] is always applied.
     """
 
     def __init__(
@@ -124,17 +157,34 @@ class CeilingCamera:
         """(height_px, width_px) of the rendered images."""
         return self.params.height_px, self.params.width_px
 
-    def project_world_points(
-        self, x_m: float, y_m: float, theta_rad: float, P_world: np.ndarray
-    ) -> np.ndarray:
-        """World points (N, 3) [m] -> pixels (N, 2) of the image rendered at this pose."""
-        return project_points(self._K, x_m, y_m, theta_rad, P_world)
+    def R_robot_tilt(self, roll_rad: float = 0.0, pitch_rad: float = 0.0) -> np.ndarray | None:
+        """Chassis tilt composed with the mounting misalignment (3, 3); None when level."""
+        p = self.params
+        return camera_tilt_rotation(roll_rad, pitch_rad, p.mount_roll_rad, p.mount_pitch_rad)
 
-    def homography_texel_to_pixel(self, x_m: float, y_m: float, theta_rad: float) -> np.ndarray:
+    def project_world_points(
+        self,
+        x_m: float,
+        y_m: float,
+        theta_rad: float,
+        P_world: np.ndarray,
+        *,
+        roll_rad: float = 0.0,
+        pitch_rad: float = 0.0,
+    ) -> np.ndarray:
+        """World points (N, 3) [m] -> pixels (N, 2) of the image rendered at this pose / tilt."""
+        R_tilt = self.R_robot_tilt(roll_rad, pitch_rad)
+        return project_points(self._K, x_m, y_m, theta_rad, P_world, R_tilt)
+
+    def homography_texel_to_pixel(
+        self, x_m: float, y_m: float, theta_rad: float, *, roll_rad: float = 0.0,
+        pitch_rad: float = 0.0,
+    ) -> np.ndarray:  # fmt: skip
         """G (3, 3): texel (a, b, 1) -> pixel of the rendered image (not supersampled)."""
         return texel_to_pixel_homography(
-            self._K, self._K_tex, self.ceiling.d_star_m, x_m, y_m, theta_rad
-        )
+            self._K, self._K_tex, self.ceiling.d_star_m, x_m, y_m, theta_rad,
+            self.R_robot_tilt(roll_rad, pitch_rad),
+        )  # fmt: skip
 
     def _crop(self, a0: int, b0: int, w: int, h: int) -> np.ndarray:
         """Texture texels [b0, b0 + h) x [a0, a0 + w) of the periodic tile."""
@@ -146,11 +196,15 @@ class CeilingCamera:
         tex = self.ceiling.texture
         return tex[np.ix_(np.arange(b0, b0 + h) % rows, np.arange(a0, a0 + w) % cols)]
 
-    def render_clean(self, x_m: float, y_m: float, theta_rad: float) -> np.ndarray:
+    def render_clean(
+        self, x_m: float, y_m: float, theta_rad: float, *, roll_rad: float = 0.0,
+        pitch_rad: float = 0.0,
+    ) -> np.ndarray:  # fmt: skip
         """Noise-free anti-aliased image (H, W) uint8 (no blur, no pixel noise)."""
         G = texel_to_pixel_homography(
-            self._K_ss, self._K_tex, self.ceiling.d_star_m, x_m, y_m, theta_rad
-        )
+            self._K_ss, self._K_tex, self.ceiling.d_star_m, x_m, y_m, theta_rad,
+            self.R_robot_tilt(roll_rad, pitch_rad),
+        )  # fmt: skip
         # Footprint in texel coordinates: the supersampled image corners through G^-1.
         ab = np.linalg.solve(G, self._corners_ss)
         ab = ab[:2] / ab[2]
@@ -168,7 +222,7 @@ class CeilingCamera:
                 flags=cv2.INTER_LINEAR,
                 borderMode=cv2.BORDER_REPLICATE,
             )
-        else:  # pragma: no cover - a tilted camera; not produced by this robot
+        else:  # a tilted camera: general homography
             img = cv2.warpPerspective(
                 crop, G_crop, self._size_ss, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
             )
@@ -179,16 +233,25 @@ class CeilingCamera:
         return img
 
     def render(
-        self, x_m: float, y_m: float, theta_rad: float, rng: np.random.Generator | None = None
+        self,
+        x_m: float,
+        y_m: float,
+        theta_rad: float,
+        rng: np.random.Generator | None = None,
+        *,
+        roll_rad: float = 0.0,
+        pitch_rad: float = 0.0,
     ) -> np.ndarray:
         """Image (height_px, width_px) uint8 from the TRUE robot pose (x, y [m], theta [rad]).
+
+        ``roll_rad``, ``pitch_rad``: true chassis tilt (graphnav.sim.tilt); default level.
 
         Blur sigma and pixel noise from [sensors.camera]; noise drawn from ``rng``
         (no noise when ``rng`` is None). With ``pixel_noise_bank`` (default) the noise
         bank is drawn from the first ``rng`` passed to this camera, and each frame
         uses a window of it at a random offset drawn from ``rng``.
         """
-        img = self.render_clean(x_m, y_m, theta_rad)
+        img = self.render_clean(x_m, y_m, theta_rad, roll_rad=roll_rad, pitch_rad=pitch_rad)
         if self.params.blur_sigma_px > 0:
             img = cv2.GaussianBlur(img, (0, 0), self.params.blur_sigma_px)
         if rng is not None and self.params.pixel_noise_std > 0:

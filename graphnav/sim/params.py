@@ -41,6 +41,10 @@ class RunParams:
     # What ``graphnav simulate`` does once the script is exhausted before duration_s:
     # "stop" commands (0, 0); "hold" keeps the last segment's command.
     after_script: Literal["stop", "hold"] = "stop"
+    # Closed loop (`graphnav run`, `compare`): stop at the end of the path, or after
+    # this many simulated seconds if > 0. 0 = until the path is done (with a safety
+    # budget of 1.5x the nominal time + 30 s).
+    closed_loop_max_s: float = field(default=0.0, metadata={"ge": 0.0})
 
 
 @dataclass(frozen=True)
@@ -72,6 +76,9 @@ class WorldParams:
         default=0.004, metadata={"gt": 0.0, "doc": "texture resolution [m/texel]"}
     )
     textureless_patches: tuple[Patch, ...] = ()
+    # Camera covered (lens occluded) during these [t_start_s, t_end_s] windows: real
+    # vision sees black frames, ideal vision reports invalid samples ("camera blackout").
+    camera_blackouts_s: tuple[tuple[float, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -145,6 +152,22 @@ class CameraParams:
     pixel_noise_bank: bool = True
     jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
     dropout_prob: float = field(default=0.0, metadata={"ge": 0.0, "lt": 1.0})
+    # Camera tilt (graphnav.sim.tilt): the real camera is not exactly level, the
+    # dominant error source of an upward-looking camera (pose error ~ d* x tilt).
+    # Fixed mounting misalignment (roll about robot x, pitch about robot y) between
+    # chassis and camera. Off by default: no figure for the paper's robot; a bracket
+    # aligned by eye is typically good to ~0.5 deg (0.009 rad).
+    mount_roll_rad: float = field(default=0.0, metadata={"ge": -0.2, "le": 0.2})
+    mount_pitch_rad: float = field(default=0.0, metadata={"ge": -0.2, "le": 0.2})
+    # Chassis rocking on an uneven floor: roll and pitch are independent first-order
+    # Gauss-Markov processes with std tilt_std_rad and correlation time tilt_tau_s,
+    # sampled per camera tick from the "camera.tilt" stream. Default 0.0035 rad =
+    # 0.2 deg RMS: an engineering estimate for a Pioneer 3-DX (rigid 2-wheel + caster
+    # chassis) on a lab floor with ~1 mm bumps over its ~0.4 m wheelbase (1/400 rad)
+    # plus caster effects; not a figure from the paper. tau 0.5 s: floor undulations
+    # of ~0.1 m wavelength passed at 0.15 m/s and the chassis' suspension-free response.
+    tilt_std_rad: float = field(default=0.0035, metadata={"ge": 0.0, "le": 0.1})
+    tilt_tau_s: float = field(default=0.5, metadata={"gt": 0.0})
 
 
 @dataclass(frozen=True)

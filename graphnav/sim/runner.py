@@ -8,7 +8,9 @@ segment's command (``"hold"``). The world is advanced in steps of one camera per
 
 Outputs in DIR: the run log (:mod:`graphnav.runlog`: meta.json, groundtruth.npz,
 encoder.npz, gyro.npz, camera.npz or vision.npz, command.npz),
-DIR/groundtruth.tum, and with ``save_images_every = N > 0`` every N-th camera frame
+DIR/groundtruth.tum, DIR/camera_tilt.npz (diagnostics, not a runlog stream: the true
+camera tilt of every camera tick, columns t_s, index (int64), roll_rad, pitch_rad;
+see graphnav.sim.tilt), and with ``save_images_every = N > 0`` every N-th camera frame
 as DIR/images/frame_<index:06d>.png (frames are only rendered then).
 """
 
@@ -19,10 +21,11 @@ import sys
 from pathlib import Path
 
 import cv2
+import numpy as np
 
 from graphnav.config import Config
 from graphnav.measurements import CameraFrame, ControlCommand
-from graphnav.runlog import RunLogWriter
+from graphnav.runlog import RunLogWriter, write_npz
 from graphnav.sim.params import ScriptSegment
 from graphnav.sim.world import World
 
@@ -43,6 +46,20 @@ def command_at(
     if after_script == "hold" and script:
         return script[-1].v_mps, script[-1].omega_radps, math.inf
     return 0.0, 0.0, math.inf
+
+
+def write_tilt_log(path: str | Path, tilt_log: list[tuple[int, float, float, float]]) -> None:
+    """DIR/camera_tilt.npz from World.tilt_log: t_s, index (int64), roll_rad, pitch_rad."""
+    rows = np.array([r[1:] for r in tilt_log], dtype=float).reshape(-1, 3)
+    write_npz(
+        path,
+        {
+            "t_s": rows[:, 0],
+            "index": np.array([r[0] for r in tilt_log], dtype=np.int64),
+            "roll_rad": rows[:, 1],
+            "pitch_rad": rows[:, 2],
+        },
+    )
 
 
 def simulate(
@@ -98,4 +115,5 @@ def simulate(
     if bar is not None:
         bar.close()
     writer.write(out)  # also DIR/groundtruth.tum
+    write_tilt_log(out / "camera_tilt.npz", world.tilt_log)
     return out

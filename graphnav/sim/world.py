@@ -20,6 +20,14 @@ ground truth (no jitter/dropouts), encoders, gyro, camera. A camera tick gives a
 rendered from the TRUE pose, or an empty (0, 0) array when ``render=False``) or a
 :class:`VisionSample` from :class:`IdealVision` (``vision.mode = "ideal"``).
 Randomness: one Generator per stream, from (seed, stream name) (see streams.py).
+
+Camera tilt (graphnav.sim.tilt): every camera tick k (also dropped ones, and in
+ideal mode or with ``render=False``) draws the chassis roll / pitch of that tick
+from the stream "camera.tilt"; frames are rendered from the true planar pose AND
+this tilt (plus the fixed mounting misalignment). The tilt is a nuisance: it is
+not part of the ground truth; :attr:`World.camera_tilt` holds the last tick's
+value and :attr:`World.tilt_log` every tick's (index, t_s, roll_rad, pitch_rad).
+The ideal vision mode ignores the tilt (its noise is configured separately).
 """
 
 from __future__ import annotations
@@ -42,6 +50,7 @@ from graphnav.sim.camera import CeilingCamera
 from graphnav.sim.ideal_vision import IdealVision
 from graphnav.sim.sensors import EncoderModel, GyroModel
 from graphnav.sim.streams import StreamClock, stream_rng
+from graphnav.sim.tilt import TiltProcess
 from graphnav.sim.unicycle import apply_limits, integrate_arc, wheel_speeds
 
 WorldSample = GroundTruthSample | EncoderSample | GyroSample | CameraFrame | VisionSample
@@ -85,6 +94,12 @@ class World:
         )
         self._gyro = GyroModel(s.gyro, stream_rng(self.seed, "gyro"))
         self._camera_rng = stream_rng(self.seed, "camera.pixels")
+        self._tilt = TiltProcess(
+            s.camera.tilt_std_rad, s.camera.tilt_tau_s, 1.0 / s.camera.rate_hz,
+            stream_rng(self.seed, "camera.tilt"),
+        )  # fmt: skip
+        self.camera_tilt: tuple[float, float] = (0.0, 0.0)
+        self.tilt_log: list[tuple[int, float, float, float]] = []
         self._act_rng = stream_rng(self.seed, "actuation")
         self._act_tick = 0
         self._act_noise = self._draw_actuation()
@@ -170,7 +185,9 @@ class World:
             return self._encoder.sample(t_s, dropped)
         if name == "gyro":
             return self._gyro.sample(t_s, self._w_exec, dropped)
-        # camera tick
+        # camera tick: the tilt process steps on every tick (a function of (seed, tick))
+        roll, pitch = self.camera_tilt = self._tilt.step()
+        self.tilt_log.append((tick, t_s, roll, pitch))
         if dropped:
             return None
         if self._ideal is not None:
@@ -178,7 +195,9 @@ class World:
                 t_s, self._x, self._y, self._theta, self._v_exec, self._w_exec
             )
         if self.render:
-            image = self.camera.render(self._x, self._y, self._theta, self._camera_rng)
+            image = self.camera.render(
+                self._x, self._y, self._theta, self._camera_rng, roll_rad=roll, pitch_rad=pitch
+            )
         else:
             image = _EMPTY_IMAGE
         return CameraFrame(t_s=t_s, index=tick, image=image)

@@ -1,0 +1,94 @@
+"""`graphnav compare`: parallel seeded runs, tables, figures, and failure isolation."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from tests.conftest import CONFIGS
+
+SUMMARY_KEYS = [
+    f"{k}_{s}" for k in ("rms_x_m", "rms_y_m", "rms_theta_deg", "rms_l2_m") for s in ("mean", "std")
+] + [
+    "avg_path_rms_l2_m",
+    "avg_path_rms_theta_deg",
+    "pct_l2_of_distance",
+    "pct_theta_of_rotation",
+]
+
+
+@pytest.fixture(scope="module")
+def compare_out(tmp_path_factory):
+    out = tmp_path_factory.mktemp("compare")
+    env = {
+        **__import__("os").environ,
+        "GRAPHNAV_FAIL_SEEDS": "smoother:11",
+        "GRAPHNAV_KILL_SEEDS": "ekf:12",
+        "RERUN_TELEMETRY_ENABLED": "false",
+    }
+    cmd = [
+        sys.executable,
+        "-m",
+        "graphnav.cli",
+        "compare",
+        str(CONFIGS / "paper_known_depth.toml"),
+        "--runs",
+        "3",
+        "--first-seed",
+        "10",
+        "--backends",
+        "ekf,smoother,oracle",
+        "--jobs",
+        "2",
+        "--out",
+        str(out),
+        "--quiet",
+        "--set",
+        'vision.mode="ideal"',
+        "--set",
+        "run.closed_loop_max_s=6.0",
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+    return out, proc
+
+
+def test_compare_completes_despite_a_failed_and_a_killed_run(compare_out):
+    out, proc = compare_out
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    summary = json.loads((out / "summary.json").read_text())
+    failed = {(f["backend"], f["seed"]) for f in summary["failed_runs"]}
+    assert failed == {("smoother", 11), ("ekf", 12)}
+    assert summary["backends"]["ekf"]["runs_ok"] == 2
+    assert summary["backends"]["smoother"]["runs_ok"] == 2
+    assert summary["backends"]["oracle"]["runs_ok"] == 3
+    report = (out / "report.md").read_text()
+    assert "smoother seed 11" in report and "injected failure" in report
+    assert "ekf seed 12" in report and "exit code" in report
+
+
+def test_summary_has_the_table_keys(compare_out):
+    out, _ = compare_out
+    summary = json.loads((out / "summary.json").read_text())
+    for backend in ("ekf", "smoother"):
+        entry = summary["backends"][backend]
+        for key in SUMMARY_KEYS:
+            assert isinstance(entry[key], float), (backend, key)
+        for q in ("median", "p95", "p99"):
+            assert entry["latency_us"][q] > 0
+    assert summary["backends"]["oracle"]["rms_l2_m_mean"] == pytest.approx(0.0, abs=1e-9)
+    assert "smoother_over_ekf_rms_l2" in summary
+
+
+def test_report_has_both_tables_and_figures(compare_out):
+    out, _ = compare_out
+    report = (out / "report.md").read_text()
+    assert "## Side by side" in report
+    assert "### ekf: average RMS error" in report and "### smoother: average RMS error" in report
+    assert "paper, Table I" in report
+    for name in ("path_xy.png", "depth_vs_time.png", "latency_hist.png"):
+        assert (out / "figures" / name).stat().st_size > 10_000
+    for backend, seed in (("ekf", 10), ("smoother", 12), ("oracle", 11)):
+        assert (out / "runs" / backend / str(seed) / "metrics.json").exists()
