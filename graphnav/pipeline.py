@@ -209,15 +209,14 @@ def run_closed_loop(
             bar.update(1)
             if getattr(controller, "done", False):
                 break
+        wall_s = time.perf_counter() - wall0
+        log.write(out_dir, cfg=cfg, seed=seed)
+        metrics = _finish(
+            cfg, out_dir, backend, seed, estimator, trace, stats, scene_path=path, wall_s=wall_s
+        )
     finally:
         bar.close()
-    wall_s = time.perf_counter() - wall0
-
-    log.write(out_dir, cfg=cfg, seed=seed)
-    metrics = _finish(
-        cfg, out_dir, backend, seed, estimator, trace, stats, scene_path=path, wall_s=wall_s
-    )
-    recorder.close()
+        recorder.close()
     return metrics
 
 
@@ -280,19 +279,20 @@ def replay(
                 truth_last = sample
                 recorder.log_truth(sample.t_s, sample.x_m, sample.y_m, sample.theta_rad)
             feed_sample(estimator, sample, stats, recorder)
+        wall_s = time.perf_counter() - wall0
+        # The replay's own copy of the ground truth for the output folder.
+        from graphnav.runlog import copy_streams
+
+        copy_streams(run_dir, out_dir)
+        metrics = _finish(
+            cfg, out_dir, backend, seed, estimator, trace, stats, scene_path=path, wall_s=wall_s
+        )
+        metrics["replayed_from"] = str(run_dir)
+        text = json.dumps(json_safe(metrics), indent=2, sort_keys=True)
+        (out_dir / "metrics.json").write_text(text)
     finally:
         bar.close()
-    wall_s = time.perf_counter() - wall0
-    # The replay's own copy of the ground truth for the output folder.
-    from graphnav.runlog import copy_streams
-
-    copy_streams(run_dir, out_dir)
-    metrics = _finish(
-        cfg, out_dir, backend, seed, estimator, trace, stats, scene_path=path, wall_s=wall_s
-    )
-    metrics["replayed_from"] = str(run_dir)
-    (out_dir / "metrics.json").write_text(json.dumps(json_safe(metrics), indent=2, sort_keys=True))
-    recorder.close()
+        recorder.close()
     return metrics
 
 
@@ -389,6 +389,7 @@ def _record_camera(recorder, frontend, frame: CameraFrame, vs: VisionSample) -> 
         dbg.inner_roi_px,
         dbg.outer_roi_px,
         vs.chain_event,
+        vs.anchor_id,
     )
     recorder.log_scalar("vision/features_tracked", frame.t_s, vs.n_features)
 

@@ -111,8 +111,9 @@ def test_vision_blackout_recovers(tmp_path, backend, mode):
     blind_est = np.load(tmp_path / "blind" / "estimate.npz")
     assert blind_est["reduced"][inside].all()
     assert not blind_est["reduced"][(t > 24.0)].any()
-    # The blackout raises the error; 2 s after vision returns it is back near normal.
-    assert e_blind[inside].max() > e_ok[inside].max()
+    # Odometry alone drifts during the blackout (error grows from its start to its end);
+    # 2 s after vision returns the error is back near that of the run without blackout.
+    assert e_blind[inside][-1] > e_blind[inside][0]
     after = t > 22.0
     assert e_blind[after].max() < max(3.0 * e_ok[after].max(), 0.02)
 
@@ -143,3 +144,34 @@ def test_metrics_agree_with_evo(real_runs):
     assert ape.get_statistic(evo_metrics.StatisticsType.rmse) == pytest.approx(
         m["smoothed_rms_l2_m"], abs=1e-6
     )
+
+
+def test_closed_loop_rerun_recording_holds_every_view(tmp_path):
+    from graphnav.recording import list_entity_paths, read_component, verify_rrd
+
+    cfg = _cfg(estimator__backend="smoother", run__closed_loop_max_s=6.0)
+    rrd = tmp_path / "run.rrd"
+    run_closed_loop(cfg, tmp_path, rerun_path=rrd, progress=False)
+    verify_rrd(rrd)
+    paths = list_entity_paths(rrd)
+    for entity in (
+        "/world/path",
+        "/world/truth/trail",
+        "/world/target/trail",
+        "/world/estimate/smoother/trail",
+        "/world/estimate/smoother/ellipse",
+        "/camera/image",
+        "/camera/features",
+        "/camera/roi/inner",
+        "/camera/roi/outer",
+        "/graph/window",
+        "/series/position_error_m/smoother",
+        "/series/depth_m/truth",
+        "/series/gyro_bias_radps/smoother",
+        "/events",
+    ):
+        assert entity in paths, entity
+    labels = {str(x) for x in read_component(rrd, "/graph/window", "GraphNodes:labels")}
+    joined = " ".join(labels)
+    for factor in ("motion", "encoder", "gyro", "discrete", "continuous"):
+        assert factor in joined, factor

@@ -113,6 +113,11 @@ class EncoderParams:
     ticks_per_rev: int = field(default=19150, metadata={"gt": 0})
     # Per-wheel slip: multiplicative white noise on each wheel's travel.
     slip_std: float = field(default=0.01, metadata={"ge": 0.0})
+    # Systematic calibration error: true wheel radius = nominal * (1 + error). Unequal
+    # wheel diameters of a few tenths of a percent are typical (Borenstein's UMBmark);
+    # they make odometry drift in heading, which vision must correct.
+    wheel_radius_error_left: float = field(default=0.0025, metadata={"gt": -0.5, "lt": 0.5})
+    wheel_radius_error_right: float = field(default=-0.0025, metadata={"gt": -0.5, "lt": 0.5})
     # (16): encoder std = delta * dt * (|omega_w| + |v_w|) + floor (errata 7).
     delta_v: float = field(default=2.0, metadata={"ge": 0.0})
     delta_omega: float = field(default=4.0, metadata={"ge": 0.0})
@@ -152,20 +157,21 @@ class CameraParams:
     pixel_noise_bank: bool = True
     jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
     dropout_prob: float = field(default=0.0, metadata={"ge": 0.0, "lt": 1.0})
-    # Camera tilt (graphnav.sim.tilt): the real camera is not exactly level, the
-    # dominant error source of an upward-looking camera (pose error ~ d* x tilt).
-    # Fixed mounting misalignment (roll about robot x, pitch about robot y) between
-    # chassis and camera. Off by default: no figure for the paper's robot; a bracket
-    # aligned by eye is typically good to ~0.5 deg (0.009 rad).
+    # Camera tilt (graphnav.sim.tilt): the real camera is not exactly level (roll
+    # about robot x, pitch about robot y, in the robot frame). Neither figure is in
+    # the paper (NOTES "Hardware figures" has none); both are engineering estimates.
+    # Fixed mounting misalignment between chassis and camera. Off by default (0.0):
+    # a bracket aligned by eye is good to ~0.5 deg (0.009 rad); with the known-normal
+    # front-end a constant tilt biases heading per metre driven (report of this change).
     mount_roll_rad: float = field(default=0.0, metadata={"ge": -0.2, "le": 0.2})
     mount_pitch_rad: float = field(default=0.0, metadata={"ge": -0.2, "le": 0.2})
     # Chassis rocking on an uneven floor: roll and pitch are independent first-order
-    # Gauss-Markov processes with std tilt_std_rad and correlation time tilt_tau_s,
-    # sampled per camera tick from the "camera.tilt" stream. Default 0.0035 rad =
-    # 0.2 deg RMS: an engineering estimate for a Pioneer 3-DX (rigid 2-wheel + caster
-    # chassis) on a lab floor with ~1 mm bumps over its ~0.4 m wheelbase (1/400 rad)
-    # plus caster effects; not a figure from the paper. tau 0.5 s: floor undulations
-    # of ~0.1 m wavelength passed at 0.15 m/s and the chassis' suspension-free response.
+    # Gauss-Markov processes (std tilt_std_rad, correlation time tilt_tau_s, exact
+    # discretisation, stationary start), one sample per camera tick from the stream
+    # "camera.tilt". Default 0.0035 rad = 0.2 deg RMS: a rigid Pioneer 3-DX (two
+    # wheels + caster, no suspension) on a lab floor with ~1 mm unevenness over its
+    # ~0.4 m track/wheelbase (1/400 rad = 0.14 deg) plus caster shimmy. tau 0.5 s:
+    # floor features of ~0.1 m passed at the paper's 0.15 m/s. 0 = level chassis.
     tilt_std_rad: float = field(default=0.0035, metadata={"ge": 0.0, "le": 0.1})
     tilt_tau_s: float = field(default=0.5, metadata={"gt": 0.0})
 

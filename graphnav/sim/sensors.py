@@ -3,7 +3,8 @@
 Encoders: each wheel's true travel is accumulated between encoder ticks; at a
 tick the increment is multiplied by (1 + slip_std * n) (per-wheel slip) and added
 to the measured cumulative travel; the cumulative tick count is
-floor(travel / (2 pi r) * ticks_per_rev). v and omega are formed from the tick
+floor(travel / (2 pi r_true) * ticks_per_rev), where r_true = r (1 + wheel_radius_error)
+is the wheel's true radius; the conversion uses the nominal r. v and omega are formed from the tick
 differences over the interval since the previous DELIVERED encoder sample with
 (2a) v = (v_R + v_L)/2 and (2b) omega = (v_R - v_L)/b (NOTES erratum 1: CCW sign).
 
@@ -79,9 +80,13 @@ class EncoderModel:
         if dropped:
             return None
         r, tpr = self.wheel_radius_m, self.params.ticks_per_rev
+        # Calibration error: the wheels' true radii differ from the nominal radius that
+        # the conversion (2a), (2b) uses (UMBmark-style systematic odometry error).
+        r_left = r * (1.0 + self.params.wheel_radius_error_left)
+        r_right = r * (1.0 + self.params.wheel_radius_error_right)
         ticks = (
-            ticks_from_travel(self._meas_left_m, r, tpr),
-            ticks_from_travel(self._meas_right_m, r, tpr),
+            ticks_from_travel(self._meas_left_m, r_left, tpr),
+            ticks_from_travel(self._meas_right_m, r_right, tpr),
         )
         dt = t_s - self._last_t_s
         v, w = twist_from_ticks(

@@ -9,7 +9,11 @@ from graphnav import config
 NOISE_FREE: dict[str, Any] = {
     "robot": {"actuation_v_std_mps": 0.0, "actuation_omega_std_radps": 0.0},
     "sensors": {
-        "encoder": {"slip_std": 0.0},
+        "encoder": {
+            "slip_std": 0.0,
+            "wheel_radius_error_left": 0.0,
+            "wheel_radius_error_right": 0.0,
+        },
         "gyro": {"noise_density_radps_sqrthz": 0.0, "bias_rw_density_radps_sqrts": 0.0},
         "camera": {"pixel_noise_std": 0.0, "blur_sigma_px": 0.0},
     },
