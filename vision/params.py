@@ -55,10 +55,16 @@ class VisionParams:
     min_spread_ratio: float = field(default=0.05, metadata={"ge": 0.0, "lt": 1.0})
     ideal: IdealVisionParams = field(default_factory=IdealVisionParams)
     # Noise figures the estimators use for vision rows (std), shared by both back-ends.
-    sigma_theta_d_rad: float = field(default=0.01, metadata={"gt": 0.0})
-    sigma_xy_d_over_d: float = field(default=0.005, metadata={"gt": 0.0})
-    sigma_omega_c_radps: float = field(default=0.02, metadata={"gt": 0.0})
-    sigma_v_c_over_d_per_s: float = field(default=0.006, metadata={"gt": 0.0})
+    # Measured, not tuned (the paper: "constants determined by the sample variance of
+    # each measurement"): `experiments/calibrate_noise.py` on the default scripted
+    # drive (seed 0, rendered images, default camera tilt) gave the sample std of the
+    # anchor-relative pose error 2.2e-4 (x/d*), 7.9e-5 (y/d*), 3.0e-4 rad (theta, with
+    # a mean of -2.7e-4 rad), and of the velocities 5.1e-3 rad/s and 3.2e-3 1/s. The
+    # figures below round those up (theta includes its mean).
+    sigma_theta_d_rad: float = field(default=0.0004, metadata={"gt": 0.0})
+    sigma_xy_d_over_d: float = field(default=0.00025, metadata={"gt": 0.0})
+    sigma_omega_c_radps: float = field(default=0.0055, metadata={"gt": 0.0})
+    sigma_v_c_over_d_per_s: float = field(default=0.0035, metadata={"gt": 0.0})
 
     def __post_init__(self) -> None:
         if self.outer_roi_margin_px >= self.inner_roi_margin_px:

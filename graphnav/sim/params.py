@@ -160,11 +160,13 @@ class CameraParams:
     # Camera tilt (graphnav.sim.tilt): the real camera is not exactly level (roll
     # about robot x, pitch about robot y, in the robot frame). Neither figure is in
     # the paper (NOTES "Hardware figures" has none); both are engineering estimates.
-    # Fixed mounting misalignment between chassis and camera. Off by default (0.0):
-    # a bracket aligned by eye is good to ~0.5 deg (0.009 rad); with the known-normal
-    # front-end a constant tilt biases heading per metre driven (report of this change).
-    mount_roll_rad: float = field(default=0.0, metadata={"ge": -0.2, "le": 0.2})
-    mount_pitch_rad: float = field(default=0.0, metadata={"ge": -0.2, "le": 0.2})
+    # Fixed mounting misalignment between chassis and camera: a bracket aligned by eye
+    # is good to ~0.5 deg (0.0087 rad), the default on both axes. The front-end assumes
+    # the ceiling normal along the camera axis, so a constant tilt biases heading per
+    # metre driven; this is what brings the simulated vision drift to the order of the
+    # paper's (Table I: 0.69 % of distance). Set both to 0 for a perfectly level camera.
+    mount_roll_rad: float = field(default=0.0087, metadata={"ge": -0.2, "le": 0.2})
+    mount_pitch_rad: float = field(default=0.0087, metadata={"ge": -0.2, "le": 0.2})
     # Chassis rocking on an uneven floor: roll and pitch are independent first-order
     # Gauss-Markov processes (std tilt_std_rad, correlation time tilt_tau_s, exact
     # discretisation, stationary start), one sample per camera tick from the stream

@@ -1,0 +1,100 @@
+"""Measure the vision front-end's noise figures, as the paper did for R (Section IV-A:
+"the other sigma terms are constants determined by the sample variance of each
+measurement"), on the simulator's scripted drive with rendered images.
+
+For every valid vision sample it compares against ground truth:
+
+* omega_c [rad/s] and v_c / d* [1/s] (continuous homography);
+* the anchor-relative pose (rel_x/d*, rel_y/d*, rel_theta) against the true pose of
+  the robot relative to its pose at the anchor time (discrete homography);
+
+and prints the sample standard deviations next to the values in the config, so that
+the shared ``[vision] sigma_*`` figures (read by BOTH back-ends) are measured, not
+tuned. Usage::
+
+    .venv/bin/python experiments/calibrate_noise.py [CONFIG] [--seed 0] [--duration 60]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+
+from graphnav import config as config_mod
+from graphnav.measurements import CameraFrame, ControlCommand, GroundTruthSample, VisionSample
+from graphnav.sim.runner import command_at
+from graphnav.sim.world import World
+from vision.frontend import Frontend
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return np.angle(np.exp(1j * a))
+
+
+def collect(cfg: config_mod.Config, seed: int, duration_s: float) -> dict[str, np.ndarray]:
+    """Drive the script, run the front-end, return per-sample errors vs truth."""
+    world = World(cfg, seed)
+    cam = cfg.sensors.camera
+    frontend = Frontend(cfg.vision, world.camera.K, (cam.width_px, cam.height_px))
+    d = cfg.world.d_star_m
+    truth_at: dict[float, GroundTruthSample] = {}
+    errs: dict[str, list[float]] = {k: [] for k in ("omega", "v_over_d", "rx", "ry", "rth")}
+    dt = 1.0 / cam.rate_hz
+    t = 0.0
+    last_truth = world.truth()
+    while t < duration_s - 1e-9:
+        v, w, _ = command_at(cfg.run.script, t, cfg.run.after_script)
+        t += dt
+        for s in world.advance(t, ControlCommand(t, v, w)):
+            if isinstance(s, GroundTruthSample):
+                last_truth = s
+                continue
+            if not isinstance(s, CameraFrame):
+                continue
+            truth = world.truth() if abs(world.t_s - s.t_s) < 1e-9 else last_truth
+            truth_at[round(s.t_s, 6)] = truth
+            vs: VisionSample = frontend.process(s)
+            if vs.velocity_valid:
+                errs["omega"].append(vs.omega_radps - truth.omega_radps)
+                errs["v_over_d"].append(vs.v_over_d_per_s - truth.v_mps / d)
+            anchor = truth_at.get(round(vs.anchor_t_s, 6))
+            if vs.pose_valid and anchor is not None and not vs.chain_event:
+                c, sn = math.cos(anchor.theta_rad), math.sin(anchor.theta_rad)
+                dx, dy = truth.x_m - anchor.x_m, truth.y_m - anchor.y_m
+                rel_x = (c * dx + sn * dy) / d
+                rel_y = (-sn * dx + c * dy) / d
+                errs["rx"].append(vs.rel_x_over_d - rel_x)
+                errs["ry"].append(vs.rel_y_over_d - rel_y)
+                errs["rth"].append(float(_wrap(vs.rel_theta_rad - (truth.theta_rad - anchor.theta_rad))))
+    return {k: np.asarray(v) for k, v in errs.items()}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("config", nargs="?", default=str(REPO / "experiments/configs/default.toml"))
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--duration", type=float, default=60.0)
+    args = ap.parse_args()
+    cfg = config_mod.load(args.config)
+    e = collect(cfg, args.seed, args.duration)
+    v = cfg.vision
+    rows = [
+        ("sigma_omega_c_radps", e["omega"], v.sigma_omega_c_radps),
+        ("sigma_v_c_over_d_per_s", e["v_over_d"], v.sigma_v_c_over_d_per_s),
+        ("sigma_xy_d_over_d (x)", e["rx"], v.sigma_xy_d_over_d),
+        ("sigma_xy_d_over_d (y)", e["ry"], v.sigma_xy_d_over_d),
+        ("sigma_theta_d_rad", e["rth"], v.sigma_theta_d_rad),
+    ]
+    print(f"vision noise on {args.config}, seed {args.seed}, {args.duration:.0f} s scripted drive")
+    print(f"{'figure':<26}{'samples':>8}{'mean':>12}{'std':>12}{'config':>12}")
+    for name, err, current in rows:
+        print(f"{name:<26}{err.size:>8d}{np.mean(err):>12.2e}{np.std(err):>12.2e}{current:>12.2e}")
+
+
+if __name__ == "__main__":
+    main()
