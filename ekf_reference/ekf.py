@@ -31,7 +31,8 @@ short pose buffer when ``anchor_t_s`` lies in the past). "Converged" means the d
 std <= ``depth_converged_std_m``, latched once reached; until then sigma_x_d, sigma_y_d
 (and, a documented addition, sigma_v_c) are inflated (erratum 10).
 
-A property of the paper's choice (depth independent of the other states, the default):
+A property of the paper's choice (depth independent of the other states;
+``depth_coupled_jacobian = false``, not the default, see ekf_reference/params.py):
 once sigma_x_d is no longer inflated, the filter's pose follows the vision pose
 world_x_over_d * d_hat, so the estimated T in (20) scales with d_hat and y_d carries
 little information about d* any more; d_hat then drifts slowly (a few % per minute in
@@ -116,7 +117,7 @@ class EkfOptions:
     depth_unconverged_inflation: float = 10.0
     depth_inflate_v_c: bool = True
     depth_min_baseline_over_d: float = 0.05
-    depth_coupled_jacobian: bool = False
+    depth_coupled_jacobian: bool = True
     history: Literal["all", "vision", "none"] = "vision"
     initial_pose_std_m: float = 1e-3
     initial_theta_std_rad: float = 1e-3

@@ -38,7 +38,13 @@ class EkfParams:
     depth_inflate_v_c: bool = True
     # (20) is used only when |T_d| >= this (T_d = 0 guard, erratum 10) [units of d*].
     depth_min_baseline_over_d: float = field(default=0.05, metadata={"gt": 0.0})
-    # x_d, y_d, v_c rows carry d/d(d*) (natural EKF); false = paper (independent depth).
-    depth_coupled_jacobian: bool = False
+    # Deviation (in the spirit of NOTES erratum 5, true Jacobians): x_d = world_x_over_d * d*,
+    # y_d and v_c likewise, so their H rows carry d/d(d*). The paper's H treats the depth
+    # as independent of the other measurements (Section IV-B); false reproduces it. With
+    # the measured (tight) vision noise figures the paper's form locks d* onto its first
+    # estimate: on depth_2p22.toml, seed 0, it settles at 2.95 m (truth 2.22 m), the
+    # coupled form at 2.223 m within 2 s (graphnav run ... --set
+    # estimator.ekf.depth_coupled_jacobian=false to compare).
+    depth_coupled_jacobian: bool = True
     # smoothed(): filtered estimate after every sample ("all"), vision samples only, none.
     history: Literal["all", "vision", "none"] = "vision"

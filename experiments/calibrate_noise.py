@@ -70,7 +70,9 @@ def collect(cfg: config_mod.Config, seed: int, duration_s: float) -> dict[str, n
                 rel_y = (-sn * dx + c * dy) / d
                 errs["rx"].append(vs.rel_x_over_d - rel_x)
                 errs["ry"].append(vs.rel_y_over_d - rel_y)
-                errs["rth"].append(float(_wrap(vs.rel_theta_rad - (truth.theta_rad - anchor.theta_rad))))
+                errs["rth"].append(
+                    float(_wrap(vs.rel_theta_rad - (truth.theta_rad - anchor.theta_rad)))
+                )
     return {k: np.asarray(v) for k, v in errs.items()}
 
 

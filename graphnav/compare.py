@@ -180,8 +180,9 @@ def run_compare(
         )
     if runs < 1:
         raise UserError(f"--runs must be >= 1, got {runs}")
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    from graphnav.pipeline import prepare_out_dir
+
+    out_dir = prepare_out_dir(Path(out_dir))
     start = cfg.run.seed if first_seed is None else first_seed
     seeds = list(range(start, start + runs))
     jobs = jobs or os.cpu_count() or 1

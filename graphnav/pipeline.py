@@ -103,6 +103,18 @@ def apply_blackouts(sample, windows: tuple[tuple[float, float], ...]):
     )
 
 
+def prepare_out_dir(out_dir: Path) -> Path:
+    """Create the output folder; a clear error if it cannot be one."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise UserError(f"--out {out_dir}: exists and is not a folder")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--out {out_dir}: cannot create the folder ({exc.strerror})") from None
+    return out_dir
+
+
 def _null_recorder():
     from graphnav.recording import NullRecorder
 
@@ -134,8 +146,7 @@ def run_closed_loop(
     from graphnav.sim.world import World
 
     seed = cfg.run.seed if seed is None else seed
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = prepare_out_dir(out_dir)
     backend = cfg.estimator.backend
     wall0 = time.perf_counter()
 
@@ -248,8 +259,7 @@ def replay(
         raise UserError(f"{run_dir}: run log has no command stream (was it written by `run`?)")
     if cfg.vision.mode == "real" and not any(isinstance(s, VisionSample) for s in samples):
         raise UserError(f"{run_dir}: run log has no vision stream to replay")
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = prepare_out_dir(out_dir)
     path, scene = make_path(cfg.path, cfg.base_dir)
     estimator = build_estimator(cfg)
     recorder = _open_recorder(rerun_path, spawn, app_id=f"graphnav-replay-{backend}")
