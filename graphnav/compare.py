@@ -144,13 +144,13 @@ def _run_line(out: RunOutcome, i: int, n: int) -> str:
         return f"{head} FAILED: {out.error}"
     m = out.metrics or {}
 
-    def num(key: str, scale: float = 1.0) -> str:
+    def num(key: str, scale: float = 1.0, digits: int = 1) -> str:
         v = m.get(key)
-        return "   n/a" if v is None else f"{scale * v:6.1f}"
+        return "   n/a" if v is None else f"{scale * v:6.{digits}f}"
 
     return (
         f"{head} rms_l2 {num('rms_l2_m', 1000)} mm  theta {num('rms_theta_deg')} deg  "
-        f"path {num('path_rms_lateral_m', 1000)} mm  d* {num('depth_final_m')} m  "
+        f"path {num('path_rms_lateral_m', 1000)} mm  d* {num('depth_final_m', 1.0, 3)} m  "
         f"({out.wall_s:.0f} s)"
     )
 
@@ -228,8 +228,7 @@ def _map_geometry(cfg: Config):
     if cfg.path.kind != "map":
         return None, None
     from control.factory import make_path
+    from graphnav.pipeline import _scene_geometry
 
     _, scene = make_path(cfg.path, cfg.base_dir)
-    walls = [((w[0][0], w[0][1]), (w[1][0], w[1][1])) for w in getattr(scene, "walls", [])]
-    regions = [r for r in getattr(scene, "forbidden_regions", [])]
-    return walls, regions
+    return _scene_geometry(scene)

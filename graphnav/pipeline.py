@@ -223,7 +223,16 @@ def run_closed_loop(
         wall_s = time.perf_counter() - wall0
         log.write(out_dir, cfg=cfg, seed=seed)
         metrics = _finish(
-            cfg, out_dir, backend, seed, estimator, trace, stats, scene_path=path, wall_s=wall_s
+            cfg,
+            out_dir,
+            backend,
+            seed,
+            estimator,
+            trace,
+            stats,
+            scene_path=path,
+            wall_s=wall_s,
+            scene=scene,
         )
     finally:
         bar.close()
@@ -295,7 +304,16 @@ def replay(
 
         copy_streams(run_dir, out_dir)
         metrics = _finish(
-            cfg, out_dir, backend, seed, estimator, trace, stats, scene_path=path, wall_s=wall_s
+            cfg,
+            out_dir,
+            backend,
+            seed,
+            estimator,
+            trace,
+            stats,
+            scene_path=path,
+            wall_s=wall_s,
+            scene=scene,
         )
         metrics["replayed_from"] = str(run_dir)
         text = json.dumps(json_safe(metrics), indent=2, sort_keys=True)
@@ -347,11 +365,31 @@ def _progress(total: int, desc: str, enabled: bool):
 
 
 def _scene_geometry(scene) -> tuple[list, list]:
-    if scene is None:
+    """Walls as ((x0, y0), (x1, y1)) and forbidden regions as (K, 2) arrays, world [m]."""
+    map_data = getattr(scene, "map", None)
+    if map_data is None:
         return [], []
-    walls = [((w[0][0], w[0][1]), (w[1][0], w[1][1])) for w in getattr(scene, "walls", [])]
-    regions = [np.asarray(r) for r in getattr(scene, "forbidden_regions", [])]
+    walls = [(tuple(w.p0), tuple(w.p1)) for w in map_data.walls]
+    regions = [np.asarray(r.polygon_xy_m, dtype=float) for r in map_data.regions]
     return walls, regions
+
+
+def driven_clearance_m(scene, xy_m: np.ndarray, robot_radius_m: float) -> float | None:
+    """Smallest distance between the robot's disc along the TRUE trajectory and any
+    wall or forbidden region (negative = collision); None without a map."""
+    from control.maps import point_segment_distance, signed_polygon_distance
+
+    map_data = getattr(scene, "map", None)
+    if map_data is None or xy_m.size == 0:
+        return None
+    d = [np.inf]
+    if map_data.walls:
+        a = np.array([w.p0 for w in map_data.walls])
+        b = np.array([w.p1 for w in map_data.walls])
+        d.append(float(np.min(point_segment_distance(xy_m, a, b))))
+    for r in map_data.regions:
+        d.append(float(np.min(signed_polygon_distance(xy_m, r.polygon_xy_m))))
+    return float(min(d)) - robot_radius_m
 
 
 def _path_points(path) -> np.ndarray:
@@ -436,6 +474,7 @@ def _finish(
     *,
     scene_path,
     wall_s: float,
+    scene=None,
 ) -> dict:
     from graphnav.runlog import write_npz, write_tum
 
@@ -475,6 +514,7 @@ def _finish(
         out_dir / "path_error.npz", {"t_s": lat[:, 0], "s_m": lat[:, 1], "lateral_m": lat[:, 2]}
     )
     write_npz(out_dir / "path.npz", {"xy_m": _path_points(scene_path)})
+    clearance = driven_clearance_m(scene, truth_ctrl[:, 1:3], cfg.robot.radius_m)
     write_npz(
         out_dir / "latency.npz",
         {"latency_s": np.asarray(stats.latencies_s), "kind": np.asarray(stats.kinds, dtype=str)},
@@ -503,6 +543,7 @@ def _finish(
                 )
                 for kind in sorted(set(stats.kinds))
             },
+            "min_obstacle_clearance_m": clearance,
             "rejected_samples": stats.rejected,
             "chain_events": stats.chain_events,
             "vision_valid_fraction": stats.vision_valid / stats.vision_total

@@ -136,6 +136,9 @@ def build_summary(cfg: Config, outcomes, backends: list[str], seeds: list[int]) 
         lo, hi = chi2_band(3, len(ok))
         entry["nees_band_95"] = [lo, hi]
         entry["nees_verdict"] = _verdict(entry["nees_pose_mean_mean"], lo, hi)
+        clear = [m.get("min_obstacle_clearance_m") for m in ms]
+        clear = [c for c in clear if c is not None]
+        entry["min_obstacle_clearance_m"] = float(min(clear)) if clear else None
         d_true = cfg.world.d_star_m
         finals = [m["depth_final_m"] for m in ms]
         entry["depth_final_m_mean"] = float(np.mean(finals))
@@ -218,7 +221,7 @@ def side_by_side(summary: dict) -> list[str]:
     ]
 
     def row(label: str, key: str, scale: float, digits: int, paper_val: str = "-") -> str:
-        vals = " | ".join(_f(summary["backends"][b].get(key, math.nan), scale, digits) for b in bs)
+        vals = " | ".join(_f(summary["backends"][b].get(key), scale, digits) for b in bs)
         return f"| {label} | {vals} | {paper_val} |"
 
     lines += [
@@ -250,8 +253,17 @@ def side_by_side(summary: dict) -> list[str]:
         row("depth within 5 % after [s] (worst run)", "depth_within_5pct_s_max", 1, 2),
         row("depth within 2 % after [s] (worst run)", "depth_within_2pct_s_max", 1, 2),
         row("average NEES (x, y, theta)", "nees_pose_mean_mean", 1, 2),
-        "",
     ]
+    if any(summary["backends"][b].get("min_obstacle_clearance_m") is not None for b in bs):
+        lines.append(
+            row(
+                "min clearance robot disc to walls/regions [mm] (all runs)",
+                "min_obstacle_clearance_m",
+                1000,
+                0,
+            )
+        )
+    lines.append("")
     return lines
 
 

@@ -74,8 +74,9 @@ def test_replay_runs_any_backend_on_recorded_samples(real_runs, tmp_path):
     assert m_sm["rms_l2_m"] < 0.05
 
 
-def test_same_seed_same_metrics(tmp_path):
-    cfg = _cfg(vision__mode="ideal", run__closed_loop_max_s=8.0)
+@pytest.mark.parametrize("mode", ["ideal", "real"])
+def test_same_seed_same_metrics(tmp_path, mode):
+    cfg = _cfg(vision__mode=mode, run__closed_loop_max_s=5.0, estimator__backend="smoother")
     a = run_closed_loop(cfg, tmp_path / "a", seed=5, progress=False)
     b = run_closed_loop(cfg, tmp_path / "b", seed=5, progress=False)
     c = run_closed_loop(cfg, tmp_path / "c", seed=6, progress=False)

@@ -13,11 +13,14 @@ from typing import Literal
 class IdealVisionParams:
     """``mode = "ideal"``: vision samples synthesised from ground truth (issue 4)."""
 
-    chain_distance_m: float = field(default=0.5, metadata={"gt": 0.0})
-    rel_pos_std_over_d: float = field(default=0.002, metadata={"ge": 0.0})
-    rel_theta_std_rad: float = field(default=0.002, metadata={"ge": 0.0})
-    omega_std_radps: float = field(default=0.01, metadata={"ge": 0.0})
-    v_std_over_d_per_s: float = field(default=0.004, metadata={"ge": 0.0})
+    # White noise of the same size as the real front-end's measured errors (the
+    # [vision] sigma_* figures below; experiments/calibrate_noise.py), chaining about
+    # as often as the real ROI chaining (2.9 events per metre measured: every 0.35 m).
+    chain_distance_m: float = field(default=0.35, metadata={"gt": 0.0})
+    rel_pos_std_over_d: float = field(default=0.00025, metadata={"ge": 0.0})
+    rel_theta_std_rad: float = field(default=0.0004, metadata={"ge": 0.0})
+    omega_std_radps: float = field(default=0.0055, metadata={"ge": 0.0})
+    v_std_over_d_per_s: float = field(default=0.0035, metadata={"ge": 0.0})
 
 
 @dataclass(frozen=True)

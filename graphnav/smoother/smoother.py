@@ -231,9 +231,23 @@ class Smoother:
             mode=mode,
         )
 
+    def _best_estimate(self) -> gtsam.Values:
+        """The window's fully back-substituted solution.
+
+        iSAM2's ``calculateEstimate`` stops back-substitution where the update of a
+        variable falls below the wildfire threshold (1e-3 by default), leaving older
+        keyframes up to ~1e-3 stale; that is fine for the newest pose (control) but
+        not for the smoothed trajectory, so evaluation values come from
+        ``calculateBestEstimate`` (tests/test_linear_gaussian_backends.py: equal to a
+        batch solution to 1e-12).
+        """
+        if isinstance(self._fls, gtsam.IncrementalFixedLagSmoother):
+            return self._fls.getISAM2().calculateBestEstimate()
+        return self._fls.calculateEstimate()
+
     def smoothed(self) -> list[StateEstimate]:
         """Every keyframe's final smoothed value (values kept as keys leave the window)."""
-        live = self._fls.calculateEstimate() if self._kf_t else gtsam.Values()
+        live = self._best_estimate() if self._kf_t else gtsam.Values()
 
         def get(key: int):
             if key in self._final:
@@ -342,13 +356,13 @@ class Smoother:
         # Keys that this update will marginalise (FixedLagSmoother: stamp < now - lag):
         # keep their last smoothed value.
         leaving = [key for key, st in self._stamps.items() if st < cutoff]
-        for key in leaving:
-            self._final[key] = (
-                self._fls.calculateEstimatePose2(key)
-                if key_kind(key) == "pose"
-                else self._fls.calculateEstimateVector(key)
-            )
-            del self._stamps[key]
+        if leaving:
+            best = self._best_estimate()
+            for key in leaving:
+                self._final[key] = (
+                    best.atPose2(key) if key_kind(key) == "pose" else best.atVector(key)
+                )
+                del self._stamps[key]
         try:
             self._fls.update(graph, values, stamps)
         except RuntimeError as exc:

@@ -96,7 +96,12 @@ def _depth_run(d_true: float, factor: float, seed: int, **ekf):
     t = np.array([e.t_s for e in hist])
     d = np.array([e.d_star_m for e in hist])
     bad = np.abs(d / d_true - 1.0) > 0.05
-    t_conv = float(t[np.nonzero(bad)[0][-1] + 1]) if bad.any() else float(t[0])
+    if not bad.any():
+        t_conv = float(t[0])
+    elif bad[-1]:
+        t_conv = math.inf  # never (stays) within 5 %
+    else:
+        t_conv = float(t[np.nonzero(bad)[0][-1] + 1])
     return t, d, t_conv
 
 
@@ -113,8 +118,8 @@ def test_depth_7th_state_converges_within_4s(d_true: float, factor: float) -> No
 def test_depth_filter_equals_7th_state_and_coupled_converges() -> None:
     """Paper: the depth state is independent of the others, so the separate 1-D KF
     gives the same depth as the 7th state. Coupled Jacobian: converges too."""
-    t, d7, _ = _depth_run(2.22, 0.5, seed=2)
-    _, d1, _ = _depth_run(2.22, 0.5, seed=2, depth_filter=True)
+    t, d7, _ = _depth_run(2.22, 0.5, seed=2, depth_coupled_jacobian=False)
+    _, d1, _ = _depth_run(2.22, 0.5, seed=2, depth_filter=True, depth_coupled_jacobian=False)
     np.testing.assert_allclose(d1, d7, rtol=1e-9)
     _, dc, t_conv = _depth_run(2.22, 0.5, seed=2, depth_coupled_jacobian=True)
     assert t_conv < 4.0 and abs(dc[-1] / 2.22 - 1.0) < 0.02

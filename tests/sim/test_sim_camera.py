@@ -88,7 +88,8 @@ def predicted_homography(cam: CeilingCamera, p1, p2, d_star_m: float) -> np.ndar
 
 def test_homography_between_rendered_views_matches_true_poses() -> None:
     world = WorldParams(texture_size_m=8.0)
-    cam = CeilingCamera(world, CameraParams())
+    # A level camera: the prediction below is the planar (no tilt) homography.
+    cam = CeilingCamera(world, CameraParams(mount_roll_rad=0.0, mount_pitch_rad=0.0))
     rng = np.random.default_rng(3)
     # Small motion (4.5 cm, 1.7 deg): KLT is a translation model and biased under rotation.
     p1, p2 = (0.1, -0.05, 0.2), (0.14, -0.03, 0.23)

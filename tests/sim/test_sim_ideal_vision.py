@@ -12,7 +12,10 @@ from graphnav.sim.ideal_vision import between, compose, inverse
 from graphnav.sim.world import World
 
 # Ground truth at 300 Hz so that every 30 Hz camera time has a truth sample.
-IDEAL = {"vision": {"mode": "ideal"}, "sensors": {"groundtruth": {"rate_hz": 300.0}}}
+IDEAL = {
+    "vision": {"mode": "ideal", "ideal": {"chain_distance_m": 0.5}},
+    "sensors": {"groundtruth": {"rate_hz": 300.0}},
+}
 
 
 def drive(cfg, until=40.0, v=0.2, w=0.15, seed=0):
