@@ -21,21 +21,7 @@ os.environ.setdefault("RERUN_TELEMETRY_ENABLED", "false")
 
 def _load_config(path: str, args: argparse.Namespace) -> config_mod.Config:
     cfg = config_mod.load(path)
-    for item in getattr(args, "set", None) or []:
-        key, sep, raw = item.partition("=")
-        if not sep:
-            raise UserError(f"--set {item!r}: expected KEY=VALUE, e.g. --set run.duration_s=30")
-        cfg = config_mod.override(cfg, key.strip(), _parse_value(raw.strip()))
-    return cfg
-
-
-def _parse_value(raw: str) -> object:
-    import tomllib
-
-    try:
-        return tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
-        return raw
+    return config_mod.apply_overrides(cfg, list(getattr(args, "set", None) or []))
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
@@ -124,6 +110,13 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         overrides=list(args.set or []),
     )
     print(report)
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from graphnav.compare import rebuild_report
+
+    print(rebuild_report(Path(args.dir)))
     return 0
 
 
@@ -222,6 +215,10 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--first-seed", type=int, default=None, help="default: run.seed")
     c.add_argument("--rerun", action="store_true", help="write one recording per run")
     c.set_defaults(func=_cmd_compare)
+
+    rep = sub.add_parser("report", help="rebuild a comparison's summary, figures and report")
+    rep.add_argument("dir", help="output folder of `graphnav compare`")
+    rep.set_defaults(func=_cmd_report)
 
     b = sub.add_parser("bench", help="per-update latency and closed-loop real-time factor")
     common(b)

@@ -170,7 +170,6 @@ def run_compare(
 ) -> str:
     """The whole experiment; returns the report's text (also written to report.md)."""
     from graphnav.backends import BACKENDS
-    from graphnav.report import build_summary, write_report
 
     unknown = [b for b in backends if b not in BACKENDS]
     if unknown:
@@ -191,8 +190,7 @@ def run_compare(
         cfg, out_dir, backends, seeds, jobs=jobs, rerun=rerun, progress=progress
     )
     wall_s = time.perf_counter() - t0
-    summary = build_summary(cfg, outcomes, backends, seeds)
-    summary["experiment"] = {
+    experiment = {
         "config": str(config_path),
         "overrides": overrides or [],
         "backends": backends,
@@ -201,10 +199,18 @@ def run_compare(
         "wall_time_s": wall_s,
         "date": time.strftime("%Y-%m-%d"),
     }
-    from graphnav.pipeline import json_safe
+    return summarise(cfg, out_dir, outcomes, experiment)
 
+
+def summarise(cfg: Config, out_dir: Path, outcomes: list[RunOutcome], experiment: dict) -> str:
+    """summary.json, figures/*.png and report.md from the runs' outcomes."""
+    from graphnav.pipeline import json_safe
+    from graphnav.report import build_summary, write_report
+
+    backends, seeds = experiment["backends"], experiment["seeds"]
+    summary = build_summary(cfg, outcomes, backends, seeds)
+    summary["experiment"] = experiment
     summary = json_safe(summary)
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True))
     figures: list[Path] = []
     try:
         from graphnav.figures import make_figures
@@ -221,7 +227,29 @@ def run_compare(
         )
     except Exception as exc:  # noqa: BLE001 - figures must not lose the tables
         summary.setdefault("warnings", []).append(f"figures failed: {exc!r}")
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True))
     return write_report(out_dir, summary, figures)
+
+
+def rebuild_report(out_dir: Path) -> str:
+    """``graphnav report DIR``: rebuild summary, figures and report of a finished
+    comparison from its run folders (e.g. after a change to the report code)."""
+    out_dir = Path(out_dir)
+    try:
+        old = json.loads((out_dir / "summary.json").read_text())
+        experiment = old["experiment"]
+    except (OSError, ValueError, KeyError):
+        raise UserError(f"{out_dir}: no summary.json of a `graphnav compare` run") from None
+    cfg = config_mod.apply_overrides(
+        config_mod.load(experiment["config"]), experiment.get("overrides", [])
+    )
+    outcomes = []
+    for b in experiment["backends"]:
+        for s in experiment["seeds"]:
+            run_dir = out_dir / "runs" / b / str(s)
+            code = 0 if (run_dir / "metrics.json").exists() else None
+            outcomes.append(_collect(b, s, run_dir, code, 0.0))
+    return summarise(cfg, out_dir, outcomes, experiment)
 
 
 def _map_geometry(cfg: Config):

@@ -269,6 +269,25 @@ def override(cfg: Config, dotted_key: str, value: Any) -> Config:
     return rec(cfg, 0)
 
 
+def parse_value(raw: str) -> Any:
+    """A command-line value in TOML syntax (``30``, ``true``, ``"ideal"``, ``[1, 2]``);
+    anything that is not valid TOML is taken as a bare string."""
+    try:
+        return tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        return raw
+
+
+def apply_overrides(cfg: Config, items: list[str]) -> Config:
+    """Apply ``KEY=VALUE`` overrides (``--set``), each validated."""
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep:
+            raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. run.duration_s=30")
+        cfg = override(cfg, key.strip(), parse_value(raw.strip()))
+    return cfg
+
+
 def to_dict(cfg: Any) -> dict[str, Any]:
     """Config -> plain dict (for writing next to a run's outputs)."""
     return dataclasses.asdict(cfg)

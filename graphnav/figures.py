@@ -6,7 +6,8 @@ writes: ``estimate.npz`` and ``truth_at_control.npz`` (same control ticks), ``pa
 (``xy_m`` (M, 2), the intended path), ``path_error.npz``, ``metrics.json`` and, when
 present, ``latency.npz`` (``latency_s``, one entry per estimator update).
 
-Layers. :func:`load_run` and :func:`average_path` are data functions; each ``fig_*``
+Layers. :func:`load_run` and :func:`average_path` are data functions (in
+:mod:`graphnav.figure_data`, re-exported here); each ``fig_*``
 function is pure (arrays in, a :class:`matplotlib.figure.Figure` out, nothing written);
 :func:`make_figures` loads the runs, builds every figure and writes the PNGs into
 ``DIR/figures/``. Figures are built on :class:`~matplotlib.figure.Figure` with an
@@ -21,11 +22,9 @@ dotted); multi-back-end plots give each back-end one colour.
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import re
-import zipfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -36,198 +35,42 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 
 from graphnav.errors import UserError
+from graphnav.figure_data import (
+    Columns,
+    average_path,
+    circular_mean,
+    load_run,
+    rms_finite,
+    unwrap_like,
+    unwrap_nan,
+    wrap_pi,
+)
+
+__all__ = [
+    "DEPTH_BAND_FRACTION",
+    "DPI",
+    "EST_STYLE",
+    "TRUTH_STYLE",
+    "Columns",
+    "average_path",
+    "circular_mean",
+    "fig_depth_vs_time",
+    "fig_latency_hist",
+    "fig_map_path",
+    "fig_path_xy",
+    "fig_velocities",
+    "fig_xy_theta_vs_time",
+    "load_run",
+    "make_figures",
+    "unwrap_nan",
+]
 
 log = logging.getLogger(__name__)
-
-Columns = dict[str, np.ndarray]
 
 TRUTH_STYLE = {"color": "tab:blue", "linestyle": "--", "linewidth": 1.4, "label": "truth"}
 EST_STYLE = {"color": "tab:red", "linestyle": ":", "linewidth": 1.8, "label": "estimate"}
 DPI = 120
 DEPTH_BAND_FRACTION = 0.05  # the +-5 % band of the depth figure (Figs. 13, 14)
-_TIME_TOL_S = 1e-6  # estimate and truth rows are paired when their stamps agree this well
-
-
-# --------------------------------------------------------------------------- loading
-
-
-def _read_npz(path: Path) -> Columns:
-    """All arrays of an ``.npz`` file as a dict; a clear error naming the file."""
-    try:
-        from graphnav.runlog import read_npz  # the project's reader, once it exists
-    except ImportError:
-        read_npz = None
-    try:
-        if read_npz is not None:
-            return {k: np.asarray(v) for k, v in read_npz(path).items()}
-        with np.load(path, allow_pickle=False) as z:
-            return {k: np.asarray(z[k]) for k in z.files}
-    except FileNotFoundError as exc:
-        raise UserError(f"{path}: no such file") from exc
-    except (OSError, ValueError, zipfile.BadZipFile) as exc:
-        raise UserError(f"{path}: not a readable .npz file ({exc})") from exc
-
-
-def _require(cols: Columns, names: Sequence[str], path: Path) -> None:
-    missing = [n for n in names if n not in cols]
-    if missing:
-        raise UserError(f"{path}: missing column(s) {', '.join(missing)}")
-    n = {cols[k].shape[0] for k in names}
-    if len(n) > 1:
-        raise UserError(f"{path}: columns {', '.join(names)} differ in length ({sorted(n)})")
-
-
-_POSE_COLS = ("t_s", "x_m", "y_m", "theta_rad", "v_mps", "omega_radps")
-
-
-def _align(est: Columns, truth: Columns) -> tuple[Columns, Columns]:
-    """Keep the rows of ``est`` and ``truth`` whose ``t_s`` agree (within 1 us).
-
-    The two files normally hold the same control ticks row for row; a replay may
-    lack truth for the first tick(s), so rows are paired by time stamp.
-    """
-    te, tt = est["t_s"], truth["t_s"]
-    if te.shape == tt.shape and np.allclose(te, tt, atol=_TIME_TOL_S, rtol=0.0):
-        return est, truth
-    j = np.clip(np.searchsorted(tt, te), 0, max(tt.size - 1, 0))
-    jm = np.clip(j - 1, 0, max(tt.size - 1, 0))
-    if tt.size == 0:
-        keep = np.zeros(te.size, dtype=bool)
-        pick = np.zeros(0, dtype=int)
-    else:
-        pick = np.where(np.abs(tt[j] - te) <= np.abs(tt[jm] - te), j, jm)
-        keep = np.abs(tt[pick] - te) <= _TIME_TOL_S
-    n_e = est["t_s"].shape[0]
-    n_t = truth["t_s"].shape[0]
-    e2 = {k: v[keep] if v.shape[:1] == (n_e,) else v for k, v in est.items()}
-    t2 = {k: v[pick[keep]] if v.shape[:1] == (n_t,) else v for k, v in truth.items()}
-    return e2, t2
-
-
-def load_run(run_dir: Path) -> dict:
-    """One run folder as a dict (what the ``fig_*`` helpers and :func:`average_path` take).
-
-    Keys: ``dir`` (Path); ``estimate`` and ``truth`` (column dicts, rows paired by
-    ``t_s``, see ``estimate.npz`` / ``truth_at_control.npz``); ``path_xy_m`` ((M, 2)
-    intended path, m, or None); ``metrics`` (dict, {} when absent); ``latency_s``
-    (1-D array of per-update latencies in s, or None when ``latency.npz`` is absent).
-    Raises :class:`UserError` naming the file when a required file or column is missing.
-    """
-    run_dir = Path(run_dir)
-    est_path, truth_path = run_dir / "estimate.npz", run_dir / "truth_at_control.npz"
-    est = _read_npz(est_path)
-    truth = _read_npz(truth_path)
-    _require(est, _POSE_COLS, est_path)
-    _require(truth, _POSE_COLS, truth_path)
-    est, truth = _align(est, truth)
-    path_xy = None
-    if (run_dir / "path.npz").exists():
-        p = _read_npz(run_dir / "path.npz")
-        if "xy_m" not in p or p["xy_m"].ndim != 2 or p["xy_m"].shape[1] != 2:
-            raise UserError(f"{run_dir / 'path.npz'}: expected column xy_m of shape (M, 2)")
-        path_xy = np.asarray(p["xy_m"], dtype=float)
-    metrics: dict = {}
-    if (run_dir / "metrics.json").exists():
-        try:
-            metrics = json.loads((run_dir / "metrics.json").read_text())
-        except json.JSONDecodeError as exc:
-            raise UserError(f"{run_dir / 'metrics.json'}: not valid JSON ({exc})") from exc
-    latency = None
-    if (run_dir / "latency.npz").exists():
-        lat = _read_npz(run_dir / "latency.npz")
-        if "latency_s" not in lat:
-            raise UserError(f"{run_dir / 'latency.npz'}: missing column latency_s")
-        latency = np.asarray(lat["latency_s"], dtype=float).ravel()
-    return {
-        "dir": run_dir,
-        "estimate": est,
-        "truth": truth,
-        "path_xy_m": path_xy,
-        "metrics": metrics,
-        "latency_s": latency,
-    }
-
-
-# --------------------------------------------------------------------------- maths
-
-
-def circular_mean(angles_rad: np.ndarray, axis: int = 0) -> np.ndarray:
-    """atan2(mean sin, mean cos) along ``axis``, wrapped to (-pi, pi]."""
-    a = np.asarray(angles_rad, dtype=float)
-    m = np.arctan2(np.mean(np.sin(a), axis=axis), np.mean(np.cos(a), axis=axis))
-    return np.where(m == -np.pi, np.pi, m)
-
-
-def unwrap_nan(angles_rad: np.ndarray) -> np.ndarray:
-    """``np.unwrap`` over the finite entries only (NaNs stay NaN and do not spread)."""
-    a = np.asarray(angles_rad, dtype=float).copy()
-    ok = np.isfinite(a)
-    a[ok] = np.unwrap(a[ok])
-    return a
-
-
-def _unwrap_like(est_rad: np.ndarray, truth_unwrapped_rad: np.ndarray) -> np.ndarray:
-    """Unwrap ``est_rad`` and shift it by 2 pi k to start next to the unwrapped truth."""
-    e = unwrap_nan(est_rad)
-    both = np.isfinite(e) & np.isfinite(truth_unwrapped_rad)
-    if np.any(both):
-        i = int(np.argmax(both))
-        e = e - 2 * np.pi * np.round((e[i] - truth_unwrapped_rad[i]) / (2 * np.pi))
-    return e
-
-
-def _is_angle(name: str) -> bool:
-    return name.endswith("_rad")
-
-
-def _average_columns(cols: Sequence[Columns], n: int) -> Columns:
-    keys = [k for k in cols[0] if all(k in c for c in cols)]
-    out: Columns = {}
-    for k in keys:
-        arrs = [np.asarray(c[k]) for c in cols]
-        if any(a.ndim != 1 or a.dtype.kind not in "biuf" for a in arrs):
-            continue  # P_pose (N, 3, 3), strings: not averaged
-        stack = np.stack([a[:n].astype(float) for a in arrs])
-        out[k] = circular_mean(stack, axis=0) if _is_angle(k) else np.mean(stack, axis=0)
-    return out
-
-
-def average_path(runs: Sequence[Mapping]) -> dict:
-    """The "average path" of the paper (Figs. 10, 11, 17, 18; Tables I, II).
-
-    ``runs``: dicts with ``estimate`` and ``truth`` column dicts (as from
-    :func:`load_run`). Runs are averaged sample by sample (row i with row i; all runs
-    are truncated to the shortest), estimate and truth separately. Columns whose name
-    ends in ``_rad`` (``theta_rad``) take the circular mean atan2(mean sin, mean cos),
-    wrapped to (-pi, pi], so headings near +-pi average correctly; other 1-D numeric
-    columns take the arithmetic mean (a boolean such as ``reduced`` becomes the
-    fraction of runs); columns that are not 1-D numeric (``P_pose``) are dropped.
-
-    Returns ``{"estimate": Columns, "truth": Columns, "n_runs": int, "n_samples": int}``.
-    """
-    if not runs:
-        raise ValueError("average_path: no runs given")
-    for i, r in enumerate(runs):
-        for part in ("estimate", "truth"):
-            if part not in r or "t_s" not in r[part]:
-                raise ValueError(f"average_path: run {i} has no {part}['t_s']")
-    n = min(min(r["estimate"]["t_s"].shape[0], r["truth"]["t_s"].shape[0]) for r in runs)
-    return {
-        "estimate": _average_columns([r["estimate"] for r in runs], n),
-        "truth": _average_columns([r["truth"] for r in runs], n),
-        "n_runs": len(runs),
-        "n_samples": int(n),
-    }
-
-
-def _rms(a: np.ndarray) -> float:
-    a = np.asarray(a, dtype=float)
-    a = a[np.isfinite(a)]
-    return float(np.sqrt(np.mean(a**2))) if a.size else float("nan")
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return np.angle(np.exp(1j * np.asarray(a, dtype=float)))
 
 
 # --------------------------------------------------------------------------- figures
@@ -263,7 +106,7 @@ def fig_xy_theta_vs_time(estimate: Columns, truth: Columns, *, title: str) -> Fi
     fig = _new_figure(10.0, 8.0)
     axes = fig.subplots(3, 1, sharex=True)
     th_truth = unwrap_nan(truth["theta_rad"])
-    th_est = _unwrap_like(estimate["theta_rad"], th_truth)
+    th_est = unwrap_like(estimate["theta_rad"], th_truth)
     panels = [
         ("X position [m]", truth["x_m"], estimate["x_m"], 1000.0, "mm"),
         ("Y position [m]", truth["y_m"], estimate["y_m"], 1000.0, "mm"),
@@ -276,10 +119,10 @@ def fig_xy_theta_vs_time(estimate: Columns, truth: Columns, *, title: str) -> Fi
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize=9)
         if scale is None:
-            err = np.degrees(_wrap(np.radians(es) - np.radians(tr)))
+            err = np.degrees(wrap_pi(np.radians(es) - np.radians(tr)))
         else:
             err = scale * (np.asarray(es) - np.asarray(tr))
-        _rms_note(ax, f"RMS error {_rms(err):.1f} {unit}")
+        _rms_note(ax, f"RMS error {rms_finite(err):.1f} {unit}")
     axes[-1].set_xlabel("time t [s]")
     fig.suptitle(title)
     return fig
@@ -302,7 +145,7 @@ def fig_velocities(estimate: Columns, truth: Columns, *, title: str) -> Figure:
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize=9)
         err = scale * (np.asarray(estimate[key], dtype=float) - np.asarray(truth[key]))
-        _rms_note(ax, f"RMS error {_rms(err):.3g} {unit}")
+        _rms_note(ax, f"RMS error {rms_finite(err):.3g} {unit}")
     axes[-1].set_xlabel("time t [s]")
     fig.suptitle(title)
     return fig
@@ -359,7 +202,7 @@ def fig_path_xy(
     for ax, (est_xy, truth_xy) in zip(axes, tracks.values(), strict=False):
         m = min(len(est_xy), len(truth_xy))
         l2_mm = 1000.0 * np.hypot(*(est_xy[:m] - truth_xy[:m]).T)
-        _rms_note(ax, f"RMS L2 error {_rms(l2_mm):.1f} mm")
+        _rms_note(ax, f"RMS L2 error {rms_finite(l2_mm):.1f} mm")
     fig.suptitle(title)
     return fig
 

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from graphnav.config import Config
+from graphnav.figure_data import average_path
 from graphnav.metrics import chi2_band, latency_stats_us, rms, wrap
 
 # The paper's figures (NOTES.md "Experiment protocol"); X and Y are not in the text.
@@ -64,21 +65,17 @@ def _load_run(run_dir: Path) -> dict:
 def average_path_errors(runs: list[dict]) -> dict[str, np.ndarray]:
     """Errors of the average path: estimates and truths averaged over runs, per tick.
 
-    Runs are truncated to the shortest; angles are averaged as unit vectors.
+    Runs are truncated to the shortest; angles are averaged as unit vectors
+    (:func:`graphnav.figure_data.average_path`, the same average the figures draw).
+    Returns ``ex_m``, ``ey_m`` (m) and ``etheta_rad`` (wrapped to (-pi, pi]), shape (n,).
     """
-    n = min(r["est"]["t_s"].size for r in runs)
-
-    def avg(key: str, src: str) -> np.ndarray:
-        return np.mean([r[src][key][:n] for r in runs], axis=0)
-
-    def avg_angle(src: str) -> np.ndarray:
-        th = np.array([r[src]["theta_rad"][:n] for r in runs])
-        return np.arctan2(np.mean(np.sin(th), axis=0), np.mean(np.cos(th), axis=0))
-
-    ex = avg("x_m", "est") - avg("x_m", "truth")
-    ey = avg("y_m", "est") - avg("y_m", "truth")
-    eth = wrap(avg_angle("est") - avg_angle("truth"))
-    return {"ex_m": ex, "ey_m": ey, "etheta_rad": eth}
+    avg = average_path([{"estimate": r["est"], "truth": r["truth"]} for r in runs])
+    est, tru = avg["estimate"], avg["truth"]
+    return {
+        "ex_m": est["x_m"] - tru["x_m"],
+        "ey_m": est["y_m"] - tru["y_m"],
+        "etheta_rad": wrap(est["theta_rad"] - tru["theta_rad"]),
+    }
 
 
 def depth_convergence_s(t_s: np.ndarray, d_m: np.ndarray, truth_m: float, tol: float) -> float:

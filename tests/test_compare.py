@@ -92,3 +92,20 @@ def test_report_has_both_tables_and_figures(compare_out):
         assert (out / "figures" / name).stat().st_size > 10_000
     for backend, seed in (("ekf", 10), ("smoother", 12), ("oracle", 11)):
         assert (out / "runs" / backend / str(seed) / "metrics.json").exists()
+
+
+def test_report_can_be_rebuilt_from_the_run_folders(compare_out):
+    out, _ = compare_out
+    before = json.loads((out / "summary.json").read_text())
+    proc = subprocess.run(
+        [sys.executable, "-m", "graphnav.cli", "report", str(out)],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    after = json.loads((out / "summary.json").read_text())
+    assert after["backends"]["ekf"]["rms_l2_m_mean"] == before["backends"]["ekf"]["rms_l2_m_mean"]
+    assert {(f["backend"], f["seed"]) for f in after["failed_runs"]} == {
+        ("smoother", 11),
+        ("ekf", 12),
+    }
