@@ -58,8 +58,13 @@ def _load_run(run_dir: Path) -> dict:
     est = read_npz(run_dir / "estimate.npz")
     tru = read_npz(run_dir / "truth_at_control.npz")
     lat_path = run_dir / "latency.npz"
-    lat = read_npz(lat_path)["latency_s"] if lat_path.exists() else np.zeros(0)
-    return {"est": est, "truth": tru, "latency_s": lat}
+    lat = read_npz(lat_path) if lat_path.exists() else {}
+    return {
+        "est": est,
+        "truth": tru,
+        "latency_s": lat.get("latency_s", np.zeros(0)),
+        "latency_kind": lat.get("kind", np.zeros(0, dtype=str)),
+    }
 
 
 def average_path_errors(runs: list[dict]) -> dict[str, np.ndarray]:
@@ -129,7 +134,12 @@ def build_summary(cfg: Config, outcomes, backends: list[str], seeds: list[int]) 
         entry["pct_theta_of_rotation"] = 100 * entry["rms_theta_deg_mean"] / rot
         entry["pct_avg_path_l2_of_distance"] = 100 * entry["avg_path_rms_l2_m"] / dist
         entry["pct_avg_path_theta_of_rotation"] = 100 * entry["avg_path_rms_theta_deg"] / rot
-        entry["latency_us"] = latency_stats_us(np.concatenate([r["latency_s"] for r in runs]))
+        lat_all = np.concatenate([r["latency_s"] for r in runs])
+        kinds = np.concatenate([r["latency_kind"] for r in runs])
+        entry["latency_us"] = latency_stats_us(lat_all)
+        entry["latency_us_by_kind"] = {
+            str(k): latency_stats_us(lat_all[kinds == k]) for k in sorted(set(kinds.tolist()))
+        }
         lo, hi = chi2_band(3, len(ok))
         entry["nees_band_95"] = [lo, hi]
         entry["nees_verdict"] = _verdict(entry["nees_pose_mean_mean"], lo, hi)
@@ -295,18 +305,25 @@ def write_report(out_dir: Path, summary: dict, figures: list[Path]) -> str:
         else:
             lines += [f"### {b}: no successful run", ""]
     lines += [
-        "## Latency per estimator update (all samples, all runs) [us]",
+        "## Latency per estimator update (all runs) [us]",
         "",
         "| back-end | median | p95 | p99 | max | updates |",
         "|---|---:|---:|---:|---:|---:|",
     ]
     for b, e in summary["backends"].items():
         if e.get("runs_ok"):
-            lat = e["latency_us"]
-            lines.append(
-                f"| {b} | {_f(lat['median'])} | {_f(lat['p95'])} | {_f(lat['p99'])} "
-                f"| {_f(lat['max'])} | {lat['n']} |"
-            )
+            for kind, lat in [("all samples", e["latency_us"])] + sorted(
+                e.get("latency_us_by_kind", {}).items()
+            ):
+                lines.append(
+                    f"| {b}: {kind} | {_f(lat['median'])} | {_f(lat['p95'])} | {_f(lat['p99'])} "
+                    f"| {_f(lat['max'])} | {lat['n']} |"
+                )
+    lines += [
+        "",
+        "The smoother buffers encoder and gyro samples and updates the graph once per "
+        "keyframe (at each vision sample), so its VisionSample row is its per-update cost.",
+    ]
     lines += [
         "",
         "## Consistency (average NEES of x, y, theta; 3 dof)",
