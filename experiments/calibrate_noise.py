@@ -93,9 +93,36 @@ def main() -> None:
         ("sigma_theta_d_rad", e["rth"], v.sigma_theta_d_rad),
     ]
     print(f"vision noise on {args.config}, seed {args.seed}, {args.duration:.0f} s scripted drive")
-    print(f"{'figure':<26}{'samples':>8}{'mean':>12}{'std':>12}{'config':>12}")
+    print(
+        f"{'figure':<26}{'samples':>8}{'mean':>11}{'std':>11}{'tau_int':>9}"
+        f"{'eff. std':>11}{'config':>11}"
+    )
     for name, err, current in rows:
-        print(f"{name:<26}{err.size:>8d}{np.mean(err):>12.2e}{np.std(err):>12.2e}{current:>12.2e}")
+        tau = integrated_autocorrelation(err)
+        print(
+            f"{name:<26}{err.size:>8d}{np.mean(err):>11.2e}{np.std(err):>11.2e}{tau:>9.1f}"
+            f"{np.std(err) * math.sqrt(tau):>11.2e}{current:>11.2e}"
+        )
+    print(
+        "tau_int: integrated autocorrelation time in samples; an estimator that treats the\n"
+        "samples as white must use the effective std = std * sqrt(tau_int) (variance of a\n"
+        "mean of correlated samples), or it becomes over-confident."
+    )
+
+
+def integrated_autocorrelation(x: np.ndarray, max_lag: int = 300) -> float:
+    """tau_int = 1 + 2 sum_k rho_k, summed until rho first drops below 0 (Geyer's rule)."""
+    x = np.asarray(x, dtype=float) - np.mean(x)
+    var = float(np.dot(x, x)) / x.size
+    if x.size < 3 or var == 0.0:
+        return 1.0
+    tau = 1.0
+    for k in range(1, min(max_lag, x.size - 1)):
+        rho = float(np.dot(x[:-k], x[k:])) / (x.size * var)
+        if rho <= 0.0:
+            break
+        tau += 2.0 * rho
+    return tau
 
 
 if __name__ == "__main__":

@@ -63,7 +63,11 @@ class VisionParams:
     # drive (seed 0, rendered images, default camera tilt) gave the sample std of the
     # anchor-relative pose error 2.2e-4 (x/d*), 7.9e-5 (y/d*), 3.0e-4 rad (theta, with
     # a mean of -2.7e-4 rad), and of the velocities 5.1e-3 rad/s and 3.2e-3 1/s. The
-    # figures below round those up (theta includes its mean).
+    # figures below round those up (theta includes its mean). The pose errors are
+    # correlated over ~20-28 frames (tau_int, same script), so their white-equivalent
+    # stds are ~5x larger (1.2e-3, 3.5e-4, 1.6e-3); using those instead changed the
+    # Table I protocol (seed 0) by under 1 mm (EKF 16.8 -> 16.2 mm, smoother 13.1 ->
+    # 13.4 mm RMS L2), so the plain sample stds are kept, as in the paper.
     sigma_theta_d_rad: float = field(default=0.0004, metadata={"gt": 0.0})
     sigma_xy_d_over_d: float = field(default=0.00025, metadata={"gt": 0.0})
     sigma_omega_c_radps: float = field(default=0.0055, metadata={"gt": 0.0})
