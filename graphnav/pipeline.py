@@ -188,7 +188,7 @@ def run_closed_loop(
     bar = _progress(n_ticks, f"run {backend} seed {seed}", progress)
     try:
         for k in range(1, n_ticks + 1):
-            t_k = k * dt_ctrl
+            t_k = k / cfg.controller.rate_hz  # the same form as the sensor clocks (k / rate)
             samples = world.advance(t_k, command)
             for sample in samples:
                 sample = apply_blackouts(sample, cfg.world.camera_blackouts_s)

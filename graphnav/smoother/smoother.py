@@ -26,6 +26,11 @@ Factors (noise figures shared with the EKF: [sensors.*], [vision] sigma_*,
   is what the smoother gains over the EKF, which uses the chained world pose.
   Fallback: a feature set whose anchor frame is not a keyframe of the window (never
   seen, or marginalised) uses the chained world pose world_* on (x_k, d0).
+  Chain event (the new set's anchor is this keyframe, rel = identity): the old set's
+  relative pose at the switch frame, inv(W_old anchor) world_*, on (x_old anchor, x_k),
+  so consecutive anchors are tied by vision, not by one frame of odometry; the first
+  set's anchor gets a prior at world_* (the world origin) as tight as x_0's; after a
+  gap (re-seeded world pose) nothing (:meth:`Smoother._chain_link`).
 * priors on the first keyframe and on d0: known depth (estimate = false) = tight prior
   at world.d_star_m; unknown = (initial_m, initial_std_m), estimated jointly (no (20)).
   d* is a constant (no random walk (19)).
@@ -93,6 +98,20 @@ if TYPE_CHECKING:
 _SAME_TIME_S = 1e-9
 _ANCHOR_MATCH_S = 1e-6
 
+Pose2Tuple = tuple[float, float, float]
+
+
+def _compose(a: Pose2Tuple, b: Pose2Tuple) -> Pose2Tuple:
+    """SE(2) a * b on (x, y, theta) tuples (any common translation unit, e.g. / d*)."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap_angle(a[2] + b[2]))
+
+
+def _inverse(a: Pose2Tuple) -> Pose2Tuple:
+    """SE(2) inverse on an (x, y, theta) tuple."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return (-c * a[0] - s * a[1], s * a[0] - c * a[1], wrap_angle(-a[2]))
+
 
 class Smoother:
     """GTSAM fixed-lag smoother implementing the Estimator protocol.
@@ -157,6 +176,10 @@ class Smoother:
         self._registry: dict[tuple[tuple[int, ...], str], list[str]] = {}
         self._anchor_id: int | None = None
         self._anchor_key: int | None = None  # None: chained-pose fallback
+        # World pose of the current set's anchor (x/d*, y/d*, theta); None after a
+        # pose-invalid vision sample (the next set's world pose is then a re-seed).
+        self._set_world: tuple[float, float, float] | None = None
+        self._anchor_id_first: int | None = None  # anchor_id of the first feature set
         self._last_vision_t = -math.inf
         self._last_vision_ok = False
         # Newest keyframe estimate: Pose2, twist (3,), bias, depth.
@@ -472,14 +495,33 @@ class Smoother:
         xk, vk = pose_key(k), velocity_key(k)
         # Discrete homography: (anchor key or None for the chained fallback, z) or None.
         pose_meas: tuple[int | None, tuple[float, float, float]] | None = None
-        if s.pose_valid:
+        link: tuple[int | None, tuple[float, float, float]] | None = None
+        if not s.pose_valid:
+            self._set_world = None  # continuity of the chain broken (gap / lost set)
+        else:
             if s.anchor_id != self._anchor_id:
+                link = self._chain_link(s, xk)
+                if self._anchor_id is None:
+                    self._anchor_id_first = s.anchor_id
                 self._anchor_id = s.anchor_id
                 self._anchor_key = self._find_anchor(s, k)
+                if self._anchor_key != xk:  # this frame gets its own rel / chained factor
+                    link = None
+                self._set_world = _compose(
+                    (s.world_x_over_d, s.world_y_over_d, s.world_theta_rad),
+                    _inverse((s.rel_x_over_d, s.rel_y_over_d, s.rel_theta_rad)),
+                )
             if self._anchor_key is None:
                 pose_meas = (None, (s.world_x_over_d, s.world_y_over_d, s.world_theta_rad))
             elif self._anchor_key != xk:  # at the anchor frame itself rel = identity
                 pose_meas = (self._anchor_key, (s.rel_x_over_d, s.rel_y_over_d, s.rel_theta_rad))
+        if link is not None and self._anchor_id_first == s.anchor_id:
+            # The first set's anchor defines the world frame: as tight as x_0's prior.
+            z = gtsam.Pose2(link[1][0] * self._depth, link[1][1] * self._depth, link[1][2])
+            model = factors.gaussian([sp.initial_pose_std_m] * 2 + [sp.initial_pose_std_rad])
+            self._add(graph, gtsam.PriorFactorPose2(xk, z, model), "prior")
+        elif link is not None:
+            self._add(graph, self._pose_factor(link[0], xk, link[1]), "discrete_homography")
         vel = s.velocity_valid
         if not builtin and kern == "none" and vel and pose_meas is not None:
             # One CustomFactor for both (exactly their sum): half the Python calls.
@@ -516,17 +558,58 @@ class Smoother:
             self._add(graph, f, "continuous_homography")
         if pose_meas is not None:
             anchor, z = pose_meas
-            sig2 = (vis.sigma_xy_d_over_d, vis.sigma_theta_d_rad, kern, kw)
-            if anchor is None and builtin:
-                f = factors.chained_pose_factor_known_depth(xk, z, d_star, *sig2)
-            elif anchor is None:
-                f = factors.chained_pose_factor(xk, self._dkey, z, self._m_discrete)
-            elif builtin:
-                f = factors.discrete_homography_factor_known_depth(anchor, xk, z, d_star, *sig2)
-            else:
-                f = factors.discrete_homography_factor(anchor, xk, self._dkey, z, self._m_discrete)
-            self._add(graph, f, "discrete_homography")
+            self._add(graph, self._pose_factor(anchor, xk, z), "discrete_homography")
         return vel or s.pose_valid
+
+    def _pose_factor(self, anchor: int | None, xk: int, z: tuple[float, float, float]):
+        """Discrete-homography factor anchor -> x_k (rel z), or the chained world pose z
+        on x_k when ``anchor`` is None."""
+        vis, sp = self._cfg.vision, self._sp
+        builtin = not self._depth_estimated and sp.known_depth_builtin_factors
+        d_star = self._cfg.world.d_star_m
+        sig2 = (vis.sigma_xy_d_over_d, vis.sigma_theta_d_rad, sp.robust_kernel, sp.robust_k)
+        if anchor is None and builtin:
+            return factors.chained_pose_factor_known_depth(xk, z, d_star, *sig2)
+        if anchor is None:
+            return factors.chained_pose_factor(xk, self._dkey, z, self._m_discrete)
+        if builtin:
+            return factors.discrete_homography_factor_known_depth(anchor, xk, z, d_star, *sig2)
+        return factors.discrete_homography_factor(anchor, xk, self._dkey, z, self._m_discrete)
+
+    def _chain_link(
+        self, s: VisionSample, xk: int
+    ) -> tuple[int | None, tuple[float, float, float]] | None:
+        """The pose measurement that ties the first frame of a new feature set, when it
+        is the set's anchor keyframe (rel = identity carries no information there), to
+        the rest of the graph. Called before the smoother switches to the new set.
+
+        * First feature set: its world pose (world_*, the identity at t = 0 by the
+          sample contract; the front-end sets it, it is not measured): it defines
+          the world frame, so it is a prior as tight as the first keyframe's
+          (initial_pose_std_*), not a vision-noise factor. With only the vision
+          sigma, the start transient (velocity step at the first command, which the
+          WNOA prior smooths) rotates the first anchor by ~3 sigma_theta and every
+          later relative measurement inherits that heading offset.
+        * Chain event continuing the previous set (previous vision sample pose-valid):
+          world_* is the old set's chained (17) pose at the switch frame, so the old
+          set's relative measurement there is inv(W_old_anchor) world_* (translation
+          over d*): a discrete-homography factor old anchor -> x_k (or the chained
+          pose if the old set was in the chained fallback). Without it the new anchor
+          hangs on one frame period of odometry, and that error is frozen into every
+          later relative measurement (a random walk over chain events).
+        * After a gap (reacquired: the new anchor's world pose is a re-seed, not a
+          measurement): None.
+        Returns (anchor key or None, z) or None.
+        """
+        world = (s.world_x_over_d, s.world_y_over_d, s.world_theta_rad)
+        if self._anchor_id is None:
+            return (None, world)
+        if self._set_world is None:
+            return None
+        old = self._anchor_key
+        if old == xk:
+            return None
+        return (old, _compose(_inverse(self._set_world), world))
 
     def _find_anchor(self, s: VisionSample, k: int) -> int | None:
         """Pose key of the anchor frame of a new feature set, or None if not in the window."""

@@ -255,3 +255,23 @@ def test_every_sample_reaches_the_graph():
     assert rows["encoder"] % 2 == 0
     assert rows["encoder"] // 2 + rows["gyro"] + sm.pending_samples == n_enc + n_gyro
     assert n_enc > 50 and n_gyro > 100
+
+
+def test_chain_events_linked_and_first_anchor_pinned():
+    """Noise-free ideal vision: the new anchor of a chain event is tied to the old
+    anchor (the old set's rel at the switch frame), the first anchor to the world
+    origin, so the smoother follows the exact vision closely."""
+    zero = {"rel_pos_std_over_d": 0.0, "rel_theta_std_rad": 0.0}
+    zero |= {"omega_std_radps": 0.0, "v_std_over_d_per_s": 0.0}
+    res = run(make_cfg({"vision.ideal": zero}, duration_s=8.0))
+    chain_t = [v.t_s for v in res.vision if v.chain_event]
+    assert len(chain_t) >= 3
+    nodes, edges = res.smoother.graph_snapshot()
+    key_at = {round(t, 6): n for n, _, t in nodes if n.startswith("x")}
+    t_last = chain_t[-1]
+    assert round(t_last, 6) in key_at
+    new_anchor = key_at[round(t_last, 6)]
+    links = [k for t, k in edges if t == "discrete_homography" and k[1] == new_anchor]
+    assert links and all(k[0] != new_anchor for k in links)
+    # Deterministic (seed 3): 1.3e-4 m with the links, 2.0e-4 m without.
+    assert rms(smoothed_l2_errors(res)) < 1.6e-4, rms(smoothed_l2_errors(res))
