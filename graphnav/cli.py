@@ -15,6 +15,7 @@ from pathlib import Path
 
 from graphnav import config as config_mod
 from graphnav.errors import UserError
+from graphnav.runlog import RunLogError
 
 os.environ.setdefault("RERUN_TELEMETRY_ENABLED", "false")
 
@@ -233,7 +234,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (config_mod.ConfigError, UserError) as exc:
+    except (config_mod.ConfigError, UserError, RunLogError, ValueError) as exc:
+        # ValueError covers the libraries' input errors (map files, paths, run logs);
+        # GRAPHNAV_DEBUG=1 shows the traceback instead.
+        if os.environ.get("GRAPHNAV_DEBUG"):
+            raise
         print(f"graphnav: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
