@@ -314,10 +314,8 @@ def replay(
             scene_path=path,
             wall_s=wall_s,
             scene=scene,
+            extra={"replayed_from": str(run_dir)},
         )
-        metrics["replayed_from"] = str(run_dir)
-        text = json.dumps(json_safe(metrics), indent=2, sort_keys=True)
-        (out_dir / "metrics.json").write_text(text)
     finally:
         bar.close()
         recorder.close()
@@ -475,6 +473,7 @@ def _finish(
     scene_path,
     wall_s: float,
     scene=None,
+    extra: dict | None = None,
 ) -> dict:
     from graphnav.runlog import write_npz, write_tum
 
@@ -515,19 +514,21 @@ def _finish(
     )
     write_npz(out_dir / "path.npz", {"xy_m": _path_points(scene_path)})
     clearance = driven_clearance_m(scene, truth_ctrl[:, 1:3], cfg.robot.radius_m)
+    latencies_s = np.asarray(stats.latencies_s, dtype=float)
+    kinds = np.asarray(stats.kinds, dtype=str)
     write_npz(
         out_dir / "latency.npz",
-        {"latency_s": np.asarray(stats.latencies_s), "kind": np.asarray(stats.kinds, dtype=str)},
+        {"latency_s": latencies_s, "kind": kinds},
     )
 
     metrics = evaluate_run_dir(out_dir, cfg)
-    first_lap = getattr(scene_path, "length_m", 0.0)
-    after = lat[:, 1] >= first_lap if getattr(scene_path, "closed", False) else lat[:, 1] >= 0
-    # Projection onto a closed path returns s within one lap; use the controller's
-    # virtual target arclength (monotone over laps) to find "after the first circuit".
+    # "After the first circuit" on a closed path: the controller's virtual-target
+    # arclength (monotone over laps; a projection onto the path wraps within one lap).
+    # Open paths: the whole run.
+    after = np.ones(lat.shape[0], dtype=bool)
     s_cmd = np.array([c.s_m for c in trace.commands], dtype=float)
     if getattr(scene_path, "closed", False) and s_cmd.size == lat.shape[0]:
-        after = s_cmd >= first_lap
+        after = s_cmd >= scene_path.length_m
     metrics.update(
         {
             "backend": backend,
@@ -536,11 +537,9 @@ def _finish(
             "depth_estimated": cfg.estimator.depth.estimate,
             "path_rms_lateral_m": rms(lat[after, 2]) if np.any(after) else float("nan"),
             "path_rms_lateral_all_m": rms(lat[:, 2]),
-            "latency_us": latency_stats_us(np.asarray(stats.latencies_s)),
+            "latency_us": latency_stats_us(latencies_s),
             "latency_us_by_kind": {
-                kind: latency_stats_us(
-                    np.asarray([x for x, k in zip(stats.latencies_s, stats.kinds) if k == kind])
-                )
+                kind: latency_stats_us(latencies_s[kinds == kind])
                 for kind in sorted(set(stats.kinds))
             },
             "min_obstacle_clearance_m": clearance,
@@ -551,6 +550,7 @@ def _finish(
             else float("nan"),
             "wall_time_s": wall_s,
             "realtime_factor": (float(truth_ctrl[-1, 0]) / wall_s) if truth_ctrl.size else 0.0,
+            **(extra or {}),
         }
     )
     metrics = json_safe(metrics)
