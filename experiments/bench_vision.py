@@ -1,10 +1,10 @@
 """Benchmark: time per frame of the whole vision front-end, 640x480, one core.
 
 Frames are pre-rendered (not timed) along a 10 s drive at 0.15 m/s with a gentle arc,
-then ``Frontend.process`` is timed per frame for 100, 200 and 300 features
-(cv2.setNumThreads(1)), best of ``--repeats`` runs. Prints median, p95 and max per
-frame, the median on chain-event frames (they also run the corner detector) and the
-median thread CPU time (less sensitive to a loaded machine than wall time).
+then ``Frontend.process`` is timed per frame for 100, 200 and 300 features and each
+homography method pair (cv2.setNumThreads(1)), best of ``--repeats`` runs. Prints
+median, p95 and max per frame, the median on chain-event frames (they also run the
+corner detector) and the median thread CPU time (less sensitive to a loaded machine than wall time).
 
     .venv/bin/python experiments/bench_vision.py [--renderer sim|test] [--frames 300]
 """
@@ -87,19 +87,28 @@ def main() -> None:
     load = os.getloadavg()[0]
     print(f"load average at start: {load:.2f} on {os.cpu_count()} cores (wall times include")
     print("waiting for the CPU; 'cpu ms' is this thread's CPU time)")
-    header = f"{'features':>8} {'refine':>6} {'continuous':>12} {'median ms':>10} {'p95 ms':>8} "
+    header = f"{'features':>8} {'refine':>6} {'homography':>22} {'median ms':>10} {'p95 ms':>8} "
     print(header + f"{'max ms':>8} {'chain ms':>9} {'chains':>6} {'cpu ms':>7}")
+    # (discrete, continuous) methods: the paper's known normal, the default config's
+    # estimated normal (experiments/configs/default.toml), and the planar variant.
+    methods = (("known_normal", "known_normal"), ("general", "general"), ("known_normal", "planar"))
     for n in (100, 200, 300):
         for refine in (True, False):
-            for method in ("known_normal", "planar"):
-                if not refine and method == "planar":
+            for discrete, continuous in methods:
+                if not refine and (discrete, continuous) != methods[0]:
                     continue
-                p = VisionParams(max_features=n, anchor_refine=refine, continuous_method=method)
+                p = VisionParams(
+                    max_features=n,
+                    anchor_refine=refine,
+                    discrete_method=discrete,
+                    continuous_method=continuous,
+                )
                 # Best of `repeats` runs: the machine is shared; the minimum is the least
                 # disturbed measurement.
                 r = min((bench(K, frames, p) for _ in range(args.repeats)), key=_median)
+                label = f"{discrete}/{continuous}"
                 print(
-                    f"{n:>8} {refine!s:>6} {method:>12} {r['median']:>10.2f} {r['p95']:>8.2f} "
+                    f"{n:>8} {refine!s:>6} {label:>22} {r['median']:>10.2f} {r['p95']:>8.2f} "
                     f"{r['max']:>8.2f} {r['chain_median']:>9.2f} {r['n_chain']:>6} "
                     f"{r['cpu_median']:>7.2f}"
                 )

@@ -79,12 +79,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_replay(args: argparse.Namespace) -> int:
     from graphnav.pipeline import replay
 
-    cfg = _load_config(args.config, args) if args.config else None
+    # Without --config the log's own config is used; --set applies to either.
+    cfg = config_mod.load(args.config) if args.config else None
     result = replay(
         Path(args.dir),
         args.backend,
         Path(args.out),
         cfg=cfg,
+        overrides=list(args.set or []),
         rerun_path=Path(args.rerun) if args.rerun else None,
         spawn=args.spawn,
         progress=not args.quiet,

@@ -149,7 +149,7 @@ def _run_line(out: RunOutcome, i: int, n: int) -> str:
         return "   n/a" if v is None else f"{scale * v:6.{digits}f}"
 
     return (
-        f"{head} rms_l2 {num('rms_l2_m', 1000)} mm  theta {num('rms_theta_deg')} deg  "
+        f"{head} rms_l2 {num('rms_l2_m', 1000, 2)} mm  theta {num('rms_theta_deg', 1.0, 3)} deg  "
         f"path {num('path_rms_lateral_m', 1000)} mm  d* {num('depth_final_m', 1.0, 3)} m  "
         f"({out.wall_s:.0f} s)"
     )

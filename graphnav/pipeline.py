@@ -19,7 +19,7 @@ import dataclasses
 import json
 import math
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -246,11 +246,16 @@ def replay(
     out_dir: Path,
     *,
     cfg: Config | None = None,
+    overrides: Sequence[str] = (),
     rerun_path: Path | None = None,
     spawn: bool = False,
     progress: bool = True,
 ) -> dict:
-    """Feed a recorded run log to ``backend`` open loop; same outputs as a run."""
+    """Feed a recorded run log to ``backend`` open loop; same outputs as a run.
+
+    ``cfg`` defaults to the config stored in the log; ``overrides`` (``KEY=VALUE``, as
+    ``--set``) are applied on top of either.
+    """
     from control.factory import make_path
     from graphnav.runlog import read_meta, samples_from_runlog
 
@@ -260,6 +265,7 @@ def replay(
     meta = read_meta(run_dir)
     if cfg is None:
         cfg = config_mod.from_dict(meta["config"], source=str(run_dir / "meta.json"))
+    cfg = config_mod.apply_overrides(cfg, list(overrides))
     cfg = config_mod.override(cfg, "estimator.backend", backend)
     seed = int(meta.get("seed", cfg.run.seed))
     samples = samples_from_runlog(run_dir)

@@ -166,7 +166,34 @@ def build_summary(cfg: Config, outcomes, backends: list[str], seeds: list[int]) 
         e, s = out["backends"]["ekf"], out["backends"]["smoother"]
         if e.get("runs_ok") and s.get("runs_ok"):
             out["smoother_over_ekf_rms_l2"] = s["rms_l2_m_mean"] / e["rms_l2_m_mean"]
+            paired = paired_difference(outcomes, "smoother", "ekf", "rms_l2_m")
+            if paired is not None:
+                out["smoother_minus_ekf_rms_l2_m"] = paired
     return out
+
+
+def paired_difference(outcomes, backend_a: str, backend_b: str, key: str) -> dict | None:
+    """Per-seed difference a - b of one metric over the seeds both back-ends completed.
+
+    Both back-ends run on the same seeds (same noise draws), so the paired difference
+    says whether a gap between the means is larger than the seed-to-seed spread:
+    mean, its standard error (std / sqrt(n)), n, and on how many seeds a is lower.
+    """
+    by_seed: dict[str, dict[int, float]] = {backend_a: {}, backend_b: {}}
+    for o in outcomes:
+        if o.ok and o.backend in by_seed and math.isfinite(o.metrics.get(key, math.nan)):
+            by_seed[o.backend][o.seed] = float(o.metrics[key])
+    seeds = sorted(set(by_seed[backend_a]) & set(by_seed[backend_b]))
+    if not seeds:
+        return None
+    d = np.array([by_seed[backend_a][k] - by_seed[backend_b][k] for k in seeds])
+    sem = float(np.std(d, ddof=1) / math.sqrt(d.size)) if d.size > 1 else math.nan
+    return {
+        "mean": float(np.mean(d)),
+        "sem": sem,
+        "n": int(d.size),
+        "a_lower": int(np.sum(d < 0.0)),
+    }
 
 
 def _protocol(cfg: Config) -> str:
@@ -194,20 +221,21 @@ def paper_table(name: str, e: dict, paper: dict) -> list[str]:
         "",
         "| | X [mm] | Y [mm] | theta [deg] | L2 [mm] | paper theta [deg] | paper L2 [mm] |",
         "|---|---:|---:|---:|---:|---:|---:|",
-        f"| mean of per-run RMS | {_f(e['rms_x_m_mean'], 1000)} | {_f(e['rms_y_m_mean'], 1000)} "
-        f"| {_f(e['rms_theta_deg_mean'], 1, 3)} | {_f(e['rms_l2_m_mean'], 1000)} "
+        f"| mean of per-run RMS | {_f(e['rms_x_m_mean'], 1000, 2)} "
+        f"| {_f(e['rms_y_m_mean'], 1000, 2)} "
+        f"| {_f(e['rms_theta_deg_mean'], 1, 3)} | {_f(e['rms_l2_m_mean'], 1000, 2)} "
         f"| {paper['rms_theta_deg']:.3f} | {paper['rms_l2_mm']:.3f} |",
-        f"| STD of per-run RMS | {_f(e['rms_x_m_std'], 1000)} | {_f(e['rms_y_m_std'], 1000)} "
-        f"| {_f(e['rms_theta_deg_std'], 1, 3)} | {_f(e['rms_l2_m_std'], 1000)} | - | - |",
-        f"| RMS of the average path | {_f(e['avg_path_rms_x_m'], 1000)} "
-        f"| {_f(e['avg_path_rms_y_m'], 1000)} | {_f(e['avg_path_rms_theta_deg'], 1, 3)} "
-        f"| {_f(e['avg_path_rms_l2_m'], 1000)} | {paper['avg_path_rms_theta_deg']:.3f} "
+        f"| STD of per-run RMS | {_f(e['rms_x_m_std'], 1000, 2)} | {_f(e['rms_y_m_std'], 1000, 2)} "
+        f"| {_f(e['rms_theta_deg_std'], 1, 3)} | {_f(e['rms_l2_m_std'], 1000, 2)} | - | - |",
+        f"| RMS of the average path | {_f(e['avg_path_rms_x_m'], 1000, 2)} "
+        f"| {_f(e['avg_path_rms_y_m'], 1000, 2)} | {_f(e['avg_path_rms_theta_deg'], 1, 3)} "
+        f"| {_f(e['avg_path_rms_l2_m'], 1000, 2)} | {paper['avg_path_rms_theta_deg']:.3f} "
         f"| {paper['avg_path_rms_l2_mm']:.3f} |",
-        f"| % (mean RMS / distance or rotation) | | | {_f(e['pct_theta_of_rotation'], 1, 2)} "
-        f"| {_f(e['pct_l2_of_distance'], 1, 2)} | {paper['pct_theta']:.2f} "
+        f"| % (mean RMS / distance or rotation) | | | {_f(e['pct_theta_of_rotation'], 1, 3)} "
+        f"| {_f(e['pct_l2_of_distance'], 1, 3)} | {paper['pct_theta']:.2f} "
         f"| {paper['pct_l2']:.2f} |",
-        f"| % (average path) | | | {_f(e['pct_avg_path_theta_of_rotation'], 1, 2)} "
-        f"| {_f(e['pct_avg_path_l2_of_distance'], 1, 2)} | {paper['pct_avg_theta']:.2f} "
+        f"| % (average path) | | | {_f(e['pct_avg_path_theta_of_rotation'], 1, 3)} "
+        f"| {_f(e['pct_avg_path_l2_of_distance'], 1, 3)} | {paper['pct_avg_theta']:.2f} "
         f"| {paper['pct_avg_l2']:.2f} |",
         "",
         f"Runs: {e['runs_ok']}; distance travelled {_f(e['distance_m_mean'], 1, 2)} m, "
@@ -232,16 +260,16 @@ def side_by_side(summary: dict) -> list[str]:
         return f"| {label} | {vals} | {paper_val} |"
 
     lines += [
-        row("mean RMS X [mm]", "rms_x_m_mean", 1000, 1),
-        row("mean RMS Y [mm]", "rms_y_m_mean", 1000, 1),
+        row("mean RMS X [mm]", "rms_x_m_mean", 1000, 2),
+        row("mean RMS Y [mm]", "rms_y_m_mean", 1000, 2),
         row("mean RMS theta [deg]", "rms_theta_deg_mean", 1, 3, f"{paper['rms_theta_deg']:.3f}"),
-        row("mean RMS L2 [mm]", "rms_l2_m_mean", 1000, 1, f"{paper['rms_l2_mm']:.3f}"),
-        row("STD RMS L2 [mm]", "rms_l2_m_std", 1000, 1),
+        row("mean RMS L2 [mm]", "rms_l2_m_mean", 1000, 2, f"{paper['rms_l2_mm']:.3f}"),
+        row("STD RMS L2 [mm]", "rms_l2_m_std", 1000, 2),
         row(
             "average-path RMS L2 [mm]",
             "avg_path_rms_l2_m",
             1000,
-            1,
+            2,
             f"{paper['avg_path_rms_l2_mm']:.3f}",
         ),
         row(
@@ -251,9 +279,9 @@ def side_by_side(summary: dict) -> list[str]:
             3,
             f"{paper['avg_path_rms_theta_deg']:.3f}",
         ),
-        row("L2 % of distance", "pct_l2_of_distance", 1, 2, f"{paper['pct_l2']:.2f}"),
-        row("theta % of rotation", "pct_theta_of_rotation", 1, 2, f"{paper['pct_theta']:.2f}"),
-        row("smoothed-window RMS L2 [mm]", "smoothed_rms_l2_m_mean", 1000, 1),
+        row("L2 % of distance", "pct_l2_of_distance", 1, 3, f"{paper['pct_l2']:.2f}"),
+        row("theta % of rotation", "pct_theta_of_rotation", 1, 3, f"{paper['pct_theta']:.2f}"),
+        row("smoothed-window RMS L2 [mm]", "smoothed_rms_l2_m_mean", 1000, 2),
         row("path following, lateral RMS after lap 1 [mm]", "path_rms_lateral_m_mean", 1000, 1),
         row("final depth [m]", "depth_final_m_mean", 1, 3),
         row("final depth error [%]", "depth_final_error_pct_mean", 1, 2),
@@ -296,6 +324,15 @@ def write_report(out_dir: Path, summary: dict, figures: list[Path]) -> str:
     if "smoother_over_ekf_rms_l2" in summary:
         lines += [
             f"**Smoother / EKF mean RMS L2 ratio: {summary['smoother_over_ekf_rms_l2']:.3f}**",
+            "",
+        ]
+    paired = summary.get("smoother_minus_ekf_rms_l2_m")
+    if paired:
+        lines += [
+            f"Paired over the {paired['n']} seeds both completed: smoother - EKF RMS L2 = "
+            f"{_f(paired['mean'], 1000, 2)} +- {_f(paired['sem'], 1000, 2)} mm "
+            f"(mean +- standard error); the smoother is lower on {paired['a_lower']} of "
+            f"{paired['n']} seeds.",
             "",
         ]
     lines += side_by_side(summary)

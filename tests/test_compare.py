@@ -109,3 +109,42 @@ def test_report_can_be_rebuilt_from_the_run_folders(compare_out):
         ("smoother", 11),
         ("ekf", 12),
     }
+
+
+def test_paired_difference_uses_only_seeds_both_back_ends_completed(compare_out):
+    out, _ = compare_out
+    summary = json.loads((out / "summary.json").read_text())
+    paired = summary["smoother_minus_ekf_rms_l2_m"]
+    # ekf completed seeds 10, 11 and smoother 10, 12: only seed 10 pairs.
+    assert paired["n"] == 1
+    runs = out / "runs"
+    ekf = json.loads((runs / "ekf" / "10" / "metrics.json").read_text())["rms_l2_m"]
+    smoother = json.loads((runs / "smoother" / "10" / "metrics.json").read_text())["rms_l2_m"]
+    assert paired["mean"] == pytest.approx(smoother - ekf, abs=1e-12)
+    assert "Paired over the 1 seeds" in (out / "report.md").read_text()
+
+
+def test_paired_difference_statistics():
+    from pathlib import Path
+
+    from graphnav.compare import RunOutcome
+    from graphnav.report import paired_difference
+
+    def run(backend, seed, value, ok=True):
+        return RunOutcome(backend, seed, Path("."), ok, metrics={"rms_l2_m": value})
+
+    outcomes = [
+        run("ekf", 0, 2.0),
+        run("ekf", 1, 3.0),
+        run("ekf", 2, 5.0),
+        run("smoother", 0, 1.0),
+        run("smoother", 1, 3.5),
+        run("smoother", 2, 4.0),
+        run("smoother", 3, 0.0, ok=False),
+    ]
+    p = paired_difference(outcomes, "smoother", "ekf", "rms_l2_m")
+    # differences -1.0, +0.5, -1.0: mean -0.5, sample std sqrt(0.75), sem 0.5
+    assert p["n"] == 3 and p["a_lower"] == 2
+    assert p["mean"] == pytest.approx(-0.5)
+    assert p["sem"] == pytest.approx(0.5)
+    assert paired_difference(outcomes, "smoother", "oracle", "rms_l2_m") is None

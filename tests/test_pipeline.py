@@ -74,6 +74,22 @@ def test_replay_runs_any_backend_on_recorded_samples(real_runs, tmp_path):
     assert m_sm["rms_l2_m"] < 0.05
 
 
+def test_replay_applies_overrides_to_the_logged_config(real_runs, tmp_path):
+    """--set on replay without --config changes the log's own config (it was ignored)."""
+    import subprocess
+    import sys
+
+    src, m_src = real_runs["ekf"]
+    m = replay(
+        src, "ekf", tmp_path / "tight", overrides=["vision.sigma_xy_d_over_d=0.01"], progress=False
+    )
+    assert m["rms_l2_m"] != pytest.approx(m_src["rms_l2_m"], rel=1e-6)
+    cmd = [sys.executable, "-m", "graphnav.cli", "replay", str(src), "--backend", "ekf"]
+    cmd += ["--out", str(tmp_path / "bad"), "--quiet", "--set", "vision.no_such_key=1"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and "vision.no_such_key" in proc.stderr
+
+
 @pytest.mark.parametrize("mode", ["ideal", "real"])
 def test_same_seed_same_metrics(tmp_path, mode):
     cfg = _cfg(vision__mode=mode, run__closed_loop_max_s=5.0, estimator__backend="smoother")
@@ -176,3 +192,26 @@ def test_closed_loop_rerun_recording_holds_every_view(tmp_path):
     joined = " ".join(labels)
     for factor in ("motion", "encoder", "gyro", "discrete", "continuous"):
         assert factor in joined, factor
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_smoother_estimated_depth_start_does_not_diverge(tmp_path, seed):
+    """Regression: with d* unknown (Table II protocol, 3.33 m for 2.22 m) and ideal
+    vision, one Gauss-Newton step at the second keyframe took d* to -0.22 m and it never
+    recovered (seeds 0 and 1). The default optimizer ("auto": dogleg when d* is
+    estimated) must keep d* positive (its first step may still undershoot: 0.35 m) and
+    reach 2 % within 3 s."""
+    cfg = config.load(CONFIGS / "paper_estimated_depth.toml")
+    for key, value in (
+        ("vision.mode", "ideal"),
+        ("estimator.backend", "smoother"),
+        ("run.closed_loop_max_s", 4.0),
+    ):
+        cfg = config.override(cfg, key, value)
+    assert cfg.estimator.smoother.optimizer == "auto"
+    run_closed_loop(cfg, tmp_path, seed=seed, progress=False)
+    est = np.load(tmp_path / "estimate.npz")
+    d = est["d_star_m"]
+    assert np.all(d > 0.0), float(d.min())
+    late = est["t_s"] > 3.0
+    assert np.all(np.abs(d[late] - 2.22) < 0.02 * 2.22), d[late][[0, -1]]

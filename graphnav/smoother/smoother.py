@@ -159,6 +159,9 @@ class Smoother:
             isam.setRelinearizeThreshold(sp.relinearize_threshold)
             isam.relinearizeSkip = sp.relinearize_skip
             isam.findUnusedFactorSlots = True
+            dogleg = sp.optimizer == "dogleg" or (sp.optimizer == "auto" and depth.estimate)
+            if dogleg:
+                isam.setOptimizationParams(gtsam.ISAM2DoglegParams())
             self._fls: gtsam.FixedLagSmoother = gtsam.IncrementalFixedLagSmoother(sp.lag_s, isam)
         else:
             self._fls = gtsam.BatchFixedLagSmoother(sp.lag_s, gtsam.LevenbergMarquardtParams())
