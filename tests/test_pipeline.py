@@ -197,10 +197,10 @@ def test_closed_loop_rerun_recording_holds_every_view(tmp_path):
 @pytest.mark.parametrize("seed", [0, 1])
 def test_smoother_estimated_depth_start_does_not_diverge(tmp_path, seed):
     """Regression: with d* unknown (Table II protocol, 3.33 m for 2.22 m) and ideal
-    vision, one Gauss-Newton step at the second keyframe took d* to -0.22 m and it never
-    recovered (seeds 0 and 1). The default optimizer ("auto": dogleg when d* is
-    estimated) must keep d* positive (its first step may still undershoot: 0.35 m) and
-    reach 2 % within 3 s."""
+    vision, the smoother's depth variable in metres took d* to -0.22 m at the second
+    keyframe (one Gauss-Newton step through the 1/d curvature) and it never recovered
+    (seeds 0 and 1). With the inverse-depth variable the first step lands near 1.6 m;
+    d* must stay positive and be within 2 % after 3 s."""
     cfg = config.load(CONFIGS / "paper_estimated_depth.toml")
     for key, value in (
         ("vision.mode", "ideal"),
@@ -208,10 +208,10 @@ def test_smoother_estimated_depth_start_does_not_diverge(tmp_path, seed):
         ("run.closed_loop_max_s", 4.0),
     ):
         cfg = config.override(cfg, key, value)
-    assert cfg.estimator.smoother.optimizer == "auto"
+    assert cfg.estimator.smoother.optimizer == "gauss_newton"
     run_closed_loop(cfg, tmp_path, seed=seed, progress=False)
     est = np.load(tmp_path / "estimate.npz")
     d = est["d_star_m"]
-    assert np.all(d > 0.0), float(d.min())
+    assert np.all(d > 1.0), float(d.min())
     late = est["t_s"] > 3.0
     assert np.all(np.abs(d[late] - 2.22) < 0.02 * 2.22), d[late][[0, -1]]

@@ -7,7 +7,15 @@ Variables (GTSAM keys, see :mod:`graphnav.smoother.keys`):
 * ``v_k``: ``Vector3`` body twist [v_x_mps, v_y_mps, omega_radps] in the robot frame
   (the WNOA velocity of ``gtsam.WnoaMotionFactorPose2``; v_y is held at zero).
 * ``b_k``: ``Vector1`` gyro bias [rad/s].
-* ``d0``: ``Vector1`` ceiling depth d* [m].
+* ``d0``: ``Vector1`` INVERSE ceiling depth rho = 1 / d* [1/m]. Deviation from the
+  paper's state (which carries d* itself, (19)): every vision model here, x / d* and
+  v / d*, is bilinear in rho, so a Gauss-Newton step is exact in it. In d* the 1/d
+  curvature made the smoother's first step with a wrong prior overshoot to d* < 0
+  (ideal vision, Table II protocol, seed 0: 3.33 m -> -0.22 m at the second keyframe,
+  never recovered): the linearised step -x/d^2 * delta_d = r extrapolates 1/d far
+  past its root. This is the inverse-depth parametrisation of monocular SLAM
+  (Civera, Davison, Montiel 2008). The smoother converts at its edges (prior,
+  estimate, covariance).
 
 Pose2 Jacobians are w.r.t. GTSAM's local coordinates: a right perturbation
 ``X * Exp([dx, dy, dtheta])`` with (dx, dy) in the robot frame. Vector variables
@@ -37,7 +45,7 @@ from graphnav.measurements import wrap_angle
 def discrete_homography_residual(
     pose_anchor: tuple[float, float, float],
     pose_k: tuple[float, float, float],
-    d_m: float,
+    rho_per_m: float,
     z_rel: tuple[float, float, float],
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Residual of an anchor-relative discrete-homography measurement.
@@ -47,11 +55,11 @@ def discrete_homography_residual(
     (17a)/(17b) before chaining. Model: T_rel = T_world_anchor^-1 T_world_k, so
     ``t_rel = R_a^T (t_k - t_a)``, ``theta_rel = theta_k - theta_a``, and
 
-        e = [t_rel / d - z_xy ; wrap(theta_rel - z_theta)]      (3,)
+        e = [t_rel * rho - z_xy ; wrap(theta_rel - z_theta)]      (3,)
 
-    Args: poses as (x_m, y_m, theta_rad) in the world frame, ``d_m`` depth [m],
-    ``z_rel`` = (rel_x_over_d, rel_y_over_d, rel_theta_rad).
-    Returns (e (3,), J_anchor (3, 3), J_k (3, 3), J_d (3, 1)).
+    Args: poses as (x_m, y_m, theta_rad) in the world frame, ``rho_per_m`` inverse
+    depth 1/d* [1/m], ``z_rel`` = (rel_x_over_d, rel_y_over_d, rel_theta_rad).
+    Returns (e (3,), J_anchor (3, 3), J_k (3, 3), J_rho (3, 1)).
     """
     xa, ya, tha = pose_anchor
     xk, yk, thk = pose_k
@@ -61,8 +69,7 @@ def discrete_homography_residual(
     ty = -sa * dx + ca * dy
     th_rel = thk - tha
     cr, sr = math.cos(th_rel), math.sin(th_rel)
-    inv_d = 1.0 / d_m
-    inv_d2 = inv_d * inv_d
+    inv_d = rho_per_m
     # One numpy allocation (the Python cost of a CustomFactor is the point here); the
     # blocks are contiguous views of it.
     buf = np.array(
@@ -78,43 +85,43 @@ def discrete_homography_residual(
             cr * inv_d, -sr * inv_d, 0.0,
             sr * inv_d, cr * inv_d, 0.0,
             0.0, 0.0, 1.0,
-            # J_d
-            -tx * inv_d2, -ty * inv_d2, 0.0,
+            # J_rho
+            tx, ty, 0.0,
         ]
     )  # fmt: skip
     return buf[0:3], buf[3:12].reshape(3, 3), buf[12:21].reshape(3, 3), buf[21:24].reshape(3, 1)
 
 
 def chained_pose_residual(
-    pose_k: tuple[float, float, float], d_m: float, z_world: tuple[float, float, float]
+    pose_k: tuple[float, float, float], rho_per_m: float, z_world: tuple[float, float, float]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Residual of the chained world pose (VisionSample.world_*), the EKF's form.
 
     Used only as a fallback when the anchor frame of a feature set is not a keyframe
     of the window (e.g. the set was acquired before the smoother started). It is the
     discrete-homography residual with the identity as anchor pose:
-    e = [t_k / d - z_xy ; wrap(theta_k - z_theta)].
-    Returns (e (3,), J_k (3, 3), J_d (3, 1)).
+    e = [t_k * rho - z_xy ; wrap(theta_k - z_theta)].
+    Returns (e (3,), J_k (3, 3), J_rho (3, 1)).
     """
-    e, _, j_k, j_d = discrete_homography_residual((0.0, 0.0, 0.0), pose_k, d_m, z_world)
+    e, _, j_k, j_d = discrete_homography_residual((0.0, 0.0, 0.0), pose_k, rho_per_m, z_world)
     return e, j_k, j_d
 
 
 def continuous_homography_residual(
-    twist: Sequence[float], d_m: float, z_omega_radps: float, z_v_over_d_per_s: float
+    twist: Sequence[float], rho_per_m: float, z_omega_radps: float, z_v_over_d_per_s: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Residual of the continuous-homography velocity: omega_c and v_c / d*.
 
-    ``twist`` = [v_x_mps, v_y_mps, omega_radps] (robot frame).
-    e = [omega - z_omega ; v_x / d - z_v]   (2,). Returns (e, J_twist (2, 3), J_d (2, 1)).
+    ``twist`` = [v_x_mps, v_y_mps, omega_radps] (robot frame), ``rho_per_m`` = 1/d*.
+    e = [omega - z_omega ; v_x * rho - z_v]   (2,). Returns (e, J_twist (2, 3), J_rho (2, 1)).
     """
     v, omega = float(twist[0]), float(twist[2])
-    inv_d = 1.0 / d_m
+    inv_d = rho_per_m
     buf = np.array(
         [
             omega - z_omega_radps, v * inv_d - z_v_over_d_per_s,
             0.0, 0.0, 1.0, inv_d, 0.0, 0.0,  # J_twist
-            0.0, -v * inv_d * inv_d,  # J_d
+            0.0, v,  # J_rho
         ]
     )  # fmt: skip
     return buf[0:2], buf[2:8].reshape(2, 3), buf[8:10].reshape(2, 1)
@@ -231,7 +238,7 @@ def vision_factor(
     zero3 = np.zeros((2, 3))
 
     def error(_: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
-        d = float(values.atVector(key_depth)[0])
+        d = float(values.atVector(key_depth)[0])  # rho = 1/d* [1/m]
         pose_k = _pose_tuple(values.atPose2(key_pose))
         if key_anchor is None:
             e_p, j_k, j_dp = chained_pose_residual(pose_k, d, z_pose)

@@ -32,14 +32,10 @@ class SmootherParams:
     # pose moved back with the motion model) instead of making a keyframe: two
     # keyframes ms apart make the motion prior ill-conditioned (see smoother.py).
     min_keyframe_interval_s: float = field(default=0.01, metadata={"gt": 0.0})
-    # iSAM2's step: "gauss_newton" (one GN step per update), "dogleg" (Powell's dogleg,
-    # adaptive trust region) or "auto": dogleg when the depth is estimated, else GN.
-    # With d* unknown, the first updates linearise v/d* and (x_k - x_a)/d* at a zero
-    # twist and the prior depth, where d* is unobservable; one GN step there can jump
-    # to d* < 0 (measured: ideal vision, Table II protocol, seed 0: d* = 3.33 -> -0.22
-    # at the second keyframe, never recovered), and dogleg's trust region prevents it.
-    # Dogleg costs ~2.4x GN per update (replay of a Table II log: 43.5 s vs 18.2 s).
-    optimizer: Literal["auto", "gauss_newton", "dogleg"] = "auto"
+    # iSAM2's step: "gauss_newton" (one GN step per update) or "dogleg" (Powell's dogleg,
+    # adaptive trust region; ~2.4x the cost per update on a Table II log). GN is safe with
+    # an estimated depth because the depth variable is 1/d* (factors.py says why).
+    optimizer: Literal["gauss_newton", "dogleg"] = "gauss_newton"
     relinearize_threshold: float = field(default=0.01, metadata={"gt": 0.0})
     relinearize_skip: int = field(default=1, metadata={"ge": 1})
     robust_kernel: Literal["none", "huber", "cauchy"] = "none"

@@ -6,7 +6,8 @@ in :mod:`graphnav.smoother.factors`, the sample handling in
 :mod:`graphnav.smoother.aggregate`.
 
 Variables per keyframe k: pose x_k (Pose2), body twist v_k = [v_x, v_y, omega]
-(Vector3), gyro bias b_k; one depth d0 for the (single) ceiling plane.
+(Vector3), gyro bias b_k; one inverse depth d0 = 1/d* for the (single) ceiling plane
+(factors.py says why inverse).
 
 Factors (noise figures shared with the EKF: [sensors.*], [vision] sigma_*,
 [estimator.depth], and q_v / q_omega / q_bias of [estimator.ekf]):
@@ -159,8 +160,7 @@ class Smoother:
             isam.setRelinearizeThreshold(sp.relinearize_threshold)
             isam.relinearizeSkip = sp.relinearize_skip
             isam.findUnusedFactorSlots = True
-            dogleg = sp.optimizer == "dogleg" or (sp.optimizer == "auto" and depth.estimate)
-            if dogleg:
+            if sp.optimizer == "dogleg":
                 isam.setOptimizationParams(gtsam.ISAM2DoglegParams())
             self._fls: gtsam.FixedLagSmoother = gtsam.IncrementalFixedLagSmoother(sp.lag_s, isam)
         else:
@@ -282,7 +282,7 @@ class Smoother:
                 return live.atPose2(key)
             return live.atVector(key)
 
-        depth = float(get(self._dkey)[0]) if self._kf_t else self._depth
+        depth = 1.0 / float(get(self._dkey)[0]) if self._kf_t else self._depth
         out = []
         for k, t in enumerate(self._kf_t):
             p = get(pose_key(k))
@@ -307,17 +307,19 @@ class Smoother:
     def newest_covariance(self) -> tuple[np.ndarray, float]:
         """Marginal covariance of the newest pose (3x3, world-frame x, y, theta) and the
         depth variance [m^2]. GTSAM's Pose2 marginal is in body-frame local coordinates;
-        it is rotated to the world frame: P_w = J P J^T, J = blockdiag(R(theta), 1)."""
+        it is rotated to the world frame: P_w = J P J^T, J = blockdiag(R(theta), 1). The
+        depth variable is rho = 1/d* (factors.py): var(d*) = var(rho) d*^4 (first order)."""
         if not self._kf_t:
             raise RuntimeError("smoother: no keyframe yet, no covariance")
         k = len(self._kf_t) - 1
         if isinstance(self._fls, gtsam.IncrementalFixedLagSmoother):
             P_local = self._fls.marginalCovariance(pose_key(k))
-            d_var = float(self._fls.marginalCovariance(self._dkey)[0, 0])
+            rho_var = float(self._fls.marginalCovariance(self._dkey)[0, 0])
         else:
             marg = gtsam.Marginals(self._fls.getFactors(), self._fls.calculateEstimate())
             P_local = marg.marginalCovariance(pose_key(k))
-            d_var = float(marg.marginalCovariance(self._dkey)[0, 0])
+            rho_var = float(marg.marginalCovariance(self._dkey)[0, 0])
+        d_var = rho_var * self._depth**4
         c, s = math.cos(self._pose.theta()), math.sin(self._pose.theta())
         J = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         P = J @ P_local @ J.T
@@ -397,7 +399,7 @@ class Smoother:
         self._pose = self._fls.calculateEstimatePose2(pose_key(k_new))
         self._twist = np.asarray(self._fls.calculateEstimateVector(velocity_key(k_new)))
         self._bias = float(self._fls.calculateEstimateVector(bias_key(k_new))[0])
-        self._depth = float(self._fls.calculateEstimateVector(self._dkey)[0])
+        self._depth = 1.0 / float(self._fls.calculateEstimateVector(self._dkey)[0])
         if leaving and len(self._registry) > 4000:
             self._registry = {
                 ident: v
@@ -439,10 +441,13 @@ class Smoother:
             self._add(graph, gtsam.PriorFactorVector(vk, np.zeros(3), vmodel), "prior")
             bmodel = factors.gaussian([sp.initial_bias_std_radps])
             self._add(graph, gtsam.PriorFactorVector(bk, np.zeros(1), bmodel), "prior")
+            # The depth variable is rho = 1/d* (factors.py): the configured prior on d*
+            # (mean d0, std s) becomes rho ~ N(1/d0, s/d0^2), its first-order image.
             d0, dstd = self._depth_prior
-            dmodel = factors.gaussian([dstd])
-            self._add(graph, gtsam.PriorFactorVector(self._dkey, np.array([d0]), dmodel), "prior")
-            values.insert(self._dkey, np.array([d0]))
+            rho0 = np.array([1.0 / d0])
+            dmodel = factors.gaussian([dstd / d0**2])
+            self._add(graph, gtsam.PriorFactorVector(self._dkey, rho0, dmodel), "prior")
+            values.insert(self._dkey, rho0)
             bias0 = 0.0
         else:
             dt = t - t_prev

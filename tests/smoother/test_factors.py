@@ -16,7 +16,7 @@ from graphnav.smoother.keys import bias_key, depth_key, pose_key, velocity_key
 EPS = 1e-6
 finite = st.floats(-3.0, 3.0, allow_nan=False)
 angle = st.floats(-3.1, 3.1, allow_nan=False)
-depth = st.floats(0.5, 5.0, allow_nan=False)
+depth = st.floats(0.2, 2.0, allow_nan=False)  # the depth variable: rho = 1/d* [1/m]
 
 
 def numerical_jacobians(f, values: gtsam.Values, keys: list[int]) -> list[np.ndarray]:
@@ -110,7 +110,7 @@ def test_discrete_homography_zero_at_truth():
     e, *_ = factors.discrete_homography_residual(
         (a.x(), a.y(), a.theta()),
         (k.x(), k.y(), k.theta()),
-        d,
+        1.0 / d,  # the depth variable is rho = 1/d*
         (rel.x() / d, rel.y() / d, rel.theta()),
     )
     np.testing.assert_allclose(e, 0.0, atol=1e-12)
@@ -186,7 +186,7 @@ def test_known_depth_builtins_match_custom(xa, ya, tha, xk, yk, thk, ex, eth):
     values = gtsam.Values()
     values.insert(pose_key(0), a)
     values.insert(pose_key(1), k)
-    values.insert(depth_key(), np.array([d]))
+    values.insert(depth_key(), np.array([1.0 / d]))  # rho = 1/d*
     values.insert(velocity_key(1), np.array([0.3, 0.0, xk]))
     sxy, sth = 0.005, 0.01
     custom = factors.discrete_homography_factor(
