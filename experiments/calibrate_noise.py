@@ -10,7 +10,10 @@ For every valid vision sample it compares against ground truth:
 
 and prints the sample standard deviations next to the values in the config, so that
 the shared ``[vision] sigma_*`` figures (read by BOTH back-ends) are measured, not
-tuned. Usage::
+tuned. It does the same for the encoder model (16) (NOTES erratum 7): each encoder
+sample's v and omega against the true mean velocity over its interval, and a fit of
+std = delta * dt * (|omega| + |v|) + floor (least squares on |error| * sqrt(pi / 2),
+the std of a zero-mean normal), printed beside ``[sensors.encoder]``. Usage::
 
     .venv/bin/python experiments/calibrate_noise.py [CONFIG] [--seed 0] [--duration 60]
 """
@@ -24,7 +27,13 @@ from pathlib import Path
 import numpy as np
 
 from graphnav import config as config_mod
-from graphnav.measurements import CameraFrame, ControlCommand, GroundTruthSample, VisionSample
+from graphnav.measurements import (
+    CameraFrame,
+    ControlCommand,
+    EncoderSample,
+    GroundTruthSample,
+    VisionSample,
+)
 from graphnav.sim.runner import command_at
 from graphnav.sim.world import World
 from vision.frontend import Frontend
@@ -44,6 +53,8 @@ def collect(cfg: config_mod.Config, seed: int, duration_s: float) -> dict[str, n
     d = cfg.world.d_star_m
     truth_at: dict[float, GroundTruthSample] = {}
     errs: dict[str, list[float]] = {k: [] for k in ("omega", "v_over_d", "rx", "ry", "rth")}
+    truth_log: list[tuple[float, float, float, float]] = []  # t, x, y, theta
+    encoder_log: list[tuple[float, float, float, float]] = []  # t, dt, v, omega
     dt = 1.0 / cam.rate_hz
     t = 0.0
     last_truth = world.truth()
@@ -53,6 +64,10 @@ def collect(cfg: config_mod.Config, seed: int, duration_s: float) -> dict[str, n
         for s in world.advance(t, ControlCommand(t, v, w)):
             if isinstance(s, GroundTruthSample):
                 last_truth = s
+                truth_log.append((s.t_s, s.x_m, s.y_m, s.theta_rad))
+                continue
+            if isinstance(s, EncoderSample):
+                encoder_log.append((s.t_s, s.dt_s, s.v_mps, s.omega_radps))
                 continue
             if not isinstance(s, CameraFrame):
                 continue
@@ -73,7 +88,40 @@ def collect(cfg: config_mod.Config, seed: int, duration_s: float) -> dict[str, n
                 errs["rth"].append(
                     float(_wrap(vs.rel_theta_rad - (truth.theta_rad - anchor.theta_rad)))
                 )
-    return {k: np.asarray(v) for k, v in errs.items()}
+    out = {k: np.asarray(v) for k, v in errs.items()}
+    out.update(encoder_errors(np.asarray(truth_log), np.asarray(encoder_log)))
+    return out
+
+
+def encoder_errors(truth: np.ndarray, enc: np.ndarray) -> dict[str, np.ndarray]:
+    """Encoder v, omega minus the true mean velocity over each sample's interval
+    (displacement / dt from interpolated ground truth), and dt (|omega| + |v|)."""
+    t, dt, v, w = enc.T
+    keep = (dt > 0) & (t - dt >= truth[0, 0])
+    t, dt, v, w = t[keep], dt[keep], v[keep], w[keep]
+    th = np.unwrap(truth[:, 3])
+
+    def at(col: np.ndarray, tt: np.ndarray) -> np.ndarray:
+        return np.interp(tt, truth[:, 0], col)
+
+    ds = np.hypot(
+        at(truth[:, 1], t) - at(truth[:, 1], t - dt), at(truth[:, 2], t) - at(truth[:, 2], t - dt)
+    )
+    dth = at(th, t) - at(th, t - dt)
+    return {
+        "enc_v": v - ds / dt,
+        "enc_omega": w - dth / dt,
+        "enc_motion": dt * (np.abs(w) + np.abs(v)),
+    }
+
+
+def fit_encoder_model(err: np.ndarray, motion: np.ndarray) -> tuple[float, float]:
+    """(delta, floor) of std = delta * motion + floor, (16): least squares of
+    |err| * sqrt(pi / 2) (mean zero; the mean is removed first) on motion."""
+    y = np.abs(err - np.mean(err)) * math.sqrt(math.pi / 2.0)
+    A = np.column_stack([motion, np.ones_like(motion)])
+    (delta, floor), *_ = np.linalg.lstsq(A, y, rcond=None)
+    return float(delta), float(floor)
 
 
 def main() -> None:
@@ -102,6 +150,21 @@ def main() -> None:
         print(
             f"{name:<26}{err.size:>8d}{np.mean(err):>11.2e}{np.std(err):>11.2e}{tau:>9.1f}"
             f"{np.std(err) * math.sqrt(tau):>11.2e}{current:>11.2e}"
+        )
+    enc = cfg.sensors.encoder
+    print(
+        f"\nencoder model (16), {e['enc_v'].size} samples: std = delta dt (|omega| + |v|) + floor"
+    )
+    head = f"{'channel':<10}{'mean':>11}{'std':>11}{'delta':>9}{'floor':>10}"
+    print(head + f"{'config delta':>14}{'floor':>10}")
+    for name, err, cd, cf in (
+        ("v [m/s]", e["enc_v"], enc.delta_v, enc.v_std_floor_mps),
+        ("omega", e["enc_omega"], enc.delta_omega, enc.omega_std_floor_radps),
+    ):
+        delta, floor = fit_encoder_model(err, e["enc_motion"])
+        print(
+            f"{name:<10}{np.mean(err):>11.2e}{np.std(err):>11.2e}{delta:>9.3f}{floor:>10.2e}"
+            f"{cd:>14.3f}{cf:>10.2e}"
         )
     print(
         "tau_int: integrated autocorrelation time in samples; an estimator that treats the\n"

@@ -118,10 +118,22 @@ class EncoderParams:
     # they make odometry drift in heading, which vision must correct.
     wheel_radius_error_left: float = field(default=0.0025, metadata={"gt": -0.5, "lt": 0.5})
     wheel_radius_error_right: float = field(default=-0.0025, metadata={"gt": -0.5, "lt": 0.5})
-    # (16): encoder std = delta * dt * (|omega_w| + |v_w|) + floor (errata 7).
-    delta_v: float = field(default=2.0, metadata={"ge": 0.0})
+    # (16): encoder std = delta * dt * (|omega_w| + |v_w|) + floor (errata 7), read by
+    # both back-ends; the paper gives no figures. v is measured, like the vision
+    # sigmas: `experiments/calibrate_noise.py` (default scripted drive, seed 0, 2998
+    # samples) fits delta_v = 0.102 and a floor of 6.8e-4 m/s (mean 8e-6), rounded up
+    # here. (A guess of delta_v = 2.0 made v 7-27x weaker than it is; the smoother's
+    # d* then settled 0.04 % low on the Table II protocol, the many v/d* factors
+    # setting the scale against too little metric information.)
+    # omega is NOT set to its fit (delta 0.40, floor 4.2e-3 rad/s): its error has a
+    # constant part, 2.0e-3 rad/s from the wheel-radius mismatch, which no white-noise
+    # std represents; at the fitted figures both back-ends trust the encoder's omega
+    # over 30 s and the gyro-bias estimate absorbs it (EKF, 4x quieter gyro: 21 % bias
+    # error at 30 s, tests/ekf_reference). It stays weak (4.0, 4e-3), so that the
+    # unbiased vision omega and the gyro set the heading rate.
+    delta_v: float = field(default=0.1, metadata={"ge": 0.0})
     delta_omega: float = field(default=4.0, metadata={"ge": 0.0})
-    v_std_floor_mps: float = field(default=0.002, metadata={"gt": 0.0})
+    v_std_floor_mps: float = field(default=0.001, metadata={"gt": 0.0})
     omega_std_floor_radps: float = field(default=0.004, metadata={"gt": 0.0})
     jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
     dropout_prob: float = field(default=0.0, metadata={"ge": 0.0, "lt": 1.0})
