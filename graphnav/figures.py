@@ -71,6 +71,7 @@ TRUTH_STYLE = {"color": "tab:blue", "linestyle": "--", "linewidth": 1.4, "label"
 EST_STYLE = {"color": "tab:red", "linestyle": ":", "linewidth": 1.8, "label": "estimate"}
 DPI = 120
 DEPTH_BAND_FRACTION = 0.05  # the +-5 % band of the depth figure (Figs. 13, 14)
+DEPTH_ZOOM_S = 3.0  # time span of the depth figure's zoom panel [s]
 
 
 # --------------------------------------------------------------------------- figures
@@ -218,25 +219,31 @@ def fig_depth_vs_time(
     ``depth_tracks``: back-end -> list of (t_s (N,), d_star_m (N,)) per run (thin lines,
     one colour per back-end). With ``true_depth_m`` the truth line and a +-5 % band.
     """
-    fig = _new_figure(10.0, 5.5)
-    ax = fig.subplots()
+    fig = _new_figure(12.0, 5.5)
+    ax, zoom = fig.subplots(1, 2, gridspec_kw={"width_ratios": [2, 1]})
     colors = matplotlib.colormaps["tab10"].colors
-    for i, (name, runs) in enumerate(depth_tracks.items()):
-        c = colors[i % len(colors)]
-        for j, (t, d) in enumerate(runs):
-            label = f"{name} estimate ({len(runs)} run{'s' if len(runs) != 1 else ''})"
-            ax.plot(t, d, color=c, lw=0.9, alpha=0.75, label=label if j == 0 else None)
-    if true_depth_m is not None and math.isfinite(true_depth_m):
-        lo, hi = (1 - DEPTH_BAND_FRACTION) * true_depth_m, (1 + DEPTH_BAND_FRACTION) * true_depth_m
-        ax.axhspan(lo, hi, color="0.5", alpha=0.2, label=f"truth +-{100 * DEPTH_BAND_FRACTION:g} %")
-        ax.axhline(
-            true_depth_m, color="black", lw=1.5, ls="--", label=f"true d* {true_depth_m:g} m"
-        )
-    ax.set_xlabel("time t [s]")
+    for panel in (ax, zoom):
+        for i, (name, runs) in enumerate(depth_tracks.items()):
+            c = colors[i % len(colors)]
+            for j, (t, d) in enumerate(runs):
+                label = f"{name} estimate ({len(runs)} run{'s' if len(runs) != 1 else ''})"
+                panel.plot(t, d, color=c, lw=0.9, alpha=0.75, label=label if j == 0 else None)
+        if true_depth_m is not None and math.isfinite(true_depth_m):
+            lo = (1 - DEPTH_BAND_FRACTION) * true_depth_m
+            hi = (1 + DEPTH_BAND_FRACTION) * true_depth_m
+            band = f"truth +-{100 * DEPTH_BAND_FRACTION:g} %"
+            panel.axhspan(lo, hi, color="0.5", alpha=0.2, label=band)
+            panel.axhline(
+                true_depth_m, color="black", lw=1.5, ls="--", label=f"true d* {true_depth_m:g} m"
+            )
+        panel.set_xlabel("time t [s]")
+        panel.grid(True, alpha=0.3)
     ax.set_ylabel("ceiling distance d* [m]")
-    ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=9)
     ax.set_title(title)
+    # The convergence itself takes about a second: the right panel shows the start.
+    zoom.set_xlim(0.0, DEPTH_ZOOM_S)
+    zoom.set_title(f"first {DEPTH_ZOOM_S:g} s")
     return fig
 
 
