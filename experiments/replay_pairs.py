@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from graphnav.pipeline import replay
+from graphnav.report import paired_stats
 
 
 def main() -> None:
@@ -34,21 +34,22 @@ def main() -> None:
         raise SystemExit(f"{runs}: no completed ekf runs")
     print(f"replay of {runs} through {args.backend}: RMS L2 [mm] on the same samples")
     print(f"{'seed':>4} {'ekf':>8} {args.backend:>9} {'ratio':>7}")
-    pairs = []
+    ekf_by_seed: dict[int, float] = {}
+    other_by_seed: dict[int, float] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for seed in seeds:
             ekf = json.loads((runs / str(seed) / "metrics.json").read_text())["rms_l2_m"]
             m = replay(runs / str(seed), args.backend, Path(tmp) / str(seed), progress=False)
             other = m["rms_l2_m"]
-            pairs.append((ekf, other))
+            ekf_by_seed[seed], other_by_seed[seed] = ekf, other
             print(f"{seed:>4} {1e3 * ekf:>8.2f} {1e3 * other:>9.2f} {other / ekf:>7.3f}")
-    e, s = np.array(pairs).T
-    d = s - e
-    sem = float(np.std(d, ddof=1) / math.sqrt(d.size)) if d.size > 1 else math.nan
+    p = paired_stats(other_by_seed, ekf_by_seed)
+    e_mean = float(np.mean(list(ekf_by_seed.values())))
+    o_mean = float(np.mean(list(other_by_seed.values())))
     print(
-        f"mean {1e3 * e.mean():.2f} vs {1e3 * s.mean():.2f} mm, ratio {s.mean() / e.mean():.3f}; "
-        f"{args.backend} - ekf = {1e3 * d.mean():.2f} +- {1e3 * sem:.2f} mm (mean +- s.e.); "
-        f"{args.backend} lower on {int(np.sum(d < 0))} of {d.size} seeds"
+        f"mean {1e3 * e_mean:.2f} vs {1e3 * o_mean:.2f} mm, ratio {o_mean / e_mean:.3f}; "
+        f"{args.backend} - ekf = {1e3 * p['mean']:.2f} +- {1e3 * p['sem']:.2f} mm (mean +- s.e.); "
+        f"{args.backend} lower on {p['a_lower']} of {p['n']} seeds"
     )
 
 

@@ -183,10 +183,16 @@ def paired_difference(outcomes, backend_a: str, backend_b: str, key: str) -> dic
     for o in outcomes:
         if o.ok and o.backend in by_seed and math.isfinite(o.metrics.get(key, math.nan)):
             by_seed[o.backend][o.seed] = float(o.metrics[key])
-    seeds = sorted(set(by_seed[backend_a]) & set(by_seed[backend_b]))
+    return paired_stats(by_seed[backend_a], by_seed[backend_b])
+
+
+def paired_stats(a_by_seed: dict[int, float], b_by_seed: dict[int, float]) -> dict | None:
+    """mean, standard error, n and count of a < b of a - b over the seeds in both;
+    None when no seed is in both."""
+    seeds = sorted(set(a_by_seed) & set(b_by_seed))
     if not seeds:
         return None
-    d = np.array([by_seed[backend_a][k] - by_seed[backend_b][k] for k in seeds])
+    d = np.array([a_by_seed[k] - b_by_seed[k] for k in seeds])
     sem = float(np.std(d, ddof=1) / math.sqrt(d.size)) if d.size > 1 else math.nan
     return {
         "mean": float(np.mean(d)),
