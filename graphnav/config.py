@@ -79,6 +79,13 @@ class EstimatorParams:
     smoother: SmootherParams = field(default_factory=SmootherParams)
     lost: LostParams = field(default_factory=LostParams)  # safe stop (graphnav/safety.py)
     gate: GateParams = field(default_factory=GateParams)  # vision gate (graphnav/vision_gate.py)
+    # Out-of-order samples (issue 13 item 4): a back-end accepts a sample older than the
+    # newest one it has seen by at most this much [s] (inserted at its own time, or, by
+    # the paper-faithful EKF, applied as current); an older one is rejected with a
+    # SampleError naming the reason, and counted. 0.5 s covers the realistic lab's
+    # camera delay (30 ms stamp offset + 20 ms processing) ten times over and is
+    # robot_localization's order of history_length (its examples use 0.5-1 s).
+    out_of_order_horizon_s: float = field(default=0.5, metadata={"ge": 0.0})
 
 
 @dataclass(frozen=True)
