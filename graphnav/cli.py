@@ -166,7 +166,14 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     cfg = _load_config(args.config, args)
     from graphnav.evaluation.compare import run_compare
 
-    backends = [b.strip() for b in args.backends.split(",") if b.strip()]
+    variants, reference = None, None
+    if args.variants:
+        if args.backends is not None:
+            raise UserError("--backends and --variants: give one (a variant names its back-end)")
+        from graphnav.evaluation.variants import load_variants
+
+        variants, reference = load_variants(Path(args.variants), cfg)
+    backends = [b.strip() for b in (args.backends or "ekf,smoother").split(",") if b.strip()]
     report = run_compare(
         cfg,
         config_path=Path(args.config),
@@ -180,6 +187,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         overrides=list(args.set or []),
         scheduler=args.scheduler,
         shared_fs=not args.no_shared_fs,
+        variants=variants,
+        reference=reference,
     )
     print(report)
     return 0
@@ -417,7 +426,13 @@ def build_parser() -> argparse.ArgumentParser:
     common(c)
     c.add_argument("--out", required=True)
     c.add_argument("--runs", type=int, default=8, help="runs per back-end (default 8, the paper's)")
-    c.add_argument("--backends", default="ekf,smoother")
+    c.add_argument("--backends", default=None, help="default ekf,smoother")
+    c.add_argument(
+        "--variants",
+        default=None,
+        metavar="FILE.toml",
+        help="named back-end + overrides variants instead of --backends; adds an ablation",
+    )
     c.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     c.add_argument("--first-seed", type=int, default=None, help="default: run.seed")
     c.add_argument("--rerun", action="store_true", help="write one recording per run")

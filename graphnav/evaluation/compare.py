@@ -13,6 +13,7 @@ Runs go through :mod:`graphnav.evaluation.executor` (fault injection documented 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import time
@@ -22,12 +23,13 @@ from graphnav import config as config_mod
 from graphnav.config import Config
 from graphnav.errors import UserError
 from graphnav.evaluation.executor import RunOutcome, RunTask, collect_outcome, run_tasks
+from graphnav.evaluation.variants import Variant, plain
 
 
 def execute_runs(
     cfg: Config,
     out_dir: Path,
-    backends: list[str],
+    variants: list[Variant],
     seeds: list[int],
     *,
     jobs: int,
@@ -36,13 +38,22 @@ def execute_runs(
     scheduler: str | None = None,
     shared_fs: bool = True,
 ) -> list[RunOutcome]:
-    """Every (backend, seed) of one config as a task of :func:`run_tasks`."""
+    """Every (variant, seed) of one config as a task of :func:`run_tasks`; each outcome's
+    ``backend`` is its variant's label (a plain back-end's label is its name)."""
+    cfgs = {v.label: v.config(cfg) for v in variants}
     tasks = [
-        RunTask(cfg, b, s, out_dir / "runs" / b / str(s), rerun=rerun)
+        RunTask(
+            cfgs[v.label],
+            v.backend,
+            s,
+            out_dir / "runs" / v.label / str(s),
+            rerun=rerun,
+            tag=v.label,
+        )
         for s in seeds
-        for b in backends
+        for v in variants
     ]
-    return run_tasks(
+    outcomes = run_tasks(
         tasks,
         jobs=jobs,
         progress=progress,
@@ -51,6 +62,7 @@ def execute_runs(
         scheduler=scheduler,
         shared_fs=shared_fs,
     )
+    return [dataclasses.replace(o, backend=o.tag or o.backend) for o in outcomes]
 
 
 def _run_line(out: RunOutcome, i: int, n: int) -> str:
@@ -84,14 +96,18 @@ def run_compare(
     overrides: list[str] | None = None,
     scheduler: str | None = None,
     shared_fs: bool = True,
+    variants: list[Variant] | None = None,
+    reference: str | None = None,
 ) -> str:
     """The whole experiment; returns the report's text (also written to report.md).
 
     ``scheduler``: None for the local process pool, or a Dask scheduler address
-    (``shared_fs``: see :func:`graphnav.evaluation.executor.run_tasks`)."""
+    (``shared_fs``: see :func:`graphnav.evaluation.executor.run_tasks`).
+    ``variants`` (:mod:`graphnav.evaluation.variants`) replace ``backends`` when given;
+    the report then has an ablation against ``reference``."""
     from graphnav.backends import BACKENDS
 
-    unknown = [b for b in backends if b not in BACKENDS]
+    unknown = [] if variants else [b for b in backends if b not in BACKENDS]
     if unknown:
         raise UserError(
             f"--backends: unknown back-end(s) {', '.join(unknown)}; "
@@ -106,20 +122,26 @@ def run_compare(
     seeds = list(range(start, start + runs))
     jobs = jobs or os.cpu_count() or 1
     t0 = time.perf_counter()
+    explicit = variants is not None
+    variants = variants if variants is not None else plain(backends)
     experiment = {
         "config": str(config_path),
         "overrides": overrides or [],
-        "backends": backends,
+        "backends": [v.label for v in variants],
         "seeds": seeds,
         "jobs": jobs,
         "scheduler": scheduler or "local",
         "date": time.strftime("%Y-%m-%d"),
     }
+    if explicit:
+        experiment.update(
+            variants=[v.as_dict() for v in variants], reference=reference or variants[0].label
+        )
     try:
         outcomes = execute_runs(
             cfg,
             out_dir,
-            backends,
+            variants,
             seeds,
             jobs=jobs,
             rerun=rerun,
@@ -161,11 +183,15 @@ def _partial_report(cfg: Config, out_dir: Path, experiment: dict) -> None:
 
 def summarise(cfg: Config, out_dir: Path, outcomes: list[RunOutcome], experiment: dict) -> str:
     """summary.json, figures/*.png and report.md from the runs' outcomes."""
-    from graphnav.evaluation.report import build_summary, write_report
+    from graphnav.evaluation.report import ablation_summary, build_summary, write_report
     from graphnav.pipeline import json_safe
 
     backends, seeds = experiment["backends"], experiment["seeds"]
     summary = build_summary(cfg, outcomes, backends, seeds)
+    if experiment.get("variants"):
+        summary["ablation"] = ablation_summary(
+            outcomes, experiment["variants"], experiment["reference"]
+        )
     summary["experiment"] = experiment
     summary = json_safe(summary)
     figures: list[Path] = []

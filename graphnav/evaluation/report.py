@@ -342,6 +342,8 @@ def write_report(out_dir: Path, summary: dict, figures: list[Path]) -> str:
             "",
         ]
     lines += side_by_side(summary)
+    if summary.get("ablation"):
+        lines += ablation_table(summary["ablation"])
     for b, e in summary["backends"].items():
         if e.get("runs_ok"):
             lines += paper_table(b, e, paper)
@@ -389,3 +391,150 @@ def write_report(out_dir: Path, summary: dict, figures: list[Path]) -> str:
     text = "\n".join(lines) + "\n"
     (Path(out_dir) / "report.md").write_text(text)
     return text
+
+
+# Sample counters of metrics.json set beside each variant in the ablation (a dict-valued
+# counter is flattened one level: "out_of_order.rejected").
+ABLATION_COUNTERS = (
+    "late_vision_samples",
+    "rejected_samples",
+    "out_of_order",
+    "gating_rejected",
+    "smoother_resets",
+)
+
+
+def _counters(metrics: dict) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for key in ABLATION_COUNTERS:
+        v = metrics.get(key)
+        if isinstance(v, dict):
+            out.update(
+                {f"{key}.{k}": float(x) for k, x in v.items() if isinstance(x, (int, float))}
+            )
+        elif isinstance(v, (int, float)) and not isinstance(v, bool):
+            out[key] = float(v)
+    return out
+
+
+def _calibration_rows(metrics: dict) -> dict[str, dict[str, float]]:
+    """metrics["calibration"]: {name: {"estimate", "std", "truth", ...}} (smoother)."""
+    calib = metrics.get("calibration")
+    if not isinstance(calib, dict):
+        return {}
+    return {
+        name: {k: float(x) for k, x in row.items() if isinstance(x, (int, float))}
+        for name, row in calib.items()
+        if isinstance(row, dict)
+    }
+
+
+def ablation_summary(outcomes, variants: list[dict], reference: str) -> dict:
+    """Per variant: means over its runs, the paired difference against ``reference`` on
+    the seeds both completed (RMS L2 and theta), mean sample counters, and the mean
+    calibration estimate, std and error against the truth of each calibrated variable."""
+    rows = []
+    for v in variants:
+        label = v["label"]
+        ok = [o for o in outcomes if o.backend == label and o.ok]
+        ms = [o.metrics for o in ok]
+        row: dict = {**v, "runs_ok": len(ok)}
+        for key in ("rms_l2_m", "rms_theta_deg", "nees_pose_mean"):
+            row[f"{key}_mean"], row[f"{key}_std"] = _mean_std([m.get(key) for m in ms])
+        if label != reference:
+            for key in ("rms_l2_m", "rms_theta_deg"):
+                row[f"paired_{key}"] = paired_difference(outcomes, label, reference, key)
+        counters = [_counters(m) for m in ms]
+        names = sorted({k for c in counters for k in c})
+        row["counters"] = {k: float(np.mean([c.get(k, 0.0) for c in counters])) for k in names}
+        calib = [_calibration_rows(m) for m in ms]
+        params = sorted({p for c in calib for p in c})
+        row["calibration"] = {}
+        for p in params:
+            entries = [c[p] for c in calib if p in c]
+            fields = sorted({f for e in entries for f in e})
+            row["calibration"][p] = {
+                f: float(np.mean([e[f] for e in entries if f in e])) for f in fields
+            }
+            errs = [e["estimate"] - e["truth"] for e in entries if {"estimate", "truth"} <= set(e)]
+            if errs:
+                row["calibration"][p]["abs_error_mean"] = float(np.mean(np.abs(errs)))
+        rows.append(row)
+    ref = next((r for r in rows if r["label"] == reference), None)
+    for r in rows:
+        if ref and ref.get("rms_l2_m_mean") and math.isfinite(ref["rms_l2_m_mean"]):
+            r["rms_l2_ratio_to_reference"] = r["rms_l2_m_mean"] / ref["rms_l2_m_mean"]
+    return {"reference": reference, "variants": rows}
+
+
+def ablation_table(ablation: dict) -> list[str]:
+    """The report's ablation: model vs method, each variant against the reference."""
+    ref = ablation["reference"]
+    lines = [
+        "## Ablation (each variant against the reference on the same seeds)",
+        "",
+        f"Reference: `{ref}`. Paired: variant - reference per seed, mean +- standard error, "
+        "and on how many seeds the variant is lower.",
+        "",
+        "| variant | back-end | overrides | runs | RMS L2 [mm] | ratio | paired L2 [mm] "
+        "| RMS theta [deg] | paired theta [deg] | NEES |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+
+    def paired(p: dict | None, scale: float, digits: int) -> str:
+        if not p:
+            return "-"
+        return (
+            f"{_f(p['mean'], scale, digits)} +- {_f(p['sem'], scale, digits)} "
+            f"({p['a_lower']}/{p['n']})"
+        )
+
+    for r in ablation["variants"]:
+        sets = ", ".join(f"`{k}={v}`" for k, v in r.get("set", {}).items()) or "-"
+        lines.append(
+            f"| {r['label']} | {r['backend']} | {sets} | {r['runs_ok']} "
+            f"| {_f(r['rms_l2_m_mean'], 1000, 2)} +- {_f(r['rms_l2_m_std'], 1000, 2)} "
+            f"| {_f(r.get('rms_l2_ratio_to_reference'), 1, 3)} "
+            f"| {paired(r.get('paired_rms_l2_m'), 1000, 2)} "
+            f"| {_f(r['rms_theta_deg_mean'], 1, 3)} "
+            f"| {paired(r.get('paired_rms_theta_deg'), 1, 3)} "
+            f"| {_f(r['nees_pose_mean_mean'], 1, 2)} |"
+        )
+    notes = [f"- `{r['label']}`: {r['note']}" for r in ablation["variants"] if r.get("note")]
+    if notes:
+        lines += ["", *notes]
+    counter_names = sorted({k for r in ablation["variants"] for k in r["counters"]})
+    if counter_names:
+        lines += [
+            "",
+            "### Late, out-of-order and rejected samples (mean per run)",
+            "",
+            "| variant | " + " | ".join(counter_names) + " |",
+            "|---|" + "---:|" * len(counter_names),
+        ]
+        for r in ablation["variants"]:
+            vals = " | ".join(_f(r["counters"].get(k), 1, 1) for k in counter_names)
+            lines.append(f"| {r['label']} | {vals} |")
+    calib_rows = [
+        (r["label"], p, c) for r in ablation["variants"] for p, c in r["calibration"].items()
+    ]
+    if calib_rows:
+        lines += [
+            "",
+            "### Calibration estimates against the truth (mean over runs, final values)",
+            "",
+            "| variant | variable | truth | calibrated copy (prior) | estimate | std "
+            "| mean abs error |",
+            "|---|---|---:|---:|---:|---:|---:|",
+        ]
+        for label, p, c in calib_rows:
+            lines.append(
+                f"| {label} | {p} | {_g(c.get('truth'))} | {_g(c.get('prior'))} "
+                f"| {_g(c.get('estimate'))} | {_g(c.get('std'))} | {_g(c.get('abs_error_mean'))} |"
+            )
+    lines.append("")
+    return lines
+
+
+def _g(x: float | None) -> str:
+    return "n/a" if x is None or not math.isfinite(x) else f"{x:.6g}"

@@ -1,0 +1,118 @@
+"""`graphnav compare --variants`: named back-end + override variants and the ablation."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from graphnav import config as config_mod
+from graphnav.errors import UserError
+from graphnav.evaluation.variants import load_variants
+from tests.conftest import CONFIGS
+
+VARIANTS = """
+reference = "ekf"
+
+[[variants]]
+name = "ekf"
+backend = "ekf"
+note = "the paper's EKF"
+
+[[variants]]
+name = "ekf_again"
+backend = "ekf"
+
+[[variants]]
+name = "ekf_stiff"
+backend = "ekf"
+[variants.set]
+"estimator.ekf.q_v" = 5.0
+"""
+
+
+@pytest.fixture(scope="module")
+def ablation_out(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("variants")
+    spec = tmp / "variants.toml"
+    spec.write_text(VARIANTS)
+    out = tmp / "out"
+    cmd = [
+        sys.executable,
+        "-m",
+        "graphnav.cli",
+        "compare",
+        str(CONFIGS / "paper_known_depth.toml"),
+        "--variants",
+        str(spec),
+        "--runs",
+        "2",
+        "--jobs",
+        "2",
+        "--out",
+        str(out),
+        "--quiet",
+        "--set",
+        'vision.mode="ideal"',
+        "--set",
+        "run.closed_loop_max_s=4.0",
+    ]
+    env = {**os.environ, "RERUN_TELEMETRY_ENABLED": "false"}
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return out
+
+
+def test_each_variant_has_its_folder_and_its_overrides(ablation_out):
+    for label in ("ekf", "ekf_again", "ekf_stiff"):
+        for seed in (0, 1):
+            assert (ablation_out / "runs" / label / str(seed) / "metrics.json").exists()
+    meta = json.loads((ablation_out / "runs" / "ekf_stiff" / "0" / "meta.json").read_text())
+    assert meta["config"]["estimator"]["ekf"]["q_v"] == 5.0
+    meta = json.loads((ablation_out / "runs" / "ekf" / "0" / "meta.json").read_text())
+    assert meta["config"]["estimator"]["ekf"]["q_v"] != 5.0
+
+
+def test_ablation_pairs_by_seed(ablation_out):
+    summary = json.loads((ablation_out / "summary.json").read_text())
+    rows = {r["label"]: r for r in summary["ablation"]["variants"]}
+    assert summary["ablation"]["reference"] == "ekf"
+    assert "paired_rms_l2_m" not in rows["ekf"]
+    # The same back-end and config on the same seeds: identical runs, zero difference.
+    same = rows["ekf_again"]["paired_rms_l2_m"]
+    assert same["n"] == 2 and same["mean"] == 0.0 and same["a_lower"] == 0
+    assert rows["ekf_again"]["rms_l2_ratio_to_reference"] == 1.0
+    # A different process noise changes the estimate on every seed.
+    stiff = rows["ekf_stiff"]["paired_rms_l2_m"]
+    assert stiff["n"] == 2 and stiff["mean"] != 0.0
+    report = (ablation_out / "report.md").read_text()
+    assert "## Ablation" in report
+    assert "`estimator.ekf.q_v=5.0`" in report
+    assert "the paper's EKF" in report
+
+
+_A = '[[variants]]\nname = "a"\nbackend = "ekf"\n'
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ('[[variants]]\nname = "a"\nbackend = "nope"\n', "backend 'nope' unknown"),
+        ('[[variants]]\nname = "a b"\nbackend = "ekf"\n', "name must be"),
+        (_A + '[variants.set]\n"estimator.ekf.nokey" = 1\n', "variant 'a': estimator.ekf.nokey"),
+        (_A + _A, "defined twice"),
+        ('reference = "z"\n[[variants]]\nname = "a"\nbackend = "ekf"\n', "reference 'z'"),
+        ("", "at least one [[variants]]"),
+    ],
+)
+def test_bad_variants_file_is_one_line_naming_the_fault(tmp_path, body, message):
+    path = tmp_path / "v.toml"
+    path.write_text(body)
+    base = config_mod.load(CONFIGS / "default.toml")
+    with pytest.raises(UserError) as err:
+        load_variants(path, base)
+    assert str(path) in str(err.value) and message in str(err.value)
+    assert "\n" not in str(err.value)
