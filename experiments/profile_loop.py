@@ -79,7 +79,16 @@ def install(timer: StageTimer) -> None:
     from graphnav.sim.camera import CeilingCamera
     from graphnav.sim.world import World
 
-    _patch(CeilingCamera, "render", timer, "render")
+    _patch(CeilingCamera, "render", timer, "render: optics blur, AE, emitters, other")
+    # render by source (exclusive: "render: ..." rows add up to the render)
+    _patch(CeilingCamera, "_render_frame", timer, "render: maps, blur length, compositing")
+    _patch(CeilingCamera, "_render_base", timer, "render: base plane (x sub-exposures)")
+    _patch(CeilingCamera, "_render_homography", timer, "render: base plane (x sub-exposures)")
+    _patch(CeilingCamera, "_motion_blur", timer, "render: motion blur (sub-exposures)")
+    _patch(CeilingCamera, "_paint_relief", timer, "render: relief patches")
+    _patch(CeilingCamera, "_photometry", timer, "render: photometry (vignetting, flicker)")
+    _patch(CeilingCamera, "_add_noise", timer, "render: pixel noise")
+    _patch(CeilingCamera, "_row_poses", timer, "render: pose history look-ups")
     _patch(World, "__init__", timer, "setup (world, camera + texture)")
     _patch(CeilingCamera, "__init__", timer, "setup (world, camera + texture)")
     _patch(World, "advance", timer, "sim (world, sensors)")
@@ -111,8 +120,8 @@ def install(timer: StageTimer) -> None:
 
     orig_build = pl.build_estimator
 
-    def build(cfg):
-        est = orig_build(cfg)
+    def build(*a, **k):
+        est = orig_build(*a, **k)
         for m in ("feed", "feed_many", "estimate"):
             if hasattr(est, m):
                 setattr(est, m, timer.wrap("estimator", getattr(est, m)))

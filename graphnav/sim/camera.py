@@ -418,17 +418,21 @@ class CeilingCamera:
         h = int(math.ceil(ab[1].max())) + 3 - b0
         crop = self._crop(a0, b0, w, h, self._sample_tex, self._sample_padded)
         G_crop = G @ np.array([[1.0, 0.0, a0], [0.0, 1.0, b0], [0.0, 0.0, 1.0]])
+        # Every pixel samples inside the crop (its 2-3 texel margin holds the bilinear
+        # neighbours), so the border mode never acts: BORDER_CONSTANT gives the same image
+        # as BORDER_REPLICATE and takes OpenCV's vectorised warp (3-4x faster here,
+        # experiments/bench_render.py).
         if abs(G_crop[2, 0]) < 1e-12 and abs(G_crop[2, 1]) < 1e-12:
             img = cv2.warpAffine(
                 crop,
                 G_crop[:2] / G_crop[2, 2],
                 self._size_ss,
                 flags=cv2.INTER_LINEAR,
-                borderMode=cv2.BORDER_REPLICATE,
+                borderMode=cv2.BORDER_CONSTANT,
             )
         else:  # a tilted camera: general homography
             img = cv2.warpPerspective(
-                crop, G_crop, self._size_ss, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+                crop, G_crop, self._size_ss, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT
             )
         return img
 
@@ -471,7 +475,9 @@ class CeilingCamera:
         crop = self._crop(a0, b0, cw, ch, self._sample_tex, self._sample_padded)
         ab -= np.array([a0, b0], dtype=float)
         dense = upsample_block(ab, self._grid.g, 0, w, 0, h)
-        return cv2.remap(crop, dense, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        # the dense map interpolates the nodes, so it stays inside their box and the crop
+        # (border mode never acts, as in _render_homography)
+        return cv2.remap(crop, dense, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
 
     def _paint_relief(
         self, img: np.ndarray, rays_M: np.ndarray, th: np.ndarray, cx: np.ndarray,
