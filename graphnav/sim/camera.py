@@ -93,6 +93,7 @@ from graphnav.sim.photometry import AutoExposure, apply_gain, flicker_gain, vign
 from graphnav.sim.relief import EMITTER_MIN_GREY, PatchSurface, build_surfaces, random_patches
 from graphnav.sim.render_maps import make_grid, plane_points, upsample_block
 from graphnav.sim.streams import stream_rng
+from graphnav.sim.texture_cache import cached_array
 from graphnav.sim.tilt import camera_tilt_rotation
 
 R_ROBOT_CAMERA = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
@@ -276,7 +277,14 @@ class CeilingCamera:
         margin = max(margin, int(math.ceil(2.0 * r_max * ratio * 1.05)) + 16)
         self._margin = margin
         self._r_max = r_max
-        self._tex_padded = self._pad(tex)
+        # derived copies of the texture, shared by every camera of this process when the
+        # texture is a cached one (graphnav.sim.texture_cache; read-only)
+        ckey = self.ceiling.cache_key
+
+        def derived(tag: tuple, build: Callable[[], np.ndarray]) -> np.ndarray:
+            return build() if ckey is None else cached_array((ckey, *tag), build)
+
+        self._tex_padded = derived(("pad", margin), lambda: self._pad(tex))
         self._sample_tex = tex
         self._sample_padded = self._tex_padded
         self._surface_tex = [ps.layers for ps in self._surfaces]
@@ -289,8 +297,10 @@ class CeilingCamera:
         if self._prefilter:
             f_px = 0.5 * (cam.fx_px + cam.fy_px)
             sig = prefilter_sigma_texels(self.ceiling.d_star_m, f_px, s)
-            self._sample_tex = prefilter_texture(tex, sig)
-            self._sample_padded = self._pad(self._sample_tex)
+            self._sample_tex = derived(("prefilter", sig), lambda: prefilter_texture(tex, sig))
+            self._sample_padded = derived(
+                ("prefilter+pad", sig, margin), lambda: self._pad(self._sample_tex)
+            )
             self._surface_tex = []
             for ps in self._surfaces:
                 layers = ps.layers.copy()

@@ -102,6 +102,9 @@ class Ceiling:
     texture: np.ndarray
     metres_per_texel: float
     d_star_m: float
+    # key of the texture in graphnav.sim.texture_cache (None: not cached, e.g. a texture
+    # passed in by a test); arrays derived from the texture are cached under it too
+    cache_key: tuple | None = None
 
     @property
     def centre_texel(self) -> tuple[float, float]:
@@ -161,14 +164,41 @@ def make_ceiling(
             raise ValueError('world.texture_image: required when world.texture = "image"')
         path = resolve_path(Config(base_dir=base_dir), world.texture_image)
         tex = load_texture_image(str(path))
-    elif world.texture == "tiles":
-        from graphnav.sim.tiles import tiles_texture
-
-        tex = tiles_texture(
-            world.texture_size_m, world.metres_per_texel, world.tile_size_m, world.texture_seed
-        )
     else:
-        n = int(round(world.texture_size_m / world.metres_per_texel))
-        tex = procedural_texture(n, world.metres_per_texel, world.texture_seed)
+        tex, key = _built_texture(world)
+        return Ceiling(texture=tex, metres_per_texel=world.metres_per_texel,
+                       d_star_m=world.d_star_m, cache_key=key)  # fmt: skip
     paint_patches(tex, world.textureless_patches, world.metres_per_texel)
     return Ceiling(texture=tex, metres_per_texel=world.metres_per_texel, d_star_m=world.d_star_m)
+
+
+def _built_texture(world: WorldParams) -> tuple[np.ndarray, tuple]:
+    """The "tiles" or "procedural" texture of [world] (textureless patches painted), from
+    graphnav.sim.texture_cache (read-only); and its cache key."""
+    from graphnav.sim.texture_cache import cached_texture
+
+    patches = tuple(
+        (p.x_min_m, p.y_min_m, p.x_max_m, p.y_max_m) for p in world.textureless_patches
+    )
+    if world.texture == "tiles":
+        key = ("tiles", world.texture_size_m, world.metres_per_texel, world.tile_size_m,
+               world.texture_seed, patches)  # fmt: skip
+    else:
+        key = ("procedural", int(round(world.texture_size_m / world.metres_per_texel)),
+               world.metres_per_texel, world.texture_seed, patches)  # fmt: skip
+
+    def build() -> np.ndarray:
+        if world.texture == "tiles":
+            from graphnav.sim.tiles import tiles_texture
+
+            tex = tiles_texture(
+                world.texture_size_m, world.metres_per_texel, world.tile_size_m,
+                world.texture_seed,
+            )  # fmt: skip
+        else:
+            n = int(round(world.texture_size_m / world.metres_per_texel))
+            tex = procedural_texture(n, world.metres_per_texel, world.texture_seed)
+        paint_patches(tex, world.textureless_patches, world.metres_per_texel)
+        return tex
+
+    return cached_texture(key, build), key

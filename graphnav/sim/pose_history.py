@@ -23,8 +23,12 @@ class PoseHistory:
     def __init__(self, keep_s: float) -> None:
         self.keep_s = float(keep_s)
         self._buf: deque[tuple[float, float, float, float]] = deque()
+        # (t, x, y, unwrapped theta) arrays of the buffer, built at the first look-up
+        # after a change (a frame's renderer looks up 3-5 times between two appends)
+        self._arrays: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def append(self, t_s: float, x_m: float, y_m: float, theta_rad: float) -> None:
+        self._arrays = None
         buf = self._buf
         if buf and t_s <= buf[-1][0]:
             buf.pop()  # same instant (a zero-length piece): keep the newest pose
@@ -34,11 +38,12 @@ class PoseHistory:
 
     def pose_at(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(x, y, theta) arrays at the times ``t_s`` (clamped to the kept interval)."""
-        arr = np.array(self._buf)
         t = np.asarray(t_s, dtype=float)
-        if len(arr) == 1:
-            return (np.full(t.shape, arr[0, 1]), np.full(t.shape, arr[0, 2]),
-                    np.full(t.shape, arr[0, 3]))  # fmt: skip
-        th = np.unwrap(arr[:, 3])
-        return (np.interp(t, arr[:, 0], arr[:, 1]), np.interp(t, arr[:, 0], arr[:, 2]),
-                np.interp(t, arr[:, 0], th))  # fmt: skip
+        if len(self._buf) == 1:
+            _, x, y, th = self._buf[0]
+            return np.full(t.shape, x), np.full(t.shape, y), np.full(t.shape, th)
+        if self._arrays is None:
+            arr = np.array(self._buf)
+            self._arrays = (arr[:, 0], arr[:, 1], arr[:, 2], np.unwrap(arr[:, 3]))
+        ts, xs, ys, ths = self._arrays
+        return np.interp(t, ts, xs), np.interp(t, ts, ys), np.interp(t, ts, ths)
