@@ -177,9 +177,7 @@ def _built_texture(world: WorldParams) -> tuple[np.ndarray, tuple]:
     graphnav.sim.texture_cache (read-only); and its cache key."""
     from graphnav.sim.texture_cache import cached_texture
 
-    patches = tuple(
-        (p.x_min_m, p.y_min_m, p.x_max_m, p.y_max_m) for p in world.textureless_patches
-    )
+    patches = tuple((p.x_min_m, p.y_min_m, p.x_max_m, p.y_max_m) for p in world.textureless_patches)
     if world.texture == "tiles":
         key = ("tiles", world.texture_size_m, world.metres_per_texel, world.tile_size_m,
                world.texture_seed, patches)  # fmt: skip
