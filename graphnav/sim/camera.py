@@ -287,7 +287,8 @@ class CeilingCamera:
         self._tex_padded = derived(("pad", margin), lambda: self._pad(tex))
         self._sample_tex = tex
         self._sample_padded = self._tex_padded
-        self._surface_tex = [ps.layers for ps in self._surfaces]
+        # grey of each patch surface, sampled with one bilinear remap per patch in view
+        self._surface_tex = [np.ascontiguousarray(ps.layers[..., 0]) for ps in self._surfaces]
         self._surface_params = np.array(
             [[ps.depth_m, ps.origin_x_m, ps.origin_y_m, *ps.bounds_texels] for ps in self._surfaces]
         ).reshape(-1, 7)
@@ -303,10 +304,8 @@ class CeilingCamera:
             )
             self._surface_tex = []
             for ps in self._surfaces:
-                layers = ps.layers.copy()
                 sig = prefilter_sigma_texels(ps.depth_m, f_px, s)
-                layers[..., 0] = prefilter_texture(ps.layers[..., 0], sig, wrap=False)
-                self._surface_tex.append(layers)
+                self._surface_tex.append(prefilter_texture(ps.layers[..., 0], sig, wrap=False))
         w, h = self._size_ss
         self._corners_ss = np.array(
             [[-0.5, -0.5, 1.0], [w - 0.5, -0.5, 1.0], [w - 0.5, h - 0.5, 1.0], [-0.5, h - 0.5, 1.0]]
@@ -548,16 +547,23 @@ class CeilingCamera:
             if x0 >= x1 or y0 >= y1:
                 continue
             dense = upsample_block(np.stack([a, b], axis=-1), g, x0, x1, y0, y1)
-            out = cv2.remap(tex, dense, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                            borderValue=0)  # fmt: skip
-            inside = out[..., 1] >= 128
-            np.copyto(img[y0:y1, x0:x1], out[..., 0], where=inside)
-            if light is not None:  # a nearer patch hides the emitters behind it
-                light[y0:y1, x0:x1] &= ~inside
-            if ps.saturates:
-                if light is None:
-                    light = np.zeros((h, w), bool)
-                light[y0:y1, x0:x1] |= inside & (out[..., 0] >= EMITTER_MIN_GREY)
+            grey = cv2.remap(tex, dense, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+            # the pixel shows the patch where its (upsampled) ray meets the rectangle:
+            # the geometric test on the map itself (exact to the map's float32 and
+            # upsampling error; the bilinear coverage alpha >= 0.5 of the layers, used
+            # before, placed the edges within ~1/4 texel of this)
+            a_lo, a_hi, b_lo, b_hi = ps.bounds_texels
+            inside8 = cv2.inRange(dense, (a_lo, b_lo), (a_hi, b_hi))
+            roi = img[y0:y1, x0:x1]
+            cv2.copyTo(grey, inside8, roi)
+            if light is not None or ps.saturates:
+                inside = inside8 > 0
+                if light is not None:  # a nearer patch hides the emitters behind it
+                    light[y0:y1, x0:x1] &= ~inside
+                if ps.saturates:
+                    if light is None:
+                        light = np.zeros((h, w), bool)
+                    light[y0:y1, x0:x1] |= inside & (grey >= EMITTER_MIN_GREY)
         return light
 
     def _render_frame(
