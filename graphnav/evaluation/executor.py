@@ -3,11 +3,14 @@
 A task is one closed-loop run: (resolved config, back-end, seed) -> a run folder
 ``run_dir`` holding what ``graphnav run`` writes, plus ``metrics.json``.
 
-Local (``scheduler=None``, the default): each task runs in its own process
-(``multiprocessing`` "spawn" context), ``jobs`` at a time; a task that raises writes
-``error.txt`` (its traceback), a task whose process dies is reported with its exit
-code, and neither stops the others: outcomes are collected from whatever
-``metrics.json`` files exist.
+Local (``scheduler=None``, the default): ``jobs`` worker processes
+(``multiprocessing`` "spawn" context) run the tasks one at a time each and are reused
+from task to task (imports and the ceiling texture are paid once per worker, issue 16);
+a task that raises writes ``error.txt`` (its traceback), a task whose worker dies is
+reported with its exit code and the worker is replaced, and neither stops the others:
+outcomes are collected from whatever ``metrics.json`` files exist. A run depends only on
+its (config, back-end, seed): nothing a run leaves in its worker changes the next one
+(tests/evaluation/test_executor_reuse.py).
 
 Dask distributed (``scheduler="tcp://host:8786"``): the same tasks as futures on a
 cluster; see :func:`_run_on_dask`. This is the only module that imports dask.
@@ -19,6 +22,7 @@ Fault injection for tests: the environment variable ``GRAPHNAV_FAIL_SEEDS``
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import multiprocessing as mp
@@ -96,19 +100,6 @@ def _run_one(cfg: Config, backend: str, seed: int, out: Path, rerun: bool) -> fl
     return cpu_s
 
 
-def _worker(cfg: Config, backend: str, seed: int, run_dir: str, rerun: bool) -> None:
-    """Child-process entry: one closed-loop run; errors go to run_dir/error.txt."""
-    os.environ.setdefault("RERUN_TELEMETRY_ENABLED", "false")
-    os.environ.setdefault("MPLBACKEND", "Agg")
-    out = Path(run_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    try:
-        _run_one(cfg, backend, seed, out, rerun)
-    except BaseException:  # noqa: BLE001 - everything is reported through error.txt
-        (out / "error.txt").write_text(traceback.format_exc())
-        sys.exit(1)
-
-
 def collect_outcome(
     backend: str, seed: int, run_dir: Path, exitcode: int | None, wall_s: float, tag: str = ""
 ) -> RunOutcome:
@@ -179,6 +170,47 @@ def _finished(
         bar.write(line(out, len(outcomes), n_total))
 
 
+def _pool_worker(conn) -> None:
+    """Child-process entry of a reused local worker: runs the tasks sent on ``conn`` one
+    at a time, answers each with its exit code (0, or 1 after writing the traceback to
+    run_dir/error.txt), and returns on ``None``. Imports, the texture
+    (graphnav.sim.texture_cache) and other per-process set-up are paid once per worker,
+    not once per run. Ctrl-C (SIGINT to the process group) ends the worker quietly: the
+    parent reports the task and reaps the worker."""
+    os.environ.setdefault("RERUN_TELEMETRY_ENABLED", "false")
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    try:
+        while True:
+            try:
+                msg = conn.recv()
+            except EOFError:  # the parent went away
+                return
+            if msg is None:
+                return
+            cfg, backend, seed, run_dir, rerun = msg
+            out = Path(run_dir)
+            try:
+                out.mkdir(parents=True, exist_ok=True)
+                _run_one(cfg, backend, seed, out, rerun)
+            except BaseException as exc:  # noqa: BLE001 - reported through error.txt
+                (out / "error.txt").write_text(traceback.format_exc())
+                if not isinstance(exc, Exception):  # KeyboardInterrupt, SystemExit
+                    sys.exit(1)
+                conn.send(1)
+                continue
+            conn.send(0)
+    except KeyboardInterrupt:
+        sys.exit(1)
+
+
+@dataclasses.dataclass
+class _LocalWorker:
+    proc: object  # multiprocessing Process
+    conn: object  # parent end of its Pipe
+    task: RunTask | None = None
+    t0: float = 0.0
+
+
 def _run_local(
     tasks: Sequence[RunTask],
     jobs: int,
@@ -187,51 +219,78 @@ def _run_local(
     line: Callable[[RunOutcome, int, int], str] | None,
     on_outcome: Callable[[RunOutcome], None] | None,
 ) -> list[RunOutcome]:
+    """``jobs`` reused worker processes ("spawn"); a worker that dies mid-task (killed,
+    crashed) reports that task with its exit code and is replaced by a fresh one."""
     ctx = mp.get_context("spawn")
     queue = list(tasks)
-    running: dict = {}
+    workers: list[_LocalWorker] = []
     outcomes: list[RunOutcome] = []
     bar = Progress(len(queue), desc, enabled=progress, unit="runs")
     bar.set_counts(running=0, failed=0)
+
+    def start_worker() -> _LocalWorker:
+        parent, child = ctx.Pipe()
+        proc = ctx.Process(target=_pool_worker, args=(child,))
+        proc.start()
+        child.close()
+        return _LocalWorker(proc, parent)
+
+    def finish(wk: _LocalWorker, exitcode: int | None) -> None:
+        task = wk.task
+        wk.task = None
+        out = collect_outcome(
+            task.backend, task.seed, Path(task.run_dir), exitcode,
+            time.perf_counter() - wk.t0, task.tag,
+        )  # fmt: skip
+        out.worker = f"local pid {wk.proc.pid}"
+        bar.set_counts(running=sum(w.task is not None for w in workers))
+        _finished(out, outcomes, bar, len(tasks), line, on_outcome)
+
     try:
-        while queue or running:
-            while queue and len(running) < max(1, jobs):
-                task = queue.pop(0)
-                run_dir = Path(task.run_dir)
-                for stale in ("metrics.json", "error.txt", "task_cpu_s.txt"):
-                    (run_dir / stale).unlink(missing_ok=True)
-                proc = ctx.Process(
-                    target=_worker,
-                    args=(task.cfg, task.backend, task.seed, str(run_dir), task.rerun),
-                )
-                proc.start()
-                running[proc] = (task, time.perf_counter())
-                bar.set_counts(running=len(running))
+        while queue or any(w.task is not None for w in workers):
+            for wk in workers:
+                if wk.task is None and queue:
+                    task = queue.pop(0)
+                    run_dir = Path(task.run_dir)
+                    for stale in ("metrics.json", "error.txt", "task_cpu_s.txt"):
+                        (run_dir / stale).unlink(missing_ok=True)
+                    wk.task, wk.t0 = task, time.perf_counter()
+                    wk.conn.send((task.cfg, task.backend, task.seed, str(run_dir), task.rerun))
+            while queue and len(workers) < min(max(1, jobs), len(tasks)):
+                workers.append(start_worker())
+            bar.set_counts(running=sum(w.task is not None for w in workers))
             time.sleep(0.05)
-            for proc in [p for p in running if not p.is_alive()]:
-                task, t0 = running.pop(proc)
-                proc.join()
-                out = collect_outcome(
-                    task.backend,
-                    task.seed,
-                    Path(task.run_dir),
-                    proc.exitcode,
-                    time.perf_counter() - t0,
-                    task.tag,
-                )
-                out.worker = f"local pid {proc.pid}"
-                bar.set_counts(running=len(running))
-                _finished(out, outcomes, bar, len(tasks), line, on_outcome)
+            for wk in list(workers):
+                if wk.task is None:
+                    continue
+                if wk.conn.poll():
+                    try:
+                        code = wk.conn.recv()
+                    except EOFError:  # died while answering
+                        code = None
+                    if code is not None:
+                        finish(wk, code)
+                        continue
+                if not wk.proc.is_alive():
+                    wk.proc.join()
+                    finish(wk, wk.proc.exitcode)
+                    workers.remove(wk)
+                    wk.conn.close()
     finally:
-        # Interrupted (Ctrl-C) or failed: stop the running tasks and reap them, so that
+        # Done, interrupted (Ctrl-C) or failed: stop the workers and reap them, so that
         # no process outlives the experiment.
-        for proc in running:
-            proc.terminate()
-        for proc in running:
-            proc.join(timeout=10)
-            if proc.is_alive():
-                proc.kill()
-                proc.join()
+        for wk in workers:
+            if wk.task is None and wk.proc.is_alive():
+                with contextlib.suppress(BrokenPipeError, OSError):
+                    wk.conn.send(None)
+            else:
+                wk.proc.terminate()
+        for wk in workers:
+            wk.proc.join(timeout=10)
+            if wk.proc.is_alive():
+                wk.proc.kill()
+                wk.proc.join()
+            wk.conn.close()
         bar.close()
     return outcomes
 
