@@ -6,6 +6,12 @@ in tests, except the table's structure):
 * **render**: frames/s of the sim's ceiling camera on a short arc at the camera rate;
   floor: one ``cv2.warpPerspective`` of a 640x480-class image (the least a rendered
   frame can cost).
+* **render, realistic lab**: the same on the [world] and [sensors.camera] of
+  experiments/configs/lab_realistic.toml (every issue-12 source on: distortion, mount,
+  relief, photometry, motion blur, rolling shutter; issue 12 item 5 asks >= 150
+  frames/s); floor: one ``cv2.remap`` of 640x480 (the map path's least cost per frame).
+  Both renders draw the frames at the camera rate along the arc with its pose history,
+  so rolling shutter and motion blur are rendered as in a run.
 * **front-end**: frames/s of ``vision.frontend.Frontend`` on those frames; floor: the
   least work of its algorithm per frame: one warpPerspective, one level-0 KLT of
   ``max_features`` points with its window, one RANSAC homography of those points.
@@ -62,32 +68,62 @@ class Floors:
     ransac_s: float
     ekf_update_s: float
     smoother_update_s: float
+    remap_s: float = math.nan
 
     @property
     def frontend_s(self) -> float:
         return self.warp_s + self.klt_s + self.ransac_s
 
 
+_ARC_V_MPS, _ARC_OMEGA_RADPS = 0.15, 0.1
+
+
+def _arc_pose_at(t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x, y, theta) arrays of a 0.15 m/s, 0.1 rad/s arc at times ``t_s`` (a pose history)."""
+    t = np.asarray(t_s, dtype=float)
+    v, om = _ARC_V_MPS, _ARC_OMEGA_RADPS
+    return v / om * np.sin(om * t), v / om * (1 - np.cos(om * t)), om * t
+
+
 def _drive_poses(n: int, rate_hz: float) -> np.ndarray:
-    """(n, 3) x, y, theta of a 0.15 m/s, 0.1 rad/s arc sampled at ``rate_hz``."""
-    t = np.arange(n) / rate_hz
-    v, om = 0.15, 0.1
-    return np.column_stack([v / om * np.sin(om * t), v / om * (1 - np.cos(om * t)), om * t])
+    """(n, 3) x, y, theta of the arc sampled at ``rate_hz``."""
+    return np.column_stack(_arc_pose_at(np.arange(n) / rate_hz))
 
 
 def render_frames(cfg: Config, n: int) -> tuple[np.ndarray, list[np.ndarray], float]:
-    """K, ``n`` rendered frames along an arc, and the render CPU seconds per frame."""
+    """K, ``n`` rendered frames along an arc, and the render CPU seconds per frame.
+
+    Frame i is stamped t_i = 1 s + i / rate and rendered with the arc as its pose
+    history (rolling shutter and exposure are rendered when configured).
+    """
     from graphnav.sim.streams import stream_rng
     from graphnav.sim.world import World
 
     cam = World(cfg, cfg.run.seed).camera
     rng = stream_rng(cfg.run.seed, "bench.render")
-    poses = _drive_poses(n, cfg.sensors.camera.rate_hz)
+    rate = cfg.sensors.camera.rate_hz
+    t = 1.0 + np.arange(n) / rate
+    poses = np.column_stack(_arc_pose_at(t))
+    pose_at = _arc_pose_at if cam.needs_pose_history else None
     frames = []
     c0 = time.thread_time()
-    for x, y, th in poses:
-        frames.append(cam.render(float(x), float(y), float(th), rng))
+    for t_s, (x, y, th) in zip(t.tolist(), poses, strict=True):
+        frames.append(cam.render(float(x), float(y), float(th), rng, t_s=t_s, pose_at=pose_at))
     return np.asarray(cam.K), frames, (time.thread_time() - c0) / max(n, 1)
+
+
+def realistic_render_s(cfg: Config, n: int) -> float:
+    """Render CPU seconds per frame with experiments/configs/lab_realistic.toml's [world]
+    and [sensors.camera] (every issue-12 source), on this config's run seed."""
+    import dataclasses
+
+    from graphnav import config as config_mod
+
+    path = Path(__file__).resolve().parents[2] / "experiments" / "configs" / "lab_realistic.toml"
+    real = config_mod.load(path)
+    sensors = dataclasses.replace(cfg.sensors, camera=real.sensors.camera)
+    cfg_r = dataclasses.replace(cfg, world=real.world, sensors=sensors)
+    return render_frames(cfg_r, n)[2]
 
 
 def frontend_cpu_per_frame_s(cfg: Config, K: np.ndarray, frames: list[np.ndarray]) -> float:
@@ -116,6 +152,11 @@ def measure_floors(cfg: Config, frame: np.ndarray, K: np.ndarray) -> Floors:
     c, sn = math.cos(th), math.sin(th)
     G = K @ np.array([[c, -sn, 2.0 / K[0, 0]], [sn, c, 0.0], [0.0, 0.0, 1.0]]) @ np.linalg.inv(K)
     warp_s = cpu_per_call_s(lambda: cv2.warpPerspective(frame, G, (w, h)), 50)
+    xy = cv2.perspectiveTransform(
+        np.stack(np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32)),
+                 axis=-1).reshape(-1, 1, 2), np.linalg.inv(G),
+    ).reshape(h, w, 2)  # fmt: skip
+    remap_s = cpu_per_call_s(lambda: cv2.remap(frame, xy, None, cv2.INTER_LINEAR), 50)
     vp = cfg.vision
     m = vp.inner_roi_margin_px
     roi = frame[m : h - m, m : w - m]
@@ -136,7 +177,9 @@ def measure_floors(cfg: Config, frame: np.ndarray, K: np.ndarray) -> Floors:
         )
     else:
         ransac_s = float("nan")
-    return Floors(warp_s, klt_s, ransac_s, ekf_update_floor_s(), smoother_update_floor_s(cfg))
+    return Floors(
+        warp_s, klt_s, ransac_s, ekf_update_floor_s(), smoother_update_floor_s(cfg), remap_s
+    )
 
 
 def ekf_update_floor_s() -> float:
@@ -231,6 +274,7 @@ def run_bench(cfg: Config, *, duration_s: float, backends: list[str]) -> str:
     cam = cfg.sensors.camera
     n_frames = int(min(300, max(10, round(duration_s * cam.rate_hz))))
     K, frames, render_s = render_frames(cfg, n_frames)
+    render_real_s = realistic_render_s(cfg, n_frames)
     frontend_s = frontend_cpu_per_frame_s(cfg, K, frames) if cfg.vision.mode == "real" else math.nan
     floors = measure_floors(cfg, frames[len(frames) // 2], K)
 
@@ -254,6 +298,11 @@ def run_bench(cfg: Config, *, duration_s: float, backends: list[str]) -> str:
     lines.append(
         f"{'render [frames/s]':<34}{_fmt(1.0 / render_s):>14}{_fmt(1.0 / floors.warp_s):>14}"
         f"  one warpPerspective {cam.width_px}x{cam.height_px}"
+    )
+    lines.append(
+        f"{'render, realistic lab [frames/s]':<34}{_fmt(1.0 / render_real_s):>14}"
+        f"{_fmt(1.0 / floors.remap_s):>14}  one remap {cam.width_px}x{cam.height_px}"
+        f" (lab_realistic.toml: every source)"
     )
     lines.append(
         f"{'front-end [frames/s]':<34}{_fmt(1.0 / frontend_s):>14}"
@@ -293,7 +342,8 @@ def run_bench(cfg: Config, *, duration_s: float, backends: list[str]) -> str:
         )
     lines += [
         "",
-        f"floors [us]: warpPerspective {1e6 * floors.warp_s:.0f}, KLT {1e6 * floors.klt_s:.0f}, "
+        f"floors [us]: warpPerspective {1e6 * floors.warp_s:.0f}, remap "
+        f"{1e6 * floors.remap_s:.0f}, KLT {1e6 * floors.klt_s:.0f}, "
         f"RANSAC {1e6 * floors.ransac_s:.0f}, EKF predict+update "
         f"{1e6 * floors.ekf_update_s:.1f}, GTSAM fixed-lag update "
         f"{1e6 * floors.smoother_update_s:.0f}",

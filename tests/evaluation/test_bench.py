@@ -16,7 +16,7 @@ def test_bench_table_has_every_stage_and_backend():
     )
     text = run_bench(cfg, duration_s=1.0, backends=["ekf", "smoother"])
     lines = text.splitlines()
-    for stage in ("render [frames/s]", "front-end [frames/s]"):
+    for stage in ("render [frames/s]", "render, realistic lab [frames/s]", "front-end [frames/s]"):
         row = next(ln for ln in lines if ln.startswith(stage))
         measured, floor = (float(v) for v in row[len(stage) :].split()[:2])
         assert measured > 0 and floor > 0

@@ -34,11 +34,13 @@ def _alive(pid: int) -> bool:
 def test_ctrl_c_stops_compare_cleanly_with_a_partial_report(tmp_path):
     out = tmp_path / "cmp"
     env = dict(os.environ, PYTHONPATH=str(REPO), RERUN_TELEMETRY_ENABLED="false")
-    # One job: seed 0 finishes, then seed 1 starts and is interrupted.
+    # One job: seed 0 finishes, then seed 1 starts and is interrupted. The worker is
+    # reused (graphnav.evaluation.executor), so seed 1 starts at once: its run is long
+    # enough (20 s simulated) that the interrupt reaches it mid-run, not the final report.
     proc = subprocess.Popen(
         [sys.executable, "-m", "graphnav.cli", "compare", str(CONFIGS / "default.toml"),
          "--out", str(out), "--runs", "2", "--jobs", "1", "--backends", "ekf", "--quiet",
-         "--set", 'vision.mode="ideal"', "--set", "run.closed_loop_max_s=3"],
+         "--set", 'vision.mode="ideal"', "--set", "run.closed_loop_max_s=20"],
         env=env, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         start_new_session=True,
     )  # fmt: skip
