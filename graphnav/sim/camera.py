@@ -427,21 +427,17 @@ class CeilingCamera:
         h = int(math.ceil(ab[1].max())) + 3 - b0
         crop = self._crop(a0, b0, w, h, self._sample_tex, self._sample_padded)
         G_crop = G @ np.array([[1.0, 0.0, a0], [0.0, 1.0, b0], [0.0, 0.0, 1.0]])
-        # Every pixel samples inside the crop (its 2-3 texel margin holds the bilinear
-        # neighbours), so the border mode never acts: BORDER_CONSTANT gives the same image
-        # as BORDER_REPLICATE and takes OpenCV's vectorised warp (3-4x faster here,
-        # experiments/bench_render.py).
         if abs(G_crop[2, 0]) < 1e-12 and abs(G_crop[2, 1]) < 1e-12:
             img = cv2.warpAffine(
                 crop,
                 G_crop[:2] / G_crop[2, 2],
                 self._size_ss,
                 flags=cv2.INTER_LINEAR,
-                borderMode=cv2.BORDER_CONSTANT,
+                borderMode=cv2.BORDER_REPLICATE,
             )
         else:  # a tilted camera: general homography
             img = cv2.warpPerspective(
-                crop, G_crop, self._size_ss, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT
+                crop, G_crop, self._size_ss, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
             )
         return img
 
@@ -484,9 +480,7 @@ class CeilingCamera:
         crop = self._crop(a0, b0, cw, ch, self._sample_tex, self._sample_padded)
         ab -= np.array([a0, b0], dtype=float)
         dense = upsample_block(ab, self._grid.g, 0, w, 0, h)
-        # the dense map interpolates the nodes, so it stays inside their box and the crop
-        # (border mode never acts, as in _render_homography)
-        return cv2.remap(crop, dense, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+        return cv2.remap(crop, dense, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
     def _paint_relief(
         self, img: np.ndarray, rays_M: np.ndarray, th: np.ndarray, cx: np.ndarray,
@@ -727,7 +721,13 @@ class CeilingCamera:
             # Drawn once, from the first Generator passed (the world's camera stream).
             bank = rng.standard_normal((2 * h, 2 * w), dtype=np.float32) * np.float32(std)
             self._noise_bank = np.rint(bank).astype(np.int16)
+            # its positive and negative parts as uint8 (never both non-zero at a pixel)
+            self._noise_pos = np.clip(self._noise_bank, 0, 255).astype(np.uint8)
+            self._noise_neg = np.clip(-self._noise_bank, 0, 255).astype(np.uint8)
         i = int(rng.integers(0, h + 1))
         j = int(rng.integers(0, w + 1))
-        # saturate(img + noise) in one pass (= clip to [0, 255] of the int16 sum)
-        return cv2.add(img, self._noise_bank[i : i + h, j : j + w], dtype=cv2.CV_8U)
+        # saturate(img + noise) = saturate(saturate(img + pos) - neg) bit for bit, since a
+        # pixel has pos = 0 or neg = 0 (and |noise| >= 255 saturates either way): two
+        # uint8 SIMD passes, ~8x faster than the uint8 + int16 add of before (issue 16)
+        out = cv2.add(img, self._noise_pos[i : i + h, j : j + w])
+        return cv2.subtract(out, self._noise_neg[i : i + h, j : j + w], dst=out)
