@@ -6,7 +6,14 @@ timers are EXCLUSIVE: a stage's time excludes any timed stage called inside it (
 render is timed inside ``World.advance``, tracking inside ``Frontend.process``, ...),
 so the rows add up to the loop's total; "python overhead" is the loop's time outside
 every timed stage (the pipeline's own bookkeeping, sample objects, tqdm, dispatch).
-Figures are per camera frame (the loop runs at the camera rate, 30 Hz):
+The render is broken down by source ("render: ..." rows, exclusive like the rest): the
+base plane (one warp per frame on the ideal lab; one remap per motion-blur
+sub-exposure with distortion / rolling shutter), the relief patches, the map set-up and
+blur-length estimate, the pose-history look-ups of rolling shutter and blur,
+photometry (vignetting, flicker), pixel noise, and the rest of ``render`` (optics blur,
+auto-exposure, emitter saturation). Figures are per camera frame (the loop runs at the
+camera rate, 30 Hz); the CPU column is thread CPU time, the figure to quote on a shared
+machine:
 
     .venv/bin/python experiments/profile_loop.py experiments/configs/default.toml \
         [--backend ekf|smoother] [--duration 30] [--set KEY=VALUE ...] [--cprofile N]
