@@ -600,6 +600,7 @@ class CeilingCamera:
         else:
             offsets = [-e * (j + 0.5) / n for j in range(n)]
         acc = None
+        subs: list[np.ndarray] = []
         for tau in offsets:
             th, cx, cy = self._row_poses(pose_at, pose, t_rows + tau)
             plain = None
@@ -609,11 +610,18 @@ class CeilingCamera:
                 )  # fmt: skip
                 plain = (xs, ys, ts, R_tilt)
             img = self._render_base(rays_M, th, cx, cy, plain)
-            if acc is None:
+            if len(offsets) == 2:
+                subs.append(img)
+            elif acc is None:
                 acc = img if len(offsets) == 1 else img.astype(np.uint16)
             else:
                 cv2.add(acc, img, dst=acc, dtype=cv2.CV_16U)
-        if len(offsets) > 1:  # the mean of the sub-exposures, rounded
+        if len(offsets) == 2:
+            # the rounded mean of two: addWeighted(0.5, 0.5) equals the uint16 sum scaled by
+            # 1/2 and rounded below for every pair of grey levels (checked on all 65536),
+            # ~5x faster than the mixed-type add (issue 16)
+            acc = cv2.addWeighted(subs[0], 0.5, subs[1], 0.5, 0.0)
+        elif len(offsets) > 1:  # the mean of the sub-exposures, rounded
             acc = cv2.convertScaleAbs(acc, alpha=1.0 / len(offsets))
         light = None
         if self._surfaces:

@@ -288,3 +288,15 @@ def test_static_camera_exposure_changes_nothing() -> None:
     np.testing.assert_array_equal(
         a.render_clean(0.3, -0.2, 0.5), b.render_clean(0.3, -0.2, 0.5, t_s=2.0, pose_at=still)
     )
+
+
+def test_two_sub_exposure_mean_equals_the_uint16_mean_for_every_grey_pair() -> None:
+    # the renderer averages two sub-exposures with addWeighted (graphnav.sim.camera):
+    # it must equal round((a + b) / 2) as the uint16 accumulation rounds it, bit for bit
+    a, b = np.meshgrid(np.arange(256, dtype=np.uint8), np.arange(256, dtype=np.uint8))
+    a, b = np.ascontiguousarray(a), np.ascontiguousarray(b)
+    acc = a.astype(np.uint16)
+    cv2.add(acc, b, dst=acc, dtype=cv2.CV_16U)
+    np.testing.assert_array_equal(
+        cv2.addWeighted(a, 0.5, b, 0.5, 0.0), cv2.convertScaleAbs(acc, alpha=0.5)
+    )
