@@ -178,10 +178,14 @@ def build_surfaces(
 
     Each surface's ``layers`` (rows + 2, cols + 2, 2) uint8 hold the surface grey and its
     coverage alpha (255 x the fraction of each texel inside the rectangle; 0 on a one-
-    texel border): the renderer samples both with one bilinear remap and draws the
-    patch where alpha >= 128, i.e. its edges within about a quarter texel (1 mm) of the
-    true ones. A light's emitter is where its sampled grey is at least
-    ``EMITTER_MIN_GREY`` (half-way between the 255 diffuser and its 90 frame).
+    texel border). The renderer (graphnav.sim.camera, since issue 16) samples the grey
+    with one bilinear remap and draws the patch where the pixel's ray meets the
+    rectangle itself (the test on its texel map against ``bounds_texels``); before, it
+    also remapped the alpha and drew where alpha >= 128, which put the edges within
+    about a quarter texel (1 mm) of the true ones (on lab_realistic.toml images the
+    change moves 0.9 % of the pixels, PSNR 45.9 dB). A light's emitter is where its
+    sampled grey is at least ``EMITTER_MIN_GREY`` (half-way between the 255 diffuser
+    and its 90 frame).
     """
     out = []
     s = metres_per_texel
