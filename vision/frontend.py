@@ -339,7 +339,9 @@ class Frontend:
         if not q.valid:
             return q, nan3, fit.inlier_mask, fit.inlier_ratio, fit.reproj_rms_px, None
         if p.discrete_method == "general":
-            x_anchor = pixels_to_normalised(self._undistort(anchor_px[fit.inlier_mask]), self.K)
+            # undistort all anchor points and select (per-point, so the same values as
+            # undistorting the inliers alone; the full set is memoised from _fit)
+            x_anchor = pixels_to_normalised(self._undistort(anchor_px)[fit.inlier_mask], self.K)
             R, t_over_d = decompose_discrete(fit.H, N_CEILING_CAM, x_anchor)
         else:
             R, t_over_d = decompose_known_normal(fit.H, N_CEILING_CAM)

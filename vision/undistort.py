@@ -21,6 +21,8 @@ interpolate).
 
 from __future__ import annotations
 
+from collections import OrderedDict
+
 import cv2
 import numpy as np
 
@@ -28,6 +30,7 @@ import numpy as np
 # lens; iterating to convergence costs ~0.2 ms per 300 points.
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
 _MAP_STEP_PX = 8  # grid step of the anchor-warp map (Lens.warp_map)
+_MEMO_SETS = 4  # undistorted point sets kept (Lens.undistort_px)
 
 
 def distort_normalised(xy: np.ndarray, dist_coeffs: np.ndarray) -> np.ndarray:
@@ -51,16 +54,34 @@ class Lens:
             raise ValueError(f"dist_coeffs: expected 5 finite numbers, got {dist_coeffs!r}")
         self.width_px, self.height_px = int(image_size[0]), int(image_size[1])
         self._grid_n: np.ndarray | None = None  # undistorted coarse pixel grid (N, 3)
+        # the last few undistorted point sets, by the bytes of their raw float64 pixels:
+        # a frame undistorts its current points for the homography and again for the
+        # velocity, and the next frame's previous points and the anchor's are the same
+        # arrays again (issue 16: 6 cv2.undistortPoints calls per frame -> ~3)
+        self._memo: OrderedDict[bytes, np.ndarray] = OrderedDict()
 
     def undistort_px(self, pts_px: np.ndarray) -> np.ndarray:
-        """(N, 2) raw pixels -> (N, 2) undistorted pixels (same K)."""
+        """(N, 2) raw pixels -> (N, 2) undistorted pixels (same K).
+
+        Each point is undistorted on its own (cv2.undistortPoints iterates per point), so
+        a memoised result is the one a fresh call returns, bit for bit; a copy is returned.
+        """
         pts = np.ascontiguousarray(pts_px, dtype=np.float64).reshape(-1, 1, 2)
         if pts.shape[0] == 0:
             return np.zeros((0, 2), np.float32)
+        key = pts.tobytes()
+        hit = self._memo.get(key)
+        if hit is not None:
+            self._memo.move_to_end(key)
+            return hit.copy()
         out = cv2.undistortPoints(
             pts, self.K, self.dist_coeffs, None, None, self.K, _UNDISTORT_CRITERIA
         )
-        return out.reshape(-1, 2).astype(np.float32)
+        res = out.reshape(-1, 2).astype(np.float32)
+        self._memo[key] = res.copy()
+        while len(self._memo) > _MEMO_SETS:
+            self._memo.popitem(last=False)
+        return res
 
     def distort_px(self, pts_px: np.ndarray) -> np.ndarray:
         """(N, 2) undistorted pixels -> (N, 2) raw (distorted) pixels."""
