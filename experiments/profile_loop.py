@@ -6,7 +6,14 @@ timers are EXCLUSIVE: a stage's time excludes any timed stage called inside it (
 render is timed inside ``World.advance``, tracking inside ``Frontend.process``, ...),
 so the rows add up to the loop's total; "python overhead" is the loop's time outside
 every timed stage (the pipeline's own bookkeeping, sample objects, tqdm, dispatch).
-Figures are per camera frame (the loop runs at the camera rate, 30 Hz):
+The render is broken down by source ("render: ..." rows, exclusive like the rest): the
+base plane (one warp per frame on the ideal lab; one remap per motion-blur
+sub-exposure with distortion / rolling shutter), the relief patches, the map set-up and
+blur-length estimate, the pose-history look-ups of rolling shutter and blur,
+photometry (vignetting, flicker), pixel noise, and the rest of ``render`` (optics blur,
+auto-exposure, emitter saturation). Figures are per camera frame (the loop runs at the
+camera rate, 30 Hz); the CPU column is thread CPU time, the figure to quote on a shared
+machine:
 
     .venv/bin/python experiments/profile_loop.py experiments/configs/default.toml \
         [--backend ekf|smoother] [--duration 30] [--set KEY=VALUE ...] [--cprofile N]
@@ -79,7 +86,16 @@ def install(timer: StageTimer) -> None:
     from graphnav.sim.camera import CeilingCamera
     from graphnav.sim.world import World
 
-    _patch(CeilingCamera, "render", timer, "render")
+    _patch(CeilingCamera, "render", timer, "render: optics blur, AE, emitters, other")
+    # render by source (exclusive: "render: ..." rows add up to the render)
+    _patch(CeilingCamera, "_render_frame", timer, "render: maps, blur length, compositing")
+    _patch(CeilingCamera, "_render_base", timer, "render: base plane (x sub-exposures)")
+    _patch(CeilingCamera, "_render_homography", timer, "render: base plane (x sub-exposures)")
+    _patch(CeilingCamera, "_motion_blur", timer, "render: motion blur (sub-exposures)")
+    _patch(CeilingCamera, "_paint_relief", timer, "render: relief patches")
+    _patch(CeilingCamera, "_photometry", timer, "render: photometry (vignetting, flicker)")
+    _patch(CeilingCamera, "_add_noise", timer, "render: pixel noise")
+    _patch(CeilingCamera, "_row_poses", timer, "render: pose history look-ups")
     _patch(World, "__init__", timer, "setup (world, camera + texture)")
     _patch(CeilingCamera, "__init__", timer, "setup (world, camera + texture)")
     _patch(World, "advance", timer, "sim (world, sensors)")
@@ -111,8 +127,8 @@ def install(timer: StageTimer) -> None:
 
     orig_build = pl.build_estimator
 
-    def build(cfg):
-        est = orig_build(cfg)
+    def build(*a, **k):
+        est = orig_build(*a, **k)
         for m in ("feed", "feed_many", "estimate"):
             if hasattr(est, m):
                 setattr(est, m, timer.wrap("estimator", getattr(est, m)))

@@ -93,6 +93,7 @@ from graphnav.sim.photometry import AutoExposure, apply_gain, flicker_gain, vign
 from graphnav.sim.relief import EMITTER_MIN_GREY, PatchSurface, build_surfaces, random_patches
 from graphnav.sim.render_maps import make_grid, plane_points, upsample_block
 from graphnav.sim.streams import stream_rng
+from graphnav.sim.texture_cache import cached_array
 from graphnav.sim.tilt import camera_tilt_rotation
 
 R_ROBOT_CAMERA = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
@@ -276,10 +277,18 @@ class CeilingCamera:
         margin = max(margin, int(math.ceil(2.0 * r_max * ratio * 1.05)) + 16)
         self._margin = margin
         self._r_max = r_max
-        self._tex_padded = self._pad(tex)
+        # derived copies of the texture, shared by every camera of this process when the
+        # texture is a cached one (graphnav.sim.texture_cache; read-only)
+        ckey = self.ceiling.cache_key
+
+        def derived(tag: tuple, build: Callable[[], np.ndarray]) -> np.ndarray:
+            return build() if ckey is None else cached_array((ckey, *tag), build)
+
+        self._tex_padded = derived(("pad", margin), lambda: self._pad(tex))
         self._sample_tex = tex
         self._sample_padded = self._tex_padded
-        self._surface_tex = [ps.layers for ps in self._surfaces]
+        # grey of each patch surface, sampled with one bilinear remap per patch in view
+        self._surface_tex = [np.ascontiguousarray(ps.layers[..., 0]) for ps in self._surfaces]
         self._surface_params = np.array(
             [[ps.depth_m, ps.origin_x_m, ps.origin_y_m, *ps.bounds_texels] for ps in self._surfaces]
         ).reshape(-1, 7)
@@ -289,14 +298,14 @@ class CeilingCamera:
         if self._prefilter:
             f_px = 0.5 * (cam.fx_px + cam.fy_px)
             sig = prefilter_sigma_texels(self.ceiling.d_star_m, f_px, s)
-            self._sample_tex = prefilter_texture(tex, sig)
-            self._sample_padded = self._pad(self._sample_tex)
+            self._sample_tex = derived(("prefilter", sig), lambda: prefilter_texture(tex, sig))
+            self._sample_padded = derived(
+                ("prefilter+pad", sig, margin), lambda: self._pad(self._sample_tex)
+            )
             self._surface_tex = []
             for ps in self._surfaces:
-                layers = ps.layers.copy()
                 sig = prefilter_sigma_texels(ps.depth_m, f_px, s)
-                layers[..., 0] = prefilter_texture(ps.layers[..., 0], sig, wrap=False)
-                self._surface_tex.append(layers)
+                self._surface_tex.append(prefilter_texture(ps.layers[..., 0], sig, wrap=False))
         w, h = self._size_ss
         self._corners_ss = np.array(
             [[-0.5, -0.5, 1.0], [w - 0.5, -0.5, 1.0], [w - 0.5, h - 0.5, 1.0], [-0.5, h - 0.5, 1.0]]
@@ -532,16 +541,23 @@ class CeilingCamera:
             if x0 >= x1 or y0 >= y1:
                 continue
             dense = upsample_block(np.stack([a, b], axis=-1), g, x0, x1, y0, y1)
-            out = cv2.remap(tex, dense, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                            borderValue=0)  # fmt: skip
-            inside = out[..., 1] >= 128
-            np.copyto(img[y0:y1, x0:x1], out[..., 0], where=inside)
-            if light is not None:  # a nearer patch hides the emitters behind it
-                light[y0:y1, x0:x1] &= ~inside
-            if ps.saturates:
-                if light is None:
-                    light = np.zeros((h, w), bool)
-                light[y0:y1, x0:x1] |= inside & (out[..., 0] >= EMITTER_MIN_GREY)
+            grey = cv2.remap(tex, dense, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+            # the pixel shows the patch where its (upsampled) ray meets the rectangle:
+            # the geometric test on the map itself (exact to the map's float32 and
+            # upsampling error; the bilinear coverage alpha >= 0.5 of the layers, used
+            # before, placed the edges within ~1/4 texel of this)
+            a_lo, a_hi, b_lo, b_hi = ps.bounds_texels
+            inside8 = cv2.inRange(dense, (a_lo, b_lo), (a_hi, b_hi))
+            roi = img[y0:y1, x0:x1]
+            cv2.copyTo(grey, inside8, roi)
+            if light is not None or ps.saturates:
+                inside = inside8 > 0
+                if light is not None:  # a nearer patch hides the emitters behind it
+                    light[y0:y1, x0:x1] &= ~inside
+                if ps.saturates:
+                    if light is None:
+                        light = np.zeros((h, w), bool)
+                    light[y0:y1, x0:x1] |= inside & (grey >= EMITTER_MIN_GREY)
         return light
 
     def _render_frame(
@@ -584,6 +600,7 @@ class CeilingCamera:
         else:
             offsets = [-e * (j + 0.5) / n for j in range(n)]
         acc = None
+        subs: list[np.ndarray] = []
         for tau in offsets:
             th, cx, cy = self._row_poses(pose_at, pose, t_rows + tau)
             plain = None
@@ -593,11 +610,18 @@ class CeilingCamera:
                 )  # fmt: skip
                 plain = (xs, ys, ts, R_tilt)
             img = self._render_base(rays_M, th, cx, cy, plain)
-            if acc is None:
+            if len(offsets) == 2:
+                subs.append(img)
+            elif acc is None:
                 acc = img if len(offsets) == 1 else img.astype(np.uint16)
             else:
                 cv2.add(acc, img, dst=acc, dtype=cv2.CV_16U)
-        if len(offsets) > 1:  # the mean of the sub-exposures, rounded
+        if len(offsets) == 2:
+            # the rounded mean of two: addWeighted(0.5, 0.5) equals the uint16 sum scaled by
+            # 1/2 and rounded below for every pair of grey levels (checked on all 65536),
+            # ~5x faster than the mixed-type add (issue 16)
+            acc = cv2.addWeighted(subs[0], 0.5, subs[1], 0.5, 0.0)
+        elif len(offsets) > 1:  # the mean of the sub-exposures, rounded
             acc = cv2.convertScaleAbs(acc, alpha=1.0 / len(offsets))
         light = None
         if self._surfaces:
@@ -705,7 +729,13 @@ class CeilingCamera:
             # Drawn once, from the first Generator passed (the world's camera stream).
             bank = rng.standard_normal((2 * h, 2 * w), dtype=np.float32) * np.float32(std)
             self._noise_bank = np.rint(bank).astype(np.int16)
+            # its positive and negative parts as uint8 (never both non-zero at a pixel)
+            self._noise_pos = np.clip(self._noise_bank, 0, 255).astype(np.uint8)
+            self._noise_neg = np.clip(-self._noise_bank, 0, 255).astype(np.uint8)
         i = int(rng.integers(0, h + 1))
         j = int(rng.integers(0, w + 1))
-        # saturate(img + noise) in one pass (= clip to [0, 255] of the int16 sum)
-        return cv2.add(img, self._noise_bank[i : i + h, j : j + w], dtype=cv2.CV_8U)
+        # saturate(img + noise) = saturate(saturate(img + pos) - neg) bit for bit, since a
+        # pixel has pos = 0 or neg = 0 (and |noise| >= 255 saturates either way): two
+        # uint8 SIMD passes, ~8x faster than the uint8 + int16 add of before (issue 16)
+        out = cv2.add(img, self._noise_pos[i : i + h, j : j + w])
+        return cv2.subtract(out, self._noise_neg[i : i + h, j : j + w], dst=out)
