@@ -405,15 +405,19 @@ ABLATION_COUNTERS = (
 
 
 def _counters(metrics: dict) -> dict[str, float]:
+    """The integer counters under ABLATION_COUNTERS, nested dicts flattened with dots
+    ("gating.vision_pose.rejected"); settings stored beside them (floats) are left out."""
     out: dict[str, float] = {}
-    for key in ABLATION_COUNTERS:
-        v = metrics.get(key)
+
+    def walk(prefix: str, v: object) -> None:
         if isinstance(v, dict):
-            out.update(
-                {f"{key}.{k}": float(x) for k, x in v.items() if isinstance(x, (int, float))}
-            )
-        elif isinstance(v, (int, float)) and not isinstance(v, bool):
-            out[key] = float(v)
+            for k, x in v.items():
+                walk(f"{prefix}.{k}", x)
+        elif isinstance(v, int) and not isinstance(v, bool):
+            out[prefix] = float(v)
+
+    for key in ABLATION_COUNTERS:
+        walk(key, metrics.get(key))
     return out
 
 
