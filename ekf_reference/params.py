@@ -47,4 +47,25 @@ class EkfParams:
     # estimator.ekf.depth_coupled_jacobian=false to compare).
     depth_coupled_jacobian: bool = True
     # smoothed(): filtered estimate after every sample ("all"), vision samples only, none.
+    # (Not the history of late samples: that is history_length_s.)
     history: Literal["all", "vision", "none"] = "vision"
+    # --- issue 13 (late samples and outliers; ekf_reference/ekf.py module doc) ---
+    # History mode, robot_localization's history_length: the span of stamps [s] whose
+    # samples and states are kept; a late sample rewinds to its stamp and what followed is
+    # applied again. 0 = the paper's filter (a late vision sample applied as current).
+    # Give it at least [estimator] out_of_order_horizon_s (a late sample older than the
+    # history is rejected). At most 5 s: the filter's 1024-entry pose buffer (anchor
+    # look-ups) must outlast it (~5.7 s at the 180 samples/s of the lab) for a rewind to
+    # be exact.
+    history_length_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 5.0})
+    # Mahalanobis gates per sensor group, robot_localization's *_rejection_threshold: a
+    # group whose innovation distance sqrt(y' S^-1 y) exceeds this [sigma] is not
+    # applied. 0 = off (robot_localization's off is the largest double; the config
+    # loader takes finite numbers only). Pass rate of good samples: chi2.cdf(k^2, m),
+    # m = 1 (gyro), 2 (encoder: omega_w, v_w; vision velocity: omega_c, v_c), 3 (vision
+    # pose: theta_d, x_d, y_d); e.g. k = 3.29 passes 99.9 % at m = 1 (chi2.ppf(0.999,
+    # 1) = 10.83 = 3.29^2) -- pick k from the false-rejection rate you accept.
+    gyro_rejection_threshold: float = field(default=0.0, metadata={"ge": 0.0})
+    encoder_rejection_threshold: float = field(default=0.0, metadata={"ge": 0.0})
+    vision_velocity_rejection_threshold: float = field(default=0.0, metadata={"ge": 0.0})
+    vision_pose_rejection_threshold: float = field(default=0.0, metadata={"ge": 0.0})

@@ -9,6 +9,8 @@ also read (issue 4 item 7); only structural constants come from [estimator.ekf]:
 * [vision] sigma_theta_d_rad, sigma_xy_d_over_d, sigma_omega_c_radps, sigma_v_c_over_d_per_s.
 * [estimator.depth] estimate / initial_m / initial_std_m; known depth = the CALIBRATED
   d* (graphnav.sim.calibration: what the robot was told, not the truth).
+* [estimator] out_of_order_horizon_s and [estimator.ekf] history_length_s,
+  *_rejection_threshold (0 = off -> inf): late samples and gating (issue 13).
 """
 
 from __future__ import annotations
@@ -66,7 +68,18 @@ def ekf_options_from_config(cfg: Config, calibration: Calibration | None = None)
         initial_theta_std_rad=ekf.initial_theta_std_rad,
         initial_bias_std_radps=ekf.initial_bias_std_radps,
         initial_velocity_std=ekf.initial_velocity_std,
+        history_length_s=ekf.history_length_s,
+        out_of_order_horizon_s=cfg.estimator.out_of_order_horizon_s,
+        gyro_rejection_threshold=_threshold(ekf.gyro_rejection_threshold),
+        encoder_rejection_threshold=_threshold(ekf.encoder_rejection_threshold),
+        vision_velocity_rejection_threshold=_threshold(ekf.vision_velocity_rejection_threshold),
+        vision_pose_rejection_threshold=_threshold(ekf.vision_pose_rejection_threshold),
     )
+
+
+def _threshold(k_sigma: float) -> float:
+    """A config gate threshold: 0 (off) -> inf, robot_localization's "off"."""
+    return k_sigma if k_sigma > 0.0 else math.inf
 
 
 def build_ekf(cfg: Config, calibration: Calibration | None = None) -> Estimator:

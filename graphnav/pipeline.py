@@ -924,10 +924,16 @@ def _finish(
     return metrics
 
 
-def _estimator_counters(estimator: Estimator) -> dict[str, int]:
-    """``smoother_resets``: window re-initialisations after a GTSAM failure (smoother only)."""
+def _estimator_counters(estimator: Estimator) -> dict:
+    """``smoother_resets``: window re-initialisations after a GTSAM failure (smoother only);
+    plus whatever the back-end's ``metrics_counters()`` returns (the EKF: ``out_of_order``,
+    ``gating``, ``ekf_history``; ekf_reference/ekf.py)."""
     resets = getattr(estimator, "resets", None)
-    return {} if resets is None else {"smoother_resets": int(resets)}
+    out: dict = {} if resets is None else {"smoother_resets": int(resets)}
+    counters = getattr(estimator, "metrics_counters", None)
+    if callable(counters):
+        out.update(counters())
+    return out
 
 
 def _finish_without_truth(
