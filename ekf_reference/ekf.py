@@ -45,6 +45,15 @@ lateness. A sample later than ``out_of_order_horizon_s`` is rejected with a
   later samples with the filter's current logic; if one of them (or the late sample)
   is rejected on the way, the whole insertion is undone and the late sample rejected.
 
+Known stamp offsets (``time_offsets_s``, history mode only; off by default): a host that
+stamps on arrival stamps a sample late by its transport delay (graphnav/sim/stamps.py);
+with the calibrated offsets of gyro, encoder and camera (a Kalibr-style calibration,
+[calibration] *_time_offset_s of the calibrated copy) each sample is placed at stamp -
+offset, its capture time. The corrected streams interleave differently from the stamps,
+so this needs the history mode; the random part of the delay (jitter) stays. Without
+it, history mode corrects DELIVERY lateness only (a sample is placed at its stamp, and
+a stamp that is itself late stays late).
+
 Outlier gating (issue 13 item 5), robot_localization's ``*_rejection_threshold``
 convention: per sensor group (gyro row; encoder rows omega_w, v_w; vision velocity rows
 omega_c, v_c; vision pose rows theta_d, x_d, y_d with the depth row (20) of the same
@@ -94,6 +103,7 @@ keeps d* observable through every vision row and does not drift.
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -185,6 +195,9 @@ class EkfOptions:
     # stamps kept for rewinding. A sample later than the horizon [s] is rejected.
     history_length_s: float = 0.0
     out_of_order_horizon_s: float = 0.5
+    # Stamp offsets [s] subtracted from each stream's stamps (gyro, encoder, vision): the
+    # sample is placed at its capture time, stamp - offset (module doc). Zeros = off.
+    time_offsets_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     # Mahalanobis gates [sigma] per sensor group (module doc); inf = off.
     gyro_rejection_threshold: float = math.inf
     encoder_rejection_threshold: float = math.inf
@@ -294,6 +307,16 @@ class Ekf:
         )
         if not all(k > 0.0 for k in self._gate_k):
             raise ValueError("rejection thresholds must be > 0 (inf = off)")
+        if len(opt.time_offsets_s) != 3 or not all(
+            math.isfinite(o) and o >= 0.0 for o in opt.time_offsets_s
+        ):
+            raise ValueError(f"time_offsets_s: three finite offsets >= 0, got {opt.time_offsets_s}")
+        self._offsets_on = any(o > 0.0 for o in opt.time_offsets_s)
+        if self._offsets_on and opt.history_length_s <= 0.0:
+            raise ValueError(
+                "time_offsets_s needs history_length_s > 0 (the corrected stamps are out of "
+                "order across streams; the paper mode cannot place them)"
+            )
         self._gate_tested = (0, 0, 0, 0)
         self._gate_rejected = (0, 0, 0, 0)
         # History mode: applied samples with the state before each, oldest first.
@@ -342,6 +365,9 @@ class Ekf:
     def feed(self, sample: EncoderSample | GyroSample | VisionSample) -> None:
         """Predict to the sample's time and update with its rows (see module doc)."""
         t = self._validate(sample)
+        if self._offsets_on:
+            sample = self._at_capture_time(sample)
+            t = float(sample.t_s)
         if t >= self._t:
             self._apply_recorded(sample)
             return
@@ -372,6 +398,20 @@ class Ekf:
         self.out_of_order["accepted"] += 1
         if isinstance(sample, VisionSample):
             self.late_vision.add(lateness)
+
+    def _at_capture_time(
+        self, sample: EncoderSample | GyroSample | VisionSample
+    ) -> EncoderSample | GyroSample | VisionSample:
+        """``sample`` moved to its capture time: stamp minus its stream's offset (a vision
+        sample's anchor time too: the anchor frame was stamped with the same offset)."""
+        g, e, v = self.options.time_offsets_s
+        if isinstance(sample, GyroSample):
+            return dataclasses.replace(sample, t_s=sample.t_s - g) if g else sample
+        if isinstance(sample, EncoderSample):
+            return dataclasses.replace(sample, t_s=sample.t_s - e) if e else sample
+        if not v:
+            return sample
+        return dataclasses.replace(sample, t_s=sample.t_s - v, anchor_t_s=sample.anchor_t_s - v)
 
     def _apply_recorded(self, sample: EncoderSample | GyroSample | VisionSample) -> None:
         """Apply an in-order sample; in history mode save it with the state before it."""

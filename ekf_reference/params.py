@@ -58,6 +58,10 @@ class EkfParams:
     # look-ups) must outlast it (~5.7 s at the 180 samples/s of the lab) for a rewind to
     # be exact.
     history_length_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 5.0})
+    # Place samples at their capture time, stamp - the CALIBRATED time offset of their
+    # stream ([calibration] camera/encoder/gyro_time_offset_s of the calibrated copy:
+    # what the robot was told, e.g. by Kalibr). Needs history_length_s > 0.
+    correct_time_offsets: bool = False
     # Mahalanobis gates per sensor group, robot_localization's *_rejection_threshold: a
     # group whose innovation distance sqrt(y' S^-1 y) exceeds this [sigma] is not
     # applied. 0 = off (robot_localization's off is the largest double; the config
@@ -69,3 +73,10 @@ class EkfParams:
     encoder_rejection_threshold: float = field(default=0.0, metadata={"ge": 0.0})
     vision_velocity_rejection_threshold: float = field(default=0.0, metadata={"ge": 0.0})
     vision_pose_rejection_threshold: float = field(default=0.0, metadata={"ge": 0.0})
+
+    def __post_init__(self) -> None:
+        if self.correct_time_offsets and self.history_length_s == 0.0:
+            raise ValueError(
+                "correct_time_offsets: needs history_length_s > 0 (the corrected stamps of "
+                "the streams interleave out of order; only the history mode places them)"
+            )

@@ -10,7 +10,8 @@ also read (issue 4 item 7); only structural constants come from [estimator.ekf]:
 * [estimator.depth] estimate / initial_m / initial_std_m; known depth = the CALIBRATED
   d* (graphnav.sim.calibration: what the robot was told, not the truth).
 * [estimator] out_of_order_horizon_s and [estimator.ekf] history_length_s,
-  *_rejection_threshold (0 = off -> inf): late samples and gating (issue 13).
+  *_rejection_threshold (0 = off -> inf), correct_time_offsets (the calibrated copy's
+  stamp offsets): late samples and gating (issue 13).
 """
 
 from __future__ import annotations
@@ -69,6 +70,11 @@ def ekf_options_from_config(cfg: Config, calibration: Calibration | None = None)
         initial_bias_std_radps=ekf.initial_bias_std_radps,
         initial_velocity_std=ekf.initial_velocity_std,
         history_length_s=ekf.history_length_s,
+        time_offsets_s=(
+            (calib.gyro_time_offset_s, calib.encoder_time_offset_s, calib.camera_time_offset_s)
+            if ekf.correct_time_offsets
+            else (0.0, 0.0, 0.0)
+        ),
         out_of_order_horizon_s=cfg.estimator.out_of_order_horizon_s,
         gyro_rejection_threshold=_threshold(ekf.gyro_rejection_threshold),
         encoder_rejection_threshold=_threshold(ekf.encoder_rejection_threshold),

@@ -355,3 +355,35 @@ def test_config_keys_build_history_and_gates() -> None:
     assert math.isinf(paper.options.encoder_rejection_threshold)
     with pytest.raises(gconfig.ConfigError, match="history_length_s"):
         gconfig.apply_overrides(CFG, ["estimator.ekf.history_length_s=-1"])
+
+
+def test_known_stamp_offsets_place_samples_at_capture_time() -> None:
+    """Stamps late by per-stream offsets (arrival stamping, graphnav/sim/stamps.py), fed
+    in stamp order: with the offsets known the history EKF equals the EKF fed capture
+    times; without them it does not (it can only fix delivery lateness)."""
+    samples = _samples()
+    offsets = {GyroSample: 0.009, EncoderSample: 0.012, VisionSample: 0.030}
+
+    def stamped(s):
+        o = offsets[type(s)]
+        if isinstance(s, VisionSample):
+            return dataclasses.replace(s, t_s=s.t_s + o, anchor_t_s=s.anchor_t_s + o)
+        return dataclasses.replace(s, t_s=s.t_s + o)
+
+    arrivals = sorted((stamped(s) for s in samples), key=lambda s: s.t_s)
+    ordered = Ekf(NOISE, _options())
+    for s in samples:
+        ordered.feed(s)
+    known = Ekf(NOISE, _options(history_length_s=0.5, time_offsets_s=(0.009, 0.012, 0.030)))
+    unknown = Ekf(NOISE, _options(history_length_s=0.5))
+    for s in arrivals:
+        known.feed(s)
+        unknown.feed(s)
+    assert known.rewinds > 0 and unknown.rewinds == 0
+    np.testing.assert_allclose(known.x, ordered.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(known.P, ordered.P, rtol=0, atol=1e-9)
+    assert np.max(np.abs(unknown.x[:6] - ordered.x[:6])) > 1e-4
+    with pytest.raises(ValueError, match="history_length_s"):
+        Ekf(NOISE, _options(time_offsets_s=(0.0, 0.0, 0.03)))
+    with pytest.raises(gconfig.ConfigError, match="correct_time_offsets"):
+        gconfig.apply_overrides(CFG, ["estimator.ekf.correct_time_offsets=true"])
