@@ -72,8 +72,15 @@ feature set is unchanged. Not a re-localisation scheme: a filter whose estimate 
 wrong rejects the poses that would correct it; graphnav/vision_gate.py
 ([estimator.gate]) is the pipeline's pose gate in front of any back-end, on the pose
 NIS against the estimate's pose covariance, with a re-acceptance rule after a run of
-rejections; this gate is inside the EKF, on the exact innovation of every sensor
-(after the predict to the sample's stamp, depth inflation and depth row included).
+rejections, and it tests a late sample against the newest estimate (the pipeline
+cannot query the past); this gate is inside the EKF, on the exact innovation of every
+sensor, after the predict to the sample's stamp (in history mode: the rewound state
+at its stamp), depth inflation and depth row included, and its threshold is a distance
+in sigma (robot_localization), not a squared NIS. A caveat this gate shares with any
+chi-square test: it presumes a consistent filter. Where the filter is overconfident
+(NEES far above its band, as the paper's filter is on the realistic lab) it rejects
+good measurements; a manoeuvre outside the process model (a step in the yaw rate
+larger than q_omega allows) makes every sensor's innovation large at once.
 
 Reduced system (Section IV-A): the paper copies the state into a second EKF without
 vision rows and back. Here there is ONE filter whose measurement set shrinks: the
