@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import gtsam
 
-KIND_OF_CHAR = {"x": "pose", "v": "velocity", "b": "bias", "d": "depth"}
+KIND_OF_CHAR = {"x": "pose", "v": "velocity", "b": "bias", "d": "depth", "c": "calibration"}
 
 
 def pose_key(k: int) -> int:

@@ -15,6 +15,51 @@ from typing import Literal
 
 
 @dataclass(frozen=True)
+class CalibrationParams:
+    """[estimator.smoother.calibration]: online calibration variables (issue 13 item 1).
+
+    Each switch adds one variable to the smoother, with a prior at the CALIBRATED copy
+    (graphnav.sim.calibration.calibrated_copy) and the [calibration] std of that
+    parameter; the variables are re-stamped at every update so the fixed-lag window never
+    marginalises them (graphnav/smoother/calibration.py). All off (default) = the
+    smoother of before issue 13, factor for factor.
+
+    A [calibration] std of 0 says "exactly known" to the simulator, but an estimator that
+    estimates the parameter needs a finite prior: the ``*_prior_std*`` fields below are
+    used then (each with its source).
+    """
+
+    # Camera time offset t_d [s] (stamp = capture + t_d): vision factors evaluated at
+    # stamp - t_d. Switching it on also moves every stream's stamps back by its
+    # calibrated offset (camera / encoder / gyro *_time_offset_s), so that the
+    # smoother's clock is the capture clock and t_d is the camera's own offset.
+    time_offset: bool = False
+    # Prior std when [calibration] camera_time_offset_std_s = 0: 10 ms, a third of the
+    # realistic lab's derived 30 ms offset (lab_realistic.toml: "derived, not measured").
+    time_offset_prior_std_s: float = field(default=0.010, metadata={"gt": 0.0})
+    # Gyro scale factor s (reading = s omega + b): estimated as k = s / s_cal beside the
+    # bias, because graphnav.backends.GyroScaleCorrected already divides the readings by
+    # the calibrated s_cal (calibration.py says why this and not the raw readings).
+    gyro_scale: bool = False
+    # Prior std of s / s_cal when [calibration] gyro_scale_rel_std = 0 (datasheet
+    # sensitivity): InvenSense PS-MPU-6000A Rev. 3.4 Table 6.1, +-3 % taken as 3 sigma.
+    gyro_scale_prior_rel_std: float = field(default=0.01, metadata={"gt": 0.0})
+    # Wheel radii left / right [m] and axle track [m]: the encoder factor becomes a
+    # function of them (factors.encoder_calibration_factor).
+    wheel_radii: bool = False
+    axle_track: bool = False
+    # Prior stds when [calibration] odometry stds are 0 (odometry_from = "nominal" and no
+    # UMBmark): radius 0.25 % (default.toml's UMBmark E_d of +-0.25 %), track 1 %
+    # (lab_realistic.toml's "1 % is taken as typical" effective-track error).
+    wheel_radius_prior_rel_std: float = field(default=0.0025, metadata={"gt": 0.0})
+    axle_track_prior_rel_std: float = field(default=0.01, metadata={"gt": 0.0})
+
+    @property
+    def any(self) -> bool:
+        return self.time_offset or self.gyro_scale or self.wheel_radii or self.axle_track
+
+
+@dataclass(frozen=True)
 class SmootherParams:
     kind: Literal["incremental", "batch"] = "incremental"
     lag_s: float = field(default=2.0, metadata={"gt": 0.0, "doc": "fixed-lag window [s]"})
@@ -70,6 +115,21 @@ class SmootherParams:
     # fault. The smoother then stays at its last state (and the safe stop's rejection
     # count, [estimator.lost], can stop the robot). 0 = no limit.
     max_gap_s: float = field(default=5.0, metadata={"ge": 0.0})
+    # A vision sample older than the newest sample (delivered after its processing
+    # time; issue 13 item 3): "insert" = a keyframe at its own (capture) time, between
+    # the keyframes around it, or attached to the nearest one when that is closer than
+    # min_keyframe_interval_s; "as_current" = applied at the newest time
+    # (measurements.as_current, the paper's behaviour). Default "as_current" so that
+    # runs of before issue 13 (Table I baselines, the golden test) reproduce exactly;
+    # experiments/configs/paper_known_depth_calib.toml selects "insert".
+    late_vision: Literal["insert", "as_current"] = "as_current"
+    # Chi-square test at insertion (issue 13 item 5), robot_localization's
+    # *_rejection_threshold convention: a vision factor whose whitened residual at the
+    # current estimate has a Mahalanobis distance (sqrt of chi^2, not squared) above
+    # this is not added, and counted per sensor. Unset (None, the default) = off (the
+    # config loader takes finite numbers only, so "inf" cannot be written).
+    vision_rejection_threshold: float | None = field(default=None, metadata={"gt": 0.0})
+    calibration: CalibrationParams = field(default_factory=CalibrationParams)
 
     def __post_init__(self) -> None:
         if self.keyframe_rate_hz * self.min_keyframe_interval_s > 1.0:

@@ -18,6 +18,15 @@ from graphnav.measurements import (
 )
 
 
+def stream_name(s: Sample) -> str:
+    """ "encoder" | "gyro" | "vision" (counter and message names)."""
+    if isinstance(s, EncoderSample):
+        return "encoder"
+    if isinstance(s, GyroSample):
+        return "gyro"
+    return "vision"
+
+
 def validate(s: Sample, last_t_s: float | None, max_gap_s: float = 0.0) -> None:
     """Raise SampleError naming stream and time for a non-finite field (vision: only the
     fields flagged valid), a non-positive encoder dt, an unknown type, a sample
@@ -65,7 +74,8 @@ def validate(s: Sample, last_t_s: float | None, max_gap_s: float = 0.0) -> None:
 def shift_to_keyframe(
     s: VisionSample, dt_s: float, twist: np.ndarray, d_star_m: float
 ) -> VisionSample:
-    """A vision sample ``dt_s`` (< min_keyframe_interval_s) after the newest keyframe,
+    """A vision sample ``dt_s`` (< min_keyframe_interval_s; < 0: before it, a late
+    sample attached to a keyframe, Smoother._insert_late_vision) after a keyframe,
     moved back to the keyframe's time with the newest twist estimate ``twist``
     ([v_x, v_y, omega], robot frame).
 
@@ -76,7 +86,7 @@ def shift_to_keyframe(
     current d* estimate ``d_star_m``; velocities are kept (they change by O(accel dt)).
     The error is second order: (twist error) x dt.
     """
-    if dt_s <= 0.0 or not s.pose_valid:
+    if dt_s == 0.0 or not s.pose_valid:
         return s
     d = d_star_m
     back = gtsam.Pose2.Expmap(-np.asarray(twist, dtype=float) * dt_s)

@@ -73,6 +73,8 @@ computes it on request. Its extrapolation to
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import math
 import time
 from typing import TYPE_CHECKING
@@ -87,6 +89,7 @@ from graphnav.measurements import (
     GyroSample,
     LateVisionCounter,
     Sample,
+    SampleError,
     StateEstimate,
     VisionSample,
     as_current,
@@ -94,9 +97,12 @@ from graphnav.measurements import (
 )
 from graphnav.sim.calibration import Calibration, calibrated_copy
 from graphnav.smoother import aggregate, factors, samples, snapshot
+from graphnav.smoother import calibration as calibvars
+from graphnav.smoother.calibration import AXLE_TRACK, GYRO_SCALE, TIME_OFFSET, WHEEL_RADII
 from graphnav.smoother.keys import (
     bias_key,
     depth_key,
+    key_index,
     key_kind,
     pose_key,
     velocity_key,
@@ -231,36 +237,123 @@ class Smoother:
         self.last_update_latency_s = float("nan")
         self.update_latencies_s: list[float] = []
         self.update_cpu_s: list[float] = []
+        # Issue 13: online calibration, late / out-of-order samples, gating.
+        self._calib = calib
+        self._calib_priors = calibvars.priors(cfg, calib)
+        self._calib_keys = list(self._calib_priors)
+        sw = sp.calibration
+        # Time offsets: with t_d estimated, the smoother's clock is the capture clock:
+        # every stream's stamps move back by its calibrated offset (calibration.py).
+        self._stamp_offsets = (
+            {
+                VisionSample: calib.camera_time_offset_s,
+                EncoderSample: calib.encoder_time_offset_s,
+                GyroSample: calib.gyro_time_offset_s,
+            }
+            if sw.time_offset
+            else {}
+        )
+        self._last_vision_arrival_t = -math.inf  # newest time when a vision sample came
+        self.out_of_order: dict[str, int] = {}  # accepted late samples by stream
+        self.rejected: dict[str, int] = {}  # rejected samples by reason
+        self.vision_rejected: dict[str, int] = {}  # chi-square rejections by factor kind
+        self.vision_attached = 0  # late vision samples attached to an existing keyframe
+        # (t_s, {name: (value, std)}) after keyframe updates (calibration on)
+        self.calibration_history: list[tuple[float, dict[str, tuple[float, float]]]] = []
 
     # ------------------------------------------------------------------ protocol
 
     def feed(self, sample: Sample) -> None:
-        """Consume one sample (non-decreasing time).
+        """Consume one sample.
 
-        Raises SampleError (state unchanged) for a non-finite / out-of-order sample;
+        Raises SampleError (state unchanged) for a non-finite sample, one more than
+        max_gap_s after the newest, or one older than the newest by more than
+        [estimator] out_of_order_horizon_s (reason counted in ``rejected``).
         If a GTSAM update fails (IndeterminateSystemException), the window is
         re-initialised from its last estimate (:meth:`_reset_window`, counted in
         ``resets``); SmootherError (one line naming the time) if that fails too.
-        A late vision sample (older than the newest sample, delivered after its
-        processing time) is applied as if current at the newest time
-        (``graphnav.measurements.as_current``, the paper's behaviour) and counted in
-        ``late_vision``; inserting it at its capture time is issue 13's work.
+        A late vision sample (older than the newest sample) is counted in
+        ``late_vision`` and, by [estimator.smoother] late_vision, inserted at its
+        capture time ("insert", :meth:`_insert_late_vision`) or applied as if current
+        at the newest time ("as_current", graphnav.measurements.as_current, the
+        paper's behaviour). A late encoder / gyro sample is added to the pending samples
+        of the next keyframe if it is newer than the newest keyframe, else rejected
+        (reason "<stream>_before_newest_keyframe"): a keyframe's odometry factors are
+        final once made.
         """
-        lateness = 0.0
-        if (
-            isinstance(sample, VisionSample)
-            and self._last_t is not None
-            and sample.t_s < self._last_t
-        ):
-            lateness = self._last_t - sample.t_s
-            sample = as_current(sample, self._last_t)
-        samples.validate(sample, self._last_t, self._sp.max_gap_s)
-        if lateness > 0.0:
-            self.late_vision.add(lateness)
+        shift = self._stamp_offsets.get(type(sample), 0.0)
+        if shift:
+            sample = dataclasses.replace(sample, t_s=sample.t_s - shift)
+            if isinstance(sample, VisionSample):
+                sample = dataclasses.replace(sample, anchor_t_s=sample.anchor_t_s - shift)
+        newest = self._last_t
+        if newest is None or sample.t_s >= newest:
+            samples.validate(sample, newest, self._sp.max_gap_s)
+            return self._feed_in_order(sample)
+        samples.validate(sample, None)  # finite fields; the order is handled here
+        stream = samples.stream_name(sample)
+        age = newest - sample.t_s
+        horizon = self._cfg.estimator.out_of_order_horizon_s
+        if age > horizon:
+            self._reject(
+                f"{stream}_older_than_horizon",
+                f"{stream} sample at t={sample.t_s:.6f} s is out of order: {age:.3g} s older "
+                f"than the "
+                f"newest (t={newest:.6f} s), more than out_of_order_horizon_s = {horizon:g} s",
+            )
+        if isinstance(sample, VisionSample):
+            self.late_vision.add(age)
+            if self._sp.late_vision == "as_current" or not self._kf_t:
+                return self._feed_in_order(as_current(sample, newest))
+            self._last_vision_arrival_t = newest
+            return self._insert_late_vision(sample)
+        if self._kf_t and sample.t_s <= self._kf_t[-1]:
+            self._reject(
+                f"{stream}_before_newest_keyframe",
+                f"{stream} sample at t={sample.t_s:.6f} s is out of order: older than the "
+                f"newest keyframe "
+                f"(t={self._kf_t[-1]:.6f} s), whose odometry factors are final",
+            )
+        self.out_of_order[stream] = self.out_of_order.get(stream, 0) + 1
+        if isinstance(sample, EncoderSample):
+            self._pending_enc.append(sample)
+        else:
+            self._pending_gyro.append(sample)
+
+    def _reject(self, reason: str, message: str) -> None:
+        """Count ``reason`` and raise SampleError(message) (the state is unchanged)."""
+        self.rejected[reason] = self.rejected.get(reason, 0) + 1
+        raise SampleError(message)
+
+    def _insert_late_vision(self, s: VisionSample) -> None:
+        """A late vision sample at its capture time ``s.t_s`` (< the newest sample):
+        after the newest keyframe (by >= min_keyframe_interval_s) a new keyframe there,
+        with the pending odometry up to it (the rest stays pending); otherwise on the
+        nearest live keyframe, moved to its time with that keyframe's twist
+        (samples.shift_to_keyframe, second-order error (twist error) x dt)."""
+        t = s.t_s
+        self._last_vision_t = max(self._last_vision_t, t)
+        self._last_vision_ok = s.pose_valid or s.velocity_valid
+        if t - self._kf_t[-1] >= self._sp.min_keyframe_interval_s:
+            self._update(t, len(self._kf_t), s)
+            return
+        j = min(range(len(self._kf_t)), key=lambda i: abs(self._kf_t[i] - t))
+        if pose_key(j) not in self._stamps or velocity_key(j) not in self._stamps:
+            self._reject(
+                "vision_keyframe_left_window",
+                f"vision sample at t={t:.6f} s: its nearest keyframe (t={self._kf_t[j]:.6f} s)"
+                " has left the window",
+            )
+        self.vision_attached += 1
+        self._update(t, None, s, k_target=j)
+
+    def _feed_in_order(self, sample: Sample) -> None:
+        """A sample not older than the newest one (the pre-issue-13 path)."""
         t = sample.t_s
         self._last_t = t
         if isinstance(sample, VisionSample):
             self._last_vision_t = t
+            self._last_vision_arrival_t = t
             self._last_vision_ok = sample.pose_valid or sample.velocity_valid
             if self._kf_t and t - self._kf_t[-1] < self._sp.min_keyframe_interval_s:
                 self._update(t, None, sample)  # vision factors on the existing keyframe
@@ -275,7 +368,7 @@ class Smoother:
             self._update(t, 0, None)
         elif (
             t - self._kf_t[-1] >= self._kf_period_s - _SAME_TIME_S
-            and t - self._last_vision_t > self._vision_gap_s
+            and t - self._last_vision_arrival_t > self._vision_gap_s
         ):
             self._update(t, len(self._kf_t), None)
 
@@ -382,6 +475,40 @@ class Smoother:
         self._cov_k = len(self._kf_t)
         return P, d_var
 
+    def calibration_estimate(self, with_std: bool = True) -> dict[str, tuple[float, float]]:
+        """{parameter name (graphnav.sim.calibration): (estimate, std)} of the online
+        calibration variables (empty when none is on); std NaN if ``with_std`` is
+        false or the marginal cannot be had."""
+        if not self._calib_keys or not self._kf_t:
+            return {}
+        vals = {key: np.asarray(self._fls.calculateEstimateVector(key)) for key in self._calib_keys}
+        cov: dict[int, np.ndarray] = {}
+        if with_std and isinstance(self._fls, gtsam.IncrementalFixedLagSmoother):
+            for key in self._calib_keys:
+                with contextlib.suppress(RuntimeError):
+                    cov[key] = np.asarray(self._fls.marginalCovariance(key))
+        return calibvars.named_values(vals, cov, self._calib.gyro_scale)
+
+    def _record_calibration(self, t: float) -> None:
+        """Append the calibration estimate (stds every 10th keyframe) to the history."""
+        n = len(self._kf_t)
+        self.calibration_history.append((t, self.calibration_estimate(with_std=n % 10 == 0)))
+
+    def extra_metrics(self) -> dict:
+        """metrics.json entries of issue 13 (pipeline._estimator_counters): the final
+        calibration ("calibration": {name: {"estimate", "std"}}), late / out-of-order /
+        rejected sample counters and the chi-square rejections per vision factor kind."""
+        out: dict = {
+            "out_of_order_accepted": dict(self.out_of_order),
+            "out_of_order_rejected": dict(self.rejected),
+            "vision_rejected_chi2": dict(self.vision_rejected),
+            "late_vision_attached": self.vision_attached,
+        }
+        est = self.calibration_estimate()
+        if est:
+            out["calibration"] = {n: {"estimate": v, "std": sd} for n, (v, sd) in est.items()}
+        return out
+
     @property
     def fixed_lag_smoother(self) -> gtsam.FixedLagSmoother:
         """The underlying GTSAM smoother (for inspection and tests; do not update it)."""
@@ -405,8 +532,11 @@ class Smoother:
         graph.add(factor)
         self._registry.setdefault((tuple(factor.keys()), type(factor).__name__), []).append(kind)
 
-    def _update(self, t: float, k: int | None, vision: VisionSample | None) -> None:
-        """Make keyframe ``k`` at ``t`` (k None: add vision factors to the newest one)."""
+    def _update(
+        self, t: float, k: int | None, vision: VisionSample | None, k_target: int | None = None
+    ) -> None:
+        """Make keyframe ``k`` at ``t`` (k None: add vision factors to keyframe
+        ``k_target``, default the newest one)."""
         t0 = time.perf_counter()
         c0 = time.thread_time()
         graph = gtsam.NonlinearFactorGraph()
@@ -416,11 +546,16 @@ class Smoother:
             self._new_keyframe(t, k, graph, values, stamps)
             mode = EstimatorMode.REDUCED
             self._kf_mode.append(mode)
-        k_cur = len(self._kf_t) - 1
+        k_cur = len(self._kf_t) - 1 if k_target is None else k_target
         if vision is not None and k is None:
             dt_back = t - self._kf_t[k_cur]
-            vision = samples.shift_to_keyframe(vision, dt_back, self._twist, self._depth)
-        if vision is not None and self._vision_factors(vision, k_cur, graph):
+            twist = (
+                self._twist
+                if k_cur == len(self._kf_t) - 1
+                else np.asarray(self._fls.calculateEstimateVector(velocity_key(k_cur)))
+            )
+            vision = samples.shift_to_keyframe(vision, dt_back, twist, self._depth)
+        if vision is not None and self._vision_factors(vision, k_cur, graph, values):
             self._kf_mode[k_cur] = EstimatorMode.FULL
         # Re-stamp what must stay: depth, the tracked anchor, and (if a gap longer than
         # the lag occurred) the previous keyframe that the new factors still touch.
@@ -429,8 +564,14 @@ class Smoother:
         self._t_now = now
         cutoff = now - self._sp.lag_s
         stamps[self._dkey] = now
+        for key in self._calib_keys:  # never marginalised (calibration.py)
+            stamps[key] = now
         if self._anchor_key is not None:
             stamps[self._anchor_key] = now
+            if TIME_OFFSET in self._calib_priors:  # the offset factors use V_anchor
+                v_anchor = velocity_key(key_index(self._anchor_key))
+                if v_anchor in self._stamps or v_anchor in stamps:
+                    stamps[v_anchor] = now
         if k is not None and k > 0:
             for key in (pose_key(k - 1), velocity_key(k - 1), bias_key(k - 1)):
                 if self._stamps.get(key, now) < cutoff:
@@ -457,6 +598,8 @@ class Smoother:
         self._depth = factors.d_star_from_variable(
             float(self._fls.calculateEstimateVector(self._dkey)[0])
         )
+        if self._calib_keys and k is not None:
+            self._record_calibration(t)
         if leaving and len(self._registry) > 4000:
             self._registry = {
                 ident: v
@@ -506,7 +649,7 @@ class Smoother:
             "velocity": [sp.initial_velocity_std_mps, 1.0, sp.initial_omega_std_radps],
             "bias": [sp.initial_bias_std_radps],
         }
-        keep = [pose_key(j), velocity_key(j), bias_key(j), self._dkey]
+        keep = [pose_key(j), velocity_key(j), bias_key(j), self._dkey, *self._calib_keys]
         fresh = gtsam.NonlinearFactorGraph()
         fresh_values = gtsam.Values()
         # The pose, twist and bias restart with the start-up priors (the pose is
@@ -519,7 +662,9 @@ class Smoother:
         for key in keep:
             kind = key_kind(key)
             value = self._final.pop(key)
-            if kind == "depth" and self._depth_estimated and d_var > 0.0:
+            if kind == "calibration":  # restarts from its prior's spread at its estimate
+                model = gtsam.noiseModel.Gaussian.Covariance(self._calib_priors[key].cov)
+            elif kind == "depth" and self._depth_estimated and d_var > 0.0:
                 model = factors.gaussian([math.sqrt(d_var) / self._depth])  # var(l) d*^2
             else:
                 model = factors.gaussian(start_sigmas.get(kind, [dstd / d0]))
@@ -562,7 +707,12 @@ class Smoother:
         sp = self._sp
         t_prev = self._kf_t[-1] if k > 0 else t
         vk_prev = velocity_key(k - 1) if k > 0 else None
-        enc, gyro = self._pending_enc, self._pending_gyro
+        # The pending odometry up to t (all of it unless a late vision sample makes this
+        # keyframe before the newest encoder / gyro samples: those stay pending).
+        enc = [e for e in self._pending_enc if e.t_s <= t + _SAME_TIME_S]
+        gyro = [g for g in self._pending_gyro if g.t_s <= t + _SAME_TIME_S]
+        rest_enc = [e for e in self._pending_enc if e.t_s > t + _SAME_TIME_S]
+        rest_gyro = [g for g in self._pending_gyro if g.t_s > t + _SAME_TIME_S]
         twist0 = self._twist.copy()
         twist = twist0.copy()
         twist[1] = 0.0
@@ -588,6 +738,9 @@ class Smoother:
             dmodel = factors.gaussian([dstd / d0])
             self._add(graph, gtsam.PriorFactorVector(self._dkey, l0, dmodel), "prior")
             values.insert(self._dkey, l0)
+            for prior in self._calib_priors.values():
+                self._add(graph, prior.factor(), "prior")
+                values.insert(prior.key, prior.mean)
             bias0 = 0.0
         else:
             dt = t - t_prev
@@ -605,7 +758,26 @@ class Smoother:
             )
             bias0 = self._bias
         self._add(graph, factors.lateral_velocity_factor(vk, sp.lateral_velocity_std_mps), "prior")
-        if enc:
+        odo_calib = WHEEL_RADII in self._calib_priors or AXLE_TRACK in self._calib_priors
+        if enc and odo_calib:
+            c = self._calib
+            radii = (c.wheel_radius_left_m, c.wheel_radius_right_m)
+            sig = [aggregate.encoder_sigmas(s, *self._enc) for s in enc]
+            w = [factors.interpolation_weight(aggregate.encoder_time_s(s), t_prev, t) for s in enc]
+            f = calibvars.encoder_calibration_factor(
+                vk_prev,
+                vk,
+                w,
+                [calibvars.wheel_rates(s.v_mps, s.omega_radps, radii, c.axle_track_m) for s in enc],
+                [x[0] for x in sig],
+                [x[1] for x in sig],
+                WHEEL_RADII if WHEEL_RADII in self._calib_priors else None,
+                AXLE_TRACK if AXLE_TRACK in self._calib_priors else None,
+                radii,
+                c.axle_track_m,
+            )
+            self._add(graph, f, "encoder")
+        elif enc:
             sig = [aggregate.encoder_sigmas(s, *self._enc) for s in enc]
             w = [factors.interpolation_weight(aggregate.encoder_time_s(s), t_prev, t) for s in enc]
             f = factors.encoder_factor(
@@ -620,12 +792,14 @@ class Smoother:
             self._add(graph, f, "encoder")
         if gyro:
             w = [factors.interpolation_weight(g.t_s, t_prev, t) for g in gyro]
-            f = factors.gyro_factor(
-                vk_prev, vk, bk, w, [g.omega_radps for g in gyro], self._gyro_sigma
-            )
+            z = [g.omega_radps for g in gyro]
+            if GYRO_SCALE in self._calib_priors:
+                f = calibvars.gyro_scale_factor(vk_prev, vk, bk, GYRO_SCALE, w, z, self._gyro_sigma)
+            else:
+                f = factors.gyro_factor(vk_prev, vk, bk, w, z, self._gyro_sigma)
             self._add(graph, f, "gyro")
-        self._pending_enc = []
-        self._pending_gyro = []
+        self._pending_enc = rest_enc
+        self._pending_gyro = rest_gyro
         values.insert(xk, pose)
         values.insert(vk, twist)
         values.insert(bk, np.array([bias0]))
@@ -635,8 +809,17 @@ class Smoother:
             stamps[key] = stamp
         self._kf_t.append(t)
 
-    def _vision_factors(self, s: VisionSample, k: int, graph: gtsam.NonlinearFactorGraph) -> bool:
-        """Add the vision factors of ``s`` on keyframe ``k``; True if any was added."""
+    def _vision_factors(
+        self,
+        s: VisionSample,
+        k: int,
+        graph: gtsam.NonlinearFactorGraph,
+        values: gtsam.Values | None = None,
+    ) -> bool:
+        """Add the vision factors of ``s`` on keyframe ``k``; True if any was added.
+        ``values``: this update's new variables (initial values), for the chi-square
+        test at insertion (:meth:`_add_vision`)."""
+        self._new_values = values if values is not None else gtsam.Values()
         vis, sp = self._cfg.vision, self._sp
         builtin = not self._depth_estimated and sp.known_depth_builtin_factors
         d_star, kern, kw = self._d_star_known_m, sp.robust_kernel, sp.robust_k
@@ -669,9 +852,10 @@ class Smoother:
             model = factors.gaussian([sp.initial_pose_std_m] * 2 + [sp.initial_pose_std_rad])
             self._add(graph, gtsam.PriorFactorPose2(xk, z, model), "prior")
         elif link is not None:
-            self._add(graph, self._pose_factor(link[0], xk, link[1]), "discrete_homography")
+            self._add_vision(graph, self._pose_factor(link[0], xk, link[1]), "discrete_homography")
         vel = s.velocity_valid
-        if not builtin and kern == "none" and vel and pose_meas is not None:
+        offset = TIME_OFFSET in self._calib_priors
+        if not builtin and kern == "none" and vel and pose_meas is not None and not offset:
             # One CustomFactor for both (exactly their sum): half the Python calls.
             sig = [vis.sigma_xy_d_over_d] * 2 + [vis.sigma_theta_d_rad]
             sig += [vis.sigma_omega_c_radps, vis.sigma_v_c_over_d_per_s]
@@ -685,7 +869,7 @@ class Smoother:
                 s.v_over_d_per_s,
                 factors.gaussian(sig),
             )
-            self._add(graph, f, "vision")
+            self._add_vision(graph, f, "vision")
             return True
         if vel:
             if builtin:
@@ -703,16 +887,62 @@ class Smoother:
                 f = factors.continuous_homography_factor(
                     vk, self._dkey, s.omega_radps, s.v_over_d_per_s, self._m_continuous
                 )
-            self._add(graph, f, "continuous_homography")
+            self._add_vision(graph, f, "continuous_homography")
         if pose_meas is not None:
             anchor, z = pose_meas
-            self._add(graph, self._pose_factor(anchor, xk, z), "discrete_homography")
+            self._add_vision(graph, self._pose_factor(anchor, xk, z), "discrete_homography")
         return vel or s.pose_valid
+
+    def _add_vision(self, graph: gtsam.NonlinearFactorGraph, factor, kind: str) -> bool:
+        """Add a vision factor unless the chi-square test at insertion rejects it
+        ([estimator.smoother] vision_rejection_threshold, robot_localization's
+        convention: the Mahalanobis distance of the factor's whitened residual at the
+        current estimate, the new keyframe at its odometry prediction; counted per kind
+        in ``vision_rejected``). Returns True if added."""
+        threshold = self._sp.vision_rejection_threshold
+        if threshold is not None:
+            vals = gtsam.Values()
+            for key in list(factor.keys()):  # noqa: SIM118 (a GTSAM KeyVector)
+                if self._new_values.exists(key):
+                    value = (
+                        self._new_values.atPose2(key)
+                        if key_kind(key) == "pose"
+                        else self._new_values.atVector(key)
+                    )
+                elif key_kind(key) == "pose":
+                    value = self._fls.calculateEstimatePose2(key)
+                else:
+                    value = self._fls.calculateEstimateVector(key)
+                vals.insert(key, value)
+            model = factor.noiseModel()
+            if isinstance(model, gtsam.noiseModel.Robust):
+                model = model.noise()
+            distance = float(np.linalg.norm(model.whiten(factor.unwhitenedError(vals))))
+            if distance > threshold:
+                self.vision_rejected[kind] = self.vision_rejected.get(kind, 0) + 1
+                return False
+        self._add(graph, factor, kind)
+        return True
 
     def _pose_factor(self, anchor: int | None, xk: int, z: tuple[float, float, float]):
         """Discrete-homography factor anchor -> x_k (rel z), or the chained world pose z
         on x_k when ``anchor`` is None."""
         vis, sp = self._cfg.vision, self._sp
+        if TIME_OFFSET in self._calib_priors:
+            v_anchor = None if anchor is None else velocity_key(key_index(anchor))
+            if v_anchor is None or v_anchor in self._stamps:
+                return calibvars.offset_pose_factor(
+                    anchor,
+                    v_anchor,
+                    xk,
+                    velocity_key(key_index(xk)),
+                    self._dkey,
+                    TIME_OFFSET,
+                    self._calib.camera_time_offset_s,
+                    z,
+                    self._m_discrete,
+                )
+            # The anchor's twist left the window (only after a window reset): no offset.
         builtin = not self._depth_estimated and sp.known_depth_builtin_factors
         d_star = self._d_star_known_m
         sig2 = (vis.sigma_xy_d_over_d, vis.sigma_theta_d_rad, sp.robust_kernel, sp.robust_k)

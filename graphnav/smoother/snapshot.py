@@ -31,7 +31,7 @@ def graph_snapshot(
     nodes = []
     for key in sorted(stamps):
         kind = key_kind(key)
-        t = t_new if kind == "depth" else keyframe_times_s[key_index(key)]
+        t = t_new if kind in ("depth", "calibration") else keyframe_times_s[key_index(key)]
         nodes.append((key_name(key), kind, t))
     edges: list[tuple[str, list[str]]] = []
     seen: dict[tuple[tuple[int, ...], str], int] = {}

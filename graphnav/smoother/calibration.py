@@ -1,0 +1,355 @@
+"""Online calibration variables of the smoother (issue 13 item 1): keys, priors, factors.
+
+Variables (``[estimator.smoother.calibration]`` switches; each a GTSAM vector key of
+character ``c``, :func:`calib_key`):
+
+* ``time_offset`` (c0, [s]): the camera's stamp offset t_d (stamp = capture + t_d).
+  The keyframe of a vision sample is made at stamp - t_d_cal (t_d_cal: the calibrated
+  copy), and its pose factors are evaluated at stamp - t_d, i.e. at the keyframe time
+  - (t_d - t_d_cal) =: t_k - Delta, with the constant-twist (WNOA mean) extrapolation
+  X(t_k - Delta) = X_k Exp(-Delta V_k) that the motion prior implies over one short
+  interval (:func:`offset_pose_residual`). The anchor frame of a relative measurement
+  was captured Delta earlier too: X_a Exp(-Delta V_a). Deviation: the WNOA posterior
+  mean between two keyframes also depends on the next keyframe's state; over |Delta| of
+  a few ms the one-sided extrapolation differs from it by O(accel Delta^2) ~ 1e-6 m.
+  The continuous-homography twist is taken at V_k (error O(accel Delta)).
+* ``gyro_scale`` (c1, [1]): k = s / s_cal. graphnav.backends.GyroScaleCorrected divides
+  every reading by the calibrated scale s_cal before the smoother sees it (the driver's
+  calibrated sensitivity, common to all back-ends), so the smoother receives
+  omega_g / s_cal = k omega + b / s_cal: estimating k (prior N(1, rel std)) leaves the
+  wrapper and the other back-ends unchanged, and the absolute scale is k s_cal. The bias
+  variable is then b / s_cal, as before.
+* ``wheel_radii`` (c2, [m], (left, right)) and ``axle_track`` (c3, [m]): the encoder
+  factor (2a)/(2b) as a function of them (:func:`encoder_calibration_residual`). Its
+  input is each wheel's angular rate phi = 2 pi dticks / (ticks_per_rev dt), recovered
+  exactly from the sample's (v, omega) and the calibrated copy that formed them
+  (v_L,R = v -+ omega b_cal / 2, phi = v_L,R / r_cal): the same numbers as from the
+  ticks, without the ticks_per_rev of each source (a bag defines its own) and without
+  the previous sample's count (the first sample has none). Deviation from the literal
+  "residual in ticks": the residual stays in (v, omega) with the stds (16a)/(16b), so
+  that with the variables at their calibrated values it is the existing encoder
+  factor, row for row.
+
+Priors: the calibrated copy (graphnav.sim.calibration.calibrated_copy) with the
+[calibration] std of the parameter (wheel radii: the joint common / differential
+covariance that calibrated_copy draws from), or the ``*_prior_*`` std of
+CalibrationParams when [calibration] says 0. The keys are re-stamped with the smoother's
+newest time at every update (Smoother._update), so the fixed-lag window never
+marginalises them.
+
+Observability on planar motion with a yaw-only gyro (what this module estimates and why):
+wheel radii and track are observable against vision translation / rotation (vision
+gives metric motion with d* known); the gyro scale against vision rotation (any
+turning); the time offset against any acceleration (Lissajous: continual). The camera
+yaw about the optical axis is NOT observable separately from the world frame's
+heading: with a planar robot the camera's yaw offset psi rotates every measured
+relative translation by R(psi) while the relative rotations are unchanged; the initial
+world frame is defined by the first anchor's (front-end) world pose, so psi and the
+heading of the whole trajectory trade exactly when the lever arm is zero, and it is not
+added here. The lever arm is observable only through rotation (translation of the
+camera centre l R(theta)); it enters the front-end's camera->robot conversion, not the
+smoother's factors, so it is left to the front-end (not estimated: see the report).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import gtsam
+import numpy as np
+
+from graphnav.measurements import wrap_angle
+
+NAMES = ("camera_time_offset_s", "gyro_scale", "wheel_radius_left_m", "wheel_radius_right_m",
+         "axle_track_m")  # fmt: skip
+
+
+def calib_key(index: int) -> int:
+    """c0 time offset, c1 gyro scale ratio, c2 wheel radii (L, R), c3 axle track."""
+    return gtsam.symbol("c", index)
+
+
+TIME_OFFSET, GYRO_SCALE, WHEEL_RADII, AXLE_TRACK = (calib_key(i) for i in range(4))
+
+
+@dataclass(frozen=True)
+class Prior:
+    key: int
+    mean: np.ndarray
+    cov: np.ndarray  # full covariance (the wheel radii are correlated)
+
+    def factor(self) -> gtsam.PriorFactorVector:
+        return gtsam.PriorFactorVector(
+            self.key, self.mean, gtsam.noiseModel.Gaussian.Covariance(self.cov)
+        )
+
+
+def priors(cfg, calib) -> dict[int, Prior]:
+    """Prior of every switched-on calibration variable (module docstring)."""
+    sw = cfg.estimator.smoother.calibration
+    c = cfg.calibration
+    out: dict[int, Prior] = {}
+    if sw.time_offset:
+        std = c.camera_time_offset_std_s or sw.time_offset_prior_std_s
+        out[TIME_OFFSET] = Prior(
+            TIME_OFFSET, np.array([calib.camera_time_offset_s]), np.array([[std**2]])
+        )
+    if sw.gyro_scale:
+        std = c.gyro_scale_rel_std or sw.gyro_scale_prior_rel_std
+        out[GYRO_SCALE] = Prior(GYRO_SCALE, np.array([1.0]), np.array([[std**2]]))
+    if sw.wheel_radii:
+        rl, rr = calib.wheel_radius_left_m, calib.wheel_radius_right_m
+        s, d = c.wheel_radius_rel_std, c.wheel_radius_diff_rel_std
+        if s == 0.0 and d == 0.0:
+            s, d = sw.wheel_radius_prior_rel_std, 0.0
+            cov = np.diag([(s * rl) ** 2, (s * rr) ** 2])
+        else:
+            # r_L,R = base (1 + s n_s -+ d n_d / 2) (graphnav.sim.calibration._wheel_radii)
+            var_l, var_r = (s**2 + d**2 / 4) * rl**2, (s**2 + d**2 / 4) * rr**2
+            cov_lr = (s**2 - d**2 / 4) * rl * rr
+            cov = np.array([[var_l, cov_lr], [cov_lr, var_r]])
+        out[WHEEL_RADII] = Prior(WHEEL_RADII, np.array([rl, rr]), cov)
+    if sw.axle_track:
+        std = (c.axle_track_rel_std or sw.axle_track_prior_rel_std) * calib.axle_track_m
+        out[AXLE_TRACK] = Prior(AXLE_TRACK, np.array([calib.axle_track_m]), np.array([[std**2]]))
+    return out
+
+
+def named_values(
+    values: dict[int, np.ndarray], cov: dict[int, np.ndarray], gyro_scale_cal: float
+) -> dict[str, tuple[float, float]]:
+    """{parameter name of graphnav.sim.calibration: (estimate, std)} of the variables in
+    ``values`` (std NaN where ``cov`` lacks the key); the gyro ratio k times s_cal."""
+    out: dict[str, tuple[float, float]] = {}
+
+    def std(key: int, i: int = 0) -> float:
+        c = cov.get(key)
+        return math.sqrt(max(float(c[i, i]), 0.0)) if c is not None else float("nan")
+
+    if TIME_OFFSET in values:
+        out["camera_time_offset_s"] = (float(values[TIME_OFFSET][0]), std(TIME_OFFSET))
+    if GYRO_SCALE in values:
+        k = float(values[GYRO_SCALE][0])
+        out["gyro_scale"] = (k * gyro_scale_cal, std(GYRO_SCALE) * gyro_scale_cal)
+    if WHEEL_RADII in values:
+        r = values[WHEEL_RADII]
+        out["wheel_radius_left_m"] = (float(r[0]), std(WHEEL_RADII, 0))
+        out["wheel_radius_right_m"] = (float(r[1]), std(WHEEL_RADII, 1))
+    if AXLE_TRACK in values:
+        out["axle_track_m"] = (float(values[AXLE_TRACK][0]), std(AXLE_TRACK))
+    return out
+
+
+# ----------------------------------------------------------------------------- encoders
+
+
+def wheel_rates(v_mps: float, omega_radps: float, radii_cal_m: tuple[float, float],
+                track_cal_m: float) -> tuple[float, float]:  # fmt: skip
+    """(phi_L, phi_R) [rad/s]: the wheel angular rates that (2a)/(2b) with the calibrated
+    radii and track turned into (v, omega) (the inverse of graphnav.sim.sensors._twist)."""
+    half = 0.5 * omega_radps * track_cal_m
+    return (v_mps - half) / radii_cal_m[0], (v_mps + half) / radii_cal_m[1]
+
+
+def encoder_calibration_residual(
+    twist_prev: Sequence[float] | None,
+    twist_k: Sequence[float],
+    weight: float,
+    phi_lr_radps: tuple[float, float],
+    radii_m: tuple[float, float],
+    track_m: float,
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray, np.ndarray]:
+    """One encoder sample: e = [v, omega](t_i) - odometry(phi; r_L, r_R, b)   (2,).
+
+    (2a) v = (r_R phi_R + r_L phi_L) / 2, (2b) omega = (r_R phi_R - r_L phi_L) / b
+    (NOTES erratum 1); [v, omega](t_i) = (1 - a) V_{k-1} + a V_k (aggregate.py).
+    Returns (e, J_prev (2,3) or None, J_k (2,3), J_radii (2,2), J_track (2,1)).
+    """
+    pl, pr = phi_lr_radps
+    rl, rr = radii_m
+    v_odo = 0.5 * (rr * pr + rl * pl)
+    w_odo = (rr * pr - rl * pl) / track_m
+    a = weight
+    if twist_prev is None:
+        v_t, w_t, a = float(twist_k[0]), float(twist_k[2]), 1.0
+    else:
+        v_t = (1 - a) * float(twist_prev[0]) + a * float(twist_k[0])
+        w_t = (1 - a) * float(twist_prev[2]) + a * float(twist_k[2])
+    rows = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    e = np.array([v_t - v_odo, w_t - w_odo])
+    j_prev = None if twist_prev is None else rows * (1 - a)
+    j_r = -np.array([[0.5 * pl, 0.5 * pr], [-pl / track_m, pr / track_m]])
+    j_b = np.array([[0.0], [w_odo / track_m]])
+    return e, j_prev, rows * a, j_r, j_b
+
+
+def encoder_calibration_factor(
+    key_vel_prev: int | None,
+    key_vel: int,
+    weights: Sequence[float],
+    phis: Sequence[tuple[float, float]],
+    sigma_v: Sequence[float],
+    sigma_omega: Sequence[float],
+    radii_key: int | None,
+    track_key: int | None,
+    radii_fixed_m: tuple[float, float],
+    track_fixed_m: float,
+) -> gtsam.CustomFactor:
+    """All encoder samples since the previous keyframe, with the wheel radii and / or the
+    axle track as variables (``*_key`` None: that parameter fixed at ``*_fixed``)."""
+    keys = [k for k in (key_vel_prev, key_vel, radii_key, track_key) if k is not None]
+    sig = np.ravel(np.column_stack([sigma_v, sigma_omega]))
+    n = len(weights)
+
+    def error(_: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
+        tw_p = values.atVector(key_vel_prev) if key_vel_prev is not None else None
+        tw_k = values.atVector(key_vel)
+        r = tuple(values.atVector(radii_key)) if radii_key is not None else radii_fixed_m
+        b = float(values.atVector(track_key)[0]) if track_key is not None else track_fixed_m
+        e = np.empty(2 * n)
+        jp, jk = np.zeros((2 * n, 3)), np.zeros((2 * n, 3))
+        jr, jb = np.zeros((2 * n, 2)), np.zeros((2 * n, 1))
+        for i, (w, phi) in enumerate(zip(weights, phis, strict=True)):
+            ei, j_p, j_k, j_r, j_b = encoder_calibration_residual(tw_p, tw_k, w, phi, r, b)
+            e[2 * i : 2 * i + 2] = ei
+            if j_p is not None:
+                jp[2 * i : 2 * i + 2] = j_p
+            jk[2 * i : 2 * i + 2], jr[2 * i : 2 * i + 2], jb[2 * i : 2 * i + 2] = j_k, j_r, j_b
+        if H is not None:
+            blocks = ([jp] if key_vel_prev is not None else []) + [jk]
+            blocks += [jr] if radii_key is not None else []
+            blocks += [jb] if track_key is not None else []
+            for i, blk in enumerate(blocks):
+                H[i] = blk
+        return e
+
+    return gtsam.CustomFactor(gtsam.noiseModel.Diagonal.Sigmas(sig), keys, error)
+
+
+# ----------------------------------------------------------------------------- gyro
+
+
+def gyro_scale_factor(
+    key_vel_prev: int | None,
+    key_vel: int,
+    key_bias: int,
+    key_scale: int,
+    weights: Sequence[float],
+    omega_g_radps: Sequence[float],
+    sigma: float,
+) -> gtsam.CustomFactor:
+    """All gyro samples since the previous keyframe: omega_g = k omega(t_i) + b
+    (H row 2 with a scale factor, NOTES erratum 8), omega interpolated as the encoders'."""
+    keys = [k for k in (key_vel_prev, key_vel, key_bias, key_scale) if k is not None]
+    a = np.asarray(weights, dtype=float)
+    z = np.asarray(omega_g_radps, dtype=float)
+    n = len(a)
+
+    def error(_: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
+        wk = float(values.atVector(key_vel)[2])
+        if key_vel_prev is None:
+            w = np.full(n, wk)
+            a_eff = np.ones(n)
+        else:
+            w = (1 - a) * float(values.atVector(key_vel_prev)[2]) + a * wk
+            a_eff = a
+        k = float(values.atVector(key_scale)[0])
+        b = float(values.atVector(key_bias)[0])
+        if H is not None:
+            i = 0
+            if key_vel_prev is not None:
+                jp = np.zeros((n, 3))
+                jp[:, 2] = k * (1 - a)
+                H[0] = jp
+                i = 1
+            jk = np.zeros((n, 3))
+            jk[:, 2] = k * a_eff
+            H[i], H[i + 1], H[i + 2] = jk, np.ones((n, 1)), w.reshape(n, 1)
+        return k * w + b - z
+
+    return gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(n, sigma), keys, error)
+
+
+# ----------------------------------------------------------------------------- time offset
+
+
+def _shifted(pose: gtsam.Pose2, twist: np.ndarray, delta_s: float):
+    """X' = X Exp(-Delta V) and its Jacobians w.r.t. X (local), V and Delta."""
+    h_exp = np.zeros((3, 3), order="F")
+    step = gtsam.Pose2.Expmap(-delta_s * np.asarray(twist, dtype=float), h_exp)
+    h1, h2 = np.zeros((3, 3), order="F"), np.zeros((3, 3), order="F")
+    out = pose.compose(step, h1, h2)
+    d_step = h2 @ h_exp
+    return out, h1, -delta_s * d_step, (d_step @ (-np.asarray(twist, dtype=float))).reshape(3, 1)
+
+
+def offset_pose_residual(
+    anchor: tuple[gtsam.Pose2, np.ndarray] | None,
+    pose_k: gtsam.Pose2,
+    twist_k: np.ndarray,
+    rho_per_m: float,
+    delta_s: float,
+    z: tuple[float, float, float],
+) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Discrete-homography residual (factors.discrete_homography_residual's form) with
+    both frames taken Delta before their keyframes: T_rel = (X_a Exp(-Delta V_a))^-1
+    X_k Exp(-Delta V_k); ``anchor`` None = the chained world pose (X_a = identity).
+    e = [t_rel rho - z_xy ; wrap(theta_rel - z_theta)].
+    Returns (e, [J_Xa, J_Va] (if anchor) + [J_Xk, J_Vk, J_rho (3,1), J_Delta (3,1)])."""
+    xk, jxk, jvk, jdk = _shifted(pose_k, twist_k, delta_s)
+    if anchor is not None:
+        xa, jxa, jva, jda = _shifted(anchor[0], anchor[1], delta_s)
+        hb1, hb2 = np.zeros((3, 3), order="F"), np.zeros((3, 3), order="F")
+        rel = xa.between(xk, hb1, hb2)
+    else:
+        rel, hb2 = xk, np.eye(3)
+    c, s = math.cos(rel.theta()), math.sin(rel.theta())
+    de = np.array([[rho_per_m * c, -rho_per_m * s, 0.0], [rho_per_m * s, rho_per_m * c, 0.0],
+                   [0.0, 0.0, 1.0]])  # fmt: skip
+    e = np.array(
+        [rel.x() * rho_per_m - z[0], rel.y() * rho_per_m - z[1], wrap_angle(rel.theta() - z[2])]
+    )
+    j_rho = np.array([[rel.x()], [rel.y()], [0.0]])
+    jac: list[np.ndarray] = []
+    j_delta = de @ hb2 @ jdk
+    if anchor is not None:
+        jac += [de @ hb1 @ jxa, de @ hb1 @ jva]
+        j_delta = j_delta + de @ hb1 @ jda
+    jac += [de @ hb2 @ jxk, de @ hb2 @ jvk, j_rho, j_delta]
+    return e, jac
+
+
+def offset_pose_factor(
+    key_anchor: int | None,
+    key_anchor_vel: int | None,
+    key_pose: int,
+    key_vel: int,
+    key_depth: int,
+    key_offset: int,
+    offset_cal_s: float,
+    z: tuple[float, float, float],
+    model: gtsam.noiseModel.Base,
+) -> gtsam.CustomFactor:
+    """(X_a, V_a, X_k, V_k, D, t_d) factor of :func:`offset_pose_residual`, Delta =
+    t_d - ``offset_cal_s`` (the keyframe was made at stamp - offset_cal_s)."""
+    anchored = key_anchor is not None
+    keys = ([key_anchor, key_anchor_vel] if anchored else []) + [
+        key_pose, key_vel, key_depth, key_offset,
+    ]  # fmt: skip
+
+    def error(_: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
+        rho = math.exp(float(values.atVector(key_depth)[0]))  # factors.inverse_depth
+        delta = float(values.atVector(key_offset)[0]) - offset_cal_s
+        anchor = (values.atPose2(key_anchor), values.atVector(key_anchor_vel)) if anchored else None
+        e, jac = offset_pose_residual(
+            anchor, values.atPose2(key_pose), values.atVector(key_vel), rho, delta, z
+        )
+        if H is not None:
+            jac[-2] = jac[-2] * rho  # d rho / d l = rho
+            for i, j in enumerate(jac):
+                H[i] = j
+        return e
+
+    return gtsam.CustomFactor(model, keys, error)
