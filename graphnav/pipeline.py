@@ -838,6 +838,7 @@ def _finish(
             cfg, out_dir, backend, seed, estimator, est, stats, scene_path, wall_s, extra
         )
     truth_ctrl = np.asarray(trace.truth, dtype=float).reshape(-1, 7)
+    est.update(_calibration_columns(estimator, est["t_s"]))
     write_npz(out_dir / "estimate.npz", est)
     write_npz(
         out_dir / "truth_at_control.npz",
@@ -924,10 +925,22 @@ def _finish(
     return metrics
 
 
-def _estimator_counters(estimator: Estimator) -> dict[str, int]:
-    """``smoother_resets``: window re-initialisations after a GTSAM failure (smoother only)."""
+def _estimator_counters(estimator: Estimator) -> dict:
+    """``smoother_resets``: window re-initialisations after a GTSAM failure (smoother only);
+    plus the back-end's ``extra_metrics()`` (the smoother's online calibration, late /
+    out-of-order / rejected counters: issue 13)."""
     resets = getattr(estimator, "resets", None)
-    return {} if resets is None else {"smoother_resets": int(resets)}
+    out: dict = {} if resets is None else {"smoother_resets": int(resets)}
+    extra = getattr(estimator, "extra_metrics", None)
+    if callable(extra):
+        out.update(extra())
+    return out
+
+
+def _calibration_columns(estimator: Estimator, t_s: np.ndarray) -> dict[str, np.ndarray]:
+    """Online-calibration columns for estimate.npz (smoother with calibration on)."""
+    columns = getattr(estimator, "calibration_columns", None)
+    return columns(t_s) if callable(columns) else {}
 
 
 def _finish_without_truth(
@@ -946,6 +959,7 @@ def _finish_without_truth(
     trajectory, latencies and metrics.json without accuracy figures (it says so)."""
     from graphnav.runlog import write_npz, write_tum
 
+    est.update(_calibration_columns(estimator, est["t_s"]))
     write_npz(out_dir / "estimate.npz", est)
     write_tum(out_dir / "estimate.tum", est["t_s"], est["x_m"], est["y_m"], est["theta_rad"])
     _write_smoothed(out_dir, estimator)

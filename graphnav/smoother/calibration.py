@@ -161,28 +161,45 @@ def encoder_calibration_residual(
     radii_m: tuple[float, float],
     track_m: float,
 ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray, np.ndarray]:
-    """One encoder sample: e = [v, omega](t_i) - odometry(phi; r_L, r_R, b)   (2,).
+    """One encoder sample in the wheels' domain (the ticks over dt, as angular rates):
 
-    (2a) v = (r_R phi_R + r_L phi_L) / 2, (2b) omega = (r_R phi_R - r_L phi_L) / b
-    (NOTES erratum 1); [v, omega](t_i) = (1 - a) V_{k-1} + a V_k (aggregate.py).
+        e = [ (v - omega b / 2) / r_L - phi_L ; (v + omega b / 2) / r_R - phi_R ]   (2,)
+
+    the inverse of (2a)/(2b) (NOTES erratum 1), [v, omega](t_i) = (1 - a) V_{k-1} + a V_k
+    (aggregate.py). Written in wheel rates, not in (v, omega): a residual
+    v - r phi scales with a common scale of (v, r), so a fit whose encoder residuals are
+    larger than their stds (slip, quantisation) lowers its cost by shrinking v and both
+    radii together (measured: -1.3 % on tests/smoother/scenario.py's drive); phi_pred =
+    v / r is invariant to it, so the scale comes from vision and gyro only.
     Returns (e, J_prev (2,3) or None, J_k (2,3), J_radii (2,2), J_track (2,1)).
     """
     pl, pr = phi_lr_radps
     rl, rr = radii_m
-    v_odo = 0.5 * (rr * pr + rl * pl)
-    w_odo = (rr * pr - rl * pl) / track_m
     a = weight
     if twist_prev is None:
         v_t, w_t, a = float(twist_k[0]), float(twist_k[2]), 1.0
     else:
         v_t = (1 - a) * float(twist_prev[0]) + a * float(twist_k[0])
         w_t = (1 - a) * float(twist_prev[2]) + a * float(twist_k[2])
-    rows = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-    e = np.array([v_t - v_odo, w_t - w_odo])
-    j_prev = None if twist_prev is None else rows * (1 - a)
-    j_r = -np.array([[0.5 * pl, 0.5 * pr], [-pl / track_m, pr / track_m]])
-    j_b = np.array([[0.0], [w_odo / track_m]])
-    return e, j_prev, rows * a, j_r, j_b
+    half_b = 0.5 * track_m
+    pred_l, pred_r = (v_t - w_t * half_b) / rl, (v_t + w_t * half_b) / rr
+    e = np.array([pred_l - pl, pred_r - pr])
+    d_twist = np.array([[1.0 / rl, 0.0, -half_b / rl], [1.0 / rr, 0.0, half_b / rr]])
+    j_prev = None if twist_prev is None else d_twist * (1 - a)
+    j_r = np.array([[-pred_l / rl, 0.0], [0.0, -pred_r / rr]])
+    j_b = np.array([[-0.5 * w_t / rl], [0.5 * w_t / rr]])
+    return e, j_prev, d_twist * a, j_r, j_b
+
+
+def wheel_rate_covariance(
+    sigma_v: float, sigma_omega: float, radii_m: tuple[float, float], track_m: float
+) -> np.ndarray:
+    """(2, 2) covariance of (phi_L, phi_R) for the (16a)/(16b) stds of (v, omega): the
+    same Gaussian mapped through phi = J [v, omega], J at the calibrated copy, so that at
+    the calibrated values the factor's cost equals the (v, omega) encoder factor's."""
+    rl, rr = radii_m
+    j = np.array([[1.0 / rl, -0.5 * track_m / rl], [1.0 / rr, 0.5 * track_m / rr]])
+    return j @ np.diag([sigma_v**2, sigma_omega**2]) @ j.T
 
 
 def encoder_calibration_factor(
@@ -197,11 +214,17 @@ def encoder_calibration_factor(
     radii_fixed_m: tuple[float, float],
     track_fixed_m: float,
 ) -> gtsam.CustomFactor:
-    """All encoder samples since the previous keyframe, with the wheel radii and / or the
-    axle track as variables (``*_key`` None: that parameter fixed at ``*_fixed``)."""
+    """All encoder samples since the previous keyframe (:func:`encoder_calibration_residual`),
+    with the wheel radii and / or the axle track as variables (``*_key`` None: that
+    parameter fixed at ``*_fixed``, the calibrated copy, which also sets the noise model,
+    :func:`wheel_rate_covariance`)."""
     keys = [k for k in (key_vel_prev, key_vel, radii_key, track_key) if k is not None]
-    sig = np.ravel(np.column_stack([sigma_v, sigma_omega]))
     n = len(weights)
+    cov = np.zeros((2 * n, 2 * n))
+    for i, (sv, sw) in enumerate(zip(sigma_v, sigma_omega, strict=True)):
+        cov[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = wheel_rate_covariance(
+            sv, sw, radii_fixed_m, track_fixed_m
+        )
 
     def error(_: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
         tw_p = values.atVector(key_vel_prev) if key_vel_prev is not None else None
@@ -225,7 +248,7 @@ def encoder_calibration_factor(
                 H[i] = blk
         return e
 
-    return gtsam.CustomFactor(gtsam.noiseModel.Diagonal.Sigmas(sig), keys, error)
+    return gtsam.CustomFactor(gtsam.noiseModel.Gaussian.Covariance(cov), keys, error)
 
 
 # ----------------------------------------------------------------------------- gyro
@@ -353,3 +376,31 @@ def offset_pose_factor(
         return e
 
     return gtsam.CustomFactor(model, keys, error)
+
+
+# ----------------------------------------------------------------------------- outputs
+
+
+def history_columns(
+    history: Sequence[tuple[float, dict[str, tuple[float, float]]]], t_s: np.ndarray
+) -> dict[str, np.ndarray]:
+    """Columns ``calib_<name>`` and ``calib_<name>_std`` at the times ``t_s`` (estimate.npz):
+    the newest estimate made at or before each time (NaN before the first), the std the
+    newest one computed (stds are computed every 10th keyframe)."""
+    t_s = np.asarray(t_s, dtype=float)
+    if not history:
+        return {}
+    t_h = np.array([t for t, _ in history])
+    idx = np.searchsorted(t_h, t_s, side="right") - 1
+    out: dict[str, np.ndarray] = {}
+    for name in history[-1][1]:
+        val = np.array([h.get(name, (math.nan, math.nan))[0] for _, h in history])
+        std = np.array([h.get(name, (math.nan, math.nan))[1] for _, h in history])
+        # forward-fill the stds between the keyframes that computed one
+        ok = np.isfinite(std)
+        last = np.where(ok, np.arange(std.size), -1)
+        np.maximum.accumulate(last, out=last)
+        std = np.where(last >= 0, std[np.maximum(last, 0)], math.nan)
+        out[f"calib_{name}"] = np.where(idx >= 0, val[np.maximum(idx, 0)], math.nan)
+        out[f"calib_{name}_std"] = np.where(idx >= 0, std[np.maximum(idx, 0)], math.nan)
+    return out

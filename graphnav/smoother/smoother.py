@@ -494,9 +494,15 @@ class Smoother:
         n = len(self._kf_t)
         self.calibration_history.append((t, self.calibration_estimate(with_std=n % 10 == 0)))
 
+    def calibration_columns(self, t_s: np.ndarray) -> dict[str, np.ndarray]:
+        """estimate.npz columns of the calibration history at the estimate times ``t_s``
+        (:func:`graphnav.smoother.calibration.history_columns`)."""
+        return calibvars.history_columns(self.calibration_history, t_s)
+
     def extra_metrics(self) -> dict:
         """metrics.json entries of issue 13 (pipeline._estimator_counters): the final
-        calibration ("calibration": {name: {"estimate", "std"}}), late / out-of-order /
+        calibration ("online_calibration": {name: {"estimate", "std"}}; the truth and the
+        calibrated copy are under "calibration"), late / out-of-order /
         rejected sample counters and the chi-square rejections per vision factor kind."""
         out: dict = {
             "out_of_order_accepted": dict(self.out_of_order),
@@ -506,7 +512,9 @@ class Smoother:
         }
         est = self.calibration_estimate()
         if est:
-            out["calibration"] = {n: {"estimate": v, "std": sd} for n, (v, sd) in est.items()}
+            out["online_calibration"] = {
+                n: {"estimate": v, "std": sd} for n, (v, sd) in est.items()
+            }
         return out
 
     @property
