@@ -29,10 +29,13 @@ class CalibrationParams:
     used then (each with its source).
     """
 
-    # Camera time offset t_d [s] (stamp = capture + t_d): vision factors evaluated at
-    # stamp - t_d. Switching it on also moves every stream's stamps back by its
-    # calibrated offset (camera / encoder / gyro *_time_offset_s), so that the
-    # smoother's clock is the capture clock and t_d is the camera's own offset.
+    # Every stream's stamps moved back by its calibrated offset (camera / encoder / gyro
+    # *_time_offset_s of the calibrated copy): the smoother's clock is then the capture
+    # clock. Not a variable: the calibrated offsets are used as given.
+    stamp_offsets: bool = False
+    # Camera time offset t_d [s] (stamp = capture + t_d) as a variable: vision pose
+    # factors evaluated at stamp - t_d. Implies stamp_offsets (the keyframe is made at
+    # stamp - t_d_cal and t_d is the camera's own offset on the capture clock).
     time_offset: bool = False
     # Prior std when [calibration] camera_time_offset_std_s = 0: 10 ms, a third of the
     # realistic lab's derived 30 ms offset (lab_realistic.toml: "derived, not measured").
@@ -53,6 +56,14 @@ class CalibrationParams:
     # (lab_realistic.toml's "1 % is taken as typical" effective-track error).
     wheel_radius_prior_rel_std: float = field(default=0.0025, metadata={"gt": 0.0})
     axle_track_prior_rel_std: float = field(default=0.01, metadata={"gt": 0.0})
+
+    # Vision scale with d* "known": the depth variable keeps a prior at the calibrated d*
+    # with the std that the calibration leaves on the metric scale of vision,
+    # sqrt(d_star_std^2 + (d* (fx_rel_std + fy_rel_std) / 2)^2) (a focal-length error acts
+    # on x/d* like a depth error), instead of known_depth_std_m, and the vision factors
+    # are the (X, D) custom ones. Without it the wheel radii take up the vision's scale
+    # error (measured: -0.75 % on both radii, lab_realistic seed 0, the report says).
+    vision_scale: bool = False
 
     @property
     def any(self) -> bool:

@@ -199,8 +199,19 @@ class Smoother:
         self._depth_estimated = depth.estimate
         if depth.estimate:
             self._depth_prior = (depth.initial_m, depth.initial_std_m)
+        elif sp.calibration.vision_scale:
+            c = cfg.calibration
+            focal_m = self._d_star_known_m * 0.5 * (c.fx_rel_std + c.fy_rel_std)
+            self._depth_prior = (self._d_star_known_m, math.hypot(c.d_star_std_m, focal_m))
         else:
             self._depth_prior = (self._d_star_known_m, sp.known_depth_std_m)
+        # Known depth: GTSAM built-in vision factors with d* fixed (factors.py), unless
+        # the vision scale is estimated ([estimator.smoother.calibration] vision_scale).
+        self._builtin = (
+            not depth.estimate
+            and sp.known_depth_builtin_factors
+            and not sp.calibration.vision_scale
+        )
         self._vision_gap_s = 1.5 / cfg.sensors.camera.rate_hz
         self._kf_period_s = 1.0 / sp.keyframe_rate_hz
 
@@ -250,7 +261,7 @@ class Smoother:
                 EncoderSample: calib.encoder_time_offset_s,
                 GyroSample: calib.gyro_time_offset_s,
             }
-            if sw.time_offset
+            if sw.time_offset or sw.stamp_offsets
             else {}
         )
         self._last_vision_arrival_t = -math.inf  # newest time when a vision sample came
@@ -829,7 +840,7 @@ class Smoother:
         test at insertion (:meth:`_add_vision`)."""
         self._new_values = values if values is not None else gtsam.Values()
         vis, sp = self._cfg.vision, self._sp
-        builtin = not self._depth_estimated and sp.known_depth_builtin_factors
+        builtin = self._builtin
         d_star, kern, kw = self._d_star_known_m, sp.robust_kernel, sp.robust_k
         xk, vk = pose_key(k), velocity_key(k)
         # Discrete homography: (anchor key or None for the chained fallback, z) or None.
@@ -951,7 +962,7 @@ class Smoother:
                     self._m_discrete,
                 )
             # The anchor's twist left the window (only after a window reset): no offset.
-        builtin = not self._depth_estimated and sp.known_depth_builtin_factors
+        builtin = self._builtin
         d_star = self._d_star_known_m
         sig2 = (vis.sigma_xy_d_over_d, vis.sigma_theta_d_rad, sp.robust_kernel, sp.robust_k)
         if anchor is None and builtin:
