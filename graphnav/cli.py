@@ -143,6 +143,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from graphnav.calibration_overlay import write_overlay
+
+    out = write_overlay(
+        Path(args.dir), Path(args.out), Path(args.extends) if args.extends else None
+    )
+    print(f"wrote {out}")
+    return 0
+
+
 def _cmd_replay(args: argparse.Namespace) -> int:
     from graphnav.pipeline import replay
 
@@ -378,6 +388,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument("--image-format", choices=("png", "jpeg"), default="png")
     s.set_defaults(func=_cmd_simulate)
+
+    cal = sub.add_parser(
+        "calibrate", help="a smoother run's online calibration -> a config overlay (TOML)"
+    )
+    cal.add_argument("dir", help="run folder (metrics.json with online_calibration)")
+    cal.add_argument("--out", required=True, help="overlay to write, e.g. calibrated.toml")
+    cal.add_argument("--extends", default=None, help="config file the overlay extends")
+    cal.set_defaults(func=_cmd_calibrate)
 
     i = sub.add_parser("info", help="what a run log holds, like rosbag info")
     i.add_argument("dir")

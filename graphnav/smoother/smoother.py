@@ -490,7 +490,7 @@ class Smoother:
         """{parameter name (graphnav.sim.calibration): (estimate, std)} of the online
         calibration variables (empty when none is on); std NaN if ``with_std`` is
         false or the marginal cannot be had."""
-        if not self._calib_keys or not self._kf_t:
+        if not (self._calib_keys or self._sp.calibration.vision_scale) or not self._kf_t:
             return {}
         vals = {key: np.asarray(self._fls.calculateEstimateVector(key)) for key in self._calib_keys}
         cov: dict[int, np.ndarray] = {}
@@ -498,7 +498,17 @@ class Smoother:
             for key in self._calib_keys:
                 with contextlib.suppress(RuntimeError):
                     cov[key] = np.asarray(self._fls.marginalCovariance(key))
-        return calibvars.named_values(vals, cov, self._calib.gyro_scale)
+        out = calibvars.named_values(vals, cov, self._calib.gyro_scale)
+        if self._sp.calibration.vision_scale:  # d* with the vision scale: d* = exp(-l)
+            d = factors.d_star_from_variable(
+                float(self._fls.calculateEstimateVector(self._dkey)[0])
+            )
+            std = float("nan")
+            if with_std and isinstance(self._fls, gtsam.IncrementalFixedLagSmoother):
+                with contextlib.suppress(RuntimeError):
+                    std = math.sqrt(float(self._fls.marginalCovariance(self._dkey)[0, 0])) * d
+            out["d_star_m"] = (d, std)
+        return out
 
     def _record_calibration(self, t: float) -> None:
         """Append the calibration estimate (stds every 10th keyframe) to the history."""
@@ -617,7 +627,7 @@ class Smoother:
         self._depth = factors.d_star_from_variable(
             float(self._fls.calculateEstimateVector(self._dkey)[0])
         )
-        if self._calib_keys and k is not None:
+        if (self._calib_keys or self._sp.calibration.vision_scale) and k is not None:
             self._record_calibration(t)
         if leaving and len(self._registry) > 4000:
             self._registry = {
