@@ -353,6 +353,10 @@ def run_closed_loop(
                     recorder.log_graph(t_k, *estimator.graph_snapshot())
                 if stats.latencies_s:
                     recorder.log_scalar(f"latency_us/{backend}", t_k, stats.latencies_s[-1] * 1e6)
+                history = getattr(estimator, "calibration_history", None)
+                if history:  # the smoother's online calibration (issue 13)
+                    for name, (value, _) in history[-1][1].items():
+                        recorder.log_scalar(f"calibration/{name}", t_k, value)
             bar.update(1)
             if getattr(controller, "done", False):
                 break
@@ -922,6 +926,10 @@ def _finish(
     )
     metrics = json_safe(metrics)
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True))
+    if any(k.startswith("calib_") for k in est):  # the smoother's online calibration
+        from graphnav.evaluation.calibration_figure import write_calibration_figure
+
+        write_calibration_figure(out_dir)
     return metrics
 
 

@@ -488,6 +488,19 @@ def make_figures(
         )
         _save(fig, out / "map_path.png", written)
 
+    from graphnav.evaluation.calibration_figure import calibration_names, fig_calibration_vs_time
+
+    for b, (seed, run) in first.items():  # the smoother's online calibration (issue 13)
+        if calibration_names(run["estimate"]):
+            cal = run["metrics"].get("calibration", {})
+            fig = fig_calibration_vs_time(
+                run["estimate"],
+                cal.get("truth", {}),
+                cal.get("calibrated", {}),
+                title=f"Online calibration vs time - back-end {b}, seed {seed}",
+            )
+            _save(fig, out / f"calibration_vs_time_{_safe(b)}.png", written)
+
     lat = {
         b: np.concatenate([r["latency_s"] for _, r in rs if r["latency_s"] is not None])
         for b, rs in runs.items()
