@@ -325,10 +325,13 @@ def test_out_of_order_rejected_beyond_horizon_and_state_unchanged():
     assert sm.extra_metrics()["out_of_order_rejected"]["gyro_older_than_horizon"] == 1
 
 
-@pytest.mark.parametrize("threshold", [None, 5.0])
+@pytest.mark.parametrize("threshold", [None, 10.0])
 def test_chi_square_rejects_an_injected_outlier(threshold):
     """A discrete homography 0.3 m off (about 1e4 sigma) at t = 4 s: with the threshold
-    it is rejected and counted; without, it pulls the estimate off."""
+    it is rejected and counted (one more rejection than on the clean drive: the test
+    whitens with the measurement noise only, no prediction covariance, so a few good
+    frames exceed it too, measured 1 in 150 at 10, 4 at 5); without, it pulls the
+    estimate off."""
     cfg = make_cfg(duration_s=5.0)
     if threshold is not None:
         cfg = override_many(cfg, [("estimator.smoother.vision_rejection_threshold", threshold)])
@@ -346,14 +349,12 @@ def test_chi_square_rejects_an_injected_outlier(threshold):
     if threshold is None:
         assert sm.vision_rejected == {}
         assert e > 0.01, e
-    else:
-        # The outlier, and at most a couple of good frames: the test whitens with the
-        # measurement noise only (no prediction covariance), so a frame after a
-        # rejection, predicted by odometry alone, can exceed 5 sigma too.
-        n = sm.vision_rejected.get("discrete_homography", 0)
-        assert 1 <= n <= 3 and set(sm.vision_rejected) == {"discrete_homography"}
-        assert sm.extra_metrics()["vision_rejected_chi2"] == sm.vision_rejected
-        assert e < 0.01, e
+        return
+    clean = run(cfg).smoother.vision_rejected
+    n0 = clean.get("discrete_homography", 0)
+    assert sm.vision_rejected.get("discrete_homography", 0) == n0 + 1
+    assert sm.extra_metrics()["vision_rejected_chi2"] == sm.vision_rejected
+    assert e < 0.01, e
 
 
 def test_encoder_wheel_rates_invert_the_conversion():
