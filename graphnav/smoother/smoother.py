@@ -112,6 +112,9 @@ if TYPE_CHECKING:
     from graphnav.config import Config
 
 _SAME_TIME_S = 1e-9
+# Longest hold of a vision sample for the odometry to pass its time (stamp_offsets):
+# the realistic lab's odometry stamp offsets (9-12 ms) plus a 50 Hz encoder period, x3.
+_HOLD_MAX_S = 0.1
 _ANCHOR_MATCH_S = 1e-6
 
 Pose2Tuple = tuple[float, float, float]
@@ -265,6 +268,8 @@ class Smoother:
             else {}
         )
         self._last_vision_arrival_t = -math.inf  # newest time when a vision sample came
+        self._held: list[VisionSample] = []  # vision held for the odometry (stamp_offsets)
+        self._odometry_newest: dict[str, float] = {}  # newest time per odometry stream
         self.out_of_order: dict[str, int] = {}  # accepted late samples by stream
         self.rejected: dict[str, int] = {}  # rejected samples by reason
         self.vision_rejected: dict[str, int] = {}  # chi-square rejections by factor kind
@@ -297,6 +302,36 @@ class Smoother:
             sample = dataclasses.replace(sample, t_s=sample.t_s - shift)
             if isinstance(sample, VisionSample):
                 sample = dataclasses.replace(sample, anchor_t_s=sample.anchor_t_s - shift)
+        if not self._stamp_offsets:
+            return self._feed_checked(sample)
+        # On the capture clock an odometry sample can arrive after a vision sample of a
+        # later time (its stamp offset is larger): a vision sample is held until every
+        # odometry stream seen has passed its time (or _HOLD_MAX_S), so that its keyframe
+        # gets all the odometry before it (else rejected "before the newest keyframe").
+        if isinstance(sample, VisionSample):
+            samples.validate(sample, None)
+            self._held.append(sample)
+            self._held.sort(key=lambda v: v.t_s)
+        else:
+            self._feed_checked(sample)
+            key = "encoder" if isinstance(sample, EncoderSample) else "gyro"
+            self._odometry_newest[key] = max(self._odometry_newest.get(key, -math.inf), sample.t_s)
+        self._release_held()
+
+    def _release_held(self) -> None:
+        """Feed the held vision samples whose time every odometry stream has passed."""
+        while self._held:
+            s = self._held[0]
+            newest = max(self._odometry_newest.values(), default=math.inf)
+            ready = all(t >= s.t_s for t in self._odometry_newest.values())
+            if not ready and newest - s.t_s <= _HOLD_MAX_S:
+                return
+            self._held.pop(0)
+            with contextlib.suppress(SampleError):  # counted in ``rejected`` by _reject
+                self._feed_checked(s)
+
+    def _feed_checked(self, sample: Sample) -> None:
+        """:meth:`feed` after the stamp offsets."""
         newest = self._last_t
         if newest is None or sample.t_s >= newest:
             samples.validate(sample, newest, self._sp.max_gap_s)

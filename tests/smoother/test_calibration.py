@@ -393,3 +393,23 @@ def test_calibrate_writes_an_overlay_that_any_backend_loads(calib_run, tmp_path)
     # A run folder without online calibration: a one-line error, exit code 2.
     (run_dir / "metrics.json").write_text("{}")
     assert main(["calibrate", str(run_dir), "--out", str(out)]) == 2
+
+
+def test_stamp_offsets_hold_vision_until_the_odometry_has_passed_it():
+    """Camera on time, encoders 12 ms and gyro 9 ms late (stamp offsets): on the capture
+    clock the odometry arrives after vision of a later time; held, every sample reaches
+    the graph (none rejected "before the newest keyframe")."""
+    cfg = make_cfg(
+        {
+            "sensors.encoder": {"time_offset_s": 0.012},
+            "sensors.gyro": {"time_offset_s": 0.009},
+            "estimator.smoother": {"late_vision": "insert"},
+            "estimator.smoother.calibration": {"stamp_offsets": True},
+        },
+        duration_s=3.0,
+    )
+    res = run(cfg)
+    sm = res.smoother
+    assert sm.rejected == {}
+    assert sm.out_of_order == {}  # no odometry sample older than the newest keyframe
+    assert rms(l2_errors(res)) < 0.005
