@@ -297,6 +297,8 @@ class Smoother:
         (reason "<stream>_before_newest_keyframe"): a keyframe's odometry factors are
         final once made.
         """
+        if not isinstance(sample, EncoderSample | GyroSample | VisionSample):
+            samples.validate(sample, None)  # raises SampleError naming the type
         shift = self._stamp_offsets.get(type(sample), 0.0)
         if shift:
             sample = dataclasses.replace(sample, t_s=sample.t_s - shift)
