@@ -63,6 +63,16 @@ Failure: a GTSAM update that throws (IndeterminateSystemException, seen on a rea
 bag without vision) re-initialises the window from its last estimate with priors
 (:meth:`Smoother._reset_window`, counted in ``resets`` / metrics ``smoother_resets``).
 
+Issue 13 (all opt-in, [estimator.smoother] and [estimator.smoother.calibration]):
+online calibration variables (graphnav/smoother/calibration.py: gyro scale, wheel
+radii, axle track, camera time offset; vision scale = the depth variable with the
+calibration's scale std), re-stamped at every update so they are never marginalised;
+stamp offsets (every stream on the capture clock, vision held until the odometry has
+passed it); late vision inserted at its capture time (``late_vision = "insert"``);
+out-of-order samples within [estimator] out_of_order_horizon_s; a chi-square test
+at insertion of vision factors (``vision_rejection_threshold``). Counters and the
+final calibration: :meth:`Smoother.extra_metrics` (metrics.json).
+
 Covariance: the newest pose's marginal (an iSAM2 Bayes-tree query, ~0.15 ms here;
 a full ``gtsam.Marginals`` of the window for the batch smoother) is computed lazily by
 ``estimate()`` at most once per ``covariance_every_n_keyframes`` keyframes (default 1;
