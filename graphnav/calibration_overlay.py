@@ -61,14 +61,25 @@ def overlay_text(
     return "\n".join(lines) + "\n"
 
 
-def write_overlay(run_dir: Path, out: Path, extends: Path | None = None) -> Path:
+def write_overlay(
+    run_dir: Path, out: Path, extends: Path | None = None, *, with_depth: bool = False
+) -> Path:
     """Write the overlay of RUNDIR to ``out``; ``extends``: a config it extends (written
-    relative to ``out``'s folder, as config ``extends`` paths are resolved)."""
+    relative to ``out``'s folder, as config ``extends`` paths are resolved).
+
+    ``d_star_m`` (the smoother's vision scale, [estimator.smoother.calibration]
+    vision_scale) is left out unless ``with_depth``: it is d* times the vision's scale
+    error (focal length), and given to the EKF as its d* it made the EKF worse
+    (lab_realistic seed 1, 40 s: RMS L2 29.8 mm with it, 19.1 mm without, 23.4 mm with
+    the nominal calibration)."""
     out = Path(out)
     rel = None
     if extends is not None:
         if not Path(extends).is_file():
             raise UserError(f"{extends}: no such config file")
         rel = os.path.relpath(Path(extends).resolve(), out.resolve().parent)
-    out.write_text(overlay_text(read_estimates(run_dir), Path(run_dir), rel))
+    estimates = read_estimates(run_dir)
+    if not with_depth:
+        estimates.pop("d_star_m", None)
+    out.write_text(overlay_text(estimates, Path(run_dir), rel))
     return out

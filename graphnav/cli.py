@@ -395,6 +395,9 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("dir", help="run folder (metrics.json with online_calibration)")
     cal.add_argument("--out", required=True, help="overlay to write, e.g. calibrated.toml")
     cal.add_argument("--extends", default=None, help="config file the overlay extends")
+    cal.add_argument(
+        "--with-depth", action="store_true", help="also write d_star_m (the vision scale)"
+    )
     cal.set_defaults(func=_cmd_calibrate)
 
     i = sub.add_parser("info", help="what a run log holds, like rosbag info")
