@@ -736,7 +736,7 @@ class Ekf:
             for i, g in enumerate(GATE_GROUPS)
         }
 
-    def metrics_counters(self) -> dict[str, object]:
+    def extra_metrics(self) -> dict[str, object]:
         """What metrics.json reports of late, out-of-order and gated samples:
         ``out_of_order`` (arrival counts), ``gating`` (per sensor group: threshold
         [sigma], None = off; tested; rejected) and ``ekf_history`` (history mode:

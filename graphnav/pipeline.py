@@ -353,6 +353,10 @@ def run_closed_loop(
                     recorder.log_graph(t_k, *estimator.graph_snapshot())
                 if stats.latencies_s:
                     recorder.log_scalar(f"latency_us/{backend}", t_k, stats.latencies_s[-1] * 1e6)
+                history = getattr(estimator, "calibration_history", None)
+                if history:  # the smoother's online calibration (issue 13)
+                    for name, (value, _) in history[-1][1].items():
+                        recorder.log_scalar(f"calibration/{name}", t_k, value)
             bar.update(1)
             if getattr(controller, "done", False):
                 break
@@ -838,6 +842,7 @@ def _finish(
             cfg, out_dir, backend, seed, estimator, est, stats, scene_path, wall_s, extra
         )
     truth_ctrl = np.asarray(trace.truth, dtype=float).reshape(-1, 7)
+    est.update(_calibration_columns(estimator, est["t_s"]))
     write_npz(out_dir / "estimate.npz", est)
     write_npz(
         out_dir / "truth_at_control.npz",
@@ -921,19 +926,30 @@ def _finish(
     )
     metrics = json_safe(metrics)
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True))
+    if any(k.startswith("calib_") for k in est):  # the smoother's online calibration
+        from graphnav.evaluation.calibration_figure import write_calibration_figure
+
+        write_calibration_figure(out_dir)
     return metrics
 
 
 def _estimator_counters(estimator: Estimator) -> dict:
     """``smoother_resets``: window re-initialisations after a GTSAM failure (smoother only);
-    plus whatever the back-end's ``metrics_counters()`` returns (the EKF: ``out_of_order``,
-    ``gating``, ``ekf_history``; ekf_reference/ekf.py)."""
+    plus the back-end's ``extra_metrics()`` (issue 13: the EKF's ``out_of_order``,
+    ``gating``, ``ekf_history``, ekf_reference/ekf.py; the smoother's online calibration
+    and late / out-of-order / rejected counters, graphnav/smoother/smoother.py)."""
     resets = getattr(estimator, "resets", None)
     out: dict = {} if resets is None else {"smoother_resets": int(resets)}
-    counters = getattr(estimator, "metrics_counters", None)
-    if callable(counters):
-        out.update(counters())
+    extra = getattr(estimator, "extra_metrics", None)
+    if callable(extra):
+        out.update(extra())
     return out
+
+
+def _calibration_columns(estimator: Estimator, t_s: np.ndarray) -> dict[str, np.ndarray]:
+    """Online-calibration columns for estimate.npz (smoother with calibration on)."""
+    columns = getattr(estimator, "calibration_columns", None)
+    return columns(t_s) if callable(columns) else {}
 
 
 def _finish_without_truth(
@@ -952,6 +968,7 @@ def _finish_without_truth(
     trajectory, latencies and metrics.json without accuracy figures (it says so)."""
     from graphnav.runlog import write_npz, write_tum
 
+    est.update(_calibration_columns(estimator, est["t_s"]))
     write_npz(out_dir / "estimate.npz", est)
     write_tum(out_dir / "estimate.tum", est["t_s"], est["x_m"], est["y_m"], est["theta_rad"])
     _write_smoothed(out_dir, estimator)

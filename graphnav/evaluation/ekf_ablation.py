@@ -8,7 +8,7 @@ experiment and :func:`ablation_table` for the Markdown table. The keys read:
 * ``metrics.json``: ``backend``, ``seed``, ``rms_l2_m``, ``rms_theta_deg``,
   ``nees_pose_mean``, ``cpu_time_s``, ``faults``, ``late_vision_samples``,
   ``vision_lateness_ms_mean``, ``rejected_samples``; the EKF's counters
-  (ekf_reference/ekf.py ``Ekf.metrics_counters``): ``out_of_order`` {accepted,
+  (ekf_reference/ekf.py ``Ekf.extra_metrics``): ``out_of_order`` {accepted,
   accepted_as_current, rejected_too_old, rejected_out_of_order,
   rejected_before_history}, ``gating`` {gyro, encoder, vision_velocity, vision_pose:
   {tested, rejected, threshold_sigma}}, ``ekf_history`` {history_length_s, rewinds,

@@ -138,7 +138,7 @@ def test_sample_beyond_horizon_rejected_with_reason_state_unchanged(
         np.testing.assert_array_equal(a, b)
     assert len(ekf.smoothed()) == n_smoothed
     assert ekf.out_of_order["rejected_too_old"] == 1
-    assert ekf.metrics_counters()["out_of_order"]["rejected_too_old"] == 1
+    assert ekf.extra_metrics()["out_of_order"]["rejected_too_old"] == 1
     # within the horizon: accepted (inserted, or as current in the paper mode)
     recent = next(s for s in samples if isinstance(s, VisionSample) and s.t_s > ekf.t_s - 0.1)
     ekf.feed(dataclasses.replace(recent))
@@ -258,9 +258,9 @@ def test_gating_rejects_injected_outliers_and_keeps_good_samples() -> None:
            {"clean": clean, "gated": gated, "ungated": ungated}.items()}  # fmt: skip
     assert rms["gated"] < 1.1 * rms["clean"]
     assert rms["ungated"] > 2.0 * rms["clean"]
-    m = gated.metrics_counters()["gating"]
+    m = gated.extra_metrics()["gating"]
     assert m["vision_pose"]["threshold_sigma"] == 5.0
-    assert ungated.metrics_counters()["gating"]["gyro"]["threshold_sigma"] is None
+    assert ungated.extra_metrics()["gating"]["gyro"]["threshold_sigma"] is None
 
 
 def test_gating_counts_survive_rewinds_once() -> None:
