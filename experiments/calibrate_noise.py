@@ -10,7 +10,19 @@ For every valid vision sample it compares against ground truth:
 
 and prints the sample standard deviations next to the values in the config, so that
 the shared ``[vision] sigma_*`` figures (read by BOTH back-ends) are measured, not
-tuned. It does the same for the encoder model (16) (NOTES erratum 7): each encoder
+tuned.
+
+The front-end is built as the closed loop builds it (``graphnav.pipeline.make_frontend``):
+from the CALIBRATED copy of the camera (K, distortion, mount yaw, lever arm, d*), never
+the truth, so that on a realistic lab (``lab_realistic.toml`` and the protocols that
+extend it) the calibration errors show in the figures. The truth is interpolated from
+the 100 Hz ground truth at two times per sample: the sample's stamp ("at stamp": the
+front-end's own error, timing offsets included) and the stamp plus
+``[vision] processing_latency_s`` ("as applied": where today's back-ends apply a late
+sample, as if current; ekf_reference/ekf.py ``feed``). The second is the error an
+estimator's R must cover. On the ideal lab (no stamp offset, no latency) both equal
+the truth at the frame time. It does the same for the encoder model (16) (NOTES
+erratum 7): each encoder
 sample's v and omega against the true mean velocity over its interval, and a fit of
 std = delta * dt * (|omega| + |v|) + floor (least squares on |error| * sqrt(pi / 2),
 the std of a zero-mean normal), printed beside ``[sensors.encoder]``. Usage::
@@ -45,52 +57,93 @@ def _wrap(a: np.ndarray) -> np.ndarray:
     return np.angle(np.exp(1j * a))
 
 
-def collect(cfg: config_mod.Config, seed: int, duration_s: float) -> dict[str, np.ndarray]:
-    """Drive the script, run the front-end, return per-sample errors vs truth."""
+def collect(
+    cfg: config_mod.Config, seed: int, duration_s: float
+) -> dict[str, dict[str, np.ndarray]]:
+    """Drive the script, run the front-end, return per-sample errors vs truth.
+
+    Returns {"stamp": errors, "applied": errors} (see the module docstring), each a dict
+    omega, v_over_d, rx, ry, rth; the encoder errors are added to both."""
     world = World(cfg, seed)
     cam = cfg.sensors.camera
-    frontend = Frontend(cfg.vision, world.camera.K, (cam.width_px, cam.height_px))
-    d = cfg.world.d_star_m
-    truth_at: dict[float, GroundTruthSample] = {}
-    errs: dict[str, list[float]] = {k: [] for k in ("omega", "v_over_d", "rx", "ry", "rth")}
-    truth_log: list[tuple[float, float, float, float]] = []  # t, x, y, theta
+    calib = world.calibration
+    frontend = Frontend(
+        cfg.vision,
+        calib.K,
+        (cam.width_px, cam.height_px),
+        dist_coeffs=calib.dist_coeffs,
+        mount_yaw_rad=calib.mount_yaw_rad,
+        lever_arm_m=calib.lever_arm_m,
+        d_star_callback=lambda _t: calib.d_star_m,
+    )
+    d = cfg.world.d_star_m  # the TRUE d*: the homography's scale is the true distance
+    latency_s = cfg.vision.processing_latency_s
+    # (stamp, anchor stamp, velocity valid, pose valid, omega, v/d, rel x/d, y/d, theta)
+    samples: list[tuple[float, float, bool, bool, float, float, float, float, float]] = []
+    truth_log: list[tuple[float, float, float, float, float, float]] = []  # t x y th v w
     encoder_log: list[tuple[float, float, float, float]] = []  # t, dt, v, omega
     dt = 1.0 / cam.rate_hz
     t = 0.0
-    last_truth = world.truth()
     while t < duration_s - 1e-9:
         v, w, _ = command_at(cfg.run.script, t, cfg.run.after_script)
         t += dt
         for s in world.advance(t, ControlCommand(t, v, w)):
             if isinstance(s, GroundTruthSample):
-                last_truth = s
-                truth_log.append((s.t_s, s.x_m, s.y_m, s.theta_rad))
+                truth_log.append((s.t_s, s.x_m, s.y_m, s.theta_rad, s.v_mps, s.omega_radps))
                 continue
             if isinstance(s, EncoderSample):
                 encoder_log.append((s.t_s, s.dt_s, s.v_mps, s.omega_radps))
                 continue
             if not isinstance(s, CameraFrame):
                 continue
-            truth = world.truth() if abs(world.t_s - s.t_s) < 1e-9 else last_truth
-            truth_at[round(s.t_s, 6)] = truth
             vs: VisionSample = frontend.process(s)
-            if vs.velocity_valid:
-                errs["omega"].append(vs.omega_radps - truth.omega_radps)
-                errs["v_over_d"].append(vs.v_over_d_per_s - truth.v_mps / d)
-            anchor = truth_at.get(round(vs.anchor_t_s, 6))
-            if vs.pose_valid and anchor is not None and not vs.chain_event:
-                c, sn = math.cos(anchor.theta_rad), math.sin(anchor.theta_rad)
-                dx, dy = truth.x_m - anchor.x_m, truth.y_m - anchor.y_m
-                rel_x = (c * dx + sn * dy) / d
-                rel_y = (-sn * dx + c * dy) / d
-                errs["rx"].append(vs.rel_x_over_d - rel_x)
-                errs["ry"].append(vs.rel_y_over_d - rel_y)
-                errs["rth"].append(
-                    float(_wrap(vs.rel_theta_rad - (truth.theta_rad - anchor.theta_rad)))
+            samples.append(
+                (
+                    vs.t_s,
+                    vs.anchor_t_s,
+                    bool(vs.velocity_valid),
+                    bool(vs.pose_valid) and not vs.chain_event,
+                    vs.omega_radps,
+                    vs.v_over_d_per_s,
+                    vs.rel_x_over_d,
+                    vs.rel_y_over_d,
+                    vs.rel_theta_rad,
                 )
-    out = {k: np.asarray(v) for k, v in errs.items()}
-    out.update(encoder_errors(np.asarray(truth_log), np.asarray(encoder_log)))
+            )
+    truth = np.asarray(truth_log)
+    enc = encoder_errors(truth[:, :4], np.asarray(encoder_log))
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for label, shift_s in (("stamp", 0.0), ("applied", latency_s)):
+        errs: dict[str, list[float]] = {k: [] for k in ("omega", "v_over_d", "rx", "ry", "rth")}
+        for t_s, t_a, vel_ok, pose_ok, om, vd, rx, ry, rth in samples:
+            now = _truth_at(truth, t_s + shift_s)
+            if now is None:
+                continue
+            if vel_ok:
+                errs["omega"].append(om - now[4])
+                errs["v_over_d"].append(vd - now[3] / d)
+            anchor = _truth_at(truth, t_a + shift_s)
+            if pose_ok and anchor is not None:
+                c, sn = math.cos(anchor[2]), math.sin(anchor[2])
+                dx, dy = now[0] - anchor[0], now[1] - anchor[1]
+                errs["rx"].append(rx - (c * dx + sn * dy) / d)
+                errs["ry"].append(ry - (-sn * dx + c * dy) / d)
+                errs["rth"].append(float(_wrap(np.asarray(rth - (now[2] - anchor[2])))))
+        out[label] = {k: np.asarray(v) for k, v in errs.items()} | enc
     return out
+
+
+def _truth_at(truth: np.ndarray, t_s: float) -> tuple[float, float, float, float, float] | None:
+    """(x, y, theta, v, omega) interpolated linearly in the 100 Hz truth (theta
+    unwrapped first); None outside the logged interval."""
+    if t_s < truth[0, 0] or t_s > truth[-1, 0]:
+        return None
+    th = np.unwrap(truth[:, 3])
+    x, y, theta, v, w = (
+        float(np.interp(t_s, truth[:, 0], c))
+        for c in (truth[:, 1], truth[:, 2], th, truth[:, 4], truth[:, 5])
+    )
+    return x, y, theta, v, w
 
 
 def encoder_errors(truth: np.ndarray, enc: np.ndarray) -> dict[str, np.ndarray]:
@@ -131,26 +184,34 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=60.0)
     args = ap.parse_args()
     cfg = config_mod.load(args.config)
-    e = collect(cfg, args.seed, args.duration)
+    both = collect(cfg, args.seed, args.duration)
     v = cfg.vision
-    rows = [
-        ("sigma_omega_c_radps", e["omega"], v.sigma_omega_c_radps),
-        ("sigma_v_c_over_d_per_s", e["v_over_d"], v.sigma_v_c_over_d_per_s),
-        ("sigma_xy_d_over_d (x)", e["rx"], v.sigma_xy_d_over_d),
-        ("sigma_xy_d_over_d (y)", e["ry"], v.sigma_xy_d_over_d),
-        ("sigma_theta_d_rad", e["rth"], v.sigma_theta_d_rad),
-    ]
     print(f"vision noise on {args.config}, seed {args.seed}, {args.duration:.0f} s scripted drive")
-    print(
-        f"{'figure':<26}{'samples':>8}{'mean':>11}{'std':>11}{'tau_int':>9}"
-        f"{'eff. std':>11}{'config':>11}"
-    )
-    for name, err, current in rows:
-        tau = integrated_autocorrelation(err)
+    for label, title in (
+        ("stamp", "truth at the sample's stamp"),
+        ("applied", f"truth at stamp + processing_latency_s ({v.processing_latency_s:.3f} s)"),
+    ):
+        e = both[label]
+        rows = [
+            ("sigma_omega_c_radps", e["omega"], v.sigma_omega_c_radps),
+            ("sigma_v_c_over_d_per_s", e["v_over_d"], v.sigma_v_c_over_d_per_s),
+            ("sigma_xy_d_over_d (x)", e["rx"], v.sigma_xy_d_over_d),
+            ("sigma_xy_d_over_d (y)", e["ry"], v.sigma_xy_d_over_d),
+            ("sigma_theta_d_rad", e["rth"], v.sigma_theta_d_rad),
+        ]
+        print(f"\n{title}")
         print(
-            f"{name:<26}{err.size:>8d}{np.mean(err):>11.2e}{np.std(err):>11.2e}{tau:>9.1f}"
-            f"{np.std(err) * math.sqrt(tau):>11.2e}{current:>11.2e}"
+            f"{'figure':<26}{'samples':>8}{'mean':>11}{'std':>11}{'rms':>11}{'tau_int':>9}"
+            f"{'eff. std':>11}{'config':>11}"
         )
+        for name, err, current in rows:
+            tau = integrated_autocorrelation(err)
+            rms = float(np.sqrt(np.mean(err**2)))
+            print(
+                f"{name:<26}{err.size:>8d}{np.mean(err):>11.2e}{np.std(err):>11.2e}{rms:>11.2e}"
+                f"{tau:>9.1f}{np.std(err) * math.sqrt(tau):>11.2e}{current:>11.2e}"
+            )
+    e = both["stamp"]
     enc = cfg.sensors.encoder
     print(
         f"\nencoder model (16), {e['enc_v'].size} samples: std = delta dt (|omega| + |v|) + floor"
