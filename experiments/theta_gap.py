@@ -68,6 +68,12 @@ def main() -> None:
     ap.add_argument("runs", nargs="+", type=Path)
     ap.add_argument("--offset-deg", type=float, nargs="*", default=[2.0, 5.0, 7.0])
     ap.add_argument("--dt-s", type=float, nargs="*", default=[-0.2, 0.1, 0.2, 0.3, 0.5])
+    ap.add_argument(
+        "--fit-theta-deg",
+        type=float,
+        default=9.231,
+        help="find the misalignment dt > 0 that gives this RMS theta (paper Table I: 9.231)",
+    )
     args = ap.parse_args()
     head = f"{'run':<28}{'rms th':>8}{'omega rms':>11}"
     head += "".join(f"{'d=' + format(o, 'g'):>8}" for o in args.offset_deg)
@@ -96,6 +102,25 @@ def main() -> None:
         row += f"{' / '.join(f'{x:.2f}' for x in thirds):>24}"
         row += f"   (rotation {math.degrees(rot[-1]):.0f} deg)"
         print(row)
+    print(
+        f"\nlag of the estimate (dt in [-0.3, 0.3] s minimising RMS theta) and the dt > 0 that"
+        f" gives RMS theta = {args.fit_theta_deg} deg, with the RMS L2 [mm] at that dt"
+    )
+    for run in args.runs:
+        grid = np.arange(-0.3, 0.3001, 0.01)
+        best = grid[int(np.argmin([rms_deg(run_errors(run, d)[1]) for d in grid]))]
+        lo, hi = 0.0, 2.0
+        for _ in range(30):  # bisection: RMS theta grows with dt > 0 on these paths
+            mid = 0.5 * (lo + hi)
+            lo, hi = (
+                (mid, hi) if rms_deg(run_errors(run, mid)[1]) < args.fit_theta_deg else (lo, mid)
+            )
+        _, e_fit, _, l2_fit = run_errors(run, hi)
+        best_deg = rms_deg(run_errors(run, best)[1])
+        print(
+            f"{str(run)[-40:]:<40} lag {best:+.2f} s (RMS theta {best_deg:.3f} deg)   dt = "
+            f"{hi:.3f} s: RMS theta {rms_deg(e_fit):.3f} deg, RMS L2 {rms_mm(l2_fit):.0f} mm"
+        )
     if len(per_run) > 1:
         n = min(x.size for x in per_run)
         stack = np.stack([x[:n] for x in per_run])
