@@ -63,6 +63,13 @@ def rms_deg(e: np.ndarray) -> float:
     return math.degrees(float(np.sqrt(np.mean(e**2))))
 
 
+def estimate_lag_s(run: Path, max_s: float = 0.3, step_s: float = 0.01) -> float:
+    """The shift dt in [-max_s, max_s] minimising RMS theta of estimate(t) vs truth(t + dt):
+    an estimate that lags the truth by L gives dt = -L."""
+    grid = np.arange(-max_s, max_s + 0.5 * step_s, step_s)
+    return float(grid[int(np.argmin([rms_deg(run_errors(run, d)[1]) for d in grid]))])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+", type=Path)
@@ -107,8 +114,7 @@ def main() -> None:
         f" gives RMS theta = {args.fit_theta_deg} deg, with the RMS L2 [mm] at that dt"
     )
     for run in args.runs:
-        grid = np.arange(-0.3, 0.3001, 0.01)
-        best = grid[int(np.argmin([rms_deg(run_errors(run, d)[1]) for d in grid]))]
+        best = estimate_lag_s(run)
         lo, hi = 0.0, 2.0
         for _ in range(30):  # bisection: RMS theta grows with dt > 0 on these paths
             mid = 0.5 * (lo + hi)
