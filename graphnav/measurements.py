@@ -190,11 +190,14 @@ class SampleError(ValueError):
 class Estimator(Protocol):
     """What every back-end implements (EKF, smoother, baselines).
 
-    * ``feed(sample)``: consume one sample; samples arrive in non-decreasing time
-      order, except vision samples, which may arrive late (after their processing
-      time): the EKF and the smoother apply a late vision sample as if it were current
-      (:func:`as_current`, the paper's behaviour) and count it. Raises
-      :class:`SampleError` for a bad sample and leaves the state unchanged.
+    * ``feed(sample)``: consume one sample. Samples older than the newest one seen
+      (vision after its processing time; any stream out of order) are accepted up to
+      ``[estimator] out_of_order_horizon_s`` and counted: by default the EKF and the
+      smoother apply a late vision sample as if it were current (:func:`as_current`,
+      the paper's behaviour); the EKF's history mode (``[estimator.ekf]
+      history_length_s``) rewinds to it and the smoother's ``late_vision = "insert"``
+      puts it at its capture time (issue 13). Older samples, and any bad sample,
+      raise :class:`SampleError` naming the reason, with the state unchanged.
     * ``estimate(t_s)``: the current estimate, extrapolated with the motion model to
       ``t_s`` (>= the last sample's time) when given; used by the controller.
     * ``smoothed()``: the estimator's final trajectory for evaluation (the smoother's

@@ -13,8 +13,10 @@ Vision processing time (graphnav.delivery): each vision sample is delivered to t
 estimator at its stamp + ``vision.processing_latency_s`` (+ the front-end's measured
 wall time with ``vision.processing_latency_measured``), i.e. just before the first
 sensor sample stamped at or after that time, or at the end of the control tick that
-reaches it; it keeps its stamp, so the estimator receives it late (the EKF and the
-smoother apply it as if current, the paper's behaviour, and count it: metrics.json
+reaches it; it keeps its stamp, so the estimator receives it late (by default the EKF
+and the smoother apply it as if current, the paper's behaviour; the EKF's history mode
+and the smoother's ``late_vision = "insert"`` place it at its own time; all count it:
+metrics.json
 ``late_vision_samples``, ``vision_lateness_ms_mean/max``). The run log keeps every
 vision sample with its stamp, in stamp order; ``vision_delivery.npz`` (written when a
 latency is configured) holds each delivered sample's stamp and delivery time. Samples

@@ -398,9 +398,16 @@ def write_report(out_dir: Path, summary: dict, figures: list[Path]) -> str:
 ABLATION_COUNTERS = (
     "late_vision_samples",
     "rejected_samples",
-    "out_of_order",
-    "gating_rejected",
     "smoother_resets",
+    # the EKF's (ekf_reference/ekf.py Ekf.extra_metrics)
+    "out_of_order",
+    "gating",
+    "ekf_history",
+    # the smoother's (graphnav/smoother/smoother.py Smoother.extra_metrics)
+    "out_of_order_accepted",
+    "out_of_order_rejected",
+    "vision_rejected_chi2",
+    "late_vision_attached",
 )
 
 
@@ -422,15 +429,25 @@ def _counters(metrics: dict) -> dict[str, float]:
 
 
 def _calibration_rows(metrics: dict) -> dict[str, dict[str, float]]:
-    """metrics["calibration"]: {name: {"estimate", "std", "truth", ...}} (smoother)."""
-    calib = metrics.get("calibration")
-    if not isinstance(calib, dict):
+    """The smoother's final online calibration ``online_calibration`` {name: {"estimate",
+    "std"}} beside the run's truth and calibrated copy (``calibration`` {"truth",
+    "calibrated"}: graphnav.sim.calibration.calibration_report), by parameter name."""
+    online = metrics.get("online_calibration")
+    if not isinstance(online, dict):
         return {}
-    return {
-        name: {k: float(x) for k, x in row.items() if isinstance(x, (int, float))}
-        for name, row in calib.items()
-        if isinstance(row, dict)
-    }
+    report = metrics.get("calibration") or {}
+    truth, prior = report.get("truth", {}), report.get("calibrated", {})
+    rows: dict[str, dict[str, float]] = {}
+    for name, row in online.items():
+        if not isinstance(row, dict):
+            continue
+        r = {k: float(x) for k, x in row.items() if isinstance(x, (int, float))}
+        if isinstance(truth.get(name), (int, float)):
+            r["truth"] = float(truth[name])
+        if isinstance(prior.get(name), (int, float)):
+            r["prior"] = float(prior[name])
+        rows[name] = r
+    return rows
 
 
 def ablation_summary(outcomes, variants: list[dict], reference: str) -> dict:
@@ -463,6 +480,9 @@ def ablation_summary(outcomes, variants: list[dict], reference: str) -> dict:
             errs = [e["estimate"] - e["truth"] for e in entries if {"estimate", "truth"} <= set(e)]
             if errs:
                 row["calibration"][p]["abs_error_mean"] = float(np.mean(np.abs(errs)))
+            prior_errs = [e["prior"] - e["truth"] for e in entries if {"prior", "truth"} <= set(e)]
+            if prior_errs:
+                row["calibration"][p]["prior_abs_error_mean"] = float(np.mean(np.abs(prior_errs)))
         rows.append(row)
     ref = next((r for r in rows if r["label"] == reference), None)
     for r in rows:
@@ -528,13 +548,14 @@ def ablation_table(ablation: dict) -> list[str]:
             "### Calibration estimates against the truth (mean over runs, final values)",
             "",
             "| variant | variable | truth | calibrated copy (prior) | estimate | std "
-            "| mean abs error |",
-            "|---|---|---:|---:|---:|---:|---:|",
+            "| mean abs error of the prior | mean abs error of the estimate |",
+            "|---|---|---:|---:|---:|---:|---:|---:|",
         ]
         for label, p, c in calib_rows:
             lines.append(
                 f"| {label} | {p} | {_g(c.get('truth'))} | {_g(c.get('prior'))} "
-                f"| {_g(c.get('estimate'))} | {_g(c.get('std'))} | {_g(c.get('abs_error_mean'))} |"
+                f"| {_g(c.get('estimate'))} | {_g(c.get('std'))} "
+                f"| {_g(c.get('prior_abs_error_mean'))} | {_g(c.get('abs_error_mean'))} |"
             )
     lines.append("")
     return lines
