@@ -81,6 +81,8 @@ def configurations(
         ("rolling shutter", world, rep(base, readout_time_s=r.readout_time_s)),
         ("ALL sources (lab_realistic)", rep(real_world, texture_size_m=world.texture_size_m),
          real_cam),
+        ("ALL sources, motion_blur=warp", rep(real_world, texture_size_m=world.texture_size_m),
+         rep(real_cam, motion_blur="warp")),
     ]  # fmt: skip
 
 

@@ -57,7 +57,19 @@ most L / (n sqrt 12); n = max(2, ceil(L / (sqrt(12) 0.3 px))) <= 16 keeps that u
 which misses at most 0.16 px of blur std against a 0.6 px optical blur and the 0.29 px
 pixel aperture (their sum changes by < 3 %); relief patches are composited
 once, at the middle of the exposure (not blurred: at 0.15 m/s and 10 ms they move
-0.3 px). Both need PAST poses only:
+0.3 px). ``motion_blur`` = "warp" (map path only; opt-in, default "exact"): the first
+sub-exposure is rendered with its remap and each later one is that image warped by
+the affine least-squares fit of the image motion between them (one cv2.warpAffine
+instead of a map upsample and a remap; an extra bilinear resampling and the fit's
+residual for a distorted lens / rolling shutter). Measured against "exact" on the
+realistic lab (experiments/motion_blur_psnr.py, 30 frames per motion, after optics
+blur and photometry, noise-free): 49.3 dB min at 0.15 m/s + 0.15 rad/s, 45.5 dB turning
+0.5 rad/s on the spot, 43.7 dB at 0.5 m/s (pixel noise of 1.5 grey alone is 44.6 dB);
+33.9-39.5 dB without optics blur (render_clean); render CPU 20.1 -> 17.2 ms at 0.15 m/s,
+21.2 -> 18.8 ms at 0.5 m/s (same script, interleaved, load ~13 on 2 cores). "exact"
+stays the default: the error reaches the pixel-noise level at the faster drives, and
+the default must keep the realistic runs' images (and results) as they were.
+Both need PAST poses only:
 :meth:`CeilingCamera.render` takes ``pose_at`` (times -> poses, World's pose history).
 
 Anti-aliasing (``antialias``):
@@ -471,16 +483,46 @@ class CeilingCamera:
         """The base ceiling plane at render resolution (one (sub-)exposure)."""
         if plain is not None:
             return self._render_homography(*plain)
+        return self._remap_base(self._base_coarse(rays_M, th, cx, cy))
+
+    def _remap_base(self, ab: np.ndarray) -> np.ndarray:
+        """The base plane from its texel coordinates ``ab`` (nv, nu, 2) at the grid nodes."""
         w, h = self._size_ss
-        ab = self._base_coarse(rays_M, th, cx, cy)
         a0 = int(math.floor(ab[..., 0].min())) - 2
         b0 = int(math.floor(ab[..., 1].min())) - 2
         cw = int(math.ceil(ab[..., 0].max())) + 3 - a0
         ch = int(math.ceil(ab[..., 1].max())) + 3 - b0
         crop = self._crop(a0, b0, cw, ch, self._sample_tex, self._sample_padded)
-        ab -= np.array([a0, b0], dtype=float)
+        ab = ab - np.array([a0, b0], dtype=float)  # not in place: the caller keeps ab
         dense = upsample_block(ab, self._grid.g, 0, w, 0, h)
         return cv2.remap(crop, dense, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+    def _motion_affine(self, ab_first: np.ndarray, ab_later: np.ndarray) -> np.ndarray:
+        """Affine A (2, 3) with img_later(u) ~ img_first(A [u; 1]) (motion-blur "warp").
+
+        The pixel u of the later sub-exposure sees the texel ab_later(u), which the first
+        sub-exposure shows at u' = u + J^-1 (ab_later(u) - ab_first(u)), J = d ab_first /
+        d u (central differences on the grid; the motion is < 1.1 px at the lab's speed,
+        so the first-order step is within ~0.01 px). A is the least-squares fit of u'
+        over the grid nodes; the displacement field of a distorted lens or a rolling
+        shutter is not exactly affine, the residual is part of the error measured in the
+        module docstring.
+        """
+        grid = self._grid
+        g = float(grid.g)
+        d_v, d_u = np.gradient(ab_first, g, g, axis=(0, 1))  # (nv, nu, 2) each
+        # J = [[da/du, da/dv], [db/du, db/dv]] per node; solve J du = delta
+        j11, j12 = d_u[..., 0], d_v[..., 0]
+        j21, j22 = d_u[..., 1], d_v[..., 1]
+        delta = ab_later - ab_first
+        det = j11 * j22 - j12 * j21
+        du = (j22 * delta[..., 0] - j12 * delta[..., 1]) / det
+        dv = (j11 * delta[..., 1] - j21 * delta[..., 0]) / det
+        uu, vv = np.meshgrid(grid.u, grid.v)
+        X = np.column_stack([uu.ravel(), vv.ravel(), np.ones(uu.size)])
+        Y = np.column_stack([(uu + du).ravel(), (vv + dv).ravel()])
+        A = np.linalg.lstsq(X, Y, rcond=None)[0]  # (3, 2)
+        return np.ascontiguousarray(A.T)
 
     def _paint_relief(
         self, img: np.ndarray, rays_M: np.ndarray, th: np.ndarray, cx: np.ndarray,
@@ -601,6 +643,10 @@ class CeilingCamera:
             offsets = [-e * (j + 0.5) / n for j in range(n)]
         acc = None
         subs: list[np.ndarray] = []
+        # "warp" (the map path only: a plain render is already one warp): the later
+        # sub-exposures are the first one warped by the image motion (_motion_affine)
+        warp = p.motion_blur == "warp" and len(offsets) > 1 and not plain_ok
+        first: tuple[np.ndarray, np.ndarray] | None = None
         for tau in offsets:
             th, cx, cy = self._row_poses(pose_at, pose, t_rows + tau)
             plain = None
@@ -609,7 +655,19 @@ class CeilingCamera:
                     float(v[0]) for v in pose_at(np.array([t_s + tau]))
                 )  # fmt: skip
                 plain = (xs, ys, ts, R_tilt)
-            img = self._render_base(rays_M, th, cx, cy, plain)
+            if not warp:
+                img = self._render_base(rays_M, th, cx, cy, plain)
+            elif first is None:
+                ab = self._base_coarse(rays_M, th, cx, cy)
+                img = self._remap_base(ab)
+                first = (ab, img)
+            else:
+                A = self._motion_affine(first[0], self._base_coarse(rays_M, th, cx, cy))
+                img = cv2.warpAffine(
+                    first[1], A, self._size_ss,
+                    flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                    borderMode=cv2.BORDER_REPLICATE,
+                )  # fmt: skip
             if len(offsets) == 2:
                 subs.append(img)
             elif acc is None:

@@ -250,6 +250,12 @@ class CameraParams:
     # 0 = instantaneous); timing convention in graphnav.sim.camera.
     readout_time_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 0.2})
     exposure_time_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 0.1})
+    # Motion blur (graphnav.sim.camera): "exact" renders every sub-exposure with its own
+    # remap; "warp" renders the first and warps it by the fitted affine image motion to
+    # each later one (map path only). PSNR of "warp" against "exact", realistic lab,
+    # noise-free, experiments/motion_blur_psnr.py: 49.3 dB min at 0.15 m/s, 43.7 dB at
+    # 0.5 m/s (1.5-grey pixel noise alone: 44.6 dB); ~12-14 % less render CPU time.
+    motion_blur: Literal["exact", "warp"] = "exact"
     # Photometry (graphnav.sim.photometry), all off by default: vignetting as a
     # fraction of the cos^4 law; lamp flicker frequency [Hz] (2 x mains) and depth
     # (percent flicker / 100); auto-exposure target mean grey (0 = fixed gain), its

@@ -300,3 +300,76 @@ def test_two_sub_exposure_mean_equals_the_uint16_mean_for_every_grey_pair() -> N
     np.testing.assert_array_equal(
         cv2.addWeighted(a, 0.5, b, 0.5, 0.0), cv2.convertScaleAbs(acc, alpha=0.5)
     )
+
+
+@pytest.mark.parametrize("motion_blur", ["exact", "warp"])
+def test_motion_blur_on_the_map_path_spreads_a_dot_along_the_motion(motion_blur) -> None:
+    # rolling shutter on: the map path, where "warp" makes the later sub-exposures by
+    # warping the first (graphnav.sim.camera); the sharp reference has the same readout
+    tex, ab = dots()
+    v, e, readout = 2.0, 0.01, 0.03  # 4.5 px over the exposure: 5 sub-exposures
+    rs = dataclasses.replace(CLEAN, readout_time_s=readout)
+    sharp = CeilingCamera(WorldParams(), rs, texture=tex)
+    blur = CeilingCamera(WorldParams(), dataclasses.replace(rs, exposure_time_s=e,
+                         motion_blur=motion_blur), texture=tex)  # fmt: skip
+
+    def pose_at(t):
+        t = np.asarray(t, dtype=float)
+        return v * t, 0.0 * t, 0.0 * t
+
+    def mid(t):  # the same drive, half an exposure later: the mid-exposure images
+        return pose_at(np.asarray(t, dtype=float) - e / 2)
+
+    t_s = 0.5
+    img_b = blur.render_clean(v * t_s, 0.0, 0.0, t_s=t_s, pose_at=pose_at)
+    img_s = sharp.render_clean(v * (t_s - e / 2), 0.0, 0.0, t_s=t_s, pose_at=mid)
+
+    def moments(img):
+        n, labels, stats, cent = cv2.connectedComponentsWithStats((img > 45).astype(np.uint8))
+        out = []
+        w = np.clip(img.astype(float) - 30.0, 0, None)
+        for i in range(1, n):
+            x0, y0, bw, bh, _ = stats[i]
+            if x0 < 20 or y0 < 20 or x0 + bw > 620 or y0 + bh > 460:
+                continue
+            win = w[y0 - 3 : y0 + bh + 3, x0 - 3 : x0 + bw + 3]
+            yy, xx = np.mgrid[y0 - 3 : y0 + bh + 3, x0 - 3 : x0 + bw + 3]
+            m = win.sum()
+            cx, cy = (win * xx).sum() / m, (win * yy).sum() / m
+            out.append(((win * (xx - cx) ** 2).sum() / m, (win * (yy - cy) ** 2).sum() / m))
+        return np.median(np.array(out), axis=0)
+
+    L_px = v * e * 500.0 / 2.22
+    grow = moments(img_b) - moments(img_s)
+    assert abs(grow[1] - L_px**2 / 12.0) < 0.15 * L_px**2 / 12.0, (grow, L_px**2 / 12)
+    assert abs(grow[0]) < 0.1
+
+
+def test_motion_blur_warp_psnr_against_exact() -> None:
+    # lab_realistic lens, readout and exposure at the lab's speed (0.15 m/s on a 1 m arc):
+    # the warp approximation stays >= 40 dB (2.6 grey levels rms, under twice the lab's
+    # 1.5-grey pixel noise) from the exact sub-exposures after the 0.6 px optics blur
+    # (measured 44.0-45.2 dB on this texture, 49.3 dB min on the lab's with
+    # experiments/motion_blur_psnr.py) ...
+    world = WorldParams(texture_size_m=8.0)
+    real = dict(D_REAL, readout_time_s=0.03, exposure_time_s=0.01, pixel_noise_std=0.0)
+    exact = CeilingCamera(world, CameraParams(**real))
+    sharp = CeilingCamera(world, CameraParams(**dict(real, exposure_time_s=0.0)),
+                          texture=exact.ceiling.texture)  # fmt: skip
+    warp = CeilingCamera(world, CameraParams(**real, motion_blur="warp"),
+                         texture=exact.ceiling.texture)  # fmt: skip
+
+    def arc(t):
+        a = 0.15 * np.asarray(t, dtype=float)
+        return np.sin(a), 1.0 - np.cos(a), a
+
+    values, wrong = [], []
+    for i in range(4):
+        t_s = 1.0 + 0.37 * i
+        x, y, th = (float(q[0]) for q in arc(np.array([t_s])))
+        ref = exact.render(x, y, th, t_s=t_s, pose_at=arc)
+        values.append(psnr(ref, warp.render(x, y, th, t_s=t_s, pose_at=arc)))
+        # ... and the test can fail: the image without motion blur is further away
+        wrong.append(psnr(ref, sharp.render(x, y, th, t_s=t_s, pose_at=arc)))
+    assert min(values) >= 40.0, f"PSNR {np.round(values, 2)} dB"
+    assert max(wrong) < min(values) - 5.0, (wrong, values)
