@@ -408,8 +408,10 @@ class Frontend:
                 warp = {}
                 if self.lens is not None:
                     # G acts on undistorted pixels: the raw-pixel warp goes through the lens
+                    # (only the box KLT reads is warped: issue 16, bit-identical)
+                    lens, anchor_img = self.lens, self._anchor_img
                     warp = {
-                        "warped_anchor": self.lens.warp_anchor(self._anchor_img, G_pred),
+                        "warp_box": lambda box: lens.warp_anchor(anchor_img, G_pred, box),
                         "pred_px": self.lens.predict_px(self._anchor_px, G_pred),
                     }
                 new_px, keep, _ = track_against_anchor(

@@ -13,6 +13,8 @@ Rectangles are ``(x0, y0, x1, y1)`` in pixels, half-open: x0 <= x < x1.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import cv2
 import numpy as np
 
@@ -116,6 +118,7 @@ def track_against_anchor(
     *,
     warped_anchor: np.ndarray | None = None,
     pred_px: np.ndarray | None = None,
+    warp_box: Callable[[tuple[int, int, int, int]], np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Track each point from its ANCHOR appearance, warped by a PREDICTED homography.
 
@@ -132,7 +135,10 @@ def track_against_anchor(
     Through a distorting lens the raw-pixel warp is not ``G_pred_px`` itself (G acts
     on undistorted pixels): the caller then passes ``warped_anchor`` (the whole anchor
     image warped into the current view, :meth:`vision.undistort.Lens.warp_anchor`) and
-    ``pred_px`` (distort(G undistort(x*)), :meth:`vision.undistort.Lens.predict_px`).
+    ``pred_px`` (distort(G undistort(x*)), :meth:`vision.undistort.Lens.predict_px`),
+    or instead of ``warped_anchor`` ``warp_box``: the anchor warped into the given pixel
+    box (x0, y0, x1, y1) only (the same pixels, bit for bit; issue 16: the KLT reads
+    only the box, see below).
 
     Returns:
         tracked (N, 2) float32 current-frame points [px]; keep (N,) bool (converged,
@@ -168,7 +174,9 @@ def track_against_anchor(
     if x1 - x0 < 2 * win[0] or y1 - y0 < 2 * win[1]:  # all predicted outside the image
         return pred.reshape(-1, 2), np.zeros(n, bool), pred.reshape(-1, 2)
     T_crop = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])
-    if warped_anchor is None:
+    if warp_box is not None:
+        warped = warp_box((x0, y0, x1, y1))
+    elif warped_anchor is None:
         warped = cv2.warpPerspective(
             anchor_img, T_crop @ G_pred_px, (x1 - x0, y1 - y0), flags=cv2.INTER_LINEAR
         )

@@ -96,16 +96,22 @@ class Lens:
         und = self.undistort_px(anchor_px).astype(np.float64).reshape(-1, 1, 2)
         return self.distort_px(cv2.perspectiveTransform(und, G_px).reshape(-1, 2))
 
-    def warp_map(self, G_px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(map_x, map_y) (H, W) float32: the raw anchor pixel seen at each raw current
-        pixel, distort(G^-1 undistort(pixel)).
+    def warp_map(
+        self, G_px: np.ndarray, roi: tuple[int, int, int, int] | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(map_x, map_y) float32: the raw anchor pixel seen at each raw current pixel,
+        distort(G^-1 undistort(pixel)), over the whole image (H, W) or over the pixel
+        box ``roi`` = (x0, y0, x1, y1) (rows y0..y1-1, columns x0..x1-1).
 
         The map is smooth, so it is evaluated exactly on a grid of every
         ``_MAP_STEP_PX``-th pixel centre (u = step i + (step - 1)/2, the sample positions
         of ``cv2.resize``) and interpolated bilinearly by ``cv2.resize``: 4800 points
         instead of 307200 at 640x480 (~0.5 ms instead of ~100 ms). Interpolation error
         ~ step^2 / 8 |d2 map / du2| ~ 0.02 px for a k1 = -0.27 lens (step 8), the border
-        half-step clamped.
+        half-step clamped. With ``roi`` only the grid nodes around the box are evaluated
+        and enlarged (issue 16): the enlargement by exactly ``step`` gives every pixel
+        the same two nodes and weights as in the whole-image map, so the box equals that
+        map's crop bit for bit (tests/vision/test_frontend_distorted_render.py).
         """
         w, h, step = self.width_px, self.height_px, _MAP_STEP_PX
         gw, gh = -(-w // step), -(-h // step)
@@ -117,16 +123,30 @@ class Lens:
                 raw, self.K, self.dist_coeffs, None, None, self.K, _UNDISTORT_CRITERIA
             ).reshape(-1, 2)
             self._grid_n = np.column_stack([und, np.ones(und.shape[0])])
+        x0, y0, x1, y1 = (0, 0, w, h) if roi is None else roi
+        # nodes i0..i1-1 (j0..j1-1): the nodes at or left of x0 and right of x1 - 1,
+        # clipped to the grid (cv2.resize clamps at the grid's own border as before)
+        i0, j0 = max((x0 - step // 2) // step, 0), max((y0 - step // 2) // step, 0)
+        i1 = min((x1 - 1 + step // 2) // step + 2, gw)
+        j1 = min((y1 - 1 + step // 2) // step + 2, gh)
+        nodes = self._grid_n.reshape(gh, gw, 3)[j0:j1, i0:i1].reshape(-1, 3)
         Hinv = np.linalg.inv(np.asarray(G_px, dtype=float))
-        q = self._grid_n @ Hinv.T
+        q = nodes @ Hinv.T
         anchor_raw = self.distort_px(q[:, :2] / q[:, 2:3])
-        size = (gw * step, gh * step)
-        map_x = cv2.resize(anchor_raw[:, 0].reshape(gh, gw), size, interpolation=cv2.INTER_LINEAR)
-        map_y = cv2.resize(anchor_raw[:, 1].reshape(gh, gw), size, interpolation=cv2.INTER_LINEAR)
-        return map_x[:h, :w], map_y[:h, :w]
+        bw, bh = i1 - i0, j1 - j0
+        size = (bw * step, bh * step)
+        map_x = cv2.resize(anchor_raw[:, 0].reshape(bh, bw), size, interpolation=cv2.INTER_LINEAR)
+        map_y = cv2.resize(anchor_raw[:, 1].reshape(bh, bw), size, interpolation=cv2.INTER_LINEAR)
+        ox, oy = x0 - step * i0, y0 - step * j0
+        return map_x[oy : oy + y1 - y0, ox : ox + x1 - x0], map_y[
+            oy : oy + y1 - y0, ox : ox + x1 - x0
+        ]
 
-    def warp_anchor(self, anchor_img: np.ndarray, G_px: np.ndarray) -> np.ndarray:
-        """The raw anchor image seen from the current view: for each raw current pixel,
-        the anchor image at distort(G^-1 undistort(pixel)) (:meth:`warp_map`)."""
-        map_x, map_y = self.warp_map(G_px)
+    def warp_anchor(
+        self, anchor_img: np.ndarray, G_px: np.ndarray, roi: tuple[int, int, int, int] | None = None
+    ) -> np.ndarray:
+        """The raw anchor image seen from the current view: for each raw current pixel
+        (of the box ``roi`` = (x0, y0, x1, y1), default the whole image), the anchor
+        image at distort(G^-1 undistort(pixel)) (:meth:`warp_map`)."""
+        map_x, map_y = self.warp_map(G_px, roi)
         return cv2.remap(anchor_img, map_x, map_y, cv2.INTER_LINEAR)

@@ -252,3 +252,26 @@ def test_warp_anchor_through_the_lens() -> None:
     err = np.sqrt(np.mean((warped[inner] - current[inner]) ** 2))
     err_plain = np.sqrt(np.mean((plain[inner] - current[inner]) ** 2))
     assert err < 0.2 * err_plain
+
+
+def test_warp_anchor_box_equals_the_whole_image_warp_cropped_bit_for_bit() -> None:
+    # the front-end warps only the box its KLT reads (issue 16): it must see the same
+    # pixels as a crop of the whole-image warp, including boxes at the image borders
+    lens = Lens(K, DIST, (W, H))
+    G = np.array([[math.cos(0.15), -math.sin(0.15), 40.0],
+                  [math.sin(0.15), math.cos(0.15), -25.0], [0.0, 0.0, 1.0]])  # fmt: skip
+    rng = np.random.default_rng(5)
+    anchor = rng.integers(0, 256, (H, W), dtype=np.uint8)
+    whole = lens.warp_anchor(anchor, G)
+    mx, my = lens.warp_map(G)
+    boxes = [(0, 0, W, H), (0, 0, 37, 29), (W - 41, H - 23, W, H), (3, 4, 5, 6)]
+    for _ in range(40):
+        x0, y0 = int(rng.integers(0, W - 1)), int(rng.integers(0, H - 1))
+        boxes.append((x0, y0, int(rng.integers(x0 + 1, W + 1)), int(rng.integers(y0 + 1, H + 1))))
+    for x0, y0, x1, y1 in boxes:
+        bx, by = lens.warp_map(G, (x0, y0, x1, y1))
+        np.testing.assert_array_equal(bx, mx[y0:y1, x0:x1])
+        np.testing.assert_array_equal(by, my[y0:y1, x0:x1])
+        np.testing.assert_array_equal(
+            lens.warp_anchor(anchor, G, (x0, y0, x1, y1)), whole[y0:y1, x0:x1]
+        )
