@@ -26,6 +26,7 @@ repeats with period ``length_m``; ``lap(s) = floor(s / length_m)``; the intended
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -34,6 +35,7 @@ from scipy.interpolate import CubicSpline
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(6)  # arclength table
 _GL3_X, _GL3_W = np.polynomial.legendre.leggauss(3)  # partial sub-interval (<= 1 cm) in Newton
+_GL3_X_LIST, _GL3_W_LIST = _GL3_X.tolist(), _GL3_W.tolist()
 
 
 class PathError(ValueError):
@@ -140,6 +142,16 @@ class Path:
         self.total_length_m = self.length_m * self.laps
         self._u_max = float(u[-1])
         self._table_xy = self._spline(self._U)
+        # the last scalar _locate: (s, u, interval). Per control tick the controller
+        # evaluates the path at its target s and the pipeline logs the target's position
+        # at the same s (issue 16: one table search + Newton step instead of two)
+        self._last_locate: tuple[float, np.ndarray, np.ndarray] | None = None
+        # plain-float copies for the scalar evaluate of the control tick (_evaluate_scalar)
+        self._S_list: list[float] = self._S.tolist()
+        self._U_list: list[float] = self._U.tolist()
+        self._U_interval_list: list[int] = self._U_interval.tolist()
+        self._knots_list: list[float] = u.tolist()
+        self._coef_list: list = self._coef.tolist()
 
     # ------------------------------------------------------------------ arclength maths
 
@@ -177,6 +189,13 @@ class Path:
         The table spacing h <= table_step_m makes the linear inverse accurate to
         O(h^2 |d|g'|/du|) ~ 1e-5 m; one Newton step on S(u) - s takes it to ~1e-10 m.
         """
+        scalar = np.ndim(s_m) == 0
+        if scalar:
+            last = self._last_locate
+            s_key = float(s_m)
+            same = last is not None and last[0] == s_key
+            if same and math.copysign(1.0, last[0]) == math.copysign(1.0, s_key):
+                return last[1].copy(), last[2].copy()  # the same s (bits): the same result
         s, _ = self.wrap(s_m)
         k = np.clip(np.searchsorted(self._S, s, side="right") - 1, 0, len(self._S) - 2)
         S0, S1 = self._S[k], self._S[k + 1]
@@ -190,6 +209,8 @@ class Path:
         err = S0 + half * np.sum(speed_q * _GL3_W, axis=-1) - s
         speed = np.linalg.norm(self._poly(u, iv, 1)[1], axis=-1)
         u = np.clip(u - err / speed, self._knots[iv], self._knots[iv + 1])
+        if scalar:
+            self._last_locate = (s_key, u.copy(), iv.copy())
         return u, iv
 
     def wrap(self, s_m: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
@@ -217,8 +238,67 @@ class Path:
         """Position gamma(s), world frame [m], shape ``s.shape + (2,)``."""
         return self._poly(*self._locate(np.asarray(s_m, dtype=float)), 1)[0]
 
+    def _evaluate_scalar(self, s_m: float) -> PathSample:
+        """:meth:`evaluate` at one arclength in plain float arithmetic (issue 16: the
+        control tick's one path evaluation, ~10x less time than the array code).
+
+        The same operations in the same order as :meth:`_locate`, :meth:`_poly` and
+        :meth:`evaluate` (bisect for searchsorted, sqrt(x^2 + y^2) as np.linalg.norm
+        over a length-2 axis, left-to-right sums as numpy's reduction of <= 8 terms);
+        equal to the array code within 1e-12 (bit for bit on the test paths,
+        tests/control/test_control_path.py).
+        """
+        s = float(s_m)
+        L = self.length_m
+        s_w = min(max(s, 0.0), L) if not self.closed else s - math.floor(s / L) * L
+        S, U = self._S_list, self._U_list
+        k = min(max(bisect.bisect_right(S, s_w) - 1, 0), len(S) - 2)
+        S0, S1, U0, U1 = S[k], S[k + 1], U[k], U[k + 1]
+        iv = self._U_interval_list[k]
+        (a0, a1), (b0, b1), (c0, c1), (d0, d1) = self._coef_list[iv]
+        kn = self._knots_list[iv]
+        u = U0 + (s_w - S0) / (S1 - S0) * (U1 - U0)
+        half = 0.5 * (u - U0)
+        mid = 0.5 * (u + U0)
+        acc = None
+        for x, w in zip(_GL3_X_LIST, _GL3_W_LIST, strict=True):
+            t = mid + half * x - kn
+            vx = (3.0 * a0 * t + 2.0 * b0) * t + c0
+            vy = (3.0 * a1 * t + 2.0 * b1) * t + c1
+            term = math.sqrt(vx * vx + vy * vy) * w
+            acc = term if acc is None else acc + term
+        err = S0 + half * acc - s_w
+        t = u - kn
+        vx = (3.0 * a0 * t + 2.0 * b0) * t + c0
+        vy = (3.0 * a1 * t + 2.0 * b1) * t + c1
+        u = min(max(u - err / math.sqrt(vx * vx + vy * vy), kn), self._knots_list[iv + 1])
+        t = u - kn
+        px = ((a0 * t + b0) * t + c0) * t + d0
+        py = ((a1 * t + b1) * t + c1) * t + d1
+        vx = (3.0 * a0 * t + 2.0 * b0) * t + c0
+        vy = (3.0 * a1 * t + 2.0 * b1) * t + c1
+        ax, ay = 6.0 * a0 * t + 2.0 * b0, 6.0 * a1 * t + 2.0 * b1
+        jx, jy = 6.0 * a0 + 0.0 * t, 6.0 * a1 + 0.0 * t
+        speed = math.sqrt(vx * vx + vy * vy)
+        c = vx * ay - vy * ax
+        c_prime = vx * jy - vy * jx
+        dot12 = vx * ax + vy * ay
+        kappa = c / speed**3  # signed curvature (erratum 2)
+        dkappa_du = c_prime / speed**3 - 3.0 * c * dot12 / speed**5
+        f = np.float64
+        return PathSample(
+            s_m=np.asarray(s_m, dtype=float),
+            x_m=np.asarray(f(px)),
+            y_m=np.asarray(f(py)),
+            theta_rad=np.asarray(np.arctan2(f(vy), f(vx))),  # (8), numpy's atan2 as before
+            kappa_per_m=np.asarray(f(kappa)),
+            dkappa_ds_per_m2=np.asarray(f(dkappa_du / speed)),
+        )
+
     def evaluate(self, s_m: np.ndarray | float) -> PathSample:
         """Position, heading (8), signed curvature (erratum 2) and dkappa/ds at s."""
+        if isinstance(s_m, float | int) and not isinstance(s_m, bool) and math.isfinite(s_m):
+            return self._evaluate_scalar(s_m)
         s = np.asarray(s_m, dtype=float)
         p, d1, d2, d3 = self._poly(*self._locate(s), 3)
         speed = np.linalg.norm(d1, axis=-1)

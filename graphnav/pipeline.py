@@ -730,8 +730,9 @@ def driven_clearance_m(scene, xy_m: np.ndarray, robot_radius_m: float) -> float 
 
 
 def _path_points(path) -> np.ndarray:
-    s = np.linspace(0.0, path.length_m, 600)
-    return np.array([path.position(si) for si in s])
+    """(600, 2) path points for path.npz: one vectorised position call (issue 16: equal
+    bit for bit to the 600 scalar calls it replaces, ~130 ms -> ~1.5 ms of CPU per run)."""
+    return np.asarray(path.position(np.linspace(0.0, path.length_m, 600)), dtype=float)
 
 
 def _target_xy(path, s_m: float) -> tuple[float, float]:

@@ -131,3 +131,33 @@ def test_open_path_clamped_end_tangents():
 def test_bad_waypoints_are_named(pts, closed, needle):
     with pytest.raises(PathError, match=needle.replace("[", r"\[").replace("]", r"\]")):
         Path(np.array(pts, dtype=float), closed=closed)
+
+
+@pytest.mark.parametrize("which", ["lissajous", "open", "closed_laps"])
+def test_scalar_evaluate_equals_the_array_code(which):
+    # the control tick's float evaluate (issue 16) against the array code at 0-d arrays,
+    # over laps, table nodes, both ends and outside an open path's range
+    if which == "lissajous":
+        path = lissajous_path()
+    elif which == "open":
+        path = Path(np.array([[0.0, 0.0], [1.0, 0.3], [2.0, -0.5], [3.0, 0.2]]), closed=False)
+    else:
+        t = np.linspace(0.0, 2.0 * math.pi, 9, endpoint=False)
+        path = Path(np.c_[np.cos(t), 0.5 * np.sin(t)], closed=True, laps=3)
+    rng = np.random.default_rng(3)
+    ends = [0.0, -0.0, path.length_m]
+    s_all = np.concatenate([rng.uniform(-2.0, path.total_length_m + 2.0, 400),
+                            np.linspace(0.0, path.length_m, 50), ends])  # fmt: skip
+    fields = ("x_m", "y_m", "theta_rad", "kappa_per_m", "dkappa_ds_per_m2")
+    for s in s_all.tolist():
+        a = path.evaluate(s)
+        b = path.evaluate(np.asarray(s))
+        assert isinstance(a.x_m, np.ndarray) and a.x_m.shape == ()
+        for f in fields:
+            assert float(getattr(a, f)) == pytest.approx(float(getattr(b, f)), abs=1e-12, rel=0)
+        # the memoised _locate of a repeated scalar s returns what a fresh one does
+        path.position(s)
+        hit = path.position(s)
+        path._last_locate = None
+        np.testing.assert_array_equal(hit, path.position(np.asarray(s)))
+    assert math.isnan(float(path.evaluate(math.nan).x_m))  # non-finite: the array code
