@@ -8,7 +8,8 @@ so the rows add up to the loop's total; "python overhead" is the loop's time out
 every timed stage (the pipeline's own bookkeeping, sample objects, tqdm, dispatch).
 The render is broken down by source ("render: ..." rows, exclusive like the rest): the
 base plane (one warp per frame on the ideal lab; one remap per motion-blur
-sub-exposure with distortion / rolling shutter), the relief patches, the map set-up and
+sub-exposure with distortion / rolling shutter, or with ``motion_blur = "warp"`` one
+remap and one warpAffine per later sub-exposure), the relief patches, the map set-up and
 blur-length estimate, the pose-history look-ups of rolling shutter and blur,
 photometry (vignetting, flicker), pixel noise, and the rest of ``render`` (optics blur,
 auto-exposure, emitter saturation). Figures are per camera frame (the loop runs at the
@@ -89,7 +90,8 @@ def install(timer: StageTimer) -> None:
     _patch(CeilingCamera, "render", timer, "render: optics blur, AE, emitters, other")
     # render by source (exclusive: "render: ..." rows add up to the render)
     _patch(CeilingCamera, "_render_frame", timer, "render: maps, blur length, compositing")
-    _patch(CeilingCamera, "_render_base", timer, "render: base plane (x sub-exposures)")
+    _patch(CeilingCamera, "_remap_base", timer, "render: base plane (x sub-exposures)")
+    _patch(CeilingCamera, "_warp_base", timer, "render: base plane (x sub-exposures)")
     _patch(CeilingCamera, "_render_homography", timer, "render: base plane (x sub-exposures)")
     _patch(CeilingCamera, "_motion_blur", timer, "render: motion blur (sub-exposures)")
     _patch(CeilingCamera, "_paint_relief", timer, "render: relief patches")

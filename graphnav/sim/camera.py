@@ -497,6 +497,15 @@ class CeilingCamera:
         dense = upsample_block(ab, self._grid.g, 0, w, 0, h)
         return cv2.remap(crop, dense, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
+    def _warp_base(self, first: tuple[np.ndarray, np.ndarray], ab: np.ndarray) -> np.ndarray:
+        """A later sub-exposure (texel coordinates ``ab`` at the grid nodes) warped from
+        ``first`` = (its ab, its image) (motion_blur "warp", module docstring)."""
+        A = self._motion_affine(first[0], ab)
+        return cv2.warpAffine(
+            first[1], A, self._size_ss, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_REPLICATE,
+        )  # fmt: skip
+
     def _motion_affine(self, ab_first: np.ndarray, ab_later: np.ndarray) -> np.ndarray:
         """Affine A (2, 3) with img_later(u) ~ img_first(A [u; 1]) (motion-blur "warp").
 
@@ -662,12 +671,7 @@ class CeilingCamera:
                 img = self._remap_base(ab)
                 first = (ab, img)
             else:
-                A = self._motion_affine(first[0], self._base_coarse(rays_M, th, cx, cy))
-                img = cv2.warpAffine(
-                    first[1], A, self._size_ss,
-                    flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                    borderMode=cv2.BORDER_REPLICATE,
-                )  # fmt: skip
+                img = self._warp_base(first, self._base_coarse(rays_M, th, cx, cy))
             if len(offsets) == 2:
                 subs.append(img)
             elif acc is None:
