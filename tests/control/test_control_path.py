@@ -160,4 +160,5 @@ def test_scalar_evaluate_equals_the_array_code(which):
         hit = path.position(s)
         path._last_locate = None
         np.testing.assert_array_equal(hit, path.position(np.asarray(s)))
-    assert math.isnan(float(path.evaluate(math.nan).x_m))  # non-finite: the array code
+    with np.errstate(invalid="ignore"):  # the array code's lap index of NaN
+        assert math.isnan(float(path.evaluate(math.nan).x_m))  # non-finite: array code
