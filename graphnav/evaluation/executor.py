@@ -27,7 +27,9 @@ import dataclasses
 import json
 import multiprocessing as mp
 import os
+import signal
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable, Sequence
@@ -224,6 +226,12 @@ def _run_local(
     ctx = mp.get_context("spawn")
     queue = list(tasks)
     workers: list[_LocalWorker] = []
+    # SIGTERM (kill, a scheduler's time limit) would end this process at once and leave
+    # its busy workers running their task to the end: make it an exit that runs the
+    # clean-up below (exit status 143 = 128 + SIGTERM).
+    old_term = None
+    if threading.current_thread() is threading.main_thread():
+        old_term = signal.signal(signal.SIGTERM, _exit_on_sigterm)
     outcomes: list[RunOutcome] = []
     bar = Progress(len(queue), desc, enabled=progress, unit="runs")
     bar.set_counts(running=0, failed=0)
@@ -292,7 +300,13 @@ def _run_local(
                 wk.proc.join()
             wk.conn.close()
         bar.close()
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
     return outcomes
+
+
+def _exit_on_sigterm(signum: int, frame) -> None:
+    raise SystemExit(128 + signum)
 
 
 # ------------------------------------------------------------------------ Dask

@@ -25,10 +25,9 @@ character ``c``, :func:`calib_key`):
   exactly from the sample's (v, omega) and the calibrated copy that formed them
   (v_L,R = v -+ omega b_cal / 2, phi = v_L,R / r_cal): the same numbers as from the
   ticks, without the ticks_per_rev of each source (a bag defines its own) and without
-  the previous sample's count (the first sample has none). Deviation from the literal
-  "residual in ticks": the residual stays in (v, omega) with the stds (16a)/(16b), so
-  that with the variables at their calibrated values it is the existing encoder
-  factor, row for row.
+  the previous sample's count (the first sample has none). The residual is in wheel
+  rates (ticks per second as angular rates: :func:`encoder_calibration_residual` says
+  why not in (v, omega)), with the stds (16a)/(16b) carried into that domain.
 
 Priors: the calibrated copy (graphnav.sim.calibration.calibrated_copy) with the
 [calibration] std of the parameter (wheel radii: the joint common / differential

@@ -3,6 +3,12 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 from graphnav import config
 from graphnav.evaluation.executor import RunTask, run_tasks
@@ -45,3 +51,49 @@ def test_a_worker_runs_on_after_a_task_raises(tmp_path, monkeypatch) -> None:
     assert not out["f1"].ok and "injected failure" in out["f1"].error
     assert out["ok2"].ok
     assert out["f1"].worker == out["ok2"].worker
+
+
+def _spawned_children(pid: int) -> list[int]:
+    """Worker processes (multiprocessing "spawn" children, not its resource tracker)."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+            cmd = (entry / "cmdline").read_bytes().decode(errors="replace")
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        if ppid == pid and "spawn_main" in cmd and "resource_tracker" not in cmd:
+            out.append(int(entry.name))
+    return out
+
+
+def test_sigterm_to_the_experiment_stops_its_busy_workers(tmp_path) -> None:
+    cmd = [
+        sys.executable, "-m", "graphnav.cli", "compare", str(CONFIGS / "paper_known_depth.toml"),
+        "--runs", "2", "--backends", "ekf", "--jobs", "2", "--out", str(tmp_path / "out"),
+        "--quiet", "--set", "run.closed_loop_max_s=60",
+    ]  # fmt: skip
+    env = {**os.environ, "RERUN_TELEMETRY_ENABLED": "false"}
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    workers: list[int] = []
+    while time.monotonic() < deadline and len(workers) < 2:
+        time.sleep(0.5)
+        workers = _spawned_children(proc.pid)
+    assert len(workers) == 2, "the workers did not start"
+    # both busy: their run folders exist once a task is sent
+    while time.monotonic() < deadline and not all(
+        (tmp_path / "out" / "runs" / "ekf" / s).exists() for s in ("0", "1")
+    ):
+        time.sleep(0.2)
+    time.sleep(2.0)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=60) == 143
+    for pid in workers:
+        gone_by = time.monotonic() + 15
+        while time.monotonic() < gone_by and Path(f"/proc/{pid}").exists():
+            time.sleep(0.2)
+        assert not Path(f"/proc/{pid}").exists(), f"worker {pid} outlived the experiment"
