@@ -529,16 +529,20 @@ def ablation_table(ablation: dict) -> list[str]:
         lines += ["", *notes]
     counter_names = sorted({k for r in ablation["variants"] for k in r["counters"]})
     if counter_names:
+        labels = [r["label"] for r in ablation["variants"]]
         lines += [
             "",
-            "### Late, out-of-order and rejected samples (mean per run)",
+            "### Late, out-of-order and rejected samples (mean per run; - : not counted)",
             "",
-            "| variant | " + " | ".join(counter_names) + " |",
-            "|---|" + "---:|" * len(counter_names),
+            "| counter | " + " | ".join(labels) + " |",
+            "|---|" + "---:|" * len(labels),
         ]
-        for r in ablation["variants"]:
-            vals = " | ".join(_f(r["counters"].get(k), 1, 1) for k in counter_names)
-            lines.append(f"| {r['label']} | {vals} |")
+        for k in counter_names:
+            vals = " | ".join(
+                _f(r["counters"][k], 1, 1) if k in r["counters"] else "-"
+                for r in ablation["variants"]
+            )
+            lines.append(f"| {k} | {vals} |")
     calib_rows = [
         (r["label"], p, c) for r in ablation["variants"] for p, c in r["calibration"].items()
     ]
