@@ -54,6 +54,23 @@ def dot_world_points(cam: CeilingCamera, ab: np.ndarray, z_m: float) -> np.ndarr
     return np.column_stack([xy, np.full(len(xy), z_m)])
 
 
+def _dot_moments(img: np.ndarray) -> np.ndarray:
+    """Median (var_x, var_y) [px^2] of the bright dots away from the border."""
+    n, labels, stats, cent = cv2.connectedComponentsWithStats((img > 45).astype(np.uint8))
+    out = []
+    w = np.clip(img.astype(float) - 30.0, 0, None)
+    for i in range(1, n):
+        x0, y0, bw, bh, _ = stats[i]
+        if x0 < 20 or y0 < 20 or x0 + bw > 620 or y0 + bh > 460:
+            continue
+        win = w[y0 - 3 : y0 + bh + 3, x0 - 3 : x0 + bw + 3]
+        yy, xx = np.mgrid[y0 - 3 : y0 + bh + 3, x0 - 3 : x0 + bw + 3]
+        m = win.sum()
+        cx, cy = (win * xx).sum() / m, (win * yy).sum() / m
+        out.append(((win * (xx - cx) ** 2).sum() / m, (win * (yy - cy) ** 2).sum() / m))
+    return np.median(np.array(out), axis=0)
+
+
 @pytest.mark.parametrize("antialias", ["prefilter", "supersample"])
 def test_distorted_dots_land_where_cv2_project_points_puts_them(antialias) -> None:
     tex, ab = dots()
@@ -252,22 +269,7 @@ def test_motion_blur_spreads_a_dot_along_the_motion() -> None:
     img_b = blur.render_clean(v * t_s, 0.0, 0.0, t_s=t_s, pose_at=pose_at)
     img_s = sharp.render_clean(v * (t_s - e / 2), 0.0, 0.0)  # mid-exposure pose
 
-    def moments(img):
-        n, labels, stats, cent = cv2.connectedComponentsWithStats((img > 45).astype(np.uint8))
-        out = []
-        w = np.clip(img.astype(float) - 30.0, 0, None)
-        for i in range(1, n):
-            x0, y0, bw, bh, _ = stats[i]
-            if x0 < 20 or y0 < 20 or x0 + bw > 620 or y0 + bh > 460:
-                continue
-            win = w[y0 - 3 : y0 + bh + 3, x0 - 3 : x0 + bw + 3]
-            yy, xx = np.mgrid[y0 - 3 : y0 + bh + 3, x0 - 3 : x0 + bw + 3]
-            m = win.sum()
-            cx, cy = (win * xx).sum() / m, (win * yy).sum() / m
-            out.append(((win * (xx - cx) ** 2).sum() / m, (win * (yy - cy) ** 2).sum() / m))
-        return np.median(np.array(out), axis=0)
-
-    var_s, var_b = moments(img_s), moments(img_b)
+    var_s, var_b = _dot_moments(img_s), _dot_moments(img_b)
     L_px = v * e * 500.0 / 2.22
     # camera y = robot x (R_robot_camera): robot-x motion moves the image along v.
     grow = var_b - var_s
@@ -324,23 +326,8 @@ def test_motion_blur_on_the_map_path_spreads_a_dot_along_the_motion(motion_blur)
     img_b = blur.render_clean(v * t_s, 0.0, 0.0, t_s=t_s, pose_at=pose_at)
     img_s = sharp.render_clean(v * (t_s - e / 2), 0.0, 0.0, t_s=t_s, pose_at=mid)
 
-    def moments(img):
-        n, labels, stats, cent = cv2.connectedComponentsWithStats((img > 45).astype(np.uint8))
-        out = []
-        w = np.clip(img.astype(float) - 30.0, 0, None)
-        for i in range(1, n):
-            x0, y0, bw, bh, _ = stats[i]
-            if x0 < 20 or y0 < 20 or x0 + bw > 620 or y0 + bh > 460:
-                continue
-            win = w[y0 - 3 : y0 + bh + 3, x0 - 3 : x0 + bw + 3]
-            yy, xx = np.mgrid[y0 - 3 : y0 + bh + 3, x0 - 3 : x0 + bw + 3]
-            m = win.sum()
-            cx, cy = (win * xx).sum() / m, (win * yy).sum() / m
-            out.append(((win * (xx - cx) ** 2).sum() / m, (win * (yy - cy) ** 2).sum() / m))
-        return np.median(np.array(out), axis=0)
-
     L_px = v * e * 500.0 / 2.22
-    grow = moments(img_b) - moments(img_s)
+    grow = _dot_moments(img_b) - _dot_moments(img_s)
     assert abs(grow[1] - L_px**2 / 12.0) < 0.15 * L_px**2 / 12.0, (grow, L_px**2 / 12)
     assert abs(grow[0]) < 0.1
 
