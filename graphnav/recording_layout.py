@@ -25,7 +25,7 @@ import numpy as np
 
 from graphnav.measurements import GroundTruthSample, StateEstimate, wrap_angle
 
-VARIABLE_KINDS = ("pose", "velocity", "bias", "depth")
+VARIABLE_KINDS = ("pose", "velocity", "bias", "depth", "calibration")
 FACTOR_TYPES = (
     "motion",
     "velocity_rw",
@@ -65,10 +65,15 @@ _KIND_COLORS: Mapping[str, Rgb] = MappingProxyType(
         "velocity": (44, 160, 44),
         "bias": (255, 127, 14),
         "depth": (148, 103, 189),
+        "calibration": (140, 86, 75),  # the smoother's online calibration (issue 13)
     }
 )
-_KIND_ROW = MappingProxyType({"pose": 0.0, "velocity": 1.0, "bias": 2.0, "depth": 3.0})
+_KIND_ROW = MappingProxyType(
+    {"pose": 0.0, "velocity": 1.0, "bias": 2.0, "depth": 3.0, "calibration": 4.0}
+)
 
+# Variables shared by the whole window (no keyframe of their own): drawn centred.
+_WINDOW_KINDS = ("depth", "calibration")
 Node = tuple[str, str, float]  # (key name, kind in VARIABLE_KINDS, t_s; NaN if none)
 Edge = tuple[str, Sequence[str]]  # (factor type, key names of its variables)
 
@@ -189,10 +194,12 @@ def newest_keyframes(
         return list(nodes), list(edges)
     t_cut = pose_t[-max_keyframes]
     kind_of = {k: kind for k, kind, _ in nodes}
-    keep = {k for k, kind, t in nodes if not math.isfinite(t) or kind == "depth" or t >= t_cut}
+    keep = {
+        k for k, kind, t in nodes if not math.isfinite(t) or kind in _WINDOW_KINDS or t >= t_cut
+    }
     for _, keys in edges:
         if any(k in keep and kind_of.get(k) == "pose" for k in keys) and all(
-            kind_of.get(k) in ("pose", "depth") for k in keys
+            kind_of.get(k) in ("pose", *_WINDOW_KINDS) for k in keys
         ):
             keep.update(keys)
     kept_nodes = [n for n in nodes if n[0] in keep]
@@ -255,7 +262,7 @@ def graph_drawing(
         var_xy: dict[str, tuple[float, float]] = {}
         for key in var_keys:
             t_s = t_of[key]
-            if kind_of[key] == "depth" or not math.isfinite(t_s):
+            if kind_of[key] in _WINDOW_KINDS or not math.isfinite(t_s):
                 col = (n_col - 1) / 2
             else:  # the pose column nearest in time
                 i = int(np.searchsorted(pose_t, t_s))

@@ -17,8 +17,8 @@ def graph_snapshot(
 ) -> tuple[list[tuple[str, str, float]], list[tuple[str, list[str]]]]:
     """(nodes, edges) of the current window.
 
-    nodes: (key_name e.g. "x12", kind in pose|velocity|bias|depth, t_s) for every live
-    key of ``stamps`` (t_s = its keyframe's time; depth: the newest keyframe's).
+    nodes: (key_name e.g. "x12", kind in pose|velocity|bias|depth|calibration, t_s) for every live
+    key of ``stamps`` (t_s = its keyframe's time; depth, calibration: the newest keyframe's).
     edges: (factor_type, [key_names]) for every factor of ``graph`` (the smoother's
     getFactors()), factor_type in motion|encoder|gyro|continuous_homography|
     discrete_homography|prior|marginal. Types come from ``registry`` ((keys, factor

@@ -236,6 +236,19 @@ def test_graph_drawing_layout_and_ids() -> None:
     assert set(FACTOR_TYPES) >= {e[0] for e in edges}
 
 
+def test_graph_drawing_places_calibration_variables_like_the_depth() -> None:
+    # The smoother's online calibration keys (issue 13) are window-wide like d*: one
+    # node, centred, its own row; an encoder factor ties a twist to the wheel radii.
+    nodes, edges = graph_window(3.0)
+    nodes = [*nodes, ("c2", "calibration", nodes[-1][2])]
+    edges = [*edges, ("encoder", ["v6", "c2"])]
+    d = graph_drawing(nodes, edges, "time")
+    pos = dict(zip(d.node_ids, d.positions.tolist(), strict=True))
+    depth = next(k for k, kind, _ in nodes if kind == "depth")
+    assert pos["c2"][0] == pos[depth][0] and pos["c2"][1] > pos[depth][1]
+    assert "encoder[v6,c2]#0" in d.node_ids
+
+
 @pytest.mark.parametrize(
     ("nodes", "edges", "message"),
     [
