@@ -104,6 +104,13 @@ class VisionSample:
     Quality: ``pose_valid``/``velocity_valid`` with ``reason`` ("" when valid), the
     number of tracked features, the RANSAC inlier ratio and the RMS reprojection
     error in pixels. Invalid fields may hold NaN; estimators must check the flags.
+
+    Revisit (graphnav addition, [vision.revisit], :mod:`vision.revisit`; not in the
+    paper): on a chain-event sample, when the new anchor frame sees the place of an
+    OLDER anchor again, ``revisit_anchor_id`` / ``revisit_anchor_t_s`` name that older
+    anchor and ``revisit_rel_*`` give the robot at this (new anchor) frame relative to
+    the robot at the older anchor frame, like ``rel_*``. ``revisit_anchor_id`` = -1
+    (NaN fields) otherwise. The world_* chain is unchanged by a revisit.
     """
 
     t_s: float
@@ -125,6 +132,15 @@ class VisionSample:
     n_features: int = 0
     inlier_ratio: float = float("nan")
     reproj_error_px: float = float("nan")
+    revisit_anchor_id: int = -1
+    revisit_anchor_t_s: float = float("nan")
+    revisit_rel_x_over_d: float = float("nan")
+    revisit_rel_y_over_d: float = float("nan")
+    revisit_rel_theta_rad: float = float("nan")
+
+    @property
+    def has_revisit(self) -> bool:
+        return self.revisit_anchor_id >= 0
 
     @classmethod
     def invalid(

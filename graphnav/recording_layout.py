@@ -36,6 +36,7 @@ FACTOR_TYPES = (
     "discrete_homography",
     "prior",
     "marginal",
+    "revisit",
 )
 
 Rgb = tuple[int, int, int]

@@ -26,7 +26,10 @@ Schema (version 2; version 1 is read unchanged). A run log is a directory DIR ho
                   rel_x_over_d, rel_y_over_d, rel_theta_rad, world_x_over_d,
                   world_y_over_d, world_theta_rad, omega_radps, v_over_d_per_s,
                   vy_over_d_per_s, pose_valid (bool), velocity_valid (bool),
-                  reason (unicode), n_features (int64), inlier_ratio, reproj_error_px
+                  reason (unicode), n_features (int64), inlier_ratio, reproj_error_px,
+                  revisit_anchor_id (int64), revisit_anchor_t_s, revisit_rel_x_over_d,
+                  revisit_rel_y_over_d, revisit_rel_theta_rad (absent in logs written
+                  before 2026-12-16: read as "no revisit")
   command         t_s, v_mps, omega_radps, s_m
   estimate        t_s, x_m, y_m, theta_rad, v_mps, omega_radps, gyro_bias_radps,
                   d_star_m, d_star_var_m2, P_pose (N, 3, 3)
@@ -111,7 +114,8 @@ STREAMS: dict[str, tuple[type, tuple[str, ...]]] = {
     ),
 }  # fmt: skip
 _STREAM_OF_TYPE = {cls: name for name, (cls, _) in STREAMS.items()}
-_INT_COLUMNS = {"ticks_left", "ticks_right", "index", "anchor_id", "n_features"}
+_INT_COLUMNS = {"ticks_left", "ticks_right", "index", "anchor_id", "n_features",
+                "revisit_anchor_id"}  # fmt: skip
 _BOOL_COLUMNS = {"chain_event", "pose_valid", "velocity_valid"}
 
 
@@ -441,17 +445,31 @@ def samples_from_runlog(run_dir: str | Path, streams: Sequence[str] | None = Non
             continue
         cls, cols = STREAMS[name]
         table = data[name]
-        missing = [c for c in cols if c not in table]
+        # A column whose field has a default may be absent (logs written before it
+        # existed: the revisit_* columns of the vision stream): the default is used.
+        defaults = _field_defaults(cls)
+        missing = [c for c in cols if c not in table and c not in defaults]
         if missing:
             raise RunLogError(f"{run_dir}/{name}.npz: missing columns {missing}")
+        present = [c for c in cols if c in table]
         n = len(table["t_s"])
         for i in range(n):
-            kwargs = {c: _to_python(table[c][i]) for c in cols}
+            kwargs = {c: _to_python(table[c][i]) for c in present}
             if cls is CameraFrame:
                 kwargs["image"] = np.zeros((0, 0), dtype=np.uint8)
             merged.append((float(table["t_s"][i]), order[name], i, cls(**kwargs)))
     merged.sort(key=lambda m: (m[0], m[1], m[2]))
     return [m[3] for m in merged]
+
+
+def _field_defaults(cls: type) -> set[str]:
+    if not dataclasses.is_dataclass(cls):
+        return set()
+    return {
+        f.name
+        for f in dataclasses.fields(cls)
+        if f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
+    }
 
 
 def info(run_dir: str | Path) -> dict[str, dict[str, float]]:

@@ -100,6 +100,7 @@ from vision.homography import (
     pixels_to_normalised,
 )
 from vision.params import VisionParams
+from vision.revisit import AnchorStore, StoredAnchor, predicted_pixel_homography, relative_pose
 from vision.tracker import (
     Rect,
     detect_corners,
@@ -136,6 +137,7 @@ class FrontendDebug:
     outer_roi_px: Rect = (0, 0, 0, 0)
     chain_event: bool = False
     new_anchor_after_gap: bool = False
+    revisit_anchor_id: int = -1  # step 5: the older anchor this chain event matched
     reason: str = ""
 
 
@@ -210,6 +212,9 @@ class Frontend:
         self._G_prev_px: np.ndarray | None = None
         self._G_last_px: np.ndarray = np.eye(3)
         self._delta_px: np.ndarray | None = None
+        # Revisits (step 5): every anchor kept, and how many chain events found one.
+        self._store = AnchorStore(params.revisit) if params.revisit.enabled else None
+        self.revisit_counts = {"candidates": 0, "matched": 0}
 
     # -- public ------------------------------------------------------------------------
 
@@ -456,6 +461,9 @@ class Frontend:
             elif not has_set_now:
                 pose_q = _Quality(False, f"no feature set: detection found {geometry}")
 
+        revisit: tuple[StoredAnchor, Pose2] | None = None
+        if self._store is not None and self.debug.chain_event and pose_q.valid:
+            revisit = self._revisit(image, t_s)
         self._prev_img, self._prev_t_s = image, t_s
         reasons = []
         if pose_q.valid and self.debug.new_anchor_after_gap:
@@ -486,7 +494,70 @@ class Frontend:
             n_features=n,
             inlier_ratio=ratio,
             reproj_error_px=rms,
+            **_revisit_fields(revisit),
         )
+
+    def _revisit(self, image: np.ndarray, t_s: float) -> tuple[StoredAnchor, Pose2] | None:
+        """Step 5 at a chain event: match the new anchor frame against the nearest stored
+        anchor (not after a feature loss: the chained pose is then a re-seed), then
+        store the new anchor. Returns (old anchor, pose of this frame in its frame)."""
+        found = None
+        if not self.debug.new_anchor_after_gap:
+            cand = self._store.candidate(self._anchor_world, t_s)
+            if cand is not None:
+                self.revisit_counts["candidates"] += 1
+                found = self._match_revisit(cand, image, t_s)
+                if found is not None:
+                    self.revisit_counts["matched"] += 1
+                    self.debug.revisit_anchor_id = cand.anchor_id
+        self._store.add(
+            StoredAnchor(self._anchor_id, t_s, image, self._anchor_px.copy(), self._anchor_world)
+        )
+        return found
+
+    def _match_revisit(
+        self, cand: StoredAnchor, image: np.ndarray, t_s: float
+    ) -> tuple[StoredAnchor, Pose2] | None:
+        """Track the stored anchor's points into ``image`` from its appearance warped by
+        the homography predicted from the two chained poses, fit and decompose as the
+        set's own anchor (:meth:`_pose`); None unless ``min_inliers`` agree and the
+        result is within ``max_offset_over_d`` / ``max_heading_deg`` of the prediction."""
+        rp = self.params.revisit
+        rel_pred = relative_pose(cand.world, self._anchor_world)
+        G_pred = predicted_pixel_homography(rel_pred, self.K, self.R_robot_camera)
+        warp = {}
+        if self.lens is not None:  # G acts on undistorted pixels (as in _process)
+            lens = self.lens
+            warp = {
+                "warp_box": lambda box: lens.warp_anchor(cand.image, G_pred, box),
+                "pred_px": lens.predict_px(cand.pts_px, G_pred),
+            }
+        new_px, keep, _ = track_against_anchor(
+            cand.image, image, cand.pts_px, G_pred, self.params, max_level=rp.lk_levels, **warp
+        )
+        if int(keep.sum()) < rp.min_inliers:
+            return None
+        q, rel, inl, _, _, _ = self._pose(cand.pts_px[keep], new_px[keep], t_s)
+        if not q.valid or int(inl.sum()) < rp.min_inliers:
+            return None
+        off = math.hypot(rel[0] - rel_pred[0], rel[1] - rel_pred[1])
+        dth = abs((rel[2] - rel_pred[2] + math.pi) % (2.0 * math.pi) - math.pi)
+        if off > rp.max_offset_over_d or dth > math.radians(rp.max_heading_deg):
+            return None
+        return cand, rel
+
+
+def _revisit_fields(revisit: tuple[StoredAnchor, Pose2] | None) -> dict:
+    if revisit is None:
+        return {}
+    old, rel = revisit
+    return {
+        "revisit_anchor_id": old.anchor_id,
+        "revisit_anchor_t_s": old.t_s,
+        "revisit_rel_x_over_d": rel[0],
+        "revisit_rel_y_over_d": rel[1],
+        "revisit_rel_theta_rad": rel[2],
+    }
 
 
 def _frame_time(frame: object) -> float:

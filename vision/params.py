@@ -24,6 +24,31 @@ class IdealVisionParams:
 
 
 @dataclass(frozen=True)
+class RevisitParams:
+    """``[vision.revisit]``: loop closures against older anchors (:mod:`vision.revisit`)."""
+
+    enabled: bool = False
+    # Largest offset between the new anchor's chained pose and a stored anchor's, in
+    # units of d* (0.15 d* = 0.33 m at d* = 2.22 m): with f = 500 px that is 75 px, so
+    # the old anchor's points (detected in the inner ROI, 120 px from the border) are
+    # still inside the image. Also the largest disagreement allowed between the
+    # measured and the predicted relative pose.
+    max_offset_over_d: float = field(default=0.15, metadata={"gt": 0.0})
+    max_heading_deg: float = field(default=30.0, metadata={"gt": 0.0, "le": 180.0})
+    # Anchors younger than this are the recent chain itself, not a revisit.
+    min_age_s: float = field(default=10.0, metadata={"ge": 0.0})
+    # Inliers of the old anchor -> current homography needed (the set's own minimum,
+    # [vision] min_features = 12, is for a tracked set; a revisit ties two anchors for
+    # good, so it asks for more).
+    min_inliers: int = field(default=30, metadata={"ge": 4})
+    # Pyramid levels of the KLT from the warped old anchor (the prediction is off by the
+    # chain's drift: 2 levels above the base with an 11 px window reach ~40 px).
+    lk_levels: int = field(default=3, metadata={"ge": 0})
+    # Anchors kept (images of 640x480: 0.3 MB each); the oldest is dropped beyond this.
+    max_anchors: int = field(default=400, metadata={"ge": 1})
+
+
+@dataclass(frozen=True)
 class VisionParams:
     mode: Literal["real", "ideal"] = "real"
     # Fig. 4: pixel margins of the inner and outer ROI from the image border.
@@ -67,6 +92,7 @@ class VisionParams:
     # Smallest/largest singular value of the centred points below this: collinear.
     min_spread_ratio: float = field(default=0.05, metadata={"ge": 0.0, "lt": 1.0})
     ideal: IdealVisionParams = field(default_factory=IdealVisionParams)
+    revisit: RevisitParams = field(default_factory=RevisitParams)
     # Noise figures the estimators use for vision rows (std), shared by both back-ends.
     # Measured, not tuned (the paper: "constants determined by the sample variance of
     # each measurement"): `experiments/calibrate_noise.py` on the default scripted

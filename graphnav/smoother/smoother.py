@@ -32,6 +32,14 @@ Factors (noise figures shared with the EKF: [sensors.*], [vision] sigma_*,
   so consecutive anchors are tied by vision, not by one frame of odometry; the first
   set's anchor gets a prior at world_* (the world origin) as tight as x_0's; after a
   gap (re-seeded world pose) nothing (:meth:`Smoother._chain_link`).
+* revisit (x_old anchor, x_new anchor), graphnav addition ([vision.revisit] enabled,
+  :mod:`vision.revisit`): a chain-event sample whose new anchor frame saw an OLDER
+  anchor's ceiling again carries the pose between the two anchor frames; it is a
+  discrete-homography factor between their keys (the same model and kernel as the
+  set's own, :meth:`Smoother._revisit_factor`). A loop closure: it bounds the chain's
+  random walk on a path that comes back. To have the old anchor to close on, every
+  anchor key is then kept in the window (re-stamped like the current anchor), so the
+  window holds the anchors' pose graph; each anchor costs 3 variables.
 * priors on the first keyframe and on d0: known depth (estimate = false) = tight prior
   at the CALIBRATED d* (graphnav.sim.calibration, never the truth); unknown =
   (initial_m, initial_std_m), estimated jointly (no (20)).
@@ -249,6 +257,10 @@ class Smoother:
         # pose-invalid vision sample (the next set's world pose is then a re-seed).
         self._set_world: tuple[float, float, float] | None = None
         self._anchor_id_first: int | None = None  # anchor_id of the first feature set
+        # Revisits: every anchor's pose key by anchor_id, kept in the window.
+        self._keep_anchors = cfg.vision.revisit.enabled
+        self._kept_anchors: dict[int, int] = {}
+        self.revisits = {"added": 0, "old_anchor_not_kept": 0}
         self._last_vision_t = -math.inf
         self._last_vision_ok = False
         # Newest keyframe estimate: Pose2, twist (3,), bias, depth.
@@ -578,6 +590,8 @@ class Smoother:
             "vision_rejected_chi2": dict(self.vision_rejected),
             "late_vision_attached": self.vision_attached,
         }
+        if self._keep_anchors:
+            out["revisits"] = {**self.revisits, "anchors_kept": len(self._kept_anchors)}
         est = self.calibration_estimate()
         if est:
             out["online_calibration"] = {
@@ -642,6 +656,9 @@ class Smoother:
         stamps[self._dkey] = now
         for key in self._calib_keys:  # never marginalised (calibration.py)
             stamps[key] = now
+        for key in self._kept_anchors.values():  # revisits: the anchors stay
+            if key in self._stamps or key in stamps:
+                stamps[key] = now
         if self._anchor_key is not None:
             stamps[self._anchor_key] = now
             if TIME_OFFSET in self._calib_priors:  # the offset factors use V_anchor
@@ -903,6 +920,7 @@ class Smoother:
         # Discrete homography: (anchor key or None for the chained fallback, z) or None.
         pose_meas: tuple[int | None, tuple[float, float, float]] | None = None
         link: tuple[int | None, tuple[float, float, float]] | None = None
+        revisit = None
         if not s.pose_valid:
             self._set_world = None  # continuity of the chain broken (gap / lost set)
         else:
@@ -914,6 +932,9 @@ class Smoother:
                 self._anchor_key = self._find_anchor(s, k)
                 if self._anchor_key != xk:  # this frame gets its own rel / chained factor
                     link = None
+                if self._keep_anchors and self._anchor_key is not None:
+                    self._kept_anchors[s.anchor_id] = self._anchor_key
+                    revisit = self._revisit_factor(s)
                 self._set_world = _compose(
                     (s.world_x_over_d, s.world_y_over_d, s.world_theta_rad),
                     _inverse((s.rel_x_over_d, s.rel_y_over_d, s.rel_theta_rad)),
@@ -929,6 +950,8 @@ class Smoother:
             self._add(graph, gtsam.PriorFactorPose2(xk, z, model), "prior")
         elif link is not None:
             self._add_vision(graph, self._pose_factor(link[0], xk, link[1]), "discrete_homography")
+        if revisit is not None and self._add_vision(graph, revisit, "revisit"):
+            self.revisits["added"] += 1
         vel = s.velocity_valid
         offset = TIME_OFFSET in self._calib_priors
         if not builtin and kern == "none" and vel and pose_meas is not None and not offset:
@@ -1029,6 +1052,19 @@ class Smoother:
         if builtin:
             return factors.discrete_homography_factor_known_depth(anchor, xk, z, d_star, *sig2)
         return factors.discrete_homography_factor(anchor, xk, self._dkey, z, self._m_discrete)
+
+    def _revisit_factor(self, s: VisionSample):
+        """The revisit factor (module docstring) old anchor -> this set's anchor, or
+        None (no revisit on ``s``, or the old anchor's key is no longer in the window:
+        only after a window reset; counted)."""
+        if not s.has_revisit:
+            return None
+        old = self._kept_anchors.get(s.revisit_anchor_id)
+        if old is None or old not in self._stamps or old == self._anchor_key:
+            self.revisits["old_anchor_not_kept"] += 1
+            return None
+        z = (s.revisit_rel_x_over_d, s.revisit_rel_y_over_d, s.revisit_rel_theta_rad)
+        return self._pose_factor(old, self._anchor_key, z)
 
     def _chain_link(
         self, s: VisionSample, xk: int
