@@ -583,7 +583,7 @@ class Ekf:
             x[D] = D_MIN_M
         if self._depth_kf:
             d_new = max(d_new, D_MIN_M)
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P)) and np.all(np.diag(P) >= 0.0)):
+        if not (np.isfinite(x).all() and np.isfinite(P).all() and P.diagonal().min() >= 0.0):
             # A backstop behind the boundary checks (issue 17 fuzzing): values within
             # the limits can still overflow in combination (a huge v over a huge dt).
             raise SampleError(

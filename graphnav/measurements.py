@@ -241,6 +241,14 @@ MAX_ABS_TIME_S = 1e10
 def check_finite(stream: str, t_s: float, **values: float) -> None:
     """Raise :class:`SampleError` naming stream and time if the time or any value is
     not finite, or beyond :data:`MAX_ABS_TIME_S` / :data:`MAX_ABS_VALUE` in magnitude."""
+    # Fast path (issue 16: ~40 us per EKF sample went here): plain floats within the
+    # bounds (NaN and inf fail the comparisons and take the checks below).
+    if (
+        type(t_s) is float
+        and -MAX_ABS_TIME_S <= t_s <= MAX_ABS_TIME_S
+        and all(type(v) is float and -MAX_ABS_VALUE <= v <= MAX_ABS_VALUE for v in values.values())
+    ):
+        return
     if not isinstance(t_s, numbers.Real) or not math.isfinite(t_s):
         raise SampleError(f"{stream} sample has non-finite time {t_s!r}")
     if abs(t_s) > MAX_ABS_TIME_S:

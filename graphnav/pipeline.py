@@ -64,6 +64,7 @@ class FeedStats:
     kinds: list[str] = field(default_factory=list)
     rejected: int = 0
     chain_events: int = 0
+    revisits: int = 0  # chain events that matched an older anchor (vision/revisit.py)
     vision_valid: int = 0
     vision_total: int = 0
     delivery: object = None  # graphnav.delivery.VisionDelivery of a closed-loop run
@@ -110,6 +111,7 @@ def feed_sample(
         stats.vision_valid += int(sample.pose_valid)
         if sample.chain_event:
             stats.chain_events += 1
+            stats.revisits += int(sample.has_revisit)
             if log_chain_events:  # with real vision the camera view logs them
                 recorder.log_event(sample.t_s, f"chain event: anchor {sample.anchor_id}", "INFO")
     t0 = time.perf_counter()
@@ -919,6 +921,7 @@ def _finish(
             **timing,
             **_estimator_counters(estimator),
             "chain_events": stats.chain_events,
+            "revisit_samples": stats.revisits,
             "vision_valid_fraction": stats.vision_valid / stats.vision_total
             if stats.vision_total
             else float("nan"),
@@ -998,6 +1001,7 @@ def _finish_without_truth(
         "rejected_samples": stats.rejected,
         **_estimator_counters(estimator),
         "chain_events": stats.chain_events,
+        "revisit_samples": stats.revisits,
         "vision_valid_fraction": stats.vision_valid / stats.vision_total
         if stats.vision_total
         else float("nan"),

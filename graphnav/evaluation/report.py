@@ -408,6 +408,10 @@ ABLATION_COUNTERS = (
     "out_of_order_rejected",
     "vision_rejected_chi2",
     "late_vision_attached",
+    # loop closures: chain events that matched an older anchor (pipeline) and the
+    # smoother's revisit factors ("revisits": added, old_anchor_not_kept, anchors_kept)
+    "revisit_samples",
+    "revisits",
 )
 
 

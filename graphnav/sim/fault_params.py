@@ -24,6 +24,7 @@ FaultKind = Literal[
     "vision_wrong_homography",  # every n-th vision sample a wrong pose, flagged valid
     "gyro_bias_step",  # the gyro bias jumps by bias_step_radps
     "gyro_saturation",  # readings clipped to +-saturation_radps
+    "gyro_spike",  # spike_radps added to the readings while active (a shock)
     "wheel_slip",  # one wheel spins: its travel reads (1 + slip_fraction) x
     "kidnap",  # the robot is pushed (wheels locked): the true pose jumps
     "encoder_reset",  # the cumulative tick counters restart from 0
@@ -71,6 +72,12 @@ class FaultSpec:
     # yaw rates (up to ~0.4 rad/s) so the clip bites (a real MEMS range is +-250 deg/s;
     # the fault stands for a misconfigured range register).
     saturation_radps: float = field(default=0.05, metadata={"gt": 0.0})
+    # gyro_spike (issue 13 "a gyro spike"): a knock (a bumper contact, a floor joint
+    # under a caster) drives a consumer MEMS gyro towards its output range for the
+    # samples of the shock; 2 rad/s (115 deg/s) is about half the +-250 deg/s range of
+    # the lowest full-scale setting of the common InvenSense MPU-6050 (datasheet
+    # PS-MPU-6000A, FS_SEL = 0), over the fault's duration_s.
+    spike_radps: float = 2.0
     # wheel_slip: the left wheel's reported travel is (1 + slip_fraction) x its true
     # travel (wheel spinning on a slippery patch: 50 % spin).
     slip_fraction: float = 0.5

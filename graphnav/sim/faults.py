@@ -219,6 +219,8 @@ class FaultInjector:
                 w = w + f.bias_step_radps
             elif f.kind == "gyro_saturation":
                 w = min(max(w, -f.saturation_radps), f.saturation_radps)
+            elif f.kind == "gyro_spike":
+                w = w + f.spike_radps
         return s if w == s.omega_radps else GyroSample(s.t_s, w)
 
     def _encoder(self, s: EncoderSample) -> EncoderSample:

@@ -95,6 +95,9 @@ def test_gyro_bias_step_and_saturation():
     sat = _inj(kind="gyro_saturation", onset_s=0.0, duration_s=5.0, saturation_radps=0.05)
     assert sat.sensor_stage([GyroSample(1.0, -0.3)])[0].omega_radps == -0.05
     assert sat.sensor_stage([GyroSample(1.1, 0.01)])[0].omega_radps == 0.01
+    spike = _inj(kind="gyro_spike", onset_s=1.0, duration_s=0.02, spike_radps=2.0)
+    assert spike.sensor_stage([GyroSample(1.01, 0.1)])[0].omega_radps == pytest.approx(2.1)
+    assert spike.sensor_stage([GyroSample(1.03, 0.1)])[0].omega_radps == 0.1
 
 
 def _enc_stream(n: int, d_ticks: int = 100, dt: float = 0.02):
