@@ -38,6 +38,10 @@ _GL3_X, _GL3_W = np.polynomial.legendre.leggauss(3)  # partial sub-interval (<= 
 _GL3_X_LIST, _GL3_W_LIST = _GL3_X.tolist(), _GL3_W.tolist()
 
 
+# Table points whose Newton refinement the global projection compares (Path.project).
+_GLOBAL_CANDIDATES = 8
+
+
 class PathError(ValueError):
     """Bad waypoints (too few, repeated consecutive points, non-finite values)."""
 
@@ -346,17 +350,25 @@ class Path:
         """
         xy = np.asarray(xy, dtype=float)
         if s_hint_m is None:
+            # Newton from each of the _GLOBAL_CANDIDATES nearest table points, the nearest
+            # result kept: near a self-crossing (the Lissajous has several) the single
+            # nearest table point can lie on the other branch, whose local minimum is not
+            # the global one (hypothesis found one 1.1 mm off for a point ON the path).
             flat = xy.reshape(-1, 2)
-            k = np.empty(len(flat), dtype=int)
+            n_c = min(_GLOBAL_CANDIDATES, len(self._S))
+            k = np.empty((len(flat), n_c), dtype=int)
             for i in range(0, len(flat), 256):  # chunks bound the (n, table) distance array
                 d2 = np.sum((flat[i : i + 256, None, :] - self._table_xy) ** 2, axis=-1)
-                k[i : i + 256] = np.argmin(d2, axis=-1)
-            s0 = self._S[k.reshape(xy.shape[:-1])]
+                k[i : i + 256] = np.argpartition(d2, n_c - 1, axis=-1)[:, :n_c]
+            s0 = self._S[k]
             step = np.max(np.diff(self._S))
             lo, hi = s0 - step, s0 + step
             if not self.closed:
                 lo, hi = np.maximum(lo, 0.0), np.minimum(hi, self.length_m)
-            s = self._newton_project(xy, s0, lo, hi)
+            s_c = self._newton_project(flat[:, None, :], s0, lo, hi)
+            d2_c = np.sum((self.position(s_c) - flat[:, None, :]) ** 2, axis=-1)
+            best = np.argmin(d2_c, axis=-1)
+            s = np.take_along_axis(s_c, best[:, None], axis=-1)[:, 0].reshape(xy.shape[:-1])
             return self.wrap(s)[0] if self.closed else s
         hint = np.asarray(s_hint_m, dtype=float)
         n = max(3, int(math.ceil(2.0 * window_m / 0.02)) + 1)  # 2 cm grid, then Newton

@@ -110,7 +110,7 @@ class VisionSample:
     OLDER anchor again, ``revisit_anchor_id`` / ``revisit_anchor_t_s`` name that older
     anchor and ``revisit_rel_*`` give the robot at this (new anchor) frame relative to
     the robot at the older anchor frame, like ``rel_*``. ``revisit_anchor_id`` = -1
-    (NaN fields) otherwise. The world_* chain is unchanged by a revisit.
+    (the other revisit fields 0) otherwise. The world_* chain is unchanged by a revisit.
     """
 
     t_s: float
@@ -132,11 +132,13 @@ class VisionSample:
     n_features: int = 0
     inlier_ratio: float = float("nan")
     reproj_error_px: float = float("nan")
+    # -1 = no revisit; the other revisit fields are then 0 (not NaN: a sample read back
+    # from a run log must equal the one written, and NaN != NaN)
     revisit_anchor_id: int = -1
-    revisit_anchor_t_s: float = float("nan")
-    revisit_rel_x_over_d: float = float("nan")
-    revisit_rel_y_over_d: float = float("nan")
-    revisit_rel_theta_rad: float = float("nan")
+    revisit_anchor_t_s: float = 0.0
+    revisit_rel_x_over_d: float = 0.0
+    revisit_rel_y_over_d: float = 0.0
+    revisit_rel_theta_rad: float = 0.0
 
     @property
     def has_revisit(self) -> bool:

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import quad
 
@@ -85,6 +85,8 @@ def test_curvature_and_its_derivative_match_finite_differences():
     s=st.floats(0.0, 6.0),
     offset=st.floats(-0.2, 0.2),
 )
+# near a self-crossing, where the nearest table point is on the other branch:
+@example(s=3.046875, offset=0.0)
 def test_projection_inverts_a_normal_offset(s, offset):
     path = lissajous_path()
     g = path.evaluate(s)

@@ -3,7 +3,6 @@ written before they existed (read as "no revisit"); other missing columns still 
 
 from __future__ import annotations
 
-import math
 import zipfile
 
 import numpy as np
@@ -43,7 +42,7 @@ def test_revisit_columns_round_trip_and_old_logs_read(tmp_path) -> None:
     _strip_columns(tmp_path / "vision.npz", revisit_cols)
     old = runlog.samples_from_runlog(tmp_path)
     assert [s.has_revisit for s in old] == [False, False]
-    assert math.isnan(old[0].revisit_rel_x_over_d)
+    assert old[0].revisit_rel_x_over_d == 0.0 and old[0].revisit_anchor_t_s == 0.0
     _strip_columns(tmp_path / "vision.npz", ["world_x_over_d"])
     with pytest.raises(
         runlog.RunLogError, match=r"vision.npz: missing columns \['world_x_over_d'\]"
