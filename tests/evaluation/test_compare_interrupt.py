@@ -31,6 +31,15 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+def _sigint_default() -> None:
+    # A shell without job control (nohup, `cmd &`, some CI runners) starts background
+    # commands with SIGINT ignored; the child would inherit that and Python would then
+    # install no KeyboardInterrupt handler, so Ctrl-C would do nothing (the test failed
+    # that way when the suite ran in the background). A terminal's Ctrl-C reaches a
+    # foreground process whose SIGINT is at its default: give the child that.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_stops_compare_cleanly_with_a_partial_report(tmp_path):
     out = tmp_path / "cmp"
     env = dict(os.environ, PYTHONPATH=str(REPO), RERUN_TELEMETRY_ENABLED="false")
@@ -42,7 +51,7 @@ def test_ctrl_c_stops_compare_cleanly_with_a_partial_report(tmp_path):
          "--out", str(out), "--runs", "2", "--jobs", "1", "--backends", "ekf", "--quiet",
          "--set", 'vision.mode="ideal"', "--set", "run.closed_loop_max_s=20"],
         env=env, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        start_new_session=True,
+        start_new_session=True, preexec_fn=_sigint_default,
     )  # fmt: skip
     seen: set[int] = set()
     try:
