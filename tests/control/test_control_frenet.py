@@ -76,11 +76,14 @@ def run_convergence(n_starts: int, seed: int):
     path = lissajous_path(circuits=12)  # 73 m, more than 120 s of travel
     rng = np.random.default_rng(seed)
     xy, theta = random_starts(path, n_starts, rng)
-    X, V = simulate(path, xy, theta, GAINS)
+    # RK4 at 50 Hz: the same assertions hold with margins of 300x and more (measured at
+    # seed 5: max V increase 3.2e-12, final V 8.6e-14; 1.2e-13 and 2.3e-15 at 100 Hz),
+    # in half the time (21 s against 48 s)
+    X, V = simulate(path, xy, theta, GAINS, dt_s=0.02)
     lateral, heading = path_errors(path, X)
     dV = np.diff(V, axis=0)
     print(
-        f"\n{n_starts} starts within 3 m, 120 s, RK4 100 Hz: max lateral "
+        f"\n{n_starts} starts within 3 m, 120 s, RK4 50 Hz: max lateral "
         f"{lateral.max() * 1000:.4f} mm, max heading {math.degrees(heading.max()):.5f} deg, "
         f"max V increase {dV.max():.2e}, V0 max {V[0].max():.3f}"
     )
