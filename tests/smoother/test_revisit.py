@@ -113,6 +113,11 @@ def test_old_anchors_stay_in_the_window(laps) -> None:
     kept = set(sm._kept_anchors.values())
     assert len(kept) >= 10
     assert kept <= live
+    # the Rerun factor-graph view draws them (graphnav/recording_layout.FACTOR_TYPES)
+    _, edges = sm.graph_snapshot()
+    revisit_edges = [keys for kind, keys in edges if kind == "revisit"]
+    assert len(revisit_edges) == sm.extra_metrics()["revisits"]["added"]
+    assert all(len(keys) == 2 for keys in revisit_edges)
 
 
 def test_a_revisit_to_an_unknown_anchor_is_counted_not_used() -> None:
