@@ -66,7 +66,8 @@ def execute_runs(
 
 
 def _run_line(out: RunOutcome, i: int, n: int) -> str:
-    head = f"[{i}/{n}] {out.backend:<13} seed {out.seed:<4}"
+    # the variant's label (its tag), so two variants of one back-end are told apart
+    head = f"[{i}/{n}] {out.tag or out.backend:<13} seed {out.seed:<4}"
     if not out.ok:
         return f"{head} FAILED: {out.error}"
     m = out.metrics or {}

@@ -116,3 +116,21 @@ def test_bad_variants_file_is_one_line_naming_the_fault(tmp_path, body, message)
         load_variants(path, base)
     assert str(path) in str(err.value) and message in str(err.value)
     assert "\n" not in str(err.value)
+
+
+def test_progress_line_names_the_variant_not_only_its_backend(tmp_path):
+    from graphnav.evaluation.compare import _run_line
+    from graphnav.evaluation.executor import RunOutcome
+
+    m = {
+        "rms_l2_m": 0.04362,
+        "rms_theta_deg": 1.5,
+        "path_rms_lateral_m": 0.03,
+        "depth_final_m": 2.2,
+    }
+    line = _run_line(
+        RunOutcome("smoother", 3, tmp_path, True, metrics=m, tag="smoother_calib"), 2, 8
+    )
+    assert line.startswith("[2/8] smoother_calib seed 3") and "rms_l2  43.62 mm" in line
+    plain = _run_line(RunOutcome("ekf", 0, tmp_path, True, metrics=m), 1, 8)
+    assert plain.startswith("[1/8] ekf ")
