@@ -40,12 +40,16 @@ Observability on planar motion with a yaw-only gyro (what this module estimates 
 wheel radii and track are observable against vision translation / rotation (vision
 gives metric motion with d* known); the gyro scale against vision rotation (any
 turning); the time offset against any acceleration (Lissajous: continual). The camera
-yaw about the optical axis is NOT observable separately from the world frame's
-heading: with a planar robot the camera's yaw offset psi rotates every measured
-relative translation by R(psi) while the relative rotations are unchanged; the initial
-world frame is defined by the first anchor's (front-end) world pose, so psi and the
-heading of the whole trajectory trade exactly when the lever arm is zero, and it is not
-added here. The lever arm is observable only through rotation (translation of the
+yaw about the optical axis psi is NOT estimated here, but it is observable: it rotates
+every measured relative translation by R(-psi) while the relative rotations are
+unchanged, so vision alone would see the robot move at psi to its heading; vision-only
+motion would trade psi with the heading of the whole trajectory, but the unicycle
+constraint (the lateral-velocity prior v_y = 0) and the encoders' forward travel tie
+the direction of motion to the heading, and a straight 0.35 m chain link at psi =
+0.5 deg is 3 mm off sideways against a vision sigma of 0.55 mm. (An earlier version of
+this docstring said psi traded exactly with the world heading; that ignored the
+nonholonomic constraint. Correction of 2026-12-16; no variable was added, so there is
+no std to show.) The lever arm is observable only through rotation (translation of the
 camera centre l R(theta)); it enters the front-end's camera->robot conversion, not the
 smoother's factors, so it is left to the front-end (not estimated: see the report).
 """
