@@ -28,6 +28,9 @@ character ``c``, :func:`calib_key`):
   the previous sample's count (the first sample has none). The residual is in wheel
   rates (ticks per second as angular rates: :func:`encoder_calibration_residual` says
   why not in (v, omega)), with the stds (16a)/(16b) carried into that domain.
+* ``camera_yaw`` (c4, [rad]): psi = the mount yaw's error against the calibrated copy;
+  every anchor-relative discrete-homography factor predicts R(-psi) t_rel
+  (:func:`yaw_pose_factor`); reported as yaw_cal + psi (``mount_yaw_rad``).
 
 Priors: the calibrated copy (graphnav.sim.calibration.calibrated_copy) with the
 [calibration] std of the parameter (wheel radii: the joint common / differential
@@ -40,18 +43,19 @@ Observability on planar motion with a yaw-only gyro (what this module estimates 
 wheel radii and track are observable against vision translation / rotation (vision
 gives metric motion with d* known); the gyro scale against vision rotation (any
 turning); the time offset against any acceleration (Lissajous: continual). The camera
-yaw about the optical axis psi is NOT estimated here, but it is observable: it rotates
+yaw about the optical axis psi is observable too: it rotates
 every measured relative translation by R(-psi) while the relative rotations are
 unchanged, so vision alone would see the robot move at psi to its heading; vision-only
 motion would trade psi with the heading of the whole trajectory, but the unicycle
 constraint (the lateral-velocity prior v_y = 0) and the encoders' forward travel tie
 the direction of motion to the heading, and a straight 0.35 m chain link at psi =
 0.5 deg is 3 mm off sideways against a vision sigma of 0.55 mm. (An earlier version of
-this docstring said psi traded exactly with the world heading; that ignored the
-nonholonomic constraint. Correction of 2026-12-16; no variable was added, so there is
-no std to show.) The lever arm is observable only through rotation (translation of the
-camera centre l R(theta)); it enters the front-end's camera->robot conversion, not the
-smoother's factors, so it is left to the front-end (not estimated: see the report).
+this docstring said psi traded exactly with the world heading and left it out; that
+ignored the nonholonomic constraint. tests/smoother/test_mount_yaw.py shows it: on the
+scenario drive its std falls from the prior's 8.7 mrad to 1.4 mrad and it finds an
+injected 10 mrad error to 0.4 mrad.) The lever arm is observable only through rotation
+(translation of the camera centre l R(theta)); it enters the front-end's camera->robot
+conversion, not the smoother's factors, so it is left to the front-end (not estimated).
 """
 
 from __future__ import annotations
@@ -64,17 +68,19 @@ import gtsam
 import numpy as np
 
 from graphnav.measurements import wrap_angle
+from graphnav.smoother.factors import discrete_homography_residual, inverse_depth
 
 NAMES = ("camera_time_offset_s", "gyro_scale", "wheel_radius_left_m", "wheel_radius_right_m",
-         "axle_track_m")  # fmt: skip
+         "axle_track_m", "mount_yaw_rad")  # fmt: skip
 
 
 def calib_key(index: int) -> int:
-    """c0 time offset, c1 gyro scale ratio, c2 wheel radii (L, R), c3 axle track."""
+    """c0 time offset, c1 gyro scale ratio, c2 wheel radii (L, R), c3 axle track, c4 the
+    camera's mount yaw error against the calibrated copy."""
     return gtsam.symbol("c", index)
 
 
-TIME_OFFSET, GYRO_SCALE, WHEEL_RADII, AXLE_TRACK = (calib_key(i) for i in range(4))
+TIME_OFFSET, GYRO_SCALE, WHEEL_RADII, AXLE_TRACK, MOUNT_YAW = (calib_key(i) for i in range(5))
 
 
 @dataclass(frozen=True)
@@ -117,14 +123,21 @@ def priors(cfg, calib) -> dict[int, Prior]:
     if sw.axle_track:
         std = (c.axle_track_rel_std or sw.axle_track_prior_rel_std) * calib.axle_track_m
         out[AXLE_TRACK] = Prior(AXLE_TRACK, np.array([calib.axle_track_m]), np.array([[std**2]]))
+    if sw.camera_yaw and not sw.time_offset:
+        std = c.mount_yaw_std_rad or sw.camera_yaw_prior_std_rad
+        out[MOUNT_YAW] = Prior(MOUNT_YAW, np.array([0.0]), np.array([[std**2]]))
     return out
 
 
 def named_values(
-    values: dict[int, np.ndarray], cov: dict[int, np.ndarray], gyro_scale_cal: float
+    values: dict[int, np.ndarray],
+    cov: dict[int, np.ndarray],
+    gyro_scale_cal: float,
+    mount_yaw_cal_rad: float = 0.0,
 ) -> dict[str, tuple[float, float]]:
     """{parameter name of graphnav.sim.calibration: (estimate, std)} of the variables in
-    ``values`` (std NaN where ``cov`` lacks the key); the gyro ratio k times s_cal."""
+    ``values`` (std NaN where ``cov`` lacks the key); the gyro ratio k times s_cal, the
+    mount yaw as the calibrated yaw plus the estimated error."""
     out: dict[str, tuple[float, float]] = {}
 
     def std(key: int, i: int = 0) -> float:
@@ -142,6 +155,8 @@ def named_values(
         out["wheel_radius_right_m"] = (float(r[1]), std(WHEEL_RADII, 1))
     if AXLE_TRACK in values:
         out["axle_track_m"] = (float(values[AXLE_TRACK][0]), std(AXLE_TRACK))
+    if MOUNT_YAW in values:
+        out["mount_yaw_rad"] = (mount_yaw_cal_rad + float(values[MOUNT_YAW][0]), std(MOUNT_YAW))
     return out
 
 
@@ -376,6 +391,52 @@ def offset_pose_factor(
             jac[-2] = jac[-2] * rho  # d rho / d l = rho
             for i, j in enumerate(jac):
                 H[i] = j
+        return e
+
+    return gtsam.CustomFactor(model, keys, error)
+
+
+# ----------------------------------------------------------------------------- mount yaw
+
+
+def yaw_pose_factor(
+    key_anchor: int,
+    key_pose: int,
+    key_depth: int,
+    key_yaw: int,
+    z: tuple[float, float, float],
+    model: gtsam.noiseModel.Base,
+) -> gtsam.CustomFactor:
+    """(X_a, X_k, D, psi) discrete-homography factor with the mount yaw error psi = yaw_true
+    - yaw_cal: the front-end turns camera motion into robot motion with the calibrated
+    yaw, so the measured translation is the true one rotated by R(-psi) (the rotation
+    about the vertical optical axis commutes with the robot's yaw; the relative rotation
+    is unchanged):
+
+        e = [R(-psi) t_rel rho - z_xy ; wrap(theta_rel - z_theta)]
+
+    with t_rel, theta_rel of factors.discrete_homography_residual."""
+    keys = [key_anchor, key_pose, key_depth, key_yaw]
+
+    def error(_: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
+        rho, drho = inverse_depth(float(values.atVector(key_depth)[0]))
+        pa, pk = values.atPose2(key_anchor), values.atPose2(key_pose)
+        e0, j_a, j_k, j_d = discrete_homography_residual(
+            (pa.x(), pa.y(), pa.theta()), (pk.x(), pk.y(), pk.theta()), rho, (0.0, 0.0, z[2])
+        )
+        psi = float(values.atVector(key_yaw)[0])
+        c, s = math.cos(psi), math.sin(psi)
+        rot = np.array([[c, s], [-s, c]])  # R(-psi)
+        pred = e0[:2]  # t_rel rho (the residual with z_xy = 0)
+        e = np.array([*(rot @ pred - np.asarray(z[:2])), e0[2]])
+        if H is not None:
+            for i, j in enumerate((j_a, j_k, j_d * drho)):
+                j = np.array(j)
+                j[:2] = rot @ j[:2]
+                H[i] = j
+            d_rot = np.array([[-s, c], [-c, -s]])  # d R(-psi) / d psi
+            dv = d_rot @ pred
+            H[3] = np.array([[dv[0]], [dv[1]], [0.0]])
         return e
 
     return gtsam.CustomFactor(model, keys, error)

@@ -64,10 +64,25 @@ class CalibrationParams:
     # are the (X, D) custom ones. Without it the wheel radii take up the vision's scale
     # error (measured: -0.75 % on both radii, lab_realistic seed 0, the report says).
     vision_scale: bool = False
+    # Camera yaw about the optical axis (mount yaw) as a variable: every anchor-relative
+    # discrete-homography factor predicts its translation rotated by the yaw's error
+    # against the calibrated copy (calibration.yaw_pose_factor). Observable on a unicycle
+    # (calibration.py says why). Not with time_offset (the offset factors do not carry it;
+    # it is then off) nor in the chained-pose fallback.
+    camera_yaw: bool = False
+    # Prior std when [calibration] mount_yaw_std_rad = 0: 0.5 deg, the bracket aligned by
+    # eye (lab_realistic.toml's mount_yaw_std_rad and its source).
+    camera_yaw_prior_std_rad: float = field(default=0.0087, metadata={"gt": 0.0})
 
     @property
     def any(self) -> bool:
-        return self.time_offset or self.gyro_scale or self.wheel_radii or self.axle_track
+        return (
+            self.time_offset
+            or self.gyro_scale
+            or self.wheel_radii
+            or self.axle_track
+            or self.camera_yaw
+        )
 
 
 @dataclass(frozen=True)

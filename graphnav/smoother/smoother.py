@@ -116,7 +116,13 @@ from graphnav.measurements import (
 from graphnav.sim.calibration import Calibration, calibrated_copy
 from graphnav.smoother import aggregate, factors, samples, snapshot
 from graphnav.smoother import calibration as calibvars
-from graphnav.smoother.calibration import AXLE_TRACK, GYRO_SCALE, TIME_OFFSET, WHEEL_RADII
+from graphnav.smoother.calibration import (
+    AXLE_TRACK,
+    GYRO_SCALE,
+    MOUNT_YAW,
+    TIME_OFFSET,
+    WHEEL_RADII,
+)
 from graphnav.smoother.keys import (
     bias_key,
     depth_key,
@@ -557,7 +563,7 @@ class Smoother:
             for key in self._calib_keys:
                 with contextlib.suppress(RuntimeError):
                     cov[key] = np.asarray(self._fls.marginalCovariance(key))
-        out = calibvars.named_values(vals, cov, self._calib.gyro_scale)
+        out = calibvars.named_values(vals, cov, self._calib.gyro_scale, self._calib.mount_yaw_rad)
         if self._sp.calibration.vision_scale:  # d* with the vision scale: d* = exp(-l)
             d = factors.d_star_from_variable(
                 float(self._fls.calculateEstimateVector(self._dkey)[0])
@@ -954,7 +960,15 @@ class Smoother:
             self.revisits["added"] += 1
         vel = s.velocity_valid
         offset = TIME_OFFSET in self._calib_priors
-        if not builtin and kern == "none" and vel and pose_meas is not None and not offset:
+        yaw = MOUNT_YAW in self._calib_priors
+        if (
+            not builtin
+            and kern == "none"
+            and vel
+            and pose_meas is not None
+            and not offset
+            and not yaw
+        ):
             # One CustomFactor for both (exactly their sum): half the Python calls.
             sig = [vis.sigma_xy_d_over_d] * 2 + [vis.sigma_theta_d_rad]
             sig += [vis.sigma_omega_c_radps, vis.sigma_v_c_over_d_per_s]
@@ -1042,6 +1056,8 @@ class Smoother:
                     self._m_discrete,
                 )
             # The anchor's twist left the window (only after a window reset): no offset.
+        if anchor is not None and MOUNT_YAW in self._calib_priors:
+            return calibvars.yaw_pose_factor(anchor, xk, self._dkey, MOUNT_YAW, z, self._m_discrete)
         builtin = self._builtin
         d_star = self._d_star_known_m
         sig2 = (vis.sigma_xy_d_over_d, vis.sigma_theta_d_rad, sp.robust_kernel, sp.robust_k)
