@@ -121,6 +121,10 @@ def test_dask_without_shared_filesystem_returns_the_report_files(cluster, local_
         assert files <= set(REPORT_FILES)  # the run log streams stayed on the worker
 
 
+# slow (2026-12-16): the default run was 655 s on an idle 2-core machine, over its
+# 10-minute budget; the two Dask equivalence tests above stay in it, the fault-tolerance
+# ones run with `pytest -m slow`.
+@pytest.mark.slow
 def test_resume_after_a_killed_sweep_runs_only_the_missing_tasks(cluster, local_rows, tmp_path):
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(REPO), "RERUN_TELEMETRY_ENABLED": "false"}
@@ -164,6 +168,7 @@ def test_resume_after_a_killed_sweep_runs_only_the_missing_tasks(cluster, local_
     assert comparable(rows) == comparable(local_rows)
 
 
+@pytest.mark.slow  # see test_resume_after_a_killed_sweep_runs_only_the_missing_tasks
 def test_compare_on_the_cluster_without_shared_fs_builds_its_report(cluster, tmp_path):
     out = tmp_path / "cmp"
     proc = subprocess.run(
@@ -200,6 +205,7 @@ def test_compare_on_the_cluster_without_shared_fs_builds_its_report(cluster, tmp
     assert not (out / "runs" / "ekf" / "0" / "groundtruth.npz").exists()
 
 
+@pytest.mark.slow  # see test_resume_after_a_killed_sweep_runs_only_the_missing_tasks
 def test_a_task_whose_worker_is_killed_is_retried_and_the_sweep_completes(cluster, tmp_path):
     # Runs last in this module: the nanny restarts the killed worker process.
     from graphnav.evaluation.sweep import run_sweep
@@ -240,6 +246,7 @@ def test_a_task_whose_worker_is_killed_is_retried_and_the_sweep_completes(cluste
     assert retried and retried[0]["worker"] == attempts[1]["worker"]
 
 
+@pytest.mark.slow  # see test_resume_after_a_killed_sweep_runs_only_the_missing_tasks
 def test_a_failed_task_is_recorded_and_run_again_on_resume(tmp_path):
     path = tmp_path / "fail.toml"
     path.write_text(
