@@ -4,21 +4,19 @@ and the estimate finds a yaw error injected into the relative poses)."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import gtsam
 import numpy as np
 import pytest
 
-from graphnav.measurements import VisionSample
 from graphnav.smoother import calibration as cv
 from graphnav.smoother import factors
 from graphnav.smoother.keys import depth_key, pose_key
-from vision.revisit import relative_pose
 
 from .scenario import make_cfg, run
 from .test_calibration import _check
+from .test_revisit import DriftingChainWithRevisits
 
 UNIT3 = factors.gaussian([1.0, 1.0, 1.0])
 
@@ -55,40 +53,17 @@ def test_yaw_pose_factor_at_zero_is_the_discrete_homography_and_rotates_otherwis
     np.testing.assert_allclose(f.unwhitenedError(values)[:2], want, atol=1e-12)
 
 
-def _compose(a, b):
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], a[2] + b[2])
-
-
-class YawedCamera:
+class YawedCamera(DriftingChainWithRevisits):
     """Vision filter: every relative translation rotated by R(-psi), as the front-end
     reports it when the true mount yaw is psi above the calibrated one; the world chain
-    (17) rebuilt from the rotated relative poses."""
+    (17) rebuilt from the rotated relative poses (the drifting-chain filter's machinery)."""
 
     def __init__(self, psi: float) -> None:
+        super().__init__(eps=0.0, revisits=False)
         self.c, self.s = math.cos(psi), math.sin(psi)
-        self.anchor_true = self.anchor_meas = None
 
-    def _rot(self, rel):
+    def _bias(self, rel):
         return (self.c * rel[0] + self.s * rel[1], -self.s * rel[0] + self.c * rel[1], rel[2])
-
-    def __call__(self, s: VisionSample) -> VisionSample:
-        if not s.pose_valid:
-            return s
-        world = (s.world_x_over_d, s.world_y_over_d, s.world_theta_rad)
-        if s.chain_event:
-            if self.anchor_true is None:
-                self.anchor_true = self.anchor_meas = world
-            else:
-                rel_old = relative_pose(self.anchor_true, world)
-                self.anchor_meas = _compose(self.anchor_meas, self._rot(rel_old))
-                self.anchor_true = world
-        rel = self._rot((s.rel_x_over_d, s.rel_y_over_d, s.rel_theta_rad))
-        w = _compose(self.anchor_meas, rel)
-        return dataclasses.replace(
-            s, rel_x_over_d=rel[0], rel_y_over_d=rel[1], world_x_over_d=w[0],
-            world_y_over_d=w[1], world_theta_rad=w[2],
-        )  # fmt: skip
 
 
 def test_mount_yaw_is_observable_on_a_unicycle():
