@@ -53,6 +53,7 @@ from graphnav.measurements import (
     VisionSample,
 )
 from graphnav.metrics import accuracy_summary, latency_stats_us, nees, rms
+from graphnav.provenance import code_version
 from graphnav.sim.calibration import calibrated_copy, calibration_report
 
 # Per-sample outcome counters and latencies collected while feeding an estimator.
@@ -926,6 +927,7 @@ def _finish(
             if stats.vision_total
             else float("nan"),
             "wall_time_s": wall_s,
+            "code_version": code_version(),
             "realtime_factor": (float(truth_ctrl[-1, 0]) / wall_s) if truth_ctrl.size else 0.0,
             **(extra or {}),
         }

@@ -43,6 +43,7 @@ from graphnav.evaluation.budget_registry import (
     load_registry,
 )
 from graphnav.evaluation.executor import RunOutcome, RunTask, run_tasks
+from graphnav.provenance import code_version
 
 MEASURES = (("rms_l2_m", 1000.0, "RMS L2 [mm]"), ("rms_theta_deg", 1.0, "RMS theta [deg]"))
 
@@ -116,6 +117,7 @@ def run_budget(
         "wall_time_per_run_s": wall_s * jobs / max(len(tasks), 1),
         "cpu_time_per_run_s_mean": float(np.mean(cpu)) if cpu else float("nan"),
         "date": time.strftime("%Y-%m-%d"),
+        "code_version": code_version(),
     }
     return write_budget(out_dir, sources, variants, backends, outcomes, experiment)
 

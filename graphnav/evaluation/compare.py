@@ -24,6 +24,7 @@ from graphnav.config import Config
 from graphnav.errors import UserError
 from graphnav.evaluation.executor import RunOutcome, RunTask, collect_outcome, run_tasks
 from graphnav.evaluation.variants import Variant, plain
+from graphnav.provenance import code_version
 
 
 def execute_runs(
@@ -133,6 +134,7 @@ def run_compare(
         "jobs": jobs,
         "scheduler": scheduler or "local",
         "date": time.strftime("%Y-%m-%d"),
+        "code_version": code_version(),
     }
     if explicit:
         experiment.update(

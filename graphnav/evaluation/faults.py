@@ -38,6 +38,7 @@ import numpy as np
 from graphnav.config import Config
 from graphnav.errors import UserError
 from graphnav.evaluation.executor import RunOutcome, RunTask, collect_outcome, run_tasks
+from graphnav.provenance import code_version
 
 REFERENCE = "fault-free"
 
@@ -294,6 +295,7 @@ def run_faults(
         "jobs": jobs,
         "wall_time_s": wall_s,
         "date": time.strftime("%Y-%m-%d"),
+        "code_version": code_version(),
         "interrupted": interrupted,
         "report_only": report_only,
     }

@@ -22,6 +22,7 @@ import numpy as np
 from graphnav.config import Config
 from graphnav.evaluation.figure_data import average_path
 from graphnav.metrics import chi2_band, latency_stats_us, rms, wrap
+from graphnav.provenance import describe
 
 # The paper's figures (NOTES.md "Experiment protocol"); X and Y are not in the text.
 PAPER = {
@@ -48,6 +49,9 @@ PAPER = {
         "pct_avg_theta": 0.89,
     },
 }
+# A run that is not on the paper's Table I / II path (another path kind, a map, another
+# number of circuits: the depth and deployment experiments) has no paper column.
+NO_PAPER_TABLE = {"table": "none (not the paper's Table I / II path)"}
 
 PER_RUN_KEYS = ("rms_x_m", "rms_y_m", "rms_theta_deg", "rms_l2_m")
 
@@ -203,7 +207,16 @@ def paired_stats(a_by_seed: dict[int, float], b_by_seed: dict[int, float]) -> di
 
 
 def _protocol(cfg: Config) -> str:
+    """ "known" / "estimated" (Table I / II: three circuits of the Lissajous path), else the
+    path it ran ("map", "waypoints", "lissajous x1" ...), which the paper has no table for."""
+    path = cfg.path
+    if path.kind != "lissajous" or path.circuits != 3:
+        return path.kind if path.kind != "lissajous" else f"lissajous x{path.circuits}"
     return "estimated" if cfg.estimator.depth.estimate else "known"
+
+
+def _paper(protocol: str) -> dict:
+    return PAPER.get(protocol, NO_PAPER_TABLE)
 
 
 def _verdict(value: float, lo: float, hi: float) -> str:
@@ -221,7 +234,12 @@ def _f(x: float | None, scale: float = 1.0, digits: int = 1) -> str:
 
 
 def paper_table(name: str, e: dict, paper: dict) -> list[str]:
-    """One back-end's table in the layout of Tables I/II (mm and degrees)."""
+    """One back-end's table in the layout of Tables I/II (mm and degrees); "-" in the paper
+    columns when the protocol is not one of the paper's tables."""
+
+    def pv(key: str, digits: int) -> str:
+        return "-" if paper.get(key) is None else f"{paper[key]:.{digits}f}"
+
     rows = [
         f"### {name}: average RMS error and RMS error of the average path",
         "",
@@ -230,19 +248,19 @@ def paper_table(name: str, e: dict, paper: dict) -> list[str]:
         f"| mean of per-run RMS | {_f(e['rms_x_m_mean'], 1000, 2)} "
         f"| {_f(e['rms_y_m_mean'], 1000, 2)} "
         f"| {_f(e['rms_theta_deg_mean'], 1, 3)} | {_f(e['rms_l2_m_mean'], 1000, 2)} "
-        f"| {paper['rms_theta_deg']:.3f} | {paper['rms_l2_mm']:.3f} |",
+        f"| {pv('rms_theta_deg', 3)} | {pv('rms_l2_mm', 3)} |",
         f"| STD of per-run RMS | {_f(e['rms_x_m_std'], 1000, 2)} | {_f(e['rms_y_m_std'], 1000, 2)} "
         f"| {_f(e['rms_theta_deg_std'], 1, 3)} | {_f(e['rms_l2_m_std'], 1000, 2)} | - | - |",
         f"| RMS of the average path | {_f(e['avg_path_rms_x_m'], 1000, 2)} "
         f"| {_f(e['avg_path_rms_y_m'], 1000, 2)} | {_f(e['avg_path_rms_theta_deg'], 1, 3)} "
-        f"| {_f(e['avg_path_rms_l2_m'], 1000, 2)} | {paper['avg_path_rms_theta_deg']:.3f} "
-        f"| {paper['avg_path_rms_l2_mm']:.3f} |",
+        f"| {_f(e['avg_path_rms_l2_m'], 1000, 2)} | {pv('avg_path_rms_theta_deg', 3)} "
+        f"| {pv('avg_path_rms_l2_mm', 3)} |",
         f"| % (mean RMS / distance or rotation) | | | {_f(e['pct_theta_of_rotation'], 1, 3)} "
-        f"| {_f(e['pct_l2_of_distance'], 1, 3)} | {paper['pct_theta']:.2f} "
-        f"| {paper['pct_l2']:.2f} |",
+        f"| {_f(e['pct_l2_of_distance'], 1, 3)} | {pv('pct_theta', 2)} "
+        f"| {pv('pct_l2', 2)} |",
         f"| % (average path) | | | {_f(e['pct_avg_path_theta_of_rotation'], 1, 3)} "
-        f"| {_f(e['pct_avg_path_l2_of_distance'], 1, 3)} | {paper['pct_avg_theta']:.2f} "
-        f"| {paper['pct_avg_l2']:.2f} |",
+        f"| {_f(e['pct_avg_path_l2_of_distance'], 1, 3)} | {pv('pct_avg_theta', 2)} "
+        f"| {pv('pct_avg_l2', 2)} |",
         "",
         f"Runs: {e['runs_ok']}; distance travelled {_f(e['distance_m_mean'], 1, 2)} m, "
         f"total rotation {_f(e['rotation_deg_mean'], 1, 0)} deg (means over runs).",
@@ -253,7 +271,7 @@ def paper_table(name: str, e: dict, paper: dict) -> list[str]:
 
 def side_by_side(summary: dict) -> list[str]:
     bs = [b for b, e in summary["backends"].items() if e.get("runs_ok")]
-    paper = PAPER[summary["protocol"]]
+    paper = _paper(summary["protocol"])
     lines = [
         "## Side by side",
         "",
@@ -261,32 +279,34 @@ def side_by_side(summary: dict) -> list[str]:
         "|---|" + "---:|" * (len(bs) + 1),
     ]
 
-    def row(label: str, key: str, scale: float, digits: int, paper_val: str = "-") -> str:
+    def row(label: str, key: str, scale: float, digits: int, paper_key: str = "") -> str:
         vals = " | ".join(_f(summary["backends"][b].get(key), scale, digits) for b in bs)
+        fig = paper.get(paper_key) if paper_key else None
+        paper_val = "-" if fig is None else f"{fig:.{2 if paper_key.startswith('pct') else 3}f}"
         return f"| {label} | {vals} | {paper_val} |"
 
     lines += [
         row("mean RMS X [mm]", "rms_x_m_mean", 1000, 2),
         row("mean RMS Y [mm]", "rms_y_m_mean", 1000, 2),
-        row("mean RMS theta [deg]", "rms_theta_deg_mean", 1, 3, f"{paper['rms_theta_deg']:.3f}"),
-        row("mean RMS L2 [mm]", "rms_l2_m_mean", 1000, 2, f"{paper['rms_l2_mm']:.3f}"),
+        row("mean RMS theta [deg]", "rms_theta_deg_mean", 1, 3, "rms_theta_deg"),
+        row("mean RMS L2 [mm]", "rms_l2_m_mean", 1000, 2, "rms_l2_mm"),
         row("STD RMS L2 [mm]", "rms_l2_m_std", 1000, 2),
         row(
             "average-path RMS L2 [mm]",
             "avg_path_rms_l2_m",
             1000,
             2,
-            f"{paper['avg_path_rms_l2_mm']:.3f}",
+            "avg_path_rms_l2_mm",
         ),
         row(
             "average-path RMS theta [deg]",
             "avg_path_rms_theta_deg",
             1,
             3,
-            f"{paper['avg_path_rms_theta_deg']:.3f}",
+            "avg_path_rms_theta_deg",
         ),
-        row("L2 % of distance", "pct_l2_of_distance", 1, 3, f"{paper['pct_l2']:.2f}"),
-        row("theta % of rotation", "pct_theta_of_rotation", 1, 3, f"{paper['pct_theta']:.2f}"),
+        row("L2 % of distance", "pct_l2_of_distance", 1, 3, "pct_l2"),
+        row("theta % of rotation", "pct_theta_of_rotation", 1, 3, "pct_theta"),
         row("smoothed-window RMS L2 [mm]", "smoothed_rms_l2_m_mean", 1000, 2),
         row("path following, lateral RMS after lap 1 [mm]", "path_rms_lateral_m_mean", 1000, 1),
         row("final depth [m]", "depth_final_m_mean", 1, 3),
@@ -309,14 +329,15 @@ def side_by_side(summary: dict) -> list[str]:
 
 
 def write_report(out_dir: Path, summary: dict, figures: list[Path]) -> str:
-    paper = PAPER[summary["protocol"]]
+    paper = _paper(summary["protocol"])
     exp = summary.get("experiment", {})
     lines = [
         f"# Comparison: {exp.get('config', '')}",
         "",
         f"Protocol: {paper['table']}; back-ends {', '.join(exp.get('backends', []))}; "
         f"seeds {exp.get('seeds', [])}; {exp.get('jobs', '?')} parallel jobs; "
-        f"wall time {_f(exp.get('wall_time_s', math.nan), 1, 0)} s; date {exp.get('date', '')}.",
+        f"wall time {_f(exp.get('wall_time_s', math.nan), 1, 0)} s; date {exp.get('date', '')}; "
+        f"{describe(exp.get('code_version'))}.",
         "Paper columns are the paper's own figures (Tick et al. 2013, as quoted in NOTES.md), "
         "measured on a real robot with Vicon; ours come from the simulator.",
         "",

@@ -35,6 +35,7 @@ from graphnav.evaluation.sweep_results import (
     write_results,
 )
 from graphnav.evaluation.sweep_spec import SweepSpec, SweepTask, load_sweep
+from graphnav.provenance import code_version
 
 
 def _task_line(tasks_by_key: dict[str, SweepTask], spec: SweepSpec):
@@ -162,6 +163,7 @@ def run_sweep(
         "shared_fs": shared_fs,
         "wall_time_s": time.perf_counter() - t0,
         "date": time.strftime("%Y-%m-%d"),
+        "code_version": code_version(),
     }
     (out_dir / "sweep.json").write_text(json.dumps(manifest, indent=2))
     from graphnav.evaluation.sweep_report import write_sweep_report

@@ -88,6 +88,9 @@ def test_report_has_both_tables_and_figures(compare_out):
     assert "## Side by side" in report
     assert "### ekf: average RMS error" in report and "### smoother: average RMS error" in report
     assert "paper, Table I" in report
+    assert "graphnav 0.1.0" in report.splitlines()[2]  # the code version in the header
+    metrics = json.loads((out / "runs" / "ekf" / "10" / "metrics.json").read_text())
+    assert metrics["code_version"]["package"] == "0.1.0"
     for name in ("path_xy.png", "depth_vs_time.png", "latency_hist.png"):
         assert (out / "figures" / name).stat().st_size > 10_000
     for backend, seed in (("ekf", 10), ("smoother", 12), ("oracle", 11)):

@@ -1,0 +1,65 @@
+"""Which paper table a comparison is reported against, and the code version it records."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from graphnav import config as config_mod
+from graphnav.evaluation import report
+from graphnav.provenance import REPO_ROOT, code_version, describe
+from tests.conftest import CONFIGS
+
+
+@pytest.mark.parametrize(
+    ("name", "protocol"),
+    [
+        ("paper_known_depth.toml", "known"),
+        ("paper_estimated_depth.toml", "estimated"),
+        ("deployment_rooms.toml", "map"),
+        ("depth_2p22.toml", "lissajous x1"),
+    ],
+)
+def test_protocol_follows_the_path_and_the_depth_mode(name, protocol):
+    assert report._protocol(config_mod.load(CONFIGS / name)) == protocol
+
+
+def _entry() -> dict:
+    keys = [f"{k}_{s}" for k in ("rms_x_m", "rms_y_m", "rms_theta_deg", "rms_l2_m")
+            for s in ("mean", "std")]  # fmt: skip
+    keys += ["avg_path_rms_x_m", "avg_path_rms_y_m", "avg_path_rms_theta_deg",
+             "avg_path_rms_l2_m", "pct_theta_of_rotation", "pct_l2_of_distance",
+             "pct_avg_path_theta_of_rotation", "pct_avg_path_l2_of_distance",
+             "distance_m_mean", "rotation_deg_mean"]  # fmt: skip
+    return {**dict.fromkeys(keys, 0.1), "runs_ok": 2}
+
+
+def test_a_path_without_a_paper_table_gets_no_paper_figures():
+    rows = "\n".join(report.paper_table("ekf", _entry(), report._paper("map")))
+    assert "124.147" not in rows and "9.231" not in rows
+    first = next(r for r in rows.splitlines() if r.startswith("| mean of per-run RMS"))
+    assert first.endswith("| - | - |")
+    table_one = "\n".join(report.paper_table("ekf", _entry(), report._paper("known")))
+    assert "124.147" in table_one and "9.231" in table_one
+
+
+def test_side_by_side_names_no_paper_table_for_a_map_run():
+    summary = {"protocol": "map", "backends": {"ekf": _entry()}}
+    text = "\n".join(report.side_by_side(summary))
+    assert "paper, none" in text
+    row = next(r for r in text.splitlines() if r.startswith("| mean RMS L2 [mm]"))
+    assert row.endswith("| - |")
+
+
+def test_code_version_names_the_commit_in_a_git_checkout():
+    v = code_version()
+    assert v["package"] == "0.1.0"
+    if (REPO_ROOT / ".git").exists():
+        assert re.fullmatch(r"[0-9a-f]{40}", v["git_commit"])
+        assert isinstance(v["git_dirty"], bool)
+        assert v["git_commit"][:8] in describe(v)
+    assert describe(None) == "code version not recorded"
+    assert describe({"package": "0.1.0", "git_commit": "ab" * 20, "git_dirty": True}) == (
+        "graphnav 0.1.0, commit abababab (with uncommitted changes)"
+    )
