@@ -86,6 +86,11 @@ class EstimatorParams:
     # camera delay (30 ms stamp offset + 20 ms processing) ten times over and is
     # robot_localization's order of history_length (its examples use 0.5-1 s).
     out_of_order_horizon_s: float = field(default=0.5, metadata={"ge": 0.0})
+    # Loop closures for a filter (graphnav/rechain.py; not in the paper): at a revisit
+    # ([vision.revisit] enabled) the vision world pose is re-derived from the old
+    # anchor's and later poses of the chain are corrected by the same transform. For
+    # back-ends that read the chained pose (ekf); the smoother takes revisits as factors.
+    rechain_at_revisits: bool = False
 
 
 @dataclass(frozen=True)

@@ -69,6 +69,7 @@ class FeedStats:
     vision_valid: int = 0
     vision_total: int = 0
     delivery: object = None  # graphnav.delivery.VisionDelivery of a closed-loop run
+    rechain: object = None  # graphnav.rechain.Rechainer (its counts go to metrics.json)
 
 
 @dataclass
@@ -137,6 +138,25 @@ def make_gate(cfg: Config):
     return VisionGate(
         g.vision_chi2, g.reaccept_after, cfg.vision.sigma_xy_d_over_d, cfg.vision.sigma_theta_d_rad
     )
+
+
+def make_rechain(cfg: Config):
+    """The revisit re-chaining of ``[estimator] rechain_at_revisits`` (graphnav/rechain.py);
+    a configuration that cannot use it is refused, naming the key."""
+    from graphnav.rechain import Rechainer
+
+    on = cfg.estimator.rechain_at_revisits
+    if on and not cfg.vision.revisit.enabled:
+        raise UserError(
+            "estimator.rechain_at_revisits = true needs vision.revisit.enabled = true "
+            "(it acts on the front-end's revisits)"
+        )
+    if on and cfg.estimator.backend == "smoother":
+        raise UserError(
+            "estimator.rechain_at_revisits: the smoother takes revisits as factors between "
+            "anchor keys and reads the chained pose as the chain's own; use it with ekf"
+        )
+    return Rechainer(on)
 
 
 def gate_vision(gate, estimator: Estimator, sample):
@@ -244,6 +264,7 @@ def run_closed_loop(
     safe = SafeStop(cfg.estimator.lost)
     guard = FrozenFrameGuard(cfg.estimator.lost.reject_repeated_frames)
     gate = make_gate(cfg)
+    rechain = make_rechain(cfg)
     frontend = make_frontend(cfg, calib, estimator) if cfg.vision.mode == "real" else None
     recorder = _open_recorder(rerun_path, spawn, app_id=f"graphnav-{backend}-{seed}")
     recorder.log_map(*_scene_geometry(scene))
@@ -255,7 +276,7 @@ def run_closed_loop(
         from graphnav.runlog_images import ImageWriter
 
         images = ImageWriter(out_dir, image_encoding, every=save_images_every)
-    stats = FeedStats()
+    stats = FeedStats(rechain=rechain)
     trace = Trace()
     delivery = stats.delivery = VisionDelivery(cfg.vision.processing_latency_s)
     measured_latency = cfg.vision.processing_latency_measured
@@ -266,7 +287,7 @@ def run_closed_loop(
         for vs in delivery.due(now_s):
             ok = feed_sample(
                 estimator,
-                gate_vision(gate, estimator, vs),
+                gate_vision(gate, estimator, rechain.apply(vs)),
                 stats,
                 recorder,
                 log_chain_events=frontend is None,
@@ -497,10 +518,11 @@ def replay(
     estimator = build_estimator(estimator_config(cfg), calibration=calib)
     frontend = make_frontend(cfg, calib, estimator) if images is not None else None
     gate = make_gate(cfg)
+    rechain = make_rechain(cfg)
     recorder = _open_recorder(rerun_path, spawn, app_id=f"graphnav-replay-{backend}")
     recorder.log_map(*_scene_geometry(scene))
     recorder.log_path(_path_points(path))
-    stats = FeedStats()
+    stats = FeedStats(rechain=rechain)
     trace = Trace()
     recorded = _recorded_delivery(run_dir)
     delivery = stats.delivery = VisionDelivery(
@@ -509,7 +531,7 @@ def replay(
 
     def deliver(now_s: float) -> None:
         for vs in delivery.due(now_s):
-            feed_sample(estimator, gate_vision(gate, estimator, vs), stats, recorder)
+            feed_sample(estimator, gate_vision(gate, estimator, rechain.apply(vs)), stats, recorder)
 
     wall0 = time.perf_counter()
     bar = _progress(len(commands), f"replay {backend}", progress)
@@ -923,6 +945,9 @@ def _finish(
             **_estimator_counters(estimator),
             "chain_events": stats.chain_events,
             "revisit_samples": stats.revisits,
+            "rechain": stats.rechain.counts
+            if stats.rechain is not None and stats.rechain.enabled
+            else None,
             "vision_valid_fraction": stats.vision_valid / stats.vision_total
             if stats.vision_total
             else float("nan"),

@@ -63,11 +63,12 @@ def command_at(cfg: Config, t_s: float) -> ControlCommand:
     return ControlCommand(t_s, 0.0, 0.0)
 
 
-def run(cfg: Config, vision_filter=None, step_s: float = 1.0 / 30.0) -> RunResult:
+def run(cfg: Config, vision_filter=None, step_s: float = 1.0 / 30.0, estimator=None) -> RunResult:
     """Open-loop scripted run; ``vision_filter(sample) -> sample | None`` may edit (or,
-    returning None, drop) vision samples."""
+    returning None, drop) vision samples. ``estimator``: another back-end to feed
+    (default: a smoother built from ``cfg``)."""
     world = World(cfg, render=False)
-    est = build_smoother(cfg)
+    est = build_smoother(cfg) if estimator is None else estimator
     res = RunResult(smoother=est)
     n = int(round(cfg.run.duration_s / step_s))
     for i in range(n):
@@ -75,7 +76,7 @@ def run(cfg: Config, vision_filter=None, step_s: float = 1.0 / 30.0) -> RunResul
         for s in world.advance(t_next, command_at(cfg, i * step_s)):
             if isinstance(s, GroundTruthSample):
                 res.truth.append(s)
-                if est.update_latencies_s:
+                if getattr(est, "update_latencies_s", True):
                     res.estimates.append(est.estimate(s.t_s))
                 else:
                     res.estimates.append(None)
