@@ -1,0 +1,98 @@
+"""Online calibration at the end of the first circuit (issue 13's tolerance check).
+
+Reads run folders of a comparison whose smoother estimated calibration variables
+(``calib_*`` columns of estimate.npz, e.g. the ``smoother_calib`` variant of
+experiments/variants/revisits.toml) and prints, per variable, the estimate's error
+against the simulator's truth (metrics.json ``calibration.truth``) at the end of the
+first circuit and at the end of the run, next to the calibrated copy's error (what the
+robot was told before the run). The end of the first circuit is the first control tick
+whose path arclength ``s_m`` (command.npz) reaches one lap (the length of path.npz's
+closed polyline): the definition of "after lap 1" of metrics.json's
+``path_rms_lateral_m``.
+
+    .venv/bin/python experiments/calibration_at_lap.py out/revisits8/runs/smoother_calib
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from graphnav.runlog import read_npz  # noqa: E402
+
+# variable -> (estimate column, truth key, relative error in %?)
+VARIABLES = {
+    "gyro scale": ("calib_gyro_scale", "gyro_scale"),
+    "wheel radius left": ("calib_wheel_radius_left_m", "wheel_radius_left_m"),
+    "wheel radius right": ("calib_wheel_radius_right_m", "wheel_radius_right_m"),
+    "axle track": ("calib_axle_track_m", "axle_track_m"),
+    "d* (vision scale)": ("calib_d_star_m", "d_star_m"),
+}
+
+
+def lap_end_index(run_dir: Path) -> int | None:
+    """Index of the first control tick at or past one lap, None if never reached."""
+    xy = read_npz(run_dir / "path.npz")["xy_m"]
+    lap_m = float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
+    s = read_npz(run_dir / "command.npz")["s_m"]
+    hit = np.flatnonzero(s >= lap_m)
+    return int(hit[0]) if hit.size else None
+
+
+def run_errors(run_dir: Path) -> dict[str, tuple[float, float, float, float]]:
+    """{variable: (error at lap 1 [%], std at lap 1 [%], final error [%], copy error [%])}."""
+    est = read_npz(run_dir / "estimate.npz")
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    cal = metrics["calibration"]
+    truth, told = cal["truth"], cal["calibrated"]
+    i = lap_end_index(run_dir)
+    if i is None:
+        raise SystemExit(f"{run_dir}: the run never completed its first circuit (command.npz s_m)")
+    t_lap = read_npz(run_dir / "command.npz")["t_s"][i]
+    j = int(np.searchsorted(est["t_s"], t_lap))
+    j = min(j, est["t_s"].size - 1)
+    out = {}
+    for name, (col, key) in VARIABLES.items():
+        if col not in est:
+            continue
+        tv = float(truth[key])
+        pct = 100.0 / tv
+        out[name] = (
+            (float(est[col][j]) - tv) * pct,
+            float(est[f"{col}_std"][j]) * pct,
+            (float(est[col][-1]) - tv) * pct,
+            (float(told[key]) - tv) * pct,
+        )
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("runs", type=Path, help="folder of seed run folders (runs/<variant>)")
+    args = ap.parse_args(argv)
+    dirs = sorted(p for p in args.runs.iterdir() if (p / "metrics.json").exists())
+    if not dirs:
+        raise SystemExit(f"{args.runs}: no run folders (with metrics.json) found")
+    per = [run_errors(d) for d in dirs]
+    print(f"{len(dirs)} runs from {args.runs}; errors against the simulator's truth, % of it")
+    print(f"{'variable':<20} {'mean |err| lap 1':>17} {'mean std lap 1':>15} "
+          f"{'mean |err| end':>15} {'mean |err| told':>16}")  # fmt: skip
+    for name in VARIABLES:
+        rows = [r[name] for r in per if name in r]
+        if not rows:
+            continue
+        a = np.abs(np.array(rows))
+        print(f"{name:<20} {a[:, 0].mean():>17.3f} {a[:, 1].mean():>15.3f} "
+              f"{a[:, 2].mean():>15.3f} {a[:, 3].mean():>16.3f}")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
