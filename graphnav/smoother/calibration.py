@@ -31,6 +31,10 @@ character ``c``, :func:`calib_key`):
 * ``camera_yaw`` (c4, [rad]): psi = the mount yaw's error against the calibrated copy;
   every anchor-relative discrete-homography factor predicts R(-psi) t_rel
   (:func:`yaw_pose_factor`); reported as yaw_cal + psi (``mount_yaw_rad``).
+* ``lever_arm`` (c5, [m], (x, y) robot frame): delta = the lever arm's error against the
+  calibrated copy; every anchor-relative discrete-homography factor predicts
+  t_rel - (I - R(theta_rel)) delta / d* (:func:`mount_pose_factor`); reported as
+  lever_cal + delta (``lever_arm_x_m``, ``lever_arm_y_m``).
 
 Priors: the calibrated copy (graphnav.sim.calibration.calibrated_copy) with the
 [calibration] std of the parameter (wheel radii: the joint common / differential
@@ -53,9 +57,17 @@ the direction of motion to the heading, and a straight 0.35 m chain link at psi 
 this docstring said psi traded exactly with the world heading and left it out; that
 ignored the nonholonomic constraint. tests/smoother/test_mount_yaw.py shows it: on the
 scenario drive its std falls from the prior's 8.7 mrad to 1.4 mrad and it finds an
-injected 10 mrad error to 0.4 mrad.) The lever arm is observable only through rotation
-(translation of the camera centre l R(theta)); it enters the front-end's camera->robot
-conversion, not the smoother's factors, so it is left to the front-end (not estimated).
+injected 10 mrad error to 0.4 mrad.) The lever arm is observable only through rotation:
+the front-end turns the camera's relative pose into the robot's with its calibrated lever
+arm l_cal (vision/chain.py: the robot translation is the camera-derived one plus
+(I - R(theta_rel)) l / d*), so a lever error delta = l - l_cal leaves a reported
+translation short by (I - R(theta_rel)) delta / d*, which vanishes without rotation
+between the anchor and the frame. On a straight drive its std stays at the prior's; on
+the scenario's arcs (theta_rel up to ~0.3 rad per feature set) it shrinks and finds an
+injected error (tests/smoother/test_lever_arm.py). Its effect on the continuous
+homography (the velocity v - omega x delta) is below the velocity sigma (0.3 rad/s x
+5 mm = 1.5 mm/s against ~13 mm/s) and is not modelled; nor is the product of a yaw
+and a lever error (second order, < 0.05 mm for the priors' 0.5 deg and 5 mm).
 """
 
 from __future__ import annotations
@@ -71,16 +83,18 @@ from graphnav.measurements import wrap_angle
 from graphnav.smoother.factors import discrete_homography_residual, inverse_depth
 
 NAMES = ("camera_time_offset_s", "gyro_scale", "wheel_radius_left_m", "wheel_radius_right_m",
-         "axle_track_m", "mount_yaw_rad")  # fmt: skip
+         "axle_track_m", "mount_yaw_rad", "lever_arm_x_m", "lever_arm_y_m")  # fmt: skip
 
 
 def calib_key(index: int) -> int:
     """c0 time offset, c1 gyro scale ratio, c2 wheel radii (L, R), c3 axle track, c4 the
-    camera's mount yaw error against the calibrated copy."""
+    camera's mount yaw error and c5 its lever arm's error against the calibrated copy."""
     return gtsam.symbol("c", index)
 
 
-TIME_OFFSET, GYRO_SCALE, WHEEL_RADII, AXLE_TRACK, MOUNT_YAW = (calib_key(i) for i in range(5))
+TIME_OFFSET, GYRO_SCALE, WHEEL_RADII, AXLE_TRACK, MOUNT_YAW, LEVER_ARM = (
+    calib_key(i) for i in range(6)
+)
 
 
 @dataclass(frozen=True)
@@ -126,6 +140,9 @@ def priors(cfg, calib) -> dict[int, Prior]:
     if sw.camera_yaw and not sw.time_offset:
         std = c.mount_yaw_std_rad or sw.camera_yaw_prior_std_rad
         out[MOUNT_YAW] = Prior(MOUNT_YAW, np.array([0.0]), np.array([[std**2]]))
+    if sw.lever_arm and not sw.time_offset:
+        std = c.lever_arm_std_m or sw.lever_arm_prior_std_m
+        out[LEVER_ARM] = Prior(LEVER_ARM, np.zeros(2), np.eye(2) * std**2)
     return out
 
 
@@ -134,10 +151,11 @@ def named_values(
     cov: dict[int, np.ndarray],
     gyro_scale_cal: float,
     mount_yaw_cal_rad: float = 0.0,
+    lever_arm_cal_m: tuple[float, float] = (0.0, 0.0),
 ) -> dict[str, tuple[float, float]]:
     """{parameter name of graphnav.sim.calibration: (estimate, std)} of the variables in
     ``values`` (std NaN where ``cov`` lacks the key); the gyro ratio k times s_cal, the
-    mount yaw as the calibrated yaw plus the estimated error."""
+    mount yaw and the lever arm as the calibrated values plus the estimated errors."""
     out: dict[str, tuple[float, float]] = {}
 
     def std(key: int, i: int = 0) -> float:
@@ -157,6 +175,10 @@ def named_values(
         out["axle_track_m"] = (float(values[AXLE_TRACK][0]), std(AXLE_TRACK))
     if MOUNT_YAW in values:
         out["mount_yaw_rad"] = (mount_yaw_cal_rad + float(values[MOUNT_YAW][0]), std(MOUNT_YAW))
+    if LEVER_ARM in values:
+        d = values[LEVER_ARM]
+        out["lever_arm_x_m"] = (lever_arm_cal_m[0] + float(d[0]), std(LEVER_ARM, 0))
+        out["lever_arm_y_m"] = (lever_arm_cal_m[1] + float(d[1]), std(LEVER_ARM, 1))
     return out
 
 
@@ -407,16 +429,38 @@ def yaw_pose_factor(
     z: tuple[float, float, float],
     model: gtsam.noiseModel.Base,
 ) -> gtsam.CustomFactor:
-    """(X_a, X_k, D, psi) discrete-homography factor with the mount yaw error psi = yaw_true
-    - yaw_cal: the front-end turns camera motion into robot motion with the calibrated
-    yaw, so the measured translation is the true one rotated by R(-psi) (the rotation
-    about the vertical optical axis commutes with the robot's yaw; the relative rotation
-    is unchanged):
+    """:func:`mount_pose_factor` with the mount yaw error only."""
+    return mount_pose_factor(key_anchor, key_pose, key_depth, key_yaw, None, z, model)
 
-        e = [R(-psi) t_rel rho - z_xy ; wrap(theta_rel - z_theta)]
 
-    with t_rel, theta_rel of factors.discrete_homography_residual."""
-    keys = [key_anchor, key_pose, key_depth, key_yaw]
+def mount_pose_factor(
+    key_anchor: int,
+    key_pose: int,
+    key_depth: int,
+    key_yaw: int | None,
+    key_lever: int | None,
+    z: tuple[float, float, float],
+    model: gtsam.noiseModel.Base,
+) -> gtsam.CustomFactor:
+    """(X_a, X_k, D[, psi][, delta]) discrete-homography factor with the camera mount's
+    errors against the calibrated copy (module docstring):
+
+    * the yaw error psi = yaw_true - yaw_cal: the front-end turns camera motion into
+      robot motion with the calibrated yaw, so the measured translation is the true one
+      rotated by R(-psi) (the rotation about the vertical optical axis commutes with the
+      robot's yaw; the relative rotation is unchanged);
+    * the lever-arm error delta = l_true - l_cal [m]: the front-end adds
+      (I - R(theta_rel)) l_cal / d* for the camera's offset (vision/chain.py), short of
+      the true (I - R(theta_rel)) l_true / d* by (I - R(theta_rel)) delta rho:
+
+        e = [R(-psi) t_rel rho - (I - R(theta_rel)) delta rho - z_xy ; wrap(theta_rel - z_theta)]
+
+    with t_rel, theta_rel = theta_k - theta_a of factors.discrete_homography_residual
+    and rho = 1 / d*. At least one of ``key_yaw``, ``key_lever``."""
+    if key_yaw is None and key_lever is None:
+        raise ValueError("mount_pose_factor: neither a yaw nor a lever-arm key")
+    keys = [key_anchor, key_pose, key_depth]
+    keys += [k for k in (key_yaw, key_lever) if k is not None]
 
     def error(_: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
         rho, drho = inverse_depth(float(values.atVector(key_depth)[0]))
@@ -424,19 +468,40 @@ def yaw_pose_factor(
         e0, j_a, j_k, j_d = discrete_homography_residual(
             (pa.x(), pa.y(), pa.theta()), (pk.x(), pk.y(), pk.theta()), rho, (0.0, 0.0, z[2])
         )
-        psi = float(values.atVector(key_yaw)[0])
+        psi = float(values.atVector(key_yaw)[0]) if key_yaw is not None else 0.0
         c, s = math.cos(psi), math.sin(psi)
         rot = np.array([[c, s], [-s, c]])  # R(-psi)
         pred = e0[:2]  # t_rel rho (the residual with z_xy = 0)
-        e = np.array([*(rot @ pred - np.asarray(z[:2])), e0[2]])
+        xy = rot @ pred
+        lever = np.zeros(2)
+        if key_lever is not None:
+            delta = np.asarray(values.atVector(key_lever), dtype=float)
+            th = pk.theta() - pa.theta()
+            ct, st = math.cos(th), math.sin(th)
+            i_minus_r = np.array([[1.0 - ct, st], [-st, 1.0 - ct]])  # I - R(theta_rel)
+            d_r = np.array([[-st, -ct], [ct, -st]])  # d R(theta_rel) / d theta_rel
+            lever = i_minus_r @ delta * rho
+        e = np.array([*(xy - lever - np.asarray(z[:2])), e0[2]])
         if H is not None:
-            for i, j in enumerate((j_a, j_k, j_d * drho)):
-                j = np.array(j)
+            js = [np.array(j) for j in (j_a, j_k, j_d * drho)]
+            for j in js:
                 j[:2] = rot @ j[:2]
-                H[i] = j
-            d_rot = np.array([[-s, c], [-c, -s]])  # d R(-psi) / d psi
-            dv = d_rot @ pred
-            H[3] = np.array([[dv[0]], [dv[1]], [0.0]])
+            if key_lever is not None:
+                # d(-(I - R) delta rho)/d theta_rel = dR delta rho; theta_rel = th_k - th_a
+                # (the Pose2 tangent's third component is the heading itself)
+                g = d_r @ delta * rho
+                js[1][:2, 2] += g
+                js[0][:2, 2] -= g
+                js[2][:2, 0] -= i_minus_r @ delta * drho
+            H[0], H[1], H[2] = js
+            n = 3
+            if key_yaw is not None:
+                d_rot = np.array([[-s, c], [-c, -s]])  # d R(-psi) / d psi
+                dv = d_rot @ pred
+                H[n] = np.array([[dv[0]], [dv[1]], [0.0]])
+                n += 1
+            if key_lever is not None:
+                H[n] = np.vstack([-i_minus_r * rho, np.zeros((1, 2))])
         return e
 
     return gtsam.CustomFactor(model, keys, error)

@@ -73,6 +73,15 @@ class CalibrationParams:
     # Prior std when [calibration] mount_yaw_std_rad = 0: 0.5 deg, the bracket aligned by
     # eye (lab_realistic.toml's mount_yaw_std_rad and its source).
     camera_yaw_prior_std_rad: float = field(default=0.0087, metadata={"gt": 0.0})
+    # Camera lever arm (camera centre in the robot frame) as a variable, (x, y) [m]: every
+    # anchor-relative discrete-homography factor predicts the translation the front-end
+    # reports when its calibrated lever arm is off by the variable
+    # (calibration.mount_pose_factor). Observable only through rotation between the
+    # anchor and the current frame (calibration.py). Same restrictions as camera_yaw.
+    lever_arm: bool = False
+    # Prior std per axis when [calibration] lever_arm_std_m = 0: 5 mm, a ruler to the
+    # lens (lab_realistic.toml's lever_arm_std_m and its source).
+    lever_arm_prior_std_m: float = field(default=0.005, metadata={"gt": 0.0})
 
     @property
     def any(self) -> bool:
@@ -82,6 +91,7 @@ class CalibrationParams:
             or self.wheel_radii
             or self.axle_track
             or self.camera_yaw
+            or self.lever_arm
         )
 
 

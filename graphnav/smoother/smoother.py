@@ -119,6 +119,7 @@ from graphnav.smoother import calibration as calibvars
 from graphnav.smoother.calibration import (
     AXLE_TRACK,
     GYRO_SCALE,
+    LEVER_ARM,
     MOUNT_YAW,
     TIME_OFFSET,
     WHEEL_RADII,
@@ -563,7 +564,9 @@ class Smoother:
             for key in self._calib_keys:
                 with contextlib.suppress(RuntimeError):
                     cov[key] = np.asarray(self._fls.marginalCovariance(key))
-        out = calibvars.named_values(vals, cov, self._calib.gyro_scale, self._calib.mount_yaw_rad)
+        out = calibvars.named_values(
+            vals, cov, self._calib.gyro_scale, self._calib.mount_yaw_rad, self._calib.lever_arm_m
+        )
         if self._sp.calibration.vision_scale:  # d* with the vision scale: d* = exp(-l)
             d = factors.d_star_from_variable(
                 float(self._fls.calculateEstimateVector(self._dkey)[0])
@@ -960,7 +963,7 @@ class Smoother:
             self.revisits["added"] += 1
         vel = s.velocity_valid
         offset = TIME_OFFSET in self._calib_priors
-        yaw = MOUNT_YAW in self._calib_priors
+        yaw = MOUNT_YAW in self._calib_priors or LEVER_ARM in self._calib_priors
         if (
             not builtin
             and kern == "none"
@@ -1056,8 +1059,12 @@ class Smoother:
                     self._m_discrete,
                 )
             # The anchor's twist left the window (only after a window reset): no offset.
-        if anchor is not None and MOUNT_YAW in self._calib_priors:
-            return calibvars.yaw_pose_factor(anchor, xk, self._dkey, MOUNT_YAW, z, self._m_discrete)
+        yaw = MOUNT_YAW if MOUNT_YAW in self._calib_priors else None
+        lever = LEVER_ARM if LEVER_ARM in self._calib_priors else None
+        if anchor is not None and (yaw is not None or lever is not None):
+            return calibvars.mount_pose_factor(
+                anchor, xk, self._dkey, yaw, lever, z, self._m_discrete
+            )
         builtin = self._builtin
         d_star = self._d_star_known_m
         sig2 = (vis.sigma_xy_d_over_d, vis.sigma_theta_d_rad, sp.robust_kernel, sp.robust_k)
