@@ -113,6 +113,9 @@ PoseAt = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 MAX_SUB_EXPOSURES = 16
 MISSING_BLUR_STD_PX = 0.3  # blur std the midpoint rule may miss, L / (n sqrt 12)
 MIN_BLUR_PX = 0.05  # below this image motion over the exposure, one sample
+# margin of the cached texture window around a crop (CeilingCamera._sample_crop): 32
+# texels = 13 cm at 4 mm texels, ~25 frames of travel at 0.15 m/s
+WINDOW_SLACK_TEXELS = 32
 
 
 def camera_matrix(cam: CameraParams) -> np.ndarray:
@@ -341,6 +344,8 @@ class CeilingCamera:
             self._ae = AutoExposure(cam.ae_target_grey, cam.ae_step_db, cam.ae_gain_max)
         self.last_gain = 1.0
         self._gain_buf: np.ndarray | None = None
+        # (a0, b0, texels): the contiguous texture window of _sample_crop
+        self._window: tuple[int, int, np.ndarray] | None = None
 
     def _pad(self, tex: np.ndarray) -> np.ndarray:
         m = self._margin
@@ -422,6 +427,30 @@ class CeilingCamera:
             return tp[b0p : b0p + h, a0p : a0p + w]
         return tex[np.ix_(np.arange(b0, b0 + h) % rows, np.arange(a0, a0 + w) % cols)]
 
+    def _sample_crop(self, a0: int, b0: int, w: int, h: int) -> np.ndarray:
+        """Texels [b0, b0 + h) x [a0, a0 + w) of the sampled (pre-filtered) tile, as a view
+        into a contiguous window cached from frame to frame (issue 16).
+
+        The same texels as :meth:`_crop`, but with a short row stride: cv2.remap / warpAffine
+        of a crop of the full padded tile (rows ~7 KB apart) spend ~0.5 ms per 640x480
+        image more in cache and TLB misses than from a contiguous copy (measured, 1 cv2
+        thread). The window is the request grown by ``WINDOW_SLACK_TEXELS`` on each side
+        and is rebuilt (one copy, ~0.3 ms) when a request leaves it: every few dozen
+        frames at the lab's speeds.
+        """
+        win = self._window
+        if win is not None:
+            wa, wb, arr = win
+            i, j = a0 - wa, b0 - wb
+            if i >= 0 and j >= 0 and i + w <= arr.shape[1] and j + h <= arr.shape[0]:
+                return arr[j : j + h, i : i + w]
+        k = WINDOW_SLACK_TEXELS
+        arr = np.ascontiguousarray(
+            self._crop(a0 - k, b0 - k, w + 2 * k, h + 2 * k, self._sample_tex, self._sample_padded)
+        )
+        self._window = (a0 - k, b0 - k, arr)
+        return arr[k : k + h, k : k + w]
+
     # ---------------------------------------------------------------- plain path
     def _render_homography(
         self, x_m: float, y_m: float, theta_rad: float, R_tilt: np.ndarray | None
@@ -492,7 +521,7 @@ class CeilingCamera:
         b0 = int(math.floor(ab[..., 1].min())) - 2
         cw = int(math.ceil(ab[..., 0].max())) + 3 - a0
         ch = int(math.ceil(ab[..., 1].max())) + 3 - b0
-        crop = self._crop(a0, b0, cw, ch, self._sample_tex, self._sample_padded)
+        crop = self._sample_crop(a0, b0, cw, ch)
         ab = ab - np.array([a0, b0], dtype=float)  # not in place: the caller keeps ab
         dense = upsample_block(ab, self._grid.g, 0, w, 0, h)
         return cv2.remap(crop, dense, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
