@@ -103,7 +103,7 @@ from graphnav.sim.lens import dist_coeffs, distort_normalized, is_distorted, und
 from graphnav.sim.params import CameraParams, WorldParams
 from graphnav.sim.photometry import AutoExposure, apply_gain, flicker_gain, vignetting_gain
 from graphnav.sim.relief import EMITTER_MIN_GREY, PatchSurface, build_surfaces, random_patches
-from graphnav.sim.render_maps import make_grid, plane_points, upsample_block
+from graphnav.sim.render_maps import make_grid, plane_points, upsample_block, upsample_channels
 from graphnav.sim.streams import stream_rng
 from graphnav.sim.texture_cache import cached_array
 from graphnav.sim.tilt import camera_tilt_rotation
@@ -307,6 +307,10 @@ class CeilingCamera:
         self._surface_params = np.array(
             [[ps.depth_m, ps.origin_x_m, ps.origin_y_m, *ps.bounds_texels] for ps in self._surfaces]
         ).reshape(-1, 7)
+        self._surface_corners = np.array(
+            [[[x, y] for x in (ps.x_min_m, ps.x_max_m) for y in (ps.y_min_m, ps.y_max_m)]
+             for ps in self._surfaces]
+        ).reshape(-1, 4, 2)  # fmt: skip
         self._surface_rects = np.array(
             [[ps.x_min_m, ps.x_max_m, ps.y_min_m, ps.y_max_m] for ps in self._surfaces]
         ).reshape(-1, 4)
@@ -562,6 +566,27 @@ class CeilingCamera:
         A = np.linalg.lstsq(X, Y, rcond=None)[0]  # (3, 2)
         return np.ascontiguousarray(A.T)
 
+    def _heading_frame_visible(
+        self, cand: np.ndarray, lam: np.ndarray, rays_M: np.ndarray, th: np.ndarray,
+        cx: np.ndarray, cy: np.ndarray,
+    ) -> np.ndarray:  # fmt: skip
+        """The patches of ``cand`` that pass the heading-frame test of :meth:`_paint_relief`."""
+        qx, qy = lam * rays_M[..., 0], lam * rays_M[..., 1]
+        jm = len(th) // 2
+        th_m, cx_m, cy_m = float(th[jm, 0]), float(cx[jm, 0]), float(cy[jm, 0])
+        q_max = float(np.sqrt(np.max(qx * qx + qy * qy)))
+        d_th = float(np.max(np.abs(th - th_m)))
+        dc_m = float(np.max(np.hypot(cx - cx_m, cy - cy_m)))
+        cm, sm = math.cos(th_m), math.sin(th_m)
+        ex = self._surface_corners[cand, :, 0] - cx_m  # (P, 4) corners rel. the mid centre
+        ey = self._surface_corners[cand, :, 1] - cy_m
+        d_cand = self._surface_params[cand, 0, None]
+        hx, hy = (cm * ex + sm * ey) / d_cand, (cm * ey - sm * ex) / d_cand
+        pad = d_th * q_max + dc_m / d_cand[:, 0] + 1e-4  # + float32 map rounding
+        keep = (hx.max(axis=1) >= qx.min() - pad) & (hx.min(axis=1) <= qx.max() + pad)
+        keep &= (hy.max(axis=1) >= qy.min() - pad) & (hy.min(axis=1) <= qy.max() + pad)
+        return cand[keep]
+
     def _paint_relief(
         self, img: np.ndarray, rays_M: np.ndarray, th: np.ndarray, cx: np.ndarray,
         cy: np.ndarray,
@@ -569,8 +594,13 @@ class CeilingCamera:
         """Composite the relief patches into ``img`` in place; the light-emitter mask or None.
 
         A plane at depth d is met at (X, Y) = c + d (o_x, o_y), o the ray offsets at unit
-        depth (shared by every plane); patches outside the footprint's bounding box at
-        their depth are skipped before any per-node work.
+        depth (shared by every plane). Patches that cannot be in view are skipped before
+        any per-node work, by two conservative tests: the footprint's bounding box at
+        their depth in the world frame, and in the camera's heading frame of the middle
+        row (the offsets q = R(-theta) o span a near-axis-aligned box there, grown by
+        |theta_row - theta_mid| |q| + |c_row - c_mid| / d for the other rows' poses; a
+        pixel's upsampled map lies in the hull of its nodes, so a patch outside both
+        boxes covers no pixel and skipping it changes no pixel, issue 16).
         """
         grid = self._grid
         w, h = self._size_ss
@@ -589,6 +619,9 @@ class CeilingCamera:
         vis = (rect[:, 1] >= cx_lo + dp * ox_lo) & (rect[:, 0] <= cx_hi + dp * ox_hi)
         vis &= (rect[:, 3] >= cy_lo + dp * oy_lo) & (rect[:, 2] <= cy_hi + dp * oy_hi)
         cand = np.flatnonzero(vis)
+        if len(cand) == 0:
+            return light
+        cand = self._heading_frame_visible(cand, lam, rays_M, th, cx, cy)
         if len(cand) == 0:
             return light
         # all candidate patches at once: texel coordinates (P, nv, nu) of every node
@@ -610,7 +643,6 @@ class CeilingCamera:
             if len(cols) == 0:
                 continue
             rows = np.flatnonzero(rows_any[n_c])
-            a, b = ta[n_c], tb[n_c]
             # every pixel is within g / sqrt(2) of a node: nodes within m of the patch and
             # pixels within g / 2 + 1 of those nodes hold all of it
             ext = g // 2 + 1
@@ -620,7 +652,7 @@ class CeilingCamera:
             y1 = min(h, int(math.ceil(grid.v[rows[-1]])) + ext + 1)
             if x0 >= x1 or y0 >= y1:
                 continue
-            dense = upsample_block(np.stack([a, b], axis=-1), g, x0, x1, y0, y1)
+            dense = upsample_channels((ta[n_c], tb[n_c]), g, x0, x1, y0, y1)
             grey = cv2.remap(tex, dense, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
             # the pixel shows the patch where its (upsampled) ray meets the rectangle:
             # the geometric test on the map itself (exact to the map's float32 and
@@ -630,15 +662,20 @@ class CeilingCamera:
             inside8 = cv2.inRange(dense, (a_lo, b_lo), (a_hi, b_hi))
             roi = img[y0:y1, x0:x1]
             cv2.copyTo(grey, inside8, roi)
-            if light is not None or ps.saturates:
-                inside = inside8 > 0
-                if light is not None:  # a nearer patch hides the emitters behind it
-                    light[y0:y1, x0:x1] &= ~inside
-                if ps.saturates:
-                    if light is None:
-                        light = np.zeros((h, w), bool)
-                    light[y0:y1, x0:x1] |= inside & (grey >= EMITTER_MIN_GREY)
-        return light
+            # the emitter mask as uint8 0 / 1 (a bool view at the end): in-place OpenCV
+            # ops on the block instead of numpy bool temporaries (issue 16)
+            if light is not None:  # a nearer patch hides the emitters behind it
+                lroi = light[y0:y1, x0:x1]
+                cv2.subtract(lroi, inside8, dst=lroi)  # 1 - 255 saturates to 0
+            if ps.saturates:
+                if light is None:
+                    light = np.zeros((h, w), np.uint8)
+                lroi = light[y0:y1, x0:x1]
+                # grey >= EMITTER_MIN_GREY (uint8: > EMITTER_MIN_GREY - 1) -> 1
+                emit = cv2.threshold(grey, EMITTER_MIN_GREY - 1, 1, cv2.THRESH_BINARY)[1]
+                cv2.bitwise_and(emit, inside8, dst=emit)
+                cv2.bitwise_or(lroi, emit, dst=lroi)
+        return None if light is None else light.view(np.bool_)
 
     def _render_frame(
         self, x_m: float, y_m: float, theta_rad: float, R_tilt: np.ndarray | None,

@@ -104,9 +104,33 @@ def upsample_block(
     around the pixel rectangle is enlarged g times with cv2.resize(INTER_LINEAR) and
     cropped (module docstring for the alignment).
     """
-    i0, i1 = node_index(x0, g), node_index(x1 - 1, g) + 1
-    j0, j1 = node_index(y0, g), node_index(y1 - 1, g) + 1
+    i0, i1, j0, j1 = _node_block(g, x0, x1, y0, y1)
     block = np.ascontiguousarray(coarse[j0 : j1 + 1, i0 : i1 + 1], dtype=np.float32)
+    return _enlarge(block, g, i0, j0, x0, x1, y0, y1)
+
+
+def upsample_channels(
+    channels: tuple[np.ndarray, ...], g: int, x0: int, x1: int, y0: int, y1: int
+) -> np.ndarray:  # fmt: skip
+    """:func:`upsample_block` of the map whose channels are ``channels`` ((nv, nu) each),
+    bit for bit, without stacking the whole grid first (only the block is copied)."""
+    i0, i1, j0, j1 = _node_block(g, x0, x1, y0, y1)
+    block = np.empty((j1 + 1 - j0, i1 + 1 - i0, len(channels)), np.float32)
+    for k, ch in enumerate(channels):
+        block[..., k] = ch[j0 : j1 + 1, i0 : i1 + 1]  # the float32 cast of upsample_block
+    return _enlarge(block, g, i0, j0, x0, x1, y0, y1)
+
+
+def _node_block(g: int, x0: int, x1: int, y0: int, y1: int) -> tuple[int, int, int, int]:
+    """(i0, i1, j0, j1): the nodes around pixels [x0, x1) x [y0, y1) (without the extra
+    node on each side that the enlargement adds)."""
+    return (node_index(x0, g), node_index(x1 - 1, g) + 1,
+            node_index(y0, g), node_index(y1 - 1, g) + 1)  # fmt: skip
+
+
+def _enlarge(
+    block: np.ndarray, g: int, i0: int, j0: int, x0: int, x1: int, y0: int, y1: int
+) -> np.ndarray:  # fmt: skip
     nb_v, nb_u = block.shape[:2]
     dense = cv2.resize(block, (nb_u * g, nb_v * g), interpolation=cv2.INTER_LINEAR)
     ox, oy = x0 - g * (i0 - 1), y0 - g * (j0 - 1)

@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 
 from graphnav.sim.camera import WINDOW_SLACK_TEXELS, CeilingCamera
-from graphnav.sim.params import CameraParams, WorldParams
+from graphnav.sim.params import CameraParams, ReliefPatch, WorldParams
+from graphnav.sim.render_maps import grid_nodes, upsample_block, upsample_channels
 
 WORLD = WorldParams(texture_size_m=4.0)  # a small tile: crops wrap around it
 
@@ -33,3 +34,67 @@ def test_cached_texture_window_gives_the_crop_of_the_tile() -> None:
         np.testing.assert_array_equal(got, want)
     assert built[0] == built[1] == built[2]  # reused while the crops stay inside
     assert built[3] != built[2] and len(set(built)) >= 5  # rebuilt when they leave it
+
+
+def test_upsample_channels_equals_upsample_block() -> None:
+    rng = np.random.default_rng(3)
+    for g in (8, 6):
+        shape = (len(grid_nodes(480, g)), len(grid_nodes(640, g)))
+        a, b = rng.uniform(-500.0, 900.0, size=(2, *shape))  # float64, like the node maps
+        coarse = np.stack([a, b], axis=-1)
+        for x0, x1, y0, y1 in [(0, 640, 0, 480), (13, 77, 5, 300), (600, 640, 470, 480)]:
+            np.testing.assert_array_equal(
+                upsample_channels((a, b), g, x0, x1, y0, y1),
+                upsample_block(coarse, g, x0, x1, y0, y1),
+            )
+
+
+def _patch_field(n: int) -> tuple[ReliefPatch, ...]:
+    """Patches of every kind around the origin, some just outside a 2.8 m x 2.1 m view."""
+    rng = np.random.default_rng(5)
+    out = []
+    for i in range(n):
+        x, y = rng.uniform(-2.6, 2.6, size=2)
+        half = rng.uniform(0.05, 0.4)
+        dz = rng.uniform(0.03, 0.09) if i % 2 else -rng.uniform(0.01, 0.05)
+        out.append(ReliefPatch(x - half, y - half / 2, x + half, y + half / 2, dz,
+                               ("light", "vent", "texture", "fixture")[i % 4]))  # fmt: skip
+    return tuple(out)
+
+
+def test_heading_frame_culling_of_relief_patches_changes_no_pixel() -> None:
+    # rolling shutter + exposure, turning drives, barrel distortion: the culled render
+    # equals the render with the heading-frame test disabled (every candidate of the
+    # world-frame test painted), and the test does cull some patches
+    params = CameraParams(
+        pixel_noise_std=0.0, blur_sigma_px=0.0, readout_time_s=0.03, exposure_time_s=0.01,
+        distortion_k1=-0.34, distortion_k2=0.11,
+    )  # fmt: skip
+    world = WorldParams(texture_size_m=8.0, relief_patches=_patch_field(80))
+    cam = CeilingCamera(world, params)
+    ref = CeilingCamera(world, params, texture=cam.ceiling.texture)
+    counts = {"in": 0, "kept": 0}
+    heading_test = cam._heading_frame_visible
+
+    def counting(cand, *args):
+        kept = heading_test(cand, *args)
+        counts["in"] += len(cand)
+        counts["kept"] += len(kept)
+        return kept
+
+    cam._heading_frame_visible = counting
+    ref._heading_frame_visible = lambda cand, *args: cand
+    for k, (v, w) in enumerate([(0.15, 0.3), (0.5, -1.0), (0.0, 2.0)]):
+
+        def pose_at(t, v=v, w=w, k=k):
+            t = np.asarray(t, dtype=float)
+            th = 0.7 * k + w * t
+            return 0.3 * k + v * t * np.cos(th), -0.2 * k + v * t * np.sin(th), th
+
+        for t_s in (0.5, 0.9, 1.3):
+            x, y, th = (float(q[0]) for q in pose_at(np.array([t_s])))
+            np.testing.assert_array_equal(
+                cam.render(x, y, th, t_s=t_s, pose_at=pose_at),
+                ref.render(x, y, th, t_s=t_s, pose_at=pose_at),
+            )
+    assert counts["kept"] < counts["in"]
