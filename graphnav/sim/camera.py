@@ -435,11 +435,12 @@ class CeilingCamera:
         """Texels [b0, b0 + h) x [a0, a0 + w) of the sampled (pre-filtered) tile, as a view
         into a contiguous window cached from frame to frame (issue 16).
 
-        The same texels as :meth:`_crop`, but with a short row stride: cv2.remap / warpAffine
-        of a crop of the full padded tile (rows ~7 KB apart) spend ~0.5 ms per 640x480
-        image more in cache and TLB misses than from a contiguous copy (measured, 1 cv2
-        thread). The window is the request grown by ``WINDOW_SLACK_TEXELS`` on each side
-        and is rebuilt (one copy, ~0.3 ms) when a request leaves it: every few dozen
+        The same texels as :meth:`_crop`, but with a short row stride: cv2.remap of a crop
+        of the full padded tile (rows ~7 KB apart) spends ~0.5 ms per 640x480 image more
+        in cache and TLB misses than from a contiguous copy (measured, 1 cv2 thread). The
+        window is a square around the request's centre of side its diagonal (so that the
+        footprint turning on the spot stays inside) plus ``WINDOW_SLACK_TEXELS`` on each
+        side, and is rebuilt (one copy, ~0.3 ms) when a request leaves it: every few dozen
         frames at the lab's speeds.
         """
         win = self._window
@@ -448,12 +449,13 @@ class CeilingCamera:
             i, j = a0 - wa, b0 - wb
             if i >= 0 and j >= 0 and i + w <= arr.shape[1] and j + h <= arr.shape[0]:
                 return arr[j : j + h, i : i + w]
-        k = WINDOW_SLACK_TEXELS
+        side = int(math.ceil(math.hypot(w, h))) + 2 * WINDOW_SLACK_TEXELS
+        wa, wb = a0 - (side - w) // 2, b0 - (side - h) // 2
         arr = np.ascontiguousarray(
-            self._crop(a0 - k, b0 - k, w + 2 * k, h + 2 * k, self._sample_tex, self._sample_padded)
+            self._crop(wa, wb, side, side, self._sample_tex, self._sample_padded)
         )
-        self._window = (a0 - k, b0 - k, arr)
-        return arr[k : k + h, k : k + w]
+        self._window = (wa, wb, arr)
+        return arr[b0 - wb : b0 - wb + h, a0 - wa : a0 - wa + w]
 
     # ---------------------------------------------------------------- plain path
     def _render_homography(

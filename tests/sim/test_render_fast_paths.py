@@ -20,20 +20,26 @@ def test_cached_texture_window_gives_the_crop_of_the_tile() -> None:
     cam = CeilingCamera(WORLD, CameraParams(pixel_noise_std=0.0))
     n = cam.ceiling.texture.shape[0]
     k = WINDOW_SLACK_TEXELS
-    # a drift inside one window, a jump that rebuilds it, crops across the tile's edge
-    # (negative and beyond-the-tile origins: the periodic tile), sizes up to the tile
+    # drifts inside one window, a turn (the crop's box changes shape), jumps that rebuild
+    # it, crops across the tile's edge (negative and beyond-the-tile origins: the
+    # periodic tile), sizes up to the tile
     requests = [(100, 80, 700, 500), (110, 85, 700, 500), (100 + k, 80 + k, 690, 490),
-                (100 + 2 * k, 80, 700, 500), (-300, -250, 800, 600), (n - 50, n - 20, 400, 300),
-                (3 * n + 7, -2 * n + 3, n, n - 1), (-300, -250, 800, 600)]  # fmt: skip
-    built = []
+                (40, 20, 820, 760), (100 + 4 * k, 80, 700, 500), (-300, -250, 800, 600),
+                (n - 50, n - 20, 400, 300), (3 * n + 7, -2 * n + 3, n, n - 1),
+                (-300, -250, 800, 600)]  # fmt: skip
+    reused = rebuilt = 0
     for a0, b0, w, h in requests:
+        before = cam._window
         got = cam._sample_crop(a0, b0, w, h)
-        built.append(cam._window[:2])
         want = cam._crop(a0, b0, w, h, cam._sample_tex, cam._sample_padded)
         assert got.shape == (h, w)
         np.testing.assert_array_equal(got, want)
-    assert built[0] == built[1] == built[2]  # reused while the crops stay inside
-    assert built[3] != built[2] and len(set(built)) >= 5  # rebuilt when they leave it
+        assert got.base is cam._window[2] or got.base is cam._window[2].base
+        if before is not None and cam._window is before:
+            reused += 1
+        else:
+            rebuilt += 1
+    assert reused >= 3 and rebuilt >= 4  # reused while the crops stay inside, else rebuilt
 
 
 def test_upsample_channels_equals_upsample_block() -> None:
