@@ -581,11 +581,9 @@ class CeilingCamera:
 
     def _heading_frame_visible(
         self, cand: np.ndarray, lam: np.ndarray, rays_M: np.ndarray, th: np.ndarray,
-        cx: np.ndarray, cy: np.ndarray, margin_m: float,
-    ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-        """The patches of ``cand`` that pass the heading-frame test of :meth:`_paint_relief`
-        and, per kept patch, the node window (P, 4) j_lo, j_hi, i_lo, i_hi (inclusive)
-        outside which no node lies within ``margin_m`` x depth of its rectangle."""
+        cx: np.ndarray, cy: np.ndarray,
+    ) -> np.ndarray:  # fmt: skip
+        """The patches of ``cand`` that pass the heading-frame test of :meth:`_paint_relief`."""
         qx, qy = lam * rays_M[..., 0], lam * rays_M[..., 1]
         jm = len(th) // 2
         th_m, cx_m, cy_m = float(th[jm, 0]), float(cx[jm, 0]), float(cy[jm, 0])
@@ -598,27 +596,9 @@ class CeilingCamera:
         d_cand = self._surface_params[cand, 0, None]
         hx, hy = (cm * ex + sm * ey) / d_cand, (cm * ey - sm * ex) / d_cand
         pad = d_th * q_max + dc_m / d_cand[:, 0] + 1e-4  # + float32 map rounding
-        hx_lo, hx_hi = hx.min(axis=1) - pad, hx.max(axis=1) + pad
-        hy_lo, hy_hi = hy.min(axis=1) - pad, hy.max(axis=1) + pad
-        keep = (hx_hi >= qx.min()) & (hx_lo <= qx.max()) & (hy_hi >= qy.min()) & (hy_lo <= qy.max())
-        # node windows: the rectangle grown by margin_m (its rotated bounding box by
-        # sqrt(2) margin_m) at unit depth; a node whose q is outside the grown box is not
-        # within the margin. Per node row the range of q_x, per node column that of q_y
-        # (the heading axis runs along the image rows, the lateral one along the columns;
-        # any other mount only widens the windows).
-        grow = math.sqrt(2.0) * margin_m
-        hx_lo, hx_hi, hy_lo, hy_hi = hx_lo - grow, hx_hi + grow, hy_lo - grow, hy_hi + grow
-        kept = np.flatnonzero(keep)
-        win = np.empty((len(kept), 4), np.int64)
-        for lo, hi, q, axis, col in ((hx_lo, hx_hi, qx, 1, 0), (hy_lo, hy_hi, qy, 0, 2)):
-            ok = (q.max(axis=axis)[None] >= lo[kept, None]) & (
-                q.min(axis=axis)[None] <= hi[kept, None]
-            )
-            n = ok.shape[1]
-            any_ok = ok.any(axis=1)
-            win[:, col] = np.where(any_ok, np.argmax(ok, axis=1), 0)
-            win[:, col + 1] = np.where(any_ok, n - 1 - np.argmax(ok[:, ::-1], axis=1), -1)
-        return cand[keep], win
+        keep = (hx.max(axis=1) >= qx.min() - pad) & (hx.min(axis=1) <= qx.max() + pad)
+        keep &= (hy.max(axis=1) >= qy.min() - pad) & (hy.min(axis=1) <= qy.max() + pad)
+        return cand[keep]
 
     def _paint_relief(
         self, img: np.ndarray, rays_M: np.ndarray, th: np.ndarray, cx: np.ndarray,
@@ -654,32 +634,28 @@ class CeilingCamera:
         cand = np.flatnonzero(vis)
         if len(cand) == 0:
             return light
+        cand = self._heading_frame_visible(cand, lam, rays_M, th, cx, cy)
+        if len(cand) == 0:
+            return light
+        # all candidate patches at once: texel coordinates (P, nv, nu) of every node
+        prm = self._surface_params[cand]  # depth, origin x, origin y, lo/hi a, lo/hi b
+        d = prm[:, 0, None, None]
+        ta = (cx[None] + d * ox[None] - prm[:, 1, None, None]) * (1.0 / s)
+        tb = (cy[None] + d * oy[None] - prm[:, 2, None, None]) * (1.0 / s)
         # > g / sqrt(2) px in texels, also at the corners of the lab_realistic lens, whose
-        # pixels cover up to 1.85x more ceiling radially (1 / (1 + 3 k1 r^2 + 5 k2 r^4)):
-        # m = 1.5 g d / (f s) texels, 1.5 g / f at unit depth
-        cand, win = self._heading_frame_visible(cand, lam, rays_M, th, cx, cy, 1.5 * g / f_px)
-        nv, nu = lam.shape
-        inv_s = 1.0 / s
+        # pixels cover up to 1.85x more ceiling radially (1 / (1 + 3 k1 r^2 + 5 k2 r^4))
+        m = 1.5 * g * d / (f_px * s)
+        lo_a, hi_a = prm[:, 3, None, None] - m, prm[:, 4, None, None] + m
+        lo_b, hi_b = prm[:, 5, None, None] - m, prm[:, 6, None, None] + m
+        near = (ta >= lo_a) & (ta <= hi_a) & (tb >= lo_b) & (tb <= hi_b)
+        cols_any = near.any(axis=1)
+        rows_any = near.any(axis=2)
         for n_c, k in enumerate(cand.tolist()):
             ps, tex = self._surfaces[k], self._surface_tex[k]
-            # texel coordinates of the nodes of the patch's window, grown by the two nodes
-            # an upsampled block reaches beyond the nodes near the patch (ext <= g below)
-            j_lo, j_hi, i_lo, i_hi = win[n_c].tolist()
-            if j_hi < j_lo or i_hi < i_lo:
-                continue
-            j_lo, i_lo = max(0, j_lo - 2), max(0, i_lo - 2)
-            j_hi, i_hi = min(nv - 1, j_hi + 2), min(nu - 1, i_hi + 2)
-            d, o_x, o_y, a_lo, a_hi, b_lo, b_hi = self._surface_params[k].tolist()
-            rs, cs = slice(j_lo, j_hi + 1), slice(i_lo, i_hi + 1)
-            ta = (cx[rs] + d * ox[rs, cs] - o_x) * inv_s
-            tb = (cy[rs] + d * oy[rs, cs] - o_y) * inv_s
-            m = 1.5 * g * d / (f_px * s)
-            near = (ta >= a_lo - m) & (ta <= a_hi + m) & (tb >= b_lo - m) & (tb <= b_hi + m)
-            cols = np.flatnonzero(near.any(axis=0))
+            cols = np.flatnonzero(cols_any[n_c])
             if len(cols) == 0:
                 continue
-            cols += i_lo
-            rows = np.flatnonzero(near.any(axis=1)) + j_lo
+            rows = np.flatnonzero(rows_any[n_c])
             # every pixel is within g / sqrt(2) of a node: nodes within m of the patch and
             # pixels within g / 2 + 1 of those nodes hold all of it
             ext = g // 2 + 1
@@ -689,7 +665,7 @@ class CeilingCamera:
             y1 = min(h, int(math.ceil(grid.v[rows[-1]])) + ext + 1)
             if x0 >= x1 or y0 >= y1:
                 continue
-            dense = upsample_channels((ta, tb), g, x0, x1, y0, y1, origin=(j_lo, i_lo))
+            dense = upsample_channels((ta[n_c], tb[n_c]), g, x0, x1, y0, y1)
             grey = cv2.remap(tex, dense, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
             # the pixel shows the patch where its (upsampled) ray meets the rectangle:
             # the geometric test on the map itself (exact to the map's float32 and

@@ -110,23 +110,14 @@ def upsample_block(
 
 
 def upsample_channels(
-    channels: tuple[np.ndarray, ...], g: int, x0: int, x1: int, y0: int, y1: int,
-    origin: tuple[int, int] = (0, 0),
+    channels: tuple[np.ndarray, ...], g: int, x0: int, x1: int, y0: int, y1: int
 ) -> np.ndarray:  # fmt: skip
-    """:func:`upsample_block` of the map whose channels are ``channels`` (2-D each), bit
-    for bit, without stacking the whole grid first (only the block is copied).
-
-    ``channels`` may hold a window of the grid whose node (0, 0) is grid node ``origin``
-    (row j, column i); it must contain the block's nodes (ValueError otherwise).
-    """
+    """:func:`upsample_block` of the map whose channels are ``channels`` ((nv, nu) each),
+    bit for bit, without stacking the whole grid first (only the block is copied)."""
     i0, i1, j0, j1 = _node_block(g, x0, x1, y0, y1)
-    oj, oi = origin
-    rows, cols = channels[0].shape
-    if j0 < oj or i0 < oi or j1 >= oj + rows or i1 >= oi + cols:
-        raise ValueError(f"upsample_channels: nodes {j0}..{j1} x {i0}..{i1} outside the window")
     block = np.empty((j1 + 1 - j0, i1 + 1 - i0, len(channels)), np.float32)
-    for k, ch in enumerate(channels):  # the float32 cast of upsample_block
-        block[..., k] = ch[j0 - oj : j1 + 1 - oj, i0 - oi : i1 + 1 - oi]
+    for k, ch in enumerate(channels):
+        block[..., k] = ch[j0 : j1 + 1, i0 : i1 + 1]  # the float32 cast of upsample_block
     return _enlarge(block, g, i0, j0, x0, x1, y0, y1)
 
 

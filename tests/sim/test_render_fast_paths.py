@@ -70,9 +70,8 @@ def _patch_field(n: int) -> tuple[ReliefPatch, ...]:
 
 def test_heading_frame_culling_of_relief_patches_changes_no_pixel() -> None:
     # rolling shutter + exposure, turning drives, barrel distortion: the culled render
-    # (and its per-patch node windows) equals the render with the heading-frame test
-    # disabled (every candidate of the world-frame test, on the whole node grid), and
-    # the test does cull some patches
+    # equals the render with the heading-frame test disabled (every candidate of the
+    # world-frame test painted), and the test does cull some patches
     params = CameraParams(
         pixel_noise_std=0.0, blur_sigma_px=0.0, readout_time_s=0.03, exposure_time_s=0.01,
         distortion_k1=-0.34, distortion_k2=0.11,
@@ -84,18 +83,13 @@ def test_heading_frame_culling_of_relief_patches_changes_no_pixel() -> None:
     heading_test = cam._heading_frame_visible
 
     def counting(cand, *args):
-        kept, windows = heading_test(cand, *args)
+        kept = heading_test(cand, *args)
         counts["in"] += len(cand)
         counts["kept"] += len(kept)
-        return kept, windows
+        return kept
 
     cam._heading_frame_visible = counting
-
-    def everything(cand, lam, *args):  # every candidate, windows of the whole grid
-        nv, nu = lam.shape
-        return cand, np.tile([0, nv - 1, 0, nu - 1], (len(cand), 1))
-
-    ref._heading_frame_visible = everything
+    ref._heading_frame_visible = lambda cand, *args: cand
     for k, (v, w) in enumerate([(0.15, 0.3), (0.5, -1.0), (0.0, 2.0)]):
 
         def pose_at(t, v=v, w=w, k=k):
