@@ -83,6 +83,8 @@ def configurations(
          real_cam),
         ("ALL sources, motion_blur=warp", rep(real_world, texture_size_m=world.texture_size_m),
          rep(real_cam, motion_blur="warp")),
+        ("ALL sources, motion_blur=mid", rep(real_world, texture_size_m=world.texture_size_m),
+         rep(real_cam, motion_blur="mid")),
     ]  # fmt: skip
 
 

@@ -1,13 +1,13 @@
-"""PSNR of the motion-blur "warp" approximation against the exact sub-exposure renders.
+"""PSNR of the motion-blur approximations against the exact sub-exposure renders.
 
 Renders frames of the realistic lab (experiments/configs/lab_realistic.toml: every
-source on; ``motion_blur`` "exact" vs "warp", graphnav.sim.camera) along arcs of the
-given speeds (m/s) and turn rates (rad/s), noise-free (``render`` without rng: optics
-blur and photometry on; ``render_clean``: neither), and prints the PSNR per motion
-(min / median over the frames), and the median CPU time per ``render`` of each mode,
-interleaved frame by frame (time.process_time, one OpenCV thread). Usage:
+source on; ``motion_blur`` "exact" vs ``--mode``, "warp" or "mid", graphnav.sim.camera)
+along arcs of the given speeds (m/s) and turn rates (rad/s), noise-free (``render``
+without rng: optics blur and photometry on; ``render_clean``: neither), and prints the
+PSNR per motion (min / median over the frames), and the median CPU time per ``render``
+of each mode, interleaved frame by frame (time.process_time, one OpenCV thread). Usage:
 
-    .venv/bin/python experiments/motion_blur_psnr.py [--frames 30]
+    .venv/bin/python experiments/motion_blur_psnr.py [--frames 30] [--mode warp|mid]
 """
 
 from __future__ import annotations
@@ -53,17 +53,21 @@ def arc(v_mps: float, w_radps: float):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=30)
+    ap.add_argument("--mode", choices=("warp", "mid"), default="warp")
     args = ap.parse_args()
     cv2.setNumThreads(1)
     real = config.load(REALISTIC)
     cam_p = real.sensors.camera
     exact = CeilingCamera(real.world, cam_p, str(REALISTIC.parent))
     warp = CeilingCamera(
-        real.world, dataclasses.replace(cam_p, motion_blur="warp"), str(REALISTIC.parent),
+        real.world, dataclasses.replace(cam_p, motion_blur=args.mode), str(REALISTIC.parent),
         texture=exact.ceiling.texture,
     )  # fmt: skip
     head = ("v m/s", 6), ("w rad/s", 8), ("render min", 11), ("median", 7), ("clean min", 10)
-    print(" ".join(f"{h:>{n}}" for h, n in head), f"{'median':>7} {'exact ms':>9} {'warp ms':>8}")
+    print(
+        " ".join(f"{h:>{n}}" for h, n in head),
+        f"{'median':>7} {'exact ms':>9} {args.mode + ' ms':>8}",
+    )
     for v, w in MOTIONS:
         pose_at = arc(v, w)
         full, clean = [], []

@@ -69,6 +69,15 @@ blur and photometry, noise-free): 49.3 dB min at 0.15 m/s + 0.15 rad/s, 45.5 dB 
 21.2 -> 18.8 ms at 0.5 m/s (same script, interleaved, load ~13 on 2 cores). "exact"
 stays the default: the error reaches the pixel-noise level at the faster drives, and
 the default must keep the realistic runs' images (and results) as they were.
+``motion_blur`` = "mid" (opt-in, issue 16): one image at the middle of the exposure,
+no blur (one remap per frame, no blur-length estimate). Against "exact"
+(experiments/motion_blur_psnr.py --mode mid, 20 frames per motion, noise-free, after
+optics blur and photometry): 57.9 dB min at 0.15 m/s + 0.15 rad/s, 50.1 dB turning
+0.5 rad/s on the spot, 51.1 dB at 0.3 m/s + 0.3 rad/s, 46.5 dB at 0.5 m/s (all above
+the 44.6 dB of the pixel noise alone); 36.5-48.8 dB without optics blur (render_clean);
+render CPU 14.9 -> 12.5 ms at 0.15 m/s, 18.7 -> 13.3 ms at 0.5 m/s (same script,
+interleaved, load ~9.6 on 2 cores). What it drops is the blur itself: L / sqrt(12) =
+0.1-0.3 px std along the motion at the lab's speed, against the 0.6 px optical blur.
 Both need PAST poses only:
 :meth:`CeilingCamera.render` takes ``pose_at`` (times -> poses, World's pose history).
 
@@ -714,7 +723,8 @@ class CeilingCamera:
         # the row poses a frame needs, looked up in two batches (issue 16: one pose-history
         # call instead of one per instant; element for element the same values): the
         # blur-length ends and the relief's mid-exposure, then the sub-exposures
-        blur_len = e > 0.0 and pose_at is not None
+        # "mid" (opt-in): one sub-exposure, at the middle of the exposure (no blur)
+        blur_len = e > 0.0 and pose_at is not None and p.motion_blur != "mid"
         first_batch = [t_rows, t_rows - e] if blur_len else []
         if self._surfaces:
             first_batch.append(t_rows - 0.5 * e * (pose_at is not None))

@@ -255,7 +255,9 @@ class CameraParams:
     # each later one (map path only). PSNR of "warp" against "exact", realistic lab,
     # noise-free, experiments/motion_blur_psnr.py: 49.3 dB min at 0.15 m/s, 43.7 dB at
     # 0.5 m/s (1.5-grey pixel noise alone: 44.6 dB); ~12-14 % less render CPU time.
-    motion_blur: Literal["exact", "warp"] = "exact"
+    # "mid" renders one image at the middle of the exposure (no motion blur): PSNR and
+    # CPU time in graphnav.sim.camera's docstring (experiments/motion_blur_psnr.py --mode).
+    motion_blur: Literal["exact", "warp", "mid"] = "exact"
     # Photometry (graphnav.sim.photometry), all off by default: vignetting as a
     # fraction of the cos^4 law; lamp flicker frequency [Hz] (2 x mains) and depth
     # (percent flicker / 100); auto-exposure target mean grey (0 = fixed gain), its

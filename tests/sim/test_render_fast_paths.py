@@ -104,3 +104,30 @@ def test_heading_frame_culling_of_relief_patches_changes_no_pixel() -> None:
                 ref.render(x, y, th, t_s=t_s, pose_at=pose_at),
             )
     assert counts["kept"] < counts["in"]
+
+
+def test_motion_blur_mid_is_the_unblurred_render_at_mid_exposure() -> None:
+    # motion_blur = "mid": the frame of a zero-exposure camera whose pose history is
+    # shifted by half an exposure, bit for bit (rolling shutter, lens and relief on)
+    e = 0.01
+    base = dict(pixel_noise_std=0.0, blur_sigma_px=0.0, readout_time_s=0.03,
+                distortion_k1=-0.34, distortion_k2=0.11)  # fmt: skip
+    world = WorldParams(texture_size_m=8.0, relief_patches=_patch_field(40))
+    mid = CeilingCamera(world, CameraParams(**base, exposure_time_s=e, motion_blur="mid"))
+    sharp = CeilingCamera(world, CameraParams(**base), texture=mid.ceiling.texture)
+    exact = CeilingCamera(world, CameraParams(**base, exposure_time_s=e),
+                          texture=mid.ceiling.texture)  # fmt: skip
+
+    def pose_at(t):
+        t = np.asarray(t, dtype=float)
+        return 0.5 * t, 0.1 * t, 0.8 * t
+
+    def shifted(t):
+        return pose_at(np.asarray(t, dtype=float) - e / 2)
+
+    t_s = 0.7
+    x, y, th = (float(q[0]) for q in pose_at(np.array([t_s])))
+    img = mid.render_clean(x, y, th, t_s=t_s, pose_at=pose_at)
+    np.testing.assert_array_equal(img, sharp.render_clean(x, y, th, t_s=t_s, pose_at=shifted))
+    # and it is not the blurred one (0.5 m/s: ~2.3 px of motion over the exposure)
+    assert not np.array_equal(img, exact.render_clean(x, y, th, t_s=t_s, pose_at=pose_at))
