@@ -481,7 +481,7 @@ class CeilingCamera:
         b0 = int(math.floor(ab[1].min())) - 2
         w = int(math.ceil(ab[0].max())) + 3 - a0
         h = int(math.ceil(ab[1].max())) + 3 - b0
-        crop = self._crop(a0, b0, w, h, self._sample_tex, self._sample_padded)
+        crop = self._sample_crop(a0, b0, w, h)
         G_crop = G @ np.array([[1.0, 0.0, a0], [0.0, 1.0, b0], [0.0, 0.0, 1.0]])
         if abs(G_crop[2, 0]) < 1e-12 and abs(G_crop[2, 1]) < 1e-12:
             img = cv2.warpAffine(
