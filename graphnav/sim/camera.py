@@ -43,7 +43,15 @@ Rendering, map path (any of distortion, rolling shutter, exposure, relief): ever
 pixel's ray is intersected with the plane of the base ceiling and of each relief
 patch, on a coarse grid of ``map_grid_px`` and upsampled (graphnav.sim.render_maps),
 and the texture is sampled with one cv2.remap per plane; relief patches are
-composited far to near (graphnav.sim.relief).
+composited far to near (graphnav.sim.relief). Speed-ups of issue 16, each bit-identical
+(experiments/render_identity.py compares two revisions' frames of realistic drives;
+tests/sim/test_render_fast_paths.py each fast path against its reference): the base
+plane (and the plain path's warp) reads its texels from a contiguous window of the
+tile cached from frame to frame (:meth:`CeilingCamera._sample_crop`); relief patches
+are culled by a second conservative visibility test in the camera's heading frame,
+their node maps are upsampled block by block without stacking the whole grid, and the
+emitter mask is built with in-place uint8 OpenCV operations; the row poses of a frame
+are looked up in two batches.
 
 Timing (HELPERS "Shared interfaces"): the frame time t_s is the END of the readout of
 the last row; row r of H is read at t_r = t_s - readout_time_s (H - 1 - r) / H and
@@ -446,7 +454,8 @@ class CeilingCamera:
 
         The same texels as :meth:`_crop`, but with a short row stride: cv2.remap of a crop
         of the full padded tile (rows ~7 KB apart) spends ~0.5 ms per 640x480 image more
-        in cache and TLB misses than from a contiguous copy (measured, 1 cv2 thread). The
+        in cache and TLB misses than from a contiguous copy (measured, 1 cv2 thread;
+        warpAffine of the plain path gains less, ~0.2 ms). The
         window is a square around the request's centre of side its diagonal (so that the
         footprint turning on the spot stays inside) plus ``WINDOW_SLACK_TEXELS`` on each
         side, and is rebuilt (one copy, ~0.3 ms) when a request leaves it: every few dozen
