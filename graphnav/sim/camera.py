@@ -43,7 +43,15 @@ Rendering, map path (any of distortion, rolling shutter, exposure, relief): ever
 pixel's ray is intersected with the plane of the base ceiling and of each relief
 patch, on a coarse grid of ``map_grid_px`` and upsampled (graphnav.sim.render_maps),
 and the texture is sampled with one cv2.remap per plane; relief patches are
-composited far to near (graphnav.sim.relief).
+composited far to near (graphnav.sim.relief). Speed-ups of issue 16, each bit-identical
+(experiments/render_identity.py compares two revisions' frames of realistic drives;
+tests/sim/test_render_fast_paths.py each fast path against its reference): the base
+plane (and the plain path's warp) reads its texels from a contiguous window of the
+tile cached from frame to frame (:meth:`CeilingCamera._sample_crop`); relief patches
+are culled by a second conservative visibility test in the camera's heading frame,
+their node maps are upsampled block by block without stacking the whole grid, and the
+emitter mask is built with in-place uint8 OpenCV operations; the row poses of a frame
+are looked up in two batches.
 
 Timing (HELPERS "Shared interfaces"): the frame time t_s is the END of the readout of
 the last row; row r of H is read at t_r = t_s - readout_time_s (H - 1 - r) / H and
@@ -69,6 +77,15 @@ blur and photometry, noise-free): 49.3 dB min at 0.15 m/s + 0.15 rad/s, 45.5 dB 
 21.2 -> 18.8 ms at 0.5 m/s (same script, interleaved, load ~13 on 2 cores). "exact"
 stays the default: the error reaches the pixel-noise level at the faster drives, and
 the default must keep the realistic runs' images (and results) as they were.
+``motion_blur`` = "mid" (opt-in, issue 16): one image at the middle of the exposure,
+no blur (one remap per frame, no blur-length estimate). Against "exact"
+(experiments/motion_blur_psnr.py --mode mid, 20 frames per motion, noise-free, after
+optics blur and photometry): 57.9 dB min at 0.15 m/s + 0.15 rad/s, 50.1 dB turning
+0.5 rad/s on the spot, 51.1 dB at 0.3 m/s + 0.3 rad/s, 46.5 dB at 0.5 m/s (all above
+the 44.6 dB of the pixel noise alone); 36.5-48.8 dB without optics blur (render_clean);
+render CPU 14.9 -> 12.5 ms at 0.15 m/s, 18.7 -> 13.3 ms at 0.5 m/s (same script,
+interleaved, load ~9.6 on 2 cores). What it drops is the blur itself: L / sqrt(12) =
+0.1-0.3 px std along the motion at the lab's speed, against the 0.6 px optical blur.
 Both need PAST poses only:
 :meth:`CeilingCamera.render` takes ``pose_at`` (times -> poses, World's pose history).
 
@@ -103,7 +120,7 @@ from graphnav.sim.lens import dist_coeffs, distort_normalized, is_distorted, und
 from graphnav.sim.params import CameraParams, WorldParams
 from graphnav.sim.photometry import AutoExposure, apply_gain, flicker_gain, vignetting_gain
 from graphnav.sim.relief import EMITTER_MIN_GREY, PatchSurface, build_surfaces, random_patches
-from graphnav.sim.render_maps import make_grid, plane_points, upsample_block
+from graphnav.sim.render_maps import make_grid, plane_points, upsample_block, upsample_channels
 from graphnav.sim.streams import stream_rng
 from graphnav.sim.texture_cache import cached_array
 from graphnav.sim.tilt import camera_tilt_rotation
@@ -113,6 +130,9 @@ PoseAt = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 MAX_SUB_EXPOSURES = 16
 MISSING_BLUR_STD_PX = 0.3  # blur std the midpoint rule may miss, L / (n sqrt 12)
 MIN_BLUR_PX = 0.05  # below this image motion over the exposure, one sample
+# margin of the cached texture window around a crop (CeilingCamera._sample_crop): 32
+# texels = 13 cm at 4 mm texels, ~25 frames of travel at 0.15 m/s
+WINDOW_SLACK_TEXELS = 32
 
 
 def camera_matrix(cam: CameraParams) -> np.ndarray:
@@ -304,6 +324,10 @@ class CeilingCamera:
         self._surface_params = np.array(
             [[ps.depth_m, ps.origin_x_m, ps.origin_y_m, *ps.bounds_texels] for ps in self._surfaces]
         ).reshape(-1, 7)
+        self._surface_corners = np.array(
+            [[[x, y] for x in (ps.x_min_m, ps.x_max_m) for y in (ps.y_min_m, ps.y_max_m)]
+             for ps in self._surfaces]
+        ).reshape(-1, 4, 2)  # fmt: skip
         self._surface_rects = np.array(
             [[ps.x_min_m, ps.x_max_m, ps.y_min_m, ps.y_max_m] for ps in self._surfaces]
         ).reshape(-1, 4)
@@ -341,6 +365,8 @@ class CeilingCamera:
             self._ae = AutoExposure(cam.ae_target_grey, cam.ae_step_db, cam.ae_gain_max)
         self.last_gain = 1.0
         self._gain_buf: np.ndarray | None = None
+        # (a0, b0, texels): the contiguous texture window of _sample_crop
+        self._window: tuple[int, int, np.ndarray] | None = None
 
     def _pad(self, tex: np.ndarray) -> np.ndarray:
         m = self._margin
@@ -422,6 +448,33 @@ class CeilingCamera:
             return tp[b0p : b0p + h, a0p : a0p + w]
         return tex[np.ix_(np.arange(b0, b0 + h) % rows, np.arange(a0, a0 + w) % cols)]
 
+    def _sample_crop(self, a0: int, b0: int, w: int, h: int) -> np.ndarray:
+        """Texels [b0, b0 + h) x [a0, a0 + w) of the sampled (pre-filtered) tile, as a view
+        into a contiguous window cached from frame to frame (issue 16).
+
+        The same texels as :meth:`_crop`, but with a short row stride: cv2.remap of a crop
+        of the full padded tile (rows ~7 KB apart) spends ~0.5 ms per 640x480 image more
+        in cache and TLB misses than from a contiguous copy (measured, 1 cv2 thread;
+        warpAffine of the plain path gains less, ~0.2 ms). The
+        window is a square around the request's centre of side its diagonal (so that the
+        footprint turning on the spot stays inside) plus ``WINDOW_SLACK_TEXELS`` on each
+        side, and is rebuilt (one copy, ~0.3 ms) when a request leaves it: every few dozen
+        frames at the lab's speeds.
+        """
+        win = self._window
+        if win is not None:
+            wa, wb, arr = win
+            i, j = a0 - wa, b0 - wb
+            if i >= 0 and j >= 0 and i + w <= arr.shape[1] and j + h <= arr.shape[0]:
+                return arr[j : j + h, i : i + w]
+        side = int(math.ceil(math.hypot(w, h))) + 2 * WINDOW_SLACK_TEXELS
+        wa, wb = a0 - (side - w) // 2, b0 - (side - h) // 2
+        arr = np.ascontiguousarray(
+            self._crop(wa, wb, side, side, self._sample_tex, self._sample_padded)
+        )
+        self._window = (wa, wb, arr)
+        return arr[b0 - wb : b0 - wb + h, a0 - wa : a0 - wa + w]
+
     # ---------------------------------------------------------------- plain path
     def _render_homography(
         self, x_m: float, y_m: float, theta_rad: float, R_tilt: np.ndarray | None
@@ -437,7 +490,7 @@ class CeilingCamera:
         b0 = int(math.floor(ab[1].min())) - 2
         w = int(math.ceil(ab[0].max())) + 3 - a0
         h = int(math.ceil(ab[1].max())) + 3 - b0
-        crop = self._crop(a0, b0, w, h, self._sample_tex, self._sample_padded)
+        crop = self._sample_crop(a0, b0, w, h)
         G_crop = G @ np.array([[1.0, 0.0, a0], [0.0, 1.0, b0], [0.0, 0.0, 1.0]])
         if abs(G_crop[2, 0]) < 1e-12 and abs(G_crop[2, 1]) < 1e-12:
             img = cv2.warpAffine(
@@ -470,6 +523,17 @@ class CeilingCamera:
         cy = y + s * lx + c * ly
         return th[:, None], cx[:, None], cy[:, None]
 
+    def _row_poses_batch(
+        self, pose_at: PoseAt | None, pose: tuple[float, float, float], times: list[np.ndarray]
+    ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """:meth:`_row_poses` of each row-time array of ``times`` (equal lengths), with one
+        look-up of the concatenated times."""
+        if not times:
+            return []
+        th, cx, cy = self._row_poses(pose_at, pose, np.concatenate(times))
+        n = len(times[0])
+        return [(th[i : i + n], cx[i : i + n], cy[i : i + n]) for i in range(0, len(th), n)]
+
     def _base_coarse(self, rays_M, th, cx, cy) -> np.ndarray:
         X, Y = plane_points(rays_M, th, cx, cy, self.ceiling.d_star_m)
         c_a, c_b = self.ceiling.centre_texel
@@ -492,7 +556,7 @@ class CeilingCamera:
         b0 = int(math.floor(ab[..., 1].min())) - 2
         cw = int(math.ceil(ab[..., 0].max())) + 3 - a0
         ch = int(math.ceil(ab[..., 1].max())) + 3 - b0
-        crop = self._crop(a0, b0, cw, ch, self._sample_tex, self._sample_padded)
+        crop = self._sample_crop(a0, b0, cw, ch)
         ab = ab - np.array([a0, b0], dtype=float)  # not in place: the caller keeps ab
         dense = upsample_block(ab, self._grid.g, 0, w, 0, h)
         return cv2.remap(crop, dense, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
@@ -533,6 +597,27 @@ class CeilingCamera:
         A = np.linalg.lstsq(X, Y, rcond=None)[0]  # (3, 2)
         return np.ascontiguousarray(A.T)
 
+    def _heading_frame_visible(
+        self, cand: np.ndarray, lam: np.ndarray, rays_M: np.ndarray, th: np.ndarray,
+        cx: np.ndarray, cy: np.ndarray,
+    ) -> np.ndarray:  # fmt: skip
+        """The patches of ``cand`` that pass the heading-frame test of :meth:`_paint_relief`."""
+        qx, qy = lam * rays_M[..., 0], lam * rays_M[..., 1]
+        jm = len(th) // 2
+        th_m, cx_m, cy_m = float(th[jm, 0]), float(cx[jm, 0]), float(cy[jm, 0])
+        q_max = float(np.sqrt(np.max(qx * qx + qy * qy)))
+        d_th = float(np.max(np.abs(th - th_m)))
+        dc_m = float(np.max(np.hypot(cx - cx_m, cy - cy_m)))
+        cm, sm = math.cos(th_m), math.sin(th_m)
+        ex = self._surface_corners[cand, :, 0] - cx_m  # (P, 4) corners rel. the mid centre
+        ey = self._surface_corners[cand, :, 1] - cy_m
+        d_cand = self._surface_params[cand, 0, None]
+        hx, hy = (cm * ex + sm * ey) / d_cand, (cm * ey - sm * ex) / d_cand
+        pad = d_th * q_max + dc_m / d_cand[:, 0] + 1e-4  # + float32 map rounding
+        keep = (hx.max(axis=1) >= qx.min() - pad) & (hx.min(axis=1) <= qx.max() + pad)
+        keep &= (hy.max(axis=1) >= qy.min() - pad) & (hy.min(axis=1) <= qy.max() + pad)
+        return cand[keep]
+
     def _paint_relief(
         self, img: np.ndarray, rays_M: np.ndarray, th: np.ndarray, cx: np.ndarray,
         cy: np.ndarray,
@@ -540,8 +625,13 @@ class CeilingCamera:
         """Composite the relief patches into ``img`` in place; the light-emitter mask or None.
 
         A plane at depth d is met at (X, Y) = c + d (o_x, o_y), o the ray offsets at unit
-        depth (shared by every plane); patches outside the footprint's bounding box at
-        their depth are skipped before any per-node work.
+        depth (shared by every plane). Patches that cannot be in view are skipped before
+        any per-node work, by two conservative tests: the footprint's bounding box at
+        their depth in the world frame, and in the camera's heading frame of the middle
+        row (the offsets q = R(-theta) o span a near-axis-aligned box there, grown by
+        |theta_row - theta_mid| |q| + |c_row - c_mid| / d for the other rows' poses; a
+        pixel's upsampled map lies in the hull of its nodes, so a patch outside both
+        boxes covers no pixel and skipping it changes no pixel, issue 16).
         """
         grid = self._grid
         w, h = self._size_ss
@@ -560,6 +650,9 @@ class CeilingCamera:
         vis = (rect[:, 1] >= cx_lo + dp * ox_lo) & (rect[:, 0] <= cx_hi + dp * ox_hi)
         vis &= (rect[:, 3] >= cy_lo + dp * oy_lo) & (rect[:, 2] <= cy_hi + dp * oy_hi)
         cand = np.flatnonzero(vis)
+        if len(cand) == 0:
+            return light
+        cand = self._heading_frame_visible(cand, lam, rays_M, th, cx, cy)
         if len(cand) == 0:
             return light
         # all candidate patches at once: texel coordinates (P, nv, nu) of every node
@@ -581,7 +674,6 @@ class CeilingCamera:
             if len(cols) == 0:
                 continue
             rows = np.flatnonzero(rows_any[n_c])
-            a, b = ta[n_c], tb[n_c]
             # every pixel is within g / sqrt(2) of a node: nodes within m of the patch and
             # pixels within g / 2 + 1 of those nodes hold all of it
             ext = g // 2 + 1
@@ -591,7 +683,7 @@ class CeilingCamera:
             y1 = min(h, int(math.ceil(grid.v[rows[-1]])) + ext + 1)
             if x0 >= x1 or y0 >= y1:
                 continue
-            dense = upsample_block(np.stack([a, b], axis=-1), g, x0, x1, y0, y1)
+            dense = upsample_channels((ta[n_c], tb[n_c]), g, x0, x1, y0, y1)
             grey = cv2.remap(tex, dense, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
             # the pixel shows the patch where its (upsampled) ray meets the rectangle:
             # the geometric test on the map itself (exact to the map's float32 and
@@ -601,15 +693,20 @@ class CeilingCamera:
             inside8 = cv2.inRange(dense, (a_lo, b_lo), (a_hi, b_hi))
             roi = img[y0:y1, x0:x1]
             cv2.copyTo(grey, inside8, roi)
-            if light is not None or ps.saturates:
-                inside = inside8 > 0
-                if light is not None:  # a nearer patch hides the emitters behind it
-                    light[y0:y1, x0:x1] &= ~inside
-                if ps.saturates:
-                    if light is None:
-                        light = np.zeros((h, w), bool)
-                    light[y0:y1, x0:x1] |= inside & (grey >= EMITTER_MIN_GREY)
-        return light
+            # the emitter mask as uint8 0 / 1 (a bool view at the end): in-place OpenCV
+            # ops on the block instead of numpy bool temporaries (issue 16)
+            if light is not None:  # a nearer patch hides the emitters behind it
+                lroi = light[y0:y1, x0:x1]
+                cv2.subtract(lroi, inside8, dst=lroi)  # 1 - 255 saturates to 0
+            if ps.saturates:
+                if light is None:
+                    light = np.zeros((h, w), np.uint8)
+                lroi = light[y0:y1, x0:x1]
+                # grey >= EMITTER_MIN_GREY (uint8: > EMITTER_MIN_GREY - 1) -> 1
+                emit = cv2.threshold(grey, EMITTER_MIN_GREY - 1, 1, cv2.THRESH_BINARY)[1]
+                cv2.bitwise_and(emit, inside8, dst=emit)
+                cv2.bitwise_or(lroi, emit, dst=lroi)
+        return None if light is None else light.view(np.bool_)
 
     def _render_frame(
         self, x_m: float, y_m: float, theta_rad: float, R_tilt: np.ndarray | None,
@@ -632,13 +729,22 @@ class CeilingCamera:
         plain_ok = not self._distorted and p.readout_time_s == 0.0
         e = p.exposure_time_s
         n = 1
-        if e > 0.0 and pose_at is not None:
+        # the row poses a frame needs, looked up in two batches (issue 16: one pose-history
+        # call instead of one per instant; element for element the same values): the
+        # blur-length ends and the relief's mid-exposure, then the sub-exposures
+        # "mid" (opt-in): one sub-exposure, at the middle of the exposure (no blur)
+        blur_len = e > 0.0 and pose_at is not None and p.motion_blur != "mid"
+        first_batch = [t_rows, t_rows - e] if blur_len else []
+        if self._surfaces:
+            first_batch.append(t_rows - 0.5 * e * (pose_at is not None))
+        row_poses = self._row_poses_batch(pose_at, pose, first_batch)
+        if blur_len:
             # largest motion of the base plane over the exposure: a rigid motion moves the
             # plane's points by an affine field, whose norm peaks on the footprint's border
             jj, ii = self._grid_border
             r = rays_M[jj, ii]
-            th0, cx0, cy0 = (q[jj, 0] for q in self._row_poses(pose_at, pose, t_rows))
-            th1, cx1, cy1 = (q[jj, 0] for q in self._row_poses(pose_at, pose, t_rows - e))
+            th0, cx0, cy0 = (q[jj, 0] for q in row_poses[0])
+            th1, cx1, cy1 = (q[jj, 0] for q in row_poses[1])
             X0, Y0 = plane_points(r, th0, cx0, cy0, self.ceiling.d_star_m)
             X1, Y1 = plane_points(r, th1, cx1, cy1, self.ceiling.d_star_m)
             m_per_px = self.ceiling.d_star_m / (min(p.fx_px, p.fy_px) * self._f)
@@ -656,8 +762,8 @@ class CeilingCamera:
         # sub-exposures are the first one warped by the image motion (_motion_affine)
         warp = p.motion_blur == "warp" and len(offsets) > 1 and not plain_ok
         first: tuple[np.ndarray, np.ndarray] | None = None
-        for tau in offsets:
-            th, cx, cy = self._row_poses(pose_at, pose, t_rows + tau)
+        sub_poses = self._row_poses_batch(pose_at, pose, [t_rows + tau for tau in offsets])
+        for tau, (th, cx, cy) in zip(offsets, sub_poses, strict=True):
             plain = None
             if plain_ok:  # the base plane of a pinhole global shutter is one homography
                 xs, ys, ts = pose if pose_at is None else (
@@ -688,7 +794,7 @@ class CeilingCamera:
         light = None
         if self._surfaces:
             # Relief at the middle of the exposure, not blurred (module docstring).
-            th, cx, cy = self._row_poses(pose_at, pose, t_rows - 0.5 * e * (pose_at is not None))
+            th, cx, cy = row_poses[-1]
             light = self._paint_relief(acc, rays_M, th, cx, cy)
         img = acc
         if self._f > 1:

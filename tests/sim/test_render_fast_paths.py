@@ -1,0 +1,133 @@
+"""Fast paths of the renderer (issue 16 item 2) equal their reference paths bit for bit.
+
+Each fast path of graphnav.sim.camera is compared with the straightforward computation
+it replaces, on inputs that reach its special cases (window rebuilds, tile wrap-around,
+relief blocks fully inside a patch, constant-grey interiors).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from graphnav.sim.camera import WINDOW_SLACK_TEXELS, CeilingCamera
+from graphnav.sim.params import CameraParams, ReliefPatch, WorldParams
+from graphnav.sim.render_maps import grid_nodes, upsample_block, upsample_channels
+
+WORLD = WorldParams(texture_size_m=4.0)  # a small tile: crops wrap around it
+
+
+def test_cached_texture_window_gives_the_crop_of_the_tile() -> None:
+    cam = CeilingCamera(WORLD, CameraParams(pixel_noise_std=0.0))
+    n = cam.ceiling.texture.shape[0]
+    k = WINDOW_SLACK_TEXELS
+    # drifts inside one window, a turn (the crop's box changes shape), jumps that rebuild
+    # it, crops across the tile's edge (negative and beyond-the-tile origins: the
+    # periodic tile), sizes up to the tile
+    requests = [(100, 80, 700, 500), (110, 85, 700, 500), (100 + k, 80 + k, 690, 490),
+                (40, 20, 820, 760), (100 + 4 * k, 80, 700, 500), (-300, -250, 800, 600),
+                (n - 50, n - 20, 400, 300), (3 * n + 7, -2 * n + 3, n, n - 1),
+                (-300, -250, 800, 600)]  # fmt: skip
+    reused = rebuilt = 0
+    for a0, b0, w, h in requests:
+        before = cam._window
+        got = cam._sample_crop(a0, b0, w, h)
+        want = cam._crop(a0, b0, w, h, cam._sample_tex, cam._sample_padded)
+        assert got.shape == (h, w)
+        np.testing.assert_array_equal(got, want)
+        assert got.base is cam._window[2] or got.base is cam._window[2].base
+        if before is not None and cam._window is before:
+            reused += 1
+        else:
+            rebuilt += 1
+    assert reused >= 3 and rebuilt >= 4  # reused while the crops stay inside, else rebuilt
+
+
+def test_upsample_channels_equals_upsample_block() -> None:
+    rng = np.random.default_rng(3)
+    for g in (8, 6):
+        shape = (len(grid_nodes(480, g)), len(grid_nodes(640, g)))
+        a, b = rng.uniform(-500.0, 900.0, size=(2, *shape))  # float64, like the node maps
+        coarse = np.stack([a, b], axis=-1)
+        for x0, x1, y0, y1 in [(0, 640, 0, 480), (13, 77, 5, 300), (600, 640, 470, 480)]:
+            np.testing.assert_array_equal(
+                upsample_channels((a, b), g, x0, x1, y0, y1),
+                upsample_block(coarse, g, x0, x1, y0, y1),
+            )
+
+
+def _patch_field(n: int) -> tuple[ReliefPatch, ...]:
+    """Patches of every kind around the origin, some just outside a 2.8 m x 2.1 m view."""
+    rng = np.random.default_rng(5)
+    out = []
+    for i in range(n):
+        x, y = rng.uniform(-2.6, 2.6, size=2)
+        half = rng.uniform(0.05, 0.4)
+        dz = rng.uniform(0.03, 0.09) if i % 2 else -rng.uniform(0.01, 0.05)
+        out.append(ReliefPatch(x - half, y - half / 2, x + half, y + half / 2, dz,
+                               ("light", "vent", "texture", "fixture")[i % 4]))  # fmt: skip
+    return tuple(out)
+
+
+def test_heading_frame_culling_of_relief_patches_changes_no_pixel() -> None:
+    # rolling shutter + exposure, turning drives, barrel distortion: the culled render
+    # equals the render with the heading-frame test disabled (every candidate of the
+    # world-frame test painted), and the test does cull some patches
+    params = CameraParams(
+        pixel_noise_std=0.0, blur_sigma_px=0.0, readout_time_s=0.03, exposure_time_s=0.01,
+        distortion_k1=-0.34, distortion_k2=0.11,
+    )  # fmt: skip
+    world = WorldParams(texture_size_m=8.0, relief_patches=_patch_field(80))
+    cam = CeilingCamera(world, params)
+    ref = CeilingCamera(world, params, texture=cam.ceiling.texture)
+    counts = {"in": 0, "kept": 0}
+    heading_test = cam._heading_frame_visible
+
+    def counting(cand, *args):
+        kept = heading_test(cand, *args)
+        counts["in"] += len(cand)
+        counts["kept"] += len(kept)
+        return kept
+
+    cam._heading_frame_visible = counting
+    ref._heading_frame_visible = lambda cand, *args: cand
+    for k, (v, w) in enumerate([(0.15, 0.3), (0.5, -1.0), (0.0, 2.0)]):
+
+        def pose_at(t, v=v, w=w, k=k):
+            t = np.asarray(t, dtype=float)
+            th = 0.7 * k + w * t
+            return 0.3 * k + v * t * np.cos(th), -0.2 * k + v * t * np.sin(th), th
+
+        for t_s in (0.5, 0.9, 1.3):
+            x, y, th = (float(q[0]) for q in pose_at(np.array([t_s])))
+            np.testing.assert_array_equal(
+                cam.render(x, y, th, t_s=t_s, pose_at=pose_at),
+                ref.render(x, y, th, t_s=t_s, pose_at=pose_at),
+            )
+    assert counts["kept"] < counts["in"]
+
+
+def test_motion_blur_mid_is_the_unblurred_render_at_mid_exposure() -> None:
+    # motion_blur = "mid": the frame of a zero-exposure camera whose pose history is
+    # shifted by half an exposure, bit for bit (rolling shutter, lens and relief on)
+    e = 0.01
+    base = dict(pixel_noise_std=0.0, blur_sigma_px=0.0, readout_time_s=0.03,
+                distortion_k1=-0.34, distortion_k2=0.11)  # fmt: skip
+    world = WorldParams(texture_size_m=8.0, relief_patches=_patch_field(40))
+    mid = CeilingCamera(world, CameraParams(**base, exposure_time_s=e, motion_blur="mid"))
+    sharp = CeilingCamera(world, CameraParams(**base), texture=mid.ceiling.texture)
+    exact = CeilingCamera(world, CameraParams(**base, exposure_time_s=e),
+                          texture=mid.ceiling.texture)  # fmt: skip
+
+    def pose_at(t):
+        t = np.asarray(t, dtype=float)
+        return 0.5 * t, 0.1 * t, 0.8 * t
+
+    def shifted(t):
+        return pose_at(np.asarray(t, dtype=float) - e / 2)
+
+    t_s = 0.7
+    x, y, th = (float(q[0]) for q in pose_at(np.array([t_s])))
+    img = mid.render_clean(x, y, th, t_s=t_s, pose_at=pose_at)
+    np.testing.assert_array_equal(img, sharp.render_clean(x, y, th, t_s=t_s, pose_at=shifted))
+    # and it is not the blurred one (0.5 m/s: ~2.3 px of motion over the exposure)
+    assert not np.array_equal(img, exact.render_clean(x, y, th, t_s=t_s, pose_at=pose_at))
