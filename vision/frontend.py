@@ -202,6 +202,13 @@ class Frontend:
         self._prev_t_s = -math.inf
         self._anchor_px = np.zeros((0, 2), np.float32)  # set's points in the anchor frame
         self._cur_px = np.zeros((0, 2), np.float32)  # same points in the previous frame
+        # The anchor points undistorted (float32 pixels, = the raw ones without a lens),
+        # and both sets normalised ((N, 3), x3 = 1: undistorted, K^-1), kept in step with the raw arrays: undistortion and
+        # K^-1 act on each point alone, so selecting rows of these equals recomputing them
+        # for the selected points, bit for bit (issue 16: one cv2.undistortPoints call
+        # per frame, for the newly tracked points, instead of ~3).
+        self._anchor_und = self._anchor_px
+        self._anchor_n = self._cur_n = np.zeros((0, 3))
         self._anchor_id = -1
         self._anchor_t_s = _NAN
         self._anchor_world: Pose2 = (0.0, 0.0, 0.0)
@@ -284,28 +291,18 @@ class Frontend:
             raise ValueError(f"d_star_callback({t_s:.6f}) = {d_star_m!r}: not a positive depth")
         return self.lever_arm_m[0] / d_star_m, self.lever_arm_m[1] / d_star_m
 
-    def _fit(self, anchor_px: np.ndarray, cur_px: np.ndarray, method: int):
-        """Robust homography of the UNDISTORTED points (pixel units)."""
-        return fit_homography(
-            self._undistort(anchor_px),
-            self._undistort(cur_px),
-            self.K,
-            self.params.ransac_threshold_px,
-            method,
-        )
-
     def _velocity(
-        self, prev_px: np.ndarray, cur_px: np.ndarray, dt_s: float, t_s: float
+        self, cur_px: np.ndarray, x0: np.ndarray, x1: np.ndarray, dt_s: float, t_s: float
     ) -> tuple[_Quality, tuple[float, float, float]]:
-        """Robot (omega, v/d*, vy/d*) from consecutive-frame flow at midpoints."""
+        """Robot (omega, v/d*, vy/d*) from consecutive-frame flow at midpoints; ``x0``,
+        ``x1``: the normalised undistorted points (N, 3) of the previous / current frame
+        (``cur_px`` their raw current pixels, for the geometry check)."""
         nan3 = (_NAN, _NAN, _NAN)
         problem = self._geometry_problem(cur_px, self.params.min_features)
         if problem:
             return _Quality(False, problem), nan3
         if not dt_s > 0.0:
             return _Quality(False, f"non-positive frame interval {dt_s!r}"), nan3
-        x0 = pixels_to_normalised(self._undistort(prev_px), self.K)
-        x1 = pixels_to_normalised(self._undistort(cur_px), self.K)
         x_mid = 0.5 * (x0 + x1)
         u = (x1 - x0) / dt_s
         if self.params.continuous_method == "general":
@@ -321,10 +318,17 @@ class Frontend:
         return _Quality(True), vel
 
     def _pose(
-        self, anchor_px: np.ndarray, cur_px: np.ndarray, t_s: float
+        self,
+        anchor_px: np.ndarray,
+        cur_px: np.ndarray,
+        t_s: float,
+        und: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> tuple[_Quality, Pose2, np.ndarray, float, float, np.ndarray | None]:
         """Anchor-relative robot pose from the robust homography; inlier mask, ratio, RMS,
-        and the pixel homography anchor -> current (None unless the pose is valid)."""
+        and the pixel homography anchor -> current (None unless the pose is valid).
+
+        ``und``: the undistorted anchor and current pixels and the normalised anchor
+        points of the same rows, when the caller has them (else computed here)."""
         p = self.params
         nan3 = (_NAN, _NAN, _NAN)
         all_in = np.ones(cur_px.shape[0], bool)
@@ -332,7 +336,13 @@ class Frontend:
         if problem:
             return _Quality(False, problem), nan3, all_in, _NAN, _NAN, None
         method = _HOMOGRAPHY_METHODS[p.homography_method]
-        fit = self._fit(anchor_px, cur_px, method)
+        if und is None:
+            anchor_und, cur_und = self._undistort(anchor_px), self._undistort(cur_px)
+            anchor_n = None
+        else:
+            anchor_und, cur_und, anchor_n = und
+        # robust homography of the UNDISTORTED points (pixel units)
+        fit = fit_homography(anchor_und, cur_und, self.K, p.ransac_threshold_px, method)
         q = _Quality(True)
         if fit.inlier_ratio < p.min_inlier_ratio:
             q = _Quality(False, f"low inlier ratio ({fit.inlier_ratio:.2f} < {p.min_inlier_ratio})")
@@ -344,9 +354,11 @@ class Frontend:
         if not q.valid:
             return q, nan3, fit.inlier_mask, fit.inlier_ratio, fit.reproj_rms_px, None
         if p.discrete_method == "general":
-            # undistort all anchor points and select (per-point, so the same values as
-            # undistorting the inliers alone; the full set is memoised from _fit)
-            x_anchor = pixels_to_normalised(self._undistort(anchor_px)[fit.inlier_mask], self.K)
+            # the inliers' normalised anchor points (per point: selecting rows equals
+            # normalising the inliers alone)
+            if anchor_n is None:
+                anchor_n = pixels_to_normalised(anchor_und, self.K)
+            x_anchor = anchor_n[fit.inlier_mask]
             R, t_over_d = decompose_discrete(fit.H, N_CEILING_CAM, x_anchor)
         else:
             R, t_over_d = decompose_known_normal(fit.H, N_CEILING_CAM)
@@ -388,6 +400,8 @@ class Frontend:
         self._anchor_img = image
         self._anchor_px = pts_px.copy()
         self._cur_px = pts_px.copy()
+        self._anchor_und = self._undistort(pts_px)
+        self._anchor_n = self._cur_n = pixels_to_normalised(self._anchor_und, self.K)
         self._anchor_world = world
         self._last_world = world
         # The new anchor is this frame (G = I); the frame-to-frame motion carries over,
@@ -417,7 +431,9 @@ class Frontend:
                     lens, anchor_img = self.lens, self._anchor_img
                     warp = {
                         "warp_box": lambda box: lens.warp_anchor(anchor_img, G_pred, box),
-                        "pred_px": self.lens.predict_px(self._anchor_px, G_pred),
+                        "pred_px": lens.predict_px(
+                            self._anchor_px, G_pred, anchor_und_px=self._anchor_und
+                        ),
                     }
                 new_px, keep, _ = track_against_anchor(
                     self._anchor_img, image, self._anchor_px, G_pred, p, max_level=levels,
@@ -425,19 +441,32 @@ class Frontend:
                 )  # fmt: skip
             else:  # frame to frame, forward-backward check
                 new_px, keep, _ = track_forward_backward(self._prev_img, image, self._cur_px, p)
-            prev_px, cur_px, anchor_px = self._cur_px[keep], new_px[keep], self._anchor_px[keep]
-            pose_q, rel, inl, ratio, rms, G_px = self._pose(anchor_px, cur_px, t_s)
+            cur_px, anchor_px = new_px[keep], self._anchor_px[keep]
+            # undistorted / normalised rows in step with the raw ones (see __init__)
+            cur_und, anchor_und = self._undistort(cur_px), self._anchor_und[keep]
+            cur_n, prev_n, anchor_n = (
+                pixels_to_normalised(cur_und, self.K), self._cur_n[keep], self._anchor_n[keep]
+            )  # fmt: skip
+            pose_q, rel, inl, ratio, rms, G_px = self._pose(
+                anchor_px, cur_px, t_s, und=(anchor_und, cur_und, anchor_n)
+            )
             self._update_motion_prior(G_px)
             if pose_q.valid:  # drop drifting points: outliers of the anchor homography
-                prev_px, cur_px, anchor_px = prev_px[inl], cur_px[inl], anchor_px[inl]
+                cur_px, anchor_px = cur_px[inl], anchor_px[inl]
+                anchor_und = anchor_und[inl]
+                cur_n, prev_n, anchor_n = cur_n[inl], prev_n[inl], anchor_n[inl]
                 world = chain_pose(self._anchor_world, rel)  # (17a), (17b)
                 self._last_world = world
-            vel_q, vel = self._velocity(prev_px, cur_px, t_s - self._prev_t_s, t_s)
+            vel_q, vel = self._velocity(cur_px, prev_n, cur_n, t_s - self._prev_t_s, t_s)
             self._anchor_px, self._cur_px = anchor_px, cur_px
+            self._anchor_und = anchor_und
+            self._anchor_n, self._cur_n = anchor_n, cur_n
             n = cur_px.shape[0]
             self.debug.points_px[self._anchor_id] = cur_px.copy()
             if n < p.min_features:  # set lost: retry detection every frame from now on
                 self._anchor_px = self._cur_px = np.zeros((0, 2), np.float32)
+                self._anchor_und = self._anchor_px
+                self._anchor_n = self._cur_n = np.zeros((0, 3))
 
         has_set_now = self._cur_px.shape[0] > 0
         roi_exit = has_set_now and not bool(np.all(inside(self._cur_px, self.outer_roi_px)))

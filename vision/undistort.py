@@ -90,10 +90,15 @@ class Lens:
         xd = distort_normalised(xn, self.dist_coeffs)
         return (xd * np.array([self.K[0, 0], self.K[1, 1]]) + self.K[:2, 2]).astype(np.float32)
 
-    def predict_px(self, anchor_px: np.ndarray, G_px: np.ndarray) -> np.ndarray:
+    def predict_px(
+        self, anchor_px: np.ndarray, G_px: np.ndarray, anchor_und_px: np.ndarray | None = None
+    ) -> np.ndarray:
         """Raw current-frame positions of raw anchor points under the undistorted-pixel
-        homography ``G_px``: distort(G undistort(anchor))."""
-        und = self.undistort_px(anchor_px).astype(np.float64).reshape(-1, 1, 2)
+        homography ``G_px``: distort(G undistort(anchor)). ``anchor_und_px``: the
+        caller's copy of undistort_px(anchor_px) (the same values; not recomputed)."""
+        if anchor_und_px is None:
+            anchor_und_px = self.undistort_px(anchor_px)
+        und = anchor_und_px.astype(np.float64).reshape(-1, 1, 2)
         return self.distort_px(cv2.perspectiveTransform(und, G_px).reshape(-1, 2))
 
     def warp_map(
