@@ -74,8 +74,9 @@ def capture(config: Path, out: Path, duration_s: float) -> None:
     print(f"{len(frames)} frames of {config} -> {out}")
 
 
-def replay(frames_npz: Path, out: Path) -> None:
-    """The front-end on PYTHONPATH over the captured frames; every sample field stored."""
+def replay(frames_npz: Path, out: Path, overrides: dict[str, str] | None = None) -> None:
+    """The front-end on PYTHONPATH over the captured frames; every sample field stored.
+    ``overrides``: [vision] fields to replace (e.g. discrete_method)."""
     import cv2
 
     from graphnav.measurements import CameraFrame
@@ -87,6 +88,8 @@ def replay(frames_npz: Path, out: Path) -> None:
     d_star_m = float(d["d_star_m"])
     params = pickle.loads(d["vision_params_pickle"].tobytes())  # the config's [vision]
     assert isinstance(params, VisionParams)
+    if overrides:
+        params = dataclasses.replace(params, **overrides)
     images = d["images"]
     fe = Frontend(
         params,
@@ -150,6 +153,8 @@ def main() -> int:
     r = sub.add_parser("replay")
     r.add_argument("frames", type=Path)
     r.add_argument("out", type=Path)
+    r.add_argument("--discrete", help="[vision] discrete_method override")
+    r.add_argument("--continuous", help="[vision] continuous_method override")
     m = sub.add_parser("compare")
     m.add_argument("a", type=Path)
     m.add_argument("b", type=Path)
@@ -157,7 +162,8 @@ def main() -> int:
     if args.cmd == "capture":
         capture(args.config, args.out, args.duration)
     elif args.cmd == "replay":
-        replay(args.frames, args.out)
+        over = {"discrete_method": args.discrete, "continuous_method": args.continuous}
+        replay(args.frames, args.out, {k: v for k, v in over.items() if v})
     else:
         return compare(args.a, args.b)
     return 0

@@ -24,14 +24,21 @@ import numpy as np
 PURE_ROTATION_TOL = 1e-9  # |H^T H - I| below this: t/d is numerically zero
 
 
+def _det3(M: np.ndarray) -> float:
+    """det of a 3x3 matrix, cofactor expansion (np.linalg.det costs ~15 us of overhead;
+    only its sign is used here, which the two agree on unless M is near-singular)."""
+    (a, b, c), (d, e, f), (g, h, i) = M.tolist()
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+
+
 def normalise_homography(H: np.ndarray) -> np.ndarray:
     """Scale a 3x3 homography so its middle singular value is 1 and det(H) > 0."""
     H = np.asarray(H, dtype=float)
     s = np.linalg.svd(H, compute_uv=False)
-    if not np.all(np.isfinite(s)) or s[1] <= 0.0:
+    if not (math.isfinite(s[0]) and math.isfinite(s[2])) or s[1] <= 0.0:
         raise ValueError("homography: singular or non-finite matrix")
     Hn = H / s[1]
-    if np.linalg.det(Hn) < 0.0:
+    if _det3(Hn) < 0.0:
         Hn = -Hn
     return Hn
 
@@ -39,8 +46,10 @@ def normalise_homography(H: np.ndarray) -> np.ndarray:
 def _proper_procrustes(M: np.ndarray) -> np.ndarray:
     """Closest rotation (det +1) to M in the Frobenius sense."""
     U, _, Vt = np.linalg.svd(M)
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0])
-    return U @ D @ Vt
+    UVt = U @ Vt
+    if _det3(UVt) >= 0.0:  # D = I (sign(det) or 1 = 1): U D Vt = U Vt
+        return UVt
+    return (U * np.array([1.0, 1.0, -1.0])) @ Vt  # U diag(1, 1, -1), exactly
 
 
 def decompose_known_normal(H: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -73,7 +82,9 @@ def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
-def homography_solutions(H: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+def homography_solutions(
+    H: np.ndarray, svd: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """The four (R, t/d, n) with H = R + t n^T (Ma, Soatto, Kosecka, Sastry, ch. 5).
 
     ``H`` must be normalised (middle singular value 1, det > 0) and not a pure rotation.
@@ -83,22 +94,23 @@ def homography_solutions(H: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np
     n = v2 x u, t = (H - R) n; and the same with (n, t) -> (-n, -t).
     Precision is ~1e-15 except when t is nearly along n (s1 or s3 -> 1), where the
     square roots reduce it to ~sqrt(eps) |t|; planar robot motion (t _|_ n) is far from it.
+    ``svd``: np.linalg.svd(H) if the caller has it.
     """
-    _, sv, Vt = np.linalg.svd(H)
-    s1, s3 = sv[0] ** 2, sv[2] ** 2
+    _, sv, Vt = np.linalg.svd(H) if svd is None else svd
+    s1, s3 = float(sv[0]) * float(sv[0]), float(sv[2]) * float(sv[2])
     v1, v2, v3 = Vt[0], Vt[1], Vt[2]
-    a = np.sqrt(max(1.0 - s3, 0.0))
-    b = np.sqrt(max(s1 - 1.0, 0.0))
-    c = np.sqrt(s1 - s3)
+    a = math.sqrt(max(1.0 - s3, 0.0))
+    b = math.sqrt(max(s1 - 1.0, 0.0))
+    c = math.sqrt(s1 - s3)
     out = []
     Hv2 = H @ v2
     for sgn in (1.0, -1.0):
         u = (a * v1 + sgn * b * v3) / c
         n = _cross3(v2, u)
-        U = np.column_stack([v2, u, n])
+        U = np.array([v2, u, n])  # rows: U^T of U = [v2, u, n]
         Hu = H @ u
-        W = np.column_stack([Hv2, Hu, _cross3(Hv2, Hu)])
-        R = W @ U.T
+        W = np.array([Hv2, Hu, _cross3(Hv2, Hu)]).T  # columns
+        R = W @ U
         t = (H - R) @ n
         out.append((R, t, n))
         out.append((R, -t, -n))
@@ -135,13 +147,18 @@ def decompose_discrete(
     Hn = normalise_homography(H)
     n_ref = np.asarray(n_ref, dtype=float)
     n_ref = n_ref / np.linalg.norm(n_ref)
-    sv = np.linalg.svd(Hn, compute_uv=False)
+    # one SVD for the pure-rotation test and the solutions (the singular values of the
+    # full SVD, not of a values-only call: the test can differ only within rounding of
+    # the 1e-9 tolerance)
+    svd = np.linalg.svd(Hn)
+    sv = svd[1]
     if sv[0] - sv[2] < PURE_ROTATION_TOL:
         return decompose_known_normal(Hn, n_ref)
     best: tuple[float, np.ndarray, np.ndarray] | None = None
-    for R_i, t_i, n_i in homography_solutions(Hn):
-        if x_anchor is not None:
-            if np.any(np.asarray(x_anchor, dtype=float) @ n_i <= 0.0):
+    x_a = None if x_anchor is None else np.asarray(x_anchor, dtype=float)
+    for R_i, t_i, n_i in homography_solutions(Hn, svd):
+        if x_a is not None:
+            if x_a.shape[0] and (x_a @ n_i).min() <= 0.0:
                 continue
         elif n_i @ n_ref <= 0.0:
             continue
