@@ -174,7 +174,40 @@ def estimate_velocity_planar(
 def _known_normal_system(
     x: np.ndarray, u: np.ndarray, n: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Stacked (2N, 6) design matrix and (2N,) right side of the known-normal flow model."""
+    """Stacked (2N, 6) design matrix and (2N,) right side of the known-normal flow model.
+
+    Rows 0, 1 of (I - x e3^T) [-[x]x | (n^T x) I] written out (issue 16: ~4x cheaper
+    than the batched 3x3 products; each entry has at most two non-zero terms, so the
+    values are the same bit for bit, signed zeros included: tests/vision/test_continuous.py):
+    row 0 = (-x0 x1, x3 + x0^2, -x1, s, 0, -x0 s), row 1 = (-x3 - x1^2, x1 x0, x0, 0, s,
+    -x1 s) with s = n^T x.
+    """
+    n = np.asarray(n, dtype=float)
+    n = n / np.linalg.norm(n)
+    N = x.shape[0]
+    s = x @ n
+    x0, x1, x2 = x[:, 0], x[:, 1], x[:, 2]
+    A = np.empty((N, 2, 6))
+    A[:, 0, 0] = -x0 * x1
+    A[:, 0, 1] = x2 + x0 * x0
+    A[:, 0, 2] = -x1
+    A[:, 0, 3] = s
+    A[:, 0, 4] = 0.0
+    A[:, 0, 5] = -x0 * s
+    A[:, 1, 0] = -x2 - x1 * x1
+    A[:, 1, 1] = x1 * x0
+    A[:, 1, 2] = x0
+    A[:, 1, 3] = 0.0
+    A[:, 1, 4] = s
+    A[:, 1, 5] = -x1 * s
+    A += 0.0  # -0 -> +0, as the batched sums (which start from +0) give
+    return A.reshape(-1, 6), u[:, :2].reshape(-1)
+
+
+def _known_normal_system_reference(
+    x: np.ndarray, u: np.ndarray, n: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The batched form of :func:`_known_normal_system` (reference for its test)."""
     n = np.asarray(n, dtype=float)
     n = n / np.linalg.norm(n)
     N = x.shape[0]

@@ -98,3 +98,21 @@ def test_bad_input_raises_clear_errors():
         estimate_continuous_homography(x, u)
     with pytest.raises(ValueError, match=r"\(N, 3\)"):
         estimate_continuous_homography(np.ones((5, 2)), np.ones((5, 2)))
+
+
+def test_known_normal_system_equals_the_batched_reference_bit_for_bit():
+    # issue 16 fast path: the written-out design matrix is the batched one, sign of
+    # zero included (a signed zero can flip a Householder reflection in lstsq)
+    from vision.continuous import _known_normal_system, _known_normal_system_reference
+
+    rng = np.random.default_rng(3)
+    for n in (np.array([0.0, 0.0, 1.0]), np.array([0.02, -0.03, 1.0])):
+        x = np.column_stack([rng.uniform(-0.7, 0.7, (200, 2)), np.ones(200)])
+        x[0, :2] = 0.0  # exact zeros: signed-zero products
+        x[1, 0] = -0.0
+        u = np.column_stack([rng.normal(0.0, 0.1, (200, 2)), np.zeros(200)])
+        A, b = _known_normal_system(x, u, n)
+        A_ref, b_ref = _known_normal_system_reference(x, u, n)
+        assert A.shape == A_ref.shape == (400, 6)
+        assert np.array_equal(A, A_ref) and np.array_equal(b, b_ref)
+        assert np.array_equal(np.signbit(A), np.signbit(A_ref))
