@@ -145,6 +145,7 @@ class FrontendDebug:
 class _Quality:
     valid: bool = False
     reason: str = ""
+    geometry: str | None = None  # _pose: its points' geometry verdict ("" = fine)
 
 
 class Frontend:
@@ -292,13 +293,23 @@ class Frontend:
         return self.lever_arm_m[0] / d_star_m, self.lever_arm_m[1] / d_star_m
 
     def _velocity(
-        self, cur_px: np.ndarray, x0: np.ndarray, x1: np.ndarray, dt_s: float, t_s: float
+        self,
+        cur_px: np.ndarray,
+        x0: np.ndarray,
+        x1: np.ndarray,
+        dt_s: float,
+        t_s: float,
+        geometry: str | None = None,
     ) -> tuple[_Quality, tuple[float, float, float]]:
         """Robot (omega, v/d*, vy/d*) from consecutive-frame flow at midpoints; ``x0``,
         ``x1``: the normalised undistorted points (N, 3) of the previous / current frame
-        (``cur_px`` their raw current pixels, for the geometry check)."""
+        (``cur_px`` their raw current pixels, for the geometry check; ``geometry``: its
+        verdict when already made on these very points, else None)."""
         nan3 = (_NAN, _NAN, _NAN)
-        problem = self._geometry_problem(cur_px, self.params.min_features)
+        if geometry is None:
+            problem = self._geometry_problem(cur_px, self.params.min_features)
+        else:
+            problem = geometry
         if problem:
             return _Quality(False, problem), nan3
         if not dt_s > 0.0:
@@ -334,7 +345,7 @@ class Frontend:
         all_in = np.ones(cur_px.shape[0], bool)
         problem = self._geometry_problem(cur_px, p.min_features)
         if problem:
-            return _Quality(False, problem), nan3, all_in, _NAN, _NAN, None
+            return _Quality(False, problem, problem), nan3, all_in, _NAN, _NAN, None
         method = _HOMOGRAPHY_METHODS[p.homography_method]
         if und is None:
             anchor_und, cur_und = self._undistort(anchor_px), self._undistort(cur_px)
@@ -343,13 +354,18 @@ class Frontend:
             anchor_und, cur_und, anchor_n = und
         # robust homography of the UNDISTORTED points (pixel units)
         fit = fit_homography(anchor_und, cur_und, self.K, p.ransac_threshold_px, method)
-        q = _Quality(True)
+        q = _Quality(True, geometry="")
         if fit.inlier_ratio < p.min_inlier_ratio:
-            q = _Quality(False, f"low inlier ratio ({fit.inlier_ratio:.2f} < {p.min_inlier_ratio})")
+            q = _Quality(
+                False,
+                f"low inlier ratio ({fit.inlier_ratio:.2f} < {p.min_inlier_ratio})",
+                geometry="",
+            )
         elif fit.reproj_rms_px > p.max_reproj_error_px:
             q = _Quality(
                 False,
                 f"large reprojection error ({fit.reproj_rms_px:.2f} > {p.max_reproj_error_px} px)",
+                geometry="",
             )
         if not q.valid:
             return q, nan3, fit.inlier_mask, fit.inlier_ratio, fit.reproj_rms_px, None
@@ -441,23 +457,33 @@ class Frontend:
                 )  # fmt: skip
             else:  # frame to frame, forward-backward check
                 new_px, keep, _ = track_forward_backward(self._prev_img, image, self._cur_px, p)
-            cur_px, anchor_px = new_px[keep], self._anchor_px[keep]
+            # (rows selected only when some are dropped: the arrays are never modified in
+            # place, so a kept-all selection can share them)
+            cur_px, anchor_px = new_px, self._anchor_px
+            anchor_und, prev_n, anchor_n = self._anchor_und, self._cur_n, self._anchor_n
+            if not keep.all():
+                cur_px, anchor_px = cur_px[keep], anchor_px[keep]
+                anchor_und, prev_n, anchor_n = anchor_und[keep], prev_n[keep], anchor_n[keep]
             # undistorted / normalised rows in step with the raw ones (see __init__)
-            cur_und, anchor_und = self._undistort(cur_px), self._anchor_und[keep]
-            cur_n, prev_n, anchor_n = (
-                pixels_to_normalised(cur_und, self.K), self._cur_n[keep], self._anchor_n[keep]
-            )  # fmt: skip
+            cur_und = self._undistort(cur_px)
+            cur_n = pixels_to_normalised(cur_und, self.K)
             pose_q, rel, inl, ratio, rms, G_px = self._pose(
                 anchor_px, cur_px, t_s, und=(anchor_und, cur_und, anchor_n)
             )
             self._update_motion_prior(G_px)
+            same_rows = True  # velocity on the rows _pose checked (same geometry verdict)
             if pose_q.valid:  # drop drifting points: outliers of the anchor homography
-                cur_px, anchor_px = cur_px[inl], anchor_px[inl]
-                anchor_und = anchor_und[inl]
-                cur_n, prev_n, anchor_n = cur_n[inl], prev_n[inl], anchor_n[inl]
+                if not inl.all():
+                    same_rows = False
+                    cur_px, anchor_px = cur_px[inl], anchor_px[inl]
+                    anchor_und = anchor_und[inl]
+                    cur_n, prev_n, anchor_n = cur_n[inl], prev_n[inl], anchor_n[inl]
                 world = chain_pose(self._anchor_world, rel)  # (17a), (17b)
                 self._last_world = world
-            vel_q, vel = self._velocity(cur_px, prev_n, cur_n, t_s - self._prev_t_s, t_s)
+            vel_q, vel = self._velocity(
+                cur_px, prev_n, cur_n, t_s - self._prev_t_s, t_s,
+                geometry=pose_q.geometry if same_rows else None,
+            )  # fmt: skip
             self._anchor_px, self._cur_px = anchor_px, cur_px
             self._anchor_und = anchor_und
             self._anchor_n, self._cur_n = anchor_n, cur_n

@@ -13,6 +13,7 @@ Rectangles are ``(x0, y0, x1, y1)`` in pixels, half-open: x0 <= x < x1.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import cv2
@@ -164,19 +165,20 @@ def track_against_anchor(
     # else (a crop of both images, offset o; ~half the image on average).
     win = (params.refine_window_px, params.refine_window_px)
     margin = (params.refine_window_px + 8) << max_level
-    fin = pred.reshape(-1, 2)[np.isfinite(pred.reshape(-1, 2)).all(axis=1)]
+    pred2 = pred.reshape(-1, 2)
+    finite = np.isfinite(pred2).all(axis=1)
+    fin = pred2 if finite.all() else pred2[finite]
     if fin.shape[0] == 0:
-        return pred.reshape(-1, 2), np.zeros(n, bool), pred.reshape(-1, 2)
-    lo = np.floor(fin.min(axis=0)).astype(int) - margin
-    hi = np.ceil(fin.max(axis=0)).astype(int) + margin + 1
-    x0, y0 = max(int(lo[0]), 0), max(int(lo[1]), 0)
-    x1, y1 = min(int(hi[0]), w), min(int(hi[1]), h)
+        return pred2, np.zeros(n, bool), pred2
+    (lx, ly), (hx, hy) = fin.min(axis=0).tolist(), fin.max(axis=0).tolist()
+    x0, y0 = max(math.floor(lx) - margin, 0), max(math.floor(ly) - margin, 0)
+    x1, y1 = min(math.ceil(hx) + margin + 1, w), min(math.ceil(hy) + margin + 1, h)
     if x1 - x0 < 2 * win[0] or y1 - y0 < 2 * win[1]:  # all predicted outside the image
-        return pred.reshape(-1, 2), np.zeros(n, bool), pred.reshape(-1, 2)
-    T_crop = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])
+        return pred2, np.zeros(n, bool), pred2
     if warp_box is not None:
         warped = warp_box((x0, y0, x1, y1))
     elif warped_anchor is None:
+        T_crop = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])
         warped = cv2.warpPerspective(
             anchor_img, T_crop @ G_pred_px, (x1 - x0, y1 - y0), flags=cv2.INTER_LINEAR
         )
@@ -188,11 +190,13 @@ def track_against_anchor(
         criteria=_LK_CRITERIA,
     )  # fmt: skip
     tracked = p1.reshape(-1, 2) + o
-    ok = (st.ravel() == 1) & np.isfinite(tracked).all(axis=1)
+    ok = st.ravel() == 1
     # Appearance check (the per-point failure monitor of this path): the mean absolute
     # grey-level difference between the warped anchor window and the current window.
+    # (NaN fails it as it fails the finite check; inside() is False for NaN too.)
     ok &= err.ravel() <= params.anchor_track_max_residual_grey
-    return tracked, ok & inside(tracked, (0, 0, w, h)), pred.reshape(-1, 2)
+    ok &= inside(tracked, (0, 0, w, h))
+    return tracked, ok, pred2
 
 
 def refine_against_anchor(
