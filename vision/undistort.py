@@ -36,12 +36,19 @@ _MEMO_SETS = 4  # undistorted point sets kept (Lens.undistort_px)
 def distort_normalised(xy: np.ndarray, dist_coeffs: np.ndarray) -> np.ndarray:
     """(N, 2) undistorted normalised points -> distorted normalised (OpenCV model above)."""
     k1, k2, p1, p2, k3 = (float(c) for c in np.asarray(dist_coeffs, float).reshape(5))
-    x, y = xy[:, 0], xy[:, 1]
+    xd, yd = _distort_xy(xy[:, 0], xy[:, 1], k1, k2, p1, p2, k3)
+    return np.stack([xd, yd], axis=1)
+
+
+def _distort_xy(
+    x: np.ndarray, y: np.ndarray, k1: float, k2: float, p1: float, p2: float, k3: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The OpenCV model above on (N,) coordinate arrays: (x_d, y_d)."""
     r2 = x * x + y * y
     radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
     xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
     yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
-    return np.stack([xd, yd], axis=1)
+    return xd, yd
 
 
 class Lens:
@@ -53,6 +60,9 @@ class Lens:
         if not np.all(np.isfinite(self.dist_coeffs)):
             raise ValueError(f"dist_coeffs: expected 5 finite numbers, got {dist_coeffs!r}")
         self.width_px, self.height_px = int(image_size[0]), int(image_size[1])
+        self._coeffs = tuple(float(c) for c in self.dist_coeffs)  # k1, k2, p1, p2, k3
+        self._fx, self._fy = float(self.K[0, 0]), float(self.K[1, 1])
+        self._cx, self._cy = float(self.K[0, 2]), float(self.K[1, 2])
         self._grid_n: np.ndarray | None = None  # undistorted coarse pixel grid (N, 3)
         # the last few undistorted point sets, by the bytes of their raw float64 pixels:
         # a frame undistorts its current points for the homography and again for the
@@ -84,11 +94,24 @@ class Lens:
         return res
 
     def distort_px(self, pts_px: np.ndarray) -> np.ndarray:
-        """(N, 2) undistorted pixels -> (N, 2) raw (distorted) pixels."""
+        """(N, 2) undistorted pixels -> (N, 2) raw (distorted) float32 pixels.
+
+        Per coordinate: ((u - c) / f, distorted by :func:`distort_normalised`) f + c (the
+        same operations as on the (N, 2) array, on contiguous columns: issue 16)."""
         pts = np.asarray(pts_px, dtype=float).reshape(-1, 2)
-        xn = (pts - self.K[:2, 2]) / np.array([self.K[0, 0], self.K[1, 1]])
-        xd = distort_normalised(xn, self.dist_coeffs)
-        return (xd * np.array([self.K[0, 0], self.K[1, 1]]) + self.K[:2, 2]).astype(np.float32)
+        out = np.empty((pts.shape[0], 2), np.float32)
+        out[:, 0], out[:, 1] = self._distort_uv(pts[:, 0], pts[:, 1])
+        return out
+
+    def _distort_uv(self, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`distort_px` on (N,) float64 pixel coordinate arrays: float32 (u_d, v_d)."""
+        x = (u - self._cx) / self._fx
+        y = (v - self._cy) / self._fy
+        xd, yd = _distort_xy(x, y, *self._coeffs)
+        # float64 -> float32 rounds as astype does
+        return (xd * self._fx + self._cx).astype(np.float32), (yd * self._fy + self._cy).astype(
+            np.float32
+        )
 
     def predict_px(
         self, anchor_px: np.ndarray, G_px: np.ndarray, anchor_und_px: np.ndarray | None = None
@@ -137,11 +160,12 @@ class Lens:
         nodes = self._grid_n.reshape(gh, gw, 3)[j0:j1, i0:i1].reshape(-1, 3)
         Hinv = np.linalg.inv(np.asarray(G_px, dtype=float))
         q = nodes @ Hinv.T
-        anchor_raw = self.distort_px(q[:, :2] / q[:, 2:3])
+        # = distort_px(q[:, :2] / q[:, 2:3]) by columns (the same values)
+        anchor_u, anchor_v = self._distort_uv(q[:, 0] / q[:, 2], q[:, 1] / q[:, 2])
         bw, bh = i1 - i0, j1 - j0
         size = (bw * step, bh * step)
-        map_x = cv2.resize(anchor_raw[:, 0].reshape(bh, bw), size, interpolation=cv2.INTER_LINEAR)
-        map_y = cv2.resize(anchor_raw[:, 1].reshape(bh, bw), size, interpolation=cv2.INTER_LINEAR)
+        map_x = cv2.resize(anchor_u.reshape(bh, bw), size, interpolation=cv2.INTER_LINEAR)
+        map_y = cv2.resize(anchor_v.reshape(bh, bw), size, interpolation=cv2.INTER_LINEAR)
         ox, oy = x0 - step * i0, y0 - step * j0
         return map_x[oy : oy + y1 - y0, ox : ox + x1 - x0], map_y[
             oy : oy + y1 - y0, ox : ox + x1 - x0

@@ -212,6 +212,22 @@ def test_lens_model_matches_opencv() -> None:
     assert distort_normalised(np.zeros((1, 2)), DIST) == pytest.approx(np.zeros((1, 2)))
 
 
+def test_distort_px_by_columns_equals_the_array_form_bit_for_bit() -> None:
+    # issue 16 fast path: Lens.distort_px works on contiguous columns; the reference is
+    # the (N, 2) array form of before (normalise, distort_normalised, back to pixels)
+    lens = Lens(K, DIST, (W, H))
+    rng = np.random.default_rng(4)
+    for n in (0, 1, 7, 2100):
+        pts = rng.uniform(-40.0, 680.0, size=(n, 2))
+        for p in (pts, pts.astype(np.float32)):
+            xn = (np.asarray(p, float) - K[:2, 2]) / np.array([K[0, 0], K[1, 1]])
+            xd = distort_normalised(xn, DIST)
+            ref = (xd * np.array([K[0, 0], K[1, 1]]) + K[:2, 2]).astype(np.float32)
+            out = lens.distort_px(p)
+            assert out.dtype == np.float32 and out.shape == (n, 2)
+            assert np.array_equal(out, ref)
+
+
 def test_warp_map_interpolation_is_exact_to_a_few_hundredths_of_a_pixel() -> None:
     lens = Lens(K, DIST, (W, H))
     G = np.array([[math.cos(0.15), -math.sin(0.15), 40.0],
