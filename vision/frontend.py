@@ -294,17 +294,19 @@ class Frontend:
 
     def _velocity(
         self,
+        prev_px: np.ndarray | None,
         cur_px: np.ndarray,
-        x0: np.ndarray,
-        x1: np.ndarray,
         dt_s: float,
         t_s: float,
+        *,
+        normalised: tuple[np.ndarray, np.ndarray] | None = None,
         geometry: str | None = None,
     ) -> tuple[_Quality, tuple[float, float, float]]:
-        """Robot (omega, v/d*, vy/d*) from consecutive-frame flow at midpoints; ``x0``,
-        ``x1``: the normalised undistorted points (N, 3) of the previous / current frame
-        (``cur_px`` their raw current pixels, for the geometry check; ``geometry``: its
-        verdict when already made on these very points, else None)."""
+        """Robot (omega, v/d*, vy/d*) from consecutive-frame flow at midpoints.
+
+        ``normalised``: the undistorted normalised points (x0, x1), (N, 3), of the rows of
+        ``prev_px`` / ``cur_px`` when the caller has them (``prev_px`` may then be None);
+        ``geometry``: the geometry verdict already made on these very ``cur_px``."""
         nan3 = (_NAN, _NAN, _NAN)
         if geometry is None:
             problem = self._geometry_problem(cur_px, self.params.min_features)
@@ -314,6 +316,11 @@ class Frontend:
             return _Quality(False, problem), nan3
         if not dt_s > 0.0:
             return _Quality(False, f"non-positive frame interval {dt_s!r}"), nan3
+        if normalised is None:
+            x0 = pixels_to_normalised(self._undistort(prev_px), self.K)
+            x1 = pixels_to_normalised(self._undistort(cur_px), self.K)
+        else:
+            x0, x1 = normalised
         x_mid = 0.5 * (x0 + x1)
         u = (x1 - x0) / dt_s
         if self.params.continuous_method == "general":
@@ -481,7 +488,7 @@ class Frontend:
                 world = chain_pose(self._anchor_world, rel)  # (17a), (17b)
                 self._last_world = world
             vel_q, vel = self._velocity(
-                cur_px, prev_n, cur_n, t_s - self._prev_t_s, t_s,
+                None, cur_px, t_s - self._prev_t_s, t_s, normalised=(prev_n, cur_n),
                 geometry=pose_q.geometry if same_rows else None,
             )  # fmt: skip
             self._anchor_px, self._cur_px = anchor_px, cur_px
