@@ -214,7 +214,9 @@ def reprojection_errors_px(G_px: np.ndarray, src_px: np.ndarray, dst_px: np.ndar
     proj = src_h @ G_px.T
     with np.errstate(divide="ignore", invalid="ignore"):
         proj = proj[:, :2] / proj[:, 2:3]
-    return np.linalg.norm(proj - dst_px, axis=1)
+    d = proj - dst_px
+    dx, dy = d[:, 0], d[:, 1]
+    return np.sqrt(dx * dx + dy * dy)  # = np.linalg.norm(d, axis=1), bit for bit
 
 
 def fit_homography(
@@ -244,7 +246,10 @@ def fit_homography(
     if G is None or mask is None or not np.all(np.isfinite(G)):
         raise ValueError("homography fit: robust estimation failed")
     inliers = mask.ravel().astype(bool)
-    err = reprojection_errors_px(G, src[inliers], dst[inliers])
+    if inliers.all():  # (the usual case: no selection needed)
+        err = reprojection_errors_px(G, src, dst)
+    else:
+        err = reprojection_errors_px(G, src[inliers], dst[inliers])
     rms = float(np.sqrt(np.mean(err**2))) if err.size else float("inf")
     K = np.asarray(K, dtype=float)
     H = normalise_homography(np.linalg.solve(K, G) @ K)

@@ -140,3 +140,17 @@ def test_collinearity_ratio():
     assert collinearity_ratio(line) < 1e-12
     square = np.array([[0, 0], [1, 0], [0, 1], [1, 1.0]])
     assert collinearity_ratio(square) == pytest.approx(1.0)
+
+
+def test_reprojection_errors_equal_the_norm_form_bit_for_bit():
+    # issue 16: sqrt(dx^2 + dy^2) written out is np.linalg.norm(..., axis=1) exactly
+    from vision.homography import reprojection_errors_px
+
+    rng = np.random.default_rng(5)
+    G = np.array([[1.01, 0.02, 3.0], [-0.015, 0.99, -2.0], [1e-5, -2e-5, 1.0]])
+    src = rng.uniform(0.0, 640.0, (300, 2))
+    dst = rng.uniform(0.0, 640.0, (300, 2))
+    src_h = np.hstack([src, np.ones((300, 1))])
+    proj = src_h @ G.T
+    ref = np.linalg.norm(proj[:, :2] / proj[:, 2:3] - dst, axis=1)
+    assert np.array_equal(reprojection_errors_px(G, src, dst), ref)
