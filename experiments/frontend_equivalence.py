@@ -7,8 +7,9 @@ VisionSamples, bit for bit or to float rounding):
    camera frame the front-end saw plus the calibrated copy it was told (K,
    dist_coeffs, mount yaw, lever arm, d*) in one .npz;
 2. ``replay``: run ``vision.frontend.Frontend`` of the code tree on PYTHONPATH over
-   those frames ([vision] of the config, anchor re-seed off, d* constant = the calibrated d*, so the result
-   depends on the front-end alone) and store every VisionSample field;
+   those frames ([vision] of the config, anchor re-seed off, d* constant = the
+   calibrated d*, so the result depends on the front-end alone) and store every
+   VisionSample field;
 3. ``compare``: the largest absolute difference of each field between two replays.
 
     PYTHONPATH=$PWD .venv/bin/python experiments/frontend_equivalence.py capture \

@@ -204,10 +204,11 @@ class Frontend:
         self._anchor_px = np.zeros((0, 2), np.float32)  # set's points in the anchor frame
         self._cur_px = np.zeros((0, 2), np.float32)  # same points in the previous frame
         # The anchor points undistorted (float32 pixels, = the raw ones without a lens),
-        # and both sets normalised ((N, 3), x3 = 1: undistorted, K^-1), kept in step with the raw arrays: undistortion and
-        # K^-1 act on each point alone, so selecting rows of these equals recomputing them
-        # for the selected points, bit for bit (issue 16: one cv2.undistortPoints call
-        # per frame, for the newly tracked points, instead of ~3).
+        # and both sets normalised ((N, 3), x3 = 1: undistorted, K^-1), kept in step
+        # with the raw arrays: undistortion and K^-1 act on each point alone, so
+        # selecting rows of these equals recomputing them for the selected points, bit
+        # for bit (issue 16: one cv2.undistortPoints call per frame, for the newly
+        # tracked points, instead of ~3).
         self._anchor_und = self._anchor_px
         self._anchor_n = self._cur_n = np.zeros((0, 3))
         self._anchor_id = -1
