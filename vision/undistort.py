@@ -64,10 +64,10 @@ class Lens:
         self._fx, self._fy = float(self.K[0, 0]), float(self.K[1, 1])
         self._cx, self._cy = float(self.K[0, 2]), float(self.K[1, 2])
         self._grid_n: np.ndarray | None = None  # undistorted coarse pixel grid (N, 3)
-        # the last few undistorted point sets, by the bytes of their raw float64 pixels:
-        # a frame undistorts its current points for the homography and again for the
-        # velocity, and the next frame's previous points and the anchor's are the same
-        # arrays again (issue 16: 6 cv2.undistortPoints calls per frame -> ~3)
+        # the last few undistorted point sets, by the bytes of their raw float64 pixels,
+        # for callers that pass the same points again (a revisit match: predict_px, then
+        # the fit). (The front-end's tracking path keeps per-point undistorted copies
+        # instead: one cv2.undistortPoints call per frame, issue 16.)
         self._memo: OrderedDict[bytes, np.ndarray] = OrderedDict()
 
     def undistort_px(self, pts_px: np.ndarray) -> np.ndarray:
