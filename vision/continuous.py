@@ -16,6 +16,8 @@ The functions below return ``omega = w`` and ``v_over_d = v / d`` in the CAMERA 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -89,6 +91,48 @@ def decompose_continuous(Hc: np.ndarray, n_ref: np.ndarray) -> tuple[np.ndarray,
     Returns:
         omega (3,) = w [rad/s], v_over_d (3,) = v / d [1/s], camera frame.
     """
+    Hc = np.asarray(Hc, dtype=float)
+    n_ref = np.asarray(n_ref, dtype=float)
+    n_ref = n_ref / np.linalg.norm(n_ref)
+    lam, V = np.linalg.eigh(Hc + Hc.T)
+    l3, l1 = min(lam[0], 0.0), max(lam[2], 0.0)
+    alpha = 0.5 * (l1 - l3)
+    scale = max(1.0, float(np.abs(Hc).max()))
+    # 3-vectors as Python floats (issue 16: ~20 numpy calls on 3 elements cost more than
+    # the arithmetic); the same operations in the same order as the numpy form
+    # (_decompose_continuous_reference, tests/vision/test_continuous.py)
+    h = Hc.tolist()
+    vt = [0.0, 0.0, 0.0]
+    if alpha > 1e-12 * scale:
+        sl1, sl3 = math.sqrt(l1), math.sqrt(-l3)
+        Vl = V.tolist()
+        a = [sl1 * Vl[i][2] for i in range(3)]
+        b = [sl3 * Vl[i][0] for i in range(3)]
+        c_v, c_n = math.sqrt(alpha / 2.0), math.sqrt(2.0 * alpha)
+        nr = n_ref.tolist()
+        best = None
+        for bb in (b, [-c for c in b]):
+            for sgn in (1.0, -1.0):
+                k = sgn * c_v
+                vt_i = [k * (a[i] + bb[i]) for i in range(3)]
+                N_i = [sgn * (a[i] - bb[i]) / c_n for i in range(3)]
+                score = N_i[0] * nr[0] + N_i[1] * nr[1] + N_i[2] * nr[2]
+                if best is None or score > best[0]:
+                    best = (score, vt_i, N_i)
+        _, vt, N = best
+        h = [[h[i][j] - vt[i] * N[j] for j in range(3)] for i in range(3)]
+    # w from the skew part: [w]x = (H - H^T) / 2
+    omega = np.array(
+        [0.5 * (h[2][1] - h[1][2]), 0.5 * (h[0][2] - h[2][0]), 0.5 * (h[1][0] - h[0][1])]
+    )
+    return omega, np.array(vt)
+
+
+def _decompose_continuous_reference(
+    Hc: np.ndarray, n_ref: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The numpy form of :func:`decompose_continuous` (same algorithm and operations),
+    kept as the reference of its test."""
     Hc = np.asarray(Hc, dtype=float)
     n_ref = np.asarray(n_ref, dtype=float)
     n_ref = n_ref / np.linalg.norm(n_ref)

@@ -116,3 +116,20 @@ def test_known_normal_system_equals_the_batched_reference_bit_for_bit():
         assert A.shape == A_ref.shape == (400, 6)
         assert np.array_equal(A, A_ref) and np.array_equal(b, b_ref)
         assert np.array_equal(np.signbit(A), np.signbit(A_ref))
+
+
+def test_decompose_continuous_equals_the_numpy_reference_bit_for_bit():
+    # issue 16 fast path: Python-float 3-vectors, the same operations as the numpy form
+    from vision.continuous import _decompose_continuous_reference, skew
+
+    rng = np.random.default_rng(6)
+    n_ref = np.array([0.0, 0.0, 1.0])
+    for k in range(300):
+        w, v = rng.normal(0.0, 0.2, 3), rng.normal(0.0, 0.1, 3)
+        n = n_ref + rng.normal(0.0, 0.02, 3)
+        Hc = skew(w) + np.outer(v, n / np.linalg.norm(n)) + rng.normal(0.0, 1e-3, (3, 3))
+        if k % 10 == 0:
+            Hc = skew(w)  # pure rotation branch
+        om, vt = decompose_continuous(Hc, n_ref)
+        om_ref, vt_ref = _decompose_continuous_reference(Hc, n_ref)
+        assert np.array_equal(om, om_ref) and np.array_equal(vt, vt_ref)
