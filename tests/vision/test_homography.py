@@ -154,3 +154,22 @@ def test_reprojection_errors_equal_the_norm_form_bit_for_bit():
     proj = src_h @ G.T
     ref = np.linalg.norm(proj[:, :2] / proj[:, 2:3] - dst, axis=1)
     assert np.array_equal(reprojection_errors_px(G, src, dst), ref)
+
+
+def test_small_matrix_fast_paths_equal_their_numpy_forms():
+    # issue 16: cofactor determinant (sign), Procrustes without np.linalg.det / np.diag,
+    # and homography_solutions given the caller's SVD
+    from vision.homography import _det3, _proper_procrustes, homography_solutions
+
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        M = rng.normal(size=(3, 3))
+        assert np.sign(_det3(M)) == np.sign(np.linalg.det(M))
+        U, _, Vt = np.linalg.svd(M)
+        D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0])
+        assert np.array_equal(_proper_procrustes(M), U @ D @ Vt)
+        H = normalise_homography(np.eye(3) + 0.1 * M)
+        for (R, t, n), (R2, t2, n2) in zip(
+            homography_solutions(H), homography_solutions(H, np.linalg.svd(H)), strict=True
+        ):
+            assert np.array_equal(R, R2) and np.array_equal(t, t2) and np.array_equal(n, n2)
