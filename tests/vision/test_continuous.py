@@ -98,3 +98,38 @@ def test_bad_input_raises_clear_errors():
         estimate_continuous_homography(x, u)
     with pytest.raises(ValueError, match=r"\(N, 3\)"):
         estimate_continuous_homography(np.ones((5, 2)), np.ones((5, 2)))
+
+
+def test_known_normal_system_equals_the_batched_reference_bit_for_bit():
+    # issue 16 fast path: the written-out design matrix is the batched one, sign of
+    # zero included (a signed zero can flip a Householder reflection in lstsq)
+    from vision.continuous import _known_normal_system, _known_normal_system_reference
+
+    rng = np.random.default_rng(3)
+    for n in (np.array([0.0, 0.0, 1.0]), np.array([0.02, -0.03, 1.0])):
+        x = np.column_stack([rng.uniform(-0.7, 0.7, (200, 2)), np.ones(200)])
+        x[0, :2] = 0.0  # exact zeros: signed-zero products
+        x[1, 0] = -0.0
+        u = np.column_stack([rng.normal(0.0, 0.1, (200, 2)), np.zeros(200)])
+        A, b = _known_normal_system(x, u, n)
+        A_ref, b_ref = _known_normal_system_reference(x, u, n)
+        assert A.shape == A_ref.shape == (400, 6)
+        assert np.array_equal(A, A_ref) and np.array_equal(b, b_ref)
+        assert np.array_equal(np.signbit(A), np.signbit(A_ref))
+
+
+def test_decompose_continuous_equals_the_numpy_reference_bit_for_bit():
+    # issue 16 fast path: Python-float 3-vectors, the same operations as the numpy form
+    from vision.continuous import _decompose_continuous_reference, skew
+
+    rng = np.random.default_rng(6)
+    n_ref = np.array([0.0, 0.0, 1.0])
+    for k in range(300):
+        w, v = rng.normal(0.0, 0.2, 3), rng.normal(0.0, 0.1, 3)
+        n = n_ref + rng.normal(0.0, 0.02, 3)
+        Hc = skew(w) + np.outer(v, n / np.linalg.norm(n)) + rng.normal(0.0, 1e-3, (3, 3))
+        if k % 10 == 0:
+            Hc = skew(w)  # pure rotation branch
+        om, vt = decompose_continuous(Hc, n_ref)
+        om_ref, vt_ref = _decompose_continuous_reference(Hc, n_ref)
+        assert np.array_equal(om, om_ref) and np.array_equal(vt, vt_ref)
