@@ -328,10 +328,11 @@ def side_by_side(summary: dict) -> list[str]:
     return lines
 
 
-def write_report(out_dir: Path, summary: dict, figures: list[Path]) -> str:
+def header(summary: dict) -> list[str]:
+    """The report's title, protocol line (with the code version) and paper note."""
     paper = _paper(summary["protocol"])
     exp = summary.get("experiment", {})
-    lines = [
+    return [
         f"# Comparison: {exp.get('config', '')}",
         "",
         f"Protocol: {paper['table']}; back-ends {', '.join(exp.get('backends', []))}; "
@@ -339,9 +340,16 @@ def write_report(out_dir: Path, summary: dict, figures: list[Path]) -> str:
         f"wall time {_f(exp.get('wall_time_s', math.nan), 1, 0)} s; date {exp.get('date', '')}; "
         f"{describe(exp.get('code_version'))}.",
         "Paper columns are the paper's own figures (Tick et al. 2013, as quoted in NOTES.md), "
-        "measured on a real robot with Vicon; ours come from the simulator.",
+        "measured on a real robot with Vicon; ours come from the simulator."
+        if summary["protocol"] in PAPER
+        else "The paper reports no table for this path, so there are no paper columns.",
         "",
     ]
+
+
+def write_report(out_dir: Path, summary: dict, figures: list[Path]) -> str:
+    paper = _paper(summary["protocol"])
+    lines = header(summary)
     if summary["failed_runs"]:
         lines += ["## Failed runs", ""]
         lines += [

@@ -63,3 +63,12 @@ def test_code_version_names_the_commit_in_a_git_checkout():
     assert describe({"package": "0.1.0", "git_commit": "ab" * 20, "git_dirty": True}) == (
         "graphnav 0.1.0, commit abababab (with uncommitted changes)"
     )
+
+
+def test_the_report_header_says_when_there_is_no_paper_table():
+    summary = {"protocol": "map", "experiment": {"config": "x.toml", "backends": ["ekf"]}}
+    text = "\n".join(report.header(summary))
+    assert "no paper columns" in text and "Vicon" not in text
+    assert "Protocol: none" in text
+    text = "\n".join(report.header({**summary, "protocol": "known"}))
+    assert "Protocol: Table I" in text and "Vicon" in text
