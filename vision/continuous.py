@@ -74,6 +74,18 @@ def estimate_continuous_homography(x: np.ndarray, u: np.ndarray) -> np.ndarray:
     return H_L - 0.5 * gamma[1] * np.eye(3)
 
 
+def _symmetric_split(Hc: np.ndarray, n_ref: np.ndarray) -> tuple:
+    """(Hc, unit n_ref, eigenvectors V of Hc + Hc^T, l3 = min(lambda_min, 0),
+    l1 = max(lambda_max, 0), alpha = (l1 - l3) / 2, scale = max(1, max |Hc|)): the
+    eigen-split both forms of :func:`decompose_continuous` start from."""
+    Hc = np.asarray(Hc, dtype=float)
+    n_ref = np.asarray(n_ref, dtype=float)
+    n_ref = n_ref / np.linalg.norm(n_ref)
+    lam, V = np.linalg.eigh(Hc + Hc.T)
+    l3, l1 = min(lam[0], 0.0), max(lam[2], 0.0)
+    return Hc, n_ref, V, l3, l1, 0.5 * (l1 - l3), max(1.0, float(np.abs(Hc).max()))
+
+
 def decompose_continuous(Hc: np.ndarray, n_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Decompose Hc = [w]x + vt N^T into (w, vt = v/d), camera frame.
 
@@ -91,13 +103,7 @@ def decompose_continuous(Hc: np.ndarray, n_ref: np.ndarray) -> tuple[np.ndarray,
     Returns:
         omega (3,) = w [rad/s], v_over_d (3,) = v / d [1/s], camera frame.
     """
-    Hc = np.asarray(Hc, dtype=float)
-    n_ref = np.asarray(n_ref, dtype=float)
-    n_ref = n_ref / np.linalg.norm(n_ref)
-    lam, V = np.linalg.eigh(Hc + Hc.T)
-    l3, l1 = min(lam[0], 0.0), max(lam[2], 0.0)
-    alpha = 0.5 * (l1 - l3)
-    scale = max(1.0, float(np.abs(Hc).max()))
+    Hc, n_ref, V, l3, l1, alpha, scale = _symmetric_split(Hc, n_ref)
     # 3-vectors as Python floats (issue 16: ~20 numpy calls on 3 elements cost more than
     # the arithmetic); the same operations in the same order as the numpy form
     # (_decompose_continuous_reference, tests/vision/test_continuous.py)
@@ -133,13 +139,7 @@ def _decompose_continuous_reference(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The numpy form of :func:`decompose_continuous` (same algorithm and operations),
     kept as the reference of its test."""
-    Hc = np.asarray(Hc, dtype=float)
-    n_ref = np.asarray(n_ref, dtype=float)
-    n_ref = n_ref / np.linalg.norm(n_ref)
-    lam, V = np.linalg.eigh(Hc + Hc.T)
-    l3, l1 = min(lam[0], 0.0), max(lam[2], 0.0)
-    alpha = 0.5 * (l1 - l3)
-    scale = max(1.0, float(np.abs(Hc).max()))
+    Hc, n_ref, V, l3, l1, alpha, scale = _symmetric_split(Hc, n_ref)
     if alpha <= 1e-12 * scale:
         vt = np.zeros(3)
     else:
