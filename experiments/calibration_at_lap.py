@@ -27,7 +27,7 @@ sys.path.insert(0, str(REPO))
 
 from graphnav.runlog import read_npz  # noqa: E402
 
-# variable -> (estimate column, truth key, relative error in %?)
+# variable -> (estimate.npz column, key of metrics.json calibration.truth / .calibrated)
 VARIABLES = {
     "gyro scale": ("calib_gyro_scale", "gyro_scale"),
     "wheel radius left": ("calib_wheel_radius_left_m", "wheel_radius_left_m"),
@@ -37,12 +37,13 @@ VARIABLES = {
 }
 
 
-def lap_end_index(run_dir: Path) -> int | None:
-    """Index of the first control tick at or past one lap, None if never reached."""
+def lap_end_index(run_dir: Path, command: dict | None = None) -> int | None:
+    """Index of the first control tick at or past one lap, None if never reached
+    (``command``: command.npz's columns when the caller has read them)."""
     xy = read_npz(run_dir / "path.npz")["xy_m"]
     lap_m = float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
-    s = read_npz(run_dir / "command.npz")["s_m"]
-    hit = np.flatnonzero(s >= lap_m)
+    command = read_npz(run_dir / "command.npz") if command is None else command
+    hit = np.flatnonzero(command["s_m"] >= lap_m)
     return int(hit[0]) if hit.size else None
 
 
@@ -52,10 +53,11 @@ def run_errors(run_dir: Path) -> dict[str, tuple[float, float, float, float]]:
     metrics = json.loads((run_dir / "metrics.json").read_text())
     cal = metrics["calibration"]
     truth, told = cal["truth"], cal["calibrated"]
-    i = lap_end_index(run_dir)
+    command = read_npz(run_dir / "command.npz")
+    i = lap_end_index(run_dir, command)
     if i is None:
         raise SystemExit(f"{run_dir}: the run never completed its first circuit (command.npz s_m)")
-    t_lap = read_npz(run_dir / "command.npz")["t_s"][i]
+    t_lap = command["t_s"][i]
     j = int(np.searchsorted(est["t_s"], t_lap))
     j = min(j, est["t_s"].size - 1)
     out = {}

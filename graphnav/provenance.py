@@ -46,7 +46,8 @@ def code_version() -> dict[str, str | bool | None]:
 
 
 def describe(version: dict | None) -> str:
-    """One-line form for report headers: "graphnav 0.1.0, commit 1a2b3c4d (modified)"."""
+    """One-line form for report headers: "graphnav 0.1.0, commit 1a2b3c4d (with
+    uncommitted changes)"."""
     if not version:
         return "code version not recorded"
     text = f"graphnav {version.get('package') or '?'}"

@@ -219,6 +219,13 @@ def _paper(protocol: str) -> dict:
     return PAPER.get(protocol, NO_PAPER_TABLE)
 
 
+def _paper_fig(paper: dict, key: str) -> str:
+    """A paper figure as the tables print it (percentages to 2 decimals, else 3), "-" when
+    the protocol has no such figure."""
+    fig = paper.get(key) if key else None
+    return "-" if fig is None else f"{fig:.{2 if key.startswith('pct') else 3}f}"
+
+
 def _verdict(value: float, lo: float, hi: float) -> str:
     if not math.isfinite(value):
         return "no covariance"
@@ -237,9 +244,6 @@ def paper_table(name: str, e: dict, paper: dict) -> list[str]:
     """One back-end's table in the layout of Tables I/II (mm and degrees); "-" in the paper
     columns when the protocol is not one of the paper's tables."""
 
-    def pv(key: str, digits: int) -> str:
-        return "-" if paper.get(key) is None else f"{paper[key]:.{digits}f}"
-
     rows = [
         f"### {name}: average RMS error and RMS error of the average path",
         "",
@@ -248,19 +252,19 @@ def paper_table(name: str, e: dict, paper: dict) -> list[str]:
         f"| mean of per-run RMS | {_f(e['rms_x_m_mean'], 1000, 2)} "
         f"| {_f(e['rms_y_m_mean'], 1000, 2)} "
         f"| {_f(e['rms_theta_deg_mean'], 1, 3)} | {_f(e['rms_l2_m_mean'], 1000, 2)} "
-        f"| {pv('rms_theta_deg', 3)} | {pv('rms_l2_mm', 3)} |",
+        f"| {_paper_fig(paper, 'rms_theta_deg')} | {_paper_fig(paper, 'rms_l2_mm')} |",
         f"| STD of per-run RMS | {_f(e['rms_x_m_std'], 1000, 2)} | {_f(e['rms_y_m_std'], 1000, 2)} "
         f"| {_f(e['rms_theta_deg_std'], 1, 3)} | {_f(e['rms_l2_m_std'], 1000, 2)} | - | - |",
         f"| RMS of the average path | {_f(e['avg_path_rms_x_m'], 1000, 2)} "
         f"| {_f(e['avg_path_rms_y_m'], 1000, 2)} | {_f(e['avg_path_rms_theta_deg'], 1, 3)} "
-        f"| {_f(e['avg_path_rms_l2_m'], 1000, 2)} | {pv('avg_path_rms_theta_deg', 3)} "
-        f"| {pv('avg_path_rms_l2_mm', 3)} |",
+        f"| {_f(e['avg_path_rms_l2_m'], 1000, 2)} | {_paper_fig(paper, 'avg_path_rms_theta_deg')} "
+        f"| {_paper_fig(paper, 'avg_path_rms_l2_mm')} |",
         f"| % (mean RMS / distance or rotation) | | | {_f(e['pct_theta_of_rotation'], 1, 3)} "
-        f"| {_f(e['pct_l2_of_distance'], 1, 3)} | {pv('pct_theta', 2)} "
-        f"| {pv('pct_l2', 2)} |",
+        f"| {_f(e['pct_l2_of_distance'], 1, 3)} | {_paper_fig(paper, 'pct_theta')} "
+        f"| {_paper_fig(paper, 'pct_l2')} |",
         f"| % (average path) | | | {_f(e['pct_avg_path_theta_of_rotation'], 1, 3)} "
-        f"| {_f(e['pct_avg_path_l2_of_distance'], 1, 3)} | {pv('pct_avg_theta', 2)} "
-        f"| {pv('pct_avg_l2', 2)} |",
+        f"| {_f(e['pct_avg_path_l2_of_distance'], 1, 3)} | {_paper_fig(paper, 'pct_avg_theta')} "
+        f"| {_paper_fig(paper, 'pct_avg_l2')} |",
         "",
         f"Runs: {e['runs_ok']}; distance travelled {_f(e['distance_m_mean'], 1, 2)} m, "
         f"total rotation {_f(e['rotation_deg_mean'], 1, 0)} deg (means over runs).",
@@ -281,9 +285,7 @@ def side_by_side(summary: dict) -> list[str]:
 
     def row(label: str, key: str, scale: float, digits: int, paper_key: str = "") -> str:
         vals = " | ".join(_f(summary["backends"][b].get(key), scale, digits) for b in bs)
-        fig = paper.get(paper_key) if paper_key else None
-        paper_val = "-" if fig is None else f"{fig:.{2 if paper_key.startswith('pct') else 3}f}"
-        return f"| {label} | {vals} | {paper_val} |"
+        return f"| {label} | {vals} | {_paper_fig(paper, paper_key)} |"
 
     lines += [
         row("mean RMS X [mm]", "rms_x_m_mean", 1000, 2),

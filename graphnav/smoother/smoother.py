@@ -284,6 +284,10 @@ class Smoother:
         self._calib = calib
         self._calib_priors = calibvars.priors(cfg, calib)
         self._calib_keys = list(self._calib_priors)
+        # the camera-mount variables the pose factors carry (yaw key, lever key; None = off)
+        self._mount_keys = tuple(
+            key if key in self._calib_priors else None for key in (MOUNT_YAW, LEVER_ARM)
+        )
         sw = sp.calibration
         # Time offsets: with t_d estimated, the smoother's clock is the capture clock:
         # every stream's stamps move back by its calibrated offset (calibration.py).
@@ -963,14 +967,14 @@ class Smoother:
             self.revisits["added"] += 1
         vel = s.velocity_valid
         offset = TIME_OFFSET in self._calib_priors
-        yaw = MOUNT_YAW in self._calib_priors or LEVER_ARM in self._calib_priors
+        mount = self._mount_keys != (None, None)
         if (
             not builtin
             and kern == "none"
             and vel
             and pose_meas is not None
             and not offset
-            and not yaw
+            and not mount
         ):
             # One CustomFactor for both (exactly their sum): half the Python calls.
             sig = [vis.sigma_xy_d_over_d] * 2 + [vis.sigma_theta_d_rad]
@@ -1059,11 +1063,9 @@ class Smoother:
                     self._m_discrete,
                 )
             # The anchor's twist left the window (only after a window reset): no offset.
-        yaw = MOUNT_YAW if MOUNT_YAW in self._calib_priors else None
-        lever = LEVER_ARM if LEVER_ARM in self._calib_priors else None
-        if anchor is not None and (yaw is not None or lever is not None):
+        if anchor is not None and self._mount_keys != (None, None):
             return calibvars.mount_pose_factor(
-                anchor, xk, self._dkey, yaw, lever, z, self._m_discrete
+                anchor, xk, self._dkey, *self._mount_keys, z, self._m_discrete
             )
         builtin = self._builtin
         d_star = self._d_star_known_m
