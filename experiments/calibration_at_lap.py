@@ -6,9 +6,9 @@ experiments/variants/revisits.toml) and prints, per variable, the estimate's err
 against the simulator's truth (metrics.json ``calibration.truth``) at the end of the
 first circuit and at the end of the run, next to the calibrated copy's error (what the
 robot was told before the run). The end of the first circuit is the first control tick
-whose path arclength ``s_m`` (command.npz) reaches one lap (the length of path.npz's
-closed polyline): the definition of "after lap 1" of metrics.json's
-``path_rms_lateral_m``.
+whose path arclength ``s_m`` (command.npz) is one lap (the length of path.npz's closed
+polyline) past its first value (graphnav.metrics.after_first_circuit): the definition of
+"after lap 1" of metrics.json's ``path_rms_lateral_m``.
 
     .venv/bin/python experiments/calibration_at_lap.py out/revisits8/runs/smoother_calib
 """
@@ -25,6 +25,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from graphnav.metrics import after_first_circuit  # noqa: E402
 from graphnav.runlog import read_npz  # noqa: E402
 
 # variable -> (estimate.npz column, key of metrics.json calibration.truth / .calibrated)
@@ -43,7 +44,7 @@ def lap_end_index(run_dir: Path, command: dict | None = None) -> int | None:
     xy = read_npz(run_dir / "path.npz")["xy_m"]
     lap_m = float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
     command = read_npz(run_dir / "command.npz") if command is None else command
-    hit = np.flatnonzero(command["s_m"] >= lap_m)
+    hit = np.flatnonzero(after_first_circuit(command["s_m"], lap_m))
     return int(hit[0]) if hit.size else None
 
 

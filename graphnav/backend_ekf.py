@@ -71,7 +71,11 @@ def ekf_options_from_config(cfg: Config, calibration: Calibration | None = None)
         initial_velocity_std=ekf.initial_velocity_std,
         history_length_s=ekf.history_length_s,
         time_offsets_s=(
-            (calib.gyro_time_offset_s, calib.encoder_time_offset_s, calib.camera_time_offset_s)
+            (
+                calib.gyro_time_offset_s,
+                calib.encoder_time_offset_s,
+                calib.camera_time_offset_s + cfg.estimator.vision_time_before_frame_end_s,
+            )
             if ekf.correct_time_offsets
             else (0.0, 0.0, 0.0)
         ),

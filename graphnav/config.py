@@ -91,6 +91,18 @@ class EstimatorParams:
     # anchor's and later poses of the chain are corrected by the same transform. For
     # back-ends that read the chained pose (ekf); the smoother takes revisits as factors.
     rechain_at_revisits: bool = False
+    # Where in the frame a vision sample's measurement lies, before the frame's capture
+    # time (its stamp minus the camera's calibrated time offset, which the simulator
+    # and a USB camera's driver refer to the END of the readout of the last row). A
+    # rolling-shutter image exposes row r over [t_r - exposure, t_r], t_r spread over
+    # the readout, so its homographies describe the pose at about
+    # t_end - readout / 2 - exposure / 2 (features fill the centred ROI). Set it from the
+    # camera's register settings (line time x rows, exposure), as Kalibr and OpenVINS
+    # model a rolling shutter's readout; 0 (default) = the frame-end time, the
+    # behaviour before. Used where the stamps are corrected: the smoother's
+    # [estimator.smoother.calibration] stamp_offsets or time_offset, the EKF's
+    # correct_time_offsets.
+    vision_time_before_frame_end_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 0.2})
 
 
 @dataclass(frozen=True)

@@ -75,6 +75,18 @@ def rms(a: np.ndarray) -> float:
     return float(np.sqrt(np.mean(a**2))) if a.size else float("nan")
 
 
+def after_first_circuit(s_m: np.ndarray, lap_length_m: float) -> np.ndarray:
+    """Mask of the control ticks after the first circuit of a closed path: the virtual
+    target's arclength ``s_m`` (monotone over laps) at least one lap past its FIRST
+    value. The run starts wherever the robot projects onto the path (on the Table I
+    Lissajous at s = 5.1 m of a 6.1 m lap), so s >= one lap, used before 2026-12-18,
+    came after about 1 m of travel, not a circuit."""
+    s = np.asarray(s_m, dtype=float)
+    if s.size == 0:
+        return np.zeros(0, dtype=bool)
+    return s >= s[0] + float(lap_length_m)
+
+
 def distance_travelled_m(truth: np.ndarray) -> float:
     """Path length of the true trajectory (N, >=3) [t, x, y, ...]."""
     return float(np.sum(np.hypot(np.diff(truth[:, 1]), np.diff(truth[:, 2]))))

@@ -52,7 +52,13 @@ from graphnav.measurements import (
     StateEstimate,
     VisionSample,
 )
-from graphnav.metrics import accuracy_summary, latency_stats_us, nees, rms
+from graphnav.metrics import (
+    accuracy_summary,
+    after_first_circuit,
+    latency_stats_us,
+    nees,
+    rms,
+)
 from graphnav.provenance import code_version
 from graphnav.sim.calibration import calibrated_copy, calibration_report
 
@@ -920,12 +926,12 @@ def _finish(
 
     metrics = evaluate_run_dir(out_dir, cfg)
     # "After the first circuit" on a closed path: the controller's virtual-target
-    # arclength (monotone over laps; a projection onto the path wraps within one lap).
+    # arclength one lap past its start (graphnav.metrics.after_first_circuit).
     # Open paths: the whole run.
     after = np.ones(lat.shape[0], dtype=bool)
     s_cmd = np.array([c.s_m for c in trace.commands], dtype=float)
     if getattr(scene_path, "closed", False) and s_cmd.size == lat.shape[0]:
-        after = s_cmd >= scene_path.length_m
+        after = after_first_circuit(s_cmd, scene_path.length_m)
     metrics.update(
         {
             "backend": backend,

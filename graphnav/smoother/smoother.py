@@ -264,6 +264,10 @@ class Smoother:
         # pose-invalid vision sample (the next set's world pose is then a re-seed).
         self._set_world: tuple[float, float, float] | None = None
         self._anchor_id_first: int | None = None  # anchor_id of the first feature set
+        # Anchor keyframes whose time is not their anchor image's (a late sample that
+        # opened its set was attached to an existing keyframe): key -> B = T(t_image)^-1
+        # T(t_keyframe) (x/d*, y/d*, theta); see :meth:`_from_anchor_keyframe`.
+        self._anchor_shift: dict[int, tuple[float, float, float]] = {}
         # Revisits: every anchor's pose key by anchor_id, kept in the window.
         self._keep_anchors = cfg.vision.revisit.enabled
         self._kept_anchors: dict[int, int] = {}
@@ -290,10 +294,15 @@ class Smoother:
         )
         sw = sp.calibration
         # Time offsets: with t_d estimated, the smoother's clock is the capture clock:
-        # every stream's stamps move back by its calibrated offset (calibration.py).
+        # every stream's stamps move back by its calibrated offset (calibration.py), a
+        # vision sample's by [estimator] vision_time_before_frame_end_s more (the image's
+        # mid-exposure). The t_d variable stays the frame-end offset: a keyframe made at
+        # stamp - t_d,cal - that time is the image's time when t_d = t_d,cal, and the
+        # offset factors extrapolate by t_d - t_d,cal from there, as before.
         self._stamp_offsets = (
             {
-                VisionSample: calib.camera_time_offset_s,
+                VisionSample: calib.camera_time_offset_s
+                + cfg.estimator.vision_time_before_frame_end_s,
                 EncoderSample: calib.encoder_time_offset_s,
                 GyroSample: calib.gyro_time_offset_s,
             }
@@ -945,6 +954,10 @@ class Smoother:
                 self._anchor_key = self._find_anchor(s, k)
                 if self._anchor_key != xk:  # this frame gets its own rel / chained factor
                     link = None
+                elif (s.rel_x_over_d, s.rel_y_over_d, s.rel_theta_rad) != (0.0, 0.0, 0.0):
+                    # the set opened on a sample moved to this keyframe's time
+                    # (samples.shift_to_keyframe): its rel is now T(t_image)^-1 T(t_kf)
+                    self._anchor_shift[xk] = (s.rel_x_over_d, s.rel_y_over_d, s.rel_theta_rad)
                 if self._keep_anchors and self._anchor_key is not None:
                     self._kept_anchors[s.anchor_id] = self._anchor_key
                     revisit = self._revisit_factor(s)
@@ -955,14 +968,16 @@ class Smoother:
             if self._anchor_key is None:
                 pose_meas = (None, (s.world_x_over_d, s.world_y_over_d, s.world_theta_rad))
             elif self._anchor_key != xk:  # at the anchor frame itself rel = identity
-                pose_meas = (self._anchor_key, (s.rel_x_over_d, s.rel_y_over_d, s.rel_theta_rad))
+                rel = (s.rel_x_over_d, s.rel_y_over_d, s.rel_theta_rad)
+                pose_meas = (self._anchor_key, self._from_anchor_keyframe(self._anchor_key, rel))
         if link is not None and self._anchor_id_first == s.anchor_id:
             # The first set's anchor defines the world frame: as tight as x_0's prior.
             z = gtsam.Pose2(link[1][0] * self._depth, link[1][1] * self._depth, link[1][2])
             model = factors.gaussian([sp.initial_pose_std_m] * 2 + [sp.initial_pose_std_rad])
             self._add(graph, gtsam.PriorFactorPose2(xk, z, model), "prior")
         elif link is not None:
-            self._add_vision(graph, self._pose_factor(link[0], xk, link[1]), "discrete_homography")
+            z = link[1] if link[0] is None else self._from_anchor_keyframe(link[0], link[1])
+            self._add_vision(graph, self._pose_factor(link[0], xk, z), "discrete_homography")
         if revisit is not None and self._add_vision(graph, revisit, "revisit"):
             self.revisits["added"] += 1
         vel = s.velocity_valid
@@ -1089,7 +1104,31 @@ class Smoother:
             self.revisits["old_anchor_not_kept"] += 1
             return None
         z = (s.revisit_rel_x_over_d, s.revisit_rel_y_over_d, s.revisit_rel_theta_rad)
+        z = self._from_anchor_keyframe(old, z)
+        B_new = self._anchor_shift.get(self._anchor_key)
+        if B_new is not None:  # the new anchor's keyframe, from its image
+            z = _compose(z, B_new)
         return self._pose_factor(old, self._anchor_key, z)
+
+    def _from_anchor_keyframe(
+        self, anchor: int, z: tuple[float, float, float]
+    ) -> tuple[float, float, float]:
+        """A pose ``z`` measured from the anchor IMAGE, expressed from the anchor KEYFRAME.
+
+        A late sample that opens a feature set is attached to the nearest existing
+        keyframe (:meth:`_insert_late_vision`), up to a keyframe period from its capture
+        time, and that keyframe becomes the set's anchor key. Every later measurement
+        of the set is relative to the anchor image, T(t_image)^-1 T(t), so it is
+        re-expressed from the keyframe: T(t_kf)^-1 T(t) = B^-1 z, with B = T(t_image)^-1
+        T(t_kf) the opening sample's shifted rel (the WNOA mean, second-order error).
+        Without it the set's whole chain is rotated by omega (t_kf - t_image): on the
+        Table I start's 0.92 rad/s turn, the first set opened on the late first frame,
+        attached 20 ms away, left a +0.7 to +1.5 deg heading offset for the run
+        (README, issue 13's latency check). Identity for an anchor keyframe made at its
+        image's time, the usual case.
+        """
+        B = self._anchor_shift.get(anchor)
+        return z if B is None else _compose(_inverse(B), z)
 
     def _chain_link(
         self, s: VisionSample, xk: int

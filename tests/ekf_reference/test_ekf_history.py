@@ -387,3 +387,22 @@ def test_known_stamp_offsets_place_samples_at_capture_time() -> None:
         Ekf(NOISE, _options(time_offsets_s=(0.0, 0.0, 0.03)))
     with pytest.raises(gconfig.ConfigError, match="correct_time_offsets"):
         gconfig.apply_overrides(CFG, ["estimator.ekf.correct_time_offsets=true"])
+
+
+def test_vision_time_before_frame_end_adds_to_the_camera_offset():
+    """[estimator] vision_time_before_frame_end_s moves the EKF's corrected vision stamps
+    back by that much more than the camera's calibrated offset."""
+    from graphnav.backend_ekf import ekf_options_from_config
+    from graphnav.sim.calibration import calibrated_copy
+
+    cfg = gconfig.apply_overrides(
+        CFG,
+        [
+            "sensors.camera.time_offset_s=0.03",
+            "estimator.ekf.history_length_s=0.5",
+            "estimator.ekf.correct_time_offsets=true",
+            "estimator.vision_time_before_frame_end_s=0.02",
+        ],
+    )
+    offsets = ekf_options_from_config(cfg).time_offsets_s
+    assert offsets[2] == pytest.approx(calibrated_copy(cfg).camera_time_offset_s + 0.02)

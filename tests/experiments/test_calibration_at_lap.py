@@ -18,7 +18,9 @@ def _run(tmp_path, lap_reached: bool = True):
     xy = np.column_stack([np.cos(ang), np.sin(ang)])  # a unit circle: lap = 2 pi m
     np.savez(d / "path.npz", xy_m=xy)
     t = np.arange(0.0, 20.0, 0.1)
-    s = 0.5 * t if lap_reached else 0.1 * t  # one lap at t = 4 pi = 12.566 s
+    # the run starts at s = 4 m on the path (where the robot projects onto it): one lap
+    # past that at t = 4 pi = 12.566 s
+    s = 4.0 + (0.5 * t if lap_reached else 0.1 * t)
     np.savez(d / "command.npz", t_s=t, s_m=s)
     # the gyro scale estimate walks from 1.00 to 1.02: 1.0 + 0.001 t
     np.savez(
@@ -34,6 +36,7 @@ def test_the_estimate_is_read_at_the_first_tick_past_one_lap(tmp_path):
     d = _run(tmp_path)
     i = lap_end_index(d)
     assert i == 126  # t = 12.6 s: the first tick with 0.5 t >= 2 pi (polyline, 400 chords)
+    # (not s >= 2 pi, at t = 4.6 s: the definition before 2026-12-18)
     lap, std, end, told = run_errors(d)["gyro scale"]
     assert lap == pytest.approx((1.0 + 0.001 * 12.6 - 1.01) / 1.01 * 100.0)
     assert end == pytest.approx((1.0 + 0.001 * 19.9 - 1.01) / 1.01 * 100.0)

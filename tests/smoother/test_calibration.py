@@ -413,3 +413,26 @@ def test_stamp_offsets_hold_vision_until_the_odometry_has_passed_it():
     assert sm.rejected == {}
     assert sm.out_of_order == {}  # no odometry sample older than the newest keyframe
     assert rms(l2_errors(res)) < 0.005
+
+
+def test_vision_time_before_frame_end_moves_the_vision_keyframes():
+    """[estimator] vision_time_before_frame_end_s: with stamp_offsets a vision sample's
+    keyframe is at stamp - camera offset - that time (the rolling-shutter image's
+    mid-exposure)."""
+    base = {
+        "sensors.camera": {"time_offset_s": 0.03},
+        "estimator.smoother": {"late_vision": "insert"},
+        "estimator.smoother.calibration": {"stamp_offsets": True},
+    }
+    cfg0 = make_cfg(base, duration_s=2.0)
+    fed = run(cfg0).fed
+    vision_stamps = [s.t_s for s in fed if isinstance(s, VisionSample)]
+    for before_s in (0.0, 0.02):
+        sm = build_smoother(
+            override_many(cfg0, [("estimator.vision_time_before_frame_end_s", before_s)])
+        )
+        for s in fed:
+            sm.feed(s)
+        kf_t = np.array([e.t_s for e in sm.smoothed()])
+        placed = [np.min(np.abs(kf_t - (t - 0.03 - before_s))) < 1e-9 for t in vision_stamps]
+        assert np.mean(placed) > 0.9, (before_s, np.mean(placed))

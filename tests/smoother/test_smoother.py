@@ -389,3 +389,54 @@ def test_cli_prints_an_estimator_failure_in_one_line(monkeypatch, capsys):
     assert cli.main(["replay", "somewhere", "--backend", "smoother", "--out", "x"]) == 1
     err = capsys.readouterr().err
     assert err == "graphnav: error: smoother: GTSAM update at t=1.000000 s failed, and again\n"
+
+
+def test_late_opening_sample_attached_to_a_keyframe_keeps_the_heading():
+    """Issue 13's latency check, in miniature: turning on the spot at 0.9 rad/s from t = 0,
+    every camera frame delivered 50 ms after its capture. Before the first frame arrives
+    the odometry has made keyframes of its own, so the frame that opens the feature set
+    is attached to the nearest one, up to a keyframe period from its capture time, and
+    that keyframe is the set's anchor. Every later measurement is relative to the anchor
+    IMAGE; read as relative to the keyframe, the whole run kept a heading offset of
+    omega x (t_keyframe - t_image): -1.03 deg here (the closed loop's +0.7 to +1.5 deg).
+    Re-expressed from the keyframe, the offset is below 0.01 deg (noise-free samples)."""
+    omega, latency, t_first = 0.9, 0.05, 0.03
+    t0 = 0.01  # the first keyframe (first odometry sample): heading 0 there
+    cfg = make_cfg({"estimator.smoother": {"late_vision": "insert"}})
+    sm = Smoother(cfg)
+    frames = [t_first + i / 30.0 for i in range(90)]  # 30 Hz captures, 3 s
+    due = list(frames)
+    for i in range(1, 331):  # 100 Hz gyro, 50 Hz encoder, to 3.3 s
+        t = 0.01 * i
+        while due and due[0] + latency <= t + 1e-9:  # a frame becomes available
+            t_c = due.pop(0)
+            th = omega * (t_c - t_first)
+            first = t_c == t_first
+            sm.feed(
+                VisionSample(
+                    t_c,
+                    0,
+                    t_first,
+                    first,
+                    0.0,
+                    0.0,
+                    th,
+                    0.0,
+                    0.0,
+                    omega * (t_c - t0),
+                    omega,
+                    0.0,
+                    0.0,
+                    True,
+                    True,
+                )  # fmt: skip
+            )
+        sm.feed(GyroSample(t, omega))
+        if i % 2 == 0:
+            sm.feed(EncoderSample(t, 0, 0, 0.02, 0.0, omega))
+    assert sm.late_vision.count == len(frames)
+    assert sm.vision_attached >= 1  # the opening frame went to an existing keyframe
+    errors = [e.theta_rad - omega * (e.t_s - t0) for e in sm.smoothed() if e.t_s > 2.0]
+    assert len(errors) > 10
+    mean_deg = math.degrees(float(np.mean(errors)))
+    assert abs(mean_deg) < 0.01, mean_deg
