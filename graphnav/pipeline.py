@@ -1092,6 +1092,14 @@ def evaluate_run_dir(out_dir: Path, cfg: Config) -> dict:
     )
     n = nees(e, est["P_pose"])
     acc["nees_pose_mean"] = float(np.nanmean(n)) if np.any(np.isfinite(n)) else float("nan")
+    # per axis (1 dof each): which part of the pose the (in)consistency is in
+    with np.errstate(divide="ignore", invalid="ignore"):
+        var = np.diagonal(np.asarray(est["P_pose"], dtype=float), axis1=1, axis2=2)
+        per_axis = np.square(e) / var
+    for i, name in enumerate(("x", "y", "theta")):
+        col = per_axis[:, i] if per_axis.ndim == 2 else np.zeros(0)
+        ok = np.isfinite(col)
+        acc[f"nees_{name}_mean"] = float(np.mean(col[ok])) if np.any(ok) else float("nan")
     acc["duration_s"] = float(truth["t_s"][-1]) if truth["t_s"].size else 0.0
     acc["depth_final_m"] = float(est["d_star_m"][-1]) if est["d_star_m"].size else float("nan")
     acc["depth_true_m"] = cfg.world.d_star_m

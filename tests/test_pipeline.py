@@ -26,6 +26,10 @@ METRIC_KEYS = (
     "latency_us",
     "depth_final_m",
     "depth_true_m",
+    "nees_pose_mean",
+    "nees_x_mean",
+    "nees_y_mean",
+    "nees_theta_mean",
 )
 
 

@@ -117,7 +117,8 @@ def build_summary(cfg: Config, outcomes, backends: list[str], seeds: list[int]) 
             out["backends"][b] = entry
             continue
         ms = [o.metrics for o in ok]
-        for key in (*PER_RUN_KEYS, "path_rms_lateral_m", "smoothed_rms_l2_m", "nees_pose_mean"):
+        nees_keys = ("nees_pose_mean", "nees_x_mean", "nees_y_mean", "nees_theta_mean")
+        for key in (*PER_RUN_KEYS, "path_rms_lateral_m", "smoothed_rms_l2_m", *nees_keys):
             mean, std = _mean_std([m.get(key, math.nan) for m in ms])
             entry[f"{key}_mean"], entry[f"{key}_std"] = mean, std
         runs = [_load_run(o.run_dir) for o in ok]
@@ -349,6 +350,42 @@ def header(summary: dict) -> list[str]:
     ]
 
 
+def consistency_table(summary: dict) -> list[str]:
+    """The report's consistency section: per back-end the average NEES of (x, y, theta)
+    against its 95 % band, by how much it misses, and the per-axis NEES."""
+    lines = [
+        "",
+        "## Consistency (average NEES of x, y, theta; 3 dof)",
+        "",
+        "Outside the band: by how much (the NEES over the band's nearer end) and the error "
+        "against the std the back-end states (sqrt(NEES / 3)). The per-axis NEES (1 dof "
+        "each, 1 when consistent) says which part of the pose carries it.",
+        "",
+        "| back-end | average NEES | 95 % band | verdict | misses the band by | "
+        "error / stated std | NEES x / y / theta (1 dof) |",
+        "|---|---:|---|---|---:|---:|---|",
+    ]
+    for b, e in summary["backends"].items():
+        if not e.get("runs_ok"):
+            continue
+        lo, hi = e["nees_band_95"]
+        v = e["nees_pose_mean_mean"]
+        miss = "-"
+        if math.isfinite(v) and v > hi:
+            miss = f"x {v / hi:.1f}"
+        elif math.isfinite(v) and 0.0 < v < lo:
+            miss = f"x 1/{lo / v:.1f}"
+        ratio = _f(math.sqrt(v / 3.0), 1, 2) if math.isfinite(v) and v >= 0 else "n/a"
+        axes = " / ".join(
+            _f(e.get(f"nees_{a}_mean_mean", math.nan), 1, 1) for a in ("x", "y", "theta")
+        )
+        lines.append(
+            f"| {b} | {_f(v, 1, 2)} | [{lo:.2f}, {hi:.2f}] | {e['nees_verdict']} "
+            f"| {miss} | {ratio} | {axes} |"
+        )
+    return lines
+
+
 def write_report(out_dir: Path, summary: dict, figures: list[Path]) -> str:
     paper = _paper(summary["protocol"])
     lines = header(summary)
@@ -400,20 +437,7 @@ def write_report(out_dir: Path, summary: dict, figures: list[Path]) -> str:
         "The smoother buffers encoder and gyro samples and updates the graph once per "
         "keyframe (at each vision sample), so its VisionSample row is its per-update cost.",
     ]
-    lines += [
-        "",
-        "## Consistency (average NEES of x, y, theta; 3 dof)",
-        "",
-        "| back-end | average NEES | 95 % band | verdict |",
-        "|---|---:|---|---|",
-    ]
-    for b, e in summary["backends"].items():
-        if e.get("runs_ok"):
-            lo, hi = e["nees_band_95"]
-            lines.append(
-                f"| {b} | {_f(e['nees_pose_mean_mean'], 1, 2)} | [{lo:.2f}, {hi:.2f}] "
-                f"| {e['nees_verdict']} |"
-            )
+    lines += consistency_table(summary)
     if figures:
         lines += ["", "## Figures", ""]
         lines += [f"- [{p.name}](figures/{p.name})" for p in figures]

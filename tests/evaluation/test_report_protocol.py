@@ -72,3 +72,21 @@ def test_the_report_header_says_when_there_is_no_paper_table():
     assert "Protocol: none" in text
     text = "\n".join(report.header({**summary, "protocol": "known"}))
     assert "Protocol: Table I" in text and "Vicon" in text
+
+
+def test_consistency_table_says_by_how_much_and_on_which_axis():
+    band = [1.55, 4.92]
+    e = {"runs_ok": 8, "nees_band_95": band, "nees_verdict": "over-confident",
+         "nees_pose_mean_mean": 24.6, "nees_x_mean_mean": 2.0, "nees_y_mean_mean": 20.5,
+         "nees_theta_mean_mean": 3.0}  # fmt: skip
+    ok = {**e, "nees_pose_mean_mean": 3.0, "nees_verdict": "consistent"}
+    low = {**e, "nees_pose_mean_mean": 0.5, "nees_verdict": "under-confident"}
+    old = {k: v for k, v in e.items() if not k.startswith(("nees_x", "nees_y", "nees_theta"))}
+    summary = {"backends": {"a": e, "b": ok, "c": low, "d": old, "e": {"runs_ok": 0}}}
+    rows = {r.split("|")[1].strip(): r for r in report.consistency_table(summary) if r[:3] in
+            ("| a", "| b", "| c", "| d")}  # fmt: skip
+    assert "| x 5.0 | 2.86 | 2.0 / 20.5 / 3.0 |" in rows["a"]  # 24.6 / 4.92; sqrt(24.6 / 3)
+    assert "| consistent | - | 1.00 |" in rows["b"]
+    assert "| x 1/3.1 |" in rows["c"]  # 1.55 / 0.5
+    assert rows["d"].endswith("| n/a / n/a / n/a |")  # a summary of before the per-axis NEES
+    assert "e" not in rows
