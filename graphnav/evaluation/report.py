@@ -383,6 +383,17 @@ def consistency_table(summary: dict) -> list[str]:
             f"| {b} | {_f(v, 1, 2)} | [{lo:.2f}, {hi:.2f}] | {e['nees_verdict']} "
             f"| {miss} | {ratio} | {axes} |"
         )
+    over = [b for b, e in summary["backends"].items() if e.get("nees_verdict") == "over-confident"]
+    if over:
+        lines += [
+            "",
+            f"Over-confident ({', '.join(over)}): the covariance a back-end states is smaller "
+            "than its errors. Its model either understates its inputs' noise, or counts as "
+            "independent errors that are not (systematic or correlated from sample to "
+            "sample: calibration residuals, relief, rolling shutter, a chained pose's random "
+            "walk), or lacks an error source; the axis with the largest per-axis NEES is "
+            "where to look first.",
+        ]
     return lines
 
 

@@ -90,3 +90,7 @@ def test_consistency_table_says_by_how_much_and_on_which_axis():
     assert "| x 1/3.1 |" in rows["c"]  # 1.55 / 0.5
     assert rows["d"].endswith("| n/a / n/a / n/a |")  # a summary of before the per-axis NEES
     assert "e" not in rows
+    why = report.consistency_table(summary)[-1]
+    assert why.startswith("Over-confident (a, d):") and "independent" in why
+    assert not any(r.startswith("Over-confident") for r in report.consistency_table(
+        {"backends": {"b": ok}}))  # fmt: skip
