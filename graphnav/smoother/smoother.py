@@ -1119,9 +1119,9 @@ class Smoother:
         another time (samples.shift_to_keyframe): a late one to the nearest keyframe
         (:meth:`_insert_late_vision`), up to a keyframe period from its capture time,
         and one within min_keyframe_interval_s of the newest keyframe to that keyframe
-        (:meth:`_feed_in_order`). That keyframe becomes the set's anchor key. Every later measurement
-        of the set is relative to the anchor image, T(t_image)^-1 T(t), so it is
-        re-expressed from the keyframe: T(t_kf)^-1 T(t) = B^-1 z, with B = T(t_image)^-1
+        (:meth:`_feed_in_order`). That keyframe becomes the set's anchor key. Every
+        later measurement of the set is relative to the anchor image, T(t_image)^-1 T(t),
+        so it is re-expressed from the keyframe: T(t_kf)^-1 T(t) = B^-1 z, with B = T(t_image)^-1
         T(t_kf) the opening sample's shifted rel (the WNOA mean, second-order error).
         Without it the set's whole chain is rotated by omega (t_kf - t_image): on the
         Table I start's 0.92 rad/s turn, the first set opened on the late first frame,
