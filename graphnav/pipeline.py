@@ -286,6 +286,9 @@ def run_closed_loop(
     trace = Trace()
     delivery = stats.delivery = VisionDelivery(cfg.vision.processing_latency_s)
     measured_latency = cfg.vision.processing_latency_measured
+    # one-time set-up (world and texture, estimator, front-end, run folder) before the
+    # loop: metrics.json keeps it apart from the loop's own real-time factor
+    setup_wall_s = time.perf_counter() - wall0
 
     def deliver(now_s: float) -> None:
         # Vision samples due by now_s: gated against the estimate they meet, counted for
@@ -415,6 +418,12 @@ def run_closed_loop(
                 # CPU time of the run's process (all its threads): a measure that a
                 # machine shared with other jobs does not inflate as much as wall time.
                 "cpu_time_s": time.process_time() - cpu0,
+                "setup_wall_s": setup_wall_s,
+                "realtime_factor_loop": (
+                    float(trace.truth[-1][0]) / (wall_s - setup_wall_s)
+                    if trace.truth and wall_s > setup_wall_s
+                    else 0.0
+                ),
                 "safe_stop": safe.record(),
                 "faults": [f.label for f in cfg.faults],
             },

@@ -21,8 +21,11 @@ in tests, except the table's structure):
   smoother the cheapest GTSAM update with its lag and keyframe rate
   (IncrementalFixedLagSmoother, one Pose2 and one BetweenFactorPose2 per keyframe),
   shown on the sample kind that makes keyframes.
-* **closed-loop real-time factor** per back-end (simulated s per wall s, and per
-  process CPU s, which a shared machine disturbs less); floor: the real-time factor
+* **closed-loop real-time factor** per back-end: simulated s per wall s of the loop
+  ("RTF loop": without the one-time set-up of world, texture, estimator and front-end,
+  which metrics.json keeps as ``setup_wall_s``; the floor has no set-up either), per
+  wall s of the whole run ("RTF wall") and per process CPU s ("RTF cpu", set-up and
+  run-folder writing included; a shared machine disturbs it less); floor: the real-time factor
   if every frame cost the render and front-end floors and every sample the back-end
   floor, 1 / (camera_rate (render + front-end) + sample_rate ekf_floor
   [+ keyframe_rate smoother_floor]).
@@ -329,15 +332,20 @@ def run_bench(cfg: Config, *, duration_s: float, backends: list[str]) -> str:
             )
     lines += [
         "",
-        "Closed loop (render + vision + estimator + controller + logging)",
-        f"{'back-end':<12}{'sim s':>7}{'wall s':>8}{'cpu s':>8}{'RTF wall':>10}{'RTF cpu':>9}"
-        f"{'RTF floor':>11}{'rms_l2 mm':>11}",
+        "Closed loop (render + vision + estimator + controller + logging). RTF loop: the",
+        "loop's wall time, without the one-time set-up (world and texture, estimator,",
+        "front-end: 'setup s'), as the floor; RTF wall: with it; RTF cpu: process CPU",
+        "time including set-up and writing the run folder.",
+        f"{'back-end':<12}{'sim s':>7}{'wall s':>8}{'setup s':>9}{'cpu s':>8}{'RTF loop':>10}"
+        f"{'RTF wall':>10}{'RTF cpu':>9}{'RTF floor':>11}{'rms_l2 mm':>11}",
     ]
     for b, m in closed.items():
         rtf_cpu = m["duration_s"] / m["cpu_time_s"] if m["cpu_time_s"] > 0 else math.inf
         lines.append(
-            f"{b:<12}{m['duration_s']:>7.1f}{m['wall_time_s']:>8.1f}{m['cpu_time_s']:>8.1f}"
-            f"{m['realtime_factor']:>10.1f}{rtf_cpu:>9.1f}{floor_rtf(cfg, floors, b):>11.1f}"
+            f"{b:<12}{m['duration_s']:>7.1f}{m['wall_time_s']:>8.2f}"
+            f"{m.get('setup_wall_s', math.nan):>9.2f}{m['cpu_time_s']:>8.1f}"
+            f"{m.get('realtime_factor_loop', math.nan):>10.1f}{m['realtime_factor']:>10.1f}"
+            f"{rtf_cpu:>9.1f}{floor_rtf(cfg, floors, b):>11.1f}"
             f"{1000 * (m['rms_l2_m'] or math.nan):>11.1f}"
         )
     lines += [

@@ -24,10 +24,14 @@ def test_bench_table_has_every_stage_and_backend():
         rows = [ln.split() for ln in lines if ln.startswith(backend)]
         kinds = {r[1] for r in rows if len(r) == 8}
         assert {"all", "EncoderSample", "GyroSample", "VisionSample"} <= kinds
-        closed = [r for r in rows if len(r) == 8 and r[1].replace(".", "").isdigit()]
-        assert len(closed) == 1  # sim s, wall s, cpu s, RTF wall, RTF cpu, RTF floor, rms
-        sim_s, *_, rtf_floor, _ = (float(v) for v in closed[0][1:])
+        closed = [r for r in rows if len(r) == 10 and r[1].replace(".", "").isdigit()]
+        # sim s, wall s, setup s, cpu s, RTF loop, RTF wall, RTF cpu, RTF floor, rms
+        assert len(closed) == 1
+        sim_s, wall_s, setup_s, _, rtf_loop, rtf_wall, _, rtf_floor, _ = (
+            float(v) for v in closed[0][1:]
+        )
         assert math.isclose(sim_s, 1.0, abs_tol=0.05) and rtf_floor > 0
+        assert 0.0 < setup_s < wall_s and rtf_loop > rtf_wall > 0.0  # set-up apart
     assert any(ln.startswith("floors [us]") for ln in lines)
 
 
