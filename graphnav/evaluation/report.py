@@ -369,7 +369,8 @@ def consistency_table(summary: dict) -> list[str]:
         if not e.get("runs_ok"):
             continue
         lo, hi = e["nees_band_95"]
-        v = e["nees_pose_mean_mean"]
+        v = e.get("nees_pose_mean_mean")
+        v = math.nan if v is None else float(v)  # None: NaN through summary.json
         miss = "-"
         if math.isfinite(v) and v > hi:
             miss = f"x {v / hi:.1f}"

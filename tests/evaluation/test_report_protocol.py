@@ -82,7 +82,9 @@ def test_consistency_table_says_by_how_much_and_on_which_axis():
     ok = {**e, "nees_pose_mean_mean": 3.0, "nees_verdict": "consistent"}
     low = {**e, "nees_pose_mean_mean": 0.5, "nees_verdict": "under-confident"}
     old = {k: v for k, v in e.items() if not k.startswith(("nees_x", "nees_y", "nees_theta"))}
-    summary = {"backends": {"a": e, "b": ok, "c": low, "d": old, "e": {"runs_ok": 0}}}
+    none = {**e, "nees_pose_mean_mean": None, "nees_verdict": "no covariance"}
+    summary = {"backends": {"a": e, "b": ok, "c": low, "d": old, "e": {"runs_ok": 0},
+                            "f": none}}  # fmt: skip
     rows = {r.split("|")[1].strip(): r for r in report.consistency_table(summary) if r[:3] in
             ("| a", "| b", "| c", "| d")}  # fmt: skip
     assert "| x 5.0 | 2.86 | 2.0 / 20.5 / 3.0 |" in rows["a"]  # 24.6 / 4.92; sqrt(24.6 / 3)
@@ -90,6 +92,8 @@ def test_consistency_table_says_by_how_much_and_on_which_axis():
     assert "| x 1/3.1 |" in rows["c"]  # 1.55 / 0.5
     assert rows["d"].endswith("| n/a / n/a / n/a |")  # a summary of before the per-axis NEES
     assert "e" not in rows
+    no_cov = next(r for r in report.consistency_table(summary) if r.startswith("| f |"))
+    assert "| n/a | [1.55, 4.92] | no covariance | - | n/a |" in no_cov  # NaN as None
     why = report.consistency_table(summary)[-1]
     assert why.startswith("Over-confident (a, d):") and "independent" in why
     assert not any(r.startswith("Over-confident") for r in report.consistency_table(
