@@ -100,7 +100,8 @@ def test_same_seed_same_metrics(tmp_path, mode):
     a = run_closed_loop(cfg, tmp_path / "a", seed=5, progress=False)
     b = run_closed_loop(cfg, tmp_path / "b", seed=5, progress=False)
     c = run_closed_loop(cfg, tmp_path / "c", seed=6, progress=False)
-    volatile = {"latency_us", "latency_us_by_kind", "wall_time_s", "realtime_factor", "cpu_time_s"}
+    volatile = {"latency_us", "latency_us_by_kind", "wall_time_s", "realtime_factor", "cpu_time_s",
+                "setup_wall_s", "realtime_factor_loop"}  # fmt: skip
     strip = lambda m: {k: v for k, v in m.items() if k not in volatile}  # noqa: E731
     assert strip(a) == strip(b)
     assert a["rms_l2_m"] != c["rms_l2_m"]

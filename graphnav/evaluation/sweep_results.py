@@ -33,6 +33,7 @@ TIMING_PREFIXES = (
     "cpu_s",
     "cpu_time_s",
     "wall_time_s",
+    "setup_wall_s",
     "realtime_factor",
     "latency_us",
     "worker",
