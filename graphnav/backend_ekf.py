@@ -21,7 +21,7 @@ import math
 from ekf_reference.ekf import Ekf, EkfNoise, EkfOptions
 from graphnav.config import Config
 from graphnav.measurements import Estimator
-from graphnav.sim.calibration import Calibration, calibrated_copy
+from graphnav.sim.calibration import Calibration, calibrated_copy, vision_time_offset_s
 
 
 def ekf_noise_from_config(cfg: Config) -> EkfNoise:
@@ -74,7 +74,7 @@ def ekf_options_from_config(cfg: Config, calibration: Calibration | None = None)
             (
                 calib.gyro_time_offset_s,
                 calib.encoder_time_offset_s,
-                calib.camera_time_offset_s + cfg.estimator.vision_time_before_frame_end_s,
+                vision_time_offset_s(cfg, calib),
             )
             if ekf.correct_time_offsets
             else (0.0, 0.0, 0.0)

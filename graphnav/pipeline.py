@@ -1104,9 +1104,8 @@ def evaluate_run_dir(out_dir: Path, cfg: Config) -> dict:
     # per axis (1 dof each): which part of the pose the (in)consistency is in
     with np.errstate(divide="ignore", invalid="ignore"):
         var = np.diagonal(np.asarray(est["P_pose"], dtype=float), axis1=1, axis2=2)
-        per_axis = np.square(e) / var
-    for i, name in enumerate(("x", "y", "theta")):
-        col = per_axis[:, i] if per_axis.ndim == 2 else np.zeros(0)
+        per_axis = np.square(e) / var  # (N, 3)
+    for col, name in zip(per_axis.T, ("x", "y", "theta"), strict=True):
         ok = np.isfinite(col)
         acc[f"nees_{name}_mean"] = float(np.mean(col[ok])) if np.any(ok) else float("nan")
     acc["duration_s"] = float(truth["t_s"][-1]) if truth["t_s"].size else 0.0

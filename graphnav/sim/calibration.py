@@ -223,6 +223,13 @@ def _assemble(values: dict[str, float]) -> Calibration:
     return Calibration(K=K, dist_coeffs=dist, **rest)
 
 
+def vision_time_offset_s(cfg: Config, calib: Calibration) -> float:
+    """How far before its stamp a vision sample's measurement lies, for back-ends that
+    correct stamps: the calibrated camera offset (to the frame end) plus
+    [estimator] vision_time_before_frame_end_s (to the image's mid-exposure)."""
+    return calib.camera_time_offset_s + cfg.estimator.vision_time_before_frame_end_s
+
+
 def true_calibration(cfg: Config) -> Calibration:
     """The truth, in the form of a :class:`Calibration` (for reports and tests)."""
     return _assemble(true_values(cfg))

@@ -113,7 +113,7 @@ from graphnav.measurements import (
     as_current,
     wrap_angle,
 )
-from graphnav.sim.calibration import Calibration, calibrated_copy
+from graphnav.sim.calibration import Calibration, calibrated_copy, vision_time_offset_s
 from graphnav.smoother import aggregate, factors, samples, snapshot
 from graphnav.smoother import calibration as calibvars
 from graphnav.smoother.calibration import (
@@ -301,8 +301,7 @@ class Smoother:
         # offset factors extrapolate by t_d - t_d,cal from there, as before.
         self._stamp_offsets = (
             {
-                VisionSample: calib.camera_time_offset_s
-                + cfg.estimator.vision_time_before_frame_end_s,
+                VisionSample: vision_time_offset_s(cfg, calib),
                 EncoderSample: calib.encoder_time_offset_s,
                 GyroSample: calib.gyro_time_offset_s,
             }
