@@ -343,7 +343,7 @@ def run_bench(cfg: Config, *, duration_s: float, backends: list[str]) -> str:
         rtf_cpu = m["duration_s"] / m["cpu_time_s"] if m["cpu_time_s"] > 0 else math.inf
         lines.append(
             f"{b:<12}{m['duration_s']:>7.1f}{m['wall_time_s']:>8.2f}"
-            f"{m.get('setup_wall_s', math.nan):>9.2f}{m['cpu_time_s']:>8.1f}"
+            f"{m.get('setup_wall_s', math.nan):>9.3f}{m['cpu_time_s']:>8.1f}"
             f"{m.get('realtime_factor_loop', math.nan):>10.1f}{m['realtime_factor']:>10.1f}"
             f"{rtf_cpu:>9.1f}{floor_rtf(cfg, floors, b):>11.1f}"
             f"{1000 * (m['rms_l2_m'] or math.nan):>11.1f}"

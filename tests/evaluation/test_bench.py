@@ -31,7 +31,8 @@ def test_bench_table_has_every_stage_and_backend():
             float(v) for v in closed[0][1:]
         )
         assert math.isclose(sim_s, 1.0, abs_tol=0.05) and rtf_floor > 0
-        assert 0.0 < setup_s < wall_s and rtf_loop > rtf_wall > 0.0  # set-up apart
+        # set-up apart; it can round to 0.000 s when the texture is cached by earlier tests
+        assert 0.0 <= setup_s < wall_s and rtf_loop >= rtf_wall > 0.0
     assert any(ln.startswith("floors [us]") for ln in lines)
 
 
