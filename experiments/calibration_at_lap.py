@@ -5,10 +5,13 @@ Reads run folders of a comparison whose smoother estimated calibration variables
 experiments/variants/revisits.toml) and prints, per variable, the estimate's error
 against the simulator's truth (metrics.json ``calibration.truth``) at the end of the
 first circuit and at the end of the run, next to the calibrated copy's error (what the
-robot was told before the run). The end of the first circuit is the first control tick
-whose path arclength ``s_m`` (command.npz) is one lap (the length of path.npz's closed
-polyline) past its first value (graphnav.metrics.after_first_circuit): the definition of
-"after lap 1" of metrics.json's ``path_rms_lateral_m``.
+robot was told before the run). Errors are in % of the truth, the camera time offset's
+(with ``estimator.smoother.calibration.time_offset``) in ms; "mean err" is the signed
+mean over the runs (a bias), "mean |err|" the mean magnitude. The end of the first
+circuit is the first control tick whose path arclength ``s_m`` (command.npz) is one lap
+(the length of path.npz's closed polyline) past its first value
+(graphnav.metrics.after_first_circuit): the definition of "after lap 1" of
+metrics.json's ``path_rms_lateral_m``.
 
     .venv/bin/python experiments/calibration_at_lap.py out/revisits8/runs/smoother_calib
 """
@@ -35,7 +38,9 @@ VARIABLES = {
     "wheel radius right": ("calib_wheel_radius_right_m", "wheel_radius_right_m"),
     "axle track": ("calib_axle_track_m", "axle_track_m"),
     "d* (vision scale)": ("calib_d_star_m", "d_star_m"),
+    "camera t_d [ms]": ("calib_camera_time_offset_s", "camera_time_offset_s"),
 }
+ABSOLUTE_MS = {"camera t_d [ms]"}  # errors in ms, not % of the truth
 
 
 def lap_end_index(run_dir: Path, command: dict | None = None) -> int | None:
@@ -49,7 +54,8 @@ def lap_end_index(run_dir: Path, command: dict | None = None) -> int | None:
 
 
 def run_errors(run_dir: Path) -> dict[str, tuple[float, float, float, float]]:
-    """{variable: (error at lap 1 [%], std at lap 1 [%], final error [%], copy error [%])}."""
+    """{variable: (error at lap 1, std at lap 1, final error, copy error)}, in % of the
+    truth (ms for the variables of ABSOLUTE_MS)."""
     est = read_npz(run_dir / "estimate.npz")
     metrics = json.loads((run_dir / "metrics.json").read_text())
     cal = metrics["calibration"]
@@ -66,7 +72,7 @@ def run_errors(run_dir: Path) -> dict[str, tuple[float, float, float, float]]:
         if col not in est:
             continue
         tv = float(truth[key])
-        pct = 100.0 / tv
+        pct = 1000.0 if name in ABSOLUTE_MS else 100.0 / tv
         out[name] = (
             (float(est[col][j]) - tv) * pct,
             float(est[f"{col}_std"][j]) * pct,
@@ -84,16 +90,19 @@ def main(argv: list[str] | None = None) -> int:
     if not dirs:
         raise SystemExit(f"{args.runs}: no run folders (with metrics.json) found")
     per = [run_errors(d) for d in dirs]
-    print(f"{len(dirs)} runs from {args.runs}; errors against the simulator's truth, % of it")
-    print(f"{'variable':<20} {'mean |err| lap 1':>17} {'mean std lap 1':>15} "
-          f"{'mean |err| end':>15} {'mean |err| told':>16}")  # fmt: skip
+    print(f"{len(dirs)} runs from {args.runs}; errors against the simulator's truth, % of it"
+          " (ms where the name says)")  # fmt: skip
+    print(f"{'variable':<20} {'mean |err| lap 1':>17} {'mean err lap 1':>15} "
+          f"{'mean std lap 1':>15} {'mean |err| end':>15} {'mean |err| told':>16}")  # fmt: skip
     for name in VARIABLES:
         rows = [r[name] for r in per if name in r]
         if not rows:
             continue
-        a = np.abs(np.array(rows))
-        print(f"{name:<20} {a[:, 0].mean():>17.3f} {a[:, 1].mean():>15.3f} "
-              f"{a[:, 2].mean():>15.3f} {a[:, 3].mean():>16.3f}")  # fmt: skip
+        e = np.array(rows)
+        a = np.abs(e)
+        print(f"{name:<20} {a[:, 0].mean():>17.3f} {e[:, 0].mean():>15.3f} "
+              f"{a[:, 1].mean():>15.3f} {a[:, 2].mean():>15.3f} "
+              f"{a[:, 3].mean():>16.3f}")  # fmt: skip
     return 0
 
 

@@ -44,6 +44,20 @@ def test_the_estimate_is_read_at_the_first_tick_past_one_lap(tmp_path):
     assert std == pytest.approx(0.005 / 1.01 * 100.0)
 
 
+def test_the_time_offset_error_is_in_milliseconds(tmp_path):
+    d = _run(tmp_path)
+    est = dict(np.load(d / "estimate.npz"))
+    est["calib_camera_time_offset_s"] = np.full_like(est["t_s"], 0.027)
+    est["calib_camera_time_offset_s_std"] = np.full_like(est["t_s"], 0.004)
+    np.savez(d / "estimate.npz", **est)
+    m = json.loads((d / "metrics.json").read_text())
+    m["calibration"]["truth"]["camera_time_offset_s"] = 0.030
+    m["calibration"]["calibrated"]["camera_time_offset_s"] = 0.031
+    (d / "metrics.json").write_text(json.dumps(m))
+    lap, std, end, told = run_errors(d)["camera t_d [ms]"]
+    assert (lap, std, end, told) == pytest.approx((-3.0, 4.0, -3.0, 1.0))
+
+
 def test_a_run_that_never_finishes_a_lap_is_refused_by_name(tmp_path):
     d = _run(tmp_path, lap_reached=False)
     assert lap_end_index(d) is None
