@@ -221,25 +221,51 @@ def chained_pose_factor(
     return gtsam.CustomFactor(model, [key_pose, key_depth], error)
 
 
+VelocityAt = tuple[int | None, float]
+"""Where a twist measurement applies between two keyframes: (the previous keyframe's
+velocity key or None, the weight w of the newer one), V(t) = (1 - w) V_prev + w V_key
+(:func:`interpolation_weight`, the odometry factors' interpolation). (None, 1.0): at
+the keyframe itself (Smoother._velocity_at)."""
+
+AT_KEYFRAME: VelocityAt = (None, 1.0)
+
+
+def _twist_at(values: gtsam.Values, key: int, at: VelocityAt) -> np.ndarray:
+    """The twist V(t) of ``at`` (see VelocityAt) from the velocity variables."""
+    key_prev, w = at
+    v = values.atVector(key)
+    if key_prev is None:
+        return v
+    return (1.0 - w) * values.atVector(key_prev) + w * v
+
+
 def continuous_homography_factor(
     key_velocity: int,
     key_depth: int,
     z_omega_radps: float,
     z_v_over_d_per_s: float,
     model: gtsam.noiseModel.Base,
+    at: VelocityAt = AT_KEYFRAME,
 ) -> gtsam.CustomFactor:
-    """(V_k, D) factor of :func:`continuous_homography_residual`."""
+    """(V_k, D) factor of :func:`continuous_homography_residual`; with ``at`` =
+    (V_prev key, w): (V_prev, V_k, D) on the interpolated twist (1 - w) V_prev + w V_k,
+    whose Jacobians are (1 - w) and w times the twist's."""
+    key_prev, w = at
 
     def error(_: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
         rho, drho = inverse_depth(float(values.atVector(key_depth)[0]))
         e, j_v, j_d = continuous_homography_residual(
-            values.atVector(key_velocity), rho, z_omega_radps, z_v_over_d_per_s
+            _twist_at(values, key_velocity, at), rho, z_omega_radps, z_v_over_d_per_s
         )
         if H is not None:
-            H[0], H[1] = j_v, j_d * drho
+            if key_prev is None:
+                H[0], H[1] = j_v, j_d * drho
+            else:
+                H[0], H[1], H[2] = (1.0 - w) * j_v, w * j_v, j_d * drho
         return e
 
-    return gtsam.CustomFactor(model, [key_velocity, key_depth], error)
+    keys = ([] if key_prev is None else [key_prev]) + [key_velocity, key_depth]
+    return gtsam.CustomFactor(model, keys, error)
 
 
 def vision_factor(
@@ -251,6 +277,7 @@ def vision_factor(
     z_omega_radps: float,
     z_v_over_d_per_s: float,
     model: gtsam.noiseModel.Base,
+    at: VelocityAt = AT_KEYFRAME,
 ) -> gtsam.CustomFactor:
     """Discrete AND continuous homography of one frame in one CustomFactor.
 
@@ -259,10 +286,13 @@ def vision_factor(
     at half the Python calls (the cost that matters when iSAM2 relinearises the
     window). ``key_anchor`` None: the discrete part is the chained world pose
     (:func:`chained_pose_residual`), ``z_pose`` then holds world_*, else rel_*.
-    Keys: [anchor,] pose, velocity, depth. Not for robust kernels (one kernel
+    Keys: [anchor,] pose, [velocity_prev,] velocity, depth (``at``: where the twist
+    applies, :func:`continuous_homography_factor`). Not for robust kernels (one kernel
     weight would couple the two measurements); the smoother keeps them separate then.
     """
-    keys = ([] if key_anchor is None else [key_anchor]) + [key_pose, key_velocity, key_depth]
+    key_prev, w = at
+    keys = ([] if key_anchor is None else [key_anchor]) + [key_pose]
+    keys += ([] if key_prev is None else [key_prev]) + [key_velocity, key_depth]
     zero3 = np.zeros((2, 3))
 
     def error(_: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
@@ -275,7 +305,7 @@ def vision_factor(
             pose_a = _pose_tuple(values.atPose2(key_anchor))
             e_p, j_a, j_k, j_dp = discrete_homography_residual(pose_a, pose_k, d, z_pose)
         e_c, j_v, j_dc = continuous_homography_residual(
-            values.atVector(key_velocity), d, z_omega_radps, z_v_over_d_per_s
+            _twist_at(values, key_velocity, at), d, z_omega_radps, z_v_over_d_per_s
         )
         if H is not None:
             i = 0
@@ -283,6 +313,10 @@ def vision_factor(
                 H[0] = np.vstack([j_a, zero3])
                 i = 1
             H[i] = np.vstack([j_k, zero3])
+            if key_prev is not None:
+                H[i + 1] = np.vstack([np.zeros((3, 3)), (1.0 - w) * j_v])
+                i += 1
+                j_v = w * j_v
             H[i + 1] = np.vstack([np.zeros((3, 3)), j_v])
             H[i + 2] = np.vstack([j_dp, j_dc]) * drho
         return np.concatenate([e_p, e_c])
@@ -350,12 +384,27 @@ def continuous_homography_factor_known_depth(
     sigma_v_over_d_per_s: float,
     kernel: str = "none",
     k: float = 1.345,
+    at: VelocityAt = AT_KEYFRAME,
 ) -> gtsam.NonlinearFactor:
     """Known-d* form of :func:`continuous_homography_factor`: a prior on the twist
-    [v_x, v_y, omega] = [d* z_v, (unmeasured), z_omega]."""
+    [v_x, v_y, omega] = [d* z_v, (unmeasured), z_omega]; with ``at`` = (V_prev key, w)
+    on the interpolated twist (1 - w) V_prev + w V_k: a linear factor (C++), or with a
+    robust kernel a CustomFactor (a JacobianFactor takes no robust model)."""
     z = np.array([z_v_over_d_per_s * d_star_m, 0.0, z_omega_radps])
     sig = [sigma_v_over_d_per_s * d_star_m, _UNCONSTRAINED_STD, sigma_omega_radps]
-    return gtsam.PriorFactorVector(key_velocity, z, _scaled_model(sig, kernel, k))
+    key_prev, w = at
+    if key_prev is None:
+        return gtsam.PriorFactorVector(key_velocity, z, _scaled_model(sig, kernel, k))
+    if kernel == "none":
+        eye = np.eye(3)
+        return linear_factor([(key_prev, (1.0 - w) * eye), (key_velocity, w * eye)], z, sig)
+
+    def error(_: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
+        if H is not None:
+            H[0], H[1] = (1.0 - w) * np.eye(3), w * np.eye(3)
+        return _twist_at(values, key_velocity, at) - z
+
+    return gtsam.CustomFactor(_scaled_model(sig, kernel, k), [key_prev, key_velocity], error)
 
 
 # ----------------------------------------------------------------------------- built-ins

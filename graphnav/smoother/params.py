@@ -165,6 +165,19 @@ class SmootherParams:
     # this is not added, and counted per sensor. Unset (None, the default) = off (the
     # config loader takes finite numbers only, so "inf" cannot be written).
     vision_rejection_threshold: float | None = field(default=None, metadata={"gt": 0.0})
+    # When a frame's continuous-homography twist applies. "frame": at the frame's own
+    # (keyframe) time, as the paper's EKF reads it (the current velocity) and as the
+    # smoother did before 2026-12-18. "midpoint": half a camera frame period
+    # (0.5 / [sensors.camera] rate_hz) before the frame, between the keyframes around
+    # that time (Smoother._velocity_at): the front-end forms it from the flow between the
+    # previous frame and this one at the points' midpoints (vision/frontend.py
+    # _velocity, u = (x1 - x0) / dt), i.e. the mean twist over that interval, and ideal
+    # vision reports the twist executed over the last control period. Read at the frame,
+    # it is half a frame (17 ms at 30 fps) late, and an estimated camera time offset
+    # absorbs the lag: on the smoother's ideal-vision test drive with no offset, t_d went
+    # to -9.8 +- 2.0 ms ("frame") against +1.5 +- 1.4 ms with the velocity factors
+    # weightless (tests/smoother/test_calibration.py).
+    vision_velocity_time: Literal["frame", "midpoint"] = "frame"
     calibration: CalibrationParams = field(default_factory=CalibrationParams)
 
     def __post_init__(self) -> None:

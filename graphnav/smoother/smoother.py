@@ -91,6 +91,7 @@ computes it on request. Its extrapolation to
 
 from __future__ import annotations
 
+import bisect
 import contextlib
 import dataclasses
 import math
@@ -241,6 +242,10 @@ class Smoother:
             and not sp.calibration.vision_scale
         )
         self._vision_gap_s = 1.5 / cfg.sensors.camera.rate_hz
+        # "midpoint": a frame's twist applies half a frame period before it (params.py)
+        self._velocity_back_s = (
+            0.5 / cfg.sensors.camera.rate_hz if sp.vision_velocity_time == "midpoint" else 0.0
+        )
         self._kf_period_s = 1.0 / sp.keyframe_rate_hz
 
         self._fls: gtsam.FixedLagSmoother = _new_fixed_lag_smoother(sp)
@@ -980,6 +985,8 @@ class Smoother:
         if revisit is not None and self._add_vision(graph, revisit, "revisit"):
             self.revisits["added"] += 1
         vel = s.velocity_valid
+        # where the twist applies: V_k, or between the keyframes around t - half a frame
+        vk, at = self._velocity_at(s.t_s - self._velocity_back_s, k) if vel else (vk, None)
         offset = TIME_OFFSET in self._calib_priors
         mount = self._mount_keys != (None, None)
         if (
@@ -1002,6 +1009,7 @@ class Smoother:
                 s.omega_radps,
                 s.v_over_d_per_s,
                 factors.gaussian(sig),
+                at,
             )
             self._add_vision(graph, f, "vision")
             return True
@@ -1016,16 +1024,37 @@ class Smoother:
                     vis.sigma_v_c_over_d_per_s,
                     kern,
                     kw,
+                    at,
                 )
             else:
                 f = factors.continuous_homography_factor(
-                    vk, self._dkey, s.omega_radps, s.v_over_d_per_s, self._m_continuous
+                    vk, self._dkey, s.omega_radps, s.v_over_d_per_s, self._m_continuous, at
                 )
             self._add_vision(graph, f, "continuous_homography")
         if pose_meas is not None:
             anchor, z = pose_meas
             self._add_vision(graph, self._pose_factor(anchor, xk, z), "discrete_homography")
         return vel or s.pose_valid
+
+    def _velocity_at(self, t_s: float, k: int) -> tuple[int, factors.VelocityAt]:
+        """(velocity key, factors.VelocityAt) of the twist at ``t_s`` for a vision sample on
+        keyframe ``k``: V_k itself when [estimator.smoother] vision_velocity_time is
+        "frame"; else the keyframes around ``t_s`` (at most up to k), interpolated
+        linearly as the odometry factors are, V(t) = (1 - w) V_j + w V_j+1. At or after
+        keyframe k, before the first keyframe, or when V_j has left the window: the
+        nearest keyframe's velocity alone."""
+        if self._velocity_back_s == 0.0:
+            return velocity_key(k), factors.AT_KEYFRAME
+        hi = bisect.bisect_left(self._kf_t, t_s, 0, k + 1)
+        if hi > k:
+            return velocity_key(k), factors.AT_KEYFRAME
+        if hi == 0:
+            return velocity_key(0), factors.AT_KEYFRAME
+        key_prev = velocity_key(hi - 1)
+        w = factors.interpolation_weight(t_s, self._kf_t[hi - 1], self._kf_t[hi])
+        if w >= 1.0 or not (key_prev in self._stamps or self._new_values.exists(key_prev)):
+            return velocity_key(hi), factors.AT_KEYFRAME
+        return velocity_key(hi), (key_prev, w)
 
     def _add_vision(self, graph: gtsam.NonlinearFactorGraph, factor, kind: str) -> bool:
         """Add a vision factor unless the chi-square test at insertion rejects it
