@@ -104,9 +104,26 @@ def _mean(values: list) -> float:
     return sum(v) / len(v) if v else math.nan
 
 
+# A gate that rejects more than this fraction of a sensor's tested measurements is
+# flagged under the table: the filter's covariance is then smaller than its errors
+# (NEES far above the band), so valid measurements fail the test and the filter can lock
+# itself out of a sensor (measured: 3-58 % of the chained vision poses on the realistic
+# Table I's ekf_rechain_history_mid, table1_filters_vs_graph.toml, NEES ~1000).
+LOCKOUT_FRACTION = 0.10
+
+
+def _gated(rs: list[dict], g: str) -> str:
+    """ "rejected" or "rejected (p %)" of gate group ``g`` summed over the runs ``rs``."""
+    rejected = sum(r[f"gated_{g}"] for r in rs)
+    tested = sum(r.get(f"tested_{g}", 0) for r in rs)
+    return f"{rejected} ({100.0 * rejected / tested:.1f} %)" if tested else str(rejected)
+
+
 def ablation_table(rows: list[dict]) -> list[str]:
     """Markdown: one line per (variant, latency, faults), means over the seeds; the
-    ratio is to the same variant's run without camera latency and faults."""
+    ratio is to the same variant's run without camera latency and faults. Gated counts
+    are summed over the seeds, with the fraction of the tested measurements; a gate
+    above LOCKOUT_FRACTION is named under the table."""
     groups: dict[tuple[str, str, str], list[dict]] = {}
     for r in rows:
         groups.setdefault((r["variant"], r["latency"], r["faults"]), []).append(r)
@@ -116,15 +133,29 @@ def ablation_table(rows: list[dict]) -> list[str]:
         "RMS theta [deg] | late vision | rewinds | gated (gyro/enc/vis-vel/vis-pose) |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
+    lockouts: list[str] = []
     for (variant, latency, faults), rs in sorted(groups.items()):
         l2 = _mean([r["rms_l2_mm"] for r in rs])
         base = groups.get((variant, zero, "none"))
         ratio = l2 / _mean([r["rms_l2_mm"] for r in base]) if base else math.nan
-        gated = "/".join(str(sum(r[f"gated_{g}"] for r in rs)) for g in GATE_GROUPS)
+        gated = " / ".join(_gated(rs, g) for g in GATE_GROUPS)
+        for g in GATE_GROUPS:
+            tested = sum(r.get(f"tested_{g}", 0) for r in rs)
+            if tested and sum(r[f"gated_{g}"] for r in rs) > LOCKOUT_FRACTION * tested:
+                lockouts.append(f"{variant} ({latency}, faults {faults}): {g}")
         lines.append(
             f"| {variant} | {latency} | {faults} | {len(rs)} | {l2:.1f} | "
             f"{ratio:.2f} | {_mean([r['rms_theta_deg'] for r in rs]):.2f} | "
             f"{sum(r['late_vision_samples'] or 0 for r in rs)} | "
             f"{sum(r['rewinds'] for r in rs)} | {gated} |"
         )
+    if lockouts:
+        lines += [
+            "",
+            f"Gates rejecting more than {100 * LOCKOUT_FRACTION:.0f} % of what they tested: "
+            + "; ".join(lockouts)
+            + ". A filter whose covariance is smaller than its errors (NEES far above its"
+            " band) rejects valid measurements too and can lock itself out of a sensor;"
+            " compare the RMS with the gates off.",
+        ]
     return lines

@@ -12,7 +12,15 @@ character ``c``, :func:`calib_key`):
   was captured Delta earlier too: X_a Exp(-Delta V_a). Deviation: the WNOA posterior
   mean between two keyframes also depends on the next keyframe's state; over |Delta| of
   a few ms the one-sided extrapolation differs from it by O(accel Delta^2) ~ 1e-6 m.
-  The continuous-homography twist is taken at V_k (error O(accel Delta)).
+  The continuous-homography twist is not shifted by Delta (error O(accel Delta)); it is
+  read at V_k or, with [estimator.smoother] vision_velocity_time = "midpoint", at the
+  midpoint of its frame interval (the flow's own time). Read at V_k it is half a frame
+  late, and t_d takes up that lag: -9 ms on the realistic Table I protocol (8 seeds,
+  first circuit), -0.3 ms with "midpoint" (README, "Calibration at the end of the first
+  circuit"). The image's own time matters the same way: a rolling-shutter frame
+  describes the pose at about mid-readout, mid-exposure ([estimator]
+  vision_time_before_frame_end_s), and without that placement t_d absorbs the 20 ms
+  only in part (+8.6 ms).
 * ``gyro_scale`` (c1, [1]): k = s / s_cal. graphnav.backends.GyroScaleCorrected divides
   every reading by the calibrated scale s_cal before the smoother sees it (the driver's
   calibrated sensitivity, common to all back-ends), so the smoother receives

@@ -49,6 +49,12 @@ def test_rows_and_table_from_run_folders(tmp_path: Path) -> None:
     table = ablation_table(rows)
     line = next(x for x in table if x.startswith("| history | camera +50"))
     assert "| 44.0 | 1.10 |" in line
+    gated = next(x for x in table if x.startswith("| history+gating"))
+    assert gated.endswith("| 0 / 0 / 0 / 3 (10.0 %) |")  # 3 of 30 tested: not flagged
+    assert not any("rejecting more than" in x for x in table)
+    rows[2]["gated_vision_pose"] = 4  # 4 of 30: above 10 %, a likely lock-out
+    flagged = next(x for x in ablation_table(rows) if "rejecting more than" in x)
+    assert "history+gating (camera +50 ms, processing 20 ms, faults none): vision_pose" in flagged
     assert ekf_variant({}) == "paper"
     assert ekf_variant({"estimator": {"ekf": {**h, "correct_time_offsets": True}}}) == (
         "history+offsets"

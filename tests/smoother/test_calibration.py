@@ -261,6 +261,38 @@ def test_time_offset_std_shrinks_only_with_acceleration():
     assert std_acc < 0.5 * std_const, (std_const, std_acc)  # measured 6.1 vs 2.0 ms
 
 
+def test_time_offset_is_found_when_the_twist_is_read_at_its_interval_midpoint():
+    """Ideal vision stamped at the true capture time (offset 0), vision inserted at its
+    time, t_d estimated. Each frame's twist is the one executed over the control period
+    before it (actuation noise held for a period; the front-end's continuous homography is
+    the mean over the frame interval). Read at the frame itself ("frame"), the twist is
+    half a frame late and t_d takes up the lag: -12.3 +- 1.8 ms, 7 sigma. At the interval's
+    midpoint ("midpoint"): -3.1 +- 1.3 ms."""
+    found = {}
+    for mode in ("frame", "midpoint"):
+        extra = {
+            "estimator.smoother": {"vision_velocity_time": mode, "late_vision": "insert"},
+            "estimator.smoother.calibration": {"time_offset": True},
+        }
+        sm = run(make_cfg(extra, duration_s=14.0)).smoother
+        found[mode] = sm.calibration_estimate()["camera_time_offset_s"]
+    (td_f, std_f), (td_m, std_m) = found["frame"], found["midpoint"]
+    assert abs(td_f) > 4.0 * std_f, found  # the lag, far outside the stated std
+    assert abs(td_m) < 0.4 * abs(td_f) and abs(td_m) < 3.0 * std_m, found
+
+
+def test_midpoint_twist_factors_span_the_keyframes_around_the_midpoint():
+    """With "midpoint" every vision velocity factor of a frame between two vision
+    keyframes holds both keyframes' velocity keys (weights of the interpolation)."""
+    extra = {"estimator.smoother": {"vision_velocity_time": "midpoint"}}
+    sm = run(make_cfg(extra, duration_s=2.0)).smoother
+    spans = []
+    for (keys, _), kinds in sm._registry.items():
+        if {"continuous_homography", "vision"} & set(kinds):
+            spans.append(sum(1 for k in keys if chr(gtsam.Symbol(k).chr()) == "v"))
+    assert spans and spans.count(2) >= 0.9 * len(spans), spans
+
+
 def _stream(cfg):
     """The samples of a short scripted drive, in order (scenario.run's feed)."""
     return run(cfg).fed

@@ -269,3 +269,99 @@ def test_stacked_vision_factor_jacobians_and_sum(xa, ya, tha, xk, yk, thk, d, v,
     cont_f = factors.continuous_homography_factor(velocity_key(1), depth_key(), zw, zv, unit(2))
     total = pose_f.error(values) + cont_f.error(values)
     assert math.isclose(f.error(values), total, rel_tol=1e-12, abs_tol=1e-12)
+
+
+# ------------------------------------------------- twist between keyframes (midpoint)
+weight = st.floats(0.0, 1.0, allow_nan=False)
+
+
+def _two_twists(v0, w0, v1, w1, d) -> gtsam.Values:
+    values = gtsam.Values()
+    values.insert(velocity_key(0), np.array([v0, 0.02, w0]))
+    values.insert(velocity_key(1), np.array([v1, -0.01, w1]))
+    values.insert(depth_key(), np.array([d]))
+    return values
+
+
+def _interpolated(values: gtsam.Values, a: float) -> np.ndarray:
+    return (1 - a) * values.atVector(velocity_key(0)) + a * values.atVector(velocity_key(1))
+
+
+def _jacobians_match(f, values, keys) -> None:
+    num = numerical_jacobians(f, values, keys)
+    for a, n in zip(analytic_jacobians(f, values), num, strict=True):
+        np.testing.assert_allclose(a, n, atol=1e-6, rtol=1e-5)
+
+
+@settings(max_examples=40, deadline=None)
+@given(finite, finite, finite, finite, depth, weight, finite, finite)
+def test_interpolated_continuous_homography_jacobians_and_value(v0, w0, v1, w1, d, a, zw, zv):
+    """On (V_0, V_1, D) at weight a: the Jacobians against central differences, and the
+    residual equals the one-key factor's at the interpolated twist (1 - a) V_0 + a V_1."""
+    values = _two_twists(v0, w0, v1, w1, d)
+    at = (velocity_key(0), a)
+    f = factors.continuous_homography_factor(velocity_key(1), depth_key(), zw, zv, unit(2), at)
+    _jacobians_match(f, values, [velocity_key(0), velocity_key(1), depth_key()])
+    mid = gtsam.Values()
+    mid.insert(velocity_key(1), _interpolated(values, a))
+    mid.insert(depth_key(), np.array([d]))
+    one = factors.continuous_homography_factor(velocity_key(1), depth_key(), zw, zv, unit(2))
+    np.testing.assert_allclose(f.unwhitenedError(values), one.unwhitenedError(mid), atol=1e-12)
+
+
+@settings(max_examples=40, deadline=None)
+@given(finite, finite, angle, finite, finite, finite, finite, depth, weight, st.booleans())
+def test_interpolated_stacked_vision_factor_jacobians(xk, yk, thk, v0, w0, v1, w1, d, a, chained):
+    values = _two_twists(v0, w0, v1, w1, d)
+    values.insert(pose_key(0), gtsam.Pose2(0.2, -0.1, 0.3))
+    values.insert(pose_key(1), gtsam.Pose2(xk, yk, thk))
+    anchor = None if chained else pose_key(0)
+    at = (velocity_key(0), a)
+    f = factors.vision_factor(
+        anchor, pose_key(1), velocity_key(1), depth_key(), (0.1, -0.2, 0.3), 0.05, 0.07,
+        unit(5), at,
+    )  # fmt: skip
+    keys = ([] if chained else [pose_key(0)]) + [pose_key(1), velocity_key(0)]
+    _jacobians_match(f, values, keys + [velocity_key(1), depth_key()])
+
+
+@settings(max_examples=40, deadline=None)
+@given(finite, finite, finite, finite, weight, st.sampled_from(["none", "huber"]))
+def test_interpolated_known_depth_twist_prior(v0, w0, v1, w1, a, kernel):
+    """Known d*: the linear (or, robust, custom) factor on (V_0, V_1) has the Jacobians
+    of the interpolation and the error of the one-key prior at the interpolated twist."""
+    values = _two_twists(v0, w0, v1, w1, -0.8)
+    d = 2.22
+    at = (velocity_key(0), a)
+    f = factors.continuous_homography_factor_known_depth(
+        velocity_key(1), 0.3, 0.1, d, 0.02, 0.006, kernel, 1.345, at
+    )
+    twist = _interpolated(values, a)
+    sig = np.array([0.006 * d, 1e3, 0.02])
+    if kernel == "none":  # a LinearContainerFactor: its whitened Jacobian is constant
+        A, b = f.linearize(values).jacobian()
+        expected = np.hstack([(1 - a) * np.eye(3), a * np.eye(3)]) / sig[:, None]
+        np.testing.assert_allclose(A, expected, rtol=1e-12, atol=1e-12)
+    else:  # the robust CustomFactor: its unwhitened residual is the interpolated twist's
+        z = np.array([0.1 * d, 0.0, 0.3])
+        np.testing.assert_allclose(f.unwhitenedError(values), twist - z, atol=1e-12)
+        _jacobians_match_custom(f, values, [velocity_key(0), velocity_key(1)], a)
+    mid = gtsam.Values()
+    mid.insert(velocity_key(1), twist)
+    one = factors.continuous_homography_factor_known_depth(
+        velocity_key(1), 0.3, 0.1, d, 0.02, 0.006, kernel, 1.345
+    )
+    assert math.isclose(f.error(values), one.error(mid), rel_tol=1e-9, abs_tol=1e-12)
+
+
+def _jacobians_match_custom(f, values, keys, a) -> None:
+    """The robust twist prior's analytic Jacobians (its linearisation, with a kernel so
+    wide that the robust weight is 1: A = Sigma^-1/2 H) against central differences of
+    its unwhitened residual."""
+    wide = factors.continuous_homography_factor_known_depth(
+        velocity_key(1), 0.3, 0.1, 2.22, 0.02, 0.006, "huber", 1e9, (velocity_key(0), a)
+    )
+    A, _ = wide.linearize(values).jacobian()
+    num = np.hstack(numerical_jacobians(f, values, keys))
+    sig = np.array([0.006 * 2.22, 1e3, 0.02])
+    np.testing.assert_allclose(A, num / sig[:, None], atol=1e-6)
