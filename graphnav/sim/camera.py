@@ -51,7 +51,13 @@ tile cached from frame to frame (:meth:`CeilingCamera._sample_crop`); relief pat
 are culled by a second conservative visibility test in the camera's heading frame,
 their node maps are upsampled block by block without stacking the whole grid, and the
 emitter mask is built with in-place uint8 OpenCV operations; the row poses of a frame
-are looked up in two batches.
+are looked up in two batches. Fewer numpy calls and temporaries (same operations in the
+same order, so the same roundings): the base plane's node maps of all sub-exposures are
+computed together and rounded to float32 straight into the upsampling block, the
+relief's node maps are updated in place and the near-node bounds of all candidates
+found with one argmax per end; three or more sub-exposures are summed with numpy's
+widening uint16 add and the emitters saturated with cv2.copyTo (both ~3-20x faster
+than the OpenCV mixed-type add and the masked np.copyto they replace).
 
 Timing (HELPERS "Shared interfaces"): the frame time t_s is the END of the readout of
 the last row; row r of H is read at t_r = t_s - readout_time_s (H - 1 - r) / H and
@@ -120,7 +126,13 @@ from graphnav.sim.lens import dist_coeffs, distort_normalized, is_distorted, und
 from graphnav.sim.params import CameraParams, WorldParams
 from graphnav.sim.photometry import AutoExposure, apply_gain, flicker_gain, vignetting_gain
 from graphnav.sim.relief import EMITTER_MIN_GREY, PatchSurface, build_surfaces, random_patches
-from graphnav.sim.render_maps import make_grid, plane_points, upsample_block, upsample_channels
+from graphnav.sim.render_maps import (
+    make_grid,
+    plane_points,
+    plane_points_cs,
+    upsample_block,
+    upsample_channels,
+)
 from graphnav.sim.streams import stream_rng
 from graphnav.sim.texture_cache import cached_array
 from graphnav.sim.tilt import camera_tilt_rotation
@@ -302,6 +314,7 @@ class CeilingCamera:
             border[[0, -1], :] = True
             border[:, [0, -1]] = True
             self._grid_border = np.nonzero(border)
+            self._grid_uv = (self._grid.u.tolist(), self._grid.v.tolist())
         # Pad the tile by a wrapped margin so that any footprint crop is one slice.
         ratio = self.ceiling.d_star_m / self.ceiling.metres_per_texel
         diag_px = math.hypot(cam.width_px, cam.height_px)
@@ -328,6 +341,7 @@ class CeilingCamera:
             [[[x, y] for x in (ps.x_min_m, ps.x_max_m) for y in (ps.y_min_m, ps.y_max_m)]
              for ps in self._surfaces]
         ).reshape(-1, 4, 2)  # fmt: skip
+        self._surface_bounds = [ps.bounds_texels for ps in self._surfaces]
         self._surface_rects = np.array(
             [[ps.x_min_m, ps.x_max_m, ps.y_min_m, ps.y_max_m] for ps in self._surfaces]
         ).reshape(-1, 4)
@@ -365,6 +379,7 @@ class CeilingCamera:
             self._ae = AutoExposure(cam.ae_target_grey, cam.ae_step_db, cam.ae_gain_max)
         self.last_gain = 1.0
         self._gain_buf: np.ndarray | None = None
+        self._white: np.ndarray | None = None  # constant 255 image (_saturate_emitters)
         # (a0, b0, texels): the contiguous texture window of _sample_crop
         self._window: tuple[int, int, np.ndarray] | None = None
 
@@ -534,37 +549,52 @@ class CeilingCamera:
         n = len(times[0])
         return [(th[i : i + n], cx[i : i + n], cy[i : i + n]) for i in range(0, len(th), n)]
 
-    def _base_coarse(self, rays_M, th, cx, cy) -> np.ndarray:
-        X, Y = plane_points(rays_M, th, cx, cy, self.ceiling.d_star_m)
+    def _base_coarse(
+        self, rays_M: np.ndarray, poses: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+    ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Texel coordinates (a, b) = (X / s + c_a, Y / s + c_b) (nv, nu) each of the base
+        plane at the grid nodes, for each sub-exposure's row poses (theta, cx, cy) of
+        ``poses``.
+
+        All sub-exposures in one set of (n, nv, nu) array operations, as two contiguous
+        channels, not stacked (issue 16: fewer numpy calls; cos / sin are still taken per
+        sub-exposure, then the products and sums are elementwise the ones of one
+        sub-exposure at a time).
+        """
+        cos_t = np.stack([np.cos(th) for th, _, _ in poses])  # (n, nv, 1)
+        sin_t = np.stack([np.sin(th) for th, _, _ in poses])
+        cx = np.stack([q[1] for q in poses])
+        cy = np.stack([q[2] for q in poses])
+        X, Y = plane_points_cs(rays_M, cos_t, sin_t, cx, cy, self.ceiling.d_star_m)
         c_a, c_b = self.ceiling.centre_texel
         s = self.ceiling.metres_per_texel
-        return np.stack([X / s + c_a, Y / s + c_b], axis=-1)
+        X /= s
+        X += c_a
+        Y /= s
+        Y += c_b
+        return list(zip(X, Y, strict=True))
 
-    def _render_base(
-        self, rays_M: np.ndarray, th: np.ndarray, cx: np.ndarray, cy: np.ndarray,
-        plain: tuple | None,
-    ) -> np.ndarray:  # fmt: skip
-        """The base ceiling plane at render resolution (one (sub-)exposure)."""
-        if plain is not None:
-            return self._render_homography(*plain)
-        return self._remap_base(self._base_coarse(rays_M, th, cx, cy))
-
-    def _remap_base(self, ab: np.ndarray) -> np.ndarray:
-        """The base plane from its texel coordinates ``ab`` (nv, nu, 2) at the grid nodes."""
+    def _remap_base(self, ab: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        """The base plane from its texel coordinates ``ab`` = (a, b) (nv, nu) at the nodes."""
         w, h = self._size_ss
-        a0 = int(math.floor(ab[..., 0].min())) - 2
-        b0 = int(math.floor(ab[..., 1].min())) - 2
-        cw = int(math.ceil(ab[..., 0].max())) + 3 - a0
-        ch = int(math.ceil(ab[..., 1].max())) + 3 - b0
+        a, b = ab
+        a0 = int(math.floor(a.min())) - 2
+        b0 = int(math.floor(b.min())) - 2
+        cw = int(math.ceil(a.max())) + 3 - a0
+        ch = int(math.ceil(b.max())) + 3 - b0
         crop = self._sample_crop(a0, b0, cw, ch)
-        ab = ab - np.array([a0, b0], dtype=float)  # not in place: the caller keeps ab
-        dense = upsample_block(ab, self._grid.g, 0, w, 0, h)
+        # the map relative to the crop, (a - a0, b - b0) rounded to float32 as it is written
+        # into the block to upsample (no float64 temporary; the caller keeps ab)
+        dense = upsample_channels(ab, self._grid.g, 0, w, 0, h, offsets=(a0, b0))
         return cv2.remap(crop, dense, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
-    def _warp_base(self, first: tuple[np.ndarray, np.ndarray], ab: np.ndarray) -> np.ndarray:
-        """A later sub-exposure (texel coordinates ``ab`` at the grid nodes) warped from
-        ``first`` = (its ab, its image) (motion_blur "warp", module docstring)."""
-        A = self._motion_affine(first[0], ab)
+    def _warp_base(
+        self, first: tuple[tuple[np.ndarray, np.ndarray], np.ndarray],
+        ab: tuple[np.ndarray, np.ndarray],
+    ) -> np.ndarray:  # fmt: skip
+        """A later sub-exposure (texel coordinates ``ab`` = (a, b) at the grid nodes) warped
+        from ``first`` = (its ab, its image) (motion_blur "warp", module docstring)."""
+        A = self._motion_affine(np.stack(first[0], axis=-1), np.stack(ab, axis=-1))
         return cv2.warpAffine(
             first[1], A, self._size_ss, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
             borderMode=cv2.BORDER_REPLICATE,
@@ -633,80 +663,125 @@ class CeilingCamera:
         pixel's upsampled map lies in the hull of its nodes, so a patch outside both
         boxes covers no pixel and skipping it changes no pixel, issue 16).
         """
-        grid = self._grid
-        w, h = self._size_ss
-        light = None
-        s = self.ceiling.metres_per_texel
-        g = grid.g
         lam = 1.0 / rays_M[..., 2]
         c, sn = np.cos(th), np.sin(th)
         ox = lam * (c * rays_M[..., 0] - sn * rays_M[..., 1])
         oy = lam * (sn * rays_M[..., 0] + c * rays_M[..., 1])
+        cand = self._world_frame_visible(ox, oy, cx, cy)
+        if len(cand) == 0:
+            return None
+        cand = self._heading_frame_visible(cand, lam, rays_M, th, cx, cy)
+        if len(cand) == 0:
+            return None
+        ta, tb, blocks = self._relief_blocks(cand, ox, oy, cx, cy)
+        light = None
+        for n_c, k in enumerate(cand.tolist()):
+            if blocks[n_c] is not None:
+                light = self._paint_patch(img, light, k, ta[n_c], tb[n_c], blocks[n_c])
+        return None if light is None else light.view(np.bool_)
+
+    def _world_frame_visible(
+        self, ox: np.ndarray, oy: np.ndarray, cx: np.ndarray, cy: np.ndarray
+    ) -> np.ndarray:
+        """Indices of the patches whose rectangle meets the footprint's world-frame box at
+        their depth (the first test of :meth:`_paint_relief`)."""
         ox_lo, ox_hi, oy_lo, oy_hi = ox.min(), ox.max(), oy.min(), oy.max()
         cx_lo, cx_hi, cy_lo, cy_hi = cx.min(), cx.max(), cy.min(), cy.max()
-        f_px = min(self.params.fx_px, self.params.fy_px) * self._f
         rect = self._surface_rects  # (P, 4): x_min, x_max, y_min, y_max
         dp = self._surface_params[:, 0]
         vis = (rect[:, 1] >= cx_lo + dp * ox_lo) & (rect[:, 0] <= cx_hi + dp * ox_hi)
         vis &= (rect[:, 3] >= cy_lo + dp * oy_lo) & (rect[:, 2] <= cy_hi + dp * oy_hi)
-        cand = np.flatnonzero(vis)
-        if len(cand) == 0:
-            return light
-        cand = self._heading_frame_visible(cand, lam, rays_M, th, cx, cy)
-        if len(cand) == 0:
-            return light
-        # all candidate patches at once: texel coordinates (P, nv, nu) of every node
+        return np.flatnonzero(vis)
+
+    def _relief_blocks(
+        self, cand: np.ndarray, ox: np.ndarray, oy: np.ndarray, cx: np.ndarray,
+        cy: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, list[tuple[int, int, int, int] | None]]:  # fmt: skip
+        """Texel coordinates (ta, tb) (P, nv, nu) of every node on each candidate's plane,
+        and each candidate's pixel block (x0, x1, y0, y1), None when no node is near it.
+
+        A node is near a patch within m texels of its rectangle, m > g / sqrt(2) px
+        (also at the corners of the lab_realistic lens, whose pixels cover up to 1.85x
+        more ceiling radially, 1 / (1 + 3 k1 r^2 + 5 k2 r^4)); every pixel is within
+        g / sqrt(2) of a node, so the pixels within g / 2 + 1 of the near nodes hold all
+        of the patch. The arrays are updated in place and the first and last near row and
+        column of all candidates found with one argmax each (fewer full-size temporaries
+        and per-patch numpy calls than before; the same values, issue 16).
+        """
+        grid = self._grid
+        w, h = self._size_ss
+        s = self.ceiling.metres_per_texel
+        g = grid.g
+        f_px = min(self.params.fx_px, self.params.fy_px) * self._f
         prm = self._surface_params[cand]  # depth, origin x, origin y, lo/hi a, lo/hi b
         d = prm[:, 0, None, None]
-        ta = (cx[None] + d * ox[None] - prm[:, 1, None, None]) * (1.0 / s)
-        tb = (cy[None] + d * oy[None] - prm[:, 2, None, None]) * (1.0 / s)
-        # > g / sqrt(2) px in texels, also at the corners of the lab_realistic lens, whose
-        # pixels cover up to 1.85x more ceiling radially (1 / (1 + 3 k1 r^2 + 5 k2 r^4))
+        # ta = (cx + d ox - origin_x) / s, evaluated in the same order as a single
+        # expression (elementwise the same roundings)
+        ta = d * ox
+        ta += cx
+        ta -= prm[:, 1, None, None]
+        ta *= 1.0 / s
+        tb = d * oy
+        tb += cy
+        tb -= prm[:, 2, None, None]
+        tb *= 1.0 / s
         m = 1.5 * g * d / (f_px * s)
-        lo_a, hi_a = prm[:, 3, None, None] - m, prm[:, 4, None, None] + m
-        lo_b, hi_b = prm[:, 5, None, None] - m, prm[:, 6, None, None] + m
-        near = (ta >= lo_a) & (ta <= hi_a) & (tb >= lo_b) & (tb <= hi_b)
-        cols_any = near.any(axis=1)
-        rows_any = near.any(axis=2)
-        for n_c, k in enumerate(cand.tolist()):
-            ps, tex = self._surfaces[k], self._surface_tex[k]
-            cols = np.flatnonzero(cols_any[n_c])
-            if len(cols) == 0:
-                continue
-            rows = np.flatnonzero(rows_any[n_c])
-            # every pixel is within g / sqrt(2) of a node: nodes within m of the patch and
-            # pixels within g / 2 + 1 of those nodes hold all of it
-            ext = g // 2 + 1
-            x0 = max(0, int(math.floor(grid.u[cols[0]])) - ext)
-            x1 = min(w, int(math.ceil(grid.u[cols[-1]])) + ext + 1)
-            y0 = max(0, int(math.floor(grid.v[rows[0]])) - ext)
-            y1 = min(h, int(math.ceil(grid.v[rows[-1]])) + ext + 1)
-            if x0 >= x1 or y0 >= y1:
-                continue
-            dense = upsample_channels((ta[n_c], tb[n_c]), g, x0, x1, y0, y1)
-            grey = cv2.remap(tex, dense, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-            # the pixel shows the patch where its (upsampled) ray meets the rectangle:
-            # the geometric test on the map itself (exact to the map's float32 and
-            # upsampling error; the bilinear coverage alpha >= 0.5 of the layers, used
-            # before, placed the edges within ~1/4 texel of this)
-            a_lo, a_hi, b_lo, b_hi = ps.bounds_texels
-            inside8 = cv2.inRange(dense, (a_lo, b_lo), (a_hi, b_hi))
-            roi = img[y0:y1, x0:x1]
-            cv2.copyTo(grey, inside8, roi)
-            # the emitter mask as uint8 0 / 1 (a bool view at the end): in-place OpenCV
-            # ops on the block instead of numpy bool temporaries (issue 16)
-            if light is not None:  # a nearer patch hides the emitters behind it
-                lroi = light[y0:y1, x0:x1]
-                cv2.subtract(lroi, inside8, dst=lroi)  # 1 - 255 saturates to 0
-            if ps.saturates:
-                if light is None:
-                    light = np.zeros((h, w), np.uint8)
-                lroi = light[y0:y1, x0:x1]
-                # grey >= EMITTER_MIN_GREY (uint8: > EMITTER_MIN_GREY - 1) -> 1
-                emit = cv2.threshold(grey, EMITTER_MIN_GREY - 1, 1, cv2.THRESH_BINARY)[1]
-                cv2.bitwise_and(emit, inside8, dst=emit)
-                cv2.bitwise_or(lroi, emit, dst=lroi)
-        return None if light is None else light.view(np.bool_)
+        near = ta >= prm[:, 3, None, None] - m
+        near &= ta <= prm[:, 4, None, None] + m
+        near &= tb >= prm[:, 5, None, None] - m
+        near &= tb <= prm[:, 6, None, None] + m
+        cols_any = near.any(axis=1)  # (P, nu)
+        rows_any = near.any(axis=2)  # (P, nv)
+        nu, nv = cols_any.shape[1], rows_any.shape[1]
+        # per candidate: any near node, first / last near column, first / last near row
+        ends = np.stack([
+            cols_any.any(axis=1),
+            cols_any.argmax(axis=1), nu - 1 - cols_any[:, ::-1].argmax(axis=1),
+            rows_any.argmax(axis=1), nv - 1 - rows_any[:, ::-1].argmax(axis=1),
+        ], axis=1).tolist()  # fmt: skip
+        ext = g // 2 + 1
+        u, v = self._grid_uv
+        blocks: list[tuple[int, int, int, int] | None] = []
+        for has, c0, c1, r0, r1 in ends:
+            x0 = max(0, math.floor(u[c0]) - ext)
+            x1 = min(w, math.ceil(u[c1]) + ext + 1)
+            y0 = max(0, math.floor(v[r0]) - ext)
+            y1 = min(h, math.ceil(v[r1]) + ext + 1)
+            blocks.append((x0, x1, y0, y1) if has and x0 < x1 and y0 < y1 else None)
+        return ta, tb, blocks
+
+    def _paint_patch(
+        self, img: np.ndarray, light: np.ndarray | None, k: int, ta: np.ndarray,
+        tb: np.ndarray, block: tuple[int, int, int, int],
+    ) -> np.ndarray | None:  # fmt: skip
+        """Paint patch ``k`` (its node texel maps ta, tb (nv, nu)) into the pixel ``block``
+        (x0, x1, y0, y1) of ``img``; the emitter mask (uint8 0 / 1, None until a light)."""
+        x0, x1, y0, y1 = block
+        dense = upsample_channels((ta, tb), self._grid.g, x0, x1, y0, y1)
+        tex = self._surface_tex[k]
+        grey = cv2.remap(tex, dense, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+        # the pixel shows the patch where its (upsampled) ray meets the rectangle:
+        # the geometric test on the map itself (exact to the map's float32 and
+        # upsampling error; the bilinear coverage alpha >= 0.5 of the layers, used
+        # before, placed the edges within ~1/4 texel of this)
+        a_lo, a_hi, b_lo, b_hi = self._surface_bounds[k]
+        inside8 = cv2.inRange(dense, (a_lo, b_lo), (a_hi, b_hi))
+        roi = img[y0:y1, x0:x1]
+        cv2.copyTo(grey, inside8, roi)
+        # the emitter mask as uint8 0 / 1 (a bool view at the end): in-place OpenCV
+        # ops on the block instead of numpy bool temporaries (issue 16)
+        if light is not None:  # a nearer patch hides the emitters behind it
+            lroi = light[y0:y1, x0:x1]
+            cv2.subtract(lroi, inside8, dst=lroi)  # 1 - 255 saturates to 0
+        if self._surfaces[k].saturates:
+            if light is None:
+                light = np.zeros(img.shape, np.uint8)
+            lroi = light[y0:y1, x0:x1]
+            # grey >= EMITTER_MIN_GREY (uint8: > EMITTER_MIN_GREY - 1) -> 1
+            emit = cv2.threshold(grey, EMITTER_MIN_GREY - 1, 1, cv2.THRESH_BINARY)[1]
+            cv2.bitwise_and(emit, inside8, dst=emit)
+            cv2.bitwise_or(lroi, emit, dst=lroi)
+        return light
 
     def _render_frame(
         self, x_m: float, y_m: float, theta_rad: float, R_tilt: np.ndarray | None,
@@ -761,29 +836,32 @@ class CeilingCamera:
         # "warp" (the map path only: a plain render is already one warp): the later
         # sub-exposures are the first one warped by the image motion (_motion_affine)
         warp = p.motion_blur == "warp" and len(offsets) > 1 and not plain_ok
-        first: tuple[np.ndarray, np.ndarray] | None = None
+        first: tuple[tuple[np.ndarray, np.ndarray], np.ndarray] | None = None
         sub_poses = self._row_poses_batch(pose_at, pose, [t_rows + tau for tau in offsets])
-        for tau, (th, cx, cy) in zip(offsets, sub_poses, strict=True):
-            plain = None
-            if plain_ok:  # the base plane of a pinhole global shutter is one homography
+        # the base plane's node maps of every sub-exposure at once (the map path)
+        maps = None if plain_ok else self._base_coarse(rays_M, sub_poses)
+        for j, tau in enumerate(offsets):
+            if maps is None:  # the base plane of a pinhole global shutter is one homography
                 xs, ys, ts = pose if pose_at is None else (
                     float(v[0]) for v in pose_at(np.array([t_s + tau]))
                 )  # fmt: skip
-                plain = (xs, ys, ts, R_tilt)
-            if not warp:
-                img = self._render_base(rays_M, th, cx, cy, plain)
+                img = self._render_homography(xs, ys, ts, R_tilt)
+            elif not warp:
+                img = self._remap_base(maps[j])
             elif first is None:
-                ab = self._base_coarse(rays_M, th, cx, cy)
-                img = self._remap_base(ab)
-                first = (ab, img)
+                img = self._remap_base(maps[0])
+                first = (maps[0], img)
             else:
-                img = self._warp_base(first, self._base_coarse(rays_M, th, cx, cy))
+                img = self._warp_base(first, maps[j])
             if len(offsets) == 2:
                 subs.append(img)
             elif acc is None:
                 acc = img if len(offsets) == 1 else img.astype(np.uint16)
             else:
-                cv2.add(acc, img, dst=acc, dtype=cv2.CV_16U)
+                # the same integers as cv2.add(dtype=CV_16U) (16 x 255 fits in uint16, so it
+                # never saturates); numpy's widening uint16 + uint8 add is ~3x faster than
+                # OpenCV's mixed-type one (issue 16)
+                np.add(acc, img, out=acc)
         if len(offsets) == 2:
             # the rounded mean of two: addWeighted(0.5, 0.5) equals the uint16 sum scaled by
             # 1/2 and rounded below for every pair of grey levels (checked on all 65536),
@@ -849,12 +927,21 @@ class CeilingCamera:
             img = cv2.GaussianBlur(img, (0, 0), p.blur_sigma_px)
         img = self._photometry(img, t_s)
         if light is not None:
-            np.copyto(img, 255, where=light)
+            img = self._saturate_emitters(img, light)
         if self._ae is not None:
             self._ae.update(float(cv2.mean(img)[0]))
         if rng is not None and p.pixel_noise_std > 0:
             img = self._add_noise(img, rng)
         return img
+
+    def _saturate_emitters(self, img: np.ndarray, light: np.ndarray) -> np.ndarray:
+        """``img`` with the pixels of the emitter mask ``light`` (bool, its shape) set to 255
+        (in place for a contiguous ``img``): cv2.copyTo from a constant white image with the
+        mask's uint8 view, ~20x faster than the masked np.copyto of before (the same
+        pixels, issue 16)."""
+        if self._white is None or self._white.shape != img.shape:
+            self._white = np.full(img.shape, 255, np.uint8)
+        return cv2.copyTo(self._white, light.view(np.uint8), img)
 
     def _photometry(self, img: np.ndarray, t_s: float) -> np.ndarray:
         """Vignetting x flicker x auto-exposure gain (graphnav.sim.photometry)."""

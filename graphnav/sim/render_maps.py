@@ -88,10 +88,22 @@ def plane_points(
     ``rays_M`` (nv, nu, 3) = M r (camera rotation without the heading); ``theta_rad``,
     ``cx_m``, ``cy_m``: heading and camera centre per grid row, (nv, 1) or scalars.
     """
+    return plane_points_cs(rays_M, np.cos(theta_rad), np.sin(theta_rad), cx_m, cy_m, depth_m)
+
+
+def plane_points_cs(
+    rays_M: np.ndarray,
+    cos_theta: np.ndarray,
+    sin_theta: np.ndarray,
+    cx_m: np.ndarray,
+    cy_m: np.ndarray,
+    depth_m: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`plane_points` from the heading's cosine and sine; these and the centre may
+    carry leading axes ((n, nv, 1): n poses per row at once, (n, nv, nu) out)."""
     lam = depth_m / rays_M[..., 2]
-    c, s = np.cos(theta_rad), np.sin(theta_rad)
-    dx = c * rays_M[..., 0] - s * rays_M[..., 1]
-    dy = s * rays_M[..., 0] + c * rays_M[..., 1]
+    dx = cos_theta * rays_M[..., 0] - sin_theta * rays_M[..., 1]
+    dy = sin_theta * rays_M[..., 0] + cos_theta * rays_M[..., 1]
     return cx_m + lam * dx, cy_m + lam * dy
 
 
@@ -110,14 +122,25 @@ def upsample_block(
 
 
 def upsample_channels(
-    channels: tuple[np.ndarray, ...], g: int, x0: int, x1: int, y0: int, y1: int
+    channels: tuple[np.ndarray, ...], g: int, x0: int, x1: int, y0: int, y1: int,
+    offsets: tuple[float, ...] | None = None,
 ) -> np.ndarray:  # fmt: skip
     """:func:`upsample_block` of the map whose channels are ``channels`` ((nv, nu) each),
-    bit for bit, without stacking the whole grid first (only the block is copied)."""
+    bit for bit, without stacking the whole grid first (only the block is copied).
+
+    ``offsets`` (one per channel): upsample ``channel - offset`` instead, the difference
+    taken in the channels' float64 and rounded to float32 as it is written into the block
+    (the values of ``upsample_block(stack(channels) - offsets)``, without a float64
+    temporary of the grid, issue 16).
+    """
     i0, i1, j0, j1 = _node_block(g, x0, x1, y0, y1)
     block = np.empty((j1 + 1 - j0, i1 + 1 - i0, len(channels)), np.float32)
     for k, ch in enumerate(channels):
-        block[..., k] = ch[j0 : j1 + 1, i0 : i1 + 1]  # the float32 cast of upsample_block
+        node = ch[j0 : j1 + 1, i0 : i1 + 1]
+        if offsets is None:
+            block[..., k] = node  # the float32 cast of upsample_block
+        else:
+            np.subtract(node, offsets[k], out=block[..., k])
     return _enlarge(block, g, i0, j0, x0, x1, y0, y1)
 
 
