@@ -17,14 +17,18 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-import graphnav.config as gconfig
-from ekf_reference.ekf import Ekf
-from ekf_reference.model import (
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's packages
+
+import graphnav.config as gconfig  # noqa: E402
+from ekf_reference.ekf import Ekf  # noqa: E402
+from ekf_reference.model import (  # noqa: E402
     encoder_rows,
     gyro_rows,
     motion_jacobian,
@@ -34,15 +38,15 @@ from ekf_reference.model import (
     vision_pose_rows,
     vision_velocity_rows,
 )
-from graphnav.backend_ekf import ekf_noise_from_config, ekf_options_from_config
-from graphnav.measurements import (
+from graphnav.backend_ekf import ekf_noise_from_config, ekf_options_from_config  # noqa: E402
+from graphnav.measurements import (  # noqa: E402
     ControlCommand,
     EncoderSample,
     GroundTruthSample,
     GyroSample,
 )
-from graphnav.sim.runner import command_at
-from graphnav.sim.world import World
+from graphnav.sim.runner import command_at  # noqa: E402
+from graphnav.sim.world import World  # noqa: E402
 
 
 def simulate_samples(cfg: gconfig.Config, seed: int) -> list:

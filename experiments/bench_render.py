@@ -16,15 +16,19 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 import time
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from graphnav import config
-from graphnav.sim.camera import CeilingCamera
-from graphnav.sim.params import CameraParams, WorldParams
+# this checkout's graphnav, not whichever the venv's editable install points at
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from graphnav import config  # noqa: E402
+from graphnav.sim.camera import CeilingCamera  # noqa: E402
+from graphnav.sim.params import CameraParams, WorldParams  # noqa: E402
 
 REALISTIC = Path(__file__).resolve().parent / "configs" / "lab_realistic.toml"
 SPEED_MPS = 0.15

@@ -23,20 +23,24 @@ import argparse
 import dataclasses
 import math
 import os
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from graphnav import config as gconfig
-from graphnav.measurements import (
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's packages
+
+from graphnav import config as gconfig  # noqa: E402
+from graphnav.measurements import (  # noqa: E402
     ControlCommand,
     EncoderSample,
     GroundTruthSample,
     GyroSample,
     VisionSample,
 )
-from graphnav.sim.world import World
-from graphnav.smoother import build_smoother
+from graphnav.sim.world import World  # noqa: E402
+from graphnav.smoother import build_smoother  # noqa: E402
 
 
 def command_at(cfg: gconfig.Config, t_s: float) -> ControlCommand:
@@ -100,7 +104,7 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds")
     ap.add_argument("--lag", type=float, default=2.0, help="smoother lag [s]")
     ap.add_argument("--kinds", default="incremental", help="comma list: incremental,batch")
-    ap.add_argument("--estimate-depth", action="store_true", help="unknown d*, start 50 % off")
+    ap.add_argument("--estimate-depth", action="store_true", help="unknown d*, start 50 %% off")
     ap.add_argument(
         "--covariance-every",
         type=int,

@@ -34,21 +34,24 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
 
-from graphnav import config as config_mod
-from graphnav.measurements import (
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's packages
+
+from graphnav import config as config_mod  # noqa: E402
+from graphnav.measurements import (  # noqa: E402
     CameraFrame,
     ControlCommand,
     EncoderSample,
     GroundTruthSample,
     VisionSample,
 )
-from graphnav.sim.runner import command_at
-from graphnav.sim.world import World
-from vision.frontend import Frontend
+from graphnav.sim.runner import command_at  # noqa: E402
+from graphnav.sim.world import World  # noqa: E402
+from vision.frontend import Frontend  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -14,14 +14,17 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 import time
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from graphnav import config
-from graphnav.sim.camera import CeilingCamera
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's packages
+
+from graphnav import config  # noqa: E402
+from graphnav.sim.camera import CeilingCamera  # noqa: E402
 
 REALISTIC = Path(__file__).resolve().parent / "configs" / "lab_realistic.toml"
 # (speed m/s, turn rate rad/s): the paper's speed class on the bench arc

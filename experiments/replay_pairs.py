@@ -14,13 +14,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from graphnav.evaluation.report import paired_stats
-from graphnav.pipeline import replay
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's packages
+
+from graphnav.evaluation.report import paired_stats  # noqa: E402
+from graphnav.pipeline import replay  # noqa: E402
 
 
 def main() -> None:

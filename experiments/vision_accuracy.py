@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))  # this checkout's packages, not the venv's install
 sys.path.insert(0, str(REPO / "tests" / "vision"))
 
 from ceiling_render import CeilingRenderer, scripted_truth  # noqa: E402
