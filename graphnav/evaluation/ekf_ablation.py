@@ -107,8 +107,8 @@ def _mean(values: list) -> float:
 # A gate that rejects more than this fraction of a sensor's tested measurements is
 # flagged under the table: the filter's covariance is then smaller than its errors
 # (NEES far above the band), so valid measurements fail the test and the filter can lock
-# itself out of a sensor (measured: 3-58 % of the chained vision poses on the realistic
-# Table I's ekf_rechain_history_mid, table1_filters_vs_graph.toml, NEES ~1000).
+# itself out of a sensor (measured: 0.1-58 % of the chained vision poses per run on the
+# realistic Table I's ekf_rechain_history_mid, table1_filters_vs_graph.toml, NEES ~1000).
 LOCKOUT_FRACTION = 0.10
 
 
