@@ -112,10 +112,13 @@ def _mean(values: list) -> float:
 LOCKOUT_FRACTION = 0.10
 
 
-def _gated(rs: list[dict], g: str) -> str:
-    """ "rejected" or "rejected (p %)" of gate group ``g`` summed over the runs ``rs``."""
-    rejected = sum(r[f"gated_{g}"] for r in rs)
-    tested = sum(r.get(f"tested_{g}", 0) for r in rs)
+def _gate_counts(rs: list[dict], g: str) -> tuple[int, int]:
+    """(rejected, tested) of gate group ``g`` summed over the runs ``rs``."""
+    return sum(r[f"gated_{g}"] for r in rs), sum(r.get(f"tested_{g}", 0) for r in rs)
+
+
+def _gated(rejected: int, tested: int) -> str:
+    """ "rejected" or "rejected (p %)" of a gate's counts."""
     return f"{rejected} ({100.0 * rejected / tested:.1f} %)" if tested else str(rejected)
 
 
@@ -138,11 +141,13 @@ def ablation_table(rows: list[dict]) -> list[str]:
         l2 = _mean([r["rms_l2_mm"] for r in rs])
         base = groups.get((variant, zero, "none"))
         ratio = l2 / _mean([r["rms_l2_mm"] for r in base]) if base else math.nan
-        gated = " / ".join(_gated(rs, g) for g in GATE_GROUPS)
-        for g in GATE_GROUPS:
-            tested = sum(r.get(f"tested_{g}", 0) for r in rs)
-            if tested and sum(r[f"gated_{g}"] for r in rs) > LOCKOUT_FRACTION * tested:
-                lockouts.append(f"{variant} ({latency}, faults {faults}): {g}")
+        counts = {g: _gate_counts(rs, g) for g in GATE_GROUPS}
+        gated = " / ".join(_gated(*counts[g]) for g in GATE_GROUPS)
+        lockouts += [
+            f"{variant} ({latency}, faults {faults}): {g}"
+            for g, (rejected, tested) in counts.items()
+            if tested and rejected > LOCKOUT_FRACTION * tested
+        ]
         lines.append(
             f"| {variant} | {latency} | {faults} | {len(rs)} | {l2:.1f} | "
             f"{ratio:.2f} | {_mean([r['rms_theta_deg'] for r in rs]):.2f} | "

@@ -395,13 +395,13 @@ def continuous_homography_factor_known_depth(
     key_prev, w = at
     if key_prev is None:
         return gtsam.PriorFactorVector(key_velocity, z, _scaled_model(sig, kernel, k))
+    j_prev, j_key = (1.0 - w) * np.eye(3), w * np.eye(3)  # constant: built once
     if kernel == "none":
-        eye = np.eye(3)
-        return linear_factor([(key_prev, (1.0 - w) * eye), (key_velocity, w * eye)], z, sig)
+        return linear_factor([(key_prev, j_prev), (key_velocity, j_key)], z, sig)
 
     def error(_: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
         if H is not None:
-            H[0], H[1] = (1.0 - w) * np.eye(3), w * np.eye(3)
+            H[0], H[1] = j_prev, j_key
         return _twist_at(values, key_velocity, at) - z
 
     return gtsam.CustomFactor(_scaled_model(sig, kernel, k), [key_prev, key_velocity], error)
