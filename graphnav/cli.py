@@ -199,6 +199,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         shared_fs=not args.no_shared_fs,
         variants=variants,
         reference=reference,
+        resume=args.resume,
     )
     print(report)
     return 0
@@ -222,6 +223,7 @@ def _cmd_budget(args: argparse.Namespace) -> int:
         kinds=tuple(k.strip() for k in args.kinds.split(",") if k.strip()),
         scheduler=args.scheduler,
         shared_fs=not args.no_shared_fs,
+        resume=args.resume,
     )
     print(report)
     return 0
@@ -245,6 +247,16 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     out = Path(args.out)
     print(f"sweep results: {out / 'results.parquet'}, report {out / 'sweep.md'}")
     return 0
+
+
+def resume_option(sp: argparse.ArgumentParser) -> None:
+    """--resume of compare, budget and faults (graphnav.evaluation.reuse)."""
+    sp.add_argument(
+        "--resume",
+        action="store_true",
+        help="reuse the runs in --out that finished with the same config, back-end, seed "
+        "and code (their task.json receipt); run only the others",
+    )
 
 
 def executor_options(sp: argparse.ArgumentParser) -> None:
@@ -281,6 +293,7 @@ def _cmd_faults(args: argparse.Namespace) -> int:
             only=[x.strip() for x in args.only.split(",") if x.strip()] if args.only else None,
             scheduler=args.scheduler,
             shared_fs=not args.no_shared_fs,
+            resume=args.resume,
         )
     )
     return 0
@@ -458,6 +471,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--first-seed", type=int, default=None, help="default: run.seed")
     c.add_argument("--rerun", action="store_true", help="write one recording per run")
     executor_options(c)
+    resume_option(c)
     c.set_defaults(func=_cmd_compare)
 
     bu = sub.add_parser(
@@ -481,6 +495,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="per-source variants: alone and/or allbut (all and none always run)",
     )
     executor_options(bu)
+    resume_option(bu)
     bu.set_defaults(func=_cmd_budget)
 
     sw = sub.add_parser(
@@ -512,6 +527,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     f.add_argument("--only", default=None, metavar="LABELS", help="run only these faults")
     executor_options(f)
+    resume_option(f)
     f.set_defaults(func=_cmd_faults)
 
     rep = sub.add_parser("report", help="rebuild a comparison's summary, figures and report")

@@ -63,10 +63,13 @@ def run_budget(
     kinds: tuple[str, ...] = ("alone", "allbut"),
     scheduler: str | None = None,
     shared_fs: bool = True,
+    resume: bool = False,
 ) -> str:
     """The whole budget; returns budget.md's text. Registry errors stop it before any run.
     ``kinds`` limits the per-source variants (``all`` and ``none`` always run);
-    ``scheduler``/``shared_fs`` pick the executor (:func:`run_tasks`)."""
+    ``scheduler``/``shared_fs`` pick the executor (:func:`run_tasks`); ``resume`` reads
+    the finished runs of ``out_dir`` instead of running them again
+    (:mod:`graphnav.evaluation.reuse`)."""
     from graphnav.backends import BACKENDS
     from graphnav.pipeline import prepare_out_dir
 
@@ -100,8 +103,10 @@ def run_budget(
         line=_line,
         scheduler=scheduler,
         shared_fs=shared_fs,
+        reuse=resume,
     )
     wall_s = time.perf_counter() - t0
+    n_reused = sum(o.reused for o in outcomes)
     cpu = [o.metrics.get("cpu_time_s") for o in outcomes if o.ok and o.metrics]
     cpu = [c for c in cpu if c is not None]
     experiment = {
@@ -113,8 +118,9 @@ def run_budget(
         "jobs": jobs,
         "kinds": list(kinds),
         "runs_total": len(tasks),
+        "reused_runs": n_reused,
         "wall_time_s": wall_s,
-        "wall_time_per_run_s": wall_s * jobs / max(len(tasks), 1),
+        "wall_time_per_run_s": wall_s * jobs / max(len(tasks) - n_reused, 1),
         "cpu_time_per_run_s_mean": float(np.mean(cpu)) if cpu else float("nan"),
         "date": time.strftime("%Y-%m-%d"),
         "code_version": code_version(),
@@ -272,7 +278,12 @@ def render_markdown(summary: dict, names: list[str], backends: list[str], figure
         + f"; sources from `{exp['registry']}`; seeds {exp['seeds'][0]}..{exp['seeds'][-1]}"
         f" ({len(exp['seeds'])} per variant and back-end, the same seeds for every variant);"
         f" {exp['runs_total']} runs on {exp['jobs']} processes in {exp['wall_time_s']:.0f} s"
-        f" ({exp['wall_time_per_run_s']:.1f} s per run per process; CPU time per run"
+        + (
+            f" ({exp['reused_runs']} of them reused from earlier, --resume)"
+            if exp.get("reused_runs")
+            else ""
+        )
+        + f" ({exp['wall_time_per_run_s']:.1f} s per run per process; CPU time per run"
         f" {_f(exp.get('cpu_time_per_run_s_mean'), 1)} s).",
         "",
         "Columns: mean over the seeds of each run's RMS L2 position error [mm] and RMS theta"

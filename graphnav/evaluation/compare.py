@@ -38,9 +38,11 @@ def execute_runs(
     progress: bool,
     scheduler: str | None = None,
     shared_fs: bool = True,
+    resume: bool = False,
 ) -> list[RunOutcome]:
     """Every (variant, seed) of one config as a task of :func:`run_tasks`; each outcome's
-    ``backend`` is its variant's label (a plain back-end's label is its name)."""
+    ``backend`` is its variant's label (a plain back-end's label is its name).
+    ``resume``: reuse the finished runs of ``out_dir`` (:mod:`graphnav.evaluation.reuse`)."""
     cfgs = {v.label: v.config(cfg) for v in variants}
     tasks = [
         RunTask(
@@ -62,6 +64,7 @@ def execute_runs(
         line=_run_line,
         scheduler=scheduler,
         shared_fs=shared_fs,
+        reuse=resume,
     )
     return [dataclasses.replace(o, backend=o.tag or o.backend) for o in outcomes]
 
@@ -100,13 +103,16 @@ def run_compare(
     shared_fs: bool = True,
     variants: list[Variant] | None = None,
     reference: str | None = None,
+    resume: bool = False,
 ) -> str:
     """The whole experiment; returns the report's text (also written to report.md).
 
     ``scheduler``: None for the local process pool, or a Dask scheduler address
     (``shared_fs``: see :func:`graphnav.evaluation.executor.run_tasks`).
     ``variants`` (:mod:`graphnav.evaluation.variants`) replace ``backends`` when given;
-    the report then has an ablation against ``reference``."""
+    the report then has an ablation against ``reference``. ``resume``: the finished
+    runs of ``out_dir`` whose receipt matches are read, not run again
+    (:mod:`graphnav.evaluation.reuse`)."""
     from graphnav.backends import BACKENDS
 
     unknown = [] if variants else [b for b in backends if b not in BACKENDS]
@@ -151,6 +157,7 @@ def run_compare(
             progress=progress,
             scheduler=scheduler,
             shared_fs=shared_fs,
+            resume=resume,
         )
     except KeyboardInterrupt:
         # Ctrl-C: the executor has stopped its processes; report what finished, then
@@ -159,6 +166,7 @@ def run_compare(
         _partial_report(cfg, out_dir, experiment)
         raise
     experiment["wall_time_s"] = time.perf_counter() - t0
+    experiment["reused_runs"] = sum(o.reused for o in outcomes)
     return summarise(cfg, out_dir, outcomes, experiment)
 
 

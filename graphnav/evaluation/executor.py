@@ -38,6 +38,7 @@ from pathlib import Path
 from graphnav import config as config_mod
 from graphnav.config import Config
 from graphnav.errors import UserError
+from graphnav.evaluation.reuse import clear_receipt, is_reusable, task_fingerprint, write_receipt
 from graphnav.progress import Progress
 
 
@@ -65,6 +66,7 @@ class RunOutcome:
     tag: str = ""
     worker: str = ""  # where it ran: "local pid N" or "host pid N" of a Dask worker
     cpu_s: float | None = None  # CPU time of the run itself (thread time) [s]
+    reused: bool = False  # read from a finished run folder (--resume), not run again
 
 
 def _matches(env_name: str, backend: str, seed: int) -> bool:
@@ -138,6 +140,7 @@ def run_tasks(
     scheduler: str | None = None,
     shared_fs: bool = True,
     on_outcome: Callable[[RunOutcome], None] | None = None,
+    reuse: bool = False,
 ) -> list[RunOutcome]:
     """Run every task; outcomes in finishing order.
 
@@ -147,12 +150,61 @@ def run_tasks(
     ``shared_fs``. ``line(outcome, i, n)`` formats the one line printed per finished
     task; ``on_outcome(outcome)`` is called as each task finishes (a sweep journals
     it there, so that a killed sweep can be resumed).
+
+    Every task that finishes ok gets a receipt (:mod:`graphnav.evaluation.reuse`);
+    ``reuse=True`` (``--resume``) reads the outcome of a task whose folder holds a
+    finished run with a matching receipt instead of running it (``reused`` set; those
+    outcomes come first, each with its line).
     """
     if not tasks:
         return []
+    fingerprints = {
+        Path(t.run_dir).resolve(): task_fingerprint(t.cfg, t.backend, t.seed, t.rerun)
+        for t in tasks
+    }
+    outcomes: list[RunOutcome] = []
+    todo: list[RunTask] = []
+    for t in tasks:
+        run_dir = Path(t.run_dir)
+        if reuse and is_reusable(run_dir, fingerprints[run_dir.resolve()]):
+            outcomes.append(_reused_outcome(t))
+        else:
+            if run_dir.is_dir():
+                clear_receipt(run_dir)
+            todo.append(t)
+    for i, out in enumerate(outcomes, 1):
+        if on_outcome is not None:
+            on_outcome(out)
+        if progress and line is not None:
+            print(f"{line(out, i, len(outcomes))} reused", flush=True)
+    if outcomes and progress:
+        print(
+            f"{desc}: {len(outcomes)} of {len(tasks)} runs reused from finished run folders "
+            f"(--resume: same config, back-end, seed and code); {len(todo)} to run",
+            flush=True,
+        )
+
+    def done(out: RunOutcome) -> None:
+        if out.ok:
+            run_dir = Path(out.run_dir).resolve()
+            write_receipt(run_dir, fingerprints[run_dir], out.backend, out.seed)
+        if on_outcome is not None:
+            on_outcome(out)
+
+    if not todo:
+        return outcomes
     if scheduler is None:
-        return _run_local(tasks, jobs, progress, desc, line, on_outcome)
-    return _run_on_dask(tasks, scheduler, shared_fs, progress, desc, line, on_outcome)
+        return outcomes + _run_local(todo, jobs, progress, desc, line, done)
+    return outcomes + _run_on_dask(todo, scheduler, shared_fs, progress, desc, line, done)
+
+
+def _reused_outcome(task: RunTask) -> RunOutcome:
+    """The outcome of a finished run read from its folder (wall time: the run's own)."""
+    out = collect_outcome(task.backend, task.seed, Path(task.run_dir), 0, 0.0, task.tag)
+    out.wall_s = float((out.metrics or {}).get("wall_time_s") or 0.0)
+    out.reused = True
+    out.worker = "reused"
+    return out
 
 
 def _finished(

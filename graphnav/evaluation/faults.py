@@ -204,13 +204,15 @@ def run_faults(
     only: list[str] | None = None,
     scheduler: str | None = None,
     shared_fs: bool = True,
+    resume: bool = False,
 ) -> str:
     """The whole catalogue; returns faults.md's text (also written with faults.json).
 
     ``report_only``: run nothing, rebuild the report from the run folders in ``out_dir``
     (runs without metrics.json are reported as not run). ``only``: run just these fault
     labels (and the fault-free run where it has no metrics.json yet); the report takes
-    the other rows from the run folders."""
+    the other rows from the run folders. ``resume``: the finished runs of ``out_dir``
+    whose receipt matches are read, not run again (:mod:`graphnav.evaluation.reuse`)."""
     from graphnav.backends import BACKENDS
     from graphnav.pipeline import json_safe, prepare_out_dir
 
@@ -253,6 +255,7 @@ def run_faults(
                 shared_fs=shared_fs,
                 desc="faults",
                 line=_line if progress else None,
+                reuse=resume,
             )
         )
     except KeyboardInterrupt:

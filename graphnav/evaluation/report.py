@@ -331,6 +331,12 @@ def side_by_side(summary: dict) -> list[str]:
     return lines
 
 
+def _reused_text(exp: dict) -> str:
+    """ " (N runs reused by --resume)" when some runs were read, not run, else ""."""
+    n = int(exp.get("reused_runs") or 0)
+    return f" ({n} runs reused from earlier, --resume)" if n else ""
+
+
 def header(summary: dict) -> list[str]:
     """The report's title, protocol line (with the code version) and paper note."""
     paper = _paper(summary["protocol"])
@@ -340,8 +346,8 @@ def header(summary: dict) -> list[str]:
         "",
         f"Protocol: {paper['table']}; back-ends {', '.join(exp.get('backends', []))}; "
         f"seeds {exp.get('seeds', [])}; {exp.get('jobs', '?')} parallel jobs; "
-        f"wall time {_f(exp.get('wall_time_s', math.nan), 1, 0)} s; date {exp.get('date', '')}; "
-        f"{describe(exp.get('code_version'))}.",
+        f"wall time {_f(exp.get('wall_time_s', math.nan), 1, 0)} s{_reused_text(exp)}; "
+        f"date {exp.get('date', '')}; {describe(exp.get('code_version'))}.",
         "Paper columns are the paper's own figures (Tick et al. 2013, as quoted in NOTES.md), "
         "measured on a real robot with Vicon; ours come from the simulator."
         if summary["protocol"] in PAPER

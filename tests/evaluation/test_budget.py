@@ -91,15 +91,13 @@ def test_tiny_budget_writes_the_three_files(tmp_path: Path) -> None:
     reg = tmp_path / "sources.toml"
     reg.write_text(TINY)
     out = tmp_path / "B"
-    rc = main(
-        [
-            "budget", str(DEFAULT), "--out", str(out), "--sources", str(reg), "--runs", "1",
-            "--backends", "ekf", "--jobs", "2", "--quiet",
-            "--set", 'vision.mode="ideal"', "--set", "run.closed_loop_max_s=8",
-            "--set", "sensors.camera.stamp_jitter_std_s=0.003",
-        ]
-    )  # fmt: skip
-    assert rc == 0
+    args = [
+        "budget", str(DEFAULT), "--out", str(out), "--sources", str(reg), "--runs", "1",
+        "--backends", "ekf", "--jobs", "2", "--quiet",
+        "--set", 'vision.mode="ideal"', "--set", "run.closed_loop_max_s=8",
+        "--set", "sensors.camera.stamp_jitter_std_s=0.003",
+    ]  # fmt: skip
+    assert main(args) == 0
     assert (out / "budget.png").stat().st_size > 1000
     data = json.loads((out / "budget.json").read_text())
     assert set(data["variants"]) == {
@@ -116,6 +114,12 @@ def test_tiny_budget_writes_the_three_files(tmp_path: Path) -> None:
     assert len(table) == 2  # the budget row and the source list row
     assert "share" in md.lower() and "E[all]" in md
     assert md.count("| wheel_slip |") == 2
+    # --resume: every run finished with the same task and code, none runs again
+    assert main([*args, "--resume"]) == 0
+    again = json.loads((out / "budget.json").read_text())
+    assert again["experiment"]["reused_runs"] == 6
+    assert again["budget"] == data["budget"]
+    assert "6 of them reused from earlier, --resume" in (out / "budget.md").read_text()
 
 
 def test_kinds_limit_the_per_source_variants(tmp_path: Path) -> None:

@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from graphnav.evaluation.executor import REPORT_FILES
+from graphnav.evaluation.reuse import RECEIPT_FILE
 from graphnav.evaluation.sweep_results import is_timing_column, read_journal, read_results
 from tests.conftest import CONFIGS, REPO
 
@@ -118,7 +119,9 @@ def test_dask_without_shared_filesystem_returns_the_report_files(cluster, local_
     for r in rows:
         files = {p.name for p in (out / r["run_dir"]).iterdir()}
         assert {"metrics.json", "estimate.npz", "latency.npz"} <= files
-        assert files <= set(REPORT_FILES)  # the run log streams stayed on the worker
+        # the run log streams stayed on the worker; the client adds the task's receipt
+        assert RECEIPT_FILE in files
+        assert files <= {*REPORT_FILES, RECEIPT_FILE}
 
 
 # slow (2026-12-16): the default run was 655 s on an idle 2-core machine, over its
