@@ -85,6 +85,8 @@ def install(timer: StageTimer) -> None:
     import vision.frontend as fe
     from graphnav.runlog import RunLogWriter
     from graphnav.sim.camera import CeilingCamera
+    from graphnav.sim.relief_paint import ReliefPainter
+    from graphnav.sim.sensor_output import SensorOutput
     from graphnav.sim.world import World
 
     _patch(CeilingCamera, "render", timer, "render: optics blur, AE, emitters, other")
@@ -95,8 +97,11 @@ def install(timer: StageTimer) -> None:
     _patch(CeilingCamera, "_render_homography", timer, "render: base plane (x sub-exposures)")
     _patch(CeilingCamera, "_motion_blur", timer, "render: motion blur (sub-exposures)")
     _patch(CeilingCamera, "_paint_relief", timer, "render: relief patches")
+    _patch(ReliefPainter, "paint", timer, "render: relief patches")
     _patch(CeilingCamera, "_photometry", timer, "render: photometry (vignetting, flicker)")
+    _patch(SensorOutput, "photometry", timer, "render: photometry (vignetting, flicker)")
     _patch(CeilingCamera, "_add_noise", timer, "render: pixel noise")
+    _patch(SensorOutput, "add_noise", timer, "render: pixel noise")
     _patch(CeilingCamera, "_row_poses", timer, "render: pose history look-ups")
     _patch(World, "__init__", timer, "setup (world, camera + texture)")
     _patch(CeilingCamera, "__init__", timer, "setup (world, camera + texture)")

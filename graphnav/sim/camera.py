@@ -40,24 +40,21 @@ the tile around the footprint); a tilted one a general homography
 (cv2.warpPerspective).
 
 Rendering, map path (any of distortion, rolling shutter, exposure, relief): every
-pixel's ray is intersected with the plane of the base ceiling and of each relief
-patch, on a coarse grid of ``map_grid_px`` and upsampled (graphnav.sim.render_maps),
-and the texture is sampled with one cv2.remap per plane; relief patches are
-composited far to near (graphnav.sim.relief). Speed-ups of issue 16, each bit-identical
-(experiments/render_identity.py compares two revisions' frames of realistic drives;
-tests/sim/test_render_fast_paths.py each fast path against its reference): the base
-plane (and the plain path's warp) reads its texels from a contiguous window of the
-tile cached from frame to frame (:meth:`CeilingCamera._sample_crop`); relief patches
-are culled by a second conservative visibility test in the camera's heading frame,
-their node maps are upsampled block by block without stacking the whole grid, and the
-emitter mask is built with in-place uint8 OpenCV operations; the row poses of a frame
-are looked up in two batches. Fewer numpy calls and temporaries (same operations in the
-same order, so the same roundings): the base plane's node maps of all sub-exposures are
-computed together and rounded to float32 straight into the upsampling block, the
-relief's node maps are updated in place and the near-node bounds of all candidates
-found with one argmax per end; three or more sub-exposures are summed with numpy's
-widening uint16 add and the emitters saturated with cv2.copyTo (both ~3-20x faster
-than the OpenCV mixed-type add and the masked np.copyto they replace).
+pixel's ray is intersected with the plane of the base ceiling, on a coarse grid of
+``map_grid_px`` and upsampled (graphnav.sim.render_maps), and the texture is sampled
+with one cv2.remap; the relief patches are then composited far to near, each on its own
+plane (graphnav.sim.relief_paint; their geometry in graphnav.sim.relief). Speed-ups of
+issue 16, each bit-identical (experiments/render_identity.py compares two revisions'
+frames of realistic drives; tests/sim/test_render_fast_paths.py each fast path against
+its reference; the relief's are in graphnav.sim.relief_paint, the emitters' in
+graphnav.sim.sensor_output): the base plane (and the plain path's warp) reads its texels
+from a contiguous window of the tile cached from frame to frame
+(:meth:`CeilingCamera._sample_crop`); the row poses of a frame are looked up in two
+batches. Fewer numpy calls and temporaries (same operations in the same order, so the
+same roundings): the base plane's node maps of all sub-exposures are computed together
+and rounded to float32 straight into the upsampling block; three or more sub-exposures
+are summed with numpy's widening uint16 add (~3x faster than the OpenCV mixed-type add
+it replaces).
 
 Timing (HELPERS "Shared interfaces"): the frame time t_s is the END of the readout of
 the last row; row r of H is read at t_r = t_s - readout_time_s (H - 1 - r) / H and
@@ -100,17 +97,18 @@ Anti-aliasing (``antialias``):
   at ``supersample`` times the resolution with K_ss = S K,
   S = [[f, 0, (f-1)/2], [0, f, (f-1)/2], [0, 0, 1]] (pixel centres on integers), shrink
   with cv2.resize(INTER_AREA);
-* "prefilter" (default): the texture is pre-filtered once with the pixel aperture, a
-  Gaussian of variance 1/12 px^2 (a 1-px box's) projected to the texture,
-  sigma_texel = sqrt(1/12) d / (f s) (one level per plane depth d: the footprint is
-  near-constant over the image of an upward camera; with barrel distortion the
-  corner pixels are up to 1.2x larger, slightly under-filtered), then sampled once
-  per pixel (bilinear). PSNR against the 2x-supersampled image: 37.4-38.8 dB on noise-
-  and blur-free images of the procedural ceiling, 42-46 dB after the 0.6 px optical
-  blur (test_prefilter_psnr_against_2x_supersampling in
+* "prefilter" (default): the texture is pre-filtered once with the pixel aperture
+  (graphnav.sim.prefilter), a Gaussian of variance 1/12 px^2 (a 1-px box's) projected
+  to the texture, sigma_texel = sqrt(1/12) d / (f s) (one level per plane depth d: the
+  footprint is near-constant over the image of an upward camera; with barrel
+  distortion the corner pixels are up to 1.2x larger, slightly under-filtered), then
+  sampled once per pixel (bilinear). PSNR against the 2x-supersampled image:
+  37.4-38.8 dB on noise- and blur-free images of the procedural ceiling, 42-46 dB after
+  the 0.6 px optical blur (test_prefilter_psnr_against_2x_supersampling in
   tests/sim/test_sim_camera_sources.py asserts >= 35 dB).
-Then a Gaussian blur of ``blur_sigma_px`` (optics), the photometric gains
-(graphnav.sim.photometry), and white pixel noise of ``pixel_noise_std`` grey levels.
+Then a Gaussian blur of ``blur_sigma_px`` (optics) and the sensor's output stage
+(graphnav.sim.sensor_output: the photometric gains of graphnav.sim.photometry, the
+saturating emitters, white pixel noise of ``pixel_noise_std`` grey levels).
 """
 
 from __future__ import annotations
@@ -124,15 +122,11 @@ import numpy as np
 from graphnav.sim.ceiling import Ceiling, make_ceiling
 from graphnav.sim.lens import dist_coeffs, distort_normalized, is_distorted, undistort_pixels
 from graphnav.sim.params import CameraParams, WorldParams
-from graphnav.sim.photometry import AutoExposure, apply_gain, flicker_gain, vignetting_gain
-from graphnav.sim.relief import EMITTER_MIN_GREY, PatchSurface, build_surfaces, random_patches
-from graphnav.sim.render_maps import (
-    make_grid,
-    plane_points,
-    plane_points_cs,
-    upsample_block,
-    upsample_channels,
-)
+from graphnav.sim.prefilter import prefilter_sigma_texels, prefilter_texture
+from graphnav.sim.relief import PatchSurface, build_surfaces, random_patches
+from graphnav.sim.relief_paint import ReliefPainter
+from graphnav.sim.render_maps import make_grid, plane_points, plane_points_cs, upsample_channels
+from graphnav.sim.sensor_output import SensorOutput
 from graphnav.sim.streams import stream_rng
 from graphnav.sim.texture_cache import cached_array
 from graphnav.sim.tilt import camera_tilt_rotation
@@ -245,20 +239,6 @@ def texel_to_pixel_homography(
     return G / G[2, 2]
 
 
-def prefilter_sigma_texels(depth_m: float, f_px: float, metres_per_texel: float) -> float:
-    """Pixel-aperture Gaussian (variance 1/12 px^2) in texels of a plane at depth_m."""
-    return math.sqrt(1.0 / 12.0) * depth_m / (f_px * metres_per_texel)
-
-
-def prefilter_texture(texture: np.ndarray, sigma_texels: float, wrap: bool = True) -> np.ndarray:
-    """Gaussian pre-filter (uint8 in, uint8 out) of a periodic tile (wrapped borders) or of
-    a patch (replicated borders)."""
-    k = int(math.ceil(4.0 * sigma_texels)) + 1
-    border = cv2.BORDER_WRAP if wrap else cv2.BORDER_REPLICATE
-    padded = cv2.copyMakeBorder(np.ascontiguousarray(texture), k, k, k, k, border)
-    return np.ascontiguousarray(cv2.GaussianBlur(padded, (0, 0), sigma_texels)[k:-k, k:-k])
-
-
 class CeilingCamera:
     """Renders 8-bit grayscale images (height_px, width_px) of the ceiling from a robot pose.
 
@@ -288,7 +268,6 @@ class CeilingCamera:
         self._K_ss = S @ self._K
         self._size_ss = (cam.width_px * f, cam.height_px * f)
         self._K_tex = self.ceiling.K_tex
-        self._noise_bank: np.ndarray | None = None
         self._dist = dist_coeffs(cam)
         self._distorted = is_distorted(self._dist)
         self._lever = (float(cam.lever_arm_x_m), float(cam.lever_arm_y_m))
@@ -300,8 +279,8 @@ class CeilingCamera:
         )  # fmt: skip
         tex = self.ceiling.texture
         s = self.ceiling.metres_per_texel
-        self._surfaces: list[PatchSurface] = build_surfaces(patches, self.ceiling.d_star_m, tex, s)
-        self._use_maps = self._distorted or self._timed or bool(self._surfaces)
+        surfaces = build_surfaces(patches, self.ceiling.d_star_m, tex, s)
+        self._use_maps = self._distorted or self._timed or bool(surfaces)
         self._grid = None
         r_max = math.hypot(cam.width_px, cam.height_px) / (2.0 * min(cam.fx_px, cam.fy_px))
         if self._use_maps or cam.vignetting > 0.0:
@@ -314,7 +293,6 @@ class CeilingCamera:
             border[[0, -1], :] = True
             border[:, [0, -1]] = True
             self._grid_border = np.nonzero(border)
-            self._grid_uv = (self._grid.u.tolist(), self._grid.v.tolist())
         # Pad the tile by a wrapped margin so that any footprint crop is one slice.
         ratio = self.ceiling.d_star_m / self.ceiling.metres_per_texel
         diag_px = math.hypot(cam.width_px, cam.height_px)
@@ -332,54 +310,27 @@ class CeilingCamera:
         self._tex_padded = derived(("pad", margin), lambda: self._pad(tex))
         self._sample_tex = tex
         self._sample_padded = self._tex_padded
-        # grey of each patch surface, sampled with one bilinear remap per patch in view
-        self._surface_tex = [np.ascontiguousarray(ps.layers[..., 0]) for ps in self._surfaces]
-        self._surface_params = np.array(
-            [[ps.depth_m, ps.origin_x_m, ps.origin_y_m, *ps.bounds_texels] for ps in self._surfaces]
-        ).reshape(-1, 7)
-        self._surface_corners = np.array(
-            [[[x, y] for x in (ps.x_min_m, ps.x_max_m) for y in (ps.y_min_m, ps.y_max_m)]
-             for ps in self._surfaces]
-        ).reshape(-1, 4, 2)  # fmt: skip
-        self._surface_bounds = [ps.bounds_texels for ps in self._surfaces]
-        self._surface_rects = np.array(
-            [[ps.x_min_m, ps.x_max_m, ps.y_min_m, ps.y_max_m] for ps in self._surfaces]
-        ).reshape(-1, 4)
+        f_pre = 0.5 * (cam.fx_px + cam.fy_px)  # focal length of the pre-filter
         if self._prefilter:
-            f_px = 0.5 * (cam.fx_px + cam.fy_px)
-            sig = prefilter_sigma_texels(self.ceiling.d_star_m, f_px, s)
+            sig = prefilter_sigma_texels(self.ceiling.d_star_m, f_pre, s)
             self._sample_tex = derived(("prefilter", sig), lambda: prefilter_texture(tex, sig))
             self._sample_padded = derived(
                 ("prefilter+pad", sig, margin), lambda: self._pad(self._sample_tex)
             )
-            self._surface_tex = []
-            for ps in self._surfaces:
-                sig = prefilter_sigma_texels(ps.depth_m, f_px, s)
-                self._surface_tex.append(prefilter_texture(ps.layers[..., 0], sig, wrap=False))
+        # the relief patches' compositing (graphnav.sim.relief_paint); None without relief
+        self._relief: ReliefPainter | None = None
+        if surfaces:
+            self._relief = ReliefPainter(
+                surfaces, self._grid, self._size_ss, metres_per_texel=s,
+                f_render_px=min(cam.fx_px, cam.fy_px) * f,
+                prefilter_f_px=f_pre if self._prefilter else None,
+            )  # fmt: skip
         w, h = self._size_ss
         self._corners_ss = np.array(
             [[-0.5, -0.5, 1.0], [w - 0.5, -0.5, 1.0], [w - 0.5, h - 0.5, 1.0], [-0.5, h - 0.5, 1.0]]
         ).T
-        # Photometry (graphnav.sim.photometry).
-        self._vignette: np.ndarray | None = None
-        if cam.vignetting > 0.0:
-            # rays of the output pixels from an 8 px grid (error < 0.06 px, render_maps)
-            g_out = make_grid(cam.width_px, cam.height_px, 8,
-                              lambda uv: undistort_pixels(uv, self._K, self._dist))  # fmt: skip
-            rays = upsample_block(np.ascontiguousarray(g_out.rays[..., :2]), 8, 0,
-                                  cam.width_px, 0, cam.height_px)  # fmt: skip
-            self._vignette = vignetting_gain(rays, cam.vignetting)
-        self._flicker_phase = 0.0
-        if cam.flicker_hz > 0.0 and cam.flicker_depth > 0.0:
-            self._flicker_phase = float(
-                stream_rng(seed, "camera.flicker").uniform(0.0, 2.0 * math.pi)
-            )
-        self._ae: AutoExposure | None = None
-        if cam.ae_target_grey > 0.0:
-            self._ae = AutoExposure(cam.ae_target_grey, cam.ae_step_db, cam.ae_gain_max)
-        self.last_gain = 1.0
-        self._gain_buf: np.ndarray | None = None
-        self._white: np.ndarray | None = None  # constant 255 image (_saturate_emitters)
+        # Photometry, emitters and pixel noise (graphnav.sim.sensor_output).
+        self._output = SensorOutput(cam, self._K, self._dist, seed)
         # (a0, b0, texels): the contiguous texture window of _sample_crop
         self._window: tuple[int, int, np.ndarray] | None = None
 
@@ -405,7 +356,12 @@ class CeilingCamera:
     @property
     def surfaces(self) -> list[PatchSurface]:
         """Relief patches (graphnav.sim.relief), far to near."""
-        return list(self._surfaces)
+        return [] if self._relief is None else list(self._relief.surfaces)
+
+    @property
+    def last_gain(self) -> float:
+        """Auto-exposure gain of the last rendered frame (1 before the first, or without AE)."""
+        return self._output.last_gain
 
     @property
     def needs_pose_history(self) -> bool:
@@ -627,162 +583,6 @@ class CeilingCamera:
         A = np.linalg.lstsq(X, Y, rcond=None)[0]  # (3, 2)
         return np.ascontiguousarray(A.T)
 
-    def _heading_frame_visible(
-        self, cand: np.ndarray, lam: np.ndarray, rays_M: np.ndarray, th: np.ndarray,
-        cx: np.ndarray, cy: np.ndarray,
-    ) -> np.ndarray:  # fmt: skip
-        """The patches of ``cand`` that pass the heading-frame test of :meth:`_paint_relief`."""
-        qx, qy = lam * rays_M[..., 0], lam * rays_M[..., 1]
-        jm = len(th) // 2
-        th_m, cx_m, cy_m = float(th[jm, 0]), float(cx[jm, 0]), float(cy[jm, 0])
-        q_max = float(np.sqrt(np.max(qx * qx + qy * qy)))
-        d_th = float(np.max(np.abs(th - th_m)))
-        dc_m = float(np.max(np.hypot(cx - cx_m, cy - cy_m)))
-        cm, sm = math.cos(th_m), math.sin(th_m)
-        ex = self._surface_corners[cand, :, 0] - cx_m  # (P, 4) corners rel. the mid centre
-        ey = self._surface_corners[cand, :, 1] - cy_m
-        d_cand = self._surface_params[cand, 0, None]
-        hx, hy = (cm * ex + sm * ey) / d_cand, (cm * ey - sm * ex) / d_cand
-        pad = d_th * q_max + dc_m / d_cand[:, 0] + 1e-4  # + float32 map rounding
-        keep = (hx.max(axis=1) >= qx.min() - pad) & (hx.min(axis=1) <= qx.max() + pad)
-        keep &= (hy.max(axis=1) >= qy.min() - pad) & (hy.min(axis=1) <= qy.max() + pad)
-        return cand[keep]
-
-    def _paint_relief(
-        self, img: np.ndarray, rays_M: np.ndarray, th: np.ndarray, cx: np.ndarray,
-        cy: np.ndarray,
-    ) -> np.ndarray | None:  # fmt: skip
-        """Composite the relief patches into ``img`` in place; the light-emitter mask or None.
-
-        A plane at depth d is met at (X, Y) = c + d (o_x, o_y), o the ray offsets at unit
-        depth (shared by every plane). Patches that cannot be in view are skipped before
-        any per-node work, by two conservative tests: the footprint's bounding box at
-        their depth in the world frame, and in the camera's heading frame of the middle
-        row (the offsets q = R(-theta) o span a near-axis-aligned box there, grown by
-        |theta_row - theta_mid| |q| + |c_row - c_mid| / d for the other rows' poses; a
-        pixel's upsampled map lies in the hull of its nodes, so a patch outside both
-        boxes covers no pixel and skipping it changes no pixel, issue 16).
-        """
-        lam = 1.0 / rays_M[..., 2]
-        c, sn = np.cos(th), np.sin(th)
-        ox = lam * (c * rays_M[..., 0] - sn * rays_M[..., 1])
-        oy = lam * (sn * rays_M[..., 0] + c * rays_M[..., 1])
-        cand = self._world_frame_visible(ox, oy, cx, cy)
-        if len(cand) == 0:
-            return None
-        cand = self._heading_frame_visible(cand, lam, rays_M, th, cx, cy)
-        if len(cand) == 0:
-            return None
-        ta, tb, blocks = self._relief_blocks(cand, ox, oy, cx, cy)
-        light = None
-        for n_c, k in enumerate(cand.tolist()):
-            if blocks[n_c] is not None:
-                light = self._paint_patch(img, light, k, ta[n_c], tb[n_c], blocks[n_c])
-        return None if light is None else light.view(np.bool_)
-
-    def _world_frame_visible(
-        self, ox: np.ndarray, oy: np.ndarray, cx: np.ndarray, cy: np.ndarray
-    ) -> np.ndarray:
-        """Indices of the patches whose rectangle meets the footprint's world-frame box at
-        their depth (the first test of :meth:`_paint_relief`)."""
-        ox_lo, ox_hi, oy_lo, oy_hi = ox.min(), ox.max(), oy.min(), oy.max()
-        cx_lo, cx_hi, cy_lo, cy_hi = cx.min(), cx.max(), cy.min(), cy.max()
-        rect = self._surface_rects  # (P, 4): x_min, x_max, y_min, y_max
-        dp = self._surface_params[:, 0]
-        vis = (rect[:, 1] >= cx_lo + dp * ox_lo) & (rect[:, 0] <= cx_hi + dp * ox_hi)
-        vis &= (rect[:, 3] >= cy_lo + dp * oy_lo) & (rect[:, 2] <= cy_hi + dp * oy_hi)
-        return np.flatnonzero(vis)
-
-    def _relief_blocks(
-        self, cand: np.ndarray, ox: np.ndarray, oy: np.ndarray, cx: np.ndarray,
-        cy: np.ndarray,
-    ) -> tuple[np.ndarray, np.ndarray, list[tuple[int, int, int, int] | None]]:  # fmt: skip
-        """Texel coordinates (ta, tb) (P, nv, nu) of every node on each candidate's plane,
-        and each candidate's pixel block (x0, x1, y0, y1), None when no node is near it.
-
-        A node is near a patch within m texels of its rectangle, m > g / sqrt(2) px
-        (also at the corners of the lab_realistic lens, whose pixels cover up to 1.85x
-        more ceiling radially, 1 / (1 + 3 k1 r^2 + 5 k2 r^4)); every pixel is within
-        g / sqrt(2) of a node, so the pixels within g / 2 + 1 of the near nodes hold all
-        of the patch. The arrays are updated in place and the first and last near row and
-        column of all candidates found with one argmax each (fewer full-size temporaries
-        and per-patch numpy calls than before; the same values, issue 16).
-        """
-        grid = self._grid
-        w, h = self._size_ss
-        s = self.ceiling.metres_per_texel
-        g = grid.g
-        f_px = min(self.params.fx_px, self.params.fy_px) * self._f
-        prm = self._surface_params[cand]  # depth, origin x, origin y, lo/hi a, lo/hi b
-        d = prm[:, 0, None, None]
-        # ta = (cx + d ox - origin_x) / s, evaluated in the same order as a single
-        # expression (elementwise the same roundings)
-        ta = d * ox
-        ta += cx
-        ta -= prm[:, 1, None, None]
-        ta *= 1.0 / s
-        tb = d * oy
-        tb += cy
-        tb -= prm[:, 2, None, None]
-        tb *= 1.0 / s
-        m = 1.5 * g * d / (f_px * s)
-        near = ta >= prm[:, 3, None, None] - m
-        near &= ta <= prm[:, 4, None, None] + m
-        near &= tb >= prm[:, 5, None, None] - m
-        near &= tb <= prm[:, 6, None, None] + m
-        cols_any = near.any(axis=1)  # (P, nu)
-        rows_any = near.any(axis=2)  # (P, nv)
-        nu, nv = cols_any.shape[1], rows_any.shape[1]
-        # per candidate: any near node, first / last near column, first / last near row
-        ends = np.stack([
-            cols_any.any(axis=1),
-            cols_any.argmax(axis=1), nu - 1 - cols_any[:, ::-1].argmax(axis=1),
-            rows_any.argmax(axis=1), nv - 1 - rows_any[:, ::-1].argmax(axis=1),
-        ], axis=1).tolist()  # fmt: skip
-        ext = g // 2 + 1
-        u, v = self._grid_uv
-        blocks: list[tuple[int, int, int, int] | None] = []
-        for has, c0, c1, r0, r1 in ends:
-            x0 = max(0, math.floor(u[c0]) - ext)
-            x1 = min(w, math.ceil(u[c1]) + ext + 1)
-            y0 = max(0, math.floor(v[r0]) - ext)
-            y1 = min(h, math.ceil(v[r1]) + ext + 1)
-            blocks.append((x0, x1, y0, y1) if has and x0 < x1 and y0 < y1 else None)
-        return ta, tb, blocks
-
-    def _paint_patch(
-        self, img: np.ndarray, light: np.ndarray | None, k: int, ta: np.ndarray,
-        tb: np.ndarray, block: tuple[int, int, int, int],
-    ) -> np.ndarray | None:  # fmt: skip
-        """Paint patch ``k`` (its node texel maps ta, tb (nv, nu)) into the pixel ``block``
-        (x0, x1, y0, y1) of ``img``; the emitter mask (uint8 0 / 1, None until a light)."""
-        x0, x1, y0, y1 = block
-        dense = upsample_channels((ta, tb), self._grid.g, x0, x1, y0, y1)
-        tex = self._surface_tex[k]
-        grey = cv2.remap(tex, dense, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-        # the pixel shows the patch where its (upsampled) ray meets the rectangle:
-        # the geometric test on the map itself (exact to the map's float32 and
-        # upsampling error; the bilinear coverage alpha >= 0.5 of the layers, used
-        # before, placed the edges within ~1/4 texel of this)
-        a_lo, a_hi, b_lo, b_hi = self._surface_bounds[k]
-        inside8 = cv2.inRange(dense, (a_lo, b_lo), (a_hi, b_hi))
-        roi = img[y0:y1, x0:x1]
-        cv2.copyTo(grey, inside8, roi)
-        # the emitter mask as uint8 0 / 1 (a bool view at the end): in-place OpenCV
-        # ops on the block instead of numpy bool temporaries (issue 16)
-        if light is not None:  # a nearer patch hides the emitters behind it
-            lroi = light[y0:y1, x0:x1]
-            cv2.subtract(lroi, inside8, dst=lroi)  # 1 - 255 saturates to 0
-        if self._surfaces[k].saturates:
-            if light is None:
-                light = np.zeros(img.shape, np.uint8)
-            lroi = light[y0:y1, x0:x1]
-            # grey >= EMITTER_MIN_GREY (uint8: > EMITTER_MIN_GREY - 1) -> 1
-            emit = cv2.threshold(grey, EMITTER_MIN_GREY - 1, 1, cv2.THRESH_BINARY)[1]
-            cv2.bitwise_and(emit, inside8, dst=emit)
-            cv2.bitwise_or(lroi, emit, dst=lroi)
-        return light
-
     def _render_frame(
         self, x_m: float, y_m: float, theta_rad: float, R_tilt: np.ndarray | None,
         t_s: float, pose_at: PoseAt | None,
@@ -810,7 +610,7 @@ class CeilingCamera:
         # "mid" (opt-in): one sub-exposure, at the middle of the exposure (no blur)
         blur_len = e > 0.0 and pose_at is not None and p.motion_blur != "mid"
         first_batch = [t_rows, t_rows - e] if blur_len else []
-        if self._surfaces:
+        if self._relief is not None:
             first_batch.append(t_rows - 0.5 * e * (pose_at is not None))
         row_poses = self._row_poses_batch(pose_at, pose, first_batch)
         if blur_len:
@@ -870,10 +670,10 @@ class CeilingCamera:
         elif len(offsets) > 1:  # the mean of the sub-exposures, rounded
             acc = cv2.convertScaleAbs(acc, alpha=1.0 / len(offsets))
         light = None
-        if self._surfaces:
+        if self._relief is not None:
             # Relief at the middle of the exposure, not blurred (module docstring).
             th, cx, cy = row_poses[-1]
-            light = self._paint_relief(acc, rays_M, th, cx, cy)
+            light = self._relief.paint(acc, rays_M, th, cx, cy)
         img = acc
         if self._f > 1:
             img = cv2.resize(img, (p.width_px, p.height_px), interpolation=cv2.INTER_AREA)
@@ -922,75 +722,6 @@ class CeilingCamera:
         """
         R_tilt = self.R_robot_tilt(roll_rad, pitch_rad)
         img, light = self._render_frame(x_m, y_m, theta_rad, R_tilt, t_s, pose_at)
-        p = self.params
-        if p.blur_sigma_px > 0:
-            img = cv2.GaussianBlur(img, (0, 0), p.blur_sigma_px)
-        img = self._photometry(img, t_s)
-        if light is not None:
-            img = self._saturate_emitters(img, light)
-        if self._ae is not None:
-            self._ae.update(float(cv2.mean(img)[0]))
-        if rng is not None and p.pixel_noise_std > 0:
-            img = self._add_noise(img, rng)
-        return img
-
-    def _saturate_emitters(self, img: np.ndarray, light: np.ndarray) -> np.ndarray:
-        """``img`` with the pixels of the emitter mask ``light`` (bool, its shape) set to 255
-        (in place for a contiguous ``img``): cv2.copyTo from a constant white image with the
-        mask's uint8 view, ~20x faster than the masked np.copyto of before (the same
-        pixels, issue 16)."""
-        if self._white is None or self._white.shape != img.shape:
-            self._white = np.full(img.shape, 255, np.uint8)
-        return cv2.copyTo(self._white, light.view(np.uint8), img)
-
-    def _photometry(self, img: np.ndarray, t_s: float) -> np.ndarray:
-        """Vignetting x flicker x auto-exposure gain (graphnav.sim.photometry)."""
-        p = self.params
-        gain_ae = self._ae.gain if self._ae is not None else 1.0
-        self.last_gain = gain_ae
-        flick = p.flicker_hz > 0.0 and p.flicker_depth > 0.0
-        if self._vignette is None and not flick:
-            return img if gain_ae == 1.0 else apply_gain(img, gain_ae)
-        H = p.height_px
-        gain: np.ndarray | float = gain_ae
-        row = None
-        if flick:
-            t_rows = t_s - p.readout_time_s * (H - 1.0 - np.arange(H)) / H
-            F = flicker_gain(t_rows, p.exposure_time_s, p.flicker_hz, p.flicker_depth,
-                             self._flicker_phase)  # fmt: skip
-            if p.readout_time_s == 0.0:
-                gain = gain_ae * float(F[0])
-            else:
-                row = (F * np.float32(gain_ae))[:, None]
-        if self._gain_buf is None:
-            self._gain_buf = np.empty(img.shape, np.float32)
-        if self._vignette is not None:
-            np.multiply(self._vignette, row if row is not None else np.float32(gain),
-                        out=self._gain_buf)  # fmt: skip
-            gain = self._gain_buf
-        elif row is not None:
-            self._gain_buf[...] = row
-            gain = self._gain_buf
-        return apply_gain(img, gain)
-
-    def _add_noise(self, img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Add white Gaussian noise (std pixel_noise_std grey levels), saturate to uint8."""
-        std = self.params.pixel_noise_std
-        h, w = img.shape
-        if not self.params.pixel_noise_bank:
-            noise = rng.standard_normal(img.shape, dtype=np.float32) * np.float32(std)
-            return np.clip(np.rint(img.astype(np.float32) + noise), 0, 255).astype(np.uint8)
-        if self._noise_bank is None:
-            # Drawn once, from the first Generator passed (the world's camera stream).
-            bank = rng.standard_normal((2 * h, 2 * w), dtype=np.float32) * np.float32(std)
-            self._noise_bank = np.rint(bank).astype(np.int16)
-            # its positive and negative parts as uint8 (never both non-zero at a pixel)
-            self._noise_pos = np.clip(self._noise_bank, 0, 255).astype(np.uint8)
-            self._noise_neg = np.clip(-self._noise_bank, 0, 255).astype(np.uint8)
-        i = int(rng.integers(0, h + 1))
-        j = int(rng.integers(0, w + 1))
-        # saturate(img + noise) = saturate(saturate(img + pos) - neg) bit for bit, since a
-        # pixel has pos = 0 or neg = 0 (and |noise| >= 255 saturates either way): two
-        # uint8 SIMD passes, ~8x faster than the uint8 + int16 add of before (issue 16)
-        out = cv2.add(img, self._noise_pos[i : i + h, j : j + w])
-        return cv2.subtract(out, self._noise_neg[i : i + h, j : j + w], dst=out)
+        if self.params.blur_sigma_px > 0:
+            img = cv2.GaussianBlur(img, (0, 0), self.params.blur_sigma_px)
+        return self._output.apply(img, light, t_s, rng)

@@ -80,7 +80,7 @@ def test_heading_frame_culling_of_relief_patches_changes_no_pixel() -> None:
     cam = CeilingCamera(world, params)
     ref = CeilingCamera(world, params, texture=cam.ceiling.texture)
     counts = {"in": 0, "kept": 0}
-    heading_test = cam._heading_frame_visible
+    heading_test = cam._relief._heading_frame_visible
 
     def counting(cand, *args):
         kept = heading_test(cand, *args)
@@ -88,8 +88,8 @@ def test_heading_frame_culling_of_relief_patches_changes_no_pixel() -> None:
         counts["kept"] += len(kept)
         return kept
 
-    cam._heading_frame_visible = counting
-    ref._heading_frame_visible = lambda cand, *args: cand
+    cam._relief._heading_frame_visible = counting
+    ref._relief._heading_frame_visible = lambda cand, *args: cand
     for k, (v, w) in enumerate([(0.15, 0.3), (0.5, -1.0), (0.0, 2.0)]):
 
         def pose_at(t, v=v, w=w, k=k):
@@ -185,8 +185,8 @@ def test_relief_blocks_equal_the_full_grid_reference() -> None:
         ox = lam * (np.cos(th) * rays_M[..., 0] - np.sin(th) * rays_M[..., 1])
         oy = lam * (np.sin(th) * rays_M[..., 0] + np.cos(th) * rays_M[..., 1])
         cand = np.arange(len(cam.surfaces))
-        ta, tb, blocks = cam._relief_blocks(cand, ox, oy, cx, cy)
-        prm = cam._surface_params[cand]
+        ta, tb, blocks = cam._relief._relief_blocks(cand, ox, oy, cx, cy)
+        prm = cam._relief._surface_params[cand]
         d = prm[:, 0, None, None]
         ta_ref = (cx[None] + d * ox[None] - prm[:, 1, None, None]) * (1.0 / s)
         tb_ref = (cy[None] + d * oy[None] - prm[:, 2, None, None]) * (1.0 / s)
@@ -238,6 +238,6 @@ def test_emitter_saturation_equals_the_masked_copy() -> None:
     light = rng.random((480, 640)) < 0.1
     want = img.copy()
     np.copyto(want, 255, where=light)
-    out = cam._saturate_emitters(img, light)
+    out = cam._output.saturate_emitters(img, light)
     np.testing.assert_array_equal(out, want)
     assert out is img or np.shares_memory(out, img)  # in place

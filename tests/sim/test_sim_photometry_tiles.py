@@ -54,7 +54,7 @@ def test_flicker_bands_under_rolling_shutter_and_frames_differ() -> None:
     img = cam.render(0.0, 0.0, 0.0, t_s=1.0).astype(float)
     rows = img.mean(axis=1)
     t_rows = 1.0 - 0.03 * (479 - np.arange(480)) / 480
-    ref = 200.0 * flicker_gain(t_rows, 0.0, 100.0, 0.3, cam._flicker_phase)
+    ref = 200.0 * flicker_gain(t_rows, 0.0, 100.0, 0.3, cam._output.flicker_phase)
     np.testing.assert_allclose(rows, np.clip(np.rint(ref), 0, 255), atol=0.51)
     assert rows.max() - rows.min() > 80  # 3 bands of +-30 %
     # global shutter at 30 fps: 100 Hz aliases to 10 Hz, frames differ
@@ -63,7 +63,7 @@ def test_flicker_bands_under_rolling_shutter_and_frames_differ() -> None:
     means = [gs.render(0.0, 0.0, 0.0, t_s=k / 30.0).mean() for k in range(1, 4)]
     assert np.ptp(means) > 20
     other = CeilingCamera(WorldParams(), params, texture=FLAT, seed=6)
-    assert other._flicker_phase != cam._flicker_phase
+    assert other._output.flicker_phase != cam._output.flicker_phase
     again = CeilingCamera(WorldParams(), params, texture=FLAT, seed=5)
     np.testing.assert_array_equal(again.render(0.0, 0.0, 0.0, t_s=1.0), img.astype(np.uint8))
 
