@@ -1,22 +1,27 @@
-"""Interleaved A/B of the renderer's CPU time: another revision's camera.py vs this one.
+"""Interleaved A/B of the renderer's CPU time: another revision's graphnav vs this one.
 
-Loads a reference ``graphnav/sim/camera.py`` (e.g. /work/main's, or ``git show
-REV:graphnav/sim/camera.py > /tmp/cam_ref.py``) as a separate module beside the
-importable graphnav's (its imports, relief and render maps, come from the importable
-graphnav: the reference must be compatible with them), builds one CeilingCamera of each
-on the realistic lab (experiments/configs/lab_realistic.toml) and renders the frames of
+Loads the ``graphnav`` package of a reference checkout (e.g. ``git worktree add
+/tmp/ref REV``) as a separate package, ``graphnav_ref`` (a copy in a temporary folder
+with its ``graphnav`` imports renamed, so that its camera, relief painting, sensor
+output and render maps are all the reference's), builds one CeilingCamera of each on the
+realistic lab (experiments/configs/lab_realistic.toml) and renders the frames of
 experiments/bench_render.py's arc alternately, asserting equal images (bit-identity)
 and printing each one's CPU time per frame (time.thread_time, one OpenCV thread;
 interleaving frame by frame makes the two see the same machine load). Usage:
 
-    PYTHONPATH=$PWD .venv/bin/python experiments/render_ab.py REF_CAMERA_PY [--frames 300]
+    PYTHONPATH=$PWD .venv/bin/python experiments/render_ab.py REF_CHECKOUT [--frames 300]
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib.util
+import importlib
+import re
+import shutil
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -26,14 +31,26 @@ import graphnav.sim.camera as camera_module
 from graphnav import config
 
 
+def load_reference_camera(checkout: Path, tmp: Path):
+    """The reference checkout's graphnav.sim.camera module, imported as graphnav_ref."""
+    src = checkout / "graphnav"
+    if not (src / "sim" / "camera.py").is_file():
+        raise SystemExit(f"{checkout}: no graphnav/sim/camera.py (give a checkout's root)")
+    dst = tmp / "graphnav_ref"
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("__pycache__"))
+    pattern = re.compile(r"\b(from|import) graphnav\b")
+    for path in dst.rglob("*.py"):
+        path.write_text(pattern.sub(r"\1 graphnav_ref", path.read_text()))
+    sys.path.insert(0, str(tmp))
+    return importlib.import_module("graphnav_ref.sim.camera")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("reference")
+    ap.add_argument("reference", help="a checkout holding the reference graphnav/ package")
     ap.add_argument("--frames", type=int, default=300)
     args = ap.parse_args()
-    spec = importlib.util.spec_from_file_location("reference_camera", args.reference)
-    ref = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(ref)
+    ref = load_reference_camera(Path(args.reference), Path(tempfile.mkdtemp(prefix="ab-")))
     cv2.setNumThreads(1)
     real = config.load(REALISTIC)
     cams = {

@@ -1,7 +1,8 @@
 """Photometry of the simulated camera: vignetting, lamp flicker, auto-exposure.
 
-Applied by :class:`graphnav.sim.camera.CeilingCamera` to the clean, optically blurred
-image, before the pixel noise, as one multiplicative gain per pixel
+Applied by :class:`graphnav.sim.sensor_output.SensorOutput` (in CeilingCamera.render) to
+the clean, optically blurred image, before the pixel noise, as one multiplicative gain
+per pixel
 
     I_out(u, v) = sat( I(u, v) * g_AE * V(u, v) * F(v) ),   sat = round, clip to [0, 255]
 

@@ -3,9 +3,10 @@
 A patch is a world-frame rectangle [x_min, x_max] x [y_min, y_max] on the plane
 Z_world = d* + dz ([world] ``relief_patches``, :class:`graphnav.sim.params.ReliefPatch`):
 dz > 0 recessed above the ceiling plane, dz < 0 hanging below it (nearer the camera).
-The renderer (graphnav.sim.camera) maps every pixel onto each patch's own plane
-(graphnav.sim.render_maps), so a point on a patch projects by its own depth and
-features on it violate the single-plane homography the front-end fits. Compositing is
+The renderer (graphnav.sim.camera; its relief compositing: graphnav.sim.relief_paint)
+maps every pixel onto each patch's own plane (graphnav.sim.render_maps), so a point on a
+patch projects by its own depth and features on it violate the single-plane homography
+the front-end fits. Compositing is
 a painter's algorithm: the base plane, then the patches from the farthest to the
 nearest; a pixel shows a patch where its ray meets the patch's rectangle. The side walls
 of recesses (and the rim occluding part of a recess at oblique view) are not drawn:
@@ -19,7 +20,7 @@ graphnav.sim.ceiling; s = world.metres_per_texel):
 * "texture": the ceiling texture of that rectangle, displaced to the patch's plane
   (a tegular tile face, a hatch);
 * "light": a bright diffuser (255) in a 2 cm grey housing frame; the diffuser saturates
-  the sensor whatever the exposure (graphnav.sim.camera applies it after the gain);
+  the sensor whatever the exposure (graphnav.sim.sensor_output applies it after the gain);
 * "vent": a grille of 25 mm-pitch slats in a 2 cm frame;
 * "fixture": a plain light-grey housing with a 1 cm dark rim.
 
@@ -178,7 +179,7 @@ def build_surfaces(
 
     Each surface's ``layers`` (rows + 2, cols + 2, 2) uint8 hold the surface grey and its
     coverage alpha (255 x the fraction of each texel inside the rectangle; 0 on a one-
-    texel border). The renderer (graphnav.sim.camera, since issue 16) samples the grey
+    texel border). The renderer (graphnav.sim.relief_paint, since issue 16) samples the grey
     with one bilinear remap and draws the patch where the pixel's ray meets the
     rectangle itself (the test on its texel map against ``bounds_texels``); before, it
     also remapped the alpha and drew where alpha >= 128, which put the edges within
