@@ -12,7 +12,7 @@ and prints the sample standard deviations next to the values in the config, so t
 the shared ``[vision] sigma_*`` figures (read by BOTH back-ends) are measured, not
 tuned.
 
-The front-end is built as the closed loop builds it (``graphnav.pipeline.make_frontend``):
+The front-end is built as the closed loop builds it (``graphnav.run_setup.make_frontend``):
 from the CALIBRATED copy of the camera (K, distortion, mount yaw, lever arm, d*), never
 the truth, so that on a realistic lab (``lab_realistic.toml`` and the protocols that
 extend it) the calibration errors show in the figures. The truth is interpolated from

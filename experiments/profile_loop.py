@@ -1,6 +1,6 @@
 """Profile of the closed loop: where the milliseconds of one camera frame go.
 
-Runs ``graphnav.pipeline.run_closed_loop`` for ``--duration`` simulated seconds with
+Runs ``graphnav.closed_loop.run_closed_loop`` for ``--duration`` simulated seconds with
 the named back-end and wraps the stages with perf_counter / thread CPU timers. The
 timers are EXCLUSIVE: a stage's time excludes any timed stage called inside it (the
 render is timed inside ``World.advance``, tracking inside ``Frontend.process``, ...),
@@ -81,13 +81,17 @@ def _patch(obj, attr: str, timer: StageTimer, name: str) -> None:
 def install(timer: StageTimer) -> None:
     """Wrap the stages of the loop (module attributes, looked up at call time)."""
     import control.factory
-    import graphnav.pipeline as pl
     import vision.frontend as fe
     from graphnav.runlog import RunLogWriter
     from graphnav.sim.camera import CeilingCamera
     from graphnav.sim.relief_paint import ReliefPainter
     from graphnav.sim.sensor_output import SensorOutput
     from graphnav.sim.world import World
+
+    try:  # the loop's module, where it looks these names up (before the split: pipeline)
+        import graphnav.closed_loop as pl
+    except ImportError:
+        import graphnav.pipeline as pl
 
     _patch(CeilingCamera, "render", timer, "render: optics blur, AE, emitters, other")
     # render by source (exclusive: "render: ..." rows add up to the render)

@@ -606,7 +606,7 @@ class Smoother:
         return calibvars.history_columns(self.calibration_history, t_s)
 
     def extra_metrics(self) -> dict:
-        """metrics.json entries of issue 13 (pipeline._estimator_counters): the final
+        """metrics.json entries of issue 13 (run_output._estimator_counters): the final
         calibration ("online_calibration": {name: {"estimate", "std"}}; the truth and the
         calibrated copy are under "calibration"), late / out-of-order /
         rejected sample counters and the chi-square rejections per vision factor kind."""
