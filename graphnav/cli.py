@@ -127,7 +127,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     cfg = _load_config(args.config, args)
     if args.backend:
         cfg = config_mod.override(cfg, "estimator.backend", args.backend)
-    from graphnav.pipeline import run_closed_loop
+    from graphnav.closed_loop import run_closed_loop
 
     result = run_closed_loop(
         cfg,
@@ -154,7 +154,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from graphnav.pipeline import replay
+    from graphnav.replay import replay
 
     # Without --config the log's own config is used; --set applies to either.
     cfg = config_mod.load(args.config) if args.config else None

@@ -235,7 +235,7 @@ def smoother_update_floor_s(cfg: Config) -> float:
 
 def _closed_loop(cfg: Config, backend: str, out_dir: Path, duration_s: float) -> dict:
     from graphnav import config as config_mod
-    from graphnav.pipeline import run_closed_loop
+    from graphnav.closed_loop import run_closed_loop
 
     cfg_b = config_mod.override(cfg, "estimator.backend", backend)
     c0 = time.process_time()
@@ -266,7 +266,7 @@ def run_bench(cfg: Config, *, duration_s: float, backends: list[str]) -> str:
     """Measure everything of the module docstring; the table as text."""
     import cv2
 
-    from graphnav.pipeline import replay
+    from graphnav.replay import replay
 
     backends = [b.strip() for b in backends if b.strip()]
     if not backends:

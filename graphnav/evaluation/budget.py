@@ -71,7 +71,7 @@ def run_budget(
     the finished runs of ``out_dir`` instead of running them again
     (:mod:`graphnav.evaluation.reuse`)."""
     from graphnav.backends import BACKENDS
-    from graphnav.pipeline import prepare_out_dir
+    from graphnav.run_setup import prepare_out_dir
 
     unknown = [b for b in backends if b not in BACKENDS]
     if unknown or not backends:
@@ -236,7 +236,7 @@ def write_budget(
     experiment: dict,
 ) -> str:
     """budget.json, budget.png and budget.md; returns budget.md's text."""
-    from graphnav.pipeline import json_safe
+    from graphnav.run_output import json_safe
 
     summary = summarise(sources, variants, backends, outcomes)
     summary["experiment"] = experiment

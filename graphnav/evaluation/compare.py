@@ -123,7 +123,7 @@ def run_compare(
         )
     if runs < 1:
         raise UserError(f"--runs must be >= 1, got {runs}")
-    from graphnav.pipeline import prepare_out_dir
+    from graphnav.run_setup import prepare_out_dir
 
     out_dir = prepare_out_dir(Path(out_dir))
     start = cfg.run.seed if first_seed is None else first_seed
@@ -195,7 +195,7 @@ def _partial_report(cfg: Config, out_dir: Path, experiment: dict) -> None:
 def summarise(cfg: Config, out_dir: Path, outcomes: list[RunOutcome], experiment: dict) -> str:
     """summary.json, figures/*.png and report.md from the runs' outcomes."""
     from graphnav.evaluation.report import ablation_summary, build_summary, write_report
-    from graphnav.pipeline import json_safe
+    from graphnav.run_output import json_safe
 
     backends, seeds = experiment["backends"], experiment["seeds"]
     summary = build_summary(cfg, outcomes, backends, seeds)
@@ -250,7 +250,7 @@ def _map_geometry(cfg: Config):
     if cfg.path.kind != "map":
         return None, None
     from control.factory import make_path
-    from graphnav.pipeline import _scene_geometry
+    from graphnav.path_metrics import _scene_geometry
 
     _, scene = make_path(cfg.path, cfg.base_dir)
     return _scene_geometry(scene)

@@ -83,7 +83,7 @@ def _run_one(cfg: Config, backend: str, seed: int, out: Path, rerun: bool) -> fl
     the CPU time of the run [s] (``time.thread_time``: this thread only, so that a
     loaded machine or a worker's background threads do not count), also written to
     ``out/task_cpu_s.txt``."""
-    from graphnav.pipeline import run_closed_loop
+    from graphnav.closed_loop import run_closed_loop
 
     cpu0 = time.thread_time()
 

@@ -214,7 +214,8 @@ def run_faults(
     the other rows from the run folders. ``resume``: the finished runs of ``out_dir``
     whose receipt matches are read, not run again (:mod:`graphnav.evaluation.reuse`)."""
     from graphnav.backends import BACKENDS
-    from graphnav.pipeline import json_safe, prepare_out_dir
+    from graphnav.run_output import json_safe
+    from graphnav.run_setup import prepare_out_dir
 
     unknown = [b for b in backends if b not in BACKENDS]
     if unknown:

@@ -98,7 +98,7 @@ def run_sweep(
     progress: bool = True,
 ) -> str:
     """The whole sweep; returns sweep.md's text."""
-    from graphnav.pipeline import prepare_out_dir
+    from graphnav.run_setup import prepare_out_dir
 
     spec = load_sweep(sweep_path, overrides)  # validates everything before any task
     out_dir = prepare_out_dir(Path(out_dir))
