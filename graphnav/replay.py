@@ -137,6 +137,14 @@ def replay(
         for vs in delivery.due(now_s):
             feed_sample(estimator, gate_vision(gate, estimator, rechain.apply(vs)), stats, recorder)
 
+    def push(vs: VisionSample) -> None:
+        """Queue a vision sample: at its recorded delivery time when the log has them
+        (a sample the log never delivered is not queued), else by the processing time."""
+        if recorded is None:
+            delivery.push(vs)
+        elif (t_d := recorded.get(vs.t_s)) is not None:
+            delivery.push(vs, t_deliver_s=t_d)
+
     wall0 = time.perf_counter()
     bar = _progress(len(commands), f"replay {backend}", progress)
     truth_at = _truth_at_control(run_dir)
@@ -148,10 +156,7 @@ def replay(
                 continue
             deliver(sample.t_s)
             if isinstance(sample, VisionSample):
-                if recorded is None:
-                    delivery.push(sample)
-                elif (t_d := recorded.get(sample.t_s)) is not None:
-                    delivery.push(sample, t_deliver_s=t_d)
+                push(sample)
                 deliver(sample.t_s)
                 continue
             if isinstance(sample, ControlCommand):
@@ -179,10 +184,7 @@ def replay(
                 frame = CameraFrame(sample.t_s, sample.index, images.get(sample.index))
                 vs = frontend.process(frame)
                 _record_camera(recorder, frontend, frame, vs)
-                if recorded is None:
-                    delivery.push(vs)
-                elif (t_d := recorded.get(vs.t_s)) is not None:
-                    delivery.push(vs, t_deliver_s=t_d)
+                push(vs)
                 deliver(sample.t_s)
                 continue
             feed_sample(estimator, sample, stats, recorder)
