@@ -13,15 +13,20 @@ DOCS = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 LINK = re.compile(r"\]\(([^)\s]+)\)")
 
 
+def anchor(heading: str) -> str:
+    """GitHub's anchor of a heading line: lower case, punctuation dropped, spaces -> -."""
+    title = heading.lstrip("#").strip().lower()
+    return re.sub(r"[^\w\- ]", "", title).replace(" ", "-")
+
+
 def anchors(path: Path) -> set[str]:
-    """GitHub's heading anchors of a Markdown file (headings outside code fences)."""
+    """The heading anchors of a Markdown file (headings outside code fences)."""
     out, fence = set(), False
     for line in path.read_text().splitlines():
         if line.startswith("```"):
             fence = not fence
         elif not fence and re.match(r"#{1,6} ", line):
-            title = line.lstrip("#").strip().lower()
-            out.add(re.sub(r"[^\w\- ]", "", title).replace(" ", "-"))
+            out.add(anchor(line))
     return out
 
 
@@ -36,11 +41,8 @@ def links(path: Path) -> list[str]:
 
 
 def test_the_anchor_rule_matches_githubs() -> None:
-    tmp = "### Table I after the fixes of 2026-12-18: issue 13's 0.5x"
-    title = tmp.lstrip("#").strip().lower()
-    assert re.sub(r"[^\w\- ]", "", title).replace(" ", "-") == (
-        "table-i-after-the-fixes-of-2026-12-18-issue-13s-05x"
-    )
+    heading = "### Table I after the fixes of 2026-12-18: issue 13's 0.5x"
+    assert anchor(heading) == "table-i-after-the-fixes-of-2026-12-18-issue-13s-05x"
 
 
 @pytest.mark.parametrize("doc", DOCS, ids=lambda p: str(p.relative_to(REPO)))

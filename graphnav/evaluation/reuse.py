@@ -33,11 +33,11 @@ from importlib import metadata
 from pathlib import Path
 
 from graphnav.config import Config, resolve_path
+from graphnav.provenance import REPO_ROOT
 
 RECEIPT_FILE = "task.json"
 RECEIPT_SCHEMA = "graphnav-task-receipt"
 CODE_PACKAGES = ("graphnav", "ekf_reference", "vision", "control")
-REPO_ROOT = Path(__file__).resolve().parents[2]
 LIBRARIES = ("numpy", "opencv-python-headless", "scipy", "gtsam")
 
 
