@@ -105,8 +105,20 @@ Anti-aliasing (``antialias``):
   sampled once per pixel (bilinear). PSNR against the 2x-supersampled image:
   37.4-38.8 dB on noise- and blur-free images of the procedural ceiling, 42-46 dB after
   the 0.6 px optical blur (test_prefilter_psnr_against_2x_supersampling in
-  tests/sim/test_sim_camera_sources.py asserts >= 35 dB).
-Then a Gaussian blur of ``blur_sigma_px`` (optics) and the sensor's output stage
+  tests/sim/test_sim_camera_sources.py asserts >= 35 dB). On the plain path (one
+  plane, one homography: no relief, distortion, rolling shutter or exposure) the optics'
+  Gaussian blur of ``blur_sigma_px`` is folded into this pre-filter (issue 16: variances
+  add, sigma_texel = sqrt(1/12 + blur_sigma_px^2) d / (f s); one GaussianBlur of the
+  tile once, instead of one of every image, ~0.2-0.3 ms per frame). The footprint of an
+  upward camera is near-constant, so the two are the same filter up to rounding and the
+  order of the blur and the warp's bilinear interpolation: on the default lab the folded
+  image is 42-43 dB from the blur-after-warp one inside the image, and closer to 2x / 4x
+  supersampled renders + blur than that one was (46.6 / 47.5 dB against 45.5 / 44.3 dB,
+  median of 12 poses; test_optics_blur_folded_into_the_prefilter). It also has no
+  reflected image border. :meth:`CeilingCamera.render_clean` samples the aperture-only
+  texture.
+Then a Gaussian blur of ``blur_sigma_px`` (optics; unless folded in as above) and the
+sensor's output stage
 (graphnav.sim.sensor_output: the photometric gains of graphnav.sim.photometry, the
 saturating emitters, white pixel noise of ``pixel_noise_std`` grey levels).
 """
@@ -308,15 +320,23 @@ class CeilingCamera:
             return build() if ckey is None else cached_array((ckey, *tag), build)
 
         self._tex_padded = derived(("pad", margin), lambda: self._pad(tex))
-        self._sample_tex = tex
-        self._sample_padded = self._tex_padded
         f_pre = 0.5 * (cam.fx_px + cam.fy_px)  # focal length of the pre-filter
-        if self._prefilter:
-            sig = prefilter_sigma_texels(self.ceiling.d_star_m, f_pre, s)
-            self._sample_tex = derived(("prefilter", sig), lambda: prefilter_texture(tex, sig))
-            self._sample_padded = derived(
-                ("prefilter+pad", sig, margin), lambda: self._pad(self._sample_tex)
-            )
+        # The plain path with the pre-filter folds the optics blur into it (module
+        # docstring, "Anti-aliasing"): render() samples that texture and skips the
+        # per-frame GaussianBlur; render_clean() the aperture-only one.
+        self._fold_blur = self._prefilter and not self._use_maps and cam.blur_sigma_px > 0.0
+
+        def texture_set(optics_sigma_px: float) -> tuple[np.ndarray, np.ndarray]:
+            if not self._prefilter:
+                return tex, self._tex_padded
+            sig = prefilter_sigma_texels(self.ceiling.d_star_m, f_pre, s, optics_sigma_px)
+            pre = derived(("prefilter", sig), lambda: prefilter_texture(tex, sig))
+            return pre, derived(("prefilter+pad", sig, margin), lambda: self._pad(pre))
+
+        # (texture, padded texture) to sample, by "blur folded in"; built when first used
+        self._texture_set = texture_set
+        self._tex_sets: dict[bool, tuple[np.ndarray, np.ndarray]] = {}
+        self._textures(self._fold_blur)  # built now (set-up), not in the first frame
         # the relief patches' compositing (graphnav.sim.relief_paint); None without relief
         self._relief: ReliefPainter | None = None
         if surfaces:
@@ -331,8 +351,16 @@ class CeilingCamera:
         ).T
         # Photometry, emitters and pixel noise (graphnav.sim.sensor_output).
         self._output = SensorOutput(cam, self._K, self._dist, seed)
-        # (a0, b0, texels): the contiguous texture window of _sample_crop
-        self._window: tuple[int, int, np.ndarray] | None = None
+        # (a0, b0, texels): the contiguous texture window of _sample_crop, by "blur folded"
+        self._windows: dict[bool, tuple[int, int, np.ndarray]] = {}
+
+    def _textures(self, folded: bool) -> tuple[np.ndarray, np.ndarray]:
+        """(texture, padded texture) sampled by the renderer, with the optics blur folded
+        into the pre-filter (``folded``) or not."""
+        if folded not in self._tex_sets:
+            sigma = self.params.blur_sigma_px if folded else 0.0
+            self._tex_sets[folded] = self._texture_set(sigma)
+        return self._tex_sets[folded]
 
     def _pad(self, tex: np.ndarray) -> np.ndarray:
         m = self._margin
@@ -419,9 +447,12 @@ class CeilingCamera:
             return tp[b0p : b0p + h, a0p : a0p + w]
         return tex[np.ix_(np.arange(b0, b0 + h) % rows, np.arange(a0, a0 + w) % cols)]
 
-    def _sample_crop(self, a0: int, b0: int, w: int, h: int) -> np.ndarray:
+    def _sample_crop(
+        self, a0: int, b0: int, w: int, h: int, folded: bool = False
+    ) -> np.ndarray:  # fmt: skip
         """Texels [b0, b0 + h) x [a0, a0 + w) of the sampled (pre-filtered) tile, as a view
-        into a contiguous window cached from frame to frame (issue 16).
+        into a contiguous window cached from frame to frame (issue 16); ``folded``: of the
+        tile with the optics blur folded into the pre-filter (:meth:`_textures`).
 
         The same texels as :meth:`_crop`, but with a short row stride: cv2.remap of a crop
         of the full padded tile (rows ~7 KB apart) spends ~0.5 ms per 640x480 image more
@@ -432,7 +463,7 @@ class CeilingCamera:
         side, and is rebuilt (one copy, ~0.3 ms) when a request leaves it: every few dozen
         frames at the lab's speeds.
         """
-        win = self._window
+        win = self._windows.get(folded)
         if win is not None:
             wa, wb, arr = win
             i, j = a0 - wa, b0 - wb
@@ -440,16 +471,15 @@ class CeilingCamera:
                 return arr[j : j + h, i : i + w]
         side = int(math.ceil(math.hypot(w, h))) + 2 * WINDOW_SLACK_TEXELS
         wa, wb = a0 - (side - w) // 2, b0 - (side - h) // 2
-        arr = np.ascontiguousarray(
-            self._crop(wa, wb, side, side, self._sample_tex, self._sample_padded)
-        )
-        self._window = (wa, wb, arr)
+        arr = np.ascontiguousarray(self._crop(wa, wb, side, side, *self._textures(folded)))
+        self._windows[folded] = (wa, wb, arr)
         return arr[b0 - wb : b0 - wb + h, a0 - wa : a0 - wa + w]
 
     # ---------------------------------------------------------------- plain path
     def _render_homography(
-        self, x_m: float, y_m: float, theta_rad: float, R_tilt: np.ndarray | None
-    ) -> np.ndarray:
+        self, x_m: float, y_m: float, theta_rad: float, R_tilt: np.ndarray | None,
+        folded: bool = False,
+    ) -> np.ndarray:  # fmt: skip
         G = texel_to_pixel_homography(
             self._K_ss, self._K_tex, self.ceiling.d_star_m, x_m, y_m, theta_rad, R_tilt,
             mount_yaw_rad=self._yaw, lever_arm_m=self._lever,
@@ -461,7 +491,7 @@ class CeilingCamera:
         b0 = int(math.floor(ab[1].min())) - 2
         w = int(math.ceil(ab[0].max())) + 3 - a0
         h = int(math.ceil(ab[1].max())) + 3 - b0
-        crop = self._sample_crop(a0, b0, w, h)
+        crop = self._sample_crop(a0, b0, w, h, folded)
         G_crop = G @ np.array([[1.0, 0.0, a0], [0.0, 1.0, b0], [0.0, 0.0, 1.0]])
         if abs(G_crop[2, 0]) < 1e-12 and abs(G_crop[2, 1]) < 1e-12:
             img = cv2.warpAffine(
@@ -585,12 +615,13 @@ class CeilingCamera:
 
     def _render_frame(
         self, x_m: float, y_m: float, theta_rad: float, R_tilt: np.ndarray | None,
-        t_s: float, pose_at: PoseAt | None,
+        t_s: float, pose_at: PoseAt | None, folded: bool = False,
     ) -> tuple[np.ndarray, np.ndarray | None]:  # fmt: skip
-        """Clean image at OUTPUT resolution and the saturating light mask (or None)."""
+        """Clean image at OUTPUT resolution and the saturating light mask (or None);
+        ``folded``: the plain path's image with the optics blur (:meth:`_textures`)."""
         p = self.params
         if not self._use_maps:
-            img = self._render_homography(x_m, y_m, theta_rad, R_tilt)
+            img = self._render_homography(x_m, y_m, theta_rad, R_tilt, folded)
             if self._f > 1:
                 img = cv2.resize(img, (p.width_px, p.height_px), interpolation=cv2.INTER_AREA)
             return img, None
@@ -721,7 +752,8 @@ class CeilingCamera:
         advances by one frame per call.
         """
         R_tilt = self.R_robot_tilt(roll_rad, pitch_rad)
-        img, light = self._render_frame(x_m, y_m, theta_rad, R_tilt, t_s, pose_at)
-        if self.params.blur_sigma_px > 0:
+        fold = self._fold_blur
+        img, light = self._render_frame(x_m, y_m, theta_rad, R_tilt, t_s, pose_at, fold)
+        if self.params.blur_sigma_px > 0 and not fold:
             img = cv2.GaussianBlur(img, (0, 0), self.params.blur_sigma_px)
         return self._output.apply(img, light, t_s, rng)

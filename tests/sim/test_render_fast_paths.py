@@ -8,6 +8,7 @@ relief blocks fully inside a patch, constant-grey interiors).
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from graphnav.sim.camera import WINDOW_SLACK_TEXELS, CeilingCamera
 from graphnav.sim.params import CameraParams, ReliefPatch, WorldParams
@@ -16,8 +17,11 @@ from graphnav.sim.render_maps import grid_nodes, upsample_block, upsample_channe
 WORLD = WorldParams(texture_size_m=4.0)  # a small tile: crops wrap around it
 
 
-def test_cached_texture_window_gives_the_crop_of_the_tile() -> None:
+@pytest.mark.parametrize("folded", [False, True])
+def test_cached_texture_window_gives_the_crop_of_the_tile(folded: bool) -> None:
+    # folded: the tile with the optics blur in its pre-filter (the plain path's render)
     cam = CeilingCamera(WORLD, CameraParams(pixel_noise_std=0.0))
+    assert cam._fold_blur
     n = cam.ceiling.texture.shape[0]
     k = WINDOW_SLACK_TEXELS
     # drifts inside one window, a turn (the crop's box changes shape), jumps that rebuild
@@ -29,17 +33,19 @@ def test_cached_texture_window_gives_the_crop_of_the_tile() -> None:
                 (-300, -250, 800, 600)]  # fmt: skip
     reused = rebuilt = 0
     for a0, b0, w, h in requests:
-        before = cam._window
-        got = cam._sample_crop(a0, b0, w, h)
-        want = cam._crop(a0, b0, w, h, cam._sample_tex, cam._sample_padded)
+        before = cam._windows.get(folded)
+        got = cam._sample_crop(a0, b0, w, h, folded)
+        want = cam._crop(a0, b0, w, h, *cam._textures(folded))
         assert got.shape == (h, w)
         np.testing.assert_array_equal(got, want)
-        assert got.base is cam._window[2] or got.base is cam._window[2].base
-        if before is not None and cam._window is before:
+        window = cam._windows[folded][2]
+        assert got.base is window or got.base is window.base
+        if before is not None and cam._windows[folded] is before:
             reused += 1
         else:
             rebuilt += 1
     assert reused >= 3 and rebuilt >= 4  # reused while the crops stay inside, else rebuilt
+    assert not np.array_equal(cam._textures(True)[0], cam._textures(False)[0])
 
 
 def test_upsample_channels_equals_upsample_block() -> None:

@@ -142,6 +142,36 @@ def test_prefilter_psnr_against_2x_supersampling() -> None:
     assert psnr(ss.render_clean(0.3, 0.2, 0.1), shifted) < 35.0
 
 
+def test_optics_blur_folded_into_the_prefilter() -> None:
+    """The plain path's render (optics blur folded into the texture's pre-filter, issue
+    16) is at least as close to a 2x-supersampled render + GaussianBlur as the blur
+    applied after the warp was, and agrees with that old order to > 40 dB inside the
+    image (GaussianBlur's reflected border differs at the edge rows)."""
+    world = WorldParams(texture_size_m=8.0)
+    cp = CameraParams(pixel_noise_std=0.0)
+    pf = CeilingCamera(world, cp)
+    assert pf._fold_blur and cp.blur_sigma_px > 0
+    ss = CeilingCamera(world, dataclasses.replace(cp, antialias="supersample", supersample=2),
+                       texture=pf.ceiling.texture)  # fmt: skip
+    inner = (slice(4, -4), slice(4, -4))
+    folded, after, vs_old = [], [], []
+    for i in range(6):
+        a = 0.37 * i
+        pose = (math.sin(a) * 1.3, math.cos(a) * 0.7, a * 1.7)
+        kw = dict(roll_rad=0.003 * (i % 2), pitch_rad=-0.002)
+        ref = ss.render(*pose, **kw)[inner]
+        img = pf.render(*pose, **kw)
+        old = cv2.GaussianBlur(pf.render_clean(*pose, **kw), (0, 0), cp.blur_sigma_px)
+        folded.append(psnr(ref, img[inner]))
+        after.append(psnr(ref, old[inner]))
+        vs_old.append(psnr(old[inner], img[inner]))
+    assert min(vs_old) > 40.0, f"PSNR {np.round(vs_old, 2)} dB"
+    assert np.mean(folded) >= np.mean(after), (folded, after)
+    # and the fold is the blur: without it the render is much sharper than the reference
+    sharp = pf.render_clean(0.3, 0.2, 0.1)[inner]
+    assert psnr(ss.render(0.3, 0.2, 0.1)[inner], sharp) < min(folded) - 3.0
+
+
 def test_prefilter_map_path_matches_homography_path() -> None:
     """The remap path (coarse-grid maps) and the homography path draw the same image."""
     world = WorldParams(texture_size_m=8.0)
