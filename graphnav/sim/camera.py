@@ -115,8 +115,12 @@ Anti-aliasing (``antialias``):
   image is 42-43 dB from the blur-after-warp one inside the image, and closer to 2x / 4x
   supersampled renders + blur than that one was (46.6 / 47.5 dB against 45.5 / 44.3 dB,
   median of 12 poses; test_optics_blur_folded_into_the_prefilter). It also has no
-  reflected image border. :meth:`CeilingCamera.render_clean` samples the aperture-only
-  texture.
+  reflected image border. It changed the ideal lab's results (bilinear sampling of the
+  sharper aperture-only texture varies with the sub-pixel phase, and blurring the image
+  afterwards did not remove that variation): the front-end's flow errors fell by 12-24 %
+  (experiments/vision_accuracy.py), and the ideal-lab Table I figures by 0.5-0.7 mm
+  (docs/experiments.md). The map path (the realistic lab) is unchanged.
+  :meth:`CeilingCamera.render_clean` samples the aperture-only texture.
 Then a Gaussian blur of ``blur_sigma_px`` (optics; unless folded in as above) and the
 sensor's output stage
 (graphnav.sim.sensor_output: the photometric gains of graphnav.sim.photometry, the
