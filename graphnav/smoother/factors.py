@@ -45,6 +45,7 @@ variables), so they cost no Python call when relinearised.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 
@@ -166,6 +167,15 @@ def _pose_tuple(p: gtsam.Pose2) -> tuple[float, float, float]:
 
 def gaussian(sigmas: Sequence[float]) -> gtsam.noiseModel.Base:
     return gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigmas, dtype=float))
+
+
+@functools.lru_cache(maxsize=256)
+def cached_model(sigmas: tuple[float, ...], kernel: str = "none", k: float = 1.345):
+    """``robustify(gaussian(sigmas), kernel, k)``, built once per distinct argument
+    (issue 16: ~1.2 us per model, several per keyframe, most of them constant).
+    GTSAM noise models are immutable, so factors can share one. Equal floats are
+    equal bits here (a sigma is > 0, never -0.0; a NaN misses the cache)."""
+    return robustify(gaussian(sigmas), kernel, k)
 
 
 def robustify(model: gtsam.noiseModel.Base, kernel: str, k: float) -> gtsam.noiseModel.Base:
@@ -339,7 +349,7 @@ _UNCONSTRAINED_STD = 1e3  # std of a component that a "prior" does not measure
 
 
 def _scaled_model(sigmas: Sequence[float], kernel: str, k: float) -> gtsam.noiseModel.Base:
-    return robustify(gaussian(sigmas), kernel, k)
+    return cached_model(tuple(sigmas), kernel, k)  # constant for a run (d* fixed)
 
 
 def discrete_homography_factor_known_depth(
@@ -411,15 +421,20 @@ def continuous_homography_factor_known_depth(
 
 
 def linear_factor(
-    terms: Sequence[tuple[int, np.ndarray]], z: Sequence[float], sigmas: Sequence[float]
+    terms: Sequence[tuple[int, np.ndarray]],
+    z: Sequence[float],
+    sigmas: Sequence[float],
+    model: gtsam.noiseModel.Base | None = None,
 ) -> gtsam.LinearContainerFactor:
     """Exact nonlinear factor for a LINEAR model ``sum_i A_i x_i = z`` over vector keys.
 
     A ``JacobianFactor`` linearised at x = 0 inside a ``LinearContainerFactor``: for
     vector-space variables re-linearisation is exact (the container shifts b by A dx).
-    ``terms`` = [(key, A_i (m, n_i))] (1 to 3 terms), ``z`` (m,), ``sigmas`` (m,).
+    ``terms`` = [(key, A_i (m, n_i))] (1 to 3 terms), ``z`` (m,), ``sigmas`` (m,);
+    ``model``: the noise model of ``sigmas`` if the caller has it (:func:`cached_model`).
     """
-    model = gaussian(sigmas)
+    if model is None:
+        model = gaussian(sigmas)
     z_arr = np.asarray(z, dtype=float)
     lin = gtsam.Values()
     for key, a in terms:
@@ -439,6 +454,14 @@ def _const(rows: list[list[float]]) -> np.ndarray:
 _ROW_V = _const([[1.0, 0.0, 0.0]])
 _ROW_VY = _const([[0.0, 1.0, 0.0]])
 _ROW_OMEGA = _const([[0.0, 0.0, 1.0]])
+_ROWS_V_OMEGA = _const([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+_ZERO1 = _const([0.0])
+
+
+def _weighted_rows(rows: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """``np.vstack([rows * w for w in weights])`` in one broadcast (issue 16: one numpy
+    call instead of n + 1; the same products, so the same bits)."""
+    return (weights[:, None, None] * rows).reshape(-1, rows.shape[1])
 
 
 def interpolation_weight(t_s: float, t_prev_s: float, t_key_s: float) -> float:
@@ -464,16 +487,16 @@ def encoder_factor(
     [v_w, omega_w]_i = (1 - a_i) [v_x, omega]_{k-1} + a_i [v_x, omega]_k.
     ``key_vel_prev`` None (first keyframe): the samples measure V_k directly.
     """
-    rows = np.vstack([_ROW_V, _ROW_OMEGA])
+    rows = _ROWS_V_OMEGA
     a = np.asarray(weights, dtype=float)
     n = len(a)
-    a_k = np.vstack([rows * w for w in a])
-    z = np.ravel(np.column_stack([v_mps, omega_radps]))
-    sig = np.ravel(np.column_stack([sigma_v, sigma_omega]))
+    # interleaved per sample: [v_0, omega_0, v_1, omega_1, ...]
+    z = np.array((v_mps, omega_radps), dtype=float).T.ravel()
+    sig = np.array((sigma_v, sigma_omega), dtype=float).T.ravel()
     if key_vel_prev is None:
         return linear_factor([(key_vel, np.tile(rows, (n, 1)))], z, sig)
-    a_p = np.vstack([rows * (1.0 - w) for w in a])
-    return linear_factor([(key_vel_prev, a_p), (key_vel, a_k)], z, sig)
+    a_p = _weighted_rows(rows, 1.0 - a)
+    return linear_factor([(key_vel_prev, a_p), (key_vel, _weighted_rows(rows, a))], z, sig)
 
 
 def gyro_factor(
@@ -489,18 +512,20 @@ def gyro_factor(
     a = np.asarray(weights, dtype=float)
     n = len(a)
     z = np.asarray(omega_g_radps, dtype=float)
-    sig = np.full(n, sigma)
+    sig = (sigma,) * n
+    model = cached_model(sig)  # one per sample count (issue 16)
     a_b = np.ones((n, 1))
     if key_vel_prev is None:
-        return linear_factor([(key_vel, np.tile(_ROW_OMEGA, (n, 1))), (key_bias, a_b)], z, sig)
-    a_p = np.vstack([_ROW_OMEGA * (1.0 - w) for w in a])
-    a_k = np.vstack([_ROW_OMEGA * w for w in a])
-    return linear_factor([(key_vel_prev, a_p), (key_vel, a_k), (key_bias, a_b)], z, sig)
+        terms = [(key_vel, np.tile(_ROW_OMEGA, (n, 1))), (key_bias, a_b)]
+        return linear_factor(terms, z, sig, model)
+    a_p = _weighted_rows(_ROW_OMEGA, 1.0 - a)
+    a_k = _weighted_rows(_ROW_OMEGA, a)
+    return linear_factor([(key_vel_prev, a_p), (key_vel, a_k), (key_bias, a_b)], z, sig, model)
 
 
 def lateral_velocity_factor(key_velocity: int, sigma: float) -> gtsam.LinearContainerFactor:
     """Unicycle non-holonomic constraint: body lateral velocity v_y = 0."""
-    return linear_factor([(key_velocity, _ROW_VY)], [0.0], [sigma])
+    return linear_factor([(key_velocity, _ROW_VY)], _ZERO1, (sigma,), cached_model((sigma,)))
 
 
 def motion_factor(
