@@ -475,7 +475,8 @@ class Smoother:
         pose = self._pose.compose(gtsam.Pose2.Expmap(self._twist * dt)) if dt > 0 else self._pose
         n = self._sp.covariance_every_n_keyframes
         if n and self._kf_t and (self._cov is None or len(self._kf_t) - self._cov_k >= n):
-            self.newest_covariance()
+            # a known depth's variance is reported as 0: not computed (issue 16)
+            self.newest_covariance(with_depth=self._depth_estimated)
         P = np.full((3, 3), np.nan)
         d_var = float("nan")
         if self._cov is not None and (n or self._cov_k == len(self._kf_t)):
@@ -545,22 +546,26 @@ class Smoother:
 
     # ------------------------------------------------------------------ extras
 
-    def newest_covariance(self) -> tuple[np.ndarray, float]:
+    def newest_covariance(self, with_depth: bool = True) -> tuple[np.ndarray, float]:
         """Marginal covariance of the newest pose (3x3, world-frame x, y, theta) and the
-        depth variance [m^2]. GTSAM's Pose2 marginal is in body-frame local coordinates;
+        depth variance [m^2] (NaN with ``with_depth`` false: one marginal query less).
+        GTSAM's Pose2 marginal is in body-frame local coordinates;
         it is rotated to the world frame: P_w = J P J^T, J = blockdiag(R(theta), 1). The
         depth variable is l = log(1/d*) (factors.py): d* = exp(-l), so
         var(d*) = var(l) d*^2 (first order)."""
         if not self._kf_t:
             raise RuntimeError("smoother: no keyframe yet, no covariance")
         k = len(self._kf_t) - 1
+        l_var = math.nan
         if isinstance(self._fls, gtsam.IncrementalFixedLagSmoother):
             P_local = self._fls.marginalCovariance(pose_key(k))
-            l_var = float(self._fls.marginalCovariance(self._dkey)[0, 0])
+            if with_depth:
+                l_var = float(self._fls.marginalCovariance(self._dkey)[0, 0])
         else:
             marg = gtsam.Marginals(self._fls.getFactors(), self._fls.calculateEstimate())
             P_local = marg.marginalCovariance(pose_key(k))
-            l_var = float(marg.marginalCovariance(self._dkey)[0, 0])
+            if with_depth:
+                l_var = float(marg.marginalCovariance(self._dkey)[0, 0])
         d_var = l_var * self._depth**2
         c, s = math.cos(self._pose.theta()), math.sin(self._pose.theta())
         J = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
