@@ -420,25 +420,36 @@ def continuous_homography_factor_known_depth(
 # ----------------------------------------------------------------------------- built-ins
 
 
+def zero_point(dims: dict[int, int]) -> gtsam.Values:
+    """The linearisation point of :func:`linear_factor`: a zero vector per key
+    (``dims`` = {key: dimension})."""
+    lin = gtsam.Values()
+    for key, n in dims.items():
+        lin.insert(key, np.zeros(n))
+    return lin
+
+
 def linear_factor(
     terms: Sequence[tuple[int, np.ndarray]],
     z: Sequence[float],
     sigmas: Sequence[float],
     model: gtsam.noiseModel.Base | None = None,
+    lin: gtsam.Values | None = None,
 ) -> gtsam.LinearContainerFactor:
     """Exact nonlinear factor for a LINEAR model ``sum_i A_i x_i = z`` over vector keys.
 
     A ``JacobianFactor`` linearised at x = 0 inside a ``LinearContainerFactor``: for
     vector-space variables re-linearisation is exact (the container shifts b by A dx).
     ``terms`` = [(key, A_i (m, n_i))] (1 to 3 terms), ``z`` (m,), ``sigmas`` (m,);
-    ``model``: the noise model of ``sigmas`` if the caller has it (:func:`cached_model`).
+    ``model``: the noise model of ``sigmas`` if the caller has it (:func:`cached_model`);
+    ``lin``: a :func:`zero_point` holding (at least) the terms' keys, which several
+    factors can share: the container copies its own keys' values from it (issue 16).
     """
     if model is None:
         model = gaussian(sigmas)
     z_arr = np.asarray(z, dtype=float)
-    lin = gtsam.Values()
-    for key, a in terms:
-        lin.insert(key, np.zeros(a.shape[1]))
+    if lin is None:
+        lin = zero_point({key: a.shape[1] for key, a in terms})
     flat = [x for term in terms for x in term]
     if not 1 <= len(terms) <= 3:
         raise ValueError("linear_factor: 1 to 3 terms supported")
@@ -479,6 +490,7 @@ def encoder_factor(
     omega_radps: Sequence[float],
     sigma_v: Sequence[float],
     sigma_omega: Sequence[float],
+    lin: gtsam.Values | None = None,
 ) -> gtsam.LinearContainerFactor:
     """All encoder samples (2a)/(2b) since the previous keyframe, one row pair each.
 
@@ -486,6 +498,7 @@ def encoder_factor(
     at t_i, linearly interpolated between the keyframes:
     [v_w, omega_w]_i = (1 - a_i) [v_x, omega]_{k-1} + a_i [v_x, omega]_k.
     ``key_vel_prev`` None (first keyframe): the samples measure V_k directly.
+    ``lin``: see :func:`linear_factor`.
     """
     rows = _ROWS_V_OMEGA
     a = np.asarray(weights, dtype=float)
@@ -494,9 +507,10 @@ def encoder_factor(
     z = np.array((v_mps, omega_radps), dtype=float).T.ravel()
     sig = np.array((sigma_v, sigma_omega), dtype=float).T.ravel()
     if key_vel_prev is None:
-        return linear_factor([(key_vel, np.tile(rows, (n, 1)))], z, sig)
+        return linear_factor([(key_vel, np.tile(rows, (n, 1)))], z, sig, lin=lin)
     a_p = _weighted_rows(rows, 1.0 - a)
-    return linear_factor([(key_vel_prev, a_p), (key_vel, _weighted_rows(rows, a))], z, sig)
+    terms = [(key_vel_prev, a_p), (key_vel, _weighted_rows(rows, a))]
+    return linear_factor(terms, z, sig, lin=lin)
 
 
 def gyro_factor(
@@ -506,9 +520,11 @@ def gyro_factor(
     weights: Sequence[float],
     omega_g_radps: Sequence[float],
     sigma: float,
+    lin: gtsam.Values | None = None,
 ) -> gtsam.LinearContainerFactor:
     """All gyro samples since the previous keyframe: omega_g = omega + b (H row 2,
-    NOTES erratum 8), omega interpolated as in :func:`encoder_factor`, bias b_k."""
+    NOTES erratum 8), omega interpolated as in :func:`encoder_factor`, bias b_k.
+    ``lin``: see :func:`linear_factor`."""
     a = np.asarray(weights, dtype=float)
     n = len(a)
     z = np.asarray(omega_g_radps, dtype=float)
@@ -517,15 +533,20 @@ def gyro_factor(
     a_b = np.ones((n, 1))
     if key_vel_prev is None:
         terms = [(key_vel, np.tile(_ROW_OMEGA, (n, 1))), (key_bias, a_b)]
-        return linear_factor(terms, z, sig, model)
+        return linear_factor(terms, z, sig, model, lin)
     a_p = _weighted_rows(_ROW_OMEGA, 1.0 - a)
     a_k = _weighted_rows(_ROW_OMEGA, a)
-    return linear_factor([(key_vel_prev, a_p), (key_vel, a_k), (key_bias, a_b)], z, sig, model)
+    terms = [(key_vel_prev, a_p), (key_vel, a_k), (key_bias, a_b)]
+    return linear_factor(terms, z, sig, model, lin)
 
 
-def lateral_velocity_factor(key_velocity: int, sigma: float) -> gtsam.LinearContainerFactor:
-    """Unicycle non-holonomic constraint: body lateral velocity v_y = 0."""
-    return linear_factor([(key_velocity, _ROW_VY)], _ZERO1, (sigma,), cached_model((sigma,)))
+def lateral_velocity_factor(
+    key_velocity: int, sigma: float, lin: gtsam.Values | None = None
+) -> gtsam.LinearContainerFactor:
+    """Unicycle non-holonomic constraint: body lateral velocity v_y = 0 (``lin``: see
+    :func:`linear_factor`)."""
+    model = cached_model((sigma,))
+    return linear_factor([(key_velocity, _ROW_VY)], _ZERO1, (sigma,), model, lin)
 
 
 def motion_factor(
@@ -557,4 +578,4 @@ def bias_random_walk_factor(
 ) -> gtsam.NonlinearFactor:
     """Gyro bias random walk: b_k - b_{k-1} ~ N(0, q_bias dt) (the EKF's Q bias entry)."""
     sigma = math.sqrt(max(q_bias * dt_s, 1e-18))
-    return gtsam.BetweenFactorVector(key_prev, key, np.zeros(1), gaussian([sigma]))
+    return gtsam.BetweenFactorVector(key_prev, key, _ZERO1, cached_model((sigma,)))

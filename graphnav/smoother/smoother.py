@@ -171,6 +171,14 @@ def _new_fixed_lag_smoother(sp) -> gtsam.FixedLagSmoother:
     return gtsam.BatchFixedLagSmoother(sp.lag_s, gtsam.LevenbergMarquardtParams())
 
 
+def _split_at(pending: list, t_max_s: float) -> tuple[list, list]:
+    """(the samples of ``pending`` stamped at or before ``t_max_s``, the others), each
+    in their order; ``pending`` itself when all are (the usual case, one scan)."""
+    if all(x.t_s <= t_max_s for x in pending):
+        return pending, []
+    return [x for x in pending if x.t_s <= t_max_s], [x for x in pending if x.t_s > t_max_s]
+
+
 def _first_lines(exc: Exception, n: int = 2) -> str:
     """The first ``n`` non-empty lines of a (multi-line GTSAM) message, on one line."""
     lines = [x.strip() for x in str(exc).splitlines() if x.strip()]
@@ -260,6 +268,7 @@ class Smoother:
         self._kf_t: list[float] = []  # time of every keyframe ever made
         self._kf_mode: list[EstimatorMode] = []
         self._stamps: dict[int, float] = {}  # live keys -> smoother timestamp (mirror)
+        self._stamp_floor = math.inf  # <= every stamp in self._stamps (_leaving)
         self._final: dict[int, object] = {}  # values of keys that left the window
         # (factor keys, factor class name) -> the types of the factors added with them
         self._registry: dict[tuple[tuple[int, ...], str], list[str]] = {}
@@ -649,9 +658,19 @@ class Smoother:
 
     # ------------------------------------------------------------------ internals
 
-    def _add(self, graph: gtsam.NonlinearFactorGraph, factor, kind: str) -> None:
+    def _add(
+        self,
+        graph: gtsam.NonlinearFactorGraph,
+        factor,
+        kind: str,
+        keys: tuple[int, ...] | None = None,
+    ) -> None:
+        """Add ``factor`` to ``graph`` and register its ``kind`` for graph_snapshot.
+        ``keys``: the factor's keys in its order, when the caller built it from them
+        (issue 16: saves the ``factor.keys()`` call of GTSAM)."""
         graph.add(factor)
-        self._registry.setdefault((tuple(factor.keys()), type(factor).__name__), []).append(kind)
+        ident = (tuple(factor.keys()) if keys is None else keys, type(factor).__name__)
+        self._registry.setdefault(ident, []).append(kind)
 
     def _update(
         self, t: float, k: int | None, vision: VisionSample | None, k_target: int | None = None
@@ -701,9 +720,10 @@ class Smoother:
                 if self._stamps.get(key, now) < cutoff:
                     stamps[key] = now
         self._stamps.update(stamps)
+        self._stamp_floor = min(self._stamp_floor, *stamps.values())
         # Keys that this update will marginalise (FixedLagSmoother: stamp < now - lag):
         # keep their last smoothed value.
-        leaving = [key for key, st in self._stamps.items() if st < cutoff]
+        leaving = self._leaving(cutoff)
         if leaving:
             best = self._best_estimate()
             for key in leaving:
@@ -733,6 +753,19 @@ class Smoother:
         self.last_update_latency_s = time.perf_counter() - t0
         self.update_latencies_s.append(self.last_update_latency_s)
         self.update_cpu_s.append(time.thread_time() - c0)
+
+    def _leaving(self, cutoff: float) -> list[int]:
+        """The live keys stamped before ``cutoff``, in ``self._stamps`` order. Stamps
+        only grow (re-stamping) and keyframes are stamped in ``marginalize_every_s``
+        chunks, so most updates have none: the window is scanned only when its lowest
+        stamp, kept as ``self._stamp_floor``, is below the cutoff (issue 16)."""
+        if self._stamp_floor >= cutoff:
+            return []
+        leaving = [key for key, st in self._stamps.items() if st < cutoff]
+        self._stamp_floor = min(
+            (st for st in self._stamps.values() if st >= cutoff), default=math.inf
+        )
+        return leaving
 
     def _reset_window(
         self,
@@ -808,6 +841,7 @@ class Smoother:
         now = self._t_now
         self._stamps = {key: now for key in keep}
         self._stamps.update({key: st for key, st in stamps.items() if key in known})
+        self._stamp_floor = min(self._stamps.values())
         if self._anchor_key not in known:
             self._anchor_key = None
         self._fls = _new_fixed_lag_smoother(sp)
@@ -833,18 +867,17 @@ class Smoother:
         vk_prev = velocity_key(k - 1) if k > 0 else None
         # The pending odometry up to t (all of it unless a late vision sample makes this
         # keyframe before the newest encoder / gyro samples: those stay pending).
-        enc = [e for e in self._pending_enc if e.t_s <= t + _SAME_TIME_S]
-        gyro = [g for g in self._pending_gyro if g.t_s <= t + _SAME_TIME_S]
-        rest_enc = [e for e in self._pending_enc if e.t_s > t + _SAME_TIME_S]
-        rest_gyro = [g for g in self._pending_gyro if g.t_s > t + _SAME_TIME_S]
-        twist0 = self._twist.copy()
-        twist = twist0.copy()
-        twist[1] = 0.0
+        enc, rest_enc = _split_at(self._pending_enc, t + _SAME_TIME_S)
+        gyro, rest_gyro = _split_at(self._pending_gyro, t + _SAME_TIME_S)
+        # The initial twist, in floats (issue 16: the same operations as on arrays).
+        v0, vy0, omega0 = self._twist.tolist()
+        v, omega = v0, omega0
         if enc:
-            twist[0] = aggregate.mean([s.v_mps for s in enc])
-            twist[2] = aggregate.mean([s.omega_radps for s in enc])
+            v = aggregate.mean([s.v_mps for s in enc])
+            omega = aggregate.mean([s.omega_radps for s in enc])
         elif gyro:
-            twist[2] = aggregate.mean([g.omega_radps for g in gyro]) - self._bias
+            omega = aggregate.mean([g.omega_radps for g in gyro]) - self._bias
+        twist = np.array([v, 0.0, omega])
         if k == 0:
             pose = gtsam.Pose2()
             model = factors.gaussian([sp.initial_pose_std_m] * 2 + [sp.initial_pose_std_rad])
@@ -868,20 +901,19 @@ class Smoother:
             bias0 = 0.0
         else:
             dt = t - t_prev
-            pose = self._pose.compose(gtsam.Pose2.Expmap(0.5 * (twist0 + twist) * dt))
-            kp = k - 1
-            self._add(
-                graph,
-                factors.motion_factor(
-                    pose_key(kp), velocity_key(kp), t_prev, xk, vk, t, self._q_psd
-                ),
-                "motion",
-            )
-            self._add(
-                graph, factors.bias_random_walk_factor(bias_key(kp), bk, dt, self._q_bias), "motion"
-            )
+            mid = [0.5 * (v0 + v) * dt, 0.5 * (vy0 + 0.0) * dt, 0.5 * (omega0 + omega) * dt]
+            pose = self._pose.compose(gtsam.Pose2.Expmap(np.array(mid)))
+            xp, vp, bp = pose_key(k - 1), vk_prev, bias_key(k - 1)
+            motion = factors.motion_factor(xp, vp, t_prev, xk, vk, t, self._q_psd)
+            self._add(graph, motion, "motion", (xp, vp, xk, vk))
+            bias_rw = factors.bias_random_walk_factor(bp, bk, dt, self._q_bias)
+            self._add(graph, bias_rw, "motion", (bp, bk))
             bias0 = self._bias
-        self._add(graph, factors.lateral_velocity_factor(vk, sp.lateral_velocity_std_mps), "prior")
+        # one zero linearisation point for the keyframe's linear factors (issue 16)
+        lin_dims = {vk: 3, bk: 1} if vk_prev is None else {vk_prev: 3, vk: 3, bk: 1}
+        lin = factors.zero_point(lin_dims)
+        lateral = factors.lateral_velocity_factor(vk, sp.lateral_velocity_std_mps, lin)
+        self._add(graph, lateral, "prior", (vk,))
         odo_calib = WHEEL_RADII in self._calib_priors or AXLE_TRACK in self._calib_priors
         if enc and odo_calib:
             c = self._calib
@@ -912,16 +944,18 @@ class Smoother:
                 [s.omega_radps for s in enc],
                 [x[0] for x in sig],
                 [x[1] for x in sig],
+                lin,
             )
-            self._add(graph, f, "encoder")
+            self._add(graph, f, "encoder", (vk,) if vk_prev is None else (vk_prev, vk))
         if gyro:
             w = [factors.interpolation_weight(g.t_s, t_prev, t) for g in gyro]
             z = [g.omega_radps for g in gyro]
             if GYRO_SCALE in self._calib_priors:
                 f = calibvars.gyro_scale_factor(vk_prev, vk, bk, GYRO_SCALE, w, z, self._gyro_sigma)
+                self._add(graph, f, "gyro")
             else:
-                f = factors.gyro_factor(vk_prev, vk, bk, w, z, self._gyro_sigma)
-            self._add(graph, f, "gyro")
+                f = factors.gyro_factor(vk_prev, vk, bk, w, z, self._gyro_sigma, lin)
+                self._add(graph, f, "gyro", (vk, bk) if vk_prev is None else (vk_prev, vk, bk))
         self._pending_enc = rest_enc
         self._pending_gyro = rest_gyro
         values.insert(xk, pose)
