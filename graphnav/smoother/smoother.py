@@ -486,10 +486,10 @@ class Smoother:
         if n and self._kf_t and (self._cov is None or len(self._kf_t) - self._cov_k >= n):
             # a known depth's variance is reported as 0: not computed (issue 16)
             self.newest_covariance(with_depth=self._depth_estimated)
-        P = np.full((3, 3), np.nan)
-        d_var = float("nan")
         if self._cov is not None and (n or self._cov_k == len(self._kf_t)):
             P, d_var = self._cov
+        else:
+            P, d_var = np.full((3, 3), np.nan), math.nan
         recent = t - self._last_vision_t <= self._sp.vision_timeout_s
         mode = EstimatorMode.FULL if (recent and self._last_vision_ok) else EstimatorMode.REDUCED
         return StateEstimate(
@@ -576,7 +576,8 @@ class Smoother:
             if with_depth:
                 l_var = float(marg.marginalCovariance(self._dkey)[0, 0])
         d_var = l_var * self._depth**2
-        c, s = math.cos(self._pose.theta()), math.sin(self._pose.theta())
+        theta = self._pose.theta()
+        c, s = math.cos(theta), math.sin(theta)
         J = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         P = J @ P_local @ J.T
         self._cov = (P, d_var)
