@@ -503,9 +503,10 @@ def encoder_factor(
     rows = _ROWS_V_OMEGA
     a = np.asarray(weights, dtype=float)
     n = len(a)
-    # interleaved per sample: [v_0, omega_0, v_1, omega_1, ...]
-    z = np.array((v_mps, omega_radps), dtype=float).T.ravel()
-    sig = np.array((sigma_v, sigma_omega), dtype=float).T.ravel()
+    # interleaved per sample: [v_0, omega_0, v_1, omega_1, ...] (lists: linear_factor
+    # makes the arrays)
+    z = [x for pair in zip(v_mps, omega_radps, strict=True) for x in pair]
+    sig = [x for pair in zip(sigma_v, sigma_omega, strict=True) for x in pair]
     if key_vel_prev is None:
         return linear_factor([(key_vel, np.tile(rows, (n, 1)))], z, sig, lin=lin)
     a_p = _weighted_rows(rows, 1.0 - a)

@@ -481,7 +481,7 @@ class Smoother:
         t_default = self._last_t if self._last_t is not None else t_kf
         t = t_s if t_s is not None else t_default
         dt = max(t - t_kf, 0.0)
-        pose = self._pose.compose(gtsam.Pose2.Expmap(self._twist * dt)) if dt > 0 else self._pose
+        pose = self._pose.expmap(self._twist * dt) if dt > 0 else self._pose  # X Exp(V dt)
         n = self._sp.covariance_every_n_keyframes
         if n and self._kf_t and (self._cov is None or len(self._kf_t) - self._cov_k >= n):
             # a known depth's variance is reported as 0: not computed (issue 16)
@@ -903,7 +903,7 @@ class Smoother:
         else:
             dt = t - t_prev
             mid = [0.5 * (v0 + v) * dt, 0.5 * (vy0 + 0.0) * dt, 0.5 * (omega0 + omega) * dt]
-            pose = self._pose.compose(gtsam.Pose2.Expmap(np.array(mid)))
+            pose = self._pose.expmap(np.array(mid))  # = compose(Expmap(mid)), one call
             xp, vp, bp = pose_key(k - 1), vk_prev, bias_key(k - 1)
             motion = factors.motion_factor(xp, vp, t_prev, xk, vk, t, self._q_psd)
             self._add(graph, motion, "motion", (xp, vp, xk, vk))
