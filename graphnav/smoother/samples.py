@@ -9,6 +9,8 @@ import gtsam
 import numpy as np
 
 from graphnav.measurements import (
+    MAX_ABS_TIME_S,
+    MAX_ABS_VALUE,
     EncoderSample,
     GyroSample,
     Sample,
@@ -27,6 +29,19 @@ def stream_name(s: Sample) -> str:
     return "vision"
 
 
+def _plain(t_s: float, *values: float) -> bool:
+    """True if ``t_s`` and ``values`` are plain floats within check_finite's bounds,
+    i.e. check_finite would pass them: its fast path without its keyword dict and
+    generator (issue 16: ~6 odometry samples per camera frame). False: let
+    check_finite decide (and name the field)."""
+    if type(t_s) is not float or not -MAX_ABS_TIME_S <= t_s <= MAX_ABS_TIME_S:
+        return False
+    for v in values:
+        if type(v) is not float or not -MAX_ABS_VALUE <= v <= MAX_ABS_VALUE:
+            return False
+    return True
+
+
 def validate(s: Sample, last_t_s: float | None, max_gap_s: float = 0.0) -> None:
     """Raise SampleError naming stream and time for a non-finite field (vision: only the
     fields flagged valid), a non-positive encoder dt, an unknown type, a sample
@@ -34,12 +49,14 @@ def validate(s: Sample, last_t_s: float | None, max_gap_s: float = 0.0) -> None:
     than ``max_gap_s`` (> 0) after ``last_t_s``."""
     if isinstance(s, EncoderSample):
         stream = "encoder"
-        check_finite(stream, s.t_s, v_mps=s.v_mps, omega_radps=s.omega_radps, dt_s=s.dt_s)
+        if not _plain(s.t_s, s.v_mps, s.omega_radps, s.dt_s):
+            check_finite(stream, s.t_s, v_mps=s.v_mps, omega_radps=s.omega_radps, dt_s=s.dt_s)
         if s.dt_s <= 0.0:
             raise SampleError(f"encoder sample at t={s.t_s:.6f} s: dt_s = {s.dt_s} must be > 0")
     elif isinstance(s, GyroSample):
         stream = "gyro"
-        check_finite(stream, s.t_s, omega_radps=s.omega_radps)
+        if not _plain(s.t_s, s.omega_radps):
+            check_finite(stream, s.t_s, omega_radps=s.omega_radps)
     elif isinstance(s, VisionSample):
         stream = "vision"
         check_finite(stream, s.t_s)

@@ -354,13 +354,13 @@ class Smoother:
         """
         if not isinstance(sample, EncoderSample | GyroSample | VisionSample):
             samples.validate(sample, None)  # raises SampleError naming the type
+        if not self._stamp_offsets:  # every stream on its own clock (the default)
+            return self._feed_checked(sample)
         shift = self._stamp_offsets.get(type(sample), 0.0)
         if shift:
             sample = dataclasses.replace(sample, t_s=sample.t_s - shift)
             if isinstance(sample, VisionSample):
                 sample = dataclasses.replace(sample, anchor_t_s=sample.anchor_t_s - shift)
-        if not self._stamp_offsets:
-            return self._feed_checked(sample)
         # On the capture clock an odometry sample can arrive after a vision sample of a
         # later time (its stamp offset is larger): a vision sample is held until every
         # odometry stream seen has passed its time (or _HOLD_MAX_S), so that its keyframe
