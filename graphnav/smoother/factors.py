@@ -170,7 +170,9 @@ def gaussian(sigmas: Sequence[float]) -> gtsam.noiseModel.Base:
 
 
 @functools.lru_cache(maxsize=256)
-def cached_model(sigmas: tuple[float, ...], kernel: str = "none", k: float = 1.345):
+def cached_model(
+    sigmas: tuple[float, ...], kernel: str = "none", k: float = 1.345
+) -> gtsam.noiseModel.Base:
     """``robustify(gaussian(sigmas), kernel, k)``, built once per distinct argument
     (issue 16: ~1.2 us per model, several per keyframe, most of them constant).
     GTSAM noise models are immutable, so factors can share one. Equal floats are
@@ -462,7 +464,6 @@ def _const(rows: list[list[float]]) -> np.ndarray:
     return a
 
 
-_ROW_V = _const([[1.0, 0.0, 0.0]])
 _ROW_VY = _const([[0.0, 1.0, 0.0]])
 _ROW_OMEGA = _const([[0.0, 0.0, 1.0]])
 _ROWS_V_OMEGA = _const([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])

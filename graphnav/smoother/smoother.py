@@ -902,6 +902,7 @@ class Smoother:
             bias0 = 0.0
         else:
             dt = t - t_prev
+            # 0.5 (V_{k-1} + V_k) dt elementwise, as on the arrays (V_k's v_y is 0.0)
             mid = [0.5 * (v0 + v) * dt, 0.5 * (vy0 + 0.0) * dt, 0.5 * (omega0 + omega) * dt]
             pose = self._pose.expmap(np.array(mid))  # = compose(Expmap(mid)), one call
             xp, vp, bp = pose_key(k - 1), vk_prev, bias_key(k - 1)
