@@ -45,6 +45,7 @@ variables), so they cost no Python call when relinearised.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 
@@ -166,6 +167,17 @@ def _pose_tuple(p: gtsam.Pose2) -> tuple[float, float, float]:
 
 def gaussian(sigmas: Sequence[float]) -> gtsam.noiseModel.Base:
     return gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigmas, dtype=float))
+
+
+@functools.lru_cache(maxsize=256)
+def cached_model(
+    sigmas: tuple[float, ...], kernel: str = "none", k: float = 1.345
+) -> gtsam.noiseModel.Base:
+    """``robustify(gaussian(sigmas), kernel, k)``, built once per distinct argument
+    (issue 16: ~1.2 us per model, several per keyframe, most of them constant).
+    GTSAM noise models are immutable, so factors can share one. Equal floats are
+    equal bits here (a sigma is > 0, never -0.0; a NaN misses the cache)."""
+    return robustify(gaussian(sigmas), kernel, k)
 
 
 def robustify(model: gtsam.noiseModel.Base, kernel: str, k: float) -> gtsam.noiseModel.Base:
@@ -339,7 +351,7 @@ _UNCONSTRAINED_STD = 1e3  # std of a component that a "prior" does not measure
 
 
 def _scaled_model(sigmas: Sequence[float], kernel: str, k: float) -> gtsam.noiseModel.Base:
-    return robustify(gaussian(sigmas), kernel, k)
+    return cached_model(tuple(sigmas), kernel, k)  # constant for a run (d* fixed)
 
 
 def discrete_homography_factor_known_depth(
@@ -410,20 +422,36 @@ def continuous_homography_factor_known_depth(
 # ----------------------------------------------------------------------------- built-ins
 
 
+def zero_point(dims: dict[int, int]) -> gtsam.Values:
+    """The linearisation point of :func:`linear_factor`: a zero vector per key
+    (``dims`` = {key: dimension})."""
+    lin = gtsam.Values()
+    for key, n in dims.items():
+        lin.insert(key, np.zeros(n))
+    return lin
+
+
 def linear_factor(
-    terms: Sequence[tuple[int, np.ndarray]], z: Sequence[float], sigmas: Sequence[float]
+    terms: Sequence[tuple[int, np.ndarray]],
+    z: Sequence[float],
+    sigmas: Sequence[float],
+    model: gtsam.noiseModel.Base | None = None,
+    lin: gtsam.Values | None = None,
 ) -> gtsam.LinearContainerFactor:
     """Exact nonlinear factor for a LINEAR model ``sum_i A_i x_i = z`` over vector keys.
 
     A ``JacobianFactor`` linearised at x = 0 inside a ``LinearContainerFactor``: for
     vector-space variables re-linearisation is exact (the container shifts b by A dx).
-    ``terms`` = [(key, A_i (m, n_i))] (1 to 3 terms), ``z`` (m,), ``sigmas`` (m,).
+    ``terms`` = [(key, A_i (m, n_i))] (1 to 3 terms), ``z`` (m,), ``sigmas`` (m,);
+    ``model``: the noise model of ``sigmas`` if the caller has it (:func:`cached_model`);
+    ``lin``: a :func:`zero_point` holding (at least) the terms' keys, which several
+    factors can share: the container copies its own keys' values from it (issue 16).
     """
-    model = gaussian(sigmas)
+    if model is None:
+        model = gaussian(sigmas)
     z_arr = np.asarray(z, dtype=float)
-    lin = gtsam.Values()
-    for key, a in terms:
-        lin.insert(key, np.zeros(a.shape[1]))
+    if lin is None:
+        lin = zero_point({key: a.shape[1] for key, a in terms})
     flat = [x for term in terms for x in term]
     if not 1 <= len(terms) <= 3:
         raise ValueError("linear_factor: 1 to 3 terms supported")
@@ -436,9 +464,16 @@ def _const(rows: list[list[float]]) -> np.ndarray:
     return a
 
 
-_ROW_V = _const([[1.0, 0.0, 0.0]])
 _ROW_VY = _const([[0.0, 1.0, 0.0]])
 _ROW_OMEGA = _const([[0.0, 0.0, 1.0]])
+_ROWS_V_OMEGA = _const([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+_ZERO1 = _const([0.0])
+
+
+def _weighted_rows(rows: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """``np.vstack([rows * w for w in weights])`` in one broadcast (issue 16: one numpy
+    call instead of n + 1; the same products, so the same bits)."""
+    return (weights[:, None, None] * rows).reshape(-1, rows.shape[1])
 
 
 def interpolation_weight(t_s: float, t_prev_s: float, t_key_s: float) -> float:
@@ -456,6 +491,7 @@ def encoder_factor(
     omega_radps: Sequence[float],
     sigma_v: Sequence[float],
     sigma_omega: Sequence[float],
+    lin: gtsam.Values | None = None,
 ) -> gtsam.LinearContainerFactor:
     """All encoder samples (2a)/(2b) since the previous keyframe, one row pair each.
 
@@ -463,17 +499,20 @@ def encoder_factor(
     at t_i, linearly interpolated between the keyframes:
     [v_w, omega_w]_i = (1 - a_i) [v_x, omega]_{k-1} + a_i [v_x, omega]_k.
     ``key_vel_prev`` None (first keyframe): the samples measure V_k directly.
+    ``lin``: see :func:`linear_factor`.
     """
-    rows = np.vstack([_ROW_V, _ROW_OMEGA])
+    rows = _ROWS_V_OMEGA
     a = np.asarray(weights, dtype=float)
     n = len(a)
-    a_k = np.vstack([rows * w for w in a])
-    z = np.ravel(np.column_stack([v_mps, omega_radps]))
-    sig = np.ravel(np.column_stack([sigma_v, sigma_omega]))
+    # interleaved per sample: [v_0, omega_0, v_1, omega_1, ...] (lists: linear_factor
+    # makes the arrays)
+    z = [x for pair in zip(v_mps, omega_radps, strict=True) for x in pair]
+    sig = [x for pair in zip(sigma_v, sigma_omega, strict=True) for x in pair]
     if key_vel_prev is None:
-        return linear_factor([(key_vel, np.tile(rows, (n, 1)))], z, sig)
-    a_p = np.vstack([rows * (1.0 - w) for w in a])
-    return linear_factor([(key_vel_prev, a_p), (key_vel, a_k)], z, sig)
+        return linear_factor([(key_vel, np.tile(rows, (n, 1)))], z, sig, lin=lin)
+    a_p = _weighted_rows(rows, 1.0 - a)
+    terms = [(key_vel_prev, a_p), (key_vel, _weighted_rows(rows, a))]
+    return linear_factor(terms, z, sig, lin=lin)
 
 
 def gyro_factor(
@@ -483,24 +522,33 @@ def gyro_factor(
     weights: Sequence[float],
     omega_g_radps: Sequence[float],
     sigma: float,
+    lin: gtsam.Values | None = None,
 ) -> gtsam.LinearContainerFactor:
     """All gyro samples since the previous keyframe: omega_g = omega + b (H row 2,
-    NOTES erratum 8), omega interpolated as in :func:`encoder_factor`, bias b_k."""
+    NOTES erratum 8), omega interpolated as in :func:`encoder_factor`, bias b_k.
+    ``lin``: see :func:`linear_factor`."""
     a = np.asarray(weights, dtype=float)
     n = len(a)
     z = np.asarray(omega_g_radps, dtype=float)
-    sig = np.full(n, sigma)
+    sig = (sigma,) * n
+    model = cached_model(sig)  # one per sample count (issue 16)
     a_b = np.ones((n, 1))
     if key_vel_prev is None:
-        return linear_factor([(key_vel, np.tile(_ROW_OMEGA, (n, 1))), (key_bias, a_b)], z, sig)
-    a_p = np.vstack([_ROW_OMEGA * (1.0 - w) for w in a])
-    a_k = np.vstack([_ROW_OMEGA * w for w in a])
-    return linear_factor([(key_vel_prev, a_p), (key_vel, a_k), (key_bias, a_b)], z, sig)
+        terms = [(key_vel, np.tile(_ROW_OMEGA, (n, 1))), (key_bias, a_b)]
+        return linear_factor(terms, z, sig, model, lin)
+    a_p = _weighted_rows(_ROW_OMEGA, 1.0 - a)
+    a_k = _weighted_rows(_ROW_OMEGA, a)
+    terms = [(key_vel_prev, a_p), (key_vel, a_k), (key_bias, a_b)]
+    return linear_factor(terms, z, sig, model, lin)
 
 
-def lateral_velocity_factor(key_velocity: int, sigma: float) -> gtsam.LinearContainerFactor:
-    """Unicycle non-holonomic constraint: body lateral velocity v_y = 0."""
-    return linear_factor([(key_velocity, _ROW_VY)], [0.0], [sigma])
+def lateral_velocity_factor(
+    key_velocity: int, sigma: float, lin: gtsam.Values | None = None
+) -> gtsam.LinearContainerFactor:
+    """Unicycle non-holonomic constraint: body lateral velocity v_y = 0 (``lin``: see
+    :func:`linear_factor`)."""
+    model = cached_model((sigma,))
+    return linear_factor([(key_velocity, _ROW_VY)], _ZERO1, (sigma,), model, lin)
 
 
 def motion_factor(
@@ -532,4 +580,4 @@ def bias_random_walk_factor(
 ) -> gtsam.NonlinearFactor:
     """Gyro bias random walk: b_k - b_{k-1} ~ N(0, q_bias dt) (the EKF's Q bias entry)."""
     sigma = math.sqrt(max(q_bias * dt_s, 1e-18))
-    return gtsam.BetweenFactorVector(key_prev, key, np.zeros(1), gaussian([sigma]))
+    return gtsam.BetweenFactorVector(key_prev, key, _ZERO1, cached_model((sigma,)))
