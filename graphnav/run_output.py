@@ -237,7 +237,7 @@ def _estimator_counters(estimator: Estimator) -> dict:
     """``smoother_resets``: window re-initialisations after a GTSAM failure (smoother only);
     plus the back-end's ``extra_metrics()`` (issue 13: the EKF's ``out_of_order``,
     ``gating``, ``ekf_history``, ekf_reference/ekf.py; the smoother's online calibration
-    and late / out-of-order / rejected counters, graphnav/smoother/smoother.py)."""
+    and late / out-of-order / rejected counters, graphnav/smoother/readout.py)."""
     resets = getattr(estimator, "resets", None)
     out: dict = {} if resets is None else {"smoother_resets": int(resets)}
     extra = getattr(estimator, "extra_metrics", None)

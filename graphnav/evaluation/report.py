@@ -476,7 +476,7 @@ ABLATION_COUNTERS = (
     "out_of_order",
     "gating",
     "ekf_history",
-    # the smoother's (graphnav/smoother/smoother.py Smoother.extra_metrics)
+    # the smoother's (graphnav/smoother/readout.py Smoother.extra_metrics)
     "out_of_order_accepted",
     "out_of_order_rejected",
     "vision_rejected_chi2",

@@ -111,7 +111,7 @@ class SmootherParams:
     marginalize_every_s: float = field(default=0.25, metadata={"ge": 0.0})
     # A vision sample closer than this to the newest keyframe is attached to it (its
     # pose moved back with the motion model) instead of making a keyframe: two
-    # keyframes ms apart make the motion prior ill-conditioned (see smoother.py).
+    # keyframes ms apart make the motion prior ill-conditioned (see intake.py).
     min_keyframe_interval_s: float = field(default=0.01, metadata={"gt": 0.0})
     # iSAM2's step: "gauss_newton" (one GN step per update) or "dogleg" (Powell's dogleg,
     # adaptive trust region; ~2.4x the cost per update on a Table II log). GN is safe with
