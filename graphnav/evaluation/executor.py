@@ -224,15 +224,33 @@ def _finished(
         bar.write(line(out, len(outcomes), n_total))
 
 
-def _pool_worker(conn) -> None:
+def worker_cv_threads(jobs: int, cpu_count: int | None = None) -> int:
+    """OpenCV threads of each of ``jobs`` local workers: its share of the cores, at least 1.
+
+    OpenCV's default pool has one thread per core in every process, so ``jobs`` workers
+    on as many cores oversubscribe them: during a 2-worker budget each worker's extra
+    OpenCV thread held ~4 % of a core (42 s against 1089 s of its main thread),
+    competing with the other worker's main thread (issue 16). The images do not depend on
+    the thread count (OpenCV splits by pixel stripes; a realistic run folder with 1 thread
+    is byte-identical to one with the default)."""
+    n = os.cpu_count() if cpu_count is None else cpu_count
+    return max(1, (n or 1) // max(1, jobs))
+
+
+def _pool_worker(conn, cv_threads: int = 0) -> None:
     """Child-process entry of a reused local worker: runs the tasks sent on ``conn`` one
     at a time, answers each with its exit code (0, or 1 after writing the traceback to
     run_dir/error.txt), and returns on ``None``. Imports, the texture
     (graphnav.sim.texture_cache) and other per-process set-up are paid once per worker,
     not once per run. Ctrl-C (SIGINT to the process group) ends the worker quietly: the
-    parent reports the task and reaps the worker."""
+    parent reports the task and reaps the worker. ``cv_threads`` > 0: OpenCV's thread
+    count in this worker (:func:`worker_cv_threads`)."""
     os.environ.setdefault("RERUN_TELEMETRY_ENABLED", "false")
     os.environ.setdefault("MPLBACKEND", "Agg")
+    if cv_threads > 0:
+        import cv2
+
+        cv2.setNumThreads(cv_threads)
     try:
         while True:
             try:
@@ -277,6 +295,7 @@ def _run_local(
     crashed) reports that task with its exit code and is replaced by a fresh one."""
     ctx = mp.get_context("spawn")
     queue = list(tasks)
+    cv_threads = worker_cv_threads(min(max(1, jobs), len(queue)))
     workers: list[_LocalWorker] = []
     # SIGTERM (kill, a scheduler's time limit) would end this process at once and leave
     # its busy workers running their task to the end: make it an exit that runs the
@@ -290,7 +309,7 @@ def _run_local(
 
     def start_worker() -> _LocalWorker:
         parent, child = ctx.Pipe()
-        proc = ctx.Process(target=_pool_worker, args=(child,))
+        proc = ctx.Process(target=_pool_worker, args=(child, cv_threads))
         proc.start()
         child.close()
         return _LocalWorker(proc, parent)

@@ -97,3 +97,44 @@ def test_sigterm_to_the_experiment_stops_its_busy_workers(tmp_path) -> None:
         while time.monotonic() < gone_by and Path(f"/proc/{pid}").exists():
             time.sleep(0.2)
         assert not Path(f"/proc/{pid}").exists(), f"worker {pid} outlived the experiment"
+
+
+def test_worker_cv_threads_share_the_cores() -> None:
+    from graphnav.evaluation.executor import worker_cv_threads
+
+    assert worker_cv_threads(1, 2) == 2
+    assert worker_cv_threads(2, 2) == 1
+    assert worker_cv_threads(3, 2) == 1
+    assert worker_cv_threads(2, 8) == 4
+    assert worker_cv_threads(0, None) >= 1
+
+
+def test_a_run_does_not_depend_on_the_workers_opencv_threads(tmp_path) -> None:
+    """jobs=1 gives the worker every core's OpenCV thread, jobs=2 one each: the same run
+    (real vision on the realistic lab) writes the same estimates and vision samples."""
+    cfg = _cfg(1.5)
+    one = run_tasks([RunTask(cfg, "ekf", 7, tmp_path / "one")], jobs=1, progress=False)
+    two = run_tasks(
+        [RunTask(cfg, "ekf", 7, tmp_path / "two"), RunTask(cfg, "ekf", 8, tmp_path / "other")],
+        jobs=2, progress=False,
+    )  # fmt: skip
+    assert all(o.ok for o in one + two)
+    for name in ("estimate.npz", "vision.npz"):
+        assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
+
+
+def test_a_pool_worker_sets_its_opencv_threads() -> None:
+    import multiprocessing as mp
+
+    import cv2
+
+    from graphnav.evaluation.executor import _pool_worker
+
+    before = cv2.getNumThreads()
+    parent, child = mp.Pipe()
+    parent.send(None)  # no task: the worker sets up and returns
+    try:
+        _pool_worker(child, 1)
+        assert cv2.getNumThreads() == 1
+    finally:
+        cv2.setNumThreads(before)
