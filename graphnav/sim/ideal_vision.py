@@ -35,29 +35,12 @@ from collections.abc import Sequence
 import numpy as np
 
 from graphnav.measurements import VisionSample, wrap_angle
+from graphnav.se2 import Pose2, between, compose, inverse
 from graphnav.sim.params import Patch
 from vision.params import VisionParams
 
-Pose2 = tuple[float, float, float]
 NAN = float("nan")
 NOMINAL_FEATURES = 100
-
-
-def compose(a: Pose2, b: Pose2) -> Pose2:
-    """SE(2) composition a * b: b expressed in a's frame -> a's parent frame."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap_angle(a[2] + b[2]))
-
-
-def inverse(a: Pose2) -> Pose2:
-    """SE(2) inverse."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (-c * a[0] - s * a[1], s * a[0] - c * a[1], wrap_angle(-a[2]))
-
-
-def between(a: Pose2, b: Pose2) -> Pose2:
-    """a^-1 * b: pose b expressed in frame a."""
-    return compose(inverse(a), b)
 
 
 def in_patches(x_m: float, y_m: float, patches: Sequence[Patch]) -> bool:

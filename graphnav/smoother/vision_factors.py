@@ -9,32 +9,18 @@ and :mod:`graphnav.smoother.calibration`).
 from __future__ import annotations
 
 import bisect
-import math
 
 import gtsam
 import numpy as np
 
-from graphnav.measurements import VisionSample, wrap_angle
+from graphnav.measurements import VisionSample
+from graphnav.se2 import compose, inverse
 from graphnav.smoother import calibration as calibvars
 from graphnav.smoother import factors
 from graphnav.smoother.calibration import TIME_OFFSET
 from graphnav.smoother.keys import key_index, key_kind, pose_key, velocity_key
 
 _ANCHOR_MATCH_S = 1e-6
-
-Pose2Tuple = tuple[float, float, float]
-
-
-def _compose(a: Pose2Tuple, b: Pose2Tuple) -> Pose2Tuple:
-    """SE(2) a * b on (x, y, theta) tuples (any common translation unit, e.g. / d*)."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap_angle(a[2] + b[2]))
-
-
-def _inverse(a: Pose2Tuple) -> Pose2Tuple:
-    """SE(2) inverse on an (x, y, theta) tuple."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (-c * a[0] - s * a[1], s * a[0] - c * a[1], wrap_angle(-a[2]))
 
 
 class VisionFactorsMixin:
@@ -77,9 +63,9 @@ class VisionFactorsMixin:
                 if self._keep_anchors and self._anchor_key is not None:
                     self._kept_anchors[s.anchor_id] = self._anchor_key
                     revisit = self._revisit_factor(s)
-                self._set_world = _compose(
+                self._set_world = compose(
                     (s.world_x_over_d, s.world_y_over_d, s.world_theta_rad),
-                    _inverse((s.rel_x_over_d, s.rel_y_over_d, s.rel_theta_rad)),
+                    inverse((s.rel_x_over_d, s.rel_y_over_d, s.rel_theta_rad)),
                 )
             if self._anchor_key is None:
                 pose_meas = (None, (s.world_x_over_d, s.world_y_over_d, s.world_theta_rad))
@@ -247,7 +233,7 @@ class VisionFactorsMixin:
         z = self._from_anchor_keyframe(old, z)
         B_new = self._anchor_shift.get(self._anchor_key)
         if B_new is not None:  # the new anchor's keyframe, from its image
-            z = _compose(z, B_new)
+            z = compose(z, B_new)
         return self._pose_factor(old, self._anchor_key, z)
 
     def _from_anchor_keyframe(
@@ -270,7 +256,7 @@ class VisionFactorsMixin:
         image's time, the usual case.
         """
         B = self._anchor_shift.get(anchor)
-        return z if B is None else _compose(_inverse(B), z)
+        return z if B is None else compose(inverse(B), z)
 
     def _chain_link(
         self, s: VisionSample, xk: int
@@ -312,7 +298,7 @@ class VisionFactorsMixin:
             return (None, world)
         if old == xk:
             return None
-        return (old, _compose(_inverse(self._set_world), world))
+        return (old, compose(inverse(self._set_world), world))
 
     def _find_anchor(self, s: VisionSample, k: int) -> int | None:
         """Pose key of the anchor frame of a new feature set, or None if not in the window."""
