@@ -29,6 +29,14 @@ in tests, except the table's structure):
   if every frame cost the render and front-end floors and every sample the back-end
   floor, 1 / (camera_rate (render + front-end) + sample_rate ekf_floor
   [+ keyframe_rate smoother_floor]).
+* **closed loop as ``graphnav run`` runs it**: every figure above is measured with one
+  OpenCV thread (what one core does; the parallel workers of ``compare`` and ``budget``
+  also run with one, graphnav.evaluation.executor). A single ``graphnav run`` leaves
+  OpenCV at its default, one thread per core, so its warps, blurs and KLT use the
+  machine's other cores; the closed loop is measured again that way when the default
+  is more than one thread (the same results, bit for bit: OpenCV's threads split rows or
+  points, not sums; tests/evaluation/test_executor_reuse.py runs the realistic lab
+  both ways).
 
 Micro-measurements use thread CPU time, best of 3 repeats (the machine may be shared).
 """
@@ -258,12 +266,41 @@ def floor_rtf(cfg: Config, floors: Floors, backend: str) -> float:
     return 1.0 / per_sim_s if per_sim_s > 0 else math.inf
 
 
+def _closed_loop_rows(cfg: Config, floors: Floors, closed: dict[str, dict]) -> list[str]:
+    """The closed-loop table: its header and one row per back-end of ``closed``."""
+    rows = [
+        f"{'back-end':<12}{'sim s':>7}{'wall s':>8}{'setup s':>9}{'cpu s':>8}{'RTF loop':>10}"
+        f"{'RTF wall':>10}{'RTF cpu':>9}{'RTF floor':>11}{'rms_l2 mm':>11}"
+    ]
+    for b, m in closed.items():
+        rtf_cpu = m["duration_s"] / m["cpu_time_s"] if m["cpu_time_s"] > 0 else math.inf
+        rows.append(
+            f"{b:<12}{m['duration_s']:>7.1f}{m['wall_time_s']:>8.2f}"
+            f"{m.get('setup_wall_s', math.nan):>9.3f}{m['cpu_time_s']:>8.1f}"
+            f"{m.get('realtime_factor_loop', math.nan):>10.1f}{m['realtime_factor']:>10.1f}"
+            f"{rtf_cpu:>9.1f}{floor_rtf(cfg, floors, b):>11.1f}"
+            f"{1000 * (m['rms_l2_m'] or math.nan):>11.1f}"
+        )
+    return rows
+
+
 def _fmt(v: float, spec: str = ".1f") -> str:
     return format(v, spec) if math.isfinite(v) else "-"
 
 
 def run_bench(cfg: Config, *, duration_s: float, backends: list[str]) -> str:
-    """Measure everything of the module docstring; the table as text."""
+    """Measure everything of the module docstring; the table as text. OpenCV's thread
+    count is restored afterwards."""
+    import cv2
+
+    threads = cv2.getNumThreads()
+    try:
+        return _run_bench(cfg, duration_s, backends)
+    finally:
+        cv2.setNumThreads(threads)
+
+
+def _run_bench(cfg: Config, duration_s: float, backends: list[str]) -> str:
     import cv2
 
     from graphnav.replay import replay
@@ -273,6 +310,7 @@ def run_bench(cfg: Config, *, duration_s: float, backends: list[str]) -> str:
         from graphnav.errors import UserError
 
         raise UserError("--backends: name at least one back-end")
+    default_threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     cam = cfg.sensors.camera
     n_frames = int(min(300, max(10, round(duration_s * cam.rate_hz))))
@@ -289,11 +327,19 @@ def run_bench(cfg: Config, *, duration_s: float, backends: list[str]) -> str:
             b: replay(log_dir, b, tmp_path / f"replay-{b}", cfg=cfg, progress=False)
             for b in backends
         }
+        closed_default = {}
+        if default_threads > 1:
+            cv2.setNumThreads(default_threads)
+            closed_default = {
+                b: _closed_loop(cfg, b, tmp_path / f"closed-{b}-default", duration_s)
+                for b in backends
+            }
 
     load = os.getloadavg()[0]
     lines = [
         f"graphnav bench: {duration_s:g} s simulated per back-end, {cam.width_px}x{cam.height_px}"
-        f" at {cam.rate_hz:g} Hz, cv2 threads 1, load average {load:.2f} on "
+        f" at {cam.rate_hz:g} Hz, cv2 threads 1 (the last table: {default_threads}),"
+        f" load average {load:.2f} on "
         f"{os.cpu_count()} cores (CPU figures are thread/process CPU time)",
         "",
         f"{'stage':<34}{'measured':>14}{'floor':>14}  floor is",
@@ -332,22 +378,20 @@ def run_bench(cfg: Config, *, duration_s: float, backends: list[str]) -> str:
             )
     lines += [
         "",
-        "Closed loop (render + vision + estimator + controller + logging). RTF loop: the",
-        "loop's wall time, without the one-time set-up (world and texture, estimator,",
-        "front-end: 'setup s'), as the floor; RTF wall: with it; RTF cpu: process CPU",
-        "time including set-up and writing the run folder.",
-        f"{'back-end':<12}{'sim s':>7}{'wall s':>8}{'setup s':>9}{'cpu s':>8}{'RTF loop':>10}"
-        f"{'RTF wall':>10}{'RTF cpu':>9}{'RTF floor':>11}{'rms_l2 mm':>11}",
+        "Closed loop (render + vision + estimator + controller + logging), one OpenCV",
+        "thread. RTF loop: the loop's wall time, without the one-time set-up (world and",
+        "texture, estimator, front-end: 'setup s'), as the floor; RTF wall: with it; RTF",
+        "cpu: process CPU time including set-up and writing the run folder.",
+        *_closed_loop_rows(cfg, floors, closed),
     ]
-    for b, m in closed.items():
-        rtf_cpu = m["duration_s"] / m["cpu_time_s"] if m["cpu_time_s"] > 0 else math.inf
-        lines.append(
-            f"{b:<12}{m['duration_s']:>7.1f}{m['wall_time_s']:>8.2f}"
-            f"{m.get('setup_wall_s', math.nan):>9.3f}{m['cpu_time_s']:>8.1f}"
-            f"{m.get('realtime_factor_loop', math.nan):>10.1f}{m['realtime_factor']:>10.1f}"
-            f"{rtf_cpu:>9.1f}{floor_rtf(cfg, floors, b):>11.1f}"
-            f"{1000 * (m['rms_l2_m'] or math.nan):>11.1f}"
-        )
+    if closed_default:
+        lines += [
+            "",
+            f"Closed loop as `graphnav run` runs it: OpenCV's default {default_threads}"
+            " threads (RTF cpu counts every",
+            "thread's CPU; the floor is the one-thread floor above)",
+            *_closed_loop_rows(cfg, floors, closed_default),
+        ]
     lines += [
         "",
         f"floors [us]: warpPerspective {1e6 * floors.warp_s:.0f}, remap "

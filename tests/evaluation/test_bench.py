@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import cv2
+
 from graphnav import config as config_mod
 from graphnav.evaluation.bench import Floors, floor_rtf, run_bench
 from tests.conftest import CONFIGS
@@ -14,7 +16,9 @@ def test_bench_table_has_every_stage_and_backend():
     cfg = config_mod.apply_overrides(
         cfg, ["vision.max_features=60", "vision.refresh_min_features=20"]
     )
+    threads = cv2.getNumThreads()  # the bench's second closed-loop table runs with these
     text = run_bench(cfg, duration_s=1.0, backends=["ekf", "smoother"])
+    assert cv2.getNumThreads() == threads  # restored
     lines = text.splitlines()
     for stage in ("render [frames/s]", "render, realistic lab [frames/s]", "front-end [frames/s]"):
         row = next(ln for ln in lines if ln.startswith(stage))
@@ -25,15 +29,21 @@ def test_bench_table_has_every_stage_and_backend():
         kinds = {r[1] for r in rows if len(r) == 8}
         assert {"all", "EncoderSample", "GyroSample", "VisionSample"} <= kinds
         closed = [r for r in rows if len(r) == 10 and r[1].replace(".", "").isdigit()]
-        # sim s, wall s, setup s, cpu s, RTF loop, RTF wall, RTF cpu, RTF floor, rms
-        assert len(closed) == 1
-        sim_s, wall_s, setup_s, _, rtf_loop, rtf_wall, _, rtf_floor, _ = (
-            float(v) for v in closed[0][1:]
-        )
-        assert math.isclose(sim_s, 1.0, abs_tol=0.05) and rtf_floor > 0
-        # set-up apart; it can round to 0.000 s when the texture is cached by earlier tests
-        assert 0.0 <= setup_s < wall_s and rtf_loop >= rtf_wall > 0.0
+        # one OpenCV thread, then (on a multi-core machine) OpenCV's default threads
+        assert len(closed) == (2 if threads > 1 else 1)
+        rms = set()
+        for row in closed:
+            # sim s, wall s, setup s, cpu s, RTF loop, RTF wall, RTF cpu, RTF floor, rms
+            sim_s, wall_s, setup_s, _, rtf_loop, rtf_wall, _, rtf_floor, rms_mm = (
+                float(v) for v in row[1:]
+            )
+            assert math.isclose(sim_s, 1.0, abs_tol=0.05) and rtf_floor > 0
+            # set-up apart; it can round to 0.000 s when the texture is cached earlier
+            assert 0.0 <= setup_s < wall_s and rtf_loop >= rtf_wall > 0.0
+            rms.add(rms_mm)
+        assert len(rms) == 1  # the same run whatever the threads
     assert any(ln.startswith("floors [us]") for ln in lines)
+    assert ("as `graphnav run` runs it" in text) == (threads > 1)
 
 
 def test_floor_rtf_adds_per_second_costs():
