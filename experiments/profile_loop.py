@@ -20,6 +20,11 @@ machine:
         [--backend ekf|smoother] [--duration 30] [--set KEY=VALUE ...] [--cprofile N]
 
 ``--cprofile N`` additionally prints cProfile's N hottest functions (tottime).
+``--kernels`` adds a column: the thread-CPU time per frame spent inside OpenCV calls
+(every ``cv2`` function the loop calls, timed at the call; part of the stage's own
+time), and prints their sum per frame: the compiled image kernels of a frame (warps,
+remaps, blurs, KLT, RANSAC, ...), which no Python-side change removes. That sum plus
+the estimator's own row bounds from below what the same kernels can do per frame.
 The wrappers cost ~1 us per call; with ~20 timed calls per frame that is < 0.05 ms.
 """
 
@@ -28,6 +33,7 @@ from __future__ import annotations
 import argparse
 import cProfile
 import io
+import json
 import os
 import pstats
 import sys
@@ -48,21 +54,27 @@ class StageTimer:
         self.wall_s: dict[str, float] = defaultdict(float)
         self.cpu_s: dict[str, float] = defaultdict(float)
         self.calls: dict[str, int] = defaultdict(int)
+        self.kernel_cpu_s: dict[str, float] = defaultdict(float)  # OpenCV, per stage
         self._stack: list[list[float]] = []  # [child_wall, child_cpu] per open stage
+        self._names: list[str] = []  # the open stages' names, innermost last
 
     def wrap(self, name: str, fn: Callable) -> Callable:
         stack = self._stack
         wall, cpu, calls = self.wall_s, self.cpu_s, self.calls
         pc, tt = time.perf_counter, time.thread_time
 
+        names = self._names
+
         def timed(*args, **kwargs):
             stack.append([0.0, 0.0])
+            names.append(name)
             w0, c0 = pc(), tt()
             try:
                 return fn(*args, **kwargs)
             finally:
                 dw, dc = pc() - w0, tt() - c0
                 child = stack.pop()
+                names.pop()
                 wall[name] += dw - child[0]
                 cpu[name] += dc - child[1]
                 calls[name] += 1
@@ -71,6 +83,31 @@ class StageTimer:
                     stack[-1][1] += dc
 
         return timed
+
+    def wrap_kernel(self, fn: Callable) -> Callable:
+        """``fn`` (an OpenCV function) timed into the innermost open stage's kernel time."""
+        names, kernel, tt = self._names, self.kernel_cpu_s, time.thread_time
+
+        def timed(*args, **kwargs):
+            c0 = tt()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                kernel[names[-1] if names else "python overhead"] += tt() - c0
+
+        return timed
+
+
+def install_kernel_timers(timer: StageTimer) -> None:
+    """Time every OpenCV function (``cv2.<name>``, looked up at call time by the loop's
+    modules) into :attr:`StageTimer.kernel_cpu_s`."""
+    import cv2
+
+    for attr in dir(cv2):
+        fn = getattr(cv2, attr)
+        builtin = type(fn).__name__ == "builtin_function_or_method"
+        if builtin and attr[:1].islower() and attr not in ("setNumThreads", "getNumThreads"):
+            setattr(cv2, attr, timer.wrap_kernel(fn))
 
 
 def _patch(obj, attr: str, timer: StageTimer, name: str) -> None:
@@ -163,6 +200,8 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=30.0)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--cprofile", type=int, default=0, metavar="N")
+    ap.add_argument("--kernels", action="store_true", help="time the OpenCV calls too")
+    ap.add_argument("--json", type=Path, help="also write the figures per frame to this file")
     args = ap.parse_args()
 
     import cv2
@@ -175,6 +214,8 @@ def main() -> None:
     cfg = config_mod.apply_overrides(cfg, [f"estimator.backend={args.backend!r}", *args.set])
     timer = StageTimer()
     install(timer)
+    if args.kernels:
+        install_kernel_timers(timer)
     loop = timer.wrap("python overhead", run_closed_loop)
     prof = cProfile.Profile() if args.cprofile else None
     with tempfile.TemporaryDirectory(prefix="graphnav-profile-") as tmp:
@@ -192,13 +233,41 @@ def main() -> None:
         f"closed loop, backend {args.backend}, {m['duration_s']:.1f} s simulated, "
         f"{n_frames} camera frames, cv2 threads 1, load avg {load:.2f} on {os.cpu_count()} cores"
     )
-    print(f"{'stage':<38}{'wall ms/frame':>14}{'cpu ms/frame':>14}{'share':>8}{'calls/frame':>13}")
+    kern = timer.kernel_cpu_s
+    head = f"{'stage':<38}{'wall ms/frame':>14}{'cpu ms/frame':>14}{'share':>8}{'calls/frame':>13}"
+    print(head + (f"{'OpenCV ms/frame':>17}" if args.kernels else ""))
     order = sorted(timer.wall_s, key=lambda k: -timer.wall_s[k])
     for k in order:
         w, c = 1e3 * timer.wall_s[k] / n_frames, 1e3 * timer.cpu_s[k] / n_frames
         share = timer.wall_s[k] / total_w
-        print(f"{k:<38}{w:>14.3f}{c:>14.3f}{share:>8.1%}{timer.calls[k] / n_frames:>13.2f}")
-    print(f"{'total':<38}{1e3 * total_w / n_frames:>14.3f}{1e3 * total_c / n_frames:>14.3f}")
+        row = f"{k:<38}{w:>14.3f}{c:>14.3f}{share:>8.1%}{timer.calls[k] / n_frames:>13.2f}"
+        print(row + (f"{1e3 * kern[k] / n_frames:>17.3f}" if args.kernels else ""))
+    total = f"{'total':<38}{1e3 * total_w / n_frames:>14.3f}{1e3 * total_c / n_frames:>14.3f}"
+    k_frame = 1e3 * sum(kern.values()) / n_frames
+    print(total + (f"{'':>8}{'':>13}{k_frame:>17.3f}" if args.kernels else ""))
+    if args.kernels:
+        setup_finish = ("setup (world, camera + texture)", "finish (write run folder, metrics)")
+        k_loop = 1e3 * (sum(kern.values()) - sum(kern[k] for k in setup_finish)) / n_frames
+        est = 1e3 * timer.cpu_s["estimator"] / n_frames
+        print(
+            f"OpenCV kernels of the loop (set-up and finish aside): {k_loop:.3f} ms/frame; "
+            f"with the estimator's {est:.3f}: {k_loop + est:.3f} ms/frame"
+        )
+    if args.json:
+        setup_finish = ("setup (world, camera + texture)", "finish (write run folder, metrics)")
+        per_frame = {k: 1e3 * timer.cpu_s[k] / n_frames for k in order}
+        args.json.write_text(json.dumps({
+            "config": str(args.config), "backend": args.backend, "set": args.set,
+            "frames": n_frames, "cpu_ms_per_frame": per_frame,
+            "loop_cpu_ms_per_frame": sum(v for k, v in per_frame.items() if k not in setup_finish),
+            "opencv_ms_per_frame": {k: 1e3 * v / n_frames for k, v in kern.items()},
+            "loop_opencv_ms_per_frame": (
+                1e3 * (sum(kern.values()) - sum(kern[k] for k in setup_finish)) / n_frames
+                if args.kernels else None
+            ),
+            "estimator_ms_per_frame": per_frame.get("estimator", 0.0),
+            "rms_l2_m": m["rms_l2_m"],
+        }, indent=1))  # fmt: skip
     rtf_cpu = m["duration_s"] / cpu_total
     print(
         f"real-time factor: {m['realtime_factor']:.1f}x wall (loop only), "

@@ -1,0 +1,145 @@
+"""How fast could the main job and the error budget be with the kernels they call?
+
+For each job's runs (the README's main job: ``graphnav compare CONFIG``, 8 seeds x the
+back-ends; the error budget: ``graphnav budget CONFIG --runs 4``, every variant of the
+source registry x the back-ends), one short closed loop per (variant, back-end) is
+profiled in its own process with experiments/profile_loop.py ``--kernels``: the loop's
+CPU per frame, the part of it spent inside OpenCV calls, and the estimator's. Scaled
+to the job (runs x frames per run / cores) these give
+
+* the job's projected wall time at the loop's measured speed (no set-up, no tail: a
+  little below what the job takes);
+* its floor with these kernels: every frame costing only its OpenCV calls and its
+  estimator, as if the Python and numpy around them were free.
+
+A job whose floor is above its target cannot meet the target by any Python-side
+change: it needs faster image kernels or fewer of them (a lab of lower fidelity).
+
+    .venv/bin/python experiments/job_floor.py experiments/configs/paper_known_depth.toml \\
+        [--job main|budget|both] [--duration 30] [--jobs CORES] [--cores CORES]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+# Mean simulated length of a Table I run: 130.7 s (the 16 runs of `graphnav compare
+# experiments/configs/paper_known_depth.toml` at commit 2708031, 2026-12-18: 129.4-131.5 s)
+TABLE1_RUN_S = 130.7
+BACKENDS = ("ekf", "smoother")
+
+
+@dataclass(frozen=True)
+class Profiled:
+    variant: str
+    backend: str
+    loop_ms: float  # loop CPU per frame (set-up and finish aside)
+    opencv_ms: float  # of which inside OpenCV calls
+    estimator_ms: float  # of which the estimator
+
+    @property
+    def floor_ms(self) -> float:
+        return self.opencv_ms + self.estimator_ms
+
+
+def variants(config: Path, job: str, registry: Path) -> list[tuple[str, list[str], int]]:
+    """(name, overrides, runs) of each variant of ``job``: "main" (the config itself, 8
+    seeds) or "budget" (graphnav.evaluation.budget_registry's variants, 4 seeds)."""
+    if job == "main":
+        return [("main job", [], 8)]
+    from graphnav.evaluation.budget_registry import load_registry
+
+    sources = load_registry(registry)
+
+    def off(names: list[str]) -> list[str]:
+        return [o for s in sources if s.name in names for o in s.off]
+
+    names = [s.name for s in sources]
+    out = [("all", [], 4), ("none", off(names), 4)]
+    for n in names:
+        out.append((f"alone:{n}", off([m for m in names if m != n]), 4))
+        out.append((f"allbut:{n}", off([n]), 4))
+    return out
+
+
+def profile(config: Path, overrides: list[str], backend: str, duration_s: float) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "p.json"
+        cmd = [sys.executable, str(REPO / "experiments" / "profile_loop.py"), str(config),
+               "--backend", backend, "--duration", str(duration_s), "--kernels",
+               "--json", str(out)]  # fmt: skip
+        for o in overrides:
+            cmd += ["--set", o]
+        res = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO)
+        if res.returncode != 0:
+            raise SystemExit(f"profile_loop failed for {backend} {overrides}:\n{res.stderr}")
+        return json.loads(out.read_text())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("config", type=Path)
+    ap.add_argument("--job", choices=("main", "budget", "both"), default="both")
+    ap.add_argument("--duration", type=float, default=30.0, help="simulated s per profile")
+    ap.add_argument("--run-s", type=float, default=TABLE1_RUN_S, help="simulated s per run")
+    ap.add_argument("--cores", type=int, default=os.cpu_count() or 1)
+    ap.add_argument(
+        "--jobs",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="profiles run at once (default: the cores, as the jobs run)",
+    )
+    ap.add_argument("--sources", type=Path,
+                    default=REPO / "experiments" / "budget_sources.toml")  # fmt: skip
+    args = ap.parse_args()
+
+    from concurrent.futures import ThreadPoolExecutor
+
+    jobs = ["main", "budget"] if args.job == "both" else [args.job]
+    todo = {j: variants(args.config, j, args.sources) for j in jobs}
+    unique = {(n, tuple(o)) for j in jobs for n, o, _ in todo[j]}
+    keys = sorted({(n, o, b) for n, o in unique for b in BACKENDS})
+    print(f"{len(keys)} profiles of {args.duration:g} s ({args.jobs} at once) ...", flush=True)
+
+    def one(key):
+        n, o, b = key
+        d = profile(args.config, list(o), b, args.duration)
+        return key, Profiled(n, b, d["loop_cpu_ms_per_frame"], d["loop_opencv_ms_per_frame"],
+                             d["estimator_ms_per_frame"])  # fmt: skip
+
+    with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        results = dict(pool.map(one, keys))
+
+    from graphnav import config as config_mod
+
+    rate = config_mod.load(args.config).sensors.camera.rate_hz
+    frames = args.run_s * rate
+    for j in jobs:
+        print(f"\n{j}: {args.config.name}, {args.run_s:g} s per run ({frames:.0f} frames), "
+              f"{args.cores} cores")  # fmt: skip
+        print(f"{'variant':<26}{'backend':<10}{'runs':>5}{'loop ms':>9}{'OpenCV ms':>11}"
+              f"{'estim. ms':>11}{'floor ms':>10}")  # fmt: skip
+        loop_s = floor_s = 0.0
+        for n, o, runs in todo[j]:
+            for b in BACKENDS:
+                p = results[(n, tuple(o), b)]
+                print(f"{n:<26}{b:<10}{runs:>5}{p.loop_ms:>9.2f}{p.opencv_ms:>11.2f}"
+                      f"{p.estimator_ms:>11.2f}{p.floor_ms:>10.2f}")  # fmt: skip
+                loop_s += runs * frames * p.loop_ms / 1e3
+                floor_s += runs * frames * p.floor_ms / 1e3
+        print(f"{j}: projected wall at the loop's speed {loop_s / args.cores / 60:.1f} min; "
+              f"floor (OpenCV + estimator only) {floor_s / args.cores / 60:.1f} min")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
