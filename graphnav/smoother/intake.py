@@ -38,7 +38,10 @@ class IntakeMixin:
     def feed(self, sample: Sample) -> None:
         """Consume one sample.
 
-        Raises SampleError (state unchanged) for a non-finite sample, one more than
+        Raises SampleError (state unchanged) for a non-finite sample, an implausible
+        one (an encoder interval under 1 ns, an odometry speed beyond 10 m/s or 100
+        rad/s, a vision velocity beyond 100 1/s or 100 rad/s:
+        graphnav.smoother.samples), one more than
         max_gap_s after the newest, or one older than the newest by more than
         [estimator] out_of_order_horizon_s (reason counted in ``rejected``).
         If a GTSAM update fails (IndeterminateSystemException), the window is

@@ -73,3 +73,69 @@ def test_a_gap_longer_than_max_gap_is_rejected_and_the_state_kept():
     after = est.estimate()
     assert (after.t_s, after.x_m, after.v_mps) == (before.t_s, before.x_m, before.v_mps)
     est.feed(GyroSample(1.5, 0.1))  # within the limit: accepted
+
+
+def _velocity_only(t_s: float, omega: float, v_over_d: float) -> VisionSample:
+    nan = math.nan
+    return VisionSample(
+        t_s, 0, t_s, False, nan, nan, nan, nan, nan, nan, omega, v_over_d, nan, False, True,
+    )  # fmt: skip
+
+
+def _no_vision(t_s: float) -> VisionSample:
+    nan = math.nan
+    return VisionSample(
+        t_s, 0, t_s, False, nan, nan, nan, nan, nan, nan, nan, nan, nan, False, False,
+    )  # fmt: skip
+
+
+def test_implausible_samples_are_rejected_at_the_boundary():
+    """The bounds the slow fuzz profile needed (graphnav/smoother/samples.py): each side of
+    each bound."""
+    from graphnav.measurements import EncoderSample, GyroSample
+    from graphnav.smoother.samples import (
+        MAX_ODOMETRY_OMEGA_RADPS,
+        MAX_ODOMETRY_V_MPS,
+        MAX_VISION_OMEGA_RADPS,
+        MAX_VISION_V_OVER_D_PER_S,
+        MIN_ENCODER_DT_S,
+    )
+
+    validate(_velocity_only(0.0, 0.0, MAX_VISION_V_OVER_D_PER_S), None)
+    validate(_velocity_only(0.0, -MAX_VISION_OMEGA_RADPS, 0.0), None)
+    validate(EncoderSample(0.0, 0, 0, MIN_ENCODER_DT_S, 0.1, 0.0), None)
+    validate(EncoderSample(0.0, 0, 0, 0.02, -MAX_ODOMETRY_V_MPS, MAX_ODOMETRY_OMEGA_RADPS), None)
+    validate(GyroSample(0.0, -MAX_ODOMETRY_OMEGA_RADPS), None)
+    for bad, field in (
+        (_velocity_only(0.0, 0.0, 2102.0), "v_over_d_per_s"),
+        (_velocity_only(0.0, -101.0, 0.0), "omega_radps"),
+        (EncoderSample(0.0, 0, 0, 5e-324, 0.1, 0.0), "dt_s"),
+        (EncoderSample(0.0, 0, 0, 0.02, 10.5, 0.0), "v_mps"),
+        (EncoderSample(0.0, 0, 0, 0.02, 0.1, -150.0), "omega_radps"),
+        (GyroSample(0.0, 82477.0), "omega_radps"),
+    ):
+        with pytest.raises(SampleError, match=field):
+            validate(bad, None)
+    validate(_no_vision(0.0), None)  # an invalid velocity's fields are not checked
+
+
+@pytest.mark.parametrize("v_over_d", [2102.0, -2334.98])
+def test_an_absurd_velocity_no_longer_breaks_the_depth_estimate(v_over_d):
+    """The slow fuzz profile's failures, minimised: with d* estimated, a "valid" vision
+    velocity of |v/d*| ~ 2000 1/s made the next keyframe's GTSAM update indeterminate
+    (or overflowed exp of the depth variable). It is now rejected and the estimate
+    stays finite."""
+    import dataclasses
+
+    from graphnav import config as config_mod
+    from graphnav.backends import build_estimator
+    from graphnav.measurements import GyroSample
+
+    cfg = config_mod.override(config_mod.from_dict({}), "estimator.depth.estimate", True)
+    est = build_estimator(dataclasses.replace(cfg), "smoother")
+    with pytest.raises(SampleError, match="v_over_d_per_s"):
+        est.feed(_velocity_only(0.0, 0.0, v_over_d))
+    for s in (_no_vision(0.0), GyroSample(0.0, 0.0), _no_vision(0.09375)):
+        est.feed(s)
+    e = est.estimate()
+    assert all(math.isfinite(v) for v in (e.x_m, e.y_m, e.theta_rad, e.v_mps, e.d_star_m))
