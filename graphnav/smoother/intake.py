@@ -39,7 +39,7 @@ class IntakeMixin:
         """Consume one sample.
 
         Raises SampleError (state unchanged) for a non-finite sample, an implausible
-        one (an encoder interval under 1 ns, an odometry speed beyond 10 m/s or 100
+        one (an odometry speed beyond 10 m/s or 100
         rad/s, a vision velocity beyond 100 1/s or 100 rad/s:
         graphnav.smoother.samples), one more than
         max_gap_s after the newest, or one older than the newest by more than

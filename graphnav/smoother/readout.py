@@ -33,7 +33,14 @@ class ReadoutMixin:
         n = self._sp.covariance_every_n_keyframes
         if n and self._kf_t and (self._cov is None or len(self._kf_t) - self._cov_k >= n):
             # a known depth's variance is reported as 0: not computed (issue 16)
-            self.newest_covariance(with_depth=self._depth_estimated)
+            try:
+                self.newest_covariance(with_depth=self._depth_estimated)
+            except RuntimeError:
+                # GTSAM cannot marginalise this window (an indeterminate system: the slow
+                # fuzz profile's absurd sequences): this keyframe's covariance is
+                # unknown, NaN as when it is not computed; the estimate itself stands
+                self._cov = (np.full((3, 3), np.nan), math.nan)
+                self._cov_k = len(self._kf_t)
         if self._cov is not None and (n or self._cov_k == len(self._kf_t)):
             P, d_var = self._cov
         else:

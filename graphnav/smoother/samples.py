@@ -23,9 +23,9 @@ from graphnav.measurements import (
 # graphnav.measurements.check_finite. Found by the slow fuzz profile
 # (tests/test_fuzz_backends.py, test_fuzz_backend_long): with d* estimated, a "valid"
 # velocity of |v/d*| ~ 2000 1/s drives the depth variable and the twist to a system GTSAM
-# cannot solve (IndeterminateSystem, or exp overflow of the depth), and an encoder
-# interval of 5e-324 s (a subnormal) makes its solve indeterminate. Neither is a
-# measurement: the bounds are far outside any indoor robot, so no real sample meets them.
+# cannot solve (IndeterminateSystem, or exp overflow of the depth), and so does a gyro
+# rate of 82477 rad/s. Neither is a measurement: the bounds are far outside any indoor
+# robot, so no real sample meets them.
 # |v/d*| <= 100 1/s: 10 m/s (beyond any indoor wheeled robot; default.toml's Pioneer
 # 3-DX is limited to v_max_mps = 0.75) under a ceiling 0.1 m above the camera.
 MAX_VISION_V_OVER_D_PER_S = 100.0
@@ -37,10 +37,6 @@ MAX_VISION_OMEGA_RADPS = 100.0
 # (encoder, gyro: a MEMS gyro cannot report more than its full scale, 35 rad/s at most).
 MAX_ODOMETRY_V_MPS = 10.0
 MAX_ODOMETRY_OMEGA_RADPS = MAX_VISION_OMEGA_RADPS
-# Encoder intervals >= 1 ns, the resolution of ROS message stamps: a shorter one is a
-# corrupted stamp pair, not a measurement (the fuzz profile's 5e-324 s, a subnormal,
-# broke GTSAM's solve; tests place a sample at an instant with dt_s = 1e-9).
-MIN_ENCODER_DT_S = 1e-9
 
 
 def _bound(stream: str, t_s: float, name: str, value: float, limit: float, unit: str) -> None:
@@ -76,8 +72,7 @@ def _plain(t_s: float, *values: float) -> bool:
 
 def validate(s: Sample, last_t_s: float | None, max_gap_s: float = 0.0) -> None:
     """Raise SampleError naming stream and time for a non-finite field (vision: only the
-    fields flagged valid), a non-positive encoder dt or one below
-    :data:`MIN_ENCODER_DT_S`, a valid vision velocity beyond
+    fields flagged valid), a non-positive encoder dt, a valid vision velocity beyond
     :data:`MAX_VISION_V_OVER_D_PER_S` / :data:`MAX_VISION_OMEGA_RADPS`, an odometry speed
     beyond :data:`MAX_ODOMETRY_V_MPS` / :data:`MAX_ODOMETRY_OMEGA_RADPS`, an unknown type, a sample
     older than ``last_t_s`` (samples must come in non-decreasing time order), or one more
@@ -88,11 +83,6 @@ def validate(s: Sample, last_t_s: float | None, max_gap_s: float = 0.0) -> None:
             check_finite(stream, s.t_s, v_mps=s.v_mps, omega_radps=s.omega_radps, dt_s=s.dt_s)
         if s.dt_s <= 0.0:
             raise SampleError(f"encoder sample at t={s.t_s:.6f} s: dt_s = {s.dt_s} must be > 0")
-        if s.dt_s < MIN_ENCODER_DT_S:
-            raise SampleError(
-                f"encoder sample at t={s.t_s:.6f} s: dt_s = {s.dt_s:.3g} s is below "
-                f"{MIN_ENCODER_DT_S:g} s (not an odometry interval: a corrupted stamp?)"
-            )
         _bound(stream, s.t_s, "v_mps", s.v_mps, MAX_ODOMETRY_V_MPS, "m/s")
         _bound(stream, s.t_s, "omega_radps", s.omega_radps, MAX_ODOMETRY_OMEGA_RADPS, "rad/s")
     elif isinstance(s, GyroSample):

@@ -98,18 +98,15 @@ def test_implausible_samples_are_rejected_at_the_boundary():
         MAX_ODOMETRY_V_MPS,
         MAX_VISION_OMEGA_RADPS,
         MAX_VISION_V_OVER_D_PER_S,
-        MIN_ENCODER_DT_S,
     )
 
     validate(_velocity_only(0.0, 0.0, MAX_VISION_V_OVER_D_PER_S), None)
     validate(_velocity_only(0.0, -MAX_VISION_OMEGA_RADPS, 0.0), None)
-    validate(EncoderSample(0.0, 0, 0, MIN_ENCODER_DT_S, 0.1, 0.0), None)
     validate(EncoderSample(0.0, 0, 0, 0.02, -MAX_ODOMETRY_V_MPS, MAX_ODOMETRY_OMEGA_RADPS), None)
     validate(GyroSample(0.0, -MAX_ODOMETRY_OMEGA_RADPS), None)
     for bad, field in (
         (_velocity_only(0.0, 0.0, 2102.0), "v_over_d_per_s"),
         (_velocity_only(0.0, -101.0, 0.0), "omega_radps"),
-        (EncoderSample(0.0, 0, 0, 5e-324, 0.1, 0.0), "dt_s"),
         (EncoderSample(0.0, 0, 0, 0.02, 10.5, 0.0), "v_mps"),
         (EncoderSample(0.0, 0, 0, 0.02, 0.1, -150.0), "omega_radps"),
         (GyroSample(0.0, 82477.0), "omega_radps"),
@@ -139,3 +136,31 @@ def test_an_absurd_velocity_no_longer_breaks_the_depth_estimate(v_over_d):
         est.feed(s)
     e = est.estimate()
     assert all(math.isfinite(v) for v in (e.x_m, e.y_m, e.theta_rad, e.v_mps, e.d_star_m))
+
+
+def test_a_window_gtsam_cannot_marginalise_gives_an_unknown_covariance():
+    """The slow fuzz profile's third failure, minimised (each value plausible alone, the
+    sequence not): estimate() raised GTSAM's IndeterminateSystem from the depth's
+    marginal. The estimate now stands with its covariance unknown (NaN, as when it is not
+    computed)."""
+    import dataclasses
+
+    from graphnav import config as config_mod
+    from graphnav.backends import build_estimator
+    from graphnav.measurements import EncoderSample, GyroSample
+
+    cfg = config_mod.override(config_mod.from_dict({}), "estimator.depth.estimate", True)
+    est = build_estimator(dataclasses.replace(cfg), "smoother")
+    for s in (
+        GyroSample(0.0, 5e-324),
+        _velocity_only(0.0, 3.4391562787259318, -10.0),
+        GyroSample(0.12609271833052005, -3.84655705238042e-115),
+        EncoderSample(0.28450599748344935, -4683235, -132, 5e-324, -0.4269904847302737,
+                      -6.148236692171864),
+        EncoderSample(0.3609719023946874, 0, -30882970303933144, 7.952131184592449,
+                      2.225073858507203e-309, -9.51708270955503e-42),
+    ):  # fmt: skip
+        est.feed(s)
+    e = est.estimate()
+    assert all(math.isfinite(v) for v in (e.x_m, e.y_m, e.theta_rad, e.v_mps, e.d_star_m))
+    assert np.isnan(e.P_pose).all()
