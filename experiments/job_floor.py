@@ -41,8 +41,6 @@ BACKENDS = ("ekf", "smoother")
 
 @dataclass(frozen=True)
 class Profiled:
-    variant: str
-    backend: str
     loop_ms: float  # loop CPU per frame (set-up and finish aside)
     opencv_ms: float  # of which inside OpenCV calls
     estimator_ms: float  # of which the estimator
@@ -57,19 +55,12 @@ def variants(config: Path, job: str, registry: Path) -> list[tuple[str, list[str
     seeds) or "budget" (graphnav.evaluation.budget_registry's variants, 4 seeds)."""
     if job == "main":
         return [("main job", [], 8)]
-    from graphnav.evaluation.budget_registry import load_registry
+    from graphnav.evaluation.budget_registry import load_registry, variant_sources
 
-    sources = load_registry(registry)
-
-    def off(names: list[str]) -> list[str]:
-        return [o for s in sources if s.name in names for o in s.off]
-
-    names = [s.name for s in sources]
-    out = [("all", [], 4), ("none", off(names), 4)]
-    for n in names:
-        out.append((f"alone:{n}", off([m for m in names if m != n]), 4))
-        out.append((f"allbut:{n}", off([n]), 4))
-    return out
+    return [
+        (name, [o for src in off for o in src.off], 4)
+        for name, _, _, off in variant_sources(load_registry(registry))
+    ]
 
 
 def profile(config: Path, overrides: list[str], backend: str, duration_s: float) -> dict:
@@ -107,14 +98,15 @@ def main() -> None:
 
     jobs = ["main", "budget"] if args.job == "both" else [args.job]
     todo = {j: variants(args.config, j, args.sources) for j in jobs}
-    unique = {(n, tuple(o)) for j in jobs for n, o, _ in todo[j]}
-    keys = sorted({(n, o, b) for n, o in unique for b in BACKENDS})
+    # one profile per distinct config and back-end (the main job is the budget's "all")
+    unique = {tuple(o) for j in jobs for _, o, _ in todo[j]}
+    keys = sorted({(o, b) for o in unique for b in BACKENDS})
     print(f"{len(keys)} profiles of {args.duration:g} s ({args.jobs} at once) ...", flush=True)
 
     def one(key):
-        n, o, b = key
+        o, b = key
         d = profile(args.config, list(o), b, args.duration)
-        return key, Profiled(n, b, d["loop_cpu_ms_per_frame"], d["loop_opencv_ms_per_frame"],
+        return key, Profiled(d["loop_cpu_ms_per_frame"], d["loop_opencv_ms_per_frame"],
                              d["estimator_ms_per_frame"])  # fmt: skip
 
     with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
@@ -132,7 +124,7 @@ def main() -> None:
         loop_s = floor_s = 0.0
         for n, o, runs in todo[j]:
             for b in BACKENDS:
-                p = results[(n, tuple(o), b)]
+                p = results[(tuple(o), b)]
                 print(f"{n:<26}{b:<10}{runs:>5}{p.loop_ms:>9.2f}{p.opencv_ms:>11.2f}"
                       f"{p.estimator_ms:>11.2f}{p.floor_ms:>10.2f}")  # fmt: skip
                 loop_s += runs * frames * p.loop_ms / 1e3

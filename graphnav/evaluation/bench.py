@@ -295,12 +295,13 @@ def run_bench(cfg: Config, *, duration_s: float, backends: list[str]) -> str:
 
     threads = cv2.getNumThreads()
     try:
-        return _run_bench(cfg, duration_s, backends)
+        return _run_bench(cfg, duration_s, backends, threads)
     finally:
         cv2.setNumThreads(threads)
 
 
-def _run_bench(cfg: Config, duration_s: float, backends: list[str]) -> str:
+def _run_bench(cfg: Config, duration_s: float, backends: list[str], default_threads: int) -> str:
+    """:func:`run_bench` with OpenCV's own thread count ``default_threads``."""
     import cv2
 
     from graphnav.replay import replay
@@ -310,7 +311,6 @@ def _run_bench(cfg: Config, duration_s: float, backends: list[str]) -> str:
         from graphnav.errors import UserError
 
         raise UserError("--backends: name at least one back-end")
-    default_threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     cam = cfg.sensors.camera
     n_frames = int(min(300, max(10, round(duration_s * cam.rate_hz))))

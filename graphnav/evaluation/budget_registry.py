@@ -103,16 +103,25 @@ def build_variants(
     registry = Path(registry)
     for src in sources:  # each source's overrides alone: names the bad key
         _switch_off(cfg, [src], registry)
-    out = [
-        Variant("all", "all", "", cfg),
-        Variant("none", "none", "", _switch_off(cfg, sources, registry)),
+    return [
+        Variant(name, kind, source, _switch_off(cfg, off, registry))
+        for name, kind, source, off in variant_sources(sources, kinds)
+    ]
+
+
+def variant_sources(
+    sources: list[Source], kinds: tuple[str, ...] = KINDS
+) -> list[tuple[str, str, str, list[Source]]]:
+    """(name, kind, source, the sources switched off) of every variant, in the budget's
+    order: ``all``, ``none`` and, per source, the ``kinds`` asked for."""
+    out: list[tuple[str, str, str, list[Source]]] = [
+        ("all", "all", "", []),
+        ("none", "none", "", list(sources)),
     ]
     for src in sources:
-        others = [s for s in sources if s.name != src.name]
         if "alone" in kinds:
-            alone = _switch_off(cfg, others, registry)
-            out.append(Variant(f"alone:{src.name}", "alone", src.name, alone))
+            others = [s for s in sources if s.name != src.name]
+            out.append((f"alone:{src.name}", "alone", src.name, others))
         if "allbut" in kinds:
-            allbut = _switch_off(cfg, [src], registry)
-            out.append(Variant(f"allbut:{src.name}", "allbut", src.name, allbut))
+            out.append((f"allbut:{src.name}", "allbut", src.name, [src]))
     return out
