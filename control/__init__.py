@@ -1,6 +1,6 @@
 """Path planning and path following (Section III, Section V-A).
 
-Leaf package: numpy/scipy and, for types only, ``graphnav.measurements``.
+Leaf package: numpy/scipy and, for types only, ``graphnav.core.measurements``.
 
 * :mod:`control.path`: waypoints -> arclength-parametrised C2 spline, projection, laps.
 * :mod:`control.lissajous`: the paper's Lissajous test path (our reconstruction).

@@ -37,7 +37,7 @@ import numpy as np
 
 from control.params import ControllerParams
 from control.path import Path, PathSample
-from graphnav.measurements import ControlCommand
+from graphnav.core.measurements import ControlCommand
 
 
 def frenet_errors(

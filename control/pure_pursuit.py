@@ -23,7 +23,7 @@ import numpy as np
 
 from control.params import ControllerParams
 from control.path import Path
-from graphnav.measurements import ControlCommand
+from graphnav.core.measurements import ControlCommand
 
 
 def pure_pursuit_omega(

@@ -1,6 +1,6 @@
 """The stateful EKF of Section IV: a thin wrapper over the pure model and filter.
 
-:class:`Ekf` implements the ``graphnav.measurements.Estimator`` protocol:
+:class:`Ekf` implements the ``graphnav.core.measurements.Estimator`` protocol:
 
 * ``feed(sample)``: asynchronous multi-rate fusion. Each sample is predicted to its
   own time and updated with only its own rows of (15b). Samples must come in
@@ -23,7 +23,7 @@ lateness. A sample later than ``out_of_order_horizon_s`` is rejected with a
 (``out_of_order["rejected_too_old"]``); the state is unchanged. Within the horizon:
 
 * paper mode (``history_length_s = 0``, the default): a late vision sample is applied
-  as if current (``graphnav.measurements.as_current``, the paper's behaviour: Section IV
+  as if current (``graphnav.core.measurements.as_current``, the paper's behaviour: Section IV
   processes each frame when it comes) and counted in ``late_vision`` and
   ``out_of_order["accepted_as_current"]``. A late encoder or gyro sample is REJECTED
   (``out_of_order["rejected_out_of_order"]``): the paper's filter has no way to place
@@ -69,7 +69,7 @@ not take its velocity rows down with it). Threshold inf = off (the default: the
 paper's filter takes every measurement). A rejected pose leaves the mode REDUCED for
 that sample (its pose rows did not bound the drift); the anchor bookkeeping of the
 feature set is unchanged. Not a re-localisation scheme: a filter whose estimate is
-wrong rejects the poses that would correct it; graphnav/vision_gate.py
+wrong rejects the poses that would correct it; graphnav/runtime/vision_gate.py
 ([estimator.gate]) is the pipeline's pose gate in front of any back-end, on the pose
 NIS against the estimate's pose covariance, with a re-acceptance rule after a run of
 rejections, and it tests a late sample against the newest estimate (the pipeline
@@ -135,7 +135,7 @@ from ekf_reference.model import (
     vision_pose_rows,
     vision_velocity_rows,
 )
-from graphnav.measurements import (
+from graphnav.core.measurements import (
     EncoderSample,
     EstimatorMode,
     GyroSample,

@@ -38,13 +38,13 @@ from ekf_reference.model import (  # noqa: E402
     vision_pose_rows,
     vision_velocity_rows,
 )
-from graphnav.backend_ekf import ekf_noise_from_config, ekf_options_from_config  # noqa: E402
-from graphnav.measurements import (  # noqa: E402
+from graphnav.core.measurements import (  # noqa: E402
     ControlCommand,
     EncoderSample,
     GroundTruthSample,
     GyroSample,
 )
+from graphnav.estimators.ekf import ekf_noise_from_config, ekf_options_from_config  # noqa: E402
 from graphnav.sim.runner import command_at  # noqa: E402
 from graphnav.sim.world import World  # noqa: E402
 

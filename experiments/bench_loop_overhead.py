@@ -3,7 +3,7 @@
 Measures, per sample, on a synthetic 2:1:2 mix of gyro, encoder and ground-truth
 samples (the default rates 100 / 50 / 100 Hz): ``graphnav.pipeline.feed_sample`` with
 a no-op estimator (isinstance dispatch, latency bookkeeping), ``RunLogWriter.add``
-(the run log; graphnav/runlog.py), and the EKF's and the smoother's ``feed`` on a
+(the run log; graphnav/logs/runlog.py), and the EKF's and the smoother's ``feed`` on a
 replay of the same encoder/gyro stream (buffered by the smoother between keyframes).
 Best of ``--repeats``.
 
@@ -21,10 +21,11 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from graphnav import config as config_mod  # noqa: E402
-from graphnav.backends import build_estimator  # noqa: E402
-from graphnav.measurements import EncoderSample, GroundTruthSample, GyroSample  # noqa: E402
+from graphnav.config.packaged import CONFIG_DIR  # noqa: E402
+from graphnav.core.measurements import EncoderSample, GroundTruthSample, GyroSample  # noqa: E402
+from graphnav.estimators.registry import build_estimator  # noqa: E402
+from graphnav.logs.runlog import RunLogWriter  # noqa: E402
 from graphnav.pipeline import FeedStats, _null_recorder, feed_sample  # noqa: E402
-from graphnav.runlog import RunLogWriter  # noqa: E402
 
 
 class _Noop:
@@ -71,7 +72,7 @@ def main() -> None:
         for s in samples:
             log.add(s)
 
-    cfg = config_mod.load(REPO / "experiments" / "configs" / "default.toml")
+    cfg = config_mod.load(CONFIG_DIR / "default.toml")
 
     def backend(name: str):
         def run() -> None:

@@ -1,10 +1,10 @@
-"""Benchmark of the ceiling renderer (graphnav.sim.camera.CeilingCamera).
+"""Benchmark of the ceiling renderer (graphnav.sim.render.camera.CeilingCamera).
 
 Prints frames/s at 640x480 on ONE core (cv2.setNumThreads(1)), the median over N
 frames of a drive along a 1 m-radius arc at 0.15 m/s (the paper's speed class), for:
 the ideal lab with 2x supersampling (before issue 16) and with the prefilter, each
 realistic-lab source alone (on top of the prefilter, figures of
-experiments/configs/lab_realistic.toml), and all sources on (that file's
+graphnav/configs/lab_realistic.toml), and all sources on (that file's
 [sensors.camera] and [world]). "fps cpu" is from time.process_time, what one
 uncontended core would do on a shared machine; "fps wall" from perf_counter. Usage:
 
@@ -27,8 +27,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from graphnav import config  # noqa: E402
-from graphnav.sim.camera import CeilingCamera  # noqa: E402
-from graphnav.sim.params import CameraParams, WorldParams  # noqa: E402
+from graphnav.config.sim import CameraParams, WorldParams  # noqa: E402
+from graphnav.sim.render.camera import CeilingCamera  # noqa: E402
 
 REALISTIC = Path(__file__).resolve().parent / "configs" / "lab_realistic.toml"
 SPEED_MPS = 0.15

@@ -10,7 +10,7 @@ of the smoothed keyframes vs truth. Wall times include the machine's load: the
 
     .venv/bin/python experiments/bench_smoother.py [--duration 60] [--lag 2.0]
         [--kinds incremental,batch] [--estimate-depth] [--covariance-every N]
-        [--config experiments/configs/x.toml]
+        [--config graphnav/configs/x.toml]
 
 With --covariance-every N, estimate() (called at the ground-truth rate) computes the
 newest pose's marginal every N keyframes; that time is in "wall_s" and in the
@@ -32,15 +32,15 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's packages
 
 from graphnav import config as gconfig  # noqa: E402
-from graphnav.measurements import (  # noqa: E402
+from graphnav.core.measurements import (  # noqa: E402
     ControlCommand,
     EncoderSample,
     GroundTruthSample,
     GyroSample,
     VisionSample,
 )
+from graphnav.estimators.smoother import build_smoother  # noqa: E402
 from graphnav.sim.world import World  # noqa: E402
-from graphnav.smoother import build_smoother  # noqa: E402
 
 
 def command_at(cfg: gconfig.Config, t_s: float) -> ControlCommand:

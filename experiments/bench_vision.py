@@ -26,7 +26,7 @@ sys.path.insert(0, str(REPO / "tests" / "vision"))
 
 from ceiling_render import CeilingRenderer  # noqa: E402
 
-from graphnav.measurements import CameraFrame  # noqa: E402
+from graphnav.core.measurements import CameraFrame  # noqa: E402
 from vision.frontend import Frontend  # noqa: E402
 from vision.params import VisionParams  # noqa: E402
 
@@ -34,8 +34,8 @@ from vision.params import VisionParams  # noqa: E402
 def render_frames(renderer: str, n_frames: int, rate_hz: float = 30.0):
     rng = np.random.default_rng(0)
     if renderer == "sim":
-        from graphnav.sim.camera import CeilingCamera
-        from graphnav.sim.params import CameraParams, WorldParams
+        from graphnav.config.sim import CameraParams, WorldParams
+        from graphnav.sim.render.camera import CeilingCamera
 
         cam = CeilingCamera(WorldParams(), CameraParams(), str(REPO))
     else:
@@ -91,7 +91,7 @@ def main() -> None:
     header = f"{'features':>8} {'refine':>6} {'homography':>22} {'median ms':>10} {'p95 ms':>8} "
     print(header + f"{'max ms':>8} {'chain ms':>9} {'chains':>6} {'cpu ms':>7}")
     # (discrete, continuous) methods: the paper's known normal, the default config's
-    # estimated normal (experiments/configs/default.toml), and the planar variant.
+    # estimated normal (graphnav/configs/default.toml), and the planar variant.
     methods = (("known_normal", "known_normal"), ("general", "general"), ("known_normal", "planar"))
     for n in (100, 200, 300):
         for refine in (True, False):

@@ -12,7 +12,7 @@ and prints the sample standard deviations next to the values in the config, so t
 the shared ``[vision] sigma_*`` figures (read by BOTH back-ends) are measured, not
 tuned.
 
-The front-end is built as the closed loop builds it (``graphnav.run_setup.make_frontend``):
+The front-end is built as the closed loop builds it (``graphnav.runtime.setup.make_frontend``):
 from the CALIBRATED copy of the camera (K, distortion, mount yaw, lever arm, d*), never
 the truth, so that on a realistic lab (``lab_realistic.toml`` and the protocols that
 extend it) the calibration errors show in the figures. The truth is interpolated from
@@ -42,7 +42,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's packages
 
 from graphnav import config as config_mod  # noqa: E402
-from graphnav.measurements import (  # noqa: E402
+from graphnav.core.measurements import (  # noqa: E402
     CameraFrame,
     ControlCommand,
     EncoderSample,
@@ -182,7 +182,7 @@ def fit_encoder_model(err: np.ndarray, motion: np.ndarray) -> tuple[float, float
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("config", nargs="?", default=str(REPO / "experiments/configs/default.toml"))
+    ap.add_argument("config", nargs="?", default=str(REPO / "graphnav/configs/default.toml"))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--duration", type=float, default=60.0)
     args = ap.parse_args()

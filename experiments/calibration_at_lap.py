@@ -10,7 +10,7 @@ robot was told before the run). Errors are in % of the truth, the camera time of
 mean over the runs (a bias), "mean |err|" the mean magnitude. The end of the first
 circuit is the first control tick whose path arclength ``s_m`` (command.npz) is one lap
 (the length of path.npz's closed polyline) past its first value
-(graphnav.metrics.after_first_circuit): the definition of "after lap 1" of
+(graphnav.runtime.metrics.after_first_circuit): the definition of "after lap 1" of
 metrics.json's ``path_rms_lateral_m``.
 
     .venv/bin/python experiments/calibration_at_lap.py out/revisits8/runs/smoother_calib
@@ -28,8 +28,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from graphnav.metrics import after_first_circuit  # noqa: E402
-from graphnav.runlog import read_npz  # noqa: E402
+from graphnav.logs.runlog import read_npz  # noqa: E402
+from graphnav.runtime.metrics import after_first_circuit  # noqa: E402
 
 # variable -> (estimate.npz column, key of metrics.json calibration.truth / .calibrated)
 VARIABLES = {

@@ -13,7 +13,7 @@ VisionSamples, bit for bit or to float rounding):
 3. ``compare``: the largest absolute difference of each field between two replays.
 
     PYTHONPATH=$PWD .venv/bin/python experiments/frontend_equivalence.py capture \
-        experiments/configs/paper_known_depth.toml /tmp/frames.npz --duration 10
+        graphnav/configs/paper_known_depth.toml /tmp/frames.npz --duration 10
     PYTHONPATH=/path/to/main .venv/bin/python experiments/frontend_equivalence.py \
         replay /tmp/frames.npz /tmp/main.npz          (and again with PYTHONPATH=$PWD)
     .venv/bin/python experiments/frontend_equivalence.py compare /tmp/main.npz /tmp/new.npz
@@ -37,7 +37,7 @@ def capture(config: Path, out: Path, duration_s: float) -> None:
     from graphnav import config as config_mod
 
     try:  # the loop's module, where it looks make_frontend up (before the split: pipeline)
-        import graphnav.closed_loop as pl
+        import graphnav.runtime.closed_loop as pl
     except ImportError:
         import graphnav.pipeline as pl
 
@@ -84,7 +84,7 @@ def replay(frames_npz: Path, out: Path, overrides: dict[str, str] | None = None)
     ``overrides``: [vision] fields to replace (e.g. discrete_method)."""
     import cv2
 
-    from graphnav.measurements import CameraFrame
+    from graphnav.core.measurements import CameraFrame
     from vision.frontend import Frontend
     from vision.params import VisionParams
 

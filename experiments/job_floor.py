@@ -15,7 +15,7 @@ to the job (runs x frames per run / cores) these give
 A job whose floor is above its target cannot meet the target by any Python-side
 change: it needs faster image kernels or fewer of them (a lab of lower fidelity).
 
-    .venv/bin/python experiments/job_floor.py experiments/configs/paper_known_depth.toml \\
+    .venv/bin/python experiments/job_floor.py graphnav/configs/paper_known_depth.toml \\
         [--job main|budget|both] [--duration 30] [--jobs CORES] [--cores CORES]
 """
 
@@ -30,11 +30,13 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from graphnav.evaluation.budget_registry import DEFAULT_REGISTRY  # noqa: E402
+
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 # Mean simulated length of a Table I run: 130.7 s (the 16 runs of `graphnav compare
-# experiments/configs/paper_known_depth.toml` at commit 2708031, 2026-12-18: 129.4-131.5 s)
+# graphnav/configs/paper_known_depth.toml` at commit 2708031, 2026-12-18: 129.4-131.5 s)
 TABLE1_RUN_S = 130.7
 BACKENDS = ("ekf", "smoother")
 
@@ -91,7 +93,7 @@ def main() -> None:
         help="profiles run at once (default: the cores, as the jobs run)",
     )
     ap.add_argument("--sources", type=Path,
-                    default=REPO / "experiments" / "budget_sources.toml")  # fmt: skip
+                    default=DEFAULT_REGISTRY)  # fmt: skip
     args = ap.parse_args()
 
     from concurrent.futures import ThreadPoolExecutor

@@ -1,7 +1,7 @@
 """PSNR of the motion-blur approximations against the exact sub-exposure renders.
 
-Renders frames of the realistic lab (experiments/configs/lab_realistic.toml: every
-source on; ``motion_blur`` "exact" vs ``--mode``, "warp" or "mid", graphnav.sim.camera)
+Renders frames of the realistic lab (graphnav/configs/lab_realistic.toml: every
+source on; ``motion_blur`` "exact" vs ``--mode``, "warp" or "mid", graphnav.sim.render.camera)
 along arcs of the given speeds (m/s) and turn rates (rad/s), noise-free (``render``
 without rng: optics blur and photometry on; ``render_clean``: neither), and prints the
 PSNR per motion (min / median over the frames), and the median CPU time per ``render``
@@ -24,7 +24,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's packages
 
 from graphnav import config  # noqa: E402
-from graphnav.sim.camera import CeilingCamera  # noqa: E402
+from graphnav.sim.render.camera import CeilingCamera  # noqa: E402
 
 REALISTIC = Path(__file__).resolve().parent / "configs" / "lab_realistic.toml"
 # (speed m/s, turn rate rad/s): the paper's speed class on the bench arc

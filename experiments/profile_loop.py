@@ -1,6 +1,6 @@
 """Profile of the closed loop: where the milliseconds of one camera frame go.
 
-Runs ``graphnav.closed_loop.run_closed_loop`` for ``--duration`` simulated seconds with
+Runs ``graphnav.runtime.closed_loop.run_closed_loop`` for ``--duration`` simulated seconds with
 the named back-end and wraps the stages with perf_counter / thread CPU timers. The
 timers are EXCLUSIVE: a stage's time excludes any timed stage called inside it (the
 render is timed inside ``World.advance``, tracking inside ``Frontend.process``, ...),
@@ -16,7 +16,7 @@ auto-exposure, emitter saturation). Figures are per camera frame (the loop runs 
 camera rate, 30 Hz); the CPU column is thread CPU time, the figure to quote on a shared
 machine:
 
-    .venv/bin/python experiments/profile_loop.py experiments/configs/default.toml \
+    .venv/bin/python experiments/profile_loop.py graphnav/configs/default.toml \
         [--backend ekf|smoother] [--duration 30] [--set KEY=VALUE ...] [--cprofile N]
 
 ``--cprofile N`` additionally prints cProfile's N hottest functions (tottime).
@@ -119,14 +119,14 @@ def install(timer: StageTimer) -> None:
     """Wrap the stages of the loop (module attributes, looked up at call time)."""
     import control.factory
     import vision.frontend as fe
-    from graphnav.runlog import RunLogWriter
-    from graphnav.sim.camera import CeilingCamera
-    from graphnav.sim.relief_paint import ReliefPainter
-    from graphnav.sim.sensor_output import SensorOutput
+    from graphnav.logs.runlog import RunLogWriter
+    from graphnav.sim.render.camera import CeilingCamera
+    from graphnav.sim.render.relief_paint import ReliefPainter
+    from graphnav.sim.render.sensor_output import SensorOutput
     from graphnav.sim.world import World
 
     try:  # the loop's module, where it looks these names up (before the split: pipeline)
-        import graphnav.closed_loop as pl
+        import graphnav.runtime.closed_loop as pl
     except ImportError:
         import graphnav.pipeline as pl
 

@@ -4,7 +4,7 @@ Loads the ``graphnav`` package of a reference checkout (e.g. ``git worktree add
 /tmp/ref REV``) as a separate package, ``graphnav_ref`` (a copy in a temporary folder
 with its ``graphnav`` imports renamed, so that its camera, relief painting, sensor
 output and render maps are all the reference's), builds one CeilingCamera of each on the
-realistic lab (experiments/configs/lab_realistic.toml) and renders the frames of
+realistic lab (graphnav/configs/lab_realistic.toml) and renders the frames of
 experiments/bench_render.py's arc alternately, asserting equal images (bit-identity)
 and printing each one's CPU time per frame (time.thread_time, one OpenCV thread;
 interleaving frame by frame makes the two see the same machine load). Usage:
@@ -27,15 +27,15 @@ import cv2
 import numpy as np
 from bench_render import REALISTIC, arc_pose
 
-import graphnav.sim.camera as camera_module
+import graphnav.sim.render.camera as camera_module
 from graphnav import config
 
 
 def load_reference_camera(checkout: Path, tmp: Path):
-    """The reference checkout's graphnav.sim.camera module, imported as graphnav_ref."""
+    """The reference checkout's graphnav.sim.render.camera module, imported as graphnav_ref."""
     src = checkout / "graphnav"
     if not (src / "sim" / "camera.py").is_file():
-        raise SystemExit(f"{checkout}: no graphnav/sim/camera.py (give a checkout's root)")
+        raise SystemExit(f"{checkout}: no graphnav/sim/render/camera.py (give a checkout's root)")
     dst = tmp / "graphnav_ref"
     shutil.copytree(src, dst, ignore=shutil.ignore_patterns("__pycache__"))
     pattern = re.compile(r"\b(from|import) graphnav\b")

@@ -4,7 +4,7 @@ Renders the camera frames of short drives through ``graphnav.sim.world.World`` (
 closed loop's renderer call: true pose, chassis tilt, pose history, pixel-noise and
 auto-exposure state carried from frame to frame) and saves them, or compares two saved
 sets with ``np.array_equal``. Drives (each ``--frames`` camera ticks, scripted commands:
-forward speed and a sinusoidal yaw rate) on experiments/configs/paper_known_depth.toml
+forward speed and a sinusoidal yaw rate) on graphnav/configs/paper_known_depth.toml
 (the realistic lab), from the origin and from three points in the relief area:
 "lab" at 0.15 m/s, "fast" at 0.5 m/s (more motion-blur sub-exposures), and the lab at
 0.15 m/s with ``antialias = "supersample"`` (the relief on a 2x render) and with
@@ -37,7 +37,7 @@ VARIANTS = {
 def drive(overrides: list[str], v_mps: float, start: tuple, frames: int) -> np.ndarray:
     """Camera images (frames, H, W) of one scripted drive from ``start`` (x, y, theta)."""
     from graphnav import config
-    from graphnav.measurements import ControlCommand
+    from graphnav.core.measurements import ControlCommand
     from graphnav.sim.world import CameraFrame, World
 
     cfg = config.apply_overrides(config.load(CONFIG), overrides)

@@ -26,6 +26,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from graphnav.config.packaged import CONFIG_DIR  # noqa: E402
+
 REPO = Path(__file__).resolve().parents[1]
 VIEWS = ("world", "camera", "graph", "series")
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
@@ -51,7 +53,7 @@ def record_run(out_dir: Path, duration_s: float) -> tuple[Path, str]:
     from graphnav import config as config_mod
     from graphnav.pipeline import run_closed_loop
 
-    cfg = config_mod.load(REPO / "experiments" / "configs" / "default.toml")
+    cfg = config_mod.load(CONFIG_DIR / "default.toml")
     cfg = config_mod.apply_overrides(
         cfg, [f"run.closed_loop_max_s={duration_s}", 'estimator.backend="smoother"']
     )
@@ -118,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
         "(writes OUT/rerun_mcap.png)",
     )
     args = ap.parse_args(argv)
-    from graphnav.recording import save_blueprint, single_view_blueprint
+    from graphnav.recording.recorder import save_blueprint, single_view_blueprint
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

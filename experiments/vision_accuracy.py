@@ -5,7 +5,7 @@ d* = 2.22 m, 640x480 at 30 Hz. Reports omega / v RMS errors (v = v_over_d * d*),
 chained-pose drift (d* known) at the end as % of distance and in degrees, chain events
 per metre, and the fraction of valid samples.
 
-Renderer: ``graphnav.sim.camera.CeilingCamera`` (``--renderer sim``, default: the sim's
+Renderer: ``graphnav.sim.render.camera.CeilingCamera`` (``--renderer sim``, default: the sim's
 procedural texture and camera noise from the default config) or the vision tests' own
 renderer ``tests/vision/ceiling_render.py`` (``--renderer test``, random rectangles).
 
@@ -28,7 +28,7 @@ sys.path.insert(0, str(REPO / "tests" / "vision"))
 
 from ceiling_render import CeilingRenderer, scripted_truth  # noqa: E402
 
-from graphnav.measurements import CameraFrame  # noqa: E402
+from graphnav.core.measurements import CameraFrame  # noqa: E402
 from vision.frontend import Frontend  # noqa: E402
 from vision.params import VisionParams  # noqa: E402
 
@@ -52,8 +52,8 @@ def run_drive(
     """
     rng = np.random.default_rng(seed)
     if renderer == "sim":
-        from graphnav.sim.camera import CeilingCamera
-        from graphnav.sim.params import CameraParams, Patch, WorldParams
+        from graphnav.config.sim import CameraParams, Patch, WorldParams
+        from graphnav.sim.render.camera import CeilingCamera
 
         world = WorldParams(
             d_star_m=d_star_m, textureless_patches=tuple(Patch(*p) for p in patches_m)

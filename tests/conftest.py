@@ -5,11 +5,13 @@ from pathlib import Path
 
 import pytest
 
+from graphnav.config.packaged import CONFIG_DIR
+
 os.environ["RERUN_TELEMETRY_ENABLED"] = "false"
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 REPO = Path(__file__).resolve().parents[1]
-CONFIGS = REPO / "experiments" / "configs"
+CONFIGS = CONFIG_DIR
 
 
 @pytest.fixture

@@ -21,27 +21,18 @@ from pathlib import Path
 import pytest
 
 from graphnav import config
-from graphnav.closed_loop import run_closed_loop
+from graphnav.runtime.closed_loop import run_closed_loop
 
 RUN_S = 8.0
 SEED = 0
-REPO = next(p for p in Path(__file__).resolve().parents if (p / "pyproject.toml").is_file())
-GOLDEN = REPO / "tests" / "data" / "golden_runs"
+HERE = Path(__file__).resolve().parent
+GOLDEN = HERE / "data" / "golden_runs"
 REGEN = os.environ.get("GRAPHNAV_REGEN_GOLDEN") == "1"
-
-
-def config_path(name: str) -> Path:
-    """The repository's config file ``name`` (in a folder named configs, wherever it is)."""
-    for top, dirs, files in os.walk(REPO):
-        dirs[:] = sorted(d for d in dirs if not d.startswith((".", "_")) and d != "tests")
-        if Path(top).name == "configs" and name in files:
-            return Path(top) / name
-    raise FileNotFoundError(f"{name}: no configs folder under {REPO} holds it")
 
 
 @pytest.mark.parametrize("backend", ["ekf", "smoother"])
 def test_paper_run_estimate_matches_golden(tmp_path, backend) -> None:
-    cfg = config.load(config_path("paper_known_depth.toml"))
+    cfg = config.load("paper_known_depth")
     cfg = config.override_many(
         cfg, [("estimator.backend", backend), ("run.closed_loop_max_s", RUN_S)]
     )

@@ -1,6 +1,6 @@
 """Vision front-end: ceiling features -> discrete/continuous homography -> VisionSample.
 
-Modules (leaf package: numpy, scipy, cv2 and graphnav.measurements only):
+Modules (leaf package: numpy, scipy, cv2 and graphnav.core.measurements only):
 
 * ``homography``  discrete homography (3), (4): robust fit, decomposition.
 * ``continuous``  continuous homography (5): velocity from optical flow.

@@ -75,7 +75,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from graphnav.measurements import CameraFrame, VisionSample
+from graphnav.core.measurements import CameraFrame, VisionSample
 from vision.chain import (
     R_ROBOT_CAMERA,
     Pose2,
@@ -125,7 +125,7 @@ REACQUIRED = "reacquired after feature loss (world pose = last valid chained pos
 
 @dataclass
 class FrontendDebug:
-    """What the last processed frame looked like (for graphnav.recording to draw).
+    """What the last processed frame looked like (for graphnav.recording.recorder to draw).
 
     ``points_px``: feature-set id -> (N, 2) tracked pixel points in this frame (on a
     chain frame both the old and the new set). ROIs are (x0, y0, x1, y1) pixels.

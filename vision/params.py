@@ -108,12 +108,12 @@ class VisionParams:
     sigma_xy_d_over_d: float = field(default=0.00025, metadata={"gt": 0.0})
     sigma_omega_c_radps: float = field(default=0.0055, metadata={"gt": 0.0})
     sigma_v_c_over_d_per_s: float = field(default=0.0035, metadata={"gt": 0.0})
-    # Processing time (issue 12 item 2g; graphnav.delivery): the pipeline delivers each
+    # Processing time (issue 12 item 2g; graphnav.runtime.delivery): the pipeline delivers each
     # vision sample to the back-end at its stamp + processing_latency_s, plus, with
     # processing_latency_measured, the front-end's measured wall time for that frame
     # (real vision only; it depends on the machine and its load, so runs are then NOT
     # reproducible: off by default). 0 = delivered at its stamp. Figure and source:
-    # experiments/configs/lab_realistic.toml.
+    # graphnav/configs/lab_realistic.toml.
     processing_latency_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 1.0})
     processing_latency_measured: bool = False
 

@@ -20,7 +20,7 @@ texture's 600 mm grid, could otherwise match a neighbouring tile).
 The chained world pose (17) is NOT changed by a revisit: the paper's EKF (and any
 back-end that ignores the fields) sees exactly the samples it saw before. The smoother
 adds it as a discrete-homography factor between the two anchor keyframes
-(graphnav/smoother/vision_factors.py, ``_revisit_factor``), which it keeps in its window.
+(graphnav/estimators/smoother/vision_factors.py, ``_revisit_factor``), which it keeps in its window.
 """
 
 from __future__ import annotations

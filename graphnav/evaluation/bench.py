@@ -7,7 +7,7 @@ in tests, except the table's structure):
   floor: one ``cv2.warpPerspective`` of a 640x480-class image (the least a rendered
   frame can cost).
 * **render, realistic lab**: the same on the [world] and [sensors.camera] of
-  experiments/configs/lab_realistic.toml (every issue-12 source on: distortion, mount,
+  graphnav/configs/lab_realistic.toml (every issue-12 source on: distortion, mount,
   relief, photometry, motion blur, rolling shutter; issue 12 item 5 asks >= 150
   frames/s); floor: one ``cv2.remap`` of 640x480 (the map path's least cost per frame).
   Both renders draw the frames at the camera rate along the arc with its pose history,
@@ -54,6 +54,7 @@ from pathlib import Path
 import numpy as np
 
 from graphnav.config import Config
+from graphnav.config.packaged import CONFIG_DIR
 
 _REPEATS = 3
 
@@ -124,13 +125,13 @@ def render_frames(cfg: Config, n: int) -> tuple[np.ndarray, list[np.ndarray], fl
 
 
 def realistic_render_s(cfg: Config, n: int) -> float:
-    """Render CPU seconds per frame with experiments/configs/lab_realistic.toml's [world]
+    """Render CPU seconds per frame with graphnav/configs/lab_realistic.toml's [world]
     and [sensors.camera] (every issue-12 source), on this config's run seed."""
     import dataclasses
 
     from graphnav import config as config_mod
 
-    path = Path(__file__).resolve().parents[2] / "experiments" / "configs" / "lab_realistic.toml"
+    path = CONFIG_DIR / "lab_realistic.toml"
     real = config_mod.load(path)
     sensors = dataclasses.replace(cfg.sensors, camera=real.sensors.camera)
     cfg_r = dataclasses.replace(cfg, world=real.world, sensors=sensors)
@@ -139,7 +140,7 @@ def realistic_render_s(cfg: Config, n: int) -> float:
 
 def frontend_cpu_per_frame_s(cfg: Config, K: np.ndarray, frames: list[np.ndarray]) -> float:
     """Thread CPU seconds per ``Frontend.process`` call (best of repeats, fresh front-end)."""
-    from graphnav.measurements import CameraFrame
+    from graphnav.core.measurements import CameraFrame
     from vision.frontend import Frontend
 
     cam = cfg.sensors.camera
@@ -243,7 +244,7 @@ def smoother_update_floor_s(cfg: Config) -> float:
 
 def _closed_loop(cfg: Config, backend: str, out_dir: Path, duration_s: float) -> dict:
     from graphnav import config as config_mod
-    from graphnav.closed_loop import run_closed_loop
+    from graphnav.runtime.closed_loop import run_closed_loop
 
     cfg_b = config_mod.override(cfg, "estimator.backend", backend)
     c0 = time.process_time()
@@ -304,11 +305,11 @@ def _run_bench(cfg: Config, duration_s: float, backends: list[str], default_thre
     """:func:`run_bench` with OpenCV's own thread count ``default_threads``."""
     import cv2
 
-    from graphnav.replay import replay
+    from graphnav.runtime.replay import replay
 
     backends = [b.strip() for b in backends if b.strip()]
     if not backends:
-        from graphnav.errors import UserError
+        from graphnav.core.errors import UserError
 
         raise UserError("--backends: name at least one back-end")
     cv2.setNumThreads(1)

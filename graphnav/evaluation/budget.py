@@ -34,7 +34,8 @@ from pathlib import Path
 import numpy as np
 
 from graphnav.config import Config
-from graphnav.errors import UserError
+from graphnav.core.errors import UserError
+from graphnav.core.provenance import code_version
 from graphnav.evaluation.budget_registry import (
     DEFAULT_REGISTRY,
     Source,
@@ -43,7 +44,6 @@ from graphnav.evaluation.budget_registry import (
     load_registry,
 )
 from graphnav.evaluation.executor import RunOutcome, RunTask, run_tasks
-from graphnav.provenance import code_version
 
 MEASURES = (("rms_l2_m", 1000.0, "RMS L2 [mm]"), ("rms_theta_deg", 1.0, "RMS theta [deg]"))
 
@@ -70,8 +70,8 @@ def run_budget(
     ``scheduler``/``shared_fs`` pick the executor (:func:`run_tasks`); ``resume`` reads
     the finished runs of ``out_dir`` instead of running them again
     (:mod:`graphnav.evaluation.reuse`)."""
-    from graphnav.backends import BACKENDS
-    from graphnav.run_setup import prepare_out_dir
+    from graphnav.estimators.registry import BACKENDS
+    from graphnav.runtime.setup import prepare_out_dir
 
     unknown = [b for b in backends if b not in BACKENDS]
     if unknown or not backends:
@@ -236,7 +236,7 @@ def write_budget(
     experiment: dict,
 ) -> str:
     """budget.json, budget.png and budget.md; returns budget.md's text."""
-    from graphnav.run_output import json_safe
+    from graphnav.runtime.output import json_safe
 
     summary = summarise(sources, variants, backends, outcomes)
     summary["experiment"] = experiment

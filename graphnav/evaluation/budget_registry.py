@@ -1,6 +1,6 @@
 """The error-source registry of ``graphnav budget`` and the variants built from it.
 
-Registry: a TOML file (default ``experiments/budget_sources.toml``), one table per
+Registry: a TOML file (default ``graphnav/evaluation/budget_sources.toml``), one table per
 source, in the order the budget reports them::
 
     [camera_time_offset]
@@ -25,13 +25,14 @@ from __future__ import annotations
 
 import dataclasses
 import tomllib
+from importlib import resources
 from pathlib import Path
 
 from graphnav import config as config_mod
 from graphnav.config import Config
-from graphnav.errors import UserError
+from graphnav.core.errors import UserError
 
-DEFAULT_REGISTRY = Path(__file__).resolve().parents[2] / "experiments" / "budget_sources.toml"
+DEFAULT_REGISTRY = Path(str(resources.files("graphnav.evaluation"))) / "budget_sources.toml"
 
 
 @dataclasses.dataclass(frozen=True)

@@ -4,7 +4,7 @@ copy the run started from. Same conventions as :mod:`graphnav.evaluation.figures
 (pure ``fig_*`` on an Agg canvas, no pyplot).
 
 Input: the ``calib_<name>`` / ``calib_<name>_std`` columns of estimate.npz
-(graphnav.smoother.calibration.history_columns) and metrics.json's ``calibration``
+(graphnav.estimators.smoother.calibration.history_columns) and metrics.json's ``calibration``
 (``truth`` and ``calibrated`` by parameter name).
 """
 

@@ -21,10 +21,10 @@ from pathlib import Path
 
 from graphnav import config as config_mod
 from graphnav.config import Config
-from graphnav.errors import UserError
+from graphnav.core.errors import UserError
+from graphnav.core.provenance import code_version
 from graphnav.evaluation.executor import RunOutcome, RunTask, collect_outcome, run_tasks
 from graphnav.evaluation.variants import Variant, plain
-from graphnav.provenance import code_version
 
 
 def execute_runs(
@@ -113,7 +113,7 @@ def run_compare(
     the report then has an ablation against ``reference``. ``resume``: the finished
     runs of ``out_dir`` whose receipt matches are read, not run again
     (:mod:`graphnav.evaluation.reuse`)."""
-    from graphnav.backends import BACKENDS
+    from graphnav.estimators.registry import BACKENDS
 
     unknown = [] if variants else [b for b in backends if b not in BACKENDS]
     if unknown:
@@ -123,7 +123,7 @@ def run_compare(
         )
     if runs < 1:
         raise UserError(f"--runs must be >= 1, got {runs}")
-    from graphnav.run_setup import prepare_out_dir
+    from graphnav.runtime.setup import prepare_out_dir
 
     out_dir = prepare_out_dir(Path(out_dir))
     start = cfg.run.seed if first_seed is None else first_seed
@@ -195,7 +195,7 @@ def _partial_report(cfg: Config, out_dir: Path, experiment: dict) -> None:
 def summarise(cfg: Config, out_dir: Path, outcomes: list[RunOutcome], experiment: dict) -> str:
     """summary.json, figures/*.png and report.md from the runs' outcomes."""
     from graphnav.evaluation.report import ablation_summary, build_summary, write_report
-    from graphnav.run_output import json_safe
+    from graphnav.runtime.output import json_safe
 
     backends, seeds = experiment["backends"], experiment["seeds"]
     summary = build_summary(cfg, outcomes, backends, seeds)
@@ -250,7 +250,7 @@ def _map_geometry(cfg: Config):
     if cfg.path.kind != "map":
         return None, None
     from control.factory import make_path
-    from graphnav.path_metrics import _scene_geometry
+    from graphnav.runtime.path_metrics import _scene_geometry
 
     _, scene = make_path(cfg.path, cfg.base_dir)
     return _scene_geometry(scene)

@@ -37,9 +37,9 @@ from pathlib import Path
 
 from graphnav import config as config_mod
 from graphnav.config import Config
-from graphnav.errors import UserError
+from graphnav.core.errors import UserError
 from graphnav.evaluation.reuse import clear_receipt, is_reusable, task_fingerprint, write_receipt
-from graphnav.progress import Progress
+from graphnav.runtime.progress import Progress
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,7 +83,7 @@ def _run_one(cfg: Config, backend: str, seed: int, out: Path, rerun: bool) -> fl
     the CPU time of the run [s] (``time.thread_time``: this thread only, so that a
     loaded machine or a worker's background threads do not count), also written to
     ``out/task_cpu_s.txt``."""
-    from graphnav.closed_loop import run_closed_loop
+    from graphnav.runtime.closed_loop import run_closed_loop
 
     cpu0 = time.thread_time()
 
@@ -241,7 +241,7 @@ def _pool_worker(conn, cv_threads: int = 0) -> None:
     """Child-process entry of a reused local worker: runs the tasks sent on ``conn`` one
     at a time, answers each with its exit code (0, or 1 after writing the traceback to
     run_dir/error.txt), and returns on ``None``. Imports, the texture
-    (graphnav.sim.texture_cache) and other per-process set-up are paid once per worker,
+    (graphnav.sim.render.texture_cache) and other per-process set-up are paid once per worker,
     not once per run. Ctrl-C (SIGINT to the process group) ends the worker quietly: the
     parent reports the task and reaps the worker. ``cv_threads`` > 0: OpenCV's thread
     count in this worker (:func:`worker_cv_threads`)."""

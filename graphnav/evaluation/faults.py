@@ -1,7 +1,7 @@
 """``graphnav faults``: the closed loop under each fault of a catalogue, per back-end.
 
 The catalogue is the ``[[faults]]`` list of the config (e.g.
-experiments/configs/faults.toml). For each back-end, one run without faults (the
+graphnav/configs/faults.toml). For each back-end, one run without faults (the
 reference) and one run per fault (that fault alone) go to
 :func:`graphnav.evaluation.executor.run_tasks` as one task list. Every run has the same
 seed, so the runs share their noise processes. Per (fault, back-end) row:
@@ -36,9 +36,9 @@ from pathlib import Path
 import numpy as np
 
 from graphnav.config import Config
-from graphnav.errors import UserError
+from graphnav.core.errors import UserError
+from graphnav.core.provenance import code_version
 from graphnav.evaluation.executor import RunOutcome, RunTask, collect_outcome, run_tasks
-from graphnav.provenance import code_version
 
 REFERENCE = "fault-free"
 
@@ -67,7 +67,7 @@ def fault_tasks(cfg: Config, out_dir: Path, backends: list[str]) -> list[RunTask
 
 def position_error(run_dir: Path) -> tuple[np.ndarray, np.ndarray, int]:
     """(t_s, |p_est - p_true| [m], number of non-finite estimates) at the control ticks."""
-    from graphnav.runlog import read_npz
+    from graphnav.logs.runlog import read_npz
 
     est = read_npz(run_dir / "estimate.npz")
     truth = read_npz(run_dir / "truth_at_control.npz")
@@ -213,9 +213,9 @@ def run_faults(
     labels (and the fault-free run where it has no metrics.json yet); the report takes
     the other rows from the run folders. ``resume``: the finished runs of ``out_dir``
     whose receipt matches are read, not run again (:mod:`graphnav.evaluation.reuse`)."""
-    from graphnav.backends import BACKENDS
-    from graphnav.run_output import json_safe
-    from graphnav.run_setup import prepare_out_dir
+    from graphnav.estimators.registry import BACKENDS
+    from graphnav.runtime.output import json_safe
+    from graphnav.runtime.setup import prepare_out_dir
 
     unknown = [b for b in backends if b not in BACKENDS]
     if unknown:
@@ -225,8 +225,7 @@ def run_faults(
         )
     if not cfg.faults:
         raise UserError(
-            f"{config_path}: no [[faults]] tables (the catalogue); "
-            "see experiments/configs/faults.toml"
+            f"{config_path}: no [[faults]] tables (the catalogue); see graphnav/configs/faults.toml"
         )
     out_dir = prepare_out_dir(Path(out_dir))
     jobs = jobs or os.cpu_count() or 1

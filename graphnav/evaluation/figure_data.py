@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from graphnav.errors import UserError
+from graphnav.core.errors import UserError
 
 Columns = dict[str, np.ndarray]
 
@@ -31,7 +31,7 @@ _TIME_TOL_S = 1e-6  # estimate and truth rows are paired when their stamps agree
 def _read_npz(path: Path) -> Columns:
     """All arrays of an ``.npz`` file as a dict; a clear error naming the file."""
     try:
-        from graphnav.runlog import read_npz  # the project's reader, once it exists
+        from graphnav.logs.runlog import read_npz  # the project's reader, once it exists
     except ImportError:
         read_npz = None
     try:

@@ -1,7 +1,7 @@
 """Paper-style figures of a comparison experiment (Section V, Figs. 7-18).
 
 Input is a ``graphnav compare`` output folder ``DIR`` with one folder per run,
-``DIR/runs/<backend>/<seed>/``, holding the files :func:`graphnav.run_output._finish`
+``DIR/runs/<backend>/<seed>/``, holding the files :func:`graphnav.runtime.output._finish`
 writes: ``estimate.npz`` and ``truth_at_control.npz`` (same control ticks), ``path.npz``
 (``xy_m`` (M, 2), the intended path), ``path_error.npz``, ``metrics.json`` and, when
 present, ``latency.npz`` (``latency_s``, one entry per estimator update).
@@ -34,7 +34,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 
-from graphnav.errors import UserError
+from graphnav.core.errors import UserError
 from graphnav.evaluation.figure_data import (
     Columns,
     average_path,

@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from graphnav.config import Config
+from graphnav.core.provenance import describe
 from graphnav.evaluation.figure_data import average_path
-from graphnav.metrics import chi2_band, latency_stats_us, rms, wrap
-from graphnav.provenance import describe
+from graphnav.runtime.metrics import chi2_band, latency_stats_us, rms, wrap
 
 # The paper's figures (NOTES.md "Experiment protocol"); X and Y are not in the text.
 PAPER = {
@@ -57,7 +57,7 @@ PER_RUN_KEYS = ("rms_x_m", "rms_y_m", "rms_theta_deg", "rms_l2_m")
 
 
 def _load_run(run_dir: Path) -> dict:
-    from graphnav.runlog import read_npz
+    from graphnav.logs.runlog import read_npz
 
     est = read_npz(run_dir / "estimate.npz")
     tru = read_npz(run_dir / "truth_at_control.npz")
@@ -476,7 +476,7 @@ ABLATION_COUNTERS = (
     "out_of_order",
     "gating",
     "ekf_history",
-    # the smoother's (graphnav/smoother/readout.py Smoother.extra_metrics)
+    # the smoother's (graphnav/estimators/smoother/readout.py Smoother.extra_metrics)
     "out_of_order_accepted",
     "out_of_order_rejected",
     "vision_rejected_chi2",

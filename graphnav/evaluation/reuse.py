@@ -33,7 +33,7 @@ from importlib import metadata
 from pathlib import Path
 
 from graphnav.config import Config, resolve_path
-from graphnav.provenance import REPO_ROOT
+from graphnav.core.provenance import REPO_ROOT
 
 RECEIPT_FILE = "task.json"
 RECEIPT_SCHEMA = "graphnav-task-receipt"

@@ -24,7 +24,8 @@ import time
 import uuid
 from pathlib import Path
 
-from graphnav.errors import UserError
+from graphnav.core.errors import UserError
+from graphnav.core.provenance import code_version
 from graphnav.evaluation.executor import RunOutcome, RunTask, run_tasks
 from graphnav.evaluation.sweep_results import (
     JOURNAL_FILE,
@@ -35,7 +36,6 @@ from graphnav.evaluation.sweep_results import (
     write_results,
 )
 from graphnav.evaluation.sweep_spec import SweepSpec, SweepTask, load_sweep
-from graphnav.provenance import code_version
 
 
 def _task_line(tasks_by_key: dict[str, SweepTask], spec: SweepSpec):
@@ -98,7 +98,7 @@ def run_sweep(
     progress: bool = True,
 ) -> str:
     """The whole sweep; returns sweep.md's text."""
-    from graphnav.run_setup import prepare_out_dir
+    from graphnav.runtime.setup import prepare_out_dir
 
     spec = load_sweep(sweep_path, overrides)  # validates everything before any task
     out_dir = prepare_out_dir(Path(out_dir))

@@ -1,7 +1,7 @@
 """The sweep file: a base config, back-ends, seeds and a grid of ``--set`` overrides.
 
 ```toml
-config = "../configs/paper_known_depth.toml"   # base config, relative to this file
+config = "paper_known_depth"   # base config: a file relative to this one, or a packaged name
 backends = ["ekf", "smoother"]
 seeds = [0, 1, 2, 3]               # or: seeds = { first = 0, count = 4 }
 
@@ -43,7 +43,8 @@ from typing import Any
 
 from graphnav import config as config_mod
 from graphnav.config import Config, ConfigError
-from graphnav.errors import UserError
+from graphnav.config.packaged import packaged_config
+from graphnav.core.errors import UserError
 
 # The metrics of sweep.md and its figures unless [report] metrics says otherwise.
 DEFAULT_METRICS = (
@@ -174,7 +175,7 @@ def _seeds(raw: Any, where: str) -> tuple[int, ...]:
 
 
 def _backends(raw: Any, where: str) -> tuple[str, ...]:
-    from graphnav.backends import BACKENDS
+    from graphnav.estimators.registry import BACKENDS
 
     if not isinstance(raw, list) or not raw or not all(isinstance(b, str) for b in raw):
         raise UserError(f"{where}: backends: expected a non-empty list of names, got {raw!r}")
@@ -227,7 +228,9 @@ def load_sweep(path: str | Path, cli_overrides: list[str] | None = None) -> Swee
         raise UserError(f"{where}: {unknown[0]}: unknown key (known: {', '.join(_TOP_KEYS)})")
     if not isinstance(table.get("config"), str):
         raise UserError(f"{where}: config: expected the base config's file name")
-    config_path = (path.parent / table["config"]).resolve()
+    config_path = path.parent / table["config"]
+    if not config_path.exists():
+        config_path = packaged_config(table["config"]) or config_path
     try:
         base = config_mod.load(config_path)
     except ConfigError as exc:

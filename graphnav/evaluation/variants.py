@@ -37,7 +37,7 @@ from typing import Any
 
 from graphnav import config as config_mod
 from graphnav.config import Config, ConfigError
-from graphnav.errors import UserError
+from graphnav.core.errors import UserError
 
 _NAME = re.compile(r"^[A-Za-z0-9_+.-]+$")
 _VARIANT_KEYS = ("name", "backend", "note", "set")
@@ -83,7 +83,7 @@ def _flatten(table: dict, prefix: str = "") -> list[tuple[str, Any]]:
 
 def load_variants(path: Path, base: Config) -> tuple[list[Variant], str]:
     """The variants of ``path`` and the reference label, validated against ``base``."""
-    from graphnav.backends import BACKENDS
+    from graphnav.estimators.registry import BACKENDS
 
     path = Path(path)
     try:

@@ -33,7 +33,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from graphnav.errors import UserError
+from graphnav.core.errors import UserError
 from graphnav.io.streams import RawLog, Stream
 from graphnav.io.topic_map import ROLE_TYPES, TopicMap, auto_role, normalise_type, resolve_roles
 
@@ -167,7 +167,7 @@ def _wheel_joint_indices(names: list[str], tmap: TopicMap, where: str) -> tuple[
 
 def read_bag(source: Path, tmap: TopicMap, images) -> RawLog:
     """Read the mapped topics of a bag; camera frames go straight into ``images``
-    (an :class:`graphnav.runlog_images.ImageWriter`)."""
+    (an :class:`graphnav.logs.images.ImageWriter`)."""
     source = Path(source)
     raw = RawLog(source=source, source_format=_format_of(source))
     use_header = tmap.stamp == "header"

@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from graphnav.errors import UserError
+from graphnav.core.errors import UserError
 
 _TF2_MSG = "geometry_msgs/TransformStamped[] transforms"
 
@@ -129,7 +129,7 @@ def _ns(t_s: float, origin_ns: int) -> int:
 
 
 def _load(run_dir: Path, name: str) -> dict[str, np.ndarray] | None:
-    from graphnav.runlog import read_npz
+    from graphnav.logs.runlog import read_npz
 
     p = run_dir / f"{name}.npz"
     return read_npz(p) if p.is_file() else None
@@ -246,8 +246,8 @@ def _camera_messages(
     run_dir: Path, m: _Msgs, cfg, origin_ns: int
 ) -> Iterator[tuple[int, str, str, Any]]:
     """Image and CameraInfo messages, decoded one frame at a time, in time order."""
-    from graphnav.runlog import read_meta
-    from graphnav.runlog_images import open_images
+    from graphnav.logs.images import open_images
+    from graphnav.logs.runlog import read_meta
     from graphnav.sim.calibration import calibrated_copy
 
     cam = _load(run_dir, "camera")
@@ -277,7 +277,7 @@ def _camera_messages(
 def export_run(run_dir: Path, out: Path, fmt: str = "ros2") -> dict[str, Any]:
     """Write the bag; returns {"counts": topic -> n, "first_ns": ..., "last_ns": ...}."""
     from graphnav import config as config_mod
-    from graphnav.runlog import read_meta
+    from graphnav.logs.runlog import read_meta
 
     run_dir, out = Path(run_dir), Path(out)
     if fmt not in ("ros1", "ros2"):

@@ -18,7 +18,7 @@ def is_bag(source: Path) -> bool:
 def import_log(source: str | Path, out: str | Path, map_path: str | Path | None = None) -> dict:
     """Import ``source`` into the run log ``out``; returns the import record (meta.json's
     ``extra.import``). Nothing is left at ``out`` when it fails."""
-    from graphnav.runlog_images import ImageWriter
+    from graphnav.logs.images import ImageWriter
 
     source, out = Path(source), Path(out)
     tmap = load_map(map_path)

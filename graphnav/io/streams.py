@@ -9,7 +9,7 @@ stream, in the order the source holds them. :func:`write_imported_runlog` then
    as one line each and every sample is kept;
 2. converts stamps to run-log seconds, ``t_s = (t_ns - origin_ns) / 1e9`` with
    ``origin_ns`` the earliest stamp of any stream (or the map's ``time_origin``);
-3. builds the config (``experiments/configs/default.toml`` with the rates measured
+3. builds the config (``graphnav/configs/default.toml`` with the rates measured
    from the log, the camera intrinsics and the wheel geometry of the source, and the
    map's ``[config]`` overrides);
 4. writes the run log into a temporary folder beside ``out`` and renames it, so a
@@ -39,8 +39,9 @@ from typing import Any
 import numpy as np
 
 from graphnav import config as config_mod
-from graphnav.errors import UserError
-from graphnav.measurements import (
+from graphnav.config.packaged import CONFIG_DIR
+from graphnav.core.errors import UserError
+from graphnav.core.measurements import (
     CameraFrame,
     ControlCommand,
     EncoderSample,
@@ -50,7 +51,7 @@ from graphnav.measurements import (
 )
 
 GAP_FACTOR = 5.0  # an interval over 5x the stream's median interval is reported as a gap
-DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "experiments" / "configs" / "default.toml"
+DEFAULT_CONFIG = CONFIG_DIR / "default.toml"
 
 
 @dataclass
@@ -354,7 +355,7 @@ def write_runlog(
     tmp: Path, samples: list[Any], cfg, record: dict, images_meta: dict | None
 ) -> None:
     """The run log of the imported samples into ``tmp``."""
-    from graphnav.runlog import RunLogWriter
+    from graphnav.logs.runlog import RunLogWriter
 
     writer = RunLogWriter(cfg, seed=0)
     writer.extend(samples)

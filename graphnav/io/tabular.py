@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from graphnav.errors import UserError
+from graphnav.core.errors import UserError
 from graphnav.io.streams import RawLog, Stream
 
 LAYOUTS: dict[tuple[str, ...], str] = {
@@ -98,7 +98,7 @@ def _ns(t_s: np.ndarray) -> list[int]:
 
 def read_tabular(source: Path, tmap) -> RawLog:
     """A RawLog from a folder (or one file) of CSV and TUM files."""
-    from graphnav.runlog import RunLogError, read_tum
+    from graphnav.logs.runlog import RunLogError, read_tum
 
     source = Path(source)
     if not source.exists():

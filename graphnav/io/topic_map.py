@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from graphnav.errors import UserError
+from graphnav.core.errors import UserError
 
 ROLES = ("camera", "camera_info", "gyro", "encoder", "groundtruth", "command")
 

@@ -31,7 +31,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from graphnav.config import Config
-from graphnav.measurements import (
+from graphnav.config.faults import FaultSpec
+from graphnav.core.measurements import (
     CameraFrame,
     EncoderSample,
     GroundTruthSample,
@@ -39,7 +40,6 @@ from graphnav.measurements import (
     VisionSample,
     wrap_angle,
 )
-from graphnav.sim.fault_params import FaultSpec
 from graphnav.sim.sensors import twist_from_ticks
 from graphnav.sim.streams import stream_rng
 

@@ -34,9 +34,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from graphnav.measurements import VisionSample, wrap_angle
-from graphnav.se2 import Pose2, between, compose, inverse
-from graphnav.sim.params import Patch
+from graphnav.config.sim import Patch
+from graphnav.core.measurements import VisionSample, wrap_angle
+from graphnav.core.se2 import Pose2, between, compose, inverse
 from vision.params import VisionParams
 
 NAN = float("nan")

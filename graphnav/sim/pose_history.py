@@ -1,7 +1,7 @@
 """Recent true poses of the simulated robot, for rendering past instants.
 
 A rolling-shutter row or a sub-interval of the exposure is imaged BEFORE the frame's
-tick time (the tick is the end of the readout of the last row, graphnav.sim.camera),
+tick time (the tick is the end of the readout of the last row, graphnav.sim.render.camera),
 so the renderer needs the pose at past times. :class:`graphnav.sim.world.World` appends
 the pose after every integration piece (<= 1 / robot.integration_rate_hz = 2.5 ms) and
 :meth:`PoseHistory.pose_at` interpolates linearly between them: the pieces are exact

@@ -6,12 +6,12 @@ from t = 0; when it ends before ``run.duration_s`` the robot either stops
 segment's command (``"hold"``). The world is advanced in steps of one camera period
 (and at segment boundaries), so commands are logged once per segment change.
 
-Outputs in DIR: the run log (:mod:`graphnav.runlog`: meta.json, groundtruth.npz,
+Outputs in DIR: the run log (:mod:`graphnav.logs.runlog`: meta.json, groundtruth.npz,
 encoder.npz, gyro.npz, camera.npz or vision.npz, command.npz),
 DIR/groundtruth.tum, DIR/camera_tilt.npz (diagnostics, not a runlog stream: the true
 camera tilt of every camera tick, columns t_s, index (int64), roll_rad, pitch_rad;
-see graphnav.sim.tilt), and with ``save_images_every = N > 0`` every N-th camera frame
-in DIR/camera_images.zip (run-log schema version 2, :mod:`graphnav.runlog_images`;
+see graphnav.sim.render.tilt), and with ``save_images_every = N > 0`` every N-th camera frame
+in DIR/camera_images.zip (run-log schema version 2, :mod:`graphnav.logs.images`;
 frames are only rendered then).
 """
 
@@ -24,10 +24,10 @@ from pathlib import Path
 import numpy as np
 
 from graphnav.config import Config
-from graphnav.measurements import CameraFrame, ControlCommand
-from graphnav.runlog import RunLogWriter, write_npz
+from graphnav.config.sim import ScriptSegment
+from graphnav.core.measurements import CameraFrame, ControlCommand
+from graphnav.logs.runlog import RunLogWriter, write_npz
 from graphnav.sim.calibration import calibration_report
-from graphnav.sim.params import ScriptSegment
 from graphnav.sim.world import World
 
 
@@ -88,7 +88,7 @@ def simulate(
     writer.add(world.truth())
     images = None
     if render:
-        from graphnav.runlog_images import ImageWriter
+        from graphnav.logs.images import ImageWriter
 
         images = ImageWriter(out, image_encoding, every=save_images_every)
     step = 1.0 / cfg.sensors.camera.rate_hz

@@ -31,8 +31,8 @@ import math
 
 import numpy as np
 
-from graphnav.measurements import EncoderSample, GyroSample
-from graphnav.sim.params import EncoderParams, GyroParams
+from graphnav.config.sim import EncoderParams, GyroParams
+from graphnav.core.measurements import EncoderSample, GyroSample
 from graphnav.sim.unicycle import body_twist
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 
-from graphnav.measurements import wrap_angle
+from graphnav.core.measurements import wrap_angle
 
 
 def integrate_arc(

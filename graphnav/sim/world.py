@@ -28,7 +28,7 @@ copy once (:attr:`World.calibration`, seeded from the run seed): the encoders co
 ticks to v and omega with its radii and track, as a firmware does with its configured
 values; the pipeline hands the same copy to the front-end and the estimator.
 
-Camera tilt (graphnav.sim.tilt): every camera tick k (also dropped ones, and in
+Camera tilt (graphnav.sim.render.tilt): every camera tick k (also dropped ones, and in
 ideal mode or with ``render=False``) draws the chassis roll / pitch of that tick
 from the stream "camera.tilt"; frames are rendered from the true planar pose AND
 this tilt (plus the fixed mounting misalignment). The tilt is a nuisance: it is
@@ -44,7 +44,7 @@ stamped before ``until_t_s`` of the previous call. The measurement is that of th
 true tick time; the tilt log and the ground truth keep true times.
 
 Rolling shutter and exposure ([sensors.camera] readout_time_s, exposure_time_s > 0):
-a frame at tick time t_k shows rows read and exposed BEFORE t_k (graphnav.sim.camera),
+a frame at tick time t_k shows rows read and exposed BEFORE t_k (graphnav.sim.render.camera),
 so the world keeps a short history of true poses (graphnav.sim.pose_history, the last
 readout + exposure + 0.1 s) and passes it to the renderer; with both 0 no history is
 kept and the renderer sees only the pose at t_k.
@@ -59,7 +59,7 @@ from functools import cached_property
 import numpy as np
 
 from graphnav.config import Config
-from graphnav.measurements import (
+from graphnav.core.measurements import (
     CameraFrame,
     ControlCommand,
     EncoderSample,
@@ -68,13 +68,13 @@ from graphnav.measurements import (
     VisionSample,
 )
 from graphnav.sim.calibration import calibrated_copy
-from graphnav.sim.camera import CeilingCamera
 from graphnav.sim.ideal_vision import IdealVision
 from graphnav.sim.pose_history import PoseHistory
+from graphnav.sim.render.camera import CeilingCamera
+from graphnav.sim.render.tilt import TiltProcess
 from graphnav.sim.sensors import EncoderModel, GyroModel
 from graphnav.sim.stamps import StampModel
 from graphnav.sim.streams import StreamClock, stream_rng
-from graphnav.sim.tilt import TiltProcess
 from graphnav.sim.unicycle import apply_limits, integrate_arc, wheel_speeds
 
 WorldSample = GroundTruthSample | EncoderSample | GyroSample | CameraFrame | VisionSample

@@ -12,7 +12,8 @@ from control.maps import MapError, point_segment_distance, signed_polygon_distan
 from control.params import ControllerParams, PathParams
 from control.pure_pursuit import PurePursuitController, pure_pursuit_omega
 from graphnav import config
-from graphnav.sim.params import RobotParams
+from graphnav.config.packaged import CONFIG_DIR
+from graphnav.config.sim import RobotParams
 
 REPO = FsPath(__file__).resolve().parents[2]
 ROBOT = RobotParams()
@@ -47,9 +48,7 @@ def test_make_path_kinds(tmp_path):
     assert 17.0 < path.total_length_m < 19.0  # the paper's ~18 m
     wp, _ = make_path(PathParams(kind="waypoints", waypoints=((0, 0), (1, 0), (2, 1))))
     assert not wp.closed
-    mp, ctx = make_path(
-        PathParams(kind="map", map_file="maps/deployment_rooms.toml"), REPO / "experiments"
-    )
+    mp, ctx = make_path(PathParams(kind="map", map_file="maps/deployment_rooms.toml"), CONFIG_DIR)
     assert ctx.map is not None and not mp.closed
     with pytest.raises(config.ConfigError, match=r"path\.map_file: required"):
         config.from_dict({"path": {"kind": "map"}})
@@ -85,9 +84,7 @@ def map_clearance_of(traj_xy, m):
 
 @pytest.mark.parametrize("kind", ["frenet", "pure_pursuit"])
 def test_both_controllers_drive_the_deployment_path_and_stop_at_the_start(kind):
-    path, ctx = make_path(
-        PathParams(kind="map", map_file="maps/deployment_rooms.toml"), REPO / "experiments"
-    )
+    path, ctx = make_path(PathParams(kind="map", map_file="maps/deployment_rooms.toml"), CONFIG_DIR)
     c = make_controller(path, ControllerParams(kind=kind), ROBOT.omega_max_radps)
     traj, t = drive(c)
     assert c.done

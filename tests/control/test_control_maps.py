@@ -1,7 +1,6 @@
 """Map files: loader errors name file and key; the deployment map (Fig. 12) clears everything."""
 
 import math
-from pathlib import Path as FsPath
 
 import numpy as np
 import pytest
@@ -14,9 +13,10 @@ from control.maps import (
     point_segment_distance,
     signed_polygon_distance,
 )
-from graphnav.sim.params import RobotParams
+from graphnav.config.packaged import CONFIG_DIR
+from graphnav.config.sim import RobotParams
 
-MAPS = FsPath(__file__).resolve().parents[2] / "experiments" / "maps"
+MAPS = CONFIG_DIR / "maps"
 DEPLOY = MAPS / "deployment_rooms.toml"
 RADIUS = RobotParams().radius_m  # 0.26 m
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from graphnav.config import Config
-from graphnav.measurements import (
+from graphnav.core.measurements import (
     ControlCommand,
     EncoderSample,
     GroundTruthSample,

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from graphnav.config import Config
-from graphnav.measurements import EncoderSample, GyroSample, VisionSample
+from graphnav.core.measurements import EncoderSample, GyroSample, VisionSample
 
 RATE_HZ = 600  # integration; multiple of 30, 50, 100
 

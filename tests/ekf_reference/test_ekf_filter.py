@@ -25,7 +25,7 @@ from ekf_reference.model import (
     vision_pose_rows,
     vision_velocity_rows,
 )
-from graphnav.measurements import (
+from graphnav.core.measurements import (
     EncoderSample,
     Estimator,
     EstimatorMode,

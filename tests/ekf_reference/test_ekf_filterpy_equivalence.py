@@ -18,18 +18,16 @@ from __future__ import annotations
 
 import bisect
 import math
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
 from filterpy.kalman import ExtendedKalmanFilter
 
 from graphnav import config
-from graphnav.backend_ekf import build_ekf
-from graphnav.closed_loop import run_closed_loop
-from graphnav.measurements import EncoderSample, GyroSample, VisionSample
-from graphnav.runlog import samples_from_runlog
+from graphnav.core.measurements import EncoderSample, GyroSample, VisionSample
+from graphnav.estimators.ekf import build_ekf
+from graphnav.logs.runlog import samples_from_runlog
+from graphnav.runtime.closed_loop import run_closed_loop
 from graphnav.sim.calibration import calibrated_copy
 
 TOL = 1e-12
@@ -44,23 +42,13 @@ BLACKOUT_S = (2.0, 2.5)
 # State (15a) and (19): theta, gyro bias, omega, x, y, v, d*.
 TH, B, W, X, Y, V, D = range(7)
 D_MIN_M = 0.05  # the reference's lower clamp of the depth estimate
-REPO = next(p for p in Path(__file__).resolve().parents if (p / "pyproject.toml").is_file())
-
-
-def config_path(name: str) -> Path:
-    """The repository's config file ``name`` (in a folder named configs, wherever it is)."""
-    for top, dirs, files in os.walk(REPO):
-        dirs[:] = sorted(d for d in dirs if not d.startswith((".", "_")) and d != "tests")
-        if Path(top).name == "configs" and name in files:
-            return Path(top) / name
-    raise FileNotFoundError(f"{name}: no configs folder under {REPO} holds it")
 
 
 @pytest.fixture(scope="module")
 def replayed_log(tmp_path_factory) -> list:
     """Encoder, gyro and vision samples of a short closed-loop run, read back from its
     run log in time order (the order ``graphnav replay`` feeds them)."""
-    cfg = config.load(config_path("default.toml"))
+    cfg = config.load("default")
     cfg = config.override_many(
         cfg, [("run.closed_loop_max_s", RUN_S), ("world.camera_blackouts_s", [list(BLACKOUT_S)])]
     )
@@ -280,7 +268,7 @@ CASES = {
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_ekf_matches_filterpy_on_replayed_log(replayed_log, case) -> None:
-    cfg = config.override_many(config.load(config_path("default.toml")), CASES[case])
+    cfg = config.override_many(config.load("default"), CASES[case])
     ekf_cfg = cfg.estimator.ekf
     assert ekf_cfg.history_length_s == 0.0 and not ekf_cfg.correct_time_offsets
     assert all(

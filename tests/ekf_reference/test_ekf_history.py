@@ -15,8 +15,8 @@ from scipy.stats import chi2
 
 import graphnav.config as gconfig
 from ekf_reference.ekf import Ekf, EkfNoise, EkfOptions
-from graphnav.backend_ekf import build_ekf, ekf_noise_from_config
-from graphnav.measurements import EncoderSample, GyroSample, SampleError, VisionSample
+from graphnav.core.measurements import EncoderSample, GyroSample, SampleError, VisionSample
+from graphnav.estimators.ekf import build_ekf, ekf_noise_from_config
 
 CFG = gconfig.from_dict({"vision": {"mode": "ideal"}})
 NOISE = ekf_noise_from_config(CFG)
@@ -392,7 +392,7 @@ def test_known_stamp_offsets_place_samples_at_capture_time() -> None:
 def test_vision_time_before_frame_end_adds_to_the_camera_offset():
     """[estimator] vision_time_before_frame_end_s moves the EKF's corrected vision stamps
     back by that much more than the camera's calibrated offset."""
-    from graphnav.backend_ekf import ekf_options_from_config
+    from graphnav.estimators.ekf import ekf_options_from_config
     from graphnav.sim.calibration import calibrated_copy
 
     cfg = gconfig.apply_overrides(

@@ -13,8 +13,8 @@ from ekf_scenario import HAVE_SIM, position_errors, rms, scenario
 import graphnav.config as gconfig
 from ekf_reference.ekf import Ekf
 from ekf_reference.model import B
-from graphnav.backend_ekf import build_ekf
-from graphnav.measurements import EstimatorMode, VisionSample
+from graphnav.core.measurements import EstimatorMode, VisionSample
+from graphnav.estimators.ekf import build_ekf
 
 MOVING = {"duration_s": 10.0, "script": [{"duration_s": 10.0, "v_mps": 0.15, "omega_radps": 0.05}]}
 

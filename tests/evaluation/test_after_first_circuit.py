@@ -1,4 +1,4 @@
-"""graphnav.metrics.after_first_circuit: "after lap 1" counts from where the run starts."""
+"""graphnav.runtime.metrics.after_first_circuit: "after lap 1" counts from where the run starts."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from graphnav.metrics import after_first_circuit
+from graphnav.runtime.metrics import after_first_circuit
 
 
 @given(

@@ -10,12 +10,13 @@ import pytest
 
 from graphnav import config
 from graphnav.cli import main
+from graphnav.config.packaged import CONFIG_DIR
 from graphnav.evaluation.budget import summarise
 from graphnav.evaluation.budget_registry import Source, build_variants, load_registry
 from graphnav.evaluation.executor import RunOutcome
 
 REPO = Path(__file__).resolve().parents[2]
-DEFAULT = REPO / "experiments" / "configs" / "default.toml"
+DEFAULT = CONFIG_DIR / "default.toml"
 
 TINY = """
 [camera_stamp_jitter]
@@ -123,7 +124,7 @@ def test_tiny_budget_writes_the_three_files(tmp_path: Path) -> None:
 
 
 def test_kinds_limit_the_per_source_variants(tmp_path: Path) -> None:
-    from graphnav.errors import UserError
+    from graphnav.core.errors import UserError
 
     reg = tmp_path / "sources.toml"
     reg.write_text(TINY)

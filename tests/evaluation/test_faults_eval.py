@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from graphnav import cli
+from graphnav.cli import commands as cli
 from graphnav.evaluation.faults import recovery_time_s, render_table
 from tests.conftest import CONFIGS
 

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from graphnav.errors import UserError
+from graphnav.core.errors import UserError
 from graphnav.evaluation.figures import (
     average_path,
     circular_mean,

@@ -7,8 +7,8 @@ import re
 import pytest
 
 from graphnav import config as config_mod
+from graphnav.core.provenance import REPO_ROOT, code_version, describe
 from graphnav.evaluation import report
-from graphnav.provenance import REPO_ROOT, code_version, describe
 from tests.conftest import CONFIGS
 
 

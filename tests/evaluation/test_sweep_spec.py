@@ -9,7 +9,7 @@ import sys
 import pytest
 
 from graphnav import config
-from graphnav.errors import UserError
+from graphnav.core.errors import UserError
 from graphnav.evaluation.report import paired_stats
 from graphnav.evaluation.sweep_results import (
     append_journal,

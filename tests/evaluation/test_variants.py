@@ -10,7 +10,7 @@ import sys
 import pytest
 
 from graphnav import config as config_mod
-from graphnav.errors import UserError
+from graphnav.core.errors import UserError
 from graphnav.evaluation.variants import load_variants
 from tests.conftest import CONFIGS
 

@@ -6,10 +6,10 @@ import time
 
 from experiments.job_floor import variants
 from experiments.profile_loop import StageTimer
-from graphnav.evaluation.budget_registry import load_registry
+from graphnav.evaluation.budget_registry import DEFAULT_REGISTRY, load_registry
 from tests.conftest import CONFIGS
 
-REGISTRY = CONFIGS.parent / "budget_sources.toml"
+REGISTRY = DEFAULT_REGISTRY
 CONFIG = CONFIGS / "paper_known_depth.toml"
 
 

@@ -7,10 +7,11 @@ from pathlib import Path
 
 import numpy as np
 
+from graphnav.config.packaged import CONFIG_DIR
 from graphnav.io.export import _Msgs
 
 REPO = Path(__file__).resolve().parents[2]
-DEFAULT = REPO / "experiments" / "configs" / "default.toml"
+DEFAULT = CONFIG_DIR / "default.toml"
 REAL_BAG = REPO / "tests" / "data" / "bags" / "robot_localization_test2.bag"
 
 

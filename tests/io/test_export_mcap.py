@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from graphnav.runlog import read_npz
+from graphnav.logs.runlog import read_npz
 
 EXPECTED_TYPES = {
     "/camera/image_raw": "sensor_msgs/msg/Image",
@@ -106,7 +106,7 @@ def test_ros1_bag_read_back(short_run, exported) -> None:
 
 
 def test_export_refuses_to_overwrite_and_wrong_suffix(short_run, tmp_path) -> None:
-    from graphnav.errors import UserError
+    from graphnav.core.errors import UserError
     from graphnav.io.export import export_run
 
     (tmp_path / "x.mcap").write_text("")

@@ -13,8 +13,8 @@ from bag_helpers import REAL_BAG, circle_drive, imu, write_bag
 from graphnav.cli import main
 from graphnav.io.export import _Msgs
 from graphnav.io.importer import import_log
+from graphnav.logs.runlog import read_meta, read_npz
 from graphnav.pipeline import replay
-from graphnav.runlog import read_meta, read_npz
 
 
 def _one_line_error(capsys) -> str:

@@ -14,8 +14,8 @@ import pytest
 
 from graphnav import config as config_mod
 from graphnav.io.importer import import_log
+from graphnav.logs.runlog import read_meta
 from graphnav.pipeline import replay
-from graphnav.runlog import read_meta
 
 ABS_KEYS = ("rms_x_m", "rms_y_m", "rms_l2_m", "rms_theta_deg", "smoothed_rms_l2_m",
             "depth_final_m", "duration_s", "distance_m")  # fmt: skip
@@ -101,7 +101,7 @@ def test_every_stream_combination_gives_results(
 
 
 def test_no_encoder_is_one_line_naming_it(runlog_only, tmp_path) -> None:
-    from graphnav.errors import UserError
+    from graphnav.core.errors import UserError
 
     log = _copy_without(runlog_only, tmp_path / "log", ("encoder.npz",))
     with pytest.raises(UserError, match="no encoder stream"):

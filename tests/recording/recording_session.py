@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from graphnav.measurements import EstimatorMode, GroundTruthSample, StateEstimate
-from graphnav.recording import NullRecorder, Recorder
+from graphnav.core.measurements import EstimatorMode, GroundTruthSample, StateEstimate
+from graphnav.recording.recorder import NullRecorder, Recorder
 
 BACKENDS = ("ekf", "smoother")
 RADIUS_M = 2.0

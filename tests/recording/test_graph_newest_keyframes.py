@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from graphnav.recording_layout import graph_drawing, newest_keyframes
+from graphnav.recording.layout import graph_drawing, newest_keyframes
 
 
 def _window(n: int):

@@ -15,8 +15,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from recording_session import BACKENDS, D_STAR_M, estimate_at, graph_window, run_session, truth_at
 
-from graphnav.measurements import EstimatorMode
-from graphnav.recording import (
+from graphnav.core.measurements import EstimatorMode
+from graphnav.recording.recorder import (
     FACTOR_TYPES,
     NullRecorder,
     Recorder,

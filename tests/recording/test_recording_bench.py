@@ -13,7 +13,7 @@ import time
 import pytest
 from recording_session import run_session
 
-from graphnav.recording import NullRecorder, Recorder, RecordingOptions, verify_rrd
+from graphnav.recording.recorder import NullRecorder, Recorder, RecordingOptions, verify_rrd
 
 DURATION_S = 30.0
 

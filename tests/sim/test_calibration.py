@@ -11,6 +11,7 @@ import pytest
 
 from graphnav import config
 from graphnav.config import ConfigError
+from graphnav.config.packaged import CONFIG_DIR
 from graphnav.sim.calibration import (
     SCALAR_NAMES,
     calibrated_copy,
@@ -19,7 +20,7 @@ from graphnav.sim.calibration import (
 )
 
 REPO = Path(__file__).resolve().parents[2]
-CONFIGS = REPO / "experiments" / "configs"
+CONFIGS = CONFIG_DIR
 
 # Every std of [calibration], with the odometry and the gyro scale based on the truth.
 ALL_ON = [

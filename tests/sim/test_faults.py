@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 
 from graphnav import config as config_mod
-from graphnav.measurements import (
+from graphnav.config.faults import FaultSpec
+from graphnav.core.measurements import (
     CameraFrame,
     EncoderSample,
     GroundTruthSample,
     GyroSample,
     VisionSample,
 )
-from graphnav.sim.fault_params import FaultSpec
 from graphnav.sim.faults import FaultInjector, estimator_config
 from graphnav.sim.sensors import twist_from_ticks
 from graphnav.sim.world import World

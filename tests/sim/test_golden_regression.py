@@ -16,13 +16,14 @@ from pathlib import Path
 import numpy as np
 
 from graphnav import config
-from graphnav.measurements import CameraFrame, ControlCommand
-from graphnav.sim.camera import CeilingCamera
+from graphnav.config.packaged import CONFIG_DIR
+from graphnav.core.measurements import CameraFrame, ControlCommand
+from graphnav.sim.render.camera import CeilingCamera
 from graphnav.sim.world import World
 
 REPO = Path(__file__).resolve().parents[2]
 GOLDEN = REPO / "tests" / "data" / "golden_sim.json"
-IDEAL = REPO / "experiments" / "configs" / "lab_ideal.toml"
+IDEAL = CONFIG_DIR / "lab_ideal.toml"
 POSES = (
     (0.0, 0.0, 0.0, 0.0, 0.0),
     (0.37, -0.21, 0.8, 0.003, -0.002),
@@ -31,7 +32,7 @@ POSES = (
 
 
 def _ideal_config() -> config.Config:
-    path = IDEAL if IDEAL.exists() else REPO / "experiments" / "configs" / "default.toml"
+    path = IDEAL if IDEAL.exists() else CONFIG_DIR / "default.toml"
     # The digests were taken with 2x supersampling, before the "prefilter" default.
     return config.override(config.load(path), "sensors.camera.antialias", "supersample")
 

@@ -7,8 +7,8 @@ import math
 import numpy as np
 from sim_helpers import NOISE_FREE, make_cfg
 
-from graphnav.measurements import ControlCommand, GroundTruthSample, VisionSample
-from graphnav.se2 import between, compose, inverse
+from graphnav.core.measurements import ControlCommand, GroundTruthSample, VisionSample
+from graphnav.core.se2 import between, compose, inverse
 from graphnav.sim.world import World
 
 # Ground truth at 300 Hz so that every 30 Hz camera time has a truth sample.

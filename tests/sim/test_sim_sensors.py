@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from sim_helpers import NOISE_FREE, make_cfg
 
-from graphnav.measurements import ControlCommand, EncoderSample, GroundTruthSample, GyroSample
+from graphnav.core.measurements import ControlCommand, EncoderSample, GroundTruthSample, GyroSample
 from graphnav.sim.sensors import ticks_from_travel, twist_from_ticks
 from graphnav.sim.unicycle import wheel_speeds
 from graphnav.sim.world import World

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from graphnav import config
-from graphnav.backends import GyroScaleCorrected, build_estimator
-from graphnav.measurements import ControlCommand, EncoderSample, GyroSample
+from graphnav.config.sim import EncoderParams, GyroParams
+from graphnav.core.measurements import ControlCommand, EncoderSample, GyroSample
+from graphnav.estimators.registry import GyroScaleCorrected, build_estimator
 from graphnav.sim.calibration import calibrated_copy
-from graphnav.sim.params import EncoderParams, GyroParams
 from graphnav.sim.sensors import EncoderModel, GyroModel
 from graphnav.sim.streams import stream_rng
 from graphnav.sim.unicycle import wheel_speeds
@@ -133,7 +133,7 @@ def test_gyro_quantisation() -> None:
 
 
 def test_estimators_are_built_from_the_calibrated_copy() -> None:
-    from graphnav.backend_ekf import ekf_options_from_config
+    from graphnav.estimators.ekf import ekf_options_from_config
 
     cfg = config.apply_overrides(
         config.from_dict({}),

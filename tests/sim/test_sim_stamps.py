@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from sim_helpers import make_cfg
 
-from graphnav.measurements import CameraFrame, ControlCommand, EncoderSample, GyroSample
-from graphnav.runlog import read_npz
+from graphnav.core.measurements import CameraFrame, ControlCommand, EncoderSample, GyroSample
+from graphnav.logs.runlog import read_npz
 from graphnav.sim.runner import simulate
 from graphnav.sim.stamps import stamp_delay_s
 from graphnav.sim.world import World

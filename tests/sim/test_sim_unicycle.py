@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from sim_helpers import NOISE_FREE, make_cfg
 
-from graphnav.measurements import ControlCommand
+from graphnav.core.measurements import ControlCommand
 from graphnav.sim.unicycle import apply_limits, body_twist, integrate_arc, wheel_speeds
 from graphnav.sim.world import World
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from sim_helpers import make_cfg
 
-from graphnav.measurements import CameraFrame, ControlCommand
+from graphnav.core.measurements import CameraFrame, ControlCommand
 from graphnav.sim.world import World
 
 frontend = pytest.importorskip("vision.frontend")

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from sim_helpers import make_cfg
 
-from graphnav import runlog
-from graphnav.measurements import CameraFrame, ControlCommand, GroundTruthSample, VisionSample
+from graphnav.core.measurements import CameraFrame, ControlCommand, GroundTruthSample, VisionSample
+from graphnav.logs import runlog
 from graphnav.sim.runner import command_at, simulate
 from graphnav.sim.world import World
 
@@ -135,7 +135,7 @@ def test_tum_round_trip(tmp_path) -> None:
 def test_simulate_writes_tum_and_images(tmp_path) -> None:
     cfg = make_cfg(SHORT, {"run": {"duration_s": 1.0}, "world": {"texture_size_m": 8.0}})
     out = simulate(cfg, tmp_path, save_images_every=10, progress=False)
-    from graphnav.runlog_images import open_images
+    from graphnav.logs.images import open_images
 
     with open_images(out) as images:
         assert images.indices == [10, 20, 30]

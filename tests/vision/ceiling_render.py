@@ -1,6 +1,6 @@
 """A small ceiling renderer and scripted drive for the vision tests.
 
-Stand-in for ``graphnav.sim.camera.CeilingCamera`` (written in parallel): a random-
+Stand-in for ``graphnav.sim.render.camera.CeilingCamera`` (written in parallel): a random-
 rectangle texture on the plane Z_w = d* warped into the camera with
 G ~ K (R + t n^T / d) K_tex^-1 (VISION-NOTES "Rendering the ceiling"), rendered at 2x
 and shrunk with INTER_AREA, 0.6 px blur, 1.5 grey levels of noise, uint8 (480, 640).
@@ -104,7 +104,7 @@ class CeilingRenderer:
         return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
 
-# Sim default script (graphnav/sim/params.py): (duration_s, v_mps, omega_radps).
+# Sim default script (graphnav/config/sim.py): (duration_s, v_mps, omega_radps).
 DEFAULT_SCRIPT = ((2.0, 0.0, 0.0), (14.0, 0.15, 0.0), (14.0, 0.15, 0.12),
                   (14.0, 0.15, -0.12), (16.0, 0.15, 0.05))  # fmt: skip
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from ceiling_render import CeilingRenderer, default_K
 
-from graphnav.measurements import CameraFrame, VisionSample
+from graphnav.core.measurements import CameraFrame, VisionSample
 from vision.frontend import Frontend
 from vision.params import VisionParams
 

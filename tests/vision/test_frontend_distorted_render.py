@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from ceiling_render import CeilingRenderer
 
-from graphnav.measurements import CameraFrame
+from graphnav.core.measurements import CameraFrame
 from vision.frontend import Frontend
 from vision.params import VisionParams
 

@@ -13,7 +13,7 @@ from ceiling_render import CeilingRenderer
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from graphnav.measurements import CameraFrame
+from graphnav.core.measurements import CameraFrame
 from vision.chain import relative_robot_pose, robot_camera_rotation
 from vision.frontend import Frontend
 from vision.homography import decompose_known_normal

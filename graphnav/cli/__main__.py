@@ -1,0 +1,5 @@
+import sys
+
+from graphnav.cli.commands import main
+
+sys.exit(main())

@@ -1,0 +1,107 @@
+"""The configuration's schema: the :class:`Config` aggregate of every section.
+
+Each section is a frozen dataclass owned by its subsystem's config module (or by a leaf
+package: vision, control, ekf_reference); fields carry their defaults, units (in the
+name) and, in ``field(metadata=...)``, bounds and a ``doc`` string.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from control.params import ControllerParams, PathParams
+from ekf_reference.params import EkfParams
+from graphnav.config.faults import FaultSpec
+from graphnav.config.runtime import GateParams, LostParams
+from graphnav.config.sim import (
+    CalibrationParams,
+    CameraParams,
+    EncoderParams,
+    GroundTruthParams,
+    GyroParams,
+    RobotParams,
+    RunParams,
+    WorldParams,
+)
+from graphnav.config.smoother import SmootherParams
+from vision.params import VisionParams
+
+
+@dataclass(frozen=True)
+class SensorsParams:
+    encoder: EncoderParams = field(default_factory=EncoderParams)
+    gyro: GyroParams = field(default_factory=GyroParams)
+    camera: CameraParams = field(default_factory=CameraParams)
+    groundtruth: GroundTruthParams = field(default_factory=GroundTruthParams)
+
+
+BackendName = Literal["ekf", "smoother", "oracle", "deadreckoning"]
+
+
+@dataclass(frozen=True)
+class DepthParams:
+    """Ceiling depth d* as the estimators see it.
+
+    ``estimate = false``: d* known, taken from ``world.d_star_m`` (a tight prior in
+    the smoother, a constant in the EKF). ``estimate = true``: start from
+    ``initial_m`` and estimate (EKF 7th state (19)-(20); smoother depth variable).
+    """
+
+    estimate: bool = False
+    initial_m: float = field(default=2.22, metadata={"gt": 0.0, "doc": "initial d* guess [m]"})
+    initial_std_m: float = field(default=1.0, metadata={"gt": 0.0, "doc": "prior std of d* [m]"})
+
+
+@dataclass(frozen=True)
+class EstimatorParams:
+    backend: BackendName = "ekf"
+    depth: DepthParams = field(default_factory=DepthParams)
+    ekf: EkfParams = field(default_factory=EkfParams)
+    smoother: SmootherParams = field(default_factory=SmootherParams)
+    lost: LostParams = field(default_factory=LostParams)  # safe stop (graphnav/runtime/safety.py)
+    gate: GateParams = field(
+        default_factory=GateParams
+    )  # vision gate (graphnav/runtime/vision_gate.py)
+    # Out-of-order samples (issue 13 item 4): a back-end accepts a sample older than the
+    # newest one it has seen by at most this much [s] (inserted at its own time, or, by
+    # the paper-faithful EKF, applied as current); an older one is rejected with a
+    # SampleError naming the reason, and counted. 0.5 s covers the realistic lab's
+    # camera delay (30 ms stamp offset + 20 ms processing) ten times over and is
+    # robot_localization's order of history_length (its examples use 0.5-1 s).
+    out_of_order_horizon_s: float = field(default=0.5, metadata={"ge": 0.0})
+    # Loop closures for a filter (graphnav/estimators/rechain.py; not in the paper): at a revisit
+    # ([vision.revisit] enabled) the vision world pose is re-derived from the old
+    # anchor's and later poses of the chain are corrected by the same transform. For
+    # back-ends that read the chained pose (ekf); the smoother takes revisits as factors.
+    rechain_at_revisits: bool = False
+    # Where in the frame a vision sample's measurement lies, before the frame's capture
+    # time (its stamp minus the camera's calibrated time offset, which the simulator
+    # and a USB camera's driver refer to the END of the readout of the last row). A
+    # rolling-shutter image exposes row r over [t_r - exposure, t_r], t_r spread over
+    # the readout, so its homographies describe the pose at about
+    # t_end - readout / 2 - exposure / 2 (features fill the centred ROI). Set it from the
+    # camera's register settings (line time x rows, exposure), as Kalibr and OpenVINS
+    # model a rolling shutter's readout; 0 (default) = the frame-end time, the
+    # behaviour before. Used where the stamps are corrected: the smoother's
+    # [estimator.smoother.calibration] stamp_offsets or time_offset, the EKF's
+    # correct_time_offsets.
+    vision_time_before_frame_end_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 0.2})
+
+
+@dataclass(frozen=True)
+class Config:
+    run: RunParams = field(default_factory=RunParams)
+    world: WorldParams = field(default_factory=WorldParams)
+    robot: RobotParams = field(default_factory=RobotParams)
+    sensors: SensorsParams = field(default_factory=SensorsParams)
+    vision: VisionParams = field(default_factory=VisionParams)
+    path: PathParams = field(default_factory=PathParams)
+    controller: ControllerParams = field(default_factory=ControllerParams)
+    estimator: EstimatorParams = field(default_factory=EstimatorParams)
+    # What the front-end and the estimators are told (graphnav/sim/calibration.py).
+    calibration: CalibrationParams = field(default_factory=CalibrationParams)
+    # [[faults]]: injected faults (graphnav/sim/faults.py); default none.
+    faults: tuple[FaultSpec, ...] = ()
+    # Directory of the config file, for resolving relative paths (texture images, maps).
+    base_dir: str = "."

@@ -1,0 +1,394 @@
+"""Config sections of the simulated lab: [run], [world], [robot], [sensors.*].
+
+Defaults model the paper's hardware (NOTES.md, "Hardware figures"): a Pioneer 3-DX,
+a consumer MEMS yaw gyro (Wiimote MotionPlus class), a 640x480 mvBlueFOX-class
+camera looking up at a ceiling d* = 2.22 m above it (the paper's first depth
+experiment). Noise figures are the single source for the simulator AND the
+estimators (issue 4 item 7): estimators read these same sections.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+
+@dataclass(frozen=True)
+class ScriptSegment:
+    """One segment of the scripted drive of ``graphnav simulate``."""
+
+    duration_s: float = field(default=1.0, metadata={"gt": 0.0})
+    v_mps: float = 0.0
+    omega_radps: float = 0.0
+
+
+def _default_script() -> tuple[ScriptSegment, ...]:
+    # 60 s at 0.15 m/s (the paper's speed class): straight, gentle arcs, straight.
+    return (
+        ScriptSegment(2.0, 0.0, 0.0),
+        ScriptSegment(14.0, 0.15, 0.0),
+        ScriptSegment(14.0, 0.15, 0.12),
+        ScriptSegment(14.0, 0.15, -0.12),
+        ScriptSegment(16.0, 0.15, 0.05),
+    )
+
+
+@dataclass(frozen=True)
+class RunParams:
+    duration_s: float = field(default=60.0, metadata={"gt": 0.0, "doc": "simulated time [s]"})
+    seed: int = field(default=0, metadata={"ge": 0, "doc": "master seed of all noise"})
+    script: tuple[ScriptSegment, ...] = field(default_factory=_default_script)
+    # What ``graphnav simulate`` does once the script is exhausted before duration_s:
+    # "stop" commands (0, 0); "hold" keeps the last segment's command.
+    after_script: Literal["stop", "hold"] = "stop"
+    # Closed loop (`graphnav run`, `compare`): stop at the end of the path, or after
+    # this many simulated seconds if > 0. 0 = until the path is done (with a safety
+    # budget of 1.5x the nominal time + 30 s).
+    closed_loop_max_s: float = field(default=0.0, metadata={"ge": 0.0})
+
+
+@dataclass(frozen=True)
+class Patch:
+    """An axis-aligned texture-less rectangle of ceiling, world frame [m]."""
+
+    x_min_m: float = 0.0
+    y_min_m: float = 0.0
+    x_max_m: float = 1.0
+    y_max_m: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (self.x_max_m > self.x_min_m and self.y_max_m > self.y_min_m):
+            raise ValueError("x_max_m/y_max_m: must exceed x_min_m/y_min_m")
+
+
+@dataclass(frozen=True)
+class ReliefPatch:
+    """A ceiling patch on its own plane (graphnav.sim.render.relief), world frame [m].
+
+    ``dz_m``: height of the patch's plane above the ceiling plane Z_world = d*; > 0 a
+    recessed patch (light troffer, vent), < 0 one hanging below (fixture, tegular tile
+    face). ``kind``: "texture" (the ceiling texture itself, displaced to the patch's
+    plane), "light" (a bright panel that saturates the sensor), "vent" (a slotted
+    grille), "fixture" (a plain housing with a dark rim).
+    """
+
+    x_min_m: float = 0.0
+    y_min_m: float = 0.0
+    x_max_m: float = 0.6
+    y_max_m: float = 0.6
+    dz_m: float = field(default=0.0, metadata={"ge": -0.5, "le": 0.5})
+    kind: Literal["texture", "light", "vent", "fixture"] = "texture"
+
+    def __post_init__(self) -> None:
+        if not (self.x_max_m > self.x_min_m and self.y_max_m > self.y_min_m):
+            raise ValueError("x_max_m/y_max_m: must exceed x_min_m/y_min_m")
+
+
+@dataclass(frozen=True)
+class WorldParams:
+    d_star_m: float = field(
+        default=2.22, metadata={"gt": 0.0, "doc": "ceiling distance above the camera [m]"}
+    )
+    # "tiles": 600 mm acoustic tiles on a T-bar grid (graphnav.sim.render.tiles).
+    texture: Literal["procedural", "image", "tiles"] = "procedural"
+    texture_seed: int = field(default=7, metadata={"ge": 0})
+    texture_image: str = ""  # path (relative to the config file) for texture = "image"
+    texture_size_m: float = field(
+        default=24.0, metadata={"gt": 0.0, "doc": "side of the (tiled) texture square [m]"}
+    )
+    metres_per_texel: float = field(
+        default=0.004, metadata={"gt": 0.0, "doc": "texture resolution [m/texel]"}
+    )
+    textureless_patches: tuple[Patch, ...] = ()
+    # Camera covered (lens occluded) during these [t_start_s, t_end_s] windows: real
+    # vision sees black frames, ideal vision reports invalid samples ("camera blackout").
+    camera_blackouts_s: tuple[tuple[float, float], ...] = ()
+    # texture = "tiles": tile pitch [m] (graphnav.sim.render.tiles; metric lay-in module).
+    tile_size_m: float = field(default=0.6, metadata={"gt": 0.0})
+    # Relief (graphnav.sim.render.relief): patches on their own planes, rendered with their
+    # own maps and composited. Explicit list, plus relief_random_count patches placed
+    # from the stream ("camera.relief", world.texture_seed) in a square of side
+    # relief_area_m centred on the world origin. Defaults: none (one flat plane).
+    relief_patches: tuple[ReliefPatch, ...] = ()
+    relief_random_count: int = field(default=0, metadata={"ge": 0, "le": 10000})
+    relief_area_m: float = field(default=12.0, metadata={"gt": 0.0})
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    # Pioneer 3-DX: 195 mm wheels, 381 mm track (spec sheet figures).
+    wheel_radius_m: float = field(default=0.0975, metadata={"gt": 0.0})
+    axle_track_m: float = field(default=0.381, metadata={"gt": 0.0})
+    radius_m: float = field(default=0.26, metadata={"gt": 0.0, "doc": "footprint radius [m]"})
+    v_max_mps: float = field(default=0.75, metadata={"gt": 0.0})
+    omega_max_radps: float = field(default=1.5, metadata={"gt": 0.0})
+    # Actuation noise: white noise on the executed (v, omega), std per control tick.
+    actuation_v_std_mps: float = field(default=0.003, metadata={"ge": 0.0})
+    actuation_omega_std_radps: float = field(default=0.005, metadata={"ge": 0.0})
+    integration_rate_hz: float = field(default=400.0, metadata={"ge": 200.0})
+    # The actuation noise is held for 1 / actuation_noise_rate_hz (a fixed time grid,
+    # so it does not depend on when the controller calls the simulator).
+    actuation_noise_rate_hz: float = field(default=30.0, metadata={"gt": 0.0})
+
+
+@dataclass(frozen=True)
+class StreamTiming:
+    """Common timing options of a sensor stream."""
+
+    jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
+    dropout_prob: float = field(default=0.0, metadata={"ge": 0.0, "lt": 1.0})
+
+
+@dataclass(frozen=True)
+class EncoderParams:
+    rate_hz: float = field(default=50.0, metadata={"gt": 0.0})
+    # P3-DX: 500-tick encoders behind a 38.3:1 gearbox -> 19150 ticks per wheel rev.
+    ticks_per_rev: int = field(default=19150, metadata={"gt": 0})
+    # Per-wheel slip: multiplicative white noise on each wheel's travel.
+    slip_std: float = field(default=0.01, metadata={"ge": 0.0})
+    # Systematic calibration error: true wheel radius = nominal * (1 + error). Unequal
+    # wheel diameters of a few tenths of a percent are typical (Borenstein's UMBmark);
+    # they make odometry drift in heading, which vision must correct.
+    wheel_radius_error_left: float = field(default=0.0025, metadata={"gt": -0.5, "lt": 0.5})
+    wheel_radius_error_right: float = field(default=-0.0025, metadata={"gt": -0.5, "lt": 0.5})
+    # True axle track = robot.axle_track_m * (1 + axle_track_error) (UMBmark's E_b - 1:
+    # the effective track of a tyre with a finite contact patch is not the nominal one).
+    # It sets the wheel speeds of the true motion; 0 = the nominal track is exact.
+    axle_track_error: float = field(default=0.0, metadata={"gt": -0.5, "lt": 0.5})
+    # Slip bursts (floor joints, carpet edges, door sills): a burst starts with
+    # probability slip_burst_rate_per_m * (travel of the wheel pair centre in the tick)
+    # at each encoder tick, lasts slip_burst_duration_s and scales ONE wheel's measured
+    # travel by (1 + slip_burst_std * n), n ~ N(0, 1) drawn once per burst; the wheel is
+    # left/right with probability 1/2. Stream "encoder.slip_burst" (3 draws per tick),
+    # so it leaves every other stream unchanged. 0 = off.
+    slip_burst_rate_per_m: float = field(default=0.0, metadata={"ge": 0.0})
+    slip_burst_duration_s: float = field(default=0.2, metadata={"gt": 0.0})
+    slip_burst_std: float = field(default=0.0, metadata={"ge": 0.0, "lt": 0.5})
+    # (16): encoder std = delta * dt * (|omega_w| + |v_w|) + floor (errata 7), read by
+    # both back-ends; the paper gives no figures. v is measured, like the vision
+    # sigmas: `experiments/calibrate_noise.py` (default scripted drive, seed 0, 2998
+    # samples) fits delta_v = 0.102 and a floor of 6.8e-4 m/s (mean 8e-6), rounded up
+    # here. (A guess of delta_v = 2.0 made v 7-27x weaker than it is; the smoother's
+    # d* then settled 0.04 % low on the Table II protocol, the many v/d* factors
+    # setting the scale against too little metric information.)
+    # omega is NOT set to its fit (delta 0.40, floor 4.2e-3 rad/s): its error has a
+    # constant part, 2.0e-3 rad/s from the wheel-radius mismatch, which no white-noise
+    # std represents; at the fitted figures both back-ends trust the encoder's omega
+    # over 30 s and the gyro-bias estimate absorbs it (EKF, 4x quieter gyro: 21 % bias
+    # error at 30 s, tests/ekf_reference). It stays weak (4.0, 4e-3), so that the
+    # unbiased vision omega and the gyro set the heading rate.
+    delta_v: float = field(default=0.1, metadata={"ge": 0.0})
+    delta_omega: float = field(default=4.0, metadata={"ge": 0.0})
+    v_std_floor_mps: float = field(default=0.001, metadata={"gt": 0.0})
+    omega_std_floor_radps: float = field(default=0.004, metadata={"gt": 0.0})
+    jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
+    dropout_prob: float = field(default=0.0, metadata={"ge": 0.0, "lt": 1.0})
+    # Timestamp error (graphnav.sim.stamps): the host stamps a sample late by
+    # time_offset_s + N(0, stamp_jitter_std_s^2) after its true time (delay clipped at 0
+    # and to +-0.25 / rate_hz about the offset); only the stamp moves, not the
+    # measurement. 0 = stamped at the true time. Figures: lab_realistic.toml.
+    time_offset_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 1.0})
+    stamp_jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
+
+
+@dataclass(frozen=True)
+class GyroParams:
+    rate_hz: float = field(default=100.0, metadata={"gt": 0.0})
+    # Consumer MEMS (Wiimote MotionPlus class): ~0.2 deg/s/sqrt(Hz) rate noise.
+    noise_density_radps_sqrthz: float = field(default=0.0035, metadata={"ge": 0.0})
+    # Issue 4: initial bias 0.5 deg/s = 0.008727 rad/s.
+    bias_initial_radps: float = 0.008727
+    bias_rw_density_radps_sqrts: float = field(default=0.0002, metadata={"ge": 0.0})
+    # True scale-factor error: omega_g = (1 + scale_factor_error) omega + b + n. 0 = exact.
+    scale_factor_error: float = field(default=0.0, metadata={"gt": -0.5, "lt": 0.5})
+    # Output quantisation step (one LSB) [rad/s]: the reading is rounded to a multiple.
+    # 0 = continuous output.
+    quantisation_lsb_radps: float = field(default=0.0, metadata={"ge": 0.0})
+    jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
+    dropout_prob: float = field(default=0.0, metadata={"ge": 0.0, "lt": 1.0})
+    # Timestamp error (graphnav.sim.stamps): the host stamps a sample late by
+    # time_offset_s + N(0, stamp_jitter_std_s^2) after its true time (delay clipped at 0
+    # and to +-0.25 / rate_hz about the offset); only the stamp moves, not the
+    # measurement. 0 = stamped at the true time. Figures: lab_realistic.toml.
+    time_offset_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 1.0})
+    stamp_jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
+
+
+@dataclass(frozen=True)
+class CameraParams:
+    rate_hz: float = field(default=30.0, metadata={"gt": 0.0})
+    width_px: int = field(default=640, metadata={"gt": 0})
+    height_px: int = field(default=480, metadata={"gt": 0})
+    fx_px: float = field(default=500.0, metadata={"gt": 0.0})
+    fy_px: float = field(default=500.0, metadata={"gt": 0.0})
+    cx_px: float = 319.5
+    cy_px: float = 239.5
+    pixel_noise_std: float = field(default=1.5, metadata={"ge": 0.0, "doc": "grey levels"})
+    blur_sigma_px: float = field(default=0.6, metadata={"ge": 0.0})
+    supersample: int = field(default=2, metadata={"ge": 1, "le": 4})
+    # Anti-aliasing (graphnav.sim.render.camera): "prefilter" samples a pre-filtered texture
+    # once per pixel (pixel-aperture Gaussian, ~4x faster); "supersample" renders at
+    # `supersample` x the resolution and shrinks with INTER_AREA (the code path of the
+    # golden regression test, tests/sim/test_golden_regression.py).
+    antialias: Literal["prefilter", "supersample"] = "prefilter"
+    # Spacing [px] of the coarse grid on which the pixel -> texel maps are computed
+    # exactly before bilinear upsampling (distortion, rolling shutter, relief, blur);
+    # 8 px: upsampling error < 0.06 px with the lab_realistic lens (16 px: 0.21 px).
+    map_grid_px: int = field(default=8, metadata={"ge": 2, "le": 64})
+    # TRUE lens distortion, OpenCV radial-tangential model (graphnav.sim.render.lens); 0 = none.
+    distortion_k1: float = field(default=0.0, metadata={"ge": -1.0, "le": 1.0})
+    distortion_k2: float = field(default=0.0, metadata={"ge": -1.0, "le": 1.0})
+    distortion_p1: float = field(default=0.0, metadata={"ge": -0.1, "le": 0.1})
+    distortion_p2: float = field(default=0.0, metadata={"ge": -0.1, "le": 0.1})
+    distortion_k3: float = field(default=0.0, metadata={"ge": -1.0, "le": 1.0})
+    # TRUE mount yaw about the optical axis [rad] and lever arm: camera centre in the
+    # robot frame relative to the rotation centre [m] (graphnav.sim.render.camera). 0 = none.
+    mount_yaw_rad: float = field(default=0.0, metadata={"ge": -0.5, "le": 0.5})
+    lever_arm_x_m: float = field(default=0.0, metadata={"ge": -1.0, "le": 1.0})
+    lever_arm_y_m: float = field(default=0.0, metadata={"ge": -1.0, "le": 1.0})
+    # Rolling shutter readout [s] (0 = global shutter) and exposure [s] (motion blur,
+    # 0 = instantaneous); timing convention in graphnav.sim.render.camera.
+    readout_time_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 0.2})
+    exposure_time_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 0.1})
+    # Motion blur (graphnav.sim.render.camera): "exact" renders every sub-exposure with its own
+    # remap; "warp" renders the first and warps it by the fitted affine image motion to
+    # each later one (map path only). PSNR of "warp" against "exact", realistic lab,
+    # noise-free, experiments/motion_blur_psnr.py: 49.3 dB min at 0.15 m/s, 43.7 dB at
+    # 0.5 m/s (1.5-grey pixel noise alone: 44.6 dB); ~12-14 % less render CPU time.
+    # "mid" renders one image at the middle of the exposure (no motion blur): PSNR and
+    # CPU time in graphnav.sim.render.camera's docstring (experiments/motion_blur_psnr.py --mode).
+    motion_blur: Literal["exact", "warp", "mid"] = "exact"
+    # Photometry (graphnav.sim.render.photometry), all off by default: vignetting as a
+    # fraction of the cos^4 law; lamp flicker frequency [Hz] (2 x mains) and depth
+    # (percent flicker / 100); auto-exposure target mean grey (0 = fixed gain), its
+    # gain step [dB] and the largest gain either way [x].
+    vignetting: float = field(default=0.0, metadata={"ge": 0.0, "le": 1.0})
+    flicker_hz: float = field(default=0.0, metadata={"ge": 0.0})
+    flicker_depth: float = field(default=0.0, metadata={"ge": 0.0, "le": 1.0})
+    ae_target_grey: float = field(default=0.0, metadata={"ge": 0.0, "le": 255.0})
+    ae_step_db: float = field(default=0.5, metadata={"gt": 0.0, "le": 12.0})
+    ae_gain_max: float = field(default=4.0, metadata={"ge": 1.0, "le": 64.0})
+    # true: per-frame pixel noise is a random window of a (2H, 2W) bank of white
+    # Gaussian noise drawn once from the camera's Generator (~0.1 ms per frame);
+    # false: fresh noise every frame (~3 ms per frame at 640x480).
+    pixel_noise_bank: bool = True
+    jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
+    dropout_prob: float = field(default=0.0, metadata={"ge": 0.0, "lt": 1.0})
+    # Timestamp error (graphnav.sim.stamps): the host stamps a sample late by
+    # time_offset_s + N(0, stamp_jitter_std_s^2) after its true time (delay clipped at 0
+    # and to +-0.25 / rate_hz about the offset); only the stamp moves, not the
+    # measurement. 0 = stamped at the true time. Figures: lab_realistic.toml.
+    time_offset_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 1.0})
+    stamp_jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
+    # Camera tilt (graphnav.sim.render.tilt): the real camera is not exactly level (roll
+    # about robot x, pitch about robot y, in the robot frame). Neither figure is in
+    # the paper (NOTES "Hardware figures" has none); both are engineering estimates.
+    # Fixed mounting misalignment between chassis and camera: a bracket aligned by eye
+    # is good to ~0.5 deg (0.0087 rad), the default on both axes. The front-end assumes
+    # the ceiling normal along the camera axis, so a constant tilt biases heading per
+    # metre driven; this is what brings the simulated vision drift to the order of the
+    # paper's (Table I: 0.69 % of distance). Set both to 0 for a perfectly level camera.
+    mount_roll_rad: float = field(default=0.0087, metadata={"ge": -0.2, "le": 0.2})
+    mount_pitch_rad: float = field(default=0.0087, metadata={"ge": -0.2, "le": 0.2})
+    # Chassis rocking on an uneven floor: roll and pitch are independent first-order
+    # Gauss-Markov processes (std tilt_std_rad, correlation time tilt_tau_s, exact
+    # discretisation, stationary start), one sample per camera tick from the stream
+    # "camera.tilt". Default 0.0035 rad = 0.2 deg RMS: a rigid Pioneer 3-DX (two
+    # wheels + caster, no suspension) on a lab floor with ~1 mm unevenness over its
+    # ~0.4 m track/wheelbase (1/400 rad = 0.14 deg) plus caster shimmy. tau 0.5 s:
+    # floor features of ~0.1 m passed at the paper's 0.15 m/s. 0 = level chassis.
+    tilt_std_rad: float = field(default=0.0035, metadata={"ge": 0.0, "le": 0.1})
+    tilt_tau_s: float = field(default=0.5, metadata={"gt": 0.0})
+
+
+@dataclass(frozen=True)
+class GroundTruthParams:
+    rate_hz: float = field(default=100.0, metadata={"gt": 0.0})
+
+
+@dataclass(frozen=True)
+class CalibrationValues:
+    """[calibration.value]: explicit calibrated values (what the estimators are told),
+    overriding the drawn ones; unset (None) = drawn from the truth and the std."""
+
+    fx_px: float | None = None
+    fy_px: float | None = None
+    cx_px: float | None = None
+    cy_px: float | None = None
+    distortion_k1: float | None = None
+    distortion_k2: float | None = None
+    distortion_p1: float | None = None
+    distortion_p2: float | None = None
+    distortion_k3: float | None = None
+    mount_roll_rad: float | None = None
+    mount_pitch_rad: float | None = None
+    mount_yaw_rad: float | None = None
+    lever_arm_x_m: float | None = None
+    lever_arm_y_m: float | None = None
+    wheel_radius_left_m: float | None = None
+    wheel_radius_right_m: float | None = None
+    axle_track_m: float | None = None
+    gyro_scale: float | None = None
+    d_star_m: float | None = None
+    camera_time_offset_s: float | None = None
+    encoder_time_offset_s: float | None = None
+    gyro_time_offset_s: float | None = None
+
+
+@dataclass(frozen=True)
+class CalibrationParams:
+    """[calibration]: how far the estimators' calibrated copy is from the truth.
+
+    Each parameter p is told to the front-end and the estimators as
+    p_cal = p_base + std * n, n ~ N(0, 1) from stream_rng(run.seed, "calibration.<name>")
+    (graphnav/sim/calibration.py), or as [calibration.value] <name> when set. The base is
+    the TRUE value, except for the odometry (wheel radii, axle track) and the gyro scale,
+    whose base is chosen by ``odometry_from`` / ``gyro_scale_from``: "nominal" = the
+    spec-sheet values the firmware ships with ([robot] wheel_radius_m, axle_track_m, a
+    gyro scale of 1: the robot was never calibrated, today's behaviour), "truth" = a
+    calibration (UMBmark, a turntable) measured them. Every std defaults to 0 (the copy
+    equals its base: today's lab). Relative stds (``*_rel_std``) are fractions.
+    """
+
+    fx_rel_std: float = field(default=0.0, metadata={"ge": 0.0, "lt": 0.5})
+    fy_rel_std: float = field(default=0.0, metadata={"ge": 0.0, "lt": 0.5})
+    cx_std_px: float = field(default=0.0, metadata={"ge": 0.0})
+    cy_std_px: float = field(default=0.0, metadata={"ge": 0.0})
+    distortion_k1_std: float = field(default=0.0, metadata={"ge": 0.0})
+    distortion_k2_std: float = field(default=0.0, metadata={"ge": 0.0})
+    distortion_p1_std: float = field(default=0.0, metadata={"ge": 0.0})
+    distortion_p2_std: float = field(default=0.0, metadata={"ge": 0.0})
+    distortion_k3_std: float = field(default=0.0, metadata={"ge": 0.0})
+    # Correlations (k1-k2, k1-k3, k2-k3) of the radial coefficients' errors: a
+    # checkerboard calibration determines k1, k2, k3 jointly and their errors are
+    # strongly correlated (experiments/checkerboard_residuals.py); independent draws with
+    # the same stds displace undistorted points ~4x more than a real calibration does.
+    distortion_radial_corr: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    mount_tilt_std_rad: float = field(default=0.0, metadata={"ge": 0.0})
+    mount_yaw_std_rad: float = field(default=0.0, metadata={"ge": 0.0})
+    lever_arm_std_m: float = field(default=0.0, metadata={"ge": 0.0})
+    odometry_from: Literal["nominal", "truth"] = "nominal"
+    # Wheel radii: a common scale error (both wheels, one draw "calibration.wheel_scale":
+    # UMBmark's E_s, a tape-measured straight run) and a differential one (+-1/2 on
+    # left/right, one draw "calibration.wheel_diff": the residual of UMBmark's E_d).
+    wheel_radius_rel_std: float = field(default=0.0, metadata={"ge": 0.0, "lt": 0.5})
+    wheel_radius_diff_rel_std: float = field(default=0.0, metadata={"ge": 0.0, "lt": 0.5})
+    axle_track_rel_std: float = field(default=0.0, metadata={"ge": 0.0, "lt": 0.5})
+    gyro_scale_from: Literal["nominal", "truth"] = "nominal"
+    gyro_scale_rel_std: float = field(default=0.0, metadata={"ge": 0.0, "lt": 0.5})
+    d_star_std_m: float = field(default=0.0, metadata={"ge": 0.0})
+    camera_time_offset_std_s: float = field(default=0.0, metadata={"ge": 0.0})
+    encoder_time_offset_std_s: float = field(default=0.0, metadata={"ge": 0.0})
+    gyro_time_offset_std_s: float = field(default=0.0, metadata={"ge": 0.0})
+    value: CalibrationValues = field(default_factory=CalibrationValues)
+
+    def __post_init__(self) -> None:
+        c12, c13, c23 = self.distortion_radial_corr
+        # Positive definite <=> all leading principal minors > 0 (Sylvester).
+        det2 = 1.0 - c12 * c12
+        det3 = 1.0 + 2.0 * c12 * c13 * c23 - c12 * c12 - c13 * c13 - c23 * c23
+        if not (det2 > 0.0 and det3 > 0.0):
+            raise ValueError(
+                f"distortion_radial_corr: {self.distortion_radial_corr} is not a valid "
+                "correlation (the 3x3 matrix must be positive definite)"
+            )

@@ -1,0 +1,189 @@
+"""[estimator.smoother] config section: structural settings of the smoother only.
+
+Noise figures are NOT here: the smoother reads the same sections as the EKF
+([sensors.*], [vision] sigma_*, [estimator.depth] and the motion intensities
+q_v / q_omega / q_bias of [estimator.ekf], so that both back-ends use one
+continuous-time model, NOTES erratum 6). What is here is the smoother's own:
+window, keyframing, relinearisation, kernels, and the unicycle / prior settings
+that have no EKF counterpart.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+
+@dataclass(frozen=True)
+class CalibrationParams:
+    """[estimator.smoother.calibration]: online calibration variables (issue 13 item 1).
+
+    Each switch adds one variable to the smoother, with a prior at the CALIBRATED copy
+    (graphnav.sim.calibration.calibrated_copy) and the [calibration] std of that
+    parameter; the variables are re-stamped at every update so the fixed-lag window never
+    marginalises them (graphnav/estimators/smoother/calibration.py). All off (default) = the
+    smoother of before issue 13, factor for factor.
+
+    A [calibration] std of 0 says "exactly known" to the simulator, but an estimator that
+    estimates the parameter needs a finite prior: the ``*_prior_std*`` fields below are
+    used then (each with its source).
+    """
+
+    # Every stream's stamps moved back by its calibrated offset (camera / encoder / gyro
+    # *_time_offset_s of the calibrated copy): the smoother's clock is then the capture
+    # clock. Not a variable: the calibrated offsets are used as given.
+    stamp_offsets: bool = False
+    # Camera time offset t_d [s] (stamp = capture + t_d) as a variable: vision pose
+    # factors evaluated at stamp - t_d. Implies stamp_offsets (the keyframe is made at
+    # stamp - t_d_cal and t_d is the camera's own offset on the capture clock).
+    time_offset: bool = False
+    # Prior std when [calibration] camera_time_offset_std_s = 0: 10 ms, a third of the
+    # realistic lab's derived 30 ms offset (lab_realistic.toml: "derived, not measured").
+    time_offset_prior_std_s: float = field(default=0.010, metadata={"gt": 0.0})
+    # Gyro scale factor s (reading = s omega + b): estimated as k = s / s_cal beside the
+    # bias, because graphnav.estimators.registry.GyroScaleCorrected already divides the readings by
+    # the calibrated s_cal (calibration.py says why this and not the raw readings).
+    gyro_scale: bool = False
+    # Prior std of s / s_cal when [calibration] gyro_scale_rel_std = 0 (datasheet
+    # sensitivity): InvenSense PS-MPU-6000A Rev. 3.4 Table 6.1, +-3 % taken as 3 sigma.
+    gyro_scale_prior_rel_std: float = field(default=0.01, metadata={"gt": 0.0})
+    # Wheel radii left / right [m] and axle track [m]: the encoder factor becomes a
+    # function of them (factors.encoder_calibration_factor).
+    wheel_radii: bool = False
+    axle_track: bool = False
+    # Prior stds when [calibration] odometry stds are 0 (odometry_from = "nominal" and no
+    # UMBmark): radius 0.25 % (default.toml's UMBmark E_d of +-0.25 %), track 1 %
+    # (lab_realistic.toml's "1 % is taken as typical" effective-track error).
+    wheel_radius_prior_rel_std: float = field(default=0.0025, metadata={"gt": 0.0})
+    axle_track_prior_rel_std: float = field(default=0.01, metadata={"gt": 0.0})
+
+    # Vision scale with d* "known": the depth variable keeps a prior at the calibrated d*
+    # with the std that the calibration leaves on the metric scale of vision,
+    # sqrt(d_star_std^2 + (d* (fx_rel_std + fy_rel_std) / 2)^2) (a focal-length error acts
+    # on x/d* like a depth error), instead of known_depth_std_m, and the vision factors
+    # are the (X, D) custom ones. Without it the wheel radii take up the vision's scale
+    # error (measured: -0.75 % on both radii, lab_realistic seed 0, the report says).
+    vision_scale: bool = False
+    # Camera yaw about the optical axis (mount yaw) as a variable: every anchor-relative
+    # discrete-homography factor predicts its translation rotated by the yaw's error
+    # against the calibrated copy (calibration.yaw_pose_factor). Observable on a unicycle
+    # (calibration.py says why). Not with time_offset (the offset factors do not carry it;
+    # it is then off) nor in the chained-pose fallback.
+    camera_yaw: bool = False
+    # Prior std when [calibration] mount_yaw_std_rad = 0: 0.5 deg, the bracket aligned by
+    # eye (lab_realistic.toml's mount_yaw_std_rad and its source).
+    camera_yaw_prior_std_rad: float = field(default=0.0087, metadata={"gt": 0.0})
+    # Camera lever arm (camera centre in the robot frame) as a variable, (x, y) [m]: every
+    # anchor-relative discrete-homography factor predicts the translation the front-end
+    # reports when its calibrated lever arm is off by the variable
+    # (calibration.mount_pose_factor). Observable only through rotation between the
+    # anchor and the current frame (calibration.py). Same restrictions as camera_yaw.
+    lever_arm: bool = False
+    # Prior std per axis when [calibration] lever_arm_std_m = 0: 5 mm, a ruler to the
+    # lens (lab_realistic.toml's lever_arm_std_m and its source).
+    lever_arm_prior_std_m: float = field(default=0.005, metadata={"gt": 0.0})
+
+    @property
+    def any(self) -> bool:
+        return (
+            self.time_offset
+            or self.gyro_scale
+            or self.wheel_radii
+            or self.axle_track
+            or self.camera_yaw
+            or self.lever_arm
+        )
+
+
+@dataclass(frozen=True)
+class SmootherParams:
+    kind: Literal["incremental", "batch"] = "incremental"
+    lag_s: float = field(default=2.0, metadata={"gt": 0.0, "doc": "fixed-lag window [s]"})
+    keyframe_rate_hz: float = field(
+        default=30.0,
+        metadata={"gt": 0.0, "doc": "keyframe rate when no vision samples arrive [Hz]"},
+    )
+    # Keyframe keys are stamped with the end of their marginalisation chunk, so that
+    # the fixed-lag smoother marginalises a chunk of keyframes at once every
+    # marginalize_every_s (0 = every keyframe). Marginalising touches the oldest
+    # (deepest) cliques and re-eliminates the whole window; chunking makes most
+    # updates cheap. The window then holds between lag_s and lag_s + chunk.
+    marginalize_every_s: float = field(default=0.25, metadata={"ge": 0.0})
+    # A vision sample closer than this to the newest keyframe is attached to it (its
+    # pose moved back with the motion model) instead of making a keyframe: two
+    # keyframes ms apart make the motion prior ill-conditioned (see intake.py).
+    min_keyframe_interval_s: float = field(default=0.01, metadata={"gt": 0.0})
+    # iSAM2's step: "gauss_newton" (one GN step per update) or "dogleg" (Powell's dogleg,
+    # adaptive trust region; ~2.4x the cost per update on a Table II log). GN is safe with
+    # an estimated depth because the depth variable is 1/d* (factors.py says why).
+    optimizer: Literal["gauss_newton", "dogleg"] = "gauss_newton"
+    relinearize_threshold: float = field(default=0.01, metadata={"gt": 0.0})
+    relinearize_skip: int = field(default=1, metadata={"ge": 1})
+    robust_kernel: Literal["none", "huber", "cauchy"] = "none"
+    robust_k: float = field(default=1.345, metadata={"gt": 0.0, "doc": "kernel width [sigma]"})
+    # Unicycle: the body's lateral velocity is held at zero by a prior on each keyframe
+    # velocity, and its white-noise intensity in the motion prior is small.
+    lateral_velocity_std_mps: float = field(default=1e-3, metadata={"gt": 0.0})
+    q_lateral: float = field(default=1e-2, metadata={"gt": 0.0, "doc": "[m^2/s^3]"})
+    # Priors on the first keyframe (world frame = initial robot pose).
+    initial_pose_std_m: float = field(default=1e-4, metadata={"gt": 0.0})
+    initial_pose_std_rad: float = field(default=1e-4, metadata={"gt": 0.0})
+    initial_velocity_std_mps: float = field(default=1.0, metadata={"gt": 0.0})
+    initial_omega_std_radps: float = field(default=1.0, metadata={"gt": 0.0})
+    initial_bias_std_radps: float = field(default=0.02, metadata={"gt": 0.0})
+    # Known depth (estimator.depth.estimate = false): tight prior at the calibrated d*.
+    known_depth_std_m: float = field(default=1e-4, metadata={"gt": 0.0})
+    # Known depth: vision factors as GTSAM built-ins with d* fixed (fast; see
+    # smoother/factors.py "known depth"); false = the (X, D) custom factors with the
+    # tight depth prior (the literal form, ~4x slower marginalisation updates).
+    known_depth_builtin_factors: bool = True
+    # Marginal covariance of the newest pose in estimate(): at most once per N keyframes
+    # (0 = never, P_pose is NaN; Smoother.newest_covariance() computes it on request).
+    # iSAM2 gives it in ~0.15 ms (bench_smoother.py --covariance-every 1); the batch
+    # smoother needs a full gtsam.Marginals (~window-size cost): raise N or use 0 there.
+    covariance_every_n_keyframes: int = field(default=1, metadata={"ge": 0})
+    # A vision sample older than this no longer counts for the FULL mode flag [s].
+    vision_timeout_s: float = field(default=0.2, metadata={"gt": 0.0})
+    # A sample more than this after the previous one is rejected (SampleError) [s]: the
+    # motion prior across a longer gap carries so little information (~1/dt^3) that
+    # GTSAM reports an indeterminate system (issue 17 fuzzing: gaps of 10-30 s after
+    # start-up). No stream of a running robot pauses for 5 s; such a gap is a clock
+    # fault. The smoother then stays at its last state (and the safe stop's rejection
+    # count, [estimator.lost], can stop the robot). 0 = no limit.
+    max_gap_s: float = field(default=5.0, metadata={"ge": 0.0})
+    # A vision sample older than the newest sample (delivered after its processing
+    # time; issue 13 item 3): "insert" = a keyframe at its own (capture) time, between
+    # the keyframes around it, or attached to the nearest one when that is closer than
+    # min_keyframe_interval_s; "as_current" = applied at the newest time
+    # (measurements.as_current, the paper's behaviour). Default "as_current" so that
+    # runs of before issue 13 (Table I baselines, the golden test) reproduce exactly;
+    # graphnav/configs/paper_known_depth_calib.toml selects "insert".
+    late_vision: Literal["insert", "as_current"] = "as_current"
+    # Chi-square test at insertion (issue 13 item 5), robot_localization's
+    # *_rejection_threshold convention: a vision factor whose whitened residual at the
+    # current estimate has a Mahalanobis distance (sqrt of chi^2, not squared) above
+    # this is not added, and counted per sensor. Unset (None, the default) = off (the
+    # config loader takes finite numbers only, so "inf" cannot be written).
+    vision_rejection_threshold: float | None = field(default=None, metadata={"gt": 0.0})
+    # When a frame's continuous-homography twist applies. "frame": at the frame's own
+    # (keyframe) time, as the paper's EKF reads it (the current velocity) and as the
+    # smoother did before 2026-12-18. "midpoint": half a camera frame period
+    # (0.5 / [sensors.camera] rate_hz) before the frame, between the keyframes around
+    # that time (Smoother._velocity_at): the front-end forms it from the flow between the
+    # previous frame and this one at the points' midpoints (vision/frontend.py
+    # _velocity, u = (x1 - x0) / dt), i.e. the mean twist over that interval, and ideal
+    # vision reports the twist executed over the last control period. Read at the frame,
+    # it is half a frame (17 ms at 30 fps) late, and an estimated camera time offset
+    # absorbs the lag: on the smoother's ideal-vision test drive with no offset, t_d went
+    # to -9.8 +- 2.0 ms ("frame") against +1.5 +- 1.4 ms with the velocity factors
+    # weightless (tests/estimators/smoother/test_calibration.py).
+    vision_velocity_time: Literal["frame", "midpoint"] = "frame"
+    calibration: CalibrationParams = field(default_factory=CalibrationParams)
+
+    def __post_init__(self) -> None:
+        if self.keyframe_rate_hz * self.min_keyframe_interval_s > 1.0:
+            raise ValueError("keyframe_rate_hz: must be <= 1 / min_keyframe_interval_s")
+        if self.lag_s * self.keyframe_rate_hz < 2.0:
+            raise ValueError(
+                "lag_s: must hold at least 2 keyframes (lag_s * keyframe_rate_hz >= 2)"
+            )

@@ -1,0 +1,1 @@
+"""The packaged configs (TOML data files), found by name: ``graphnav run default``."""

@@ -1,0 +1,171 @@
+"""Two baseline back-ends that bracket the estimators.
+
+* ``oracle``: returns ground truth (the control-only upper bound). It is the only
+  back-end fed :class:`GroundTruthSample`; the pipeline feeds truth to any back-end
+  whose ``wants_truth`` is True.
+* ``deadreckoning``: integrates encoder forward speed and the raw gyro yaw rate with
+  the unicycle model (1a)-(1c), no filter and no bias compensation, so its heading
+  drifts with the gyro bias, which is the point of the baseline.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from graphnav.core.measurements import (
+    EncoderSample,
+    GroundTruthSample,
+    GyroSample,
+    Sample,
+    SampleError,
+    StateEstimate,
+    VisionSample,
+    check_finite,
+    wrap_angle,
+)
+
+_TRUTH_FIELDS = ("x_m", "y_m", "theta_rad", "v_mps", "omega_radps", "gyro_bias_radps")
+
+
+class OracleEstimator:
+    """Ground truth as the estimate; zero covariance."""
+
+    name = "oracle"
+    wants_truth = True
+
+    def __init__(self, d_star_m: float) -> None:
+        self._d_star_m = d_star_m
+        self._truth: GroundTruthSample | None = None
+        self._history: list[StateEstimate] = []
+
+    def feed(self, sample: Sample | GroundTruthSample) -> None:
+        if not isinstance(sample, GroundTruthSample | EncoderSample | GyroSample | VisionSample):
+            raise SampleError(f"oracle: unknown sample type {type(sample).__name__}")
+        if isinstance(sample, GroundTruthSample):
+            fields = {n: getattr(sample, n) for n in _TRUTH_FIELDS}
+            check_finite("groundtruth", sample.t_s, **fields)
+            if self._truth is not None and sample.t_s < self._truth.t_s:
+                raise SampleError(
+                    f"groundtruth sample at t={sample.t_s:.6f} s is older than the last "
+                    f"(t={self._truth.t_s:.6f} s)"
+                )
+            self._truth = sample
+            self._history.append(self._from_truth(sample))
+
+    def _from_truth(self, s: GroundTruthSample) -> StateEstimate:
+        return StateEstimate(
+            t_s=s.t_s,
+            x_m=s.x_m,
+            y_m=s.y_m,
+            theta_rad=s.theta_rad,
+            v_mps=s.v_mps,
+            omega_radps=s.omega_radps,
+            gyro_bias_radps=s.gyro_bias_radps,
+            d_star_m=self._d_star_m,
+            P_pose=np.zeros((3, 3)),
+        )
+
+    def estimate(self, t_s: float | None = None) -> StateEstimate:
+        if self._truth is None:
+            return StateEstimate(
+                0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, self._d_star_m, np.zeros((3, 3))
+            )
+        est = self._from_truth(self._truth)
+        return _extrapolate(est, t_s)
+
+    def smoothed(self) -> list[StateEstimate]:
+        return list(self._history)
+
+
+class DeadReckoningEstimator:
+    """Encoder speed + raw gyro yaw rate, integrated as constant-twist arcs (1a)-(1c)."""
+
+    name = "deadreckoning"
+    wants_truth = False
+
+    def __init__(self, d_star_m: float) -> None:
+        self._d_star_m = d_star_m
+        self._t_s = 0.0
+        self._x = self._y = self._theta = 0.0
+        self._v = 0.0
+        self._omega = 0.0
+        self._history: list[StateEstimate] = []
+
+    def feed(self, sample: Sample | GroundTruthSample) -> None:
+        if isinstance(sample, GroundTruthSample | VisionSample):
+            return
+        if not isinstance(sample, EncoderSample | GyroSample):
+            raise SampleError(f"deadreckoning: unknown sample type {type(sample).__name__}")
+        if sample.t_s < self._t_s:
+            raise SampleError(
+                f"{type(sample).__name__} at t={sample.t_s:.6f} s is older than the last "
+                f"sample (t={self._t_s:.6f} s)"
+            )
+        if isinstance(sample, EncoderSample):
+            check_finite("encoder", sample.t_s, v_mps=sample.v_mps)
+            self._advance(sample.t_s)
+            self._v = sample.v_mps
+        elif isinstance(sample, GyroSample):
+            check_finite("gyro", sample.t_s, omega_radps=sample.omega_radps)
+            self._advance(sample.t_s)
+            self._omega = sample.omega_radps
+        self._history.append(self.estimate())
+
+    def _advance(self, t_s: float) -> None:
+        self._x, self._y, self._theta = arc_step(
+            self._x, self._y, self._theta, self._v, self._omega, t_s - self._t_s
+        )
+        self._t_s = t_s
+
+    def estimate(self, t_s: float | None = None) -> StateEstimate:
+        est = StateEstimate(
+            t_s=self._t_s,
+            x_m=self._x,
+            y_m=self._y,
+            theta_rad=self._theta,
+            v_mps=self._v,
+            omega_radps=self._omega,
+            gyro_bias_radps=0.0,
+            d_star_m=self._d_star_m,
+            P_pose=np.full((3, 3), np.nan),
+        )
+        return _extrapolate(est, t_s)
+
+    def smoothed(self) -> list[StateEstimate]:
+        return list(self._history)
+
+
+def arc_step(
+    x_m: float, y_m: float, theta_rad: float, v_mps: float, omega_radps: float, dt_s: float
+) -> tuple[float, float, float]:
+    """Exact integration of (1a)-(1c) over ``dt_s`` at constant (v, omega)."""
+    dtheta = omega_radps * dt_s
+    if abs(dtheta) < 1e-9:
+        x_m += v_mps * dt_s * math.cos(theta_rad + 0.5 * dtheta)
+        y_m += v_mps * dt_s * math.sin(theta_rad + 0.5 * dtheta)
+    else:
+        r = v_mps / omega_radps
+        x_m += r * (math.sin(theta_rad + dtheta) - math.sin(theta_rad))
+        y_m -= r * (math.cos(theta_rad + dtheta) - math.cos(theta_rad))
+    return x_m, y_m, wrap_angle(theta_rad + dtheta)
+
+
+def _extrapolate(est: StateEstimate, t_s: float | None) -> StateEstimate:
+    if t_s is None or t_s <= est.t_s:
+        return est
+    x, y, th = arc_step(est.x_m, est.y_m, est.theta_rad, est.v_mps, est.omega_radps, t_s - est.t_s)
+    return StateEstimate(
+        t_s=t_s,
+        x_m=x,
+        y_m=y,
+        theta_rad=th,
+        v_mps=est.v_mps,
+        omega_radps=est.omega_radps,
+        gyro_bias_radps=est.gyro_bias_radps,
+        d_star_m=est.d_star_m,
+        P_pose=est.P_pose,
+        d_star_var_m2=est.d_star_var_m2,
+        mode=est.mode,
+    )

@@ -1,0 +1,34 @@
+"""GTSAM sliding-window smoother back-end (the only package that imports gtsam).
+
+``graphnav.config`` imports ``graphnav.config.smoother``, so this package imports
+nothing heavy (no gtsam, no config) at import time: ``build_smoother`` and
+``Smoother`` load :mod:`graphnav.estimators.smoother.smoother` on first use.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from graphnav.config import Config
+    from graphnav.estimators.smoother.smoother import Smoother
+    from graphnav.sim.calibration import Calibration
+
+
+def build_smoother(cfg: Config, calibration: Calibration | None = None) -> Smoother:
+    """The smoother configured by ``cfg`` ([estimator.smoother] plus the shared noise
+    figures) and told the calibrated copy ``calibration`` (default: calibrated_copy(cfg))."""
+    from graphnav.estimators.smoother.smoother import Smoother
+
+    return Smoother(cfg, calibration)
+
+
+def __getattr__(name: str) -> Any:
+    if name == "Smoother":
+        from graphnav.estimators.smoother.smoother import Smoother
+
+        return Smoother
+    raise AttributeError(f"module 'graphnav.estimators.smoother' has no attribute {name!r}")
+
+
+__all__ = ["Smoother", "build_smoother"]

@@ -1,0 +1,524 @@
+"""The sliding-window smoother back-end (ARCHITECTURE.md "The smoother, in words").
+
+A thin stateful wrapper over a GTSAM fixed-lag smoother (``IncrementalFixedLagSmoother``
+by default, ``BatchFixedLagSmoother`` with ``kind = "batch"``); the factor maths lives
+in :mod:`graphnav.estimators.smoother.factors`, the sample handling in
+:mod:`graphnav.estimators.smoother.aggregate`.
+
+Variables per keyframe k: pose x_k (Pose2), body twist v_k = [v_x, v_y, omega]
+(Vector3), gyro bias b_k; one depth variable d0 = log(1/d*) for the (single) ceiling
+plane (factors.py says why log inverse depth: d* > 0 by construction).
+
+Factors (noise figures shared with the EKF: [sensors.*], [vision] sigma_*,
+[estimator.depth], and q_v / q_omega / q_bias of [estimator.ekf]):
+
+* motion (x_{k-1}, v_{k-1}, x_k, v_k): GTSAM's ``WnoaMotionFactorPose2``, white noise
+  on acceleration = the EKF's Q of (15a) as discretised in NOTES erratum 6, on SE(2);
+  a lateral-velocity prior v_y = 0 per keyframe makes it a unicycle (1a)-(1c).
+* bias random walk (b_{k-1}, b_k), variance q_bias dt.
+* encoders (v_{k-1}, v_k): one row pair per sample since the previous keyframe,
+  std (16a)/(16b) with |.| and floors (NOTES erratum 7), the twist linearly
+  interpolated to the sample time (every sample reaches the graph; aggregate.py).
+* gyro (v_{k-1}, v_k, b_k): omega_g = omega + b (NOTES erratum 8), one row per
+  sample, std = noise_density sqrt(rate).
+* continuous homography (v_k, d0): omega_c and v_c / d*.
+* discrete homography (x_anchor, x_k, d0): rel_* = anchor-relative pose, translation
+  over d* (the camera->robot form of (17a)/(17b) before chaining). This relative form
+  is what the smoother gains over the EKF, which uses the chained world pose.
+  Fallback: a feature set whose anchor frame is not a keyframe of the window (never
+  seen, or marginalised) uses the chained world pose world_* on (x_k, d0).
+  Chain event (the new set's anchor is this keyframe, rel = identity): the old set's
+  relative pose at the switch frame, inv(W_old anchor) world_*, on (x_old anchor, x_k),
+  so consecutive anchors are tied by vision, not by one frame of odometry; the first
+  set's anchor gets a prior at world_* (the world origin) as tight as x_0's; after a
+  gap (re-seeded world pose) nothing (:meth:`Smoother._chain_link`).
+* revisit (x_old anchor, x_new anchor), graphnav addition ([vision.revisit] enabled,
+  :mod:`vision.revisit`): a chain-event sample whose new anchor frame saw an OLDER
+  anchor's ceiling again carries the pose between the two anchor frames; it is a
+  discrete-homography factor between their keys (the same model and kernel as the
+  set's own, :meth:`Smoother._revisit_factor`). A loop closure: it bounds the chain's
+  random walk on a path that comes back. To have the old anchor to close on, every
+  anchor key is then kept in the window (re-stamped like the current anchor), so the
+  window holds the anchors' pose graph; each anchor costs 3 variables.
+* priors on the first keyframe and on d0: known depth (estimate = false) = tight prior
+  at the CALIBRATED d* (graphnav.sim.calibration, never the truth); unknown =
+  (initial_m, initial_std_m), estimated jointly (no (20)).
+  d* is a constant (no random walk (19)).
+
+Keyframing: a keyframe at every vision sample (valid or not: the camera rate); when
+no vision sample has arrived for 1.5 camera periods, a keyframe at the first
+encoder/gyro sample at least 1 / keyframe_rate_hz after the previous keyframe.
+Reduced mode (EstimatorMode.REDUCED) = no vision factors: the last vision sample is
+invalid or older than vision_timeout_s.
+
+Anchor: the keyframe of the chain-event sample of the current feature set (or the
+keyframe at its ``anchor_t_s``). Its pose key is re-stamped with the smoother's
+newest time at every update so the fixed-lag smoother does not marginalise it while
+the set is tracked (depth likewise); a new ``anchor_id`` starts a new anchor and the
+old one then leaves the window normally.
+
+Cost (measured; see experiments/bench_smoother.py): iSAM2 re-eliminates and
+relinearises the whole window when it marginalises (the marginalised keys are the
+deepest cliques), so (a) keyframe keys are stamped with the end of a
+``marginalize_every_s`` chunk, making one update in ~8 pay that and the rest cheap;
+(b) with a known depth the vision factors are GTSAM built-ins with d0 fixed at d*
+(factors.py "known depth"; ``known_depth_builtin_factors = false`` keeps the
+custom (x, d0) factors with the tight prior); (c) with an estimated depth and no
+robust kernel the two homography factors of a frame are one stacked CustomFactor.
+Robust kernels (Huber / Cauchy) apply to each vision factor separately.
+
+Failure: a GTSAM update that throws (IndeterminateSystemException, seen on a real
+bag without vision) re-initialises the window from its last estimate with priors
+(:meth:`Smoother._reset_window`, counted in ``resets`` / metrics ``smoother_resets``).
+
+Issue 13 (all opt-in, [estimator.smoother] and [estimator.smoother.calibration]):
+online calibration variables (graphnav/estimators/smoother/calibration.py: gyro scale, wheel
+radii, axle track, camera time offset; vision scale = the depth variable with the
+calibration's scale std), re-stamped at every update so they are never marginalised;
+stamp offsets (every stream on the capture clock, vision held until the odometry has
+passed it); late vision inserted at its capture time (``late_vision = "insert"``);
+out-of-order samples within [estimator] out_of_order_horizon_s; a chi-square test
+at insertion of vision factors (``vision_rejection_threshold``). Counters and the
+final calibration: :meth:`Smoother.extra_metrics` (metrics.json).
+
+Covariance: the newest pose's marginal (an iSAM2 Bayes-tree query, ~0.15 ms here;
+a full ``gtsam.Marginals`` of the window for the batch smoother) is computed lazily by
+``estimate()`` at most once per ``covariance_every_n_keyframes`` keyframes (default 1;
+0 = never: P_pose NaN) and reused between; :meth:`Smoother.newest_covariance`
+computes it on request. Its extrapolation to
+``t_s`` adds no process noise (the newest keyframe is at most one period old).
+
+The methods live in the modules of their concept, each a mixin of :class:`Smoother`
+(whose ``__init__`` here holds all the state):
+
+* graphnav/estimators/smoother/intake.py: :meth:`Smoother.feed` and its paths (stamp offsets,
+  held vision, out-of-order and late samples, the keyframe triggers);
+* graphnav/estimators/smoother/keyframe.py: a new keyframe's variables and odometry factors;
+* graphnav/estimators/smoother/vision_factors.py: a vision sample's factors (anchor, chain link,
+  revisit, chi-square test);
+* graphnav/estimators/smoother/readout.py: ``estimate()``, ``smoothed()``, the covariances, the
+  calibration estimate, ``extra_metrics()``.
+
+This module keeps the state, the keyframe update (:meth:`Smoother._update`: stamps,
+marginalisation, the GTSAM call) and the window reset after a GTSAM failure.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import TYPE_CHECKING
+
+import gtsam
+import numpy as np
+
+from graphnav.core.errors import EstimatorError
+from graphnav.core.measurements import (
+    EncoderSample,
+    EstimatorMode,
+    GyroSample,
+    LateVisionCounter,
+    VisionSample,
+)
+from graphnav.estimators.smoother import calibration as calibvars
+from graphnav.estimators.smoother import factors, samples, snapshot
+from graphnav.estimators.smoother.calibration import LEVER_ARM, MOUNT_YAW, TIME_OFFSET
+from graphnav.estimators.smoother.intake import IntakeMixin
+from graphnav.estimators.smoother.keyframe import KeyframeMixin
+from graphnav.estimators.smoother.keys import (
+    bias_key,
+    depth_key,
+    key_index,
+    key_kind,
+    pose_key,
+    velocity_key,
+)
+from graphnav.estimators.smoother.readout import ReadoutMixin
+from graphnav.estimators.smoother.vision_factors import VisionFactorsMixin
+from graphnav.sim.calibration import Calibration, calibrated_copy, vision_time_offset_s
+
+if TYPE_CHECKING:
+    from graphnav.config import Config
+
+
+def _new_fixed_lag_smoother(sp) -> gtsam.FixedLagSmoother:
+    """An empty GTSAM fixed-lag smoother for the [estimator.smoother] settings ``sp``."""
+    if sp.kind == "incremental":
+        isam = gtsam.ISAM2Params()
+        isam.setRelinearizeThreshold(sp.relinearize_threshold)
+        isam.relinearizeSkip = sp.relinearize_skip
+        isam.findUnusedFactorSlots = True
+        if sp.optimizer == "dogleg":
+            isam.setOptimizationParams(gtsam.ISAM2DoglegParams())
+        return gtsam.IncrementalFixedLagSmoother(sp.lag_s, isam)
+    return gtsam.BatchFixedLagSmoother(sp.lag_s, gtsam.LevenbergMarquardtParams())
+
+
+def _first_lines(exc: Exception, n: int = 2) -> str:
+    """The first ``n`` non-empty lines of a (multi-line GTSAM) message, on one line."""
+    lines = [x.strip() for x in str(exc).splitlines() if x.strip()]
+    return " ".join(lines[:n])
+
+
+class SmootherError(EstimatorError):
+    """GTSAM could not solve the window even after re-initialising it (one-line message)."""
+
+
+class Smoother(IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFactorsMixin):
+    """GTSAM fixed-lag smoother implementing the Estimator protocol.
+
+    Attributes: ``last_update_latency_s`` wall time of the last keyframe update
+    (factor building + smoother update + bookkeeping); ``update_latencies_s`` all of
+    them; ``update_cpu_s`` the CPU time of each (robust to machine load): this thread's
+    (GTSAM here is built without TBB, so the update runs in the calling thread; the
+    process clock cost 13 us per call on an idle machine, milliseconds on a loaded one).
+    """
+
+    name = "smoother"
+
+    def __init__(self, cfg: Config, calibration: Calibration | None = None) -> None:
+        sp = cfg.estimator.smoother
+        calib = calibrated_copy(cfg) if calibration is None else calibration
+        self._d_star_known_m = calib.d_star_m  # the calibrated d*, when "known"
+        self._sp = sp
+        self._cfg = cfg
+        enc = cfg.sensors.encoder
+        self._enc = (enc.delta_v, enc.delta_omega, enc.v_std_floor_mps, enc.omega_std_floor_radps)
+        # A zero-noise gyro config (an error-budget variant) would make the gyro factor
+        # singular. Floor 1e-4 rad/s: 350x below the default per-sample std (0.035 rad/s)
+        # and below any real gyro's quantisation (ITG-3200 class: 1 LSB = 1/14.375 deg/s
+        # = 1.2e-3 rad/s, std LSB/sqrt(12) = 3.5e-4 rad/s). The EKF's 1e-6
+        # (graphnav/estimators/ekf.py) makes iSAM2's system indeterminate at the first
+        # keyframe (measured: `graphnav run` with noise_density 0 and bias_rw 0).
+        self._gyro_sigma = max(
+            cfg.sensors.gyro.noise_density_radps_sqrthz * math.sqrt(cfg.sensors.gyro.rate_hz),
+            1e-4,
+        )
+        ekf = cfg.estimator.ekf
+        self._q_bias = ekf.q_bias
+        self._q_psd = np.array([ekf.q_v, sp.q_lateral, ekf.q_omega])
+        vis = cfg.vision
+        kern, k = sp.robust_kernel, sp.robust_k
+        self._m_discrete = factors.robustify(
+            factors.gaussian([vis.sigma_xy_d_over_d, vis.sigma_xy_d_over_d, vis.sigma_theta_d_rad]),
+            kern,
+            k,
+        )
+        self._m_continuous = factors.robustify(
+            factors.gaussian([vis.sigma_omega_c_radps, vis.sigma_v_c_over_d_per_s]), kern, k
+        )
+        depth = cfg.estimator.depth
+        self._depth_estimated = depth.estimate
+        if depth.estimate:
+            self._depth_prior = (depth.initial_m, depth.initial_std_m)
+        elif sp.calibration.vision_scale:
+            c = cfg.calibration
+            focal_m = self._d_star_known_m * 0.5 * (c.fx_rel_std + c.fy_rel_std)
+            self._depth_prior = (self._d_star_known_m, math.hypot(c.d_star_std_m, focal_m))
+        else:
+            self._depth_prior = (self._d_star_known_m, sp.known_depth_std_m)
+        # Known depth: GTSAM built-in vision factors with d* fixed (factors.py), unless
+        # the vision scale is estimated ([estimator.smoother.calibration] vision_scale).
+        self._builtin = (
+            not depth.estimate
+            and sp.known_depth_builtin_factors
+            and not sp.calibration.vision_scale
+        )
+        self._vision_gap_s = 1.5 / cfg.sensors.camera.rate_hz
+        # "midpoint": a frame's twist applies half a frame period before it (params.py)
+        self._velocity_back_s = (
+            0.5 / cfg.sensors.camera.rate_hz if sp.vision_velocity_time == "midpoint" else 0.0
+        )
+        self._kf_period_s = 1.0 / sp.keyframe_rate_hz
+
+        self._fls: gtsam.FixedLagSmoother = _new_fixed_lag_smoother(sp)
+        self.resets = 0  # window re-initialisations after a GTSAM failure (_reset_window)
+
+        self._dkey = depth_key(0)
+        self._last_t: float | None = None
+        self.late_vision = LateVisionCounter()
+        self._t_now = -math.inf  # largest smoother timestamp so far
+        self._pending_enc: list[EncoderSample] = []
+        self._pending_gyro: list[GyroSample] = []
+        self._kf_t: list[float] = []  # time of every keyframe ever made
+        self._kf_mode: list[EstimatorMode] = []
+        self._stamps: dict[int, float] = {}  # live keys -> smoother timestamp (mirror)
+        self._stamp_floor = math.inf  # <= every stamp in self._stamps (_leaving)
+        self._final: dict[int, object] = {}  # values of keys that left the window
+        # (factor keys, factor class name) -> the types of the factors added with them
+        self._registry: dict[tuple[tuple[int, ...], str], list[str]] = {}
+        self._anchor_id: int | None = None
+        self._anchor_key: int | None = None  # None: chained-pose fallback
+        # World pose of the current set's anchor (x/d*, y/d*, theta); None after a
+        # pose-invalid vision sample (the next set's world pose is then a re-seed).
+        self._set_world: tuple[float, float, float] | None = None
+        self._anchor_id_first: int | None = None  # anchor_id of the first feature set
+        # Anchor keyframes whose time is not their anchor image's (a late sample that
+        # opened its set was attached to an existing keyframe): key -> B = T(t_image)^-1
+        # T(t_keyframe) (x/d*, y/d*, theta); see :meth:`_from_anchor_keyframe`.
+        self._anchor_shift: dict[int, tuple[float, float, float]] = {}
+        # Revisits: every anchor's pose key by anchor_id, kept in the window.
+        self._keep_anchors = cfg.vision.revisit.enabled
+        self._kept_anchors: dict[int, int] = {}
+        self.revisits = {"added": 0, "old_anchor_not_kept": 0}
+        self._last_vision_t = -math.inf
+        self._last_vision_ok = False
+        # Newest keyframe estimate: Pose2, twist (3,), bias, depth.
+        self._pose = gtsam.Pose2()
+        self._twist = np.zeros(3)
+        self._bias = 0.0
+        self._depth = self._depth_prior[0]
+        self._cov: tuple[np.ndarray, float] | None = None
+        self._cov_k = 0  # number of keyframes when self._cov was computed
+        self.last_update_latency_s = float("nan")
+        self.update_latencies_s: list[float] = []
+        self.update_cpu_s: list[float] = []
+        # Issue 13: online calibration, late / out-of-order samples, gating.
+        self._calib = calib
+        self._calib_priors = calibvars.priors(cfg, calib)
+        self._calib_keys = list(self._calib_priors)
+        # the camera-mount variables the pose factors carry (yaw key, lever key; None = off)
+        self._mount_keys = tuple(
+            key if key in self._calib_priors else None for key in (MOUNT_YAW, LEVER_ARM)
+        )
+        sw = sp.calibration
+        # Time offsets: with t_d estimated, the smoother's clock is the capture clock:
+        # every stream's stamps move back by its calibrated offset (calibration.py), a
+        # vision sample's by [estimator] vision_time_before_frame_end_s more (the image's
+        # mid-exposure). The t_d variable stays the frame-end offset: a keyframe made at
+        # stamp - t_d,cal - that time is the image's time when t_d = t_d,cal, and the
+        # offset factors extrapolate by t_d - t_d,cal from there, as before.
+        self._stamp_offsets = (
+            {
+                VisionSample: vision_time_offset_s(cfg, calib),
+                EncoderSample: calib.encoder_time_offset_s,
+                GyroSample: calib.gyro_time_offset_s,
+            }
+            if sw.time_offset or sw.stamp_offsets
+            else {}
+        )
+        self._last_vision_arrival_t = -math.inf  # newest time when a vision sample came
+        self._held: list[VisionSample] = []  # vision held for the odometry (stamp_offsets)
+        self._odometry_newest: dict[str, float] = {}  # newest time per odometry stream
+        self.out_of_order: dict[str, int] = {}  # accepted late samples by stream
+        self.rejected: dict[str, int] = {}  # rejected samples by reason
+        self.vision_rejected: dict[str, int] = {}  # chi-square rejections by factor kind
+        self.vision_attached = 0  # late vision samples attached to an existing keyframe
+        # (t_s, {name: (value, std)}) after keyframe updates (calibration on)
+        self.calibration_history: list[tuple[float, dict[str, tuple[float, float]]]] = []
+
+    # ------------------------------------------------------------------ extras
+
+    @property
+    def fixed_lag_smoother(self) -> gtsam.FixedLagSmoother:
+        """The underlying GTSAM smoother (for inspection and tests; do not update it)."""
+        return self._fls
+
+    @property
+    def pending_samples(self) -> int:
+        """Encoder + gyro samples received since the newest keyframe (not yet in the graph)."""
+        return len(self._pending_enc) + len(self._pending_gyro)
+
+    def graph_snapshot(self) -> tuple[list[tuple[str, str, float]], list[tuple[str, list[str]]]]:
+        """The current window as (nodes, edges) for the Rerun factor-graph view; see
+        :func:`graphnav.estimators.smoother.snapshot.graph_snapshot`."""
+        return snapshot.graph_snapshot(
+            self._fls.getFactors(), self._stamps, self._kf_t, self._registry
+        )
+
+    # ------------------------------------------------------------------ internals
+
+    def _add(
+        self,
+        graph: gtsam.NonlinearFactorGraph,
+        factor,
+        kind: str,
+        keys: tuple[int, ...] | None = None,
+    ) -> None:
+        """Add ``factor`` to ``graph`` and register its ``kind`` for graph_snapshot.
+        ``keys``: the factor's keys in its order, when the caller built it from them
+        (issue 16: saves the ``factor.keys()`` call of GTSAM)."""
+        graph.add(factor)
+        ident = (tuple(factor.keys()) if keys is None else keys, type(factor).__name__)
+        self._registry.setdefault(ident, []).append(kind)
+
+    def _update(
+        self, t: float, k: int | None, vision: VisionSample | None, k_target: int | None = None
+    ) -> None:
+        """Make keyframe ``k`` at ``t`` (k None: add vision factors to keyframe
+        ``k_target``, default the newest one)."""
+        t0 = time.perf_counter()
+        c0 = time.thread_time()
+        graph = gtsam.NonlinearFactorGraph()
+        values = gtsam.Values()
+        stamps: dict[int, float] = {}
+        if k is not None:
+            self._new_keyframe(t, k, graph, values, stamps)
+            mode = EstimatorMode.REDUCED
+            self._kf_mode.append(mode)
+        k_cur = len(self._kf_t) - 1 if k_target is None else k_target
+        if vision is not None and k is None:
+            dt_back = t - self._kf_t[k_cur]
+            twist = (
+                self._twist
+                if k_cur == len(self._kf_t) - 1
+                else np.asarray(self._fls.calculateEstimateVector(velocity_key(k_cur)))
+            )
+            vision = samples.shift_to_keyframe(vision, dt_back, twist, self._depth)
+        if vision is not None and self._vision_factors(vision, k_cur, graph, values):
+            self._kf_mode[k_cur] = EstimatorMode.FULL
+        # Re-stamp what must stay: depth, the tracked anchor, and (if a gap longer than
+        # the lag occurred) the previous keyframe that the new factors still touch.
+        # The smoother's "now" is its largest timestamp (FixedLagSmoother).
+        now = max([self._t_now, t, *stamps.values()])
+        self._t_now = now
+        cutoff = now - self._sp.lag_s
+        stamps[self._dkey] = now
+        for key in self._calib_keys:  # never marginalised (calibration.py)
+            stamps[key] = now
+        for key in self._kept_anchors.values():  # revisits: the anchors stay
+            if key in self._stamps or key in stamps:
+                stamps[key] = now
+        if self._anchor_key is not None:
+            stamps[self._anchor_key] = now
+            if TIME_OFFSET in self._calib_priors:  # the offset factors use V_anchor
+                v_anchor = velocity_key(key_index(self._anchor_key))
+                if v_anchor in self._stamps or v_anchor in stamps:
+                    stamps[v_anchor] = now
+        if k is not None and k > 0:
+            for key in (pose_key(k - 1), velocity_key(k - 1), bias_key(k - 1)):
+                if self._stamps.get(key, now) < cutoff:
+                    stamps[key] = now
+        self._stamps.update(stamps)
+        self._stamp_floor = min(self._stamp_floor, *stamps.values())
+        # Keys that this update will marginalise (FixedLagSmoother: stamp < now - lag):
+        # keep their last smoothed value.
+        leaving = self._leaving(cutoff)
+        if leaving:
+            best = self._best_estimate()
+            for key in leaving:
+                self._final[key] = (
+                    best.atPose2(key) if key_kind(key) == "pose" else best.atVector(key)
+                )
+                del self._stamps[key]
+        try:
+            self._fls.update(graph, values, stamps)
+        except RuntimeError as exc:
+            self._reset_window(t, k, graph, values, stamps, exc)
+        k_new = len(self._kf_t) - 1
+        self._pose = self._fls.calculateEstimatePose2(pose_key(k_new))
+        self._twist = np.asarray(self._fls.calculateEstimateVector(velocity_key(k_new)))
+        self._bias = float(self._fls.calculateEstimateVector(bias_key(k_new))[0])
+        self._depth = factors.d_star_from_variable(
+            float(self._fls.calculateEstimateVector(self._dkey)[0])
+        )
+        if (self._calib_keys or self._sp.calibration.vision_scale) and k is not None:
+            self._record_calibration(t)
+        if leaving and len(self._registry) > 4000:
+            self._registry = {
+                ident: v
+                for ident, v in self._registry.items()
+                if all(x in self._stamps for x in ident[0])
+            }
+        self.last_update_latency_s = time.perf_counter() - t0
+        self.update_latencies_s.append(self.last_update_latency_s)
+        self.update_cpu_s.append(time.thread_time() - c0)
+
+    def _leaving(self, cutoff: float) -> list[int]:
+        """The live keys stamped before ``cutoff``, in ``self._stamps`` order. Stamps
+        only grow (re-stamping) and keyframes are stamped in ``marginalize_every_s``
+        chunks, so most updates have none: the window is scanned only when its lowest
+        stamp, kept as ``self._stamp_floor``, is below the cutoff (issue 16)."""
+        if self._stamp_floor >= cutoff:
+            return []
+        leaving = [key for key, st in self._stamps.items() if st < cutoff]
+        self._stamp_floor = min(
+            (st for st in self._stamps.values() if st >= cutoff), default=math.inf
+        )
+        return leaving
+
+    def _reset_window(
+        self,
+        t: float,
+        k: int | None,
+        graph: gtsam.NonlinearFactorGraph,
+        values: gtsam.Values,
+        stamps: dict[int, float],
+        exc: RuntimeError,
+    ) -> None:
+        """Recover from a failed GTSAM update (e.g. IndeterminateSystemException on a real
+        bag, README "Worked example"): keep every live key's last value for
+        ``smoothed()``, start a new fixed-lag smoother whose window is the last good
+        keyframe j (pose, twist, bias) and the depth, each with a prior at its last
+        estimate and its last marginal (the start-up stds where the marginal cannot be
+        had), and apply the failed update's factors on that window; factors on keys
+        that left (the feature set's anchor) are dropped, and the current set continues
+        in the chained-pose fallback. Counted in ``resets`` (metrics ``smoother_resets``).
+        Raises SmootherError (one line) if the fresh window fails too.
+        """
+        where = f"smoother: GTSAM update at t={t:.6f} s failed"
+        j = len(self._kf_t) - (2 if k is not None else 1)
+        if j < 0:
+            raise SmootherError(f"{where}: {_first_lines(exc)}") from exc
+        old = self._fls
+        try:
+            best = old.calculateEstimate()
+        except RuntimeError as exc2:
+            raise SmootherError(f"{where}: {_first_lines(exc)}; {_first_lines(exc2)}") from exc
+        for key in self._stamps:  # includes this update's new keys: not in the old window
+            if best.exists(key) and not values.exists(key):
+                kind = key_kind(key)
+                self._final[key] = best.atPose2(key) if kind == "pose" else best.atVector(key)
+        sp = self._sp
+        d0, dstd = self._depth_prior
+        start_sigmas = {
+            "pose": [sp.initial_pose_std_m] * 2 + [sp.initial_pose_std_rad],
+            "velocity": [sp.initial_velocity_std_mps, 1.0, sp.initial_omega_std_radps],
+            "bias": [sp.initial_bias_std_radps],
+        }
+        keep = [pose_key(j), velocity_key(j), bias_key(j), self._dkey, *self._calib_keys]
+        fresh = gtsam.NonlinearFactorGraph()
+        fresh_values = gtsam.Values()
+        # The pose, twist and bias restart with the start-up priors (the pose is
+        # re-anchored at its last estimate like x_0 at the origin): their last marginal
+        # (after the failed update GTSAM has none; the previous one, used as a prior,
+        # made the fresh window fail again on test1.bag: its position variance, grown
+        # without vision, against the tight twist is the ill-conditioning). The depth
+        # keeps its last marginal (what it has learnt) when there is one.
+        d_var = self._cov[1] if self._cov is not None and self._cov_k == j + 1 else math.nan
+        for key in keep:
+            kind = key_kind(key)
+            value = self._final.pop(key)
+            if kind == "calibration":  # restarts from its prior's spread at its estimate
+                model = gtsam.noiseModel.Gaussian.Covariance(self._calib_priors[key].cov)
+            elif kind == "depth" and self._depth_estimated and d_var > 0.0:
+                model = factors.gaussian([math.sqrt(d_var) / self._depth])  # var(l) d*^2
+            else:
+                model = factors.gaussian(start_sigmas.get(kind, [dstd / d0]))
+            if kind == "pose":
+                self._add(fresh, gtsam.PriorFactorPose2(key, value, model), "prior")
+                fresh_values.insert(key, value)
+            else:
+                self._add(fresh, gtsam.PriorFactorVector(key, value, model), "prior")
+                fresh_values.insert(key, np.asarray(value))
+        known = set(keep) | set(values.keys())
+        for i in range(graph.size()):
+            f = graph.at(i)
+            f_keys = f.keys()  # a GTSAM KeyVector
+            if all(key in known for key in f_keys):
+                fresh.add(f)
+        fresh_values.insert(values)
+        now = self._t_now
+        self._stamps = {key: now for key in keep}
+        self._stamps.update({key: st for key, st in stamps.items() if key in known})
+        self._stamp_floor = min(self._stamps.values())
+        if self._anchor_key not in known:
+            self._anchor_key = None
+        self._fls = _new_fixed_lag_smoother(sp)
+        self.resets += 1
+        try:
+            self._fls.update(fresh, fresh_values, dict(self._stamps))
+        except RuntimeError as exc2:
+            raise SmootherError(
+                f"{where}, and again after a window reset: {_first_lines(exc2)}"
+            ) from exc

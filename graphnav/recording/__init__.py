@@ -1,0 +1,1 @@
+"""Rerun: the one package that imports rerun (recorder, its null twin, the layout)."""

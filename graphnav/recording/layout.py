@@ -1,0 +1,326 @@
+"""Rerun-free parts of a recording: options, colours, covariance outlines, pose errors,
+the factor-graph drawing layout and the viewer look-up.
+
+Everything here is pure Python / numpy (no ``rerun`` import), so it can be tested and
+reused without the SDK; :mod:`graphnav.recording.recorder` (the only module importing ``rerun``)
+imports these names and re-exports them. Conventions of what is logged where are in
+the :mod:`graphnav.recording.recorder` docstring.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import os
+import shutil
+import sys
+import zlib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Literal
+
+import numpy as np
+
+from graphnav.core.measurements import GroundTruthSample, StateEstimate, wrap_angle
+
+VARIABLE_KINDS = ("pose", "velocity", "bias", "depth", "calibration")
+FACTOR_TYPES = (
+    "motion",
+    "velocity_rw",
+    "bias_rw",
+    "encoder",
+    "gyro",
+    "continuous_homography",
+    "discrete_homography",
+    "prior",
+    "marginal",
+    "revisit",
+)
+
+Rgb = tuple[int, int, int]
+_SOURCE_COLORS: Mapping[str, Rgb] = MappingProxyType(
+    {
+        "truth": (30, 30, 30),
+        "target": (200, 0, 200),
+        "ekf": (230, 120, 0),
+        "smoother": (0, 110, 220),
+    }
+)
+PALETTE: tuple[Rgb, ...] = (
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
+    (188, 189, 34),
+    (23, 190, 207),
+)
+_KIND_COLORS: Mapping[str, Rgb] = MappingProxyType(
+    {
+        "pose": (31, 119, 180),
+        "velocity": (44, 160, 44),
+        "bias": (255, 127, 14),
+        "depth": (148, 103, 189),
+        "calibration": (140, 86, 75),  # the smoother's online calibration (issue 13)
+    }
+)
+_KIND_ROW = MappingProxyType(
+    {"pose": 0.0, "velocity": 1.0, "bias": 2.0, "depth": 3.0, "calibration": 4.0}
+)
+
+# Variables shared by the whole window (no keyframe of their own): drawn centred.
+_WINDOW_KINDS = ("depth", "calibration")
+Node = tuple[str, str, float]  # (key name, kind in VARIABLE_KINDS, t_s; NaN if none)
+Edge = tuple[str, Sequence[str]]  # (factor type, key names of its variables)
+
+
+@dataclass(frozen=True)
+class RecordingOptions:
+    """Rates and sizes of a recording. Periods are in simulated seconds (0 = every call).
+
+    Time series and trails are buffered per entity and sent as columns every
+    ``flush_rows`` rows or ``flush_s`` simulated seconds (a live viewer lags by that).
+    Images are JPEG-encoded (``jpeg_quality``) every ``image_every``-th camera frame
+    (chain frames always), optionally downscaled by ``image_scale``; a token bucket
+    caps the JPEG bytes at ``image_kbytes_per_s`` per simulated second on average (0 =
+    no cap; frames over budget are skipped), so that a 180 s run stays below ~110 MB
+    of images whatever the ceiling texture.
+    """
+
+    image_every: int = field(default=2, metadata={"ge": 1})
+    jpeg_quality: int = field(default=70, metadata={"ge": 1, "le": 100})
+    image_scale: float = field(default=1.0, metadata={"gt": 0.0, "le": 1.0})
+    image_kbytes_per_s: float = field(default=600.0, metadata={"ge": 0.0})
+    truth_period_s: float = field(default=0.05, metadata={"ge": 0.0})
+    trail_period_s: float = field(default=0.0, metadata={"ge": 0.0})
+    ellipse_period_s: float = field(default=0.5, metadata={"ge": 0.0})
+    graph_period_s: float = field(default=0.5, metadata={"ge": 0.0})
+    current_period_s: float = field(default=0.1, metadata={"gt": 0.0})
+    chain_marker_s: float = field(default=0.5, metadata={"ge": 0.0})
+    truth_match_tol_s: float = field(default=0.05, metadata={"gt": 0.0})
+    flush_rows: int = field(default=256, metadata={"ge": 1})
+    flush_s: float = field(default=1.0, metadata={"ge": 0.0})
+    graph_layout: Literal["time", "force"] = "time"
+    # Draw only the newest N keyframes of the window (0 = all): a 2 s window at 30 Hz
+    # keyframes is ~60 columns, whose labels are unreadable at the default zoom.
+    graph_max_keyframes: int = field(default=10, metadata={"ge": 0})
+
+    def __post_init__(self) -> None:
+        for name, spec in self.__dataclass_fields__.items():
+            value = getattr(self, name)
+            bounds = spec.metadata
+            if ("ge" in bounds and not value >= bounds["ge"]) or (
+                "gt" in bounds and not value > bounds["gt"]
+            ):
+                raise ValueError(f"{name}: {value!r} is below its bound {dict(bounds)}")
+            if "le" in bounds and not value <= bounds["le"]:
+                raise ValueError(f"{name}: {value!r} is above its bound {dict(bounds)}")
+        if self.graph_layout not in ("time", "force"):
+            raise ValueError(f"graph_layout: {self.graph_layout!r} is not 'time' or 'force'")
+
+
+# --------------------------------------------------------------------------- pure helpers
+
+
+def source_color(name: str) -> Rgb:
+    """Stable RGB colour of a source (``truth``, ``target``, a back-end name)."""
+    return _SOURCE_COLORS.get(name, PALETTE[zlib.crc32(name.encode()) % len(PALETTE)])
+
+
+def factor_color(factor_type: str) -> Rgb:
+    """Colour of a factor node: fixed for :data:`FACTOR_TYPES`, hashed otherwise."""
+    if factor_type in FACTOR_TYPES:
+        return PALETTE[FACTOR_TYPES.index(factor_type) % len(PALETTE)]
+    return source_color(factor_type)
+
+
+def covariance_ellipse_xy(
+    mean_xy: np.ndarray, P_xy: np.ndarray, n_sigma: float = 2.0, n_points: int = 48
+) -> np.ndarray:
+    """Closed outline {p : (p - m)^T P^-1 (p - m) = n_sigma^2}, shape (n_points + 1, 2) [m].
+
+    ``P_xy`` is the 2x2 world-frame position covariance [m^2] (symmetrised; negative
+    eigenvalues from round-off are clipped to zero).
+    """
+    P = 0.5 * (np.asarray(P_xy, float) + np.asarray(P_xy, float).T)
+    eigval, eigvec = np.linalg.eigh(P)
+    a = np.linspace(0.0, 2.0 * np.pi, n_points + 1)
+    unit = np.stack([np.cos(a), np.sin(a)])  # (2, n+1)
+    offsets = eigvec @ (n_sigma * np.sqrt(np.clip(eigval, 0.0, None))[:, None] * unit)
+    return np.asarray(mean_xy, float)[None, :] + offsets.T
+
+
+def pose_errors(est: StateEstimate, truth: GroundTruthSample) -> tuple[float, float]:
+    """(position error [m], heading error est - truth wrapped to (-pi, pi] [rad])."""
+    return (
+        math.hypot(est.x_m - truth.x_m, est.y_m - truth.y_m),
+        wrap_angle(est.theta_rad - truth.theta_rad),
+    )
+
+
+@dataclass(frozen=True)
+class GraphDrawing:
+    """A factor-graph snapshot ready for ``rr.GraphNodes`` / ``rr.GraphEdges``.
+
+    ``node_ids``/``labels`` per node (variables first, then one node per factor);
+    ``colors`` (N, 3) uint8, ``radii`` (N,); ``positions`` (N, 2) or None for a force
+    layout; ``edges`` (E, 2) str array of (factor node id, variable key) pairs.
+    """
+
+    node_ids: list[str]
+    labels: list[str]
+    colors: np.ndarray
+    radii: np.ndarray
+    positions: np.ndarray | None
+    edges: np.ndarray
+
+
+def newest_keyframes(
+    nodes: Sequence[Node], edges: Sequence[Edge], max_keyframes: int
+) -> tuple[list[Node], list[Edge]]:
+    """The part of a snapshot on its newest ``max_keyframes`` pose keyframes (0 = all).
+
+    Kept: variables at or after the N-th newest pose's time, depth variables and
+    variables without a time; factors whose variables are all kept, plus each factor
+    joining a kept pose to older poses (the discrete homography's anchor), with those
+    older poses, so the anchor a factor ties to stays visible.
+    """
+    pose_t = sorted(t for _, kind, t in nodes if kind == "pose" and math.isfinite(t))
+    if max_keyframes <= 0 or len(pose_t) <= max_keyframes:
+        return list(nodes), list(edges)
+    t_cut = pose_t[-max_keyframes]
+    kind_of = {k: kind for k, kind, _ in nodes}
+    keep = {
+        k for k, kind, t in nodes if not math.isfinite(t) or kind in _WINDOW_KINDS or t >= t_cut
+    }
+    for _, keys in edges:
+        if any(k in keep and kind_of.get(k) == "pose" for k in keys) and all(
+            kind_of.get(k) in ("pose", *_WINDOW_KINDS) for k in keys
+        ):
+            keep.update(keys)
+    kept_nodes = [n for n in nodes if n[0] in keep]
+    kept_edges = [(f, list(keys)) for f, keys in edges if all(k in keep for k in keys)]
+    return kept_nodes, kept_edges
+
+
+def graph_drawing(
+    nodes: Sequence[Node], edges: Sequence[Edge], layout: Literal["time", "force"] = "time"
+) -> GraphDrawing:
+    """Turn a smoother ``graph_snapshot()`` into a drawing (factors as labelled nodes).
+
+    Factor node ids are ``"<type>[k1,k2,...]#n"`` (n counts repeats of the same type on
+    the same keys), so a factor keeps its id while it stays in the window. In the
+    ``"time"`` layout a keyframe column is assigned by sorting the pose nodes by t_s;
+    velocity/bias nodes take the column of the pose with the nearest t_s; depth nodes
+    (and nodes with NaN t_s) go to the middle column. Raises ValueError naming the
+    node or factor for an unknown kind, a duplicate key or a factor on an unknown key.
+    """
+    kind_of: dict[str, str] = {}
+    t_of: dict[str, float] = {}
+    for i, node in enumerate(nodes):
+        key, kind, t_s = node
+        if kind not in VARIABLE_KINDS:
+            raise ValueError(f"graph node {i} ({key!r}): kind {kind!r} not in {VARIABLE_KINDS}")
+        if key in kind_of:
+            raise ValueError(f"graph node {i}: duplicate key {key!r}")
+        kind_of[key], t_of[key] = kind, float(t_s)
+    factor_ids: list[str] = []
+    factor_types: list[str] = []
+    factor_keys: list[list[str]] = []
+    factor_repeat: list[int] = []
+    seen: dict[str, int] = {}
+    for i, (ftype, keys) in enumerate(edges):
+        keys = list(keys)
+        if not isinstance(ftype, str) or not ftype:
+            raise ValueError(f"graph factor {i}: factor type {ftype!r} is not a non-empty string")
+        if not keys:
+            raise ValueError(f"graph factor {i} ({ftype}): no keys")
+        for key in keys:
+            if key not in kind_of:
+                raise ValueError(f"graph factor {i} ({ftype}): unknown key {key!r}")
+        base = f"{ftype}[{','.join(keys)}]"
+        n = seen.get(base, 0)
+        seen[base] = n + 1
+        factor_ids.append(f"{base}#{n}")
+        factor_types.append(ftype)
+        factor_keys.append(keys)
+        factor_repeat.append(n)
+
+    var_keys = list(kind_of)
+    positions = None
+    if layout == "time":
+        col_x, row_y = 100.0, 120.0
+        pose_t = np.sort([t_of[k] for k in var_keys if kind_of[k] == "pose"])
+        pose_t = pose_t[np.isfinite(pose_t)] if len(pose_t) else pose_t
+        if len(pose_t) == 0:
+            pose_t = np.zeros(1)
+        n_col = len(pose_t)
+        var_xy: dict[str, tuple[float, float]] = {}
+        for key in var_keys:
+            t_s = t_of[key]
+            if kind_of[key] in _WINDOW_KINDS or not math.isfinite(t_s):
+                col = (n_col - 1) / 2
+            else:  # the pose column nearest in time
+                i = int(np.searchsorted(pose_t, t_s))
+                col = (
+                    i if i == 0 or (i < n_col and pose_t[i] - t_s < t_s - pose_t[i - 1]) else i - 1
+                )
+            var_xy[key] = ((col - (n_col - 1)) * col_x, _KIND_ROW[kind_of[key]] * row_y)
+        xy = np.empty((len(var_keys) + len(factor_ids), 2))
+        xy[: len(var_keys)] = [var_xy[k] for k in var_keys]
+        for j, (fid, keys, repeat) in enumerate(
+            zip(factor_ids, factor_keys, factor_repeat, strict=True), start=len(var_keys)
+        ):
+            pts = [var_xy[k] for k in keys]
+            x = sum(p[0] for p in pts) / len(pts) + 12.0 * repeat
+            y = sum(p[1] for p in pts) / len(pts)
+            one_row = all(kind_of[k] == "pose" for k in keys)
+            y += (
+                -0.45 * row_y if len(keys) == 1 or one_row else 0.15 * row_y
+            )  # unary/pose-pose: above
+            xy[j] = (x, y + 8.0 * (zlib.crc32(fid.encode()) % 5 - 2))
+        positions = xy
+    colors = [_KIND_COLORS[kind_of[k]] for k in var_keys] + [factor_color(f) for f in factor_types]
+    pairs = [(fid, k) for fid, keys in zip(factor_ids, factor_keys, strict=True) for k in keys]
+    return GraphDrawing(
+        node_ids=var_keys + factor_ids,
+        labels=var_keys + factor_types,
+        colors=np.asarray(colors, np.uint8).reshape(-1, 3),
+        radii=np.array([9.0] * len(var_keys) + [5.0] * len(factor_ids), np.float32),
+        positions=positions,
+        edges=np.array(pairs, dtype=str).reshape(-1, 2),
+    )
+
+
+def viewer_status(env: Mapping[str, str], platform: str, cli: Path | None) -> tuple[bool, str]:
+    """Whether a viewer can be spawned: (ok, reason). Linux/BSD needs DISPLAY or
+    WAYLAND_DISPLAY; every platform needs the ``rerun`` executable."""
+    if cli is None:
+        return False, "no Rerun viewer executable found (pip install rerun-sdk)"
+    if not (platform.startswith(("win", "darwin"))) and not (
+        env.get("DISPLAY") or env.get("WAYLAND_DISPLAY")
+    ):
+        return False, "no display (DISPLAY / WAYLAND_DISPLAY unset)"
+    return True, "viewer available"
+
+
+def rerun_cli_path() -> Path | None:
+    """The ``rerun`` executable: $RERUN_CLI_PATH, the ``rerun_cli`` package's binary,
+    the script next to ``sys.executable``, or ``rerun`` on PATH; None if none exists."""
+    candidates: list[Path] = []
+    if os.environ.get("RERUN_CLI_PATH"):
+        candidates.append(Path(os.environ["RERUN_CLI_PATH"]))
+    spec = importlib.util.find_spec("rerun_cli")
+    if spec is not None and spec.origin:
+        exe = "rerun.exe" if sys.platform.startswith("win") else "rerun"
+        candidates.append(Path(spec.origin).parent / exe)
+    candidates.append(Path(sys.executable).parent / "rerun")
+    which = shutil.which("rerun")
+    if which:
+        candidates.append(Path(which))
+    return next((c for c in candidates if c.is_file() and os.access(c, os.X_OK)), None)

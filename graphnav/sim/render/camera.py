@@ -1,0 +1,763 @@
+"""Upward-looking camera rendering the textured ceiling.
+
+Frames (NOTES "Frames and conventions"): world = initial robot pose, z up; the
+camera centre is at world height 0 and the ceiling is the plane Z_world = d*. Camera
+z = optical axis = up,
+
+    R_robot_camera = [[0, 1, 0], [-1, 0, 0], [0, 0, 1]],   R_world_robot = Rz(theta),
+
+so R_world_camera = Rz(theta) R_robot_camera and a world point P projects to
+pixel ~ K R_camera_world (P - c) (pinhole model), c the camera centre.
+
+Tilt (graphnav.sim.render.tilt): a not-quite-level camera has R_world_camera =
+Rz(theta) R_robot_tilt R_robot_camera with R_robot_tilt = R_tilt(roll, pitch)
+R_tilt(mount_roll, mount_pitch) (roll about robot x, pitch about robot y, in the
+robot frame). All functions below take this optional ``R_robot_tilt`` (3, 3);
+None = level (the untilted code path, exactly).
+
+Mount (issue 12 item 2b; TRUE values of [sensors.camera], the estimators get the
+calibrated copy of graphnav.sim.calibration): ``mount_yaw_rad`` rotates the camera
+about its optical axis, R_world_camera = Rz(theta) R_robot_tilt R_robot_camera
+Rz(mount_yaw) (a positive yaw turns the image content clockwise in the image); the
+lever arm (``lever_arm_x_m``, ``lever_arm_y_m``) puts the camera centre at
+c = (x, y, 0) + Rz(theta) (lever_x, lever_y, 0), robot frame, relative to the rotation
+centre. The paper assumed the camera on the rotation centre (lever 0, yaw 0); that is
+the default. The lever arm is not rotated by the chassis tilt (a height change of
+lever x tilt = 0.05 m x 0.0035 rad = 0.2 mm, neglected like the tilt model's offset).
+
+Lens distortion (graphnav.sim.render.lens): OpenCV radial-tangential, applied to the
+normalised coordinates before K (``project_points(..., dist_coeffs=)``).
+
+Rendering, plain path (no distortion, no rolling shutter / exposure, no relief):
+texel -> pixel is the plane homography (VISION-NOTES "Rendering the ceiling")
+
+    G ~ K (R + t n^T / d) K_tex^-1,  R = R_camera_world, t = -R c, n = e3, d = d*,
+
+with K_tex the virtual texture camera of :class:`graphnav.sim.render.ceiling.Ceiling` (valid
+for any R: a ceiling point P = (X, Y, d*) has e3^T P / d* = 1, so R (P - c) =
+(R + t e3^T / d*) P). A level camera gives a similarity (cv2.warpAffine on a crop of
+the tile around the footprint); a tilted one a general homography
+(cv2.warpPerspective).
+
+Rendering, map path (any of distortion, rolling shutter, exposure, relief): every
+pixel's ray is intersected with the plane of the base ceiling, on a coarse grid of
+``map_grid_px`` and upsampled (graphnav.sim.render.maps), and the texture is sampled
+with one cv2.remap; the relief patches are then composited far to near, each on its own
+plane (graphnav.sim.render.relief_paint; their geometry in graphnav.sim.render.relief). Speed-ups of
+issue 16, each bit-identical (experiments/render_identity.py compares two revisions'
+frames of realistic drives; tests/sim/render/test_render_fast_paths.py each fast path against
+its reference; the relief's are in graphnav.sim.render.relief_paint, the emitters' in
+graphnav.sim.render.sensor_output): the base plane (and the plain path's warp) reads its texels
+from a contiguous window of the tile cached from frame to frame
+(:meth:`CeilingCamera._sample_crop`); the row poses of a frame are looked up in two
+batches. Fewer numpy calls and temporaries (same operations in the same order, so the
+same roundings): the base plane's node maps of all sub-exposures are computed together
+and rounded to float32 straight into the upsampling block; three or more sub-exposures
+are summed with numpy's widening uint16 add (~3x faster than the OpenCV mixed-type add
+it replaces).
+
+Timing (HELPERS "Shared interfaces"): the frame time t_s is the END of the readout of
+the last row; row r of H is read at t_r = t_s - readout_time_s (H - 1 - r) / H and
+exposed over [t_r - exposure_time_s, t_r]. Rolling shutter: each row is rendered from
+the pose at t_r (tilt held over the frame). Motion blur: the exposure is integrated as
+the mean of n sub-exposure images at t_r - exposure (j + 0.5) / n, j = 0..n-1, L the
+largest image motion of the base plane over the exposure: the n midpoint samples hold
+a fraction 1 - 1/n^2 of the blur's variance L^2 / 12, so they miss a blur std of at
+most L / (n sqrt 12); n = max(2, ceil(L / (sqrt(12) 0.3 px))) <= 16 keeps that under
+0.3 px (n = 1 for L < 0.05 px). The lab (0.15 m/s, 10 ms) has L = 0.4-1.1 px and n = 2,
+which misses at most 0.16 px of blur std against a 0.6 px optical blur and the 0.29 px
+pixel aperture (their sum changes by < 3 %); relief patches are composited
+once, at the middle of the exposure (not blurred: at 0.15 m/s and 10 ms they move
+0.3 px). ``motion_blur`` = "warp" (map path only; opt-in, default "exact"): the first
+sub-exposure is rendered with its remap and each later one is that image warped by
+the affine least-squares fit of the image motion between them (one cv2.warpAffine
+instead of a map upsample and a remap; an extra bilinear resampling and the fit's
+residual for a distorted lens / rolling shutter). Measured against "exact" on the
+realistic lab (experiments/motion_blur_psnr.py, 30 frames per motion, after optics
+blur and photometry, noise-free): 49.3 dB min at 0.15 m/s + 0.15 rad/s, 45.5 dB turning
+0.5 rad/s on the spot, 43.7 dB at 0.5 m/s (pixel noise of 1.5 grey alone is 44.6 dB);
+33.9-39.5 dB without optics blur (render_clean); render CPU 20.1 -> 17.2 ms at 0.15 m/s,
+21.2 -> 18.8 ms at 0.5 m/s (same script, interleaved, load ~13 on 2 cores). "exact"
+stays the default: the error reaches the pixel-noise level at the faster drives, and
+the default must keep the realistic runs' images (and results) as they were.
+``motion_blur`` = "mid" (opt-in, issue 16): one image at the middle of the exposure,
+no blur (one remap per frame, no blur-length estimate). Against "exact"
+(experiments/motion_blur_psnr.py --mode mid, 20 frames per motion, noise-free, after
+optics blur and photometry): 57.9 dB min at 0.15 m/s + 0.15 rad/s, 50.1 dB turning
+0.5 rad/s on the spot, 51.1 dB at 0.3 m/s + 0.3 rad/s, 46.5 dB at 0.5 m/s (all above
+the 44.6 dB of the pixel noise alone); 36.5-48.8 dB without optics blur (render_clean);
+render CPU 14.9 -> 12.5 ms at 0.15 m/s, 18.7 -> 13.3 ms at 0.5 m/s (same script,
+interleaved, load ~9.6 on 2 cores). What it drops is the blur itself: L / sqrt(12) =
+0.1-0.3 px std along the motion at the lab's speed, against the 0.6 px optical blur.
+Both need PAST poses only:
+:meth:`CeilingCamera.render` takes ``pose_at`` (times -> poses, World's pose history).
+
+Anti-aliasing (``antialias``):
+* "supersample" (the code path before issue 16, the golden regression test): render
+  at ``supersample`` times the resolution with K_ss = S K,
+  S = [[f, 0, (f-1)/2], [0, f, (f-1)/2], [0, 0, 1]] (pixel centres on integers), shrink
+  with cv2.resize(INTER_AREA);
+* "prefilter" (default): the texture is pre-filtered once with the pixel aperture
+  (graphnav.sim.render.prefilter), a Gaussian of variance 1/12 px^2 (a 1-px box's) projected
+  to the texture, sigma_texel = sqrt(1/12) d / (f s) (one level per plane depth d: the
+  footprint is near-constant over the image of an upward camera; with barrel
+  distortion the corner pixels are up to 1.2x larger, slightly under-filtered), then
+  sampled once per pixel (bilinear). PSNR against the 2x-supersampled image:
+  37.4-38.8 dB on noise- and blur-free images of the procedural ceiling, 42-46 dB after
+  the 0.6 px optical blur (test_prefilter_psnr_against_2x_supersampling in
+  tests/sim/render/test_sim_camera_sources.py asserts >= 35 dB). On the plain path (one
+  plane, one homography: no relief, distortion, rolling shutter or exposure) the optics'
+  Gaussian blur of ``blur_sigma_px`` is folded into this pre-filter (issue 16: variances
+  add, sigma_texel = sqrt(1/12 + blur_sigma_px^2) d / (f s); one GaussianBlur of the
+  tile once, instead of one of every image, ~0.2-0.3 ms per frame). The footprint of an
+  upward camera is near-constant, so the two are the same filter up to rounding and the
+  order of the blur and the warp's bilinear interpolation: on the default lab the folded
+  image is 42-43 dB from the blur-after-warp one inside the image, and closer to 2x / 4x
+  supersampled renders + blur than that one was (46.6 / 47.5 dB against 45.5 / 44.3 dB,
+  median of 12 poses; test_optics_blur_folded_into_the_prefilter). It also has no
+  reflected image border. It changed the ideal lab's results (bilinear sampling of the
+  sharper aperture-only texture varies with the sub-pixel phase, and blurring the image
+  afterwards did not remove that variation): the front-end's flow errors fell by 12-24 %
+  (experiments/vision_accuracy.py), and the ideal-lab Table I figures by 0.5-0.7 mm
+  (docs/experiments.md). The map path (the realistic lab) is unchanged.
+  :meth:`CeilingCamera.render_clean` samples the aperture-only texture.
+Then a Gaussian blur of ``blur_sigma_px`` (optics; unless folded in as above) and the
+sensor's output stage
+(graphnav.sim.render.sensor_output: the photometric gains of graphnav.sim.render.photometry, the
+saturating emitters, white pixel noise of ``pixel_noise_std`` grey levels).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import cv2
+import numpy as np
+
+from graphnav.config.sim import CameraParams, WorldParams
+from graphnav.sim.render.ceiling import Ceiling, make_ceiling
+from graphnav.sim.render.lens import dist_coeffs, distort_normalized, is_distorted, undistort_pixels
+from graphnav.sim.render.maps import make_grid, plane_points, plane_points_cs, upsample_channels
+from graphnav.sim.render.prefilter import prefilter_sigma_texels, prefilter_texture
+from graphnav.sim.render.relief import PatchSurface, build_surfaces, random_patches
+from graphnav.sim.render.relief_paint import ReliefPainter
+from graphnav.sim.render.sensor_output import SensorOutput
+from graphnav.sim.render.texture_cache import cached_array
+from graphnav.sim.render.tilt import camera_tilt_rotation
+from graphnav.sim.streams import stream_rng
+
+R_ROBOT_CAMERA = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+PoseAt = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+MAX_SUB_EXPOSURES = 16
+MISSING_BLUR_STD_PX = 0.3  # blur std the midpoint rule may miss, L / (n sqrt 12)
+MIN_BLUR_PX = 0.05  # below this image motion over the exposure, one sample
+# margin of the cached texture window around a crop (CeilingCamera._sample_crop): 32
+# texels = 13 cm at 4 mm texels, ~25 frames of travel at 0.15 m/s
+WINDOW_SLACK_TEXELS = 32
+
+
+def camera_matrix(cam: CameraParams) -> np.ndarray:
+    """Pinhole K (3, 3) from [sensors.camera]."""
+    return np.array([[cam.fx_px, 0.0, cam.cx_px], [0.0, cam.fy_px, cam.cy_px], [0.0, 0.0, 1.0]])
+
+
+def _Rz(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def R_world_camera(
+    theta_rad: float, R_robot_tilt: np.ndarray | None = None, mount_yaw_rad: float = 0.0
+) -> np.ndarray:
+    """Camera orientation (3, 3): Rz(theta) [R_robot_tilt] R_robot_camera [Rz(mount_yaw)].
+
+    ``R_robot_tilt`` (3, 3): roll / pitch of the camera in the robot frame
+    (:func:`graphnav.sim.render.tilt.camera_tilt_rotation`); None = level camera.
+    ``mount_yaw_rad``: rotation about the optical axis (module docstring).
+    """
+    Rz = _Rz(theta_rad)
+    if R_robot_tilt is None:
+        R = Rz @ R_ROBOT_CAMERA
+    else:
+        R = Rz @ np.asarray(R_robot_tilt, dtype=float) @ R_ROBOT_CAMERA
+    if mount_yaw_rad != 0.0:
+        R = R @ _Rz(mount_yaw_rad)
+    return R
+
+
+def camera_centre(
+    x_m: float, y_m: float, theta_rad: float, lever_arm_m: tuple[float, float] = (0.0, 0.0)
+) -> np.ndarray:
+    """Camera centre (3,) in the world: (x, y, 0) + Rz(theta) (lever_x, lever_y, 0)."""
+    lx, ly = lever_arm_m
+    if lx == 0.0 and ly == 0.0:
+        return np.array([x_m, y_m, 0.0])
+    c, s = math.cos(theta_rad), math.sin(theta_rad)
+    return np.array([x_m + c * lx - s * ly, y_m + s * lx + c * ly, 0.0])
+
+
+def project_points(
+    K: np.ndarray,
+    x_m: float,
+    y_m: float,
+    theta_rad: float,
+    P_world: np.ndarray,
+    R_robot_tilt: np.ndarray | None = None,
+    *,
+    dist_coeffs: np.ndarray | None = None,
+    mount_yaw_rad: float = 0.0,
+    lever_arm_m: tuple[float, float] = (0.0, 0.0),
+) -> np.ndarray:
+    """Projection of world points (N, 3) [m] to pixels (N, 2) for robot pose (x, y, theta).
+
+    ``R_robot_tilt``, ``mount_yaw_rad``, ``lever_arm_m`` as in the module docstring;
+    ``dist_coeffs`` (5,) OpenCV (k1, k2, p1, p2, k3), None = pinhole. Points at or
+    behind the camera plane give NaN.
+    """
+    P = np.asarray(P_world, dtype=float).reshape(-1, 3)
+    R_cw = R_world_camera(theta_rad, R_robot_tilt, mount_yaw_rad).T
+    P_cam = (P - camera_centre(x_m, y_m, theta_rad, lever_arm_m)) @ R_cw.T
+    z = P_cam[:, 2]
+    if dist_coeffs is not None and is_distorted(dist_coeffs):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xy = distort_normalized(P_cam[:, :2] / z[:, None], dist_coeffs)
+        uv = xy * np.array([K[0, 0], K[1, 1]]) + K[:2, 2]
+        uv[z <= 0] = np.nan
+        return uv
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uvw = P_cam @ K.T
+        uv = uvw[:, :2] / z[:, None]
+    uv[z <= 0] = np.nan
+    return uv
+
+
+def texel_to_pixel_homography(
+    K: np.ndarray,
+    K_tex: np.ndarray,
+    d_star_m: float,
+    x_m: float,
+    y_m: float,
+    theta_rad: float,
+    R_robot_tilt: np.ndarray | None = None,
+    *,
+    mount_yaw_rad: float = 0.0,
+    lever_arm_m: tuple[float, float] = (0.0, 0.0),
+) -> np.ndarray:
+    """G (3, 3) with pixel ~ G (a, b, 1): G = K (R + t e3^T / d*) K_tex^-1 (VISION-NOTES).
+
+    R = R_camera_world (module docstring), t = -R c (c the camera centre). Pinhole only.
+    """
+    R = R_world_camera(theta_rad, R_robot_tilt, mount_yaw_rad).T  # R_camera_world
+    t = -R @ camera_centre(x_m, y_m, theta_rad, lever_arm_m)
+    H = R + np.outer(t, [0.0, 0.0, 1.0]) / d_star_m
+    G = K @ H @ np.linalg.inv(K_tex)
+    return G / G[2, 2]
+
+
+class CeilingCamera:
+    """Renders 8-bit grayscale images (height_px, width_px) of the ceiling from a robot pose.
+
+    ``texture`` (optional 2-D uint8) replaces the configured texture (tests).
+    ``seed``: run seed of the camera's random streams ("camera.flicker").
+    Pose methods take the chassis tilt ``roll_rad``, ``pitch_rad`` (default 0:
+    level chassis; the time process lives in :class:`graphnav.sim.world.World`);
+    the fixed mount (tilt, yaw, lever arm) of [sensors.camera] is always applied.
+    """
+
+    def __init__(
+        self,
+        world: WorldParams,
+        cam: CameraParams,
+        base_dir: str = ".",
+        *,
+        texture: np.ndarray | None = None,
+        seed: int = 0,
+    ) -> None:
+        self.params = cam
+        self.ceiling: Ceiling = make_ceiling(world, base_dir, texture)
+        self._K = camera_matrix(cam)
+        self._prefilter = cam.antialias == "prefilter"
+        f = 1 if self._prefilter else cam.supersample
+        self._f = f
+        S = np.array([[f, 0.0, (f - 1) / 2.0], [0.0, f, (f - 1) / 2.0], [0.0, 0.0, 1.0]])
+        self._K_ss = S @ self._K
+        self._size_ss = (cam.width_px * f, cam.height_px * f)
+        self._K_tex = self.ceiling.K_tex
+        self._dist = dist_coeffs(cam)
+        self._distorted = is_distorted(self._dist)
+        self._lever = (float(cam.lever_arm_x_m), float(cam.lever_arm_y_m))
+        self._yaw = float(cam.mount_yaw_rad)
+        self._timed = cam.readout_time_s > 0.0 or cam.exposure_time_s > 0.0
+        patches = tuple(world.relief_patches) + random_patches(
+            world.relief_random_count, world.relief_area_m,
+            stream_rng(world.texture_seed, "camera.relief"),
+        )  # fmt: skip
+        tex = self.ceiling.texture
+        s = self.ceiling.metres_per_texel
+        surfaces = build_surfaces(patches, self.ceiling.d_star_m, tex, s)
+        self._use_maps = self._distorted or self._timed or bool(surfaces)
+        self._grid = None
+        r_max = math.hypot(cam.width_px, cam.height_px) / (2.0 * min(cam.fx_px, cam.fy_px))
+        if self._use_maps or cam.vignetting > 0.0:
+            self._grid = make_grid(
+                self._size_ss[0], self._size_ss[1], cam.map_grid_px,
+                lambda uv: undistort_pixels(uv, self._K, self._dist), f,
+            )  # fmt: skip
+            r_max = max(r_max, float(np.max(np.linalg.norm(self._grid.rays[..., :2], axis=-1))))
+            border = np.zeros(self._grid.rays.shape[:2], bool)
+            border[[0, -1], :] = True
+            border[:, [0, -1]] = True
+            self._grid_border = np.nonzero(border)
+        # Pad the tile by a wrapped margin so that any footprint crop is one slice.
+        ratio = self.ceiling.d_star_m / self.ceiling.metres_per_texel
+        diag_px = math.hypot(cam.width_px, cam.height_px)
+        margin = int(math.ceil(diag_px / min(cam.fx_px, cam.fy_px) * ratio)) + 8
+        margin = max(margin, int(math.ceil(2.0 * r_max * ratio * 1.05)) + 16)
+        self._margin = margin
+        self._r_max = r_max
+        # derived copies of the texture, shared by every camera of this process when the
+        # texture is a cached one (graphnav.sim.render.texture_cache; read-only)
+        ckey = self.ceiling.cache_key
+
+        def derived(tag: tuple, build: Callable[[], np.ndarray]) -> np.ndarray:
+            return build() if ckey is None else cached_array((ckey, *tag), build)
+
+        self._tex_padded = derived(("pad", margin), lambda: self._pad(tex))
+        f_pre = 0.5 * (cam.fx_px + cam.fy_px)  # focal length of the pre-filter
+        # The plain path with the pre-filter folds the optics blur into it (module
+        # docstring, "Anti-aliasing"): render() samples that texture and skips the
+        # per-frame GaussianBlur; render_clean() the aperture-only one.
+        self._fold_blur = self._prefilter and not self._use_maps and cam.blur_sigma_px > 0.0
+
+        def texture_set(optics_sigma_px: float) -> tuple[np.ndarray, np.ndarray]:
+            if not self._prefilter:
+                return tex, self._tex_padded
+            sig = prefilter_sigma_texels(self.ceiling.d_star_m, f_pre, s, optics_sigma_px)
+            pre = derived(("prefilter", sig), lambda: prefilter_texture(tex, sig))
+            return pre, derived(("prefilter+pad", sig, margin), lambda: self._pad(pre))
+
+        # (texture, padded texture) to sample, by "blur folded in"; built when first used
+        self._texture_set = texture_set
+        self._tex_sets: dict[bool, tuple[np.ndarray, np.ndarray]] = {}
+        self._textures(self._fold_blur)  # built now (set-up), not in the first frame
+        # the relief patches' compositing (graphnav.sim.render.relief_paint); None without relief
+        self._relief: ReliefPainter | None = None
+        if surfaces:
+            self._relief = ReliefPainter(
+                surfaces, self._grid, self._size_ss, metres_per_texel=s,
+                f_render_px=min(cam.fx_px, cam.fy_px) * f,
+                prefilter_f_px=f_pre if self._prefilter else None,
+            )  # fmt: skip
+        w, h = self._size_ss
+        self._corners_ss = np.array(
+            [[-0.5, -0.5, 1.0], [w - 0.5, -0.5, 1.0], [w - 0.5, h - 0.5, 1.0], [-0.5, h - 0.5, 1.0]]
+        ).T
+        # Photometry, emitters and pixel noise (graphnav.sim.render.sensor_output).
+        self._output = SensorOutput(cam, self._K, self._dist, seed)
+        # (a0, b0, texels): the contiguous texture window of _sample_crop, by "blur folded"
+        self._windows: dict[bool, tuple[int, int, np.ndarray]] = {}
+
+    def _textures(self, folded: bool) -> tuple[np.ndarray, np.ndarray]:
+        """(texture, padded texture) sampled by the renderer, with the optics blur folded
+        into the pre-filter (``folded``) or not."""
+        if folded not in self._tex_sets:
+            sigma = self.params.blur_sigma_px if folded else 0.0
+            self._tex_sets[folded] = self._texture_set(sigma)
+        return self._tex_sets[folded]
+
+    def _pad(self, tex: np.ndarray) -> np.ndarray:
+        m = self._margin
+        return np.pad(tex, ((0, min(m, 4 * tex.shape[0])), (0, min(m, 4 * tex.shape[1]))), "wrap")
+
+    @property
+    def K(self) -> np.ndarray:
+        """Pinhole matrix K (3, 3) of the rendered images."""
+        return self._K.copy()
+
+    @property
+    def dist_coeffs(self) -> np.ndarray:
+        """TRUE distortion coefficients (5,) (k1, k2, p1, p2, k3) of the rendered images."""
+        return self._dist.copy()
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(height_px, width_px) of the rendered images."""
+        return self.params.height_px, self.params.width_px
+
+    @property
+    def surfaces(self) -> list[PatchSurface]:
+        """Relief patches (graphnav.sim.render.relief), far to near."""
+        return [] if self._relief is None else list(self._relief.surfaces)
+
+    @property
+    def last_gain(self) -> float:
+        """Auto-exposure gain of the last rendered frame (1 before the first, or without AE)."""
+        return self._output.last_gain
+
+    @property
+    def needs_pose_history(self) -> bool:
+        """True when rendering reads poses before the frame time (rolling shutter, blur)."""
+        return self._timed
+
+    def R_robot_tilt(self, roll_rad: float = 0.0, pitch_rad: float = 0.0) -> np.ndarray | None:
+        """Chassis tilt composed with the mounting misalignment (3, 3); None when level."""
+        p = self.params
+        return camera_tilt_rotation(roll_rad, pitch_rad, p.mount_roll_rad, p.mount_pitch_rad)
+
+    def project_world_points(
+        self,
+        x_m: float,
+        y_m: float,
+        theta_rad: float,
+        P_world: np.ndarray,
+        *,
+        roll_rad: float = 0.0,
+        pitch_rad: float = 0.0,
+    ) -> np.ndarray:
+        """World points (N, 3) [m] -> pixels (N, 2) of the image rendered at this pose / tilt.
+
+        With the TRUE distortion, mount yaw and lever arm (global shutter: the pose of
+        every row is the given one).
+        """
+        R_tilt = self.R_robot_tilt(roll_rad, pitch_rad)
+        return project_points(
+            self._K, x_m, y_m, theta_rad, P_world, R_tilt,
+            dist_coeffs=self._dist if self._distorted else None,
+            mount_yaw_rad=self._yaw, lever_arm_m=self._lever,
+        )  # fmt: skip
+
+    def homography_texel_to_pixel(
+        self, x_m: float, y_m: float, theta_rad: float, *, roll_rad: float = 0.0,
+        pitch_rad: float = 0.0,
+    ) -> np.ndarray:  # fmt: skip
+        """G (3, 3): texel (a, b, 1) -> pixel of the rendered image (pinhole part only)."""
+        return texel_to_pixel_homography(
+            self._K, self._K_tex, self.ceiling.d_star_m, x_m, y_m, theta_rad,
+            self.R_robot_tilt(roll_rad, pitch_rad), mount_yaw_rad=self._yaw,
+            lever_arm_m=self._lever,
+        )  # fmt: skip
+
+    def _crop(
+        self, a0: int, b0: int, w: int, h: int, tex: np.ndarray | None = None,
+        padded: np.ndarray | None = None,
+    ) -> np.ndarray:  # fmt: skip
+        """Texture texels [b0, b0 + h) x [a0, a0 + w) of the periodic tile."""
+        tex = self.ceiling.texture if tex is None else tex
+        tp = self._tex_padded if padded is None else padded
+        rows, cols = tex.shape
+        a0p, b0p = a0 % cols, b0 % rows
+        if a0p + w <= tp.shape[1] and b0p + h <= tp.shape[0]:
+            return tp[b0p : b0p + h, a0p : a0p + w]
+        return tex[np.ix_(np.arange(b0, b0 + h) % rows, np.arange(a0, a0 + w) % cols)]
+
+    def _sample_crop(
+        self, a0: int, b0: int, w: int, h: int, folded: bool = False
+    ) -> np.ndarray:  # fmt: skip
+        """Texels [b0, b0 + h) x [a0, a0 + w) of the sampled (pre-filtered) tile, as a view
+        into a contiguous window cached from frame to frame (issue 16); ``folded``: of the
+        tile with the optics blur folded into the pre-filter (:meth:`_textures`).
+
+        The same texels as :meth:`_crop`, but with a short row stride: cv2.remap of a crop
+        of the full padded tile (rows ~7 KB apart) spends ~0.5 ms per 640x480 image more
+        in cache and TLB misses than from a contiguous copy (measured, 1 cv2 thread;
+        warpAffine of the plain path gains less, ~0.2 ms). The
+        window is a square around the request's centre of side its diagonal (so that the
+        footprint turning on the spot stays inside) plus ``WINDOW_SLACK_TEXELS`` on each
+        side, and is rebuilt (one copy, ~0.3 ms) when a request leaves it: every few dozen
+        frames at the lab's speeds.
+        """
+        win = self._windows.get(folded)
+        if win is not None:
+            wa, wb, arr = win
+            i, j = a0 - wa, b0 - wb
+            if i >= 0 and j >= 0 and i + w <= arr.shape[1] and j + h <= arr.shape[0]:
+                return arr[j : j + h, i : i + w]
+        side = int(math.ceil(math.hypot(w, h))) + 2 * WINDOW_SLACK_TEXELS
+        wa, wb = a0 - (side - w) // 2, b0 - (side - h) // 2
+        arr = np.ascontiguousarray(self._crop(wa, wb, side, side, *self._textures(folded)))
+        self._windows[folded] = (wa, wb, arr)
+        return arr[b0 - wb : b0 - wb + h, a0 - wa : a0 - wa + w]
+
+    # ---------------------------------------------------------------- plain path
+    def _render_homography(
+        self, x_m: float, y_m: float, theta_rad: float, R_tilt: np.ndarray | None,
+        folded: bool = False,
+    ) -> np.ndarray:  # fmt: skip
+        G = texel_to_pixel_homography(
+            self._K_ss, self._K_tex, self.ceiling.d_star_m, x_m, y_m, theta_rad, R_tilt,
+            mount_yaw_rad=self._yaw, lever_arm_m=self._lever,
+        )  # fmt: skip
+        # Footprint in texel coordinates: the supersampled image corners through G^-1.
+        ab = np.linalg.solve(G, self._corners_ss)
+        ab = ab[:2] / ab[2]
+        a0 = int(math.floor(ab[0].min())) - 2
+        b0 = int(math.floor(ab[1].min())) - 2
+        w = int(math.ceil(ab[0].max())) + 3 - a0
+        h = int(math.ceil(ab[1].max())) + 3 - b0
+        crop = self._sample_crop(a0, b0, w, h, folded)
+        G_crop = G @ np.array([[1.0, 0.0, a0], [0.0, 1.0, b0], [0.0, 0.0, 1.0]])
+        if abs(G_crop[2, 0]) < 1e-12 and abs(G_crop[2, 1]) < 1e-12:
+            img = cv2.warpAffine(
+                crop,
+                G_crop[:2] / G_crop[2, 2],
+                self._size_ss,
+                flags=cv2.INTER_LINEAR,
+                borderMode=cv2.BORDER_REPLICATE,
+            )
+        else:  # a tilted camera: general homography
+            img = cv2.warpPerspective(
+                crop, G_crop, self._size_ss, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+            )
+        return img
+
+    # ------------------------------------------------------------------ map path
+    def _row_poses(
+        self, pose_at: PoseAt | None, pose: tuple[float, float, float], t_rows: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(theta, cx, cy) of the camera per grid row (column vectors (nv, 1))."""
+        if pose_at is None:
+            th = np.full(t_rows.shape, pose[2])
+            x = np.full(t_rows.shape, pose[0])
+            y = np.full(t_rows.shape, pose[1])
+        else:
+            x, y, th = pose_at(t_rows)
+        lx, ly = self._lever
+        c, s = np.cos(th), np.sin(th)
+        cx = x + c * lx - s * ly
+        cy = y + s * lx + c * ly
+        return th[:, None], cx[:, None], cy[:, None]
+
+    def _row_poses_batch(
+        self, pose_at: PoseAt | None, pose: tuple[float, float, float], times: list[np.ndarray]
+    ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """:meth:`_row_poses` of each row-time array of ``times`` (equal lengths), with one
+        look-up of the concatenated times."""
+        if not times:
+            return []
+        th, cx, cy = self._row_poses(pose_at, pose, np.concatenate(times))
+        n = len(times[0])
+        return [(th[i : i + n], cx[i : i + n], cy[i : i + n]) for i in range(0, len(th), n)]
+
+    def _base_coarse(
+        self, rays_M: np.ndarray, poses: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+    ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Texel coordinates (a, b) = (X / s + c_a, Y / s + c_b) (nv, nu) each of the base
+        plane at the grid nodes, for each sub-exposure's row poses (theta, cx, cy) of
+        ``poses``.
+
+        All sub-exposures in one set of (n, nv, nu) array operations, as two contiguous
+        channels, not stacked (issue 16: fewer numpy calls; cos / sin are still taken per
+        sub-exposure, then the products and sums are elementwise the ones of one
+        sub-exposure at a time).
+        """
+        cos_t = np.stack([np.cos(th) for th, _, _ in poses])  # (n, nv, 1)
+        sin_t = np.stack([np.sin(th) for th, _, _ in poses])
+        cx = np.stack([q[1] for q in poses])
+        cy = np.stack([q[2] for q in poses])
+        X, Y = plane_points_cs(rays_M, cos_t, sin_t, cx, cy, self.ceiling.d_star_m)
+        c_a, c_b = self.ceiling.centre_texel
+        s = self.ceiling.metres_per_texel
+        X /= s
+        X += c_a
+        Y /= s
+        Y += c_b
+        return list(zip(X, Y, strict=True))
+
+    def _remap_base(self, ab: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        """The base plane from its texel coordinates ``ab`` = (a, b) (nv, nu) at the nodes."""
+        w, h = self._size_ss
+        a, b = ab
+        a0 = int(math.floor(a.min())) - 2
+        b0 = int(math.floor(b.min())) - 2
+        cw = int(math.ceil(a.max())) + 3 - a0
+        ch = int(math.ceil(b.max())) + 3 - b0
+        crop = self._sample_crop(a0, b0, cw, ch)
+        # the map relative to the crop, (a - a0, b - b0) rounded to float32 as it is written
+        # into the block to upsample (no float64 temporary; the caller keeps ab)
+        dense = upsample_channels(ab, self._grid.g, 0, w, 0, h, offsets=(a0, b0))
+        return cv2.remap(crop, dense, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+    def _warp_base(
+        self, first: tuple[tuple[np.ndarray, np.ndarray], np.ndarray],
+        ab: tuple[np.ndarray, np.ndarray],
+    ) -> np.ndarray:  # fmt: skip
+        """A later sub-exposure (texel coordinates ``ab`` = (a, b) at the grid nodes) warped
+        from ``first`` = (its ab, its image) (motion_blur "warp", module docstring)."""
+        A = self._motion_affine(np.stack(first[0], axis=-1), np.stack(ab, axis=-1))
+        return cv2.warpAffine(
+            first[1], A, self._size_ss, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_REPLICATE,
+        )  # fmt: skip
+
+    def _motion_affine(self, ab_first: np.ndarray, ab_later: np.ndarray) -> np.ndarray:
+        """Affine A (2, 3) with img_later(u) ~ img_first(A [u; 1]) (motion-blur "warp").
+
+        The pixel u of the later sub-exposure sees the texel ab_later(u), which the first
+        sub-exposure shows at u' = u + J^-1 (ab_later(u) - ab_first(u)), J = d ab_first /
+        d u (central differences on the grid; the motion is < 1.1 px at the lab's speed,
+        so the first-order step is within ~0.01 px). A is the least-squares fit of u'
+        over the grid nodes; the displacement field of a distorted lens or a rolling
+        shutter is not exactly affine, the residual is part of the error measured in the
+        module docstring.
+        """
+        grid = self._grid
+        g = float(grid.g)
+        d_v, d_u = np.gradient(ab_first, g, g, axis=(0, 1))  # (nv, nu, 2) each
+        # J = [[da/du, da/dv], [db/du, db/dv]] per node; solve J du = delta
+        j11, j12 = d_u[..., 0], d_v[..., 0]
+        j21, j22 = d_u[..., 1], d_v[..., 1]
+        delta = ab_later - ab_first
+        det = j11 * j22 - j12 * j21
+        du = (j22 * delta[..., 0] - j12 * delta[..., 1]) / det
+        dv = (j11 * delta[..., 1] - j21 * delta[..., 0]) / det
+        uu, vv = np.meshgrid(grid.u, grid.v)
+        X = np.column_stack([uu.ravel(), vv.ravel(), np.ones(uu.size)])
+        Y = np.column_stack([(uu + du).ravel(), (vv + dv).ravel()])
+        A = np.linalg.lstsq(X, Y, rcond=None)[0]  # (3, 2)
+        return np.ascontiguousarray(A.T)
+
+    def _render_frame(
+        self, x_m: float, y_m: float, theta_rad: float, R_tilt: np.ndarray | None,
+        t_s: float, pose_at: PoseAt | None, folded: bool = False,
+    ) -> tuple[np.ndarray, np.ndarray | None]:  # fmt: skip
+        """Clean image at OUTPUT resolution and the saturating light mask (or None);
+        ``folded``: the plain path's image with the optics blur (:meth:`_textures`)."""
+        p = self.params
+        if not self._use_maps:
+            img = self._render_homography(x_m, y_m, theta_rad, R_tilt, folded)
+            if self._f > 1:
+                img = cv2.resize(img, (p.width_px, p.height_px), interpolation=cv2.INTER_AREA)
+            return img, None
+        grid = self._grid
+        M = R_world_camera(0.0, R_tilt, self._yaw)
+        rays_M = grid.rays @ M.T
+        H = p.height_px
+        v_out = np.minimum(grid.v_out, H - 1.0)
+        t_rows = t_s - p.readout_time_s * (H - 1.0 - v_out) / H
+        pose = (x_m, y_m, theta_rad)
+        plain_ok = not self._distorted and p.readout_time_s == 0.0
+        e = p.exposure_time_s
+        n = 1
+        # the row poses a frame needs, looked up in two batches (issue 16: one pose-history
+        # call instead of one per instant; element for element the same values): the
+        # blur-length ends and the relief's mid-exposure, then the sub-exposures
+        # "mid" (opt-in): one sub-exposure, at the middle of the exposure (no blur)
+        blur_len = e > 0.0 and pose_at is not None and p.motion_blur != "mid"
+        first_batch = [t_rows, t_rows - e] if blur_len else []
+        if self._relief is not None:
+            first_batch.append(t_rows - 0.5 * e * (pose_at is not None))
+        row_poses = self._row_poses_batch(pose_at, pose, first_batch)
+        if blur_len:
+            # largest motion of the base plane over the exposure: a rigid motion moves the
+            # plane's points by an affine field, whose norm peaks on the footprint's border
+            jj, ii = self._grid_border
+            r = rays_M[jj, ii]
+            th0, cx0, cy0 = (q[jj, 0] for q in row_poses[0])
+            th1, cx1, cy1 = (q[jj, 0] for q in row_poses[1])
+            X0, Y0 = plane_points(r, th0, cx0, cy0, self.ceiling.d_star_m)
+            X1, Y1 = plane_points(r, th1, cx1, cy1, self.ceiling.d_star_m)
+            m_per_px = self.ceiling.d_star_m / (min(p.fx_px, p.fy_px) * self._f)
+            L_px = float(np.max(np.hypot(X1 - X0, Y1 - Y0))) / m_per_px
+            if L_px >= MIN_BLUR_PX:
+                k = int(math.ceil(L_px / (math.sqrt(12.0) * MISSING_BLUR_STD_PX) - 1e-9))
+                n = min(MAX_SUB_EXPOSURES, max(2, k))
+        if n == 1:
+            offsets = [-0.5 * e] if (e > 0.0 and pose_at is not None) else [0.0]
+        else:
+            offsets = [-e * (j + 0.5) / n for j in range(n)]
+        acc = None
+        subs: list[np.ndarray] = []
+        # "warp" (the map path only: a plain render is already one warp): the later
+        # sub-exposures are the first one warped by the image motion (_motion_affine)
+        warp = p.motion_blur == "warp" and len(offsets) > 1 and not plain_ok
+        first: tuple[tuple[np.ndarray, np.ndarray], np.ndarray] | None = None
+        sub_poses = self._row_poses_batch(pose_at, pose, [t_rows + tau for tau in offsets])
+        # the base plane's node maps of every sub-exposure at once (the map path)
+        maps = None if plain_ok else self._base_coarse(rays_M, sub_poses)
+        for j, tau in enumerate(offsets):
+            if maps is None:  # the base plane of a pinhole global shutter is one homography
+                xs, ys, ts = pose if pose_at is None else (
+                    float(v[0]) for v in pose_at(np.array([t_s + tau]))
+                )  # fmt: skip
+                img = self._render_homography(xs, ys, ts, R_tilt)
+            elif not warp:
+                img = self._remap_base(maps[j])
+            elif first is None:
+                img = self._remap_base(maps[0])
+                first = (maps[0], img)
+            else:
+                img = self._warp_base(first, maps[j])
+            if len(offsets) == 2:
+                subs.append(img)
+            elif acc is None:
+                acc = img if len(offsets) == 1 else img.astype(np.uint16)
+            else:
+                # the same integers as cv2.add(dtype=CV_16U) (16 x 255 fits in uint16, so it
+                # never saturates); numpy's widening uint16 + uint8 add is ~3x faster than
+                # OpenCV's mixed-type one (issue 16)
+                np.add(acc, img, out=acc)
+        if len(offsets) == 2:
+            # the rounded mean of two: addWeighted(0.5, 0.5) equals the uint16 sum scaled by
+            # 1/2 and rounded below for every pair of grey levels (checked on all 65536),
+            # ~5x faster than the mixed-type add (issue 16)
+            acc = cv2.addWeighted(subs[0], 0.5, subs[1], 0.5, 0.0)
+        elif len(offsets) > 1:  # the mean of the sub-exposures, rounded
+            acc = cv2.convertScaleAbs(acc, alpha=1.0 / len(offsets))
+        light = None
+        if self._relief is not None:
+            # Relief at the middle of the exposure, not blurred (module docstring).
+            th, cx, cy = row_poses[-1]
+            light = self._relief.paint(acc, rays_M, th, cx, cy)
+        img = acc
+        if self._f > 1:
+            img = cv2.resize(img, (p.width_px, p.height_px), interpolation=cv2.INTER_AREA)
+            if light is not None:
+                lf = cv2.resize(light.astype(np.float32), (p.width_px, p.height_px),
+                                interpolation=cv2.INTER_AREA)  # fmt: skip
+                light = lf >= 0.5
+        return img, light
+
+    def render_clean(
+        self, x_m: float, y_m: float, theta_rad: float, *, roll_rad: float = 0.0,
+        pitch_rad: float = 0.0, t_s: float = 0.0, pose_at: PoseAt | None = None,
+    ) -> np.ndarray:  # fmt: skip
+        """Noise-free anti-aliased image (H, W) uint8 (no blur, no photometry, no noise).
+
+        ``t_s``: frame time (end of the last row's readout); ``pose_at``: times (N,) ->
+        (x, y, theta) arrays of the TRUE past poses (rolling shutter, exposure); None =
+        the pose (x_m, y_m, theta_rad) at every instant.
+        """
+        R_tilt = self.R_robot_tilt(roll_rad, pitch_rad)
+        return self._render_frame(x_m, y_m, theta_rad, R_tilt, t_s, pose_at)[0]
+
+    def render(
+        self,
+        x_m: float,
+        y_m: float,
+        theta_rad: float,
+        rng: np.random.Generator | None = None,
+        *,
+        roll_rad: float = 0.0,
+        pitch_rad: float = 0.0,
+        t_s: float = 0.0,
+        pose_at: PoseAt | None = None,
+    ) -> np.ndarray:
+        """Image (height_px, width_px) uint8 from the TRUE robot pose (x, y [m], theta [rad]).
+
+        ``roll_rad``, ``pitch_rad``: true chassis tilt (graphnav.sim.render.tilt); default level.
+        ``t_s``, ``pose_at``: see :meth:`render_clean` (the pose arguments are the pose
+        at ``t_s``).
+
+        Blur sigma, photometry and pixel noise from [sensors.camera]; noise drawn from
+        ``rng`` (no noise when ``rng`` is None). With ``pixel_noise_bank`` (default) the
+        noise bank is drawn from the first ``rng`` passed to this camera, and each frame
+        uses a window of it at a random offset drawn from ``rng``. Auto-exposure state
+        advances by one frame per call.
+        """
+        R_tilt = self.R_robot_tilt(roll_rad, pitch_rad)
+        fold = self._fold_blur
+        img, light = self._render_frame(x_m, y_m, theta_rad, R_tilt, t_s, pose_at, fold)
+        if self.params.blur_sigma_px > 0 and not fold:
+            img = cv2.GaussianBlur(img, (0, 0), self.params.blur_sigma_px)
+        return self._output.apply(img, light, t_s, rng)
