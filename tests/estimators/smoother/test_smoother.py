@@ -378,7 +378,7 @@ def test_failure_after_reset_is_one_line(monkeypatch):
 
 def test_cli_prints_an_estimator_failure_in_one_line(monkeypatch, capsys):
     """A back-end failure reaches the user as one line and exit status 1, no traceback."""
-    import graphnav.cli as cli
+    import graphnav.cli.commands as cli
     from graphnav.estimators.smoother.smoother import SmootherError
 
     def fail(_args):
