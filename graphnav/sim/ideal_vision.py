@@ -1,30 +1,23 @@
 """``[vision] mode = "ideal"``: VisionSample synthesised from ground truth.
 
-Semantics (brief "Vision sample semantics", shared with the real front-end):
+The samples follow docs/design/vision.md "Vision sample semantics", as the real
+front-end's do (rationale: docs/design/simulator.md "Ideal vision"):
 
-* rel pose = pose of the robot now in the robot frame AT THE ANCHOR frame,
-  rel = T_anchor^-1 T_now (SE(2)), translation / d*, plus white noise
-  (``rel_pos_std_over_d`` per axis, ``rel_theta_std_rad``), independent per frame.
-* world pose = compose(anchor world pose, noisy rel pose) (17a), (17b), translation / d*.
-* chain event every ``chain_distance_m`` of PATH LENGTH travelled since the anchor
-  (true path, summed between frames): the new anchor's world pose is the noisy
-  chained pose of the old set at the switch frame (paper: R_j, T_j updated to the
-  latest (17) value); rel restarts at exactly 0. So the world-pose error is a random
-  walk over chain events, as with the real front-end.
-* The first sample opens anchor 0 (``chain_event`` True) with the TRUE pose at
-  that time as its world pose (the identity when the robot has not moved since t = 0).
+* rel pose = T_anchor^-1 T_now (SE(2)), translation / d*, plus white noise
+  (``rel_pos_std_over_d`` per axis, ``rel_theta_std_rad``), independent per frame;
+  world pose = compose(anchor world pose, noisy rel pose) (17a), (17b), / d*.
+* A chain event every ``chain_distance_m`` of true path length since the anchor: the
+  new anchor's world pose is the noisy chained pose of the old set at the switch frame;
+  rel restarts at exactly 0. The first sample opens anchor 0 with the TRUE pose.
 * omega_radps = omega + N(0, omega_std_radps); v_over_d_per_s = v / d* + N(0,
-  v_std_over_d_per_s); vy_over_d_per_s = 0 + N(0, v_std_over_d_per_s).
-* While the camera footprint centre (the robot position: optical axis vertical
-  through the rotation centre) is inside a textureless patch: pose_valid =
-  velocity_valid = False, reason "textureless patch", numeric fields NaN,
-  n_features 0. On leaving the patch a new anchor opens (chain event). Choice (no
-  paper counterpart): its world pose keeps the chain's accumulated error,
-  W_new = (W_anchor T_anchor^-1) T_now, i.e. as if the gap had been bridged
-  without further error; estimators should treat the first pose after an outage
-  with care (reason on that sample: "reacquired after textureless patch").
-* Quality fields for valid samples: n_features = 100, inlier_ratio = 1,
-  reproj_error_px = 0 (nominal).
+  v_std_over_d_per_s); vy_over_d_per_s = N(0, v_std_over_d_per_s).
+* Robot position inside a textureless patch: pose and velocity invalid, reason
+  "textureless patch", numeric fields NaN, n_features 0. On leaving it a new anchor opens
+  with W_new = (W_anchor T_anchor^-1) T_now (the chain's error kept) and the reason
+  "reacquired after textureless patch".
+* Valid samples: n_features = 100, inlier_ratio = 1, reproj_error_px = 0.
+
+Six normals are drawn per frame from ``rng`` (stream determinism).
 """
 
 from __future__ import annotations

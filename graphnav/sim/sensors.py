@@ -1,28 +1,25 @@
-"""Wheel encoders and the yaw-rate gyro of the simulated robot.
+"""Wheel encoders and the yaw-rate gyro of the simulated robot (docs/design/simulator.md).
 
-Encoders: each wheel's true travel is accumulated between encoder ticks; at a
-tick the increment is multiplied by (1 + slip_std * n) (per-wheel slip) and added
-to the measured cumulative travel; the cumulative tick count is
-floor(travel / (2 pi r_true) * ticks_per_rev), where r_true = r (1 + wheel_radius_error)
-is the wheel's true radius. The conversion of ticks to v and omega uses the CALIBRATED
-radii and track (graphnav.sim.calibration: what the robot's firmware is configured
-with; by default the nominal [robot] figures), as a robot's firmware does: v and omega
-are formed from the tick differences over the interval since the previous DELIVERED
-encoder sample with (2a) v = (v_R + v_L)/2 and (2b) omega = (v_R - v_L)/b (NOTES
-erratum 1: CCW sign), with v_L, v_R from the calibrated radii and b the calibrated track.
-The TRUE track (axle_track_error) enters through the wheel travel the world feeds in.
+Encoders: each wheel's true travel is accumulated between encoder ticks; at a tick the
+increment is multiplied by (1 + slip_std * n) (per-wheel slip) and added to the measured
+cumulative travel; the cumulative tick count is floor(travel / (2 pi r_true) *
+ticks_per_rev), r_true = r (1 + wheel_radius_error) the wheel's true radius. Ticks are
+converted to v and omega with the CALIBRATED radii and track (graphnav.sim.calibration),
+over the interval since the previous DELIVERED sample, with (2a) v = (v_R + v_L)/2 and
+(2b) omega = (v_R - v_L)/b (CCW positive, docs/design/paper_errata.md "Sign of omega
+[E1]"). The TRUE track enters through the wheel travel the world feeds in.
 
-Slip bursts (optional, [sensors.encoder] slip_burst_*): at each tick a burst starts
-with probability rate_per_m * (mean wheel travel of the tick); during a burst one wheel's
-measured travel is scaled by (1 + slip_burst_std * n); three draws per tick from their
-own Generator (stream "encoder.slip_burst"), also for dropped ticks.
+Slip bursts ([sensors.encoder] slip_burst_*): at each tick a burst starts with
+probability rate_per_m * (mean wheel travel of the tick); during a burst one wheel's
+measured travel is scaled by (1 + slip_burst_std * n); three draws per tick from the
+stream "encoder.slip_burst", also for dropped ticks.
 
-Gyro (H row 2, erratum 8): omega_g = s omega + b + n, n ~ N(0, (noise_density *
-sqrt(rate))^2), s = 1 + scale_factor_error (true scale factor, 1 by default); the bias
-is a random walk updated at each gyro tick: b += bias_rw_density * sqrt(dt) * n',
-starting from bias_initial_radps. With quantisation_lsb_radps > 0 the reading is rounded
-to a multiple of the LSB (the output register of a digital MEMS gyro).
-Draws happen on every tick, also for dropped samples (stream determinism).
+Gyro (docs/design/paper_errata.md [E8]): omega_g = s omega + b + n,
+n ~ N(0, (noise_density * sqrt(rate))^2), s = 1 + scale_factor_error; the bias is a
+random walk stepped at each gyro tick, b += bias_rw_density * sqrt(dt) * n', from
+bias_initial_radps. With
+quantisation_lsb_radps > 0 the reading is rounded to a multiple of the LSB. Draws happen
+on every tick, also for dropped samples (stream determinism).
 """
 
 from __future__ import annotations
@@ -49,7 +46,7 @@ def twist_from_ticks(
     axle_track_m: float,
     ticks_per_rev: int,
 ) -> tuple[float, float]:
-    """(v [m/s], omega [rad/s]) from tick increments over dt_s: (2a), (2b) with erratum 1."""
+    """(v [m/s], omega [rad/s]) from tick increments over dt_s: (2a), (2b), CCW omega."""
     metres_per_tick = 2.0 * math.pi * wheel_radius_m / ticks_per_rev
     v_left = d_ticks_left * metres_per_tick / dt_s
     v_right = d_ticks_right * metres_per_tick / dt_s
@@ -135,7 +132,8 @@ class EncoderModel:
         """(2a), (2b) from tick increments with the calibrated radii and track."""
         rl, rr = self.calibrated_radii_m
         tpr = self.params.ticks_per_rev
-        if rl == rr:  # the nominal path, operation for operation (golden regression)
+        # the nominal path, operation for operation (tests/sim/test_golden_regression.py)
+        if rl == rr:
             return twist_from_ticks(d_left, d_right, dt_s, rl, self.calibrated_axle_track_m, tpr)
         v_left = d_left * (2.0 * math.pi * rl / tpr) / dt_s
         v_right = d_right * (2.0 * math.pi * rr / tpr) / dt_s

@@ -1,23 +1,15 @@
-"""Timestamp errors of the simulated sensors (issue 12 item 2g), the sim's truth.
+"""Timestamp errors of the simulated sensors, the sim's truth (docs/design/simulator.md).
 
-A real host stamps a sample when it ARRIVES (a USB/UVC camera frame after its
-readout and transfer, an encoder or gyro packet after the serial link), so the stamp
-is late by a transport delay: ``stamp = t_true + delay``, with
+A host stamps a sample when it ARRIVES, late by a transport delay:
+``stamp = t_true + delay``, with
 
     delay = clip(time_offset_s + stamp_jitter_std_s * n, offset - P/4, offset + P/4),
     delay = max(delay, 0),                               P = 1 / rate_hz,
 
 n ~ N(0, 1) one draw per tick (also for dropped ticks) from the stream
-"<sensor>.stamp". The clip keeps one stream's stamps in order (the sampling jitter of
-:class:`graphnav.sim.streams.StreamClock` is clipped to P/4 too); the floor at 0 says a
-sample is never stamped before it was measured. Only the stamp moves: the measurement
-is the one of the true time (the sensor's own electronics time it; e.g. the encoder's
-velocity is formed over the microcontroller's cycle, not over host stamp differences).
-
-The World releases a sample when simulated time reaches its stamp (its arrival), so
-samples come out in stamp order and a stamp is never in the past of an earlier call
-of :meth:`graphnav.sim.world.World.advance`. With offset and jitter 0, stamp = t_true
-exactly (bit-identical to a lab without stamp errors).
+"<sensor>.stamp". Only the stamp moves: the measurement is the one of the true time.
+The World releases a sample when simulated time reaches its stamp, so samples come out
+in stamp order. With offset and jitter 0, stamp = t_true exactly.
 """
 
 from __future__ import annotations

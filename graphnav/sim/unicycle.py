@@ -2,7 +2,7 @@
 
     x_dot = v cos(theta)   (1a)
     y_dot = v sin(theta)   (1b)
-    theta_dot = omega      (1c)   (CCW positive, NOTES erratum 1)
+    theta_dot = omega      (1c)   (CCW positive, docs/design/paper_errata.md [E1])
 
 With (v, omega) constant over dt the solution is a circular arc of radius v / omega:
 
@@ -47,7 +47,7 @@ def apply_limits(
 
 
 def wheel_speeds(v_mps: float, omega_radps: float, axle_track_m: float) -> tuple[float, float]:
-    """(v_L, v_R) [m/s] of a differential drive: inverse of (2a), (2b) with erratum 1."""
+    """(v_L, v_R) [m/s] of a differential drive: inverse of (2a), (2b), CCW omega."""
     half = 0.5 * axle_track_m * omega_radps
     return v_mps - half, v_mps + half
 
@@ -55,7 +55,7 @@ def wheel_speeds(v_mps: float, omega_radps: float, axle_track_m: float) -> tuple
 def body_twist(v_left_mps: float, v_right_mps: float, axle_track_m: float) -> tuple[float, float]:
     """(v, omega) from wheel speeds.
 
-    v = (v_R + v_L) / 2 (2a); omega = (v_R - v_L) / b (2b with NOTES erratum 1: the
-    paper's (v_L - v_R) / b is clockwise-positive; this project is CCW-positive).
+    v = (v_R + v_L) / 2 (2a); omega = (v_R - v_L) / b (2b, counter-clockwise positive:
+    docs/design/paper_errata.md "Sign of omega [E1]").
     """
     return 0.5 * (v_right_mps + v_left_mps), (v_right_mps - v_left_mps) / axle_track_m

@@ -1,53 +1,27 @@
 """The simulated lab: robot, sensors and camera, advanced in simulated time.
 
-``World(cfg, seed)`` starts the robot at the world origin (world frame = initial
-robot pose) at rest. ``advance(until_t_s, command)`` holds the command from the
-current time to ``until_t_s`` and returns every sample produced in
-(t_prev, until_t_s], sorted by (time, stream order: ground truth, encoder, gyro,
-camera/vision).
+``World(cfg, seed)`` starts the robot at rest at the world origin (world frame = initial
+robot pose). ``advance(until_t_s, command)`` holds the command over (t_prev, until_t_s]
+and returns every sample whose stamp falls in it, sorted by (stamp, stream order: ground
+truth, encoder, gyro, camera/vision), never stamped before the previous ``until_t_s``
+(docs/design/simulator.md "World and time", "Random streams").
 
-Motion: the command is saturated (robot.v_max_mps, omega_max_radps), then
-actuation noise is added: white noise held on a fixed time grid of
-robot.actuation_noise_rate_hz (so it does not depend on when the controller calls
-``advance``); the noise is zero while the command is exactly (0, 0) (a stopped
-robot does not creep). The executed twist is integrated exactly (1a)-(1c) over
-constant-twist pieces no longer than 1 / robot.integration_rate_hz, split at every
-sample time so samples see the state at their exact (jittered) time.
+Motion: the command is saturated, actuation noise added (none while it is exactly
+(0, 0)), and the twist integrated exactly (1a)-(1c) over constant-twist pieces no longer
+than 1 / robot.integration_rate_hz, split at every sample time.
 
-Streams (tick k >= 1 at k / rate; jitter and dropouts per [sensors.*]):
-ground truth (no jitter/dropouts), encoders, gyro, camera. A camera tick gives a
-:class:`CameraFrame` (``vision.mode = "real"``; index = camera tick number, image
-rendered from the TRUE pose, or an empty (0, 0) array when ``render=False``) or a
-:class:`VisionSample` from :class:`IdealVision` (``vision.mode = "ideal"``).
-Randomness: one Generator per stream, from (seed, stream name) (see streams.py).
+Samples: ground truth (no jitter, dropouts or stamp error); encoders and gyro
+(graphnav.sim.sensors) with the HOST's stamp (graphnav.sim.stamps); a camera tick gives a
+:class:`CameraFrame` (image from the TRUE pose and tilt; (0, 0) when ``render=False``)
+or, in ``vision.mode = "ideal"``, a :class:`VisionSample`. Every camera tick (also
+dropped ones) steps the tilt process: :attr:`World.camera_tilt` is the last tick's
+(roll, pitch), :attr:`World.tilt_log` every tick's (index, t_s, roll_rad, pitch_rad).
 
-Truth and calibration (graphnav.sim.calibration): the world moves and samples with the
-TRUE parameters (wheel speeds from the true axle track, robot.axle_track_m * (1 +
-encoder.axle_track_error); ticks from the true wheel radii) and builds the calibrated
-copy once (:attr:`World.calibration`, seeded from the run seed): the encoders convert
-ticks to v and omega with its radii and track, as a firmware does with its configured
-values; the pipeline hands the same copy to the front-end and the estimator.
-
-Camera tilt (graphnav.sim.render.tilt): every camera tick k (also dropped ones, and in
-ideal mode or with ``render=False``) draws the chassis roll / pitch of that tick
-from the stream "camera.tilt"; frames are rendered from the true planar pose AND
-this tilt (plus the fixed mounting misalignment). The tilt is a nuisance: it is
-not part of the ground truth; :attr:`World.camera_tilt` holds the last tick's
-value and :attr:`World.tilt_log` every tick's (index, t_s, roll_rad, pitch_rad).
-The ideal vision mode ignores the tilt (its noise is configured separately).
-
-Timestamps (graphnav.sim.stamps): encoder, gyro and camera samples carry the HOST's
-stamp, late by [sensors.*] time_offset_s plus stamp_jitter_std_s (0 by default: the
-true time). A sample is held until simulated time reaches its stamp (its arrival) and
-then returned, so ``advance`` returns samples sorted by (stamp, stream order), never
-stamped before ``until_t_s`` of the previous call. The measurement is that of the
-true tick time; the tilt log and the ground truth keep true times.
-
-Rolling shutter and exposure ([sensors.camera] readout_time_s, exposure_time_s > 0):
-a frame at tick time t_k shows rows read and exposed BEFORE t_k (graphnav.sim.render.camera),
-so the world keeps a short history of true poses (graphnav.sim.pose_history, the last
-readout + exposure + 0.1 s) and passes it to the renderer; with both 0 no history is
-kept and the renderer sees only the pose at t_k.
+Truth and calibration: the world moves and measures with the TRUE parameters and builds
+the calibrated copy once (:attr:`World.calibration`, graphnav.sim.calibration, seeded from
+the run seed), which the encoders' firmware conversion uses and the pipeline hands to
+the front-end and the estimator. Rolling shutter or exposure: a short history of true
+poses for the renderer (graphnav.sim.pose_history).
 """
 
 from __future__ import annotations
@@ -161,7 +135,7 @@ class World:
 
     @cached_property
     def camera(self) -> CeilingCamera:
-        """The ceiling camera (built on first use: texture generation takes ~1 s)."""
+        """The ceiling camera (built on first use: drawing the texture takes seconds)."""
         return CeilingCamera(
             self.cfg.world, self.cfg.sensors.camera, self.cfg.base_dir, seed=self.seed
         )

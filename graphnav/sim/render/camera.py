@@ -1,130 +1,27 @@
-"""Upward-looking camera rendering the textured ceiling.
+"""Upward-looking camera rendering the textured ceiling from the TRUE pose.
 
-Frames (NOTES "Frames and conventions"): world = initial robot pose, z up; the
-camera centre is at world height 0 and the ceiling is the plane Z_world = d*. Camera
-z = optical axis = up,
+Frames (docs/design/conventions.md "Frames"): world z up, camera centre at height 0,
+ceiling plane Z_world = d*, R_robot_camera = [[0, 1, 0], [-1, 0, 0], [0, 0, 1]] and
 
-    R_robot_camera = [[0, 1, 0], [-1, 0, 0], [0, 0, 1]],   R_world_robot = Rz(theta),
+    R_world_camera = Rz(theta) R_robot_tilt R_robot_camera Rz(mount_yaw),
+    c = (x, y, 0) + Rz(theta) (lever_x, lever_y, 0),   pixel ~ K R_camera_world (P - c).
 
-so R_world_camera = Rz(theta) R_robot_camera and a world point P projects to
-pixel ~ K R_camera_world (P - c) (pinhole model), c the camera centre.
+``R_robot_tilt`` (3, 3) from graphnav.sim.render.tilt (None = level). Mount yaw, lever
+arm, distortion and K are the TRUE values of [sensors.camera]; the estimators get the
+calibrated copy of graphnav.sim.calibration.
 
-Tilt (graphnav.sim.render.tilt): a not-quite-level camera has R_world_camera =
-Rz(theta) R_robot_tilt R_robot_camera with R_robot_tilt = R_tilt(roll, pitch)
-R_tilt(mount_roll, mount_pitch) (roll about robot x, pitch about robot y, in the
-robot frame). All functions below take this optional ``R_robot_tilt`` (3, 3);
-None = level (the untilted code path, exactly).
+Rendering (docs/design/simulator.md "Rendering paths"): the plain path warps the tile
+with G ~ K (R + t e3^T / d*) K_tex^-1 (R = R_camera_world, t = -R c); the map path
+(distortion, rolling shutter, exposure or relief) intersects each pixel's ray with the
+plane on a coarse grid (graphnav.sim.render.maps), remaps, and composites the relief
+(graphnav.sim.render.relief_paint).
 
-Mount (issue 12 item 2b; TRUE values of [sensors.camera], the estimators get the
-calibrated copy of graphnav.sim.calibration): ``mount_yaw_rad`` rotates the camera
-about its optical axis, R_world_camera = Rz(theta) R_robot_tilt R_robot_camera
-Rz(mount_yaw) (a positive yaw turns the image content clockwise in the image); the
-lever arm (``lever_arm_x_m``, ``lever_arm_y_m``) puts the camera centre at
-c = (x, y, 0) + Rz(theta) (lever_x, lever_y, 0), robot frame, relative to the rotation
-centre. The paper assumed the camera on the rotation centre (lever 0, yaw 0); that is
-the default. The lever arm is not rotated by the chassis tilt (a height change of
-lever x tilt = 0.05 m x 0.0035 rad = 0.2 mm, neglected like the tilt model's offset).
-
-Lens distortion (graphnav.sim.render.lens): OpenCV radial-tangential, applied to the
-normalised coordinates before K (``project_points(..., dist_coeffs=)``).
-
-Rendering, plain path (no distortion, no rolling shutter / exposure, no relief):
-texel -> pixel is the plane homography (VISION-NOTES "Rendering the ceiling")
-
-    G ~ K (R + t n^T / d) K_tex^-1,  R = R_camera_world, t = -R c, n = e3, d = d*,
-
-with K_tex the virtual texture camera of :class:`graphnav.sim.render.ceiling.Ceiling` (valid
-for any R: a ceiling point P = (X, Y, d*) has e3^T P / d* = 1, so R (P - c) =
-(R + t e3^T / d*) P). A level camera gives a similarity (cv2.warpAffine on a crop of
-the tile around the footprint); a tilted one a general homography
-(cv2.warpPerspective).
-
-Rendering, map path (any of distortion, rolling shutter, exposure, relief): every
-pixel's ray is intersected with the plane of the base ceiling, on a coarse grid of
-``map_grid_px`` and upsampled (graphnav.sim.render.maps), and the texture is sampled
-with one cv2.remap; the relief patches are then composited far to near, each on its own
-plane (graphnav.sim.render.relief_paint; their geometry in graphnav.sim.render.relief). Speed-ups of
-issue 16, each bit-identical (experiments/render_identity.py compares two revisions'
-frames of realistic drives; tests/sim/render/test_render_fast_paths.py each fast path against
-its reference; the relief's are in graphnav.sim.render.relief_paint, the emitters' in
-graphnav.sim.render.sensor_output): the base plane (and the plain path's warp) reads its texels
-from a contiguous window of the tile cached from frame to frame
-(:meth:`CeilingCamera._sample_crop`); the row poses of a frame are looked up in two
-batches. Fewer numpy calls and temporaries (same operations in the same order, so the
-same roundings): the base plane's node maps of all sub-exposures are computed together
-and rounded to float32 straight into the upsampling block; three or more sub-exposures
-are summed with numpy's widening uint16 add (~3x faster than the OpenCV mixed-type add
-it replaces).
-
-Timing (HELPERS "Shared interfaces"): the frame time t_s is the END of the readout of
-the last row; row r of H is read at t_r = t_s - readout_time_s (H - 1 - r) / H and
-exposed over [t_r - exposure_time_s, t_r]. Rolling shutter: each row is rendered from
-the pose at t_r (tilt held over the frame). Motion blur: the exposure is integrated as
-the mean of n sub-exposure images at t_r - exposure (j + 0.5) / n, j = 0..n-1, L the
-largest image motion of the base plane over the exposure: the n midpoint samples hold
-a fraction 1 - 1/n^2 of the blur's variance L^2 / 12, so they miss a blur std of at
-most L / (n sqrt 12); n = max(2, ceil(L / (sqrt(12) 0.3 px))) <= 16 keeps that under
-0.3 px (n = 1 for L < 0.05 px). The lab (0.15 m/s, 10 ms) has L = 0.4-1.1 px and n = 2,
-which misses at most 0.16 px of blur std against a 0.6 px optical blur and the 0.29 px
-pixel aperture (their sum changes by < 3 %); relief patches are composited
-once, at the middle of the exposure (not blurred: at 0.15 m/s and 10 ms they move
-0.3 px). ``motion_blur`` = "warp" (map path only; opt-in, default "exact"): the first
-sub-exposure is rendered with its remap and each later one is that image warped by
-the affine least-squares fit of the image motion between them (one cv2.warpAffine
-instead of a map upsample and a remap; an extra bilinear resampling and the fit's
-residual for a distorted lens / rolling shutter). Measured against "exact" on the
-realistic lab (experiments/motion_blur_psnr.py, 30 frames per motion, after optics
-blur and photometry, noise-free): 49.3 dB min at 0.15 m/s + 0.15 rad/s, 45.5 dB turning
-0.5 rad/s on the spot, 43.7 dB at 0.5 m/s (pixel noise of 1.5 grey alone is 44.6 dB);
-33.9-39.5 dB without optics blur (render_clean); render CPU 20.1 -> 17.2 ms at 0.15 m/s,
-21.2 -> 18.8 ms at 0.5 m/s (same script, interleaved, load ~13 on 2 cores). "exact"
-stays the default: the error reaches the pixel-noise level at the faster drives, and
-the default must keep the realistic runs' images (and results) as they were.
-``motion_blur`` = "mid" (opt-in, issue 16): one image at the middle of the exposure,
-no blur (one remap per frame, no blur-length estimate). Against "exact"
-(experiments/motion_blur_psnr.py --mode mid, 20 frames per motion, noise-free, after
-optics blur and photometry): 57.9 dB min at 0.15 m/s + 0.15 rad/s, 50.1 dB turning
-0.5 rad/s on the spot, 51.1 dB at 0.3 m/s + 0.3 rad/s, 46.5 dB at 0.5 m/s (all above
-the 44.6 dB of the pixel noise alone); 36.5-48.8 dB without optics blur (render_clean);
-render CPU 14.9 -> 12.5 ms at 0.15 m/s, 18.7 -> 13.3 ms at 0.5 m/s (same script,
-interleaved, load ~9.6 on 2 cores). What it drops is the blur itself: L / sqrt(12) =
-0.1-0.3 px std along the motion at the lab's speed, against the 0.6 px optical blur.
-Both need PAST poses only:
-:meth:`CeilingCamera.render` takes ``pose_at`` (times -> poses, World's pose history).
-
-Anti-aliasing (``antialias``):
-* "supersample" (the code path before issue 16, the golden regression test): render
-  at ``supersample`` times the resolution with K_ss = S K,
-  S = [[f, 0, (f-1)/2], [0, f, (f-1)/2], [0, 0, 1]] (pixel centres on integers), shrink
-  with cv2.resize(INTER_AREA);
-* "prefilter" (default): the texture is pre-filtered once with the pixel aperture
-  (graphnav.sim.render.prefilter), a Gaussian of variance 1/12 px^2 (a 1-px box's) projected
-  to the texture, sigma_texel = sqrt(1/12) d / (f s) (one level per plane depth d: the
-  footprint is near-constant over the image of an upward camera; with barrel
-  distortion the corner pixels are up to 1.2x larger, slightly under-filtered), then
-  sampled once per pixel (bilinear). PSNR against the 2x-supersampled image:
-  37.4-38.8 dB on noise- and blur-free images of the procedural ceiling, 42-46 dB after
-  the 0.6 px optical blur (test_prefilter_psnr_against_2x_supersampling in
-  tests/sim/render/test_sim_camera_sources.py asserts >= 35 dB). On the plain path (one
-  plane, one homography: no relief, distortion, rolling shutter or exposure) the optics'
-  Gaussian blur of ``blur_sigma_px`` is folded into this pre-filter (issue 16: variances
-  add, sigma_texel = sqrt(1/12 + blur_sigma_px^2) d / (f s); one GaussianBlur of the
-  tile once, instead of one of every image, ~0.2-0.3 ms per frame). The footprint of an
-  upward camera is near-constant, so the two are the same filter up to rounding and the
-  order of the blur and the warp's bilinear interpolation: on the default lab the folded
-  image is 42-43 dB from the blur-after-warp one inside the image, and closer to 2x / 4x
-  supersampled renders + blur than that one was (46.6 / 47.5 dB against 45.5 / 44.3 dB,
-  median of 12 poses; test_optics_blur_folded_into_the_prefilter). It also has no
-  reflected image border. It changed the ideal lab's results (bilinear sampling of the
-  sharper aperture-only texture varies with the sub-pixel phase, and blurring the image
-  afterwards did not remove that variation): the front-end's flow errors fell by 12-24 %
-  (experiments/vision_accuracy.py), and the ideal-lab Table I figures by 0.5-0.7 mm
-  (docs/experiments.md). The map path (the realistic lab) is unchanged.
-  :meth:`CeilingCamera.render_clean` samples the aperture-only texture.
-Then a Gaussian blur of ``blur_sigma_px`` (optics; unless folded in as above) and the
-sensor's output stage
-(graphnav.sim.render.sensor_output: the photometric gains of graphnav.sim.render.photometry, the
-saturating emitters, white pixel noise of ``pixel_noise_std`` grey levels).
+Timing: t_s is the END of the readout of the last row; row r of H is read at
+t_r = t_s - readout_time_s (H - 1 - r) / H and exposed over [t_r - exposure_time_s,
+t_r] (docs/design/simulator.md "Rolling shutter and exposure", "Motion blur").
+Anti-aliasing by ``antialias`` ("prefilter" or "supersample", docs/design/simulator.md
+"Anti-aliasing"); then the optics blur ``blur_sigma_px`` and the sensor's output stage
+(graphnav.sim.render.sensor_output).
 """
 
 from __future__ import annotations
@@ -174,7 +71,8 @@ def R_world_camera(
 
     ``R_robot_tilt`` (3, 3): roll / pitch of the camera in the robot frame
     (:func:`graphnav.sim.render.tilt.camera_tilt_rotation`); None = level camera.
-    ``mount_yaw_rad``: rotation about the optical axis (module docstring).
+    ``mount_yaw_rad``: rotation about the optical axis (docs/design/simulator.md "Camera
+    model").
     """
     Rz = _Rz(theta_rad)
     if R_robot_tilt is None:
@@ -244,9 +142,10 @@ def texel_to_pixel_homography(
     mount_yaw_rad: float = 0.0,
     lever_arm_m: tuple[float, float] = (0.0, 0.0),
 ) -> np.ndarray:
-    """G (3, 3) with pixel ~ G (a, b, 1): G = K (R + t e3^T / d*) K_tex^-1 (VISION-NOTES).
+    """G (3, 3) with pixel ~ G (a, b, 1): G = K (R + t e3^T / d*) K_tex^-1.
 
-    R = R_camera_world (module docstring), t = -R c (c the camera centre). Pinhole only.
+    R = R_camera_world (module docstring), t = -R c (c the camera centre). Pinhole only
+    (docs/design/simulator.md "Rendering paths").
     """
     R = R_world_camera(theta_rad, R_robot_tilt, mount_yaw_rad).T  # R_camera_world
     t = -R @ camera_centre(x_m, y_m, theta_rad, lever_arm_m)
@@ -325,9 +224,9 @@ class CeilingCamera:
 
         self._tex_padded = derived(("pad", margin), lambda: self._pad(tex))
         f_pre = 0.5 * (cam.fx_px + cam.fy_px)  # focal length of the pre-filter
-        # The plain path with the pre-filter folds the optics blur into it (module
-        # docstring, "Anti-aliasing"): render() samples that texture and skips the
-        # per-frame GaussianBlur; render_clean() the aperture-only one.
+        # The plain path with the pre-filter folds the optics blur into it
+        # (docs/design/simulator.md "Anti-aliasing"): render() samples that texture and
+        # skips the per-frame GaussianBlur; render_clean() the aperture-only one.
         self._fold_blur = self._prefilter and not self._use_maps and cam.blur_sigma_px > 0.0
 
         def texture_set(optics_sigma_px: float) -> tuple[np.ndarray, np.ndarray]:
@@ -455,17 +354,13 @@ class CeilingCamera:
         self, a0: int, b0: int, w: int, h: int, folded: bool = False
     ) -> np.ndarray:  # fmt: skip
         """Texels [b0, b0 + h) x [a0, a0 + w) of the sampled (pre-filtered) tile, as a view
-        into a contiguous window cached from frame to frame (issue 16); ``folded``: of the
-        tile with the optics blur folded into the pre-filter (:meth:`_textures`).
+        into a contiguous window kept from frame to frame; ``folded``: of the tile with the
+        optics blur folded into the pre-filter (:meth:`_textures`).
 
-        The same texels as :meth:`_crop`, but with a short row stride: cv2.remap of a crop
-        of the full padded tile (rows ~7 KB apart) spends ~0.5 ms per 640x480 image more
-        in cache and TLB misses than from a contiguous copy (measured, 1 cv2 thread;
-        warpAffine of the plain path gains less, ~0.2 ms). The
-        window is a square around the request's centre of side its diagonal (so that the
-        footprint turning on the spot stays inside) plus ``WINDOW_SLACK_TEXELS`` on each
-        side, and is rebuilt (one copy, ~0.3 ms) when a request leaves it: every few dozen
-        frames at the lab's speeds.
+        The same texels as :meth:`_crop` with a short row stride (docs/results/simulator.md
+        "Texture window"). The window is a square around the request's centre of side its
+        diagonal (a footprint turning on the spot stays inside) plus
+        ``WINDOW_SLACK_TEXELS`` on each side, rebuilt when a request leaves it.
         """
         win = self._windows.get(folded)
         if win is not None:
@@ -547,9 +442,8 @@ class CeilingCamera:
         ``poses``.
 
         All sub-exposures in one set of (n, nv, nu) array operations, as two contiguous
-        channels, not stacked (issue 16: fewer numpy calls; cos / sin are still taken per
-        sub-exposure, then the products and sums are elementwise the ones of one
-        sub-exposure at a time).
+        channels (cos / sin taken per sub-exposure; the products and sums are elementwise
+        those of one sub-exposure at a time, so the values are the same).
         """
         cos_t = np.stack([np.cos(th) for th, _, _ in poses])  # (n, nv, 1)
         sin_t = np.stack([np.sin(th) for th, _, _ in poses])
@@ -583,7 +477,7 @@ class CeilingCamera:
         ab: tuple[np.ndarray, np.ndarray],
     ) -> np.ndarray:  # fmt: skip
         """A later sub-exposure (texel coordinates ``ab`` = (a, b) at the grid nodes) warped
-        from ``first`` = (its ab, its image) (motion_blur "warp", module docstring)."""
+        from ``first`` = (its ab, its image) (docs/design/simulator.md "Motion blur")."""
         A = self._motion_affine(np.stack(first[0], axis=-1), np.stack(ab, axis=-1))
         return cv2.warpAffine(
             first[1], A, self._size_ss, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
@@ -598,8 +492,8 @@ class CeilingCamera:
         d u (central differences on the grid; the motion is < 1.1 px at the lab's speed,
         so the first-order step is within ~0.01 px). A is the least-squares fit of u'
         over the grid nodes; the displacement field of a distorted lens or a rolling
-        shutter is not exactly affine, the residual is part of the error measured in the
-        module docstring.
+        shutter is not exactly affine, the residual is part of the error of
+        docs/results/simulator.md "Motion blur options".
         """
         grid = self._grid
         g = float(grid.g)
@@ -639,9 +533,9 @@ class CeilingCamera:
         plain_ok = not self._distorted and p.readout_time_s == 0.0
         e = p.exposure_time_s
         n = 1
-        # the row poses a frame needs, looked up in two batches (issue 16: one pose-history
-        # call instead of one per instant; element for element the same values): the
-        # blur-length ends and the relief's mid-exposure, then the sub-exposures
+        # the row poses a frame needs, looked up in two batches (element for element the
+        # values of one look-up per instant): the blur-length ends and the relief's
+        # mid-exposure, then the sub-exposures
         # "mid" (opt-in): one sub-exposure, at the middle of the exposure (no blur)
         blur_len = e > 0.0 and pose_at is not None and p.motion_blur != "mid"
         first_batch = [t_rows, t_rows - e] if blur_len else []
@@ -693,20 +587,19 @@ class CeilingCamera:
             elif acc is None:
                 acc = img if len(offsets) == 1 else img.astype(np.uint16)
             else:
-                # the same integers as cv2.add(dtype=CV_16U) (16 x 255 fits in uint16, so it
-                # never saturates); numpy's widening uint16 + uint8 add is ~3x faster than
-                # OpenCV's mixed-type one (issue 16)
+                # numpy's widening uint16 + uint8 add: the integers of cv2.add(dtype=CV_16U)
+                # (16 x 255 fits in uint16, so it never saturates)
                 np.add(acc, img, out=acc)
         if len(offsets) == 2:
             # the rounded mean of two: addWeighted(0.5, 0.5) equals the uint16 sum scaled by
-            # 1/2 and rounded below for every pair of grey levels (checked on all 65536),
-            # ~5x faster than the mixed-type add (issue 16)
+            # 1/2 and rounded as convertScaleAbs below, for every pair of grey levels
+            # (checked on all 65536)
             acc = cv2.addWeighted(subs[0], 0.5, subs[1], 0.5, 0.0)
         elif len(offsets) > 1:  # the mean of the sub-exposures, rounded
             acc = cv2.convertScaleAbs(acc, alpha=1.0 / len(offsets))
         light = None
         if self._relief is not None:
-            # Relief at the middle of the exposure, not blurred (module docstring).
+            # Relief at the middle of the exposure, unblurred (docs/design/simulator.md).
             th, cx, cy = row_poses[-1]
             light = self._relief.paint(acc, rays_M, th, cx, cy)
         img = acc

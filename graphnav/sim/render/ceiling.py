@@ -1,30 +1,19 @@
 """The ceiling: a tiled grey-level texture on the plane Z_world = d*.
 
-Texel <-> world mapping (VISION-NOTES "Rendering the ceiling"): texel (a, b) =
-(column, row) of the texture array, with its CENTRE at integer coordinates (the
-OpenCV convention), lies at
+Texel (a, b) = (column, row) of the texture array, centred on integer coordinates
+(the OpenCV convention), lies at
 
     X_world = s (a - c_a),   Y_world = s (b - c_b),   Z_world = d*,
 
-with ``s = world.metres_per_texel`` and (c_a, c_b) = (width / 2, height / 2), so the
-world origin sits at the middle of the tile. The texture repeats with the tile
-period (width * s, height * s) in both directions.
+with ``s = world.metres_per_texel`` and (c_a, c_b) = (width / 2, height / 2): the world
+origin is the middle of the tile, which repeats with its period (width s, height s).
 
-Texture sources:
-
-* ``world.texture = "procedural"``: random filled rectangles and discs of random
-  grey at several scales (8 cm - 1 m), drawn from ``world.texture_seed``; a square
-  tile of side ``world.texture_size_m``. Corner-rich everywhere, and no repetition
-  inside a camera footprint (~2.8 x 2.1 m at d* = 2.22 m) since the tile is 24 m.
-* ``world.texture = "tiles"``: 600 mm acoustic tiles on a T-bar grid with low-contrast
-  speckle (graphnav.sim.render.tiles): a ceiling that repeats.
-* ``world.texture = "image"``: a grayscale image file (``world.texture_image``,
-  relative to the config file's folder) used as the tile; its size in metres is
-  (columns * s, rows * s) and ``texture_size_m`` is ignored.
-
-Texture-less patches (``world.textureless_patches``, world-frame rectangles) are
-painted flat grey (``FLAT_GREY``) into the tile; they therefore repeat with the tile
-period too (harmless with a 24 m tile).
+Sources (``world.texture``): "procedural" (random rectangles and discs from
+``world.texture_seed``, a square tile of side ``world.texture_size_m``), "tiles"
+(acoustic tiles on a T-bar grid, graphnav.sim.render.tiles) or "image" (a grayscale file,
+``world.texture_image`` relative to the config's folder; its size is (columns s, rows s)).
+Texture-less patches (``world.textureless_patches``) are painted ``FLAT_GREY`` into the
+tile. Rationale: docs/design/simulator.md "Ceiling texture".
 """
 
 from __future__ import annotations
@@ -111,14 +100,6 @@ class Ceiling:
         """(c_a, c_b): texel coordinates of the world origin."""
         return self.texture.shape[1] / 2.0, self.texture.shape[0] / 2.0
 
-    def world_to_texel(self, xy_world_m: np.ndarray) -> np.ndarray:
-        """(N, 2) world (X, Y) [m] -> (N, 2) texel (a, b) (not wrapped)."""
-        c_a, c_b = self.centre_texel
-        xy = np.asarray(xy_world_m, dtype=float)
-        return np.column_stack(
-            [xy[:, 0] / self.metres_per_texel + c_a, xy[:, 1] / self.metres_per_texel + c_b]
-        )
-
     def texel_to_world(self, ab_texel: np.ndarray) -> np.ndarray:
         """(N, 2) texel (a, b) -> (N, 2) world (X, Y) [m] (one tile, the one at the origin)."""
         c_a, c_b = self.centre_texel
@@ -128,7 +109,7 @@ class Ceiling:
 
     @property
     def K_tex(self) -> np.ndarray:
-        """Virtual texture camera: texel (a, b, 1) ~ K_tex @ (X, Y, d*) (VISION-NOTES)."""
+        """Virtual texture camera: texel (a, b, 1) ~ K_tex @ (X, Y, d*)."""
         c_a, c_b = self.centre_texel
         f = self.d_star_m / self.metres_per_texel
         return np.array([[f, 0.0, c_a], [0.0, f, c_b], [0.0, 0.0, 1.0]])

@@ -20,8 +20,8 @@ upsampled bilinearly with ``cv2.resize``. Grid node i sits at pixel
 u_i = g (i - 1) + (g - 1) / 2, i = 0..n-1 (one node beyond each image edge), which is
 the sample position cv2.resize(INTER_LINEAR) assumes when it enlarges by g: the dense
 pixel x' of a resized block starting at node i0 is u = x' + g (i0 - 1). Upsampling
-error: g^2 / 8 times the map's second derivative (< 0.06 px at g = 8 with the
-lab_realistic lens, k1 = -0.34; 0.21 px at g = 16; tests/sim/render/test_sim_lens_maps.py).
+error: g^2 / 8 times the map's second derivative (docs/results/simulator.md "Render
+maps"; tests/sim/render/test_sim_lens_maps.py).
 """
 
 from __future__ import annotations
@@ -131,7 +131,7 @@ def upsample_channels(
     ``offsets`` (one per channel): upsample ``channel - offset`` instead, the difference
     taken in the channels' float64 and rounded to float32 as it is written into the block
     (the values of ``upsample_block(stack(channels) - offsets)``, without a float64
-    temporary of the grid, issue 16).
+    temporary of the grid).
     """
     i0, i1, j0, j1 = _node_block(g, x0, x1, y0, y1)
     block = np.empty((j1 + 1 - j0, i1 + 1 - i0, len(channels)), np.float32)

@@ -1,34 +1,24 @@
 """Photometry of the simulated camera: vignetting, lamp flicker, auto-exposure.
 
-Applied by :class:`graphnav.sim.render.sensor_output.SensorOutput` (in CeilingCamera.render) to
-the clean, optically blurred image, before the pixel noise, as one multiplicative gain
-per pixel
+Applied by :class:`graphnav.sim.render.sensor_output.SensorOutput` to the clean, optically
+blurred image, before the pixel noise, as one multiplicative gain per pixel
 
     I_out(u, v) = sat( I(u, v) * g_AE * V(u, v) * F(v) ),   sat = round, clip to [0, 255]
 
 then light-panel emitters are set to 255 (their radiance saturates any exposure).
 
-* Vignetting V: a fraction ``vignetting`` of the natural cos^4 fall-off,
-  V = 1 - vignetting (1 - cos^4 phi), phi the field angle of the pixel's UNDISTORTED
-  ray (tan phi = |(x, y)|). cos^4 is the irradiance law of a thin lens for an
-  off-axis point (e.g. Ray, "Applied Photographic Optics", 3rd ed., ch. 33); at the
-  corner of the default camera (tan phi = 0.8, 0.99 with the lens distortion of
-  lab_realistic.toml) it is 0.37 (0.26).
-* Flicker F: fluorescent lamps on magnetic ballasts modulate their light at twice the
-  mains frequency, L(t) = 1 + m cos(2 pi f t + phi0) (m = ``flicker_depth``, the
-  "percent flicker" / 100; f = ``flicker_hz``; phi0 a per-run phase drawn once from the
-  stream "camera.flicker"). A row read at t_row and exposed over [t_row - e, t_row]
-  integrates it to
-      F(t_row) = 1 + m sinc(f e) cos(2 pi f (t_row - e / 2) + phi0),
-  sinc(x) = sin(pi x) / (pi x) (F = L(t_row) for e = 0). Rows of a rolling shutter
-  differ in t_row (bands); frames differ when the frame period is not a multiple of
-  1 / f or the frame times jitter (aliasing of 100/120 Hz at 30 fps).
-* Auto-exposure g_AE: the camera steps its gain by ``ae_step_db`` at most once per
-  frame so that the frame mean approaches ``ae_target_grey``, acting on the NEXT frame
-  (sensor AE registers latch at frame start), within [1 / ae_gain_max, ae_gain_max];
-  no step while the mean is within half a step of the target (dead band). Gain steps
-  are therefore discrete brightness jumps between frames, triggered e.g. by a light
-  panel entering the view.
+* Vignetting: V = 1 - vignetting (1 - cos^4 phi), phi the field angle of the pixel's
+  UNDISTORTED ray (tan phi = |(x, y)|).
+* Flicker: lamp light L(t) = 1 + m cos(2 pi f t + phi0) (m = ``flicker_depth``,
+  f = ``flicker_hz``, phi0 drawn once per run from the stream "camera.flicker"),
+  integrated over a row's exposure [t_row - e, t_row]:
+  F(t_row) = 1 + m sinc(f e) cos(2 pi f (t_row - e / 2) + phi0),
+  sinc(x) = sin(pi x) / (pi x) (F = L(t_row) for e = 0).
+* Auto-exposure: the gain g_AE steps by ``ae_step_db`` at most once per frame towards
+  ``ae_target_grey``, acting on the NEXT frame, within [1 / ae_gain_max, ae_gain_max],
+  with a dead band of half a step.
+
+Sources and rationale: docs/design/simulator.md "Photometry".
 """
 
 from __future__ import annotations

@@ -1,12 +1,11 @@
 """Pixel-aperture pre-filter of the ceiling textures (``antialias`` = "prefilter").
 
-The anti-aliasing of :class:`graphnav.sim.render.camera.CeilingCamera` (its module docstring):
-a texture seen from depth d is blurred once by the pixel aperture projected onto it, a
+A texture seen from depth d is blurred once by the pixel aperture projected onto it, a
 Gaussian of variance 1/12 px^2 (a 1-px box's), sigma_texel = sqrt(1/12) d / (f s), then
-sampled once per pixel. Used for the base tile (graphnav.sim.render.camera) and for each relief
-patch's surface at its own depth (graphnav.sim.render.relief_paint). On the camera's plain path
-(one plane, one homography) the optics' Gaussian blur is folded into the same pre-filter
-(issue 16; graphnav.sim.render.camera "Anti-aliasing").
+sampled once per pixel (docs/design/simulator.md "Anti-aliasing"). Used for the base
+tile (graphnav.sim.render.camera) and for each relief patch's surface at its own depth
+(graphnav.sim.render.relief_paint). On the camera's plain path the optics' Gaussian
+blur is folded into the same pre-filter.
 """
 
 from __future__ import annotations
@@ -22,8 +21,7 @@ def prefilter_sigma_texels(
 ) -> float:
     """Pixel-aperture Gaussian (variance 1/12 px^2) in texels of a plane at depth_m;
     with ``optics_sigma_px`` > 0 also the optics' Gaussian blur folded in (variances add:
-    sigma^2 = 1/12 + optics_sigma_px^2 px^2, the blur of the plain path, graphnav.sim.render.camera
-    "Anti-aliasing")."""
+    sigma^2 = 1/12 + optics_sigma_px^2 px^2, the blur of the plain path)."""
     return math.sqrt(1.0 / 12.0 + optics_sigma_px**2) * depth_m / (f_px * metres_per_texel)
 
 

@@ -2,41 +2,21 @@
 
 A patch is a world-frame rectangle [x_min, x_max] x [y_min, y_max] on the plane
 Z_world = d* + dz ([world] ``relief_patches``, :class:`graphnav.config.sim.ReliefPatch`):
-dz > 0 recessed above the ceiling plane, dz < 0 hanging below it (nearer the camera).
-The renderer (graphnav.sim.render.camera; its relief compositing: graphnav.sim.render.relief_paint)
-maps every pixel onto each patch's own plane (graphnav.sim.render.maps), so a point on a
-patch projects by its own depth and features on it violate the single-plane homography
-the front-end fits. Compositing is
-a painter's algorithm: the base plane, then the patches from the farthest to the
-nearest; a pixel shows a patch where its ray meets the patch's rectangle. The side walls
-of recesses (and the rim occluding part of a recess at oblique view) are not drawn:
-at the 5-10 cm depths below they hide at most 10 cm x tan(33 deg) = 6.5 cm at the image
-border.
+dz > 0 recessed above the ceiling plane, dz < 0 hanging below it. The renderer
+composites the patches far to near (graphnav.sim.render.relief_paint); this module
+builds their surfaces and the random placement.
 
-Patch surfaces (texel (a, b) centred at X = X_0 + s a, Y = Y_0 + s b, on the ceiling
-texture's own texel grid: X_0 = s (a_0 - c_a), a_0 = floor(x_min / s + c_a), see
-graphnav.sim.render.ceiling; s = world.metres_per_texel):
+Patch surfaces: texel (a, b) centred at X = X_0 + s a, Y = Y_0 + s b on the ceiling
+texture's own texel grid (X_0 = s (a_0 - c_a), a_0 = floor(x_min / s + c_a),
+graphnav.sim.render.ceiling). Kinds: "texture" (the ceiling texture of the rectangle,
+displaced), "light" (a 255 diffuser in a 2 cm frame of grey 90; it saturates the sensor,
+graphnav.sim.render.sensor_output), "vent" (25 mm-pitch slats in a 2 cm frame),
+"fixture" (light grey with a 1 cm dark rim).
 
-* "texture": the ceiling texture of that rectangle, displaced to the patch's plane
-  (a tegular tile face, a hatch);
-* "light": a bright diffuser (255) in a 2 cm grey housing frame; the diffuser saturates
-  the sensor whatever the exposure (graphnav.sim.render.sensor_output applies it after the gain);
-* "vent": a grille of 25 mm-pitch slats in a 2 cm frame;
-* "fixture": a plain light-grey housing with a 1 cm dark rim.
-
-Procedural placement (``relief_random_count`` patches, uniformly in a square of side
-``relief_area_m`` centred on the origin) from the stream ("camera.relief",
-world.texture_seed): the ceiling belongs to the lab, so every run seed sees the same
-one. Kinds and figures (typical suspended office ceiling):
-
-* light troffer 600 x 1200 mm (the "2x4" lay-in fixture of the 600 mm grid,
-  EN 13964 / ASTM C635 module), recessed 50-100 mm (lay-in troffer housings are
-  ~90-130 mm deep, the diffuser sits above the grid face), probability 0.3;
-* return-air vent 600 x 600 mm, recessed 50-100 mm, probability 0.15;
-* tile relief 600 x 600 mm, face 6-19 mm below the grid (tegular tile edge details are
-  6-19 mm deep, e.g. Armstrong "Angled/Beveled Tegular" 15/16" grid data), p 0.4;
-* fixture 100-300 mm square (smoke detector, speaker, sprinkler escutcheon) hanging
-  20-60 mm below, probability 0.15.
+Random placement: ``relief_random_count`` patches, uniform in a square of side
+``relief_area_m`` centred on the origin, from the stream ("camera.relief",
+world.texture_seed), so every run seed sees the same ceiling. Kinds, sizes, depths and
+probabilities model a suspended office ceiling (docs/design/simulator.md "Relief").
 """
 
 from __future__ import annotations
@@ -60,9 +40,8 @@ class PatchSurface:
     """A relief patch ready to render: its rectangle, plane depth and surface texture.
 
     ``depth_m`` = d* + dz (distance of its plane above the camera height);
-    ``texture`` (rows, cols) uint8 grey, texel (a, b) centred at
-    (origin_x_m + s a, origin_y_m + s b); ``saturates`` for light panels; ``layers``
-    (rows, cols, 2) uint8: grey and coverage alpha (:func:`build_surfaces`).
+    ``texture`` (rows, cols) uint8 grey with a one-texel edge border, texel (a, b)
+    centred at (origin_x_m + s a, origin_y_m + s b); ``saturates`` for light panels.
     """
 
     x_min_m: float
@@ -74,7 +53,6 @@ class PatchSurface:
     origin_y_m: float
     texture: np.ndarray
     saturates: bool
-    layers: np.ndarray
     metres_per_texel: float
 
     @cached_property
@@ -85,17 +63,10 @@ class PatchSurface:
                 (self.y_min_m - self.origin_y_m) / s,
                 (self.y_max_m - self.origin_y_m) / s)  # fmt: skip
 
-    @property
-    def centre_m(self) -> tuple[float, float]:
-        return 0.5 * (self.x_min_m + self.x_max_m), 0.5 * (self.y_min_m + self.y_max_m)
-
-    @property
-    def half_diagonal_m(self) -> float:
-        return 0.5 * math.hypot(self.x_max_m - self.x_min_m, self.y_max_m - self.y_min_m)
-
 
 def random_patches(count: int, area_m: float, rng: np.random.Generator) -> tuple[ReliefPatch, ...]:
-    """``count`` patches of the kinds and figures of the module docstring, uniformly placed."""
+    """``count`` patches of the kinds and figures of docs/design/simulator.md "Relief",
+    uniformly placed."""
     out = []
     for _ in range(count):
         kind = _KINDS[int(rng.choice(len(_KINDS), p=_KIND_P))]
@@ -163,12 +134,6 @@ def surface_texture(
     return tex, None
 
 
-def coverage(n: int, lo: float, hi: float) -> np.ndarray:
-    """Fraction (n,) of texel i's footprint [i - 0.5, i + 0.5] inside [lo, hi]."""
-    i = np.arange(n, dtype=float)
-    return np.clip(np.minimum(i + 0.5, hi) - np.maximum(i - 0.5, lo), 0.0, 1.0)
-
-
 def build_surfaces(
     patches: Sequence[ReliefPatch],
     d_star_m: float,
@@ -177,14 +142,10 @@ def build_surfaces(
 ) -> list[PatchSurface]:
     """Surfaces of ``patches``, sorted far to near (the painter's order).
 
-    Each surface's ``layers`` (rows + 2, cols + 2, 2) uint8 hold the surface grey and its
-    coverage alpha (255 x the fraction of each texel inside the rectangle; 0 on a one-
-    texel border). The renderer (graphnav.sim.render.relief_paint, since issue 16) samples the grey
-    with one bilinear remap and draws the patch where the pixel's ray meets the
-    rectangle itself (the test on its texel map against ``bounds_texels``); before, it
-    also remapped the alpha and drew where alpha >= 128, which put the edges within
-    about a quarter texel (1 mm) of the true ones (on lab_realistic.toml images the
-    change moves 0.9 % of the pixels, PSNR 45.9 dB). A light's emitter is where its
+    Each surface's ``texture`` is the patch's grey padded by one edge texel. The renderer
+    (graphnav.sim.render.relief_paint) samples it with one bilinear remap and draws the
+    patch where the pixel's ray meets the rectangle itself (its texel map against
+    ``bounds_texels``). A light's emitter is where its
     sampled grey is at least ``EMITTER_MIN_GREY`` (half-way between the 255 diffuser
     and its 90 frame).
     """
@@ -199,18 +160,12 @@ def build_surfaces(
             )
         tex, emitter = surface_texture(p, ceiling_texture, s)
         a0, b0, _, _ = texel_origin(p, ceiling_texture.shape, s)
-        ox = s * (a0 - 1 - t_cols / 2.0)  # centre of texel (0, 0) of the padded layers
+        ox = s * (a0 - 1 - t_cols / 2.0)  # centre of texel (0, 0) of the padded texture
         oy = s * (b0 - 1 - t_rows / 2.0)
         value = np.pad(tex, 1, mode="edge")
-        rows, cols = value.shape
-        alpha = np.outer(
-            coverage(rows, (p.y_min_m - oy) / s, (p.y_max_m - oy) / s),
-            coverage(cols, (p.x_min_m - ox) / s, (p.x_max_m - ox) / s),
-        )
-        layers = [value, np.rint(255.0 * alpha).astype(np.uint8)]
         out.append(
             PatchSurface(p.x_min_m, p.y_min_m, p.x_max_m, p.y_max_m, depth, ox, oy, value,
-                         emitter is not None, np.ascontiguousarray(np.dstack(layers)), s)
+                         emitter is not None, s)
         )  # fmt: skip
     out.sort(key=lambda ps: -ps.depth_m)
     return out

@@ -2,25 +2,15 @@
 
 The map path of :class:`graphnav.sim.render.camera.CeilingCamera` renders the base ceiling, then
 hands the image to :meth:`ReliefPainter.paint` with the rays of the coarse grid's nodes
-and the row poses of the middle of the exposure (the relief is not motion-blurred,
-graphnav.sim.render.camera "Timing"). Every node's ray is intersected with the plane of each
-relief patch and upsampled (graphnav.sim.render.maps), the patch's grey sampled with one
-bilinear cv2.remap per patch in view, and the patches composited far to near (the
-painter's algorithm of graphnav.sim.render.relief); the light-emitter mask comes back for the
-camera to saturate after the gain (graphnav.sim.render.sensor_output).
-
-With ``antialias`` = "prefilter" each patch's surface is pre-filtered with the pixel
-aperture at its own depth (graphnav.sim.render.prefilter; one level per plane depth, as for the
-base tile).
-
-Speed-ups of issue 16, each bit-identical (experiments/render_identity.py compares two
-revisions' frames of realistic drives; tests/sim/render/test_render_fast_paths.py each fast path
-against its reference): relief patches are culled by a second conservative visibility
-test in the camera's heading frame (:meth:`ReliefPainter.paint`), their node maps are
-upsampled block by block without stacking the whole grid, and the emitter mask is built
-with in-place uint8 OpenCV operations. Fewer numpy calls and temporaries (same operations
-in the same order, so the same roundings): the relief's node maps are updated in place
-and the near-node bounds of all candidates found with one argmax per end.
+and the row poses of the middle of the exposure (the relief is not motion-blurred).
+Every node's ray is intersected with the plane of each relief patch and upsampled
+(graphnav.sim.render.maps), the patch's grey sampled with one bilinear cv2.remap per
+patch in view, and the patches composited far to near (docs/design/simulator.md
+"Relief"); the light-emitter mask comes back for the camera to saturate after the gain
+(graphnav.sim.render.sensor_output). With ``antialias`` = "prefilter" each patch's
+surface is pre-filtered with the pixel aperture at its own depth
+(graphnav.sim.render.prefilter). The culling and block-wise forms give the pixels of
+the plain forms exactly (tests/sim/render/test_render_fast_paths.py).
 """
 
 from __future__ import annotations
@@ -63,12 +53,12 @@ class ReliefPainter:
         self._f_px = f_render_px
         # grey of each patch surface, sampled with one bilinear remap per patch in view
         if prefilter_f_px is None:
-            self._surface_tex = [np.ascontiguousarray(ps.layers[..., 0]) for ps in surfaces]
+            self._surface_tex = [np.ascontiguousarray(ps.texture) for ps in surfaces]
         else:
             self._surface_tex = []
             for ps in surfaces:
                 sig = prefilter_sigma_texels(ps.depth_m, prefilter_f_px, metres_per_texel)
-                self._surface_tex.append(prefilter_texture(ps.layers[..., 0], sig, wrap=False))
+                self._surface_tex.append(prefilter_texture(ps.texture, sig, wrap=False))
         self._surface_params = np.array(
             [[ps.depth_m, ps.origin_x_m, ps.origin_y_m, *ps.bounds_texels] for ps in surfaces]
         ).reshape(-1, 7)
@@ -96,7 +86,7 @@ class ReliefPainter:
         row (the offsets q = R(-theta) o span a near-axis-aligned box there, grown by
         |theta_row - theta_mid| |q| + |c_row - c_mid| / d for the other rows' poses; a
         pixel's upsampled map lies in the hull of its nodes, so a patch outside both
-        boxes covers no pixel and skipping it changes no pixel, issue 16).
+        boxes covers no pixel and skipping it changes no pixel).
         """
         lam = 1.0 / rays_M[..., 2]
         c, sn = np.cos(th), np.sin(th)
@@ -161,8 +151,8 @@ class ReliefPainter:
         more ceiling radially, 1 / (1 + 3 k1 r^2 + 5 k2 r^4)); every pixel is within
         g / sqrt(2) of a node, so the pixels within g / 2 + 1 of the near nodes hold all
         of the patch. The arrays are updated in place and the first and last near row and
-        column of all candidates found with one argmax each (fewer full-size temporaries
-        and per-patch numpy calls than before; the same values, issue 16).
+        column of all candidates found with one argmax each (the same values as per-patch
+        masks).
         """
         w, h = self._size
         s = self._s
@@ -217,14 +207,13 @@ class ReliefPainter:
         grey = cv2.remap(tex, dense, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
         # the pixel shows the patch where its (upsampled) ray meets the rectangle:
         # the geometric test on the map itself (exact to the map's float32 and
-        # upsampling error; the bilinear coverage alpha >= 0.5 of the layers, used
-        # before, placed the edges within ~1/4 texel of this)
+        # upsampling error)
         a_lo, a_hi, b_lo, b_hi = self._surface_bounds[k]
         inside8 = cv2.inRange(dense, (a_lo, b_lo), (a_hi, b_hi))
         roi = img[y0:y1, x0:x1]
         cv2.copyTo(grey, inside8, roi)
-        # the emitter mask as uint8 0 / 1 (a bool view at the end): in-place OpenCV
-        # ops on the block instead of numpy bool temporaries (issue 16)
+        # the emitter mask as uint8 0 / 1 (a bool view at the end), updated in place on
+        # the block
         if light is not None:  # a nearer patch hides the emitters behind it
             lroi = light[y0:y1, x0:x1]
             cv2.subtract(lroi, inside8, dst=lroi)  # 1 - 255 saturates to 0

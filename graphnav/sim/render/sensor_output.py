@@ -5,8 +5,7 @@ optics' Gaussian blur of ``blur_sigma_px``, in this order: the photometric gains
 (vignetting x flicker x auto-exposure, graphnav.sim.render.photometry), the light emitters of
 the relief (graphnav.sim.render.relief_paint) set to 255, the auto-exposure's step from the
 frame mean (acting on the next frame), and white pixel noise of ``pixel_noise_std`` grey
-levels. The emitters are saturated with cv2.copyTo (~20x faster than the masked
-np.copyto it replaces; the same pixels, issue 16).
+levels (docs/design/simulator.md "Pixel noise").
 
 Pixel noise: with ``pixel_noise_bank`` (default) a bank of rounded noise (2H, 2W) is drawn
 once, from the first Generator passed (the world's camera stream), and each frame adds
@@ -78,8 +77,7 @@ class SensorOutput:
     def saturate_emitters(self, img: np.ndarray, light: np.ndarray) -> np.ndarray:
         """``img`` with the pixels of the emitter mask ``light`` (bool, its shape) set to 255
         (in place for a contiguous ``img``): cv2.copyTo from a constant white image with the
-        mask's uint8 view, ~20x faster than the masked np.copyto of before (the same
-        pixels, issue 16)."""
+        mask's uint8 view."""
         if self._white is None or self._white.shape != img.shape:
             self._white = np.full(img.shape, 255, np.uint8)
         return cv2.copyTo(self._white, light.view(np.uint8), img)
@@ -132,6 +130,6 @@ class SensorOutput:
         j = int(rng.integers(0, w + 1))
         # saturate(img + noise) = saturate(saturate(img + pos) - neg) bit for bit, since a
         # pixel has pos = 0 or neg = 0 (and |noise| >= 255 saturates either way): two
-        # uint8 SIMD passes, ~8x faster than the uint8 + int16 add of before (issue 16)
+        # uint8 passes
         out = cv2.add(img, self._noise_pos[i : i + h, j : j + w])
         return cv2.subtract(out, self._noise_neg[i : i + h, j : j + w], dst=out)

@@ -1,10 +1,8 @@
 """Cache of built ceiling textures (and arrays derived from them), per process and on disk.
 
-Building the procedural 24 m ceiling (6000 x 6000 texels, ~290k rectangles and discs,
-graphnav.sim.render.ceiling) costs ~3 s of CPU and its pre-filtered, padded copies another
-~0.5 s (graphnav.sim.render.camera); every run pays it once per process, 16 runs of the main
-job 16 times. The texture is a pure function of its [world] keys and of the code that
-draws it, so it is cached:
+A built texture (graphnav.sim.render.ceiling; its cost: docs/results/simulator.md
+"Texture build") is a pure function of its [world] keys and of the code that draws it,
+so it is cached (docs/design/simulator.md "Texture cache"):
 
 * in this process, by key (every camera of a process, e.g. a reused worker of
   graphnav.evaluation.executor, shares one copy); arrays are returned READ-ONLY

@@ -1,39 +1,25 @@
-"""Camera tilt: the upward-looking camera is not exactly level.
+"""Camera tilt: roll and pitch of the upward-looking camera (docs/design/simulator.md).
 
-The vision front-end assumes a level camera (rotation about the ceiling normal
-only), so any roll / pitch of the camera appears as a pose error of ~ d* x tilt.
-Two sources, both configured in [sensors.camera] (see CameraParams):
+Two sources, both in [sensors.camera]: a fixed mounting misalignment
+(``mount_roll_rad``, ``mount_pitch_rad``) and chassis rocking, roll and pitch as two
+independent first-order Gauss-Markov processes (std ``tilt_std_rad``, correlation time
+``tilt_tau_s``) sampled once per camera tick on the nominal grid k / rate_hz.
 
-* a fixed mounting misalignment (``mount_roll_rad``, ``mount_pitch_rad``) between
-  chassis and camera;
-* chassis rocking on an uneven floor: roll and pitch are independent first-order
-  Gauss-Markov processes, std sigma = ``tilt_std_rad``, correlation time
-  tau = ``tilt_tau_s``, sampled once per camera tick k on the nominal grid
-  k / rate_hz (camera timing jitter is ignored: 1 ms against tau = 0.5 s).
-
-Convention (robot frame x forward, y left, z up): roll is a rotation about robot
-x, pitch about robot y, applied in the robot frame before the fixed robot->camera
-rotation (NOTES "Frames and conventions"):
+Convention (robot frame REP-103, docs/design/conventions.md "Frames"): roll about robot
+x, pitch about robot y, applied in the robot frame before R_robot_camera:
 
     R_tilt(roll, pitch) = Rx(roll) Ry(pitch)                          (3, 3)
     R_world_camera = Rz(theta) R_tilt(roll_k, pitch_k) R_tilt(mount_roll, mount_pitch)
                      R_robot_camera
 
-i.e. the chassis rocks about the level robot frame, the camera bracket is tilted
-w.r.t. the chassis. The camera centre stays on the robot's rotation centre at
-height 0 (the offset of the optical centre above the axle, ~0.3 m x tilt, is
-< 1 mm and neglected). The tilt is a nuisance, not part of the state: ground
-truth stays the planar pose (x, y, theta).
-
-Gauss-Markov process, exact discretisation with a = exp(-dt / tau) (not a paper
-equation; standard first-order Markov model):
+Gauss-Markov process, exact discretisation with a = exp(-dt / tau):
 
     x_1 ~ N(0, sigma^2)                                 (stationary start)
     x_{k+1} = a x_k + sigma sqrt(1 - a^2) w_k,  w_k ~ N(0, 1)
 
-so Var x_k = sigma^2 and corr(x_k, x_{k+1}) = a for every k. Two normals (roll,
-pitch) are drawn per tick from the dedicated Generator (World: stream
-"camera.tilt"), also when sigma = 0, so the draws are a function of (seed, tick).
+Two normals (roll, pitch) are drawn per tick from the dedicated Generator (stream
+"camera.tilt"), also when sigma = 0, so the draws are a function of (seed, tick). The
+tilt is a nuisance: the ground truth stays the planar pose.
 """
 
 from __future__ import annotations
