@@ -1,24 +1,17 @@
 """Camera-frame homography pose -> robot-frame relative pose, and chaining (17).
 
-Conventions (NOTES "Frames", erratum 9): the discrete homography gives
-``m = R m* + T`` (anchor camera frame -> current camera frame), so the current camera
-sits at ``p = -R^T T`` with orientation ``R^T`` in the anchor camera frame.
+Conventions (docs/design/conventions.md "Frames"; docs/design/paper_errata.md "Chaining
+[E9]"): the discrete homography gives ``m = R m* + T`` (anchor camera frame -> current
+camera frame), so the current camera sits at ``p = -R^T T`` with orientation ``R^T`` in
+the anchor camera frame.
 
-The paper assumes the camera centre on the robot's rotation centre, so that
-``v_robot = R_robot_camera @ v_cam``; :func:`relative_robot_pose` and
-:func:`robot_velocity_from_camera` still make that assumption (as the paper's
-equations (17) do). The camera's real mount (issue 12 item 2b) enters in two places:
-
-* its yaw about the optical axis, through ``R_robot_camera`` =
-  :func:`robot_camera_rotation` (mount yaw), and
-* its lever arm ``l`` (camera centre in the robot frame), through
-  :func:`lever_arm_pose_correction` / :func:`lever_arm_velocity_correction`, applied
-  by the front-end after the paper's conversion. The anchor-relative robot pose is the
-  camera's conjugated by T_robot_camera = (R_robot_camera, l):
-  T_Rj_Rk = T_rc T_Cj_Ck T_rc^-1, whose translation is the paper's plus (I - R(theta)) l;
-  the velocity is v_robot = v_cam - omega x l. Both need l / d*, i.e. d* (the front-end
-  takes it from its ``d_star_callback``: the calibrated d* when known, else the
-  estimator's current d*).
+:func:`relative_robot_pose` and :func:`robot_velocity_from_camera` assume the camera
+centre on the robot's rotation centre, as the paper's (17) does. The real mount enters
+through its yaw about the optical axis (``R_robot_camera`` = :func:`robot_camera_rotation`)
+and its lever arm ``l`` (camera centre in the robot frame), corrected afterwards by
+:func:`lever_arm_pose_correction` (translation + (I - R(theta)) l) and
+:func:`lever_arm_velocity_correction` (v_robot = v_cam - omega x l), both in units of
+d* (docs/design/vision.md "Chaining and the camera mount").
 """
 
 from __future__ import annotations
@@ -27,19 +20,17 @@ import math
 
 import numpy as np
 
+from graphnav.core.measurements import wrap_angle
+
 R_ROBOT_CAMERA = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 
 Pose2 = tuple[float, float, float]  # (x_over_d, y_over_d, theta_rad)
 
 
-def _wrap(a: float) -> float:
-    w = math.remainder(a, 2.0 * math.pi)
-    return math.pi if w == -math.pi else w
-
-
 def robot_camera_rotation(mount_yaw_rad: float = 0.0) -> np.ndarray:
     """R_robot_camera of a camera turned by ``mount_yaw_rad`` about its optical axis
-    (= robot z; positive CCW about +z): Rz(yaw) R_ROBOT_CAMERA (NOTES frames at yaw 0)."""
+    (= robot z; positive CCW about +z): Rz(yaw) R_ROBOT_CAMERA (docs/design/conventions.md
+    "Frames" at yaw 0)."""
     if mount_yaw_rad == 0.0:
         return R_ROBOT_CAMERA.copy()
     c, s = math.cos(mount_yaw_rad), math.sin(mount_yaw_rad)
@@ -91,7 +82,7 @@ def chain_pose(anchor_world: Pose2, rel: Pose2) -> Pose2:
     ax, ay, ath = anchor_world
     rx, ry, rth = rel
     c, s = math.cos(ath), math.sin(ath)
-    return ax + c * rx - s * ry, ay + s * rx + c * ry, _wrap(ath + rth)  # (17b), (17a)
+    return ax + c * rx - s * ry, ay + s * rx + c * ry, wrap_angle(ath + rth)  # (17b), (17a)
 
 
 def robot_velocity_from_camera(

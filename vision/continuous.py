@@ -1,8 +1,9 @@
 """Continuous Euclidean homography (5): camera velocity from points and optical flow.
 
-Camera frame conventions (VISION-NOTES): a static scene point seen from a camera with
-body rates (Omega, V) moves as  Xdot = [w]x X + v  with  w = -Omega, v = -V  (5). For
-points on the plane N^T X = d (N from the camera to the plane, |N| = 1, d > 0):
+Camera frame (docs/design/vision.md "Continuous homography"): a static scene point seen
+from a camera with body rates (Omega, V) moves as  Xdot = [w]x X + v  with  w = -Omega,
+v = -V  (5). For points on the plane N^T X = d (N from the camera to the plane,
+|N| = 1, d > 0):
 
     Xdot = Hc X,   Hc = [w]x + v N^T / d            (paper's Hc, Section II-D)
 
@@ -104,9 +105,8 @@ def decompose_continuous(Hc: np.ndarray, n_ref: np.ndarray) -> tuple[np.ndarray,
         omega (3,) = w [rad/s], v_over_d (3,) = v / d [1/s], camera frame.
     """
     Hc, n_ref, V, l3, l1, alpha, scale = _symmetric_split(Hc, n_ref)
-    # 3-vectors as Python floats (issue 16: ~20 numpy calls on 3 elements cost more than
-    # the arithmetic); the same operations in the same order as the numpy form
-    # (_decompose_continuous_reference, tests/vision/test_continuous.py)
+    # 3-vectors as Python floats: the same operations in the same order as the numpy
+    # form of tests/vision/test_continuous.py, so the same values
     h = Hc.tolist()
     vt = [0.0, 0.0, 0.0]
     if alpha > 1e-12 * scale:
@@ -134,36 +134,10 @@ def decompose_continuous(Hc: np.ndarray, n_ref: np.ndarray) -> tuple[np.ndarray,
     return omega, np.array(vt)
 
 
-def _decompose_continuous_reference(
-    Hc: np.ndarray, n_ref: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """The numpy form of :func:`decompose_continuous` (same algorithm and operations),
-    kept as the reference of its test."""
-    Hc, n_ref, V, l3, l1, alpha, scale = _symmetric_split(Hc, n_ref)
-    if alpha <= 1e-12 * scale:
-        vt = np.zeros(3)
-    else:
-        a = np.sqrt(l1) * V[:, 2]
-        b = np.sqrt(-l3) * V[:, 0]
-        best = None
-        for bb in (b, -b):
-            for sgn in (1.0, -1.0):
-                vt_i = sgn * np.sqrt(alpha / 2.0) * (a + bb)
-                N_i = sgn * (a - bb) / np.sqrt(2.0 * alpha)
-                score = float(N_i @ n_ref)
-                if best is None or score > best[0]:
-                    best = (score, vt_i, N_i)
-        _, vt, N = best
-        Hc = Hc - np.outer(vt, N)
-    W = 0.5 * (Hc - Hc.T)
-    omega = np.array([W[2, 1], W[0, 2], W[1, 0]])
-    return omega, vt
-
-
 def estimate_velocity_known_normal(
     x: np.ndarray, u: np.ndarray, n: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Least-squares (w, v/d) from flow with the plane normal n KNOWN (VISION-NOTES).
+    """Least-squares (w, v/d) from flow with the plane normal n KNOWN.
 
     u_j = (I - x_j e3^T)(-[x_j]x w + (n^T x_j) vt) is linear in (w, vt): two
     equations per point (the third row is identically zero), six unknowns, N >= 3
@@ -177,7 +151,7 @@ def estimate_velocity_known_normal(
     Returns:
         omega (3,) = w [rad/s], v_over_d (3,) = v / d [1/s], camera frame.
     """
-    A, b = _known_normal_system(*_check_xu(x, u, 3), n)
+    A, b = known_normal_system(*_check_xu(x, u, 3), n)
     sol, *_ = np.linalg.lstsq(A, b, rcond=None)
     return sol[:3], sol[3:]
 
@@ -201,7 +175,7 @@ def estimate_velocity_planar(
     x, u = _check_xu(x, u, 2)
     n = np.asarray(n, dtype=float)
     n = n / np.linalg.norm(n)
-    A, b = _known_normal_system(x, u, n)
+    A, b = known_normal_system(x, u, n)
     # Orthonormal basis of the plane orthogonal to n.
     e = np.eye(3)[int(np.argmin(np.abs(n)))]
     b1 = np.cross(n, e)
@@ -215,16 +189,17 @@ def estimate_velocity_planar(
     return full[:3], full[3:]
 
 
-def _known_normal_system(
+def known_normal_system(
     x: np.ndarray, u: np.ndarray, n: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Stacked (2N, 6) design matrix and (2N,) right side of the known-normal flow model.
+    """Stacked (2N, 6) design matrix A and (2N,) right side b of the known-normal flow
+    model A (w, v/d) = b, for normalised points x (N, 3), flows u (N, 3), normal n (3,).
 
-    Rows 0, 1 of (I - x e3^T) [-[x]x | (n^T x) I] written out (issue 16: ~4x cheaper
-    than the batched 3x3 products; each entry has at most two non-zero terms, so the
-    values are the same bit for bit, signed zeros included: tests/vision/test_continuous.py):
+    Rows 0, 1 of (I - x e3^T) [-[x]x | (n^T x) I] written out, with s = n^T x:
     row 0 = (-x0 x1, x3 + x0^2, -x1, s, 0, -x0 s), row 1 = (-x3 - x1^2, x1 x0, x0, 0, s,
-    -x1 s) with s = n^T x.
+    -x1 s). Each entry has at most two non-zero terms, so the values are those of the
+    batched 3x3 products bit for bit, signed zeros included
+    (tests/vision/test_continuous.py).
     """
     n = np.asarray(n, dtype=float)
     n = n / np.linalg.norm(n)
@@ -246,19 +221,3 @@ def _known_normal_system(
     A[:, 1, 5] = -x1 * s
     A += 0.0  # -0 -> +0, as the batched sums (which start from +0) give
     return A.reshape(-1, 6), u[:, :2].reshape(-1)
-
-
-def _known_normal_system_reference(
-    x: np.ndarray, u: np.ndarray, n: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """The batched form of :func:`_known_normal_system` (reference for its test)."""
-    n = np.asarray(n, dtype=float)
-    n = n / np.linalg.norm(n)
-    N = x.shape[0]
-    P = np.zeros((N, 2, 3))  # rows 0, 1 of (I - x e3^T)
-    P[:, 0, 0] = 1.0
-    P[:, 1, 1] = 1.0
-    P[:, :, 2] = -x[:, :2]
-    M = np.concatenate([-_skew_batch(x), (x @ n)[:, None, None] * np.eye(3)[None]], axis=2)
-    A = np.einsum("jab,jbc->jac", P, M).reshape(-1, 6)
-    return A, u[:, :2].reshape(-1)

@@ -5,12 +5,10 @@ estimated metric translation over the same interval,
 
     d* = T_d^T T / |T_d|^2                                                  (18), (20)
 
-NOTES erratum 10: T_d and T must both be measured since the LAST CHAINING EVENT (the
-anchor of the current feature set), not since system start; and T_d = 0 (at start-up
-or right after a chain event) is replaced by a small constant to avoid the
-singularity. Here the constant replaces |T_d|^2 when it is smaller than ``eps``; the
-resulting y_d is finite but carries no information, so callers should skip (or
-inflate the variance of) the measurement while |T_d| is small.
+T_d and T are both taken since the LAST CHAINING EVENT, and a tiny |T_d|^2 is replaced
+by the floor ``eps`` (docs/design/paper_errata.md "Depth measurement [E10]"). The
+result is then finite but carries no information, so callers skip (or inflate the
+variance of) the measurement while |T_d| is small.
 """
 
 from __future__ import annotations

@@ -1,69 +1,27 @@
 """Vision front-end: CameraFrame -> VisionSample (Section IV-A, Fig. 4, (3)-(5), (17)).
 
-Per frame:
+Per frame (docs/design/vision.md "Pipeline per frame"):
+1. Track the current feature set: with [vision] anchor_refine (default) against the
+   anchor image warped by the predicted anchor -> current homography
+   (:func:`vision.tracker.track_against_anchor`), else frame to frame with a
+   forward-backward check (:func:`vision.tracker.track_forward_backward`).
+2. Velocity: continuous homography (5) of the consecutive-frame flow in undistorted
+   normalised coordinates ([vision] continuous_method); the mean over [t_{k-1}, t_k].
+3. Pose: robust homography anchor -> current, decomposed with n* = +e3 (camera frame),
+   converted to the robot frame and chained (17); homography outliers leave the set.
+4. ROI chaining (Fig. 4): a point outside the outer ROI, or fewer than
+   ``refresh_min_features``, starts a new set detected in the inner ROI.
 
-1. Track the current feature set. With [vision] anchor_refine (default), each point
-   is measured directly against its ANCHOR appearance: the anchor image is warped into
-   the current view with the anchor -> current homography PREDICTED at constant
-   frame-to-frame motion from the last two fits, and the predicted points are tracked
-   from the warped anchor into the current image (one level-0 KLT;
-   :func:`vision.tracker.track_against_anchor`; ``lk_max_level`` levels when there is
-   no prediction). This removes the rotation bias and random-walk drift of
-   frame-to-frame KLT (reprojection RMS ~1 px -> ~0.03 px on rendered images); points
-   whose window residual is too large are dropped, and the homography outliers below
-   are the per-point drift monitor of Section IV-A. (An addition to the paper, which
-   tracks frame to frame only. It replaced a frame-to-frame KLT with a forward-backward
-   check, a first robust fit and a refinement against the anchor warped by that fit:
-   the same anchor measurement, at 40 % of the cost, accuracy unchanged; vision/params.py.)
-   Without anchor_refine: pyramidal KLT frame to frame with a forward-backward check
-   (:func:`vision.tracker.track_forward_backward`).
-2. Velocity: continuous homography from the consecutive-frame flow, u = (x_k - x_{k-1})
-   / dt placed at the midpoint (x_{k-1} + x_k)/2 in normalised coordinates; known-normal
-   least squares by default ([vision] continuous_method; "planar" also imposes w || n,
-   v _|_ n and is ~7x less noisy in v). The result is the mean
-   velocity over [t_{k-1}, t_k], reported at t_k.
-3. Pose: robust homography anchor -> current (:func:`vision.homography.fit_homography`),
-   decomposed with the ceiling normal n* = +e3 (camera frame), converted to the robot
-   frame and chained (17) with the anchor's world pose. Homography outliers are
-   dropped from the set (drifting points).
-4. ROI chaining (Fig. 4): if any tracked point has left the outer ROI, or fewer than
-   ``refresh_min_features`` remain, a new set is detected inside the inner ROI. If
-   detection fails the old set is kept and detection retried next frame. On success
-   the anchor switches at this frame: the relative pose restarts from zero and the new
-   anchor's world pose is the chained pose (17) of the old set at this frame.
+Samples follow docs/design/vision.md "Vision sample semantics". After a feature loss the
+next anchor's world pose is the last valid chained pose, re-seeded by
+``anchor_pose_callback(t_s)`` (or :meth:`Frontend.set_anchor_world_pose_over_d`); its
+first sample carries the reason :data:`REACQUIRED`.
 
-Loss of features (texture-less ceiling): when fewer than ``min_features`` remain the set
-is dropped and detection is retried every frame. A set found after such a gap starts
-a new anchor whose world pose is the LAST VALID chained pose (the motion during the gap
-is lost: the estimators bridge gaps with odometry). To re-seed it, pass
-``anchor_pose_callback(t_s) -> (x_over_d, y_over_d, theta_rad) | None`` to the
-constructor (called when an anchor starts after a gap; None keeps the default) or
-call :meth:`Frontend.set_anchor_world_pose_over_d` afterwards (affects later samples).
-``debug.new_anchor_after_gap`` flags such anchors, and their first (valid) sample carries
-the reason :data:`REACQUIRED` (as the sim's ideal mode does after a texture-less patch),
-so estimators can treat that world pose with care.
-
-The first anchor (first frame with enough features) has world pose identity and is
-reported with ``chain_event=True`` (first sample of a new feature set).
-
-Calibration (issue 12 items 2a, 2b): the front-end is told the CALIBRATED camera (K,
-``dist_coeffs``) and mount (``mount_yaw_rad``, ``lever_arm_m``), never the truth
-(graphnav.sim.calibration builds them). Features are tracked in the raw image; the
-tracked points are undistorted (:mod:`vision.undistort`, ``cv2.undistortPoints``, as the
-paper did) before both homographies. The camera -> robot rotation includes the mount yaw
-(:func:`vision.chain.robot_camera_rotation`). The paper's assumption of a camera on the
-rotation centre now lives in :func:`vision.chain.relative_robot_pose` /
-:func:`vision.chain.robot_velocity_from_camera`; a non-zero lever arm is corrected after
-them (:func:`vision.chain.lever_arm_pose_correction`,
-:func:`vision.chain.lever_arm_velocity_correction`), which needs d*: it is taken from
-``d_star_callback(t_s)`` (the pipeline passes the calibrated d* when d* is known, else
-the estimator's current d*, so an unconverged depth makes the correction that much off).
-Camera tilt is not corrected from the calibration: the ``general`` methods estimate the
-ceiling normal from the homographies themselves. All defaults = the paper's ideal camera
-(no distortion, no yaw, camera on the rotation centre), the code path of before.
-
-Bad input never raises: a frame with a wrong type/shape/dtype, non-finite values or
-non-increasing time gives an invalid sample with a reason and leaves the state as it was.
+The front-end is given the CALIBRATED camera (K, ``dist_coeffs``) and mount
+(``mount_yaw_rad``, ``lever_arm_m``; d* for the lever arm from ``d_star_callback``),
+docs/design/vision.md "Chaining and the camera mount", "Lens distortion"; the defaults
+are the paper's ideal camera. Bad input never raises: a bad frame gives an invalid
+sample with a reason, the state unchanged.
 """
 
 from __future__ import annotations
@@ -111,7 +69,7 @@ from vision.tracker import (
 )
 from vision.undistort import Lens
 
-N_CEILING_CAM = np.array([0.0, 0.0, 1.0])  # ceiling normal in the camera frame (NOTES)
+N_CEILING_CAM = np.array([0.0, 0.0, 1.0])  # ceiling normal, camera frame (conventions.md)
 _HOMOGRAPHY_METHODS = {
     "usac_default": cv2.USAC_DEFAULT,
     "ransac": cv2.RANSAC,
@@ -137,7 +95,7 @@ class FrontendDebug:
     outer_roi_px: Rect = (0, 0, 0, 0)
     chain_event: bool = False
     new_anchor_after_gap: bool = False
-    revisit_anchor_id: int = -1  # step 5: the older anchor this chain event matched
+    revisit_anchor_id: int = -1  # the older anchor this chain event matched (revisit)
     reason: str = ""
 
 
@@ -156,7 +114,8 @@ class Frontend:
         K: (3, 3) pinhole camera matrix [px].
         image_size: (W, H) of the frames [px].
         anchor_pose_callback: optional re-seed of anchors that start after a gap.
-        R_robot_camera: camera -> robot rotation at zero mount yaw (NOTES default).
+        R_robot_camera: camera -> robot rotation at zero mount yaw (default: that of
+            docs/design/conventions.md "Frames").
         dist_coeffs: (5,) calibrated OpenCV (k1, k2, p1, p2, k3); None / zeros = none.
         mount_yaw_rad: calibrated yaw of the camera about its optical axis (robot z).
         lever_arm_m: calibrated camera centre (x, y) in the robot frame [m].
@@ -207,8 +166,7 @@ class Frontend:
         # and both sets normalised ((N, 3), x3 = 1: undistorted, K^-1), kept in step
         # with the raw arrays: undistortion and K^-1 act on each point alone, so
         # selecting rows of these equals recomputing them for the selected points, bit
-        # for bit (issue 16: one cv2.undistortPoints call per frame, for the newly
-        # tracked points, instead of ~3).
+        # for bit (one cv2.undistortPoints call per frame, for the newly tracked points).
         self._anchor_und = self._anchor_px
         self._anchor_n = self._cur_n = np.zeros((0, 3))
         self._anchor_id = -1
@@ -221,7 +179,7 @@ class Frontend:
         self._G_prev_px: np.ndarray | None = None
         self._G_last_px: np.ndarray = np.eye(3)
         self._delta_px: np.ndarray | None = None
-        # Revisits (step 5): every anchor kept, and how many chain events found one.
+        # Revisits (vision.revisit): every anchor kept, and how many chain events found one.
         self._store = AnchorStore(params.revisit) if params.revisit.enabled else None
         self.revisit_counts = {"candidates": 0, "matched": 0}
 
@@ -451,7 +409,7 @@ class Frontend:
                 warp = {}
                 if self.lens is not None:
                     # G acts on undistorted pixels: the raw-pixel warp goes through the lens
-                    # (only the box KLT reads is warped: issue 16, bit-identical)
+                    # (only the box the KLT reads is warped; the same pixels)
                     lens, anchor_img = self.lens, self._anchor_img
                     warp = {
                         "warp_box": lambda box: lens.warp_anchor(anchor_img, G_pred, box),
@@ -561,7 +519,7 @@ class Frontend:
         )
 
     def _revisit(self, image: np.ndarray, t_s: float) -> tuple[StoredAnchor, Pose2] | None:
-        """Step 5 at a chain event: match the new anchor frame against the nearest stored
+        """Revisit at a chain event: match the new anchor frame against the nearest stored
         anchor (not after a feature loss: the chained pose is then a re-seed), then
         store the new anchor. Returns (old anchor, pose of this frame in its frame)."""
         found = None

@@ -1,16 +1,18 @@
 """Discrete Euclidean homography (3), (4): robust fit and decomposition.
 
-Convention (paper (3), NOTES erratum 9): points of the ANCHOR camera frame ``m*`` map
-to the CURRENT camera frame as ``m = R m* + T``; the plane is ``n*^T m* = d*`` with
-``n*`` the unit normal in the anchor camera frame pointing from the camera to the
-plane (about +e3 for the upward camera). In normalised image coordinates (K removed)
+Convention (paper (3), docs/design/paper_errata.md "Chaining [E9]"): points of the
+ANCHOR camera frame ``m*`` map to the CURRENT camera frame as ``m = R m* + T``; the plane
+is ``n*^T m* = d*`` with ``n*`` the unit normal in the anchor camera frame pointing from
+the camera to the plane (about +e3 for the upward camera). In normalised image
+coordinates (K removed)
 
     H = R + (T / d*) n*^T                                                      (4)
 
 and the pixel homography is ``G ~ K H K^-1``. ``H`` is only known up to scale; the
 Euclidean scale is fixed by its middle singular value (= 1 for any R + t n^T), and
 the sign by ``det(H) > 0`` (= 1 - n*^T p / d* with p the camera displacement, positive
-while the camera stays on its side of the plane).
+while the camera stays on its side of the plane). Methods: docs/design/vision.md
+"Discrete homography".
 """
 
 from __future__ import annotations
@@ -25,8 +27,8 @@ PURE_ROTATION_TOL = 1e-9  # |H^T H - I| below this: t/d is numerically zero
 
 
 def _det3(M: np.ndarray) -> float:
-    """det of a 3x3 matrix, cofactor expansion (np.linalg.det costs ~15 us of overhead;
-    only its sign is used here, which the two agree on unless M is near-singular)."""
+    """det of a 3x3 matrix by cofactor expansion (only its sign is used, on which it
+    agrees with np.linalg.det unless M is near-singular)."""
     (a, b, c), (d, e, f), (g, h, i) = M.tolist()
     return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
@@ -53,7 +55,7 @@ def _proper_procrustes(M: np.ndarray) -> np.ndarray:
 
 
 def decompose_known_normal(H: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Decompose H = R + t n^T with the plane normal n KNOWN (VISION-NOTES).
+    """Decompose H = R + t n^T with the plane normal n KNOWN (docs/design/vision.md).
 
     For m orthogonal to n, H m = R m, so R is the proper Procrustes fit of
     H (I - n n^T) to (I - n n^T) (least squares over R of |H - R - t n^T|_F with t
@@ -76,7 +78,7 @@ def decompose_known_normal(H: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np
 
 
 def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b for two (3,) vectors (np.cross costs ~10 us of argument handling)."""
+    """a x b for two (3,) vectors (np.cross without its argument handling)."""
     return np.array(
         [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
     )
@@ -170,11 +172,6 @@ def decompose_discrete(
     return best[1], best[2]
 
 
-def rotation_yaw_rad(R: np.ndarray) -> float:
-    """Yaw angle (about z) of a rotation matrix: atan2(R[1, 0], R[0, 0])."""
-    return float(np.arctan2(R[1, 0], R[0, 0]))
-
-
 @dataclass(frozen=True)
 class HomographyFit:
     """Robust anchor -> current homography fit.
@@ -200,7 +197,7 @@ def collinearity_ratio(pts: np.ndarray) -> float:
     if pts.shape[0] < 3:
         return 0.0
     # Singular values of the centred cloud = square roots of the eigenvalues of its
-    # 2x2 scatter matrix [[a, b], [b, c]] (closed form; ~10x cheaper than an SVD).
+    # 2x2 scatter matrix [[a, b], [b, c]] (closed form instead of an SVD).
     d = pts - pts.mean(axis=0)
     a, b, c = float(d[:, 0] @ d[:, 0]), float(d[:, 0] @ d[:, 1]), float(d[:, 1] @ d[:, 1])
     mid, rad = 0.5 * (a + c), math.hypot(0.5 * (a - c), b)

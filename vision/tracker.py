@@ -127,28 +127,24 @@ def track_against_anchor(
     current, predicted by the front-end from the last two fits), and each predicted
     point G_pred x* is tracked from the warped anchor into the current image
     (translational KLT, window ``refine_window_px``, ``max_level`` pyramid levels).
-    This is the measurement of :func:`refine_against_anchor` without the
-    frame-to-frame track that only served as its initial guess: the warp absorbs the
-    rotation (no rotation bias, no random-walk drift), and the residual motion is the
-    prediction error (sub-pixel at 30 Hz), so one level-0 KLT suffices when the
-    prediction is good; the caller asks for ``lk_max_level`` levels when it is not.
+    The warp absorbs the rotation (no rotation bias, no random-walk drift) and the
+    residual motion is the prediction error, so one level-0 KLT suffices when the
+    prediction is good; the caller asks for ``lk_max_level`` levels when it is not
+    (docs/design/vision.md "Tracking against the anchor").
 
     Through a distorting lens the raw-pixel warp is not ``G_pred_px`` itself (G acts
     on undistorted pixels): the caller then passes ``warped_anchor`` (the whole anchor
     image warped into the current view, :meth:`vision.undistort.Lens.warp_anchor`) and
     ``pred_px`` (distort(G undistort(x*)), :meth:`vision.undistort.Lens.predict_px`),
     or instead of ``warped_anchor`` ``warp_box``: the anchor warped into the given pixel
-    box (x0, y0, x1, y1) only (the same pixels, bit for bit; issue 16: the KLT reads
-    only the box, see below).
+    box (x0, y0, x1, y1) only (the same pixels, bit for bit; the KLT reads only the box).
 
     Returns:
         tracked (N, 2) float32 current-frame points [px]; keep (N,) bool (converged,
         finite, inside the image, window residual <= ``anchor_track_max_residual_grey``);
         predicted (N, 2) float32 points G_pred x* [px].
-        There is no gate on |tracked - predicted|: the prediction error is not small
-        enough for one (1.5-2.5 px measured in tests/sim/test_sim_with_frontend.py's
-        drive, chassis rocking); the front-end drops drifting points as outliers of
-        the anchor homography (``ransac_threshold_px``) instead.
+        No gate on |tracked - predicted| (docs/results/vision.md); the front-end drops
+        drifting points as outliers of the anchor homography instead.
     """
     n = np.asarray(anchor_pts_px).reshape(-1, 2).shape[0]
     if n == 0:
@@ -197,61 +193,3 @@ def track_against_anchor(
     ok &= err.ravel() <= params.anchor_track_max_residual_grey
     ok &= inside(tracked, (0, 0, w, h))
     return tracked, ok, pred2
-
-
-def refine_against_anchor(
-    anchor_img: np.ndarray,
-    cur_img: np.ndarray,
-    anchor_pts_px: np.ndarray,
-    cur_pts_px: np.ndarray,
-    G_px: np.ndarray,
-    params: VisionParams,
-    *,
-    warped_anchor: np.ndarray | None = None,
-    pred_px: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Re-measure each point against its ANCHOR appearance, warped into the current view.
-
-    Frame-to-frame translational KLT is biased under rotation (a rotated window is not a
-    shifted one; ~0.04 px per frame at 0.01 rad/frame here) and the bias adds up over the
-    life of a feature set. Warping the anchor image with the current anchor -> current
-    homography ``G_px`` and tracking the predicted points G x* from the warped anchor to
-    the current image (initial guess: the frame-to-frame track, no pyramid)
-    leaves only a small residual motion, so the result neither drifts nor depends on
-    rotation. The distance between the two answers is the per-point drift monitor of
-    Section IV-A: points that differ by more than ``anchor_refine_max_px`` are dropped.
-
-    Args:
-        anchor_img, cur_img: (H, W) uint8 frames.
-        anchor_pts_px, cur_pts_px: (N, 2) the set's points in the anchor / current frame.
-        G_px: (3, 3) pixel homography anchor -> current (e.g. a first robust fit).
-        warped_anchor, pred_px: the anchor image warped into the current view and the
-            predicted current points (N, 2), when the warp is not the homography G_px
-            itself (a distorted lens: the front-end warps through its undistortion).
-
-    Returns:
-        refined (N, 2) float32 current-frame points [px]; keep (N,) bool.
-    """
-    n = np.asarray(anchor_pts_px).reshape(-1, 2).shape[0]
-    if n == 0:
-        return np.zeros((0, 2), np.float32), np.zeros(0, bool)
-    h, w = cur_img.shape[:2]
-    if warped_anchor is None:
-        warped = cv2.warpPerspective(anchor_img, G_px, (w, h), flags=cv2.INTER_LINEAR)
-    else:
-        warped = warped_anchor
-    if pred_px is None:
-        src = np.ascontiguousarray(anchor_pts_px, dtype=np.float64).reshape(-1, 1, 2)
-        pred = cv2.perspectiveTransform(src, G_px).astype(np.float32)
-    else:
-        pred = np.ascontiguousarray(pred_px, dtype=np.float32).reshape(-1, 1, 2)
-    init = np.ascontiguousarray(cur_pts_px, dtype=np.float32).reshape(-1, 1, 2)
-    win = (params.refine_window_px, params.refine_window_px)
-    p1, st, _ = cv2.calcOpticalFlowPyrLK(
-        warped, cur_img, pred, init.copy(), winSize=win, maxLevel=0,
-        criteria=_LK_CRITERIA, flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
-    )  # fmt: skip
-    refined = p1.reshape(-1, 2)
-    moved = np.linalg.norm(refined - init.reshape(-1, 2), axis=1)
-    ok = (st.ravel() == 1) & np.isfinite(moved) & (moved <= params.anchor_refine_max_px)
-    return refined, ok & inside(refined, (0, 0, w, h))

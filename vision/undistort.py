@@ -11,7 +11,7 @@ OpenCV model (normalised x = (u - cx)/fx, y = (v - cy)/fy, r^2 = x^2 + y^2):
     x_d = x (1 + k1 r^2 + k2 r^4 + k3 r^6) + 2 p1 x y + p2 (r^2 + 2 x^2)
     y_d = y (1 + k1 r^2 + k2 r^4 + k3 r^6) + p1 (r^2 + 2 y^2) + 2 p2 x y
 
-The anchor re-measurement (:func:`vision.tracker.refine_against_anchor`) warps the
+Tracking against the anchor (:func:`vision.tracker.track_against_anchor`) warps the
 anchor image into the current view. With a distorted lens the anchor -> current map of
 RAW pixels is not the homography G of the undistorted ones but
 distort o G o undistort; :meth:`Lens.warp_anchor` builds it with ``cv2.remap``
@@ -26,8 +26,8 @@ from collections import OrderedDict
 import cv2
 import numpy as np
 
-# OpenCV's default 5 fixed-point iterations leave ~0.02 px at the corners of a k1 = -0.27
-# lens; iterating to convergence costs ~0.2 ms per 300 points.
+# Iterated to convergence: OpenCV's default 5 fixed-point iterations leave a residual at
+# the corners of a strong lens (docs/results/vision.md "Lens distortion").
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
 _MAP_STEP_PX = 8  # grid step of the anchor-warp map (Lens.warp_map)
 _MEMO_SETS = 4  # undistorted point sets kept (Lens.undistort_px)
@@ -66,8 +66,7 @@ class Lens:
         self._grid_n: np.ndarray | None = None  # undistorted coarse pixel grid (N, 3)
         # the last few undistorted point sets, by the bytes of their raw float64 pixels,
         # for callers that pass the same points again (a revisit match: predict_px, then
-        # the fit). (The front-end's tracking path keeps per-point undistorted copies
-        # instead: one cv2.undistortPoints call per frame, issue 16.)
+        # the fit). (The front-end's tracking path keeps per-point undistorted copies.)
         self._memo: OrderedDict[bytes, np.ndarray] = OrderedDict()
 
     def undistort_px(self, pts_px: np.ndarray) -> np.ndarray:
@@ -97,7 +96,7 @@ class Lens:
         """(N, 2) undistorted pixels -> (N, 2) raw (distorted) float32 pixels.
 
         Per coordinate: ((u - c) / f, distorted by :func:`distort_normalised`) f + c (the
-        same operations as on the (N, 2) array, on contiguous columns: issue 16)."""
+        same operations as on the (N, 2) array, on contiguous columns)."""
         pts = np.asarray(pts_px, dtype=float).reshape(-1, 2)
         out = np.empty((pts.shape[0], 2), np.float32)
         out[:, 0], out[:, 1] = self._distort_uv(pts[:, 0], pts[:, 1])
@@ -133,12 +132,11 @@ class Lens:
 
         The map is smooth, so it is evaluated exactly on a grid of every
         ``_MAP_STEP_PX``-th pixel centre (u = step i + (step - 1)/2, the sample positions
-        of ``cv2.resize``) and interpolated bilinearly by ``cv2.resize``: 4800 points
-        instead of 307200 at 640x480 (~0.5 ms instead of ~100 ms). Interpolation error
-        ~ step^2 / 8 |d2 map / du2| ~ 0.02 px for a k1 = -0.27 lens (step 8), the border
-        half-step clamped. With ``roi`` only the grid nodes around the box are evaluated
-        and enlarged (issue 16): the enlargement by exactly ``step`` gives every pixel
-        the same two nodes and weights as in the whole-image map, so the box equals that
+        of ``cv2.resize``) and interpolated bilinearly by ``cv2.resize``; interpolation
+        error ~ step^2 / 8 |d2 map / du2| (docs/results/vision.md "Lens distortion"), the
+        border half-step clamped. With ``roi`` only the grid nodes around the box are
+        evaluated and enlarged: the enlargement by exactly ``step`` gives every pixel the
+        same two nodes and weights as in the whole-image map, so the box equals that
         map's crop bit for bit (tests/vision/test_frontend_distorted_render.py).
         """
         w, h, step = self.width_px, self.height_px, _MAP_STEP_PX

@@ -13,6 +13,7 @@ from vision.continuous import (
     estimate_continuous_homography,
     estimate_velocity_known_normal,
     estimate_velocity_planar,
+    known_normal_system,
     skew,
 )
 
@@ -21,7 +22,7 @@ vec3 = st.tuples(unit, unit, unit).map(np.array)
 
 
 def exact_flow(Hc: np.ndarray, n: np.ndarray, seed: int = 0, count: int = 30):
-    """Normalised plane points x (x3 = 1) and u = (I - x e3^T) Hc x (VISION-NOTES)."""
+    """Normalised plane points x (x3 = 1) and u = (I - x e3^T) Hc x (docs/design/vision.md)."""
     rng = np.random.default_rng(seed)
     x = np.column_stack([rng.uniform(-0.6, 0.6, (count, 2)), np.ones(count)])
     x = x[x @ n > 0.05]
@@ -100,27 +101,74 @@ def test_bad_input_raises_clear_errors():
         estimate_continuous_homography(np.ones((5, 2)), np.ones((5, 2)))
 
 
-def test_known_normal_system_equals_the_batched_reference_bit_for_bit():
-    # issue 16 fast path: the written-out design matrix is the batched one, sign of
-    # zero included (a signed zero can flip a Householder reflection in lstsq)
-    from vision.continuous import _known_normal_system, _known_normal_system_reference
+def _skew_rows(x: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) stack of [x_j]x."""
+    S = np.zeros((x.shape[0], 3, 3))
+    S[:, 0, 1], S[:, 0, 2] = -x[:, 2], x[:, 1]
+    S[:, 1, 0], S[:, 1, 2] = x[:, 2], -x[:, 0]
+    S[:, 2, 0], S[:, 2, 1] = -x[:, 1], x[:, 0]
+    return S
 
+
+def _known_normal_system_batched(x: np.ndarray, u: np.ndarray, n: np.ndarray):
+    """Rows 0, 1 of (I - x e3^T) [-[x]x | (n^T x) I] as batched 3x3 products."""
+    n = np.asarray(n, dtype=float)
+    n = n / np.linalg.norm(n)
+    N = x.shape[0]
+    P = np.zeros((N, 2, 3))  # rows 0, 1 of (I - x e3^T)
+    P[:, 0, 0] = 1.0
+    P[:, 1, 1] = 1.0
+    P[:, :, 2] = -x[:, :2]
+    M = np.concatenate([-_skew_rows(x), (x @ n)[:, None, None] * np.eye(3)[None]], axis=2)
+    A = np.einsum("jab,jbc->jac", P, M).reshape(-1, 6)
+    return A, u[:, :2].reshape(-1)
+
+
+def _decompose_continuous_numpy(Hc: np.ndarray, n_ref: np.ndarray):
+    """decompose_continuous written with numpy arrays (the same algorithm and operations)."""
+    Hc = np.asarray(Hc, dtype=float)
+    n_ref = np.asarray(n_ref, dtype=float)
+    n_ref = n_ref / np.linalg.norm(n_ref)
+    lam, V = np.linalg.eigh(Hc + Hc.T)
+    l3, l1 = min(lam[0], 0.0), max(lam[2], 0.0)
+    alpha, scale = 0.5 * (l1 - l3), max(1.0, float(np.abs(Hc).max()))
+    if alpha <= 1e-12 * scale:
+        vt = np.zeros(3)
+    else:
+        a = np.sqrt(l1) * V[:, 2]
+        b = np.sqrt(-l3) * V[:, 0]
+        best = None
+        for bb in (b, -b):
+            for sgn in (1.0, -1.0):
+                vt_i = sgn * np.sqrt(alpha / 2.0) * (a + bb)
+                N_i = sgn * (a - bb) / np.sqrt(2.0 * alpha)
+                score = float(N_i @ n_ref)
+                if best is None or score > best[0]:
+                    best = (score, vt_i, N_i)
+        _, vt, N = best
+        Hc = Hc - np.outer(vt, N)
+    W = 0.5 * (Hc - Hc.T)
+    return np.array([W[2, 1], W[0, 2], W[1, 0]]), vt
+
+
+def test_known_normal_system_equals_the_batched_form_bit_for_bit():
+    # the written-out design matrix is the batched one, sign of zero included (a signed
+    # zero can flip a Householder reflection in lstsq)
     rng = np.random.default_rng(3)
     for n in (np.array([0.0, 0.0, 1.0]), np.array([0.02, -0.03, 1.0])):
         x = np.column_stack([rng.uniform(-0.7, 0.7, (200, 2)), np.ones(200)])
         x[0, :2] = 0.0  # exact zeros: signed-zero products
         x[1, 0] = -0.0
         u = np.column_stack([rng.normal(0.0, 0.1, (200, 2)), np.zeros(200)])
-        A, b = _known_normal_system(x, u, n)
-        A_ref, b_ref = _known_normal_system_reference(x, u, n)
+        A, b = known_normal_system(x, u, n)
+        A_ref, b_ref = _known_normal_system_batched(x, u, n)
         assert A.shape == A_ref.shape == (400, 6)
         assert np.array_equal(A, A_ref) and np.array_equal(b, b_ref)
         assert np.array_equal(np.signbit(A), np.signbit(A_ref))
 
 
-def test_decompose_continuous_equals_the_numpy_reference_bit_for_bit():
-    # issue 16 fast path: Python-float 3-vectors, the same operations as the numpy form
-    from vision.continuous import _decompose_continuous_reference, skew
+def test_decompose_continuous_equals_the_numpy_form_bit_for_bit():
+    # Python-float 3-vectors, the same operations as the numpy form
 
     rng = np.random.default_rng(6)
     n_ref = np.array([0.0, 0.0, 1.0])
@@ -131,5 +179,5 @@ def test_decompose_continuous_equals_the_numpy_reference_bit_for_bit():
         if k % 10 == 0:
             Hc = skew(w)  # pure rotation branch
         om, vt = decompose_continuous(Hc, n_ref)
-        om_ref, vt_ref = _decompose_continuous_reference(Hc, n_ref)
+        om_ref, vt_ref = _decompose_continuous_numpy(Hc, n_ref)
         assert np.array_equal(om, om_ref) and np.array_equal(vt, vt_ref)
