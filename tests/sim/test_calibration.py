@@ -190,30 +190,71 @@ _TRUTH_READS = [
     r"camera_matrix\(",
     r"\b(cam|camera)\.(fx_px|fy_px|cx_px|cy_px|distortion_k|mount_yaw|lever_arm_)",
 ]
-_ESTIMATOR_SIDE = ["vision", "ekf_reference", "graphnav/smoother", "control"]
+# The estimator side: every package that is given the calibrated copy and may never read
+# the truth (docs/design/conventions.md "Truth and the calibrated copy").
+_ESTIMATOR_SIDE = ["vision", "ekf_reference", "control", "graphnav/core", "graphnav/estimators"]
+# The run loop builds the estimators AND evaluates them against the truth: a truth read
+# there must say so on its line (``depth_true_m``, ``log_depth_truth``).
+_RUN_LOOP = ["graphnav/runtime"]
+# Files the scan must reach (the layout's estimator-side modules), so that a moved
+# package cannot make the grep pass on an empty or partial file list.
+_MUST_SCAN = [
+    "vision/frontend.py",
+    "ekf_reference/ekf.py",
+    "control/frenet.py",
+    "graphnav/core/measurements.py",
+    "graphnav/estimators/ekf.py",
+    "graphnav/estimators/baselines.py",
+    "graphnav/estimators/smoother/smoother.py",
+    "graphnav/runtime/setup.py",
+]
 
 
-def _estimator_side_files() -> list[Path]:
-    files = [p for d in _ESTIMATOR_SIDE for p in (REPO / d).rglob("*.py")]
-    files += sorted((REPO / "graphnav").glob("backend*.py"))
-    files.append(REPO / "graphnav" / "baselines.py")
+def _py_files(dirs: list[str]) -> list[Path]:
+    files = []
+    for d in dirs:
+        found = sorted((REPO / d).rglob("*.py"))
+        assert found, f"{d}: no Python files (moved?); update the truth-read scan"
+        files += found
     return files
 
 
+def _truth_reads(path: Path, named_truth_ok: bool = False) -> list[str]:
+    """Lines of ``path`` that read a true parameter (comments ignored); with
+    ``named_truth_ok`` a line that names what it reads as the truth ("true", "truth")."""
+    out = []
+    for lineno, line in enumerate(path.read_text().splitlines(), 1):
+        code = line.split("#", 1)[0]
+        if named_truth_ok and re.search(r"true|truth", code):
+            continue
+        if any(re.search(p, code) for p in _TRUTH_READS):
+            out.append(f"{path.name}:{lineno}: {line.strip()}  ({path})")
+    return out
+
+
+def test_the_truth_read_scan_covers_the_layout() -> None:
+    scanned = {p.relative_to(REPO).as_posix() for p in _py_files(_ESTIMATOR_SIDE + _RUN_LOOP)}
+    missing = [f for f in _MUST_SCAN if f not in scanned]
+    assert not missing, f"the truth-read scan misses {missing}"
+    assert not any(f.startswith("graphnav/sim/") for f in scanned)
+
+
 def test_no_estimator_side_module_reads_a_true_parameter() -> None:
-    offenders = []
-    for path in _estimator_side_files():
-        for lineno, line in enumerate(path.read_text().splitlines(), 1):
-            code = line.split("#", 1)[0]
-            if any(re.search(p, code) for p in _TRUTH_READS):
-                offenders.append(f"{path.relative_to(REPO)}:{lineno}: {line.strip()}")
+    offenders = [o for p in _py_files(_ESTIMATOR_SIDE) for o in _truth_reads(p)]
+    offenders += [o for p in _py_files(_RUN_LOOP) for o in _truth_reads(p, named_truth_ok=True)]
     assert not offenders, "\n".join(offenders)
 
 
 def test_the_grep_finds_a_planted_truth_read(tmp_path: Path) -> None:
-    planted = "K = camera_matrix(cfg.sensors.camera)\nd = cfg.world.d_star_m\n"
-    hits = [ln for ln in planted.splitlines() if any(re.search(p, ln) for p in _TRUTH_READS)]
-    assert len(hits) == 2
+    planted = tmp_path / "planted.py"
+    planted.write_text(
+        "K = camera_matrix(cfg.sensors.camera)\n"
+        "d = cfg.world.d_star_m  # a comment does not excuse it\n"
+        "depth_true_m = cfg.world.d_star_m\n"
+        "# cfg.world.d_star_m in a comment is no read\n"
+    )
+    assert len(_truth_reads(planted)) == 3
+    assert [h.split(":")[1] for h in _truth_reads(planted, named_truth_ok=True)] == ["1", "2"]
 
 
 def test_run_writes_truth_and_copy_to_meta_and_metrics(tmp_path: Path) -> None:
