@@ -22,6 +22,17 @@ import numpy as np
 
 from graphnav.core.measurements import wrap_angle
 
+__all__ = [
+    "R_ROBOT_CAMERA",
+    "Pose2",
+    "robot_camera_rotation",
+    "lever_arm_pose_correction",
+    "lever_arm_velocity_correction",
+    "relative_robot_pose",
+    "chain_pose",
+    "robot_velocity_from_camera",
+]
+
 R_ROBOT_CAMERA = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 
 Pose2 = tuple[float, float, float]  # (x_over_d, y_over_d, theta_rad)

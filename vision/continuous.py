@@ -21,6 +21,15 @@ import math
 
 import numpy as np
 
+__all__ = [
+    "skew",
+    "estimate_continuous_homography",
+    "decompose_continuous",
+    "estimate_velocity_known_normal",
+    "estimate_velocity_planar",
+    "known_normal_system",
+]
+
 
 def skew(a: np.ndarray) -> np.ndarray:
     """[a]x for a (3,) vector."""

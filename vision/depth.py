@@ -15,6 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = [
+    "depth_measurement",
+]
+
 
 def depth_measurement(T_d_over_d: np.ndarray, T_est_m: np.ndarray, eps: float = 1e-6) -> float:
     """Depth measurement y_d (20) [m].

@@ -69,6 +69,13 @@ from vision.tracker import (
 )
 from vision.undistort import Lens
 
+__all__ = [
+    "N_CEILING_CAM",
+    "REACQUIRED",
+    "FrontendDebug",
+    "Frontend",
+]
+
 N_CEILING_CAM = np.array([0.0, 0.0, 1.0])  # ceiling normal, camera frame (conventions.md)
 _HOMOGRAPHY_METHODS = {
     "usac_default": cv2.USAC_DEFAULT,

@@ -23,10 +23,25 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+__all__ = [
+    "PURE_ROTATION_TOL",
+    "det3",
+    "normalise_homography",
+    "proper_procrustes",
+    "decompose_known_normal",
+    "homography_solutions",
+    "decompose_discrete",
+    "HomographyFit",
+    "collinearity_ratio",
+    "reprojection_errors_px",
+    "fit_homography",
+    "pixels_to_normalised",
+]
+
 PURE_ROTATION_TOL = 1e-9  # |H^T H - I| below this: t/d is numerically zero
 
 
-def _det3(M: np.ndarray) -> float:
+def det3(M: np.ndarray) -> float:
     """det of a 3x3 matrix by cofactor expansion (only its sign is used, on which it
     agrees with np.linalg.det unless M is near-singular)."""
     (a, b, c), (d, e, f), (g, h, i) = M.tolist()
@@ -40,16 +55,16 @@ def normalise_homography(H: np.ndarray) -> np.ndarray:
     if not (math.isfinite(s[0]) and math.isfinite(s[2])) or s[1] <= 0.0:
         raise ValueError("homography: singular or non-finite matrix")
     Hn = H / s[1]
-    if _det3(Hn) < 0.0:
+    if det3(Hn) < 0.0:
         Hn = -Hn
     return Hn
 
 
-def _proper_procrustes(M: np.ndarray) -> np.ndarray:
+def proper_procrustes(M: np.ndarray) -> np.ndarray:
     """Closest rotation (det +1) to M in the Frobenius sense."""
     U, _, Vt = np.linalg.svd(M)
     UVt = U @ Vt
-    if _det3(UVt) >= 0.0:  # D = I (sign(det) or 1 = 1): U D Vt = U Vt
+    if det3(UVt) >= 0.0:  # D = I (sign(det) or 1 = 1): U D Vt = U Vt
         return UVt
     return (U * np.array([1.0, 1.0, -1.0])) @ Vt  # U diag(1, 1, -1), exactly
 
@@ -72,7 +87,7 @@ def decompose_known_normal(H: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np
     n = np.asarray(n, dtype=float)
     n = n / np.linalg.norm(n)
     P = np.eye(3) - np.outer(n, n)
-    R = _proper_procrustes(Hn @ P)
+    R = proper_procrustes(Hn @ P)
     t_over_d = Hn @ n - R @ n  # (4)
     return R, t_over_d
 

@@ -8,6 +8,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+__all__ = [
+    "IdealVisionParams",
+    "RevisitParams",
+    "VisionParams",
+]
+
 
 @dataclass(frozen=True)
 class IdealVisionParams:

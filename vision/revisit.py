@@ -34,6 +34,14 @@ import numpy as np
 from vision.chain import Pose2
 from vision.params import RevisitParams
 
+__all__ = [
+    "N_CEILING_CAM",
+    "StoredAnchor",
+    "relative_pose",
+    "predicted_pixel_homography",
+    "AnchorStore",
+]
+
 N_CEILING_CAM = np.array([0.0, 0.0, 1.0])
 
 

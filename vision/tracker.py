@@ -21,6 +21,15 @@ import numpy as np
 
 from vision.params import VisionParams
 
+__all__ = [
+    "Rect",
+    "roi_rects",
+    "inside",
+    "detect_corners",
+    "track_forward_backward",
+    "track_against_anchor",
+]
+
 Rect = tuple[int, int, int, int]
 
 

@@ -26,6 +26,11 @@ from collections import OrderedDict
 import cv2
 import numpy as np
 
+__all__ = [
+    "distort_normalised",
+    "Lens",
+]
+
 # Iterated to convergence: OpenCV's default 5 fixed-point iterations leave a residual at
 # the corners of a strong lens (docs/results/vision.md "Lens distortion").
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)

@@ -43,6 +43,11 @@ from graphnav.core.measurements import (
 from graphnav.sim.sensors import twist_from_ticks
 from graphnav.sim.streams import stream_rng
 
+__all__ = [
+    "estimator_config",
+    "FaultInjector",
+]
+
 # Float fields the NaN/inf fault cycles through, per stream (integer fields stay
 # integers: a counter cannot hold NaN).
 _FLOAT_FIELDS = {

@@ -32,6 +32,12 @@ from graphnav.core.measurements import VisionSample, wrap_angle
 from graphnav.core.se2 import Pose2, between, compose, inverse
 from vision.params import VisionParams
 
+__all__ = [
+    "NOMINAL_FEATURES",
+    "in_patches",
+    "IdealVision",
+]
+
 NAN = float("nan")
 NOMINAL_FEATURES = 100
 

@@ -16,6 +16,10 @@ from collections import deque
 
 import numpy as np
 
+__all__ = [
+    "PoseHistory",
+]
+
 
 class PoseHistory:
     """(t_s, x_m, y_m, theta_rad) entries kept for ``keep_s`` seconds."""

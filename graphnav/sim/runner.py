@@ -30,6 +30,12 @@ from graphnav.logs.runlog import RunLogWriter, write_npz
 from graphnav.sim.calibration import calibration_report
 from graphnav.sim.world import World
 
+__all__ = [
+    "command_at",
+    "write_tilt_log",
+    "simulate",
+]
+
 
 def command_at(
     script: tuple[ScriptSegment, ...], t_s: float, after_script: str = "stop"

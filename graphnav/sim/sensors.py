@@ -32,6 +32,13 @@ from graphnav.config.sim import EncoderParams, GyroParams
 from graphnav.core.measurements import EncoderSample, GyroSample
 from graphnav.sim.unicycle import body_twist
 
+__all__ = [
+    "ticks_from_travel",
+    "twist_from_ticks",
+    "EncoderModel",
+    "GyroModel",
+]
+
 
 def ticks_from_travel(travel_m: float, wheel_radius_m: float, ticks_per_rev: int) -> int:
     """Cumulative quantised tick count of a wheel that travelled ``travel_m``."""

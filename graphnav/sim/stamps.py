@@ -16,6 +16,11 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = [
+    "stamp_delay_s",
+    "StampModel",
+]
+
 
 def stamp_delay_s(offset_s: float, jitter_std_s: float, n: float, rate_hz: float) -> float:
     """The stamp delay of one tick for the standard normal draw ``n`` (module doc)."""

@@ -14,6 +14,11 @@ import zlib
 
 import numpy as np
 
+__all__ = [
+    "stream_rng",
+    "StreamClock",
+]
+
 
 def stream_rng(seed: int, name: str) -> np.random.Generator:
     """The Generator of stream ``name`` for run ``seed``."""

@@ -19,6 +19,13 @@ import math
 
 from graphnav.core.measurements import wrap_angle
 
+__all__ = [
+    "integrate_arc",
+    "apply_limits",
+    "wheel_speeds",
+    "body_twist",
+]
+
 
 def integrate_arc(
     x_m: float, y_m: float, theta_rad: float, v_mps: float, omega_radps: float, dt_s: float

@@ -51,6 +51,12 @@ from graphnav.sim.stamps import StampModel
 from graphnav.sim.streams import StreamClock, stream_rng
 from graphnav.sim.unicycle import apply_limits, integrate_arc, wheel_speeds
 
+__all__ = [
+    "WorldSample",
+    "STREAM_ORDER",
+    "World",
+]
+
 WorldSample = GroundTruthSample | EncoderSample | GyroSample | CameraFrame | VisionSample
 STREAM_ORDER = ("groundtruth", "encoder", "gyro", "camera")
 # The gyro tick (bias random-walk step) is processed first so that a ground-truth

@@ -1,5 +1,5 @@
 """Regression: with every realistic-lab source off, images and simulated samples are
-bit-identical to the lab before those sources existed (issue 12, "Checks").
+bit-identical to the lab before those sources existed.
 
 The digests in ``tests/data/golden_sim.json`` were written by this file's
 ``--write`` mode at commit 835685b (before the realistic lab). Regenerate them only

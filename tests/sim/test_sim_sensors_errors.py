@@ -1,4 +1,4 @@
-"""Inertial and wheel error sources (issue 12 item 2h) and the calibrated conversion."""
+"""Inertial and wheel error sources and the calibrated conversion of the encoders."""
 
 from __future__ import annotations
 

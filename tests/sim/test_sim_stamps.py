@@ -1,5 +1,6 @@
-"""Sensor timestamp errors (issue 12 item 2g): camera, encoder and gyro stamps late by a
-constant offset plus jitter; the measurement is that of the true tick time."""
+"""Sensor timestamp errors (docs/design/simulator.md "Time stamps"): camera, encoder and
+gyro stamps late by a constant offset plus jitter; the measurement is that of the true
+tick time."""
 
 from __future__ import annotations
 

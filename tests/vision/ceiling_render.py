@@ -2,7 +2,7 @@
 
 Stand-in for ``graphnav.sim.render.camera.CeilingCamera`` (written in parallel): a random-
 rectangle texture on the plane Z_w = d* warped into the camera with
-G ~ K (R + t n^T / d) K_tex^-1 (VISION-NOTES "Rendering the ceiling"), rendered at 2x
+G ~ K (R + t n^T / d) K_tex^-1 (docs/design/simulator.md "Rendering paths"), rendered at 2x
 and shrunk with INTER_AREA, 0.6 px blur, 1.5 grey levels of noise, uint8 (480, 640).
 """
 

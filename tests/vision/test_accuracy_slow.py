@@ -1,4 +1,4 @@
-"""Slow: front-end accuracy on the sim's rendered 60 s scripted drive (issue 3 item 6).
+"""Slow: front-end accuracy on the sim's rendered 60 s scripted drive.
 
 Run with ``.venv/bin/python -m pytest tests/vision -m slow -q``; the same numbers are
 printed by ``experiments/vision_accuracy.py``.

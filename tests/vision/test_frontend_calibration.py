@@ -1,4 +1,4 @@
-"""Front-end side of lens distortion and camera mount (issue 12 items 2a, 2b).
+"""Front-end side of lens distortion and camera mount (docs/design/vision.md).
 
 Synthetic feature points: ceiling points projected with ``cv2.projectPoints`` through a
 distorted lens from a camera with a mount yaw and a lever arm, then handed to the
@@ -25,7 +25,7 @@ from vision.undistort import Lens, distort_normalised
 
 W, H = 640, 480
 K = np.array([[500.0, 0.0, 319.5], [0.0, 500.0, 239.5], [0.0, 0.0, 1.0]])
-DIST = np.array([-0.27, 0.1, 0.001, -0.0005, 0.0])  # a 640x480 wide lens (issue 12)
+DIST = np.array([-0.27, 0.1, 0.001, -0.0005, 0.0])  # a 640x480 wide lens
 D_STAR = 2.22
 YAW = 0.015  # mount yaw [rad]
 LEVER = (0.06, -0.03)  # camera centre in the robot frame [m]
@@ -213,8 +213,8 @@ def test_lens_model_matches_opencv() -> None:
 
 
 def test_distort_px_by_columns_equals_the_array_form_bit_for_bit() -> None:
-    # issue 16 fast path: Lens.distort_px works on contiguous columns; the reference is
-    # the (N, 2) array form of before (normalise, distort_normalised, back to pixels)
+    # Lens.distort_px works on contiguous columns; the reference is the (N, 2) array
+    # form (normalise, distort_normalised, back to pixels)
     lens = Lens(K, DIST, (W, H))
     rng = np.random.default_rng(4)
     for n in (0, 1, 7, 2100):
@@ -271,7 +271,7 @@ def test_warp_anchor_through_the_lens() -> None:
 
 
 def test_warp_anchor_box_equals_the_whole_image_warp_cropped_bit_for_bit() -> None:
-    # the front-end warps only the box its KLT reads (issue 16): it must see the same
+    # the front-end warps only the box its KLT reads: it must see the same
     # pixels as a crop of the whole-image warp, including boxes at the image borders
     lens = Lens(K, DIST, (W, H))
     G = np.array([[math.cos(0.15), -math.sin(0.15), 40.0],

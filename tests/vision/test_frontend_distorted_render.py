@@ -1,6 +1,6 @@
 """Front-end end to end on rendered images through a distorted lens, with a mount yaw and a
-lever arm (issue 12 items 2a, 2b): tracking in the raw image, undistorted points, the
-anchor re-measurement warped through the lens, the mount in the camera -> robot step.
+lever arm: tracking in the raw image, undistorted points, the anchor tracking warped
+through the lens, the mount in the camera -> robot step.
 
 The pinhole test renderer (ceiling_render.py) is made to see through the lens by a
 remap: raw pixel p shows the pinhole image at undistort(p). A camera with mount yaw

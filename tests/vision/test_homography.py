@@ -143,7 +143,7 @@ def test_collinearity_ratio():
 
 
 def test_reprojection_errors_equal_the_norm_form_bit_for_bit():
-    # issue 16: sqrt(dx^2 + dy^2) written out is np.linalg.norm(..., axis=1) exactly
+    # sqrt(dx^2 + dy^2) written out is np.linalg.norm(..., axis=1) exactly
     from vision.homography import reprojection_errors_px
 
     rng = np.random.default_rng(5)
@@ -157,17 +157,17 @@ def test_reprojection_errors_equal_the_norm_form_bit_for_bit():
 
 
 def test_small_matrix_fast_paths_equal_their_numpy_forms():
-    # issue 16: cofactor determinant (sign), Procrustes without np.linalg.det / np.diag,
+    # cofactor determinant (sign), Procrustes without np.linalg.det / np.diag,
     # and homography_solutions given the caller's SVD
-    from vision.homography import _det3, _proper_procrustes, homography_solutions
+    from vision.homography import det3, homography_solutions, proper_procrustes
 
     rng = np.random.default_rng(7)
     for _ in range(200):
         M = rng.normal(size=(3, 3))
-        assert np.sign(_det3(M)) == np.sign(np.linalg.det(M))
+        assert np.sign(det3(M)) == np.sign(np.linalg.det(M))
         U, _, Vt = np.linalg.svd(M)
         D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0])
-        assert np.array_equal(_proper_procrustes(M), U @ D @ Vt)
+        assert np.array_equal(proper_procrustes(M), U @ D @ Vt)
         H = normalise_homography(np.eye(3) + 0.1 * M)
         for (R, t, n), (R2, t2, n2) in zip(
             homography_solutions(H), homography_solutions(H, np.linalg.svd(H)), strict=True

@@ -44,6 +44,21 @@ from graphnav.sim.render.texture_cache import cached_array
 from graphnav.sim.render.tilt import camera_tilt_rotation
 from graphnav.sim.streams import stream_rng
 
+__all__ = [
+    "R_ROBOT_CAMERA",
+    "PoseAt",
+    "MAX_SUB_EXPOSURES",
+    "MISSING_BLUR_STD_PX",
+    "MIN_BLUR_PX",
+    "WINDOW_SLACK_TEXELS",
+    "camera_matrix",
+    "R_world_camera",
+    "camera_centre",
+    "project_points",
+    "texel_to_pixel_homography",
+    "CeilingCamera",
+]
+
 R_ROBOT_CAMERA = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 PoseAt = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 MAX_SUB_EXPOSURES = 16

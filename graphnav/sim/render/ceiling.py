@@ -27,6 +27,15 @@ import numpy as np
 
 from graphnav.config.sim import Patch, WorldParams
 
+__all__ = [
+    "FLAT_GREY",
+    "procedural_texture",
+    "load_texture_image",
+    "Ceiling",
+    "paint_patches",
+    "make_ceiling",
+]
+
 FLAT_GREY = 128
 
 

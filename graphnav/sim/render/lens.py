@@ -26,6 +26,13 @@ import numpy as np
 
 from graphnav.config.sim import CameraParams
 
+__all__ = [
+    "dist_coeffs",
+    "is_distorted",
+    "distort_normalized",
+    "undistort_pixels",
+]
+
 
 def dist_coeffs(cam: CameraParams) -> np.ndarray:
     """(5,) TRUE coefficients (k1, k2, p1, p2, k3) of [sensors.camera]."""

@@ -32,6 +32,17 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+__all__ = [
+    "CoarseGrid",
+    "grid_nodes",
+    "node_index",
+    "make_grid",
+    "plane_points",
+    "plane_points_cs",
+    "upsample_block",
+    "upsample_channels",
+]
+
 
 @dataclass(frozen=True)
 class CoarseGrid:

@@ -28,6 +28,13 @@ import math
 import cv2
 import numpy as np
 
+__all__ = [
+    "vignetting_gain",
+    "flicker_gain",
+    "AutoExposure",
+    "apply_gain",
+]
+
 
 def vignetting_gain(rays_xy: np.ndarray, strength: float) -> np.ndarray:
     """V (H, W) float32 from the undistorted normalised rays (H, W, 2) of the pixels."""

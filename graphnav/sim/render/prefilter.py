@@ -15,6 +15,11 @@ import math
 import cv2
 import numpy as np
 
+__all__ = [
+    "prefilter_sigma_texels",
+    "prefilter_texture",
+]
+
 
 def prefilter_sigma_texels(
     depth_m: float, f_px: float, metres_per_texel: float, optics_sigma_px: float = 0.0

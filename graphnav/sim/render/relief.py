@@ -30,6 +30,15 @@ import numpy as np
 
 from graphnav.config.sim import ReliefPatch
 
+__all__ = [
+    "EMITTER_MIN_GREY",
+    "PatchSurface",
+    "random_patches",
+    "texel_origin",
+    "surface_texture",
+    "build_surfaces",
+]
+
 _KINDS = ("light", "vent", "texture", "fixture")
 EMITTER_MIN_GREY = 173
 _KIND_P = (0.3, 0.15, 0.4, 0.15)

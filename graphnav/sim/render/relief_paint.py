@@ -25,6 +25,10 @@ from graphnav.sim.render.maps import CoarseGrid, upsample_channels
 from graphnav.sim.render.prefilter import prefilter_sigma_texels, prefilter_texture
 from graphnav.sim.render.relief import EMITTER_MIN_GREY, PatchSurface
 
+__all__ = [
+    "ReliefPainter",
+]
+
 
 class ReliefPainter:
     """Paints the relief patches ``surfaces`` (far to near) into the camera's images.

@@ -26,6 +26,10 @@ from graphnav.sim.render.maps import make_grid, upsample_block
 from graphnav.sim.render.photometry import AutoExposure, apply_gain, flicker_gain, vignetting_gain
 from graphnav.sim.streams import stream_rng
 
+__all__ = [
+    "SensorOutput",
+]
+
 
 class SensorOutput:
     """Output stage of one camera ([sensors.camera] ``cam``) and its state from frame to

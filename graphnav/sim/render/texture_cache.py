@@ -31,6 +31,13 @@ from pathlib import Path
 
 import numpy as np
 
+__all__ = [
+    "cache_dir",
+    "cached_array",
+    "cached_texture",
+    "clear_memory",
+]
+
 _MAX_ENTRIES = 6  # a 24 m texture is 36 MB; a process rarely uses more than one or two
 _memory: OrderedDict[Hashable, np.ndarray] = OrderedDict()
 _SOURCES = ("ceiling.py", "tiles.py")

@@ -22,6 +22,10 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+__all__ = [
+    "tiles_texture",
+]
+
 
 def tiles_texture(
     size_m: float, metres_per_texel: float, tile_m: float, seed: int

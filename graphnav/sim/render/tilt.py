@@ -28,6 +28,12 @@ import math
 
 import numpy as np
 
+__all__ = [
+    "R_tilt",
+    "camera_tilt_rotation",
+    "TiltProcess",
+]
+
 
 def R_tilt(roll_rad: float, pitch_rad: float) -> np.ndarray:
     """Rx(roll) Ry(pitch) (3, 3): roll about robot x, pitch about robot y (robot frame)."""

@@ -1,4 +1,4 @@
-"""Fast paths of the renderer (issue 16 item 2) equal their reference paths bit for bit.
+"""Fast paths of the renderer equal their reference paths bit for bit.
 
 Each fast path of graphnav.sim.render.camera is compared with the straightforward computation
 it replaces, on inputs that reach its special cases (window rebuilds, tile wrap-around,
@@ -178,8 +178,8 @@ def _row_pose_sets(cam: CeilingCamera, n: int) -> list:
 
 
 def test_relief_blocks_equal_the_full_grid_reference() -> None:
-    # the in-place node maps and the argmax ends of the near nodes against the one-expression
-    # maps and flatnonzero of before (issue 16), for every patch that passes the culling
+    # the in-place node maps and the argmax ends of the near nodes against one-expression
+    # maps and flatnonzero, for every patch that passes the culling
     from graphnav.sim.render.camera import R_world_camera
 
     cam = _realistic_camera(80)
@@ -219,7 +219,7 @@ def test_relief_blocks_equal_the_full_grid_reference() -> None:
 
 
 def test_batched_base_maps_equal_one_sub_exposure_at_a_time() -> None:
-    # the base plane's node maps of n sub-exposures in one set of array operations (issue 16)
+    # the base plane's node maps of n sub-exposures in one set of array operations
     from graphnav.sim.render.camera import R_world_camera
     from graphnav.sim.render.maps import plane_points
 

@@ -78,7 +78,8 @@ def test_dots_appear_where_the_pinhole_model_projects_them(pose, antialias, supe
 
 
 def predicted_homography(cam: CeilingCamera, p1, p2, d_star_m: float) -> np.ndarray:
-    """G ~ K (R + T n^T / d) K^-1 with X_c2 = R X_c1 + T (VISION-NOTES), from the true poses."""
+    """G ~ K (R + T n^T / d) K^-1 with X_c2 = R X_c1 + T (docs/design/vision.md "Discrete
+    homography"), from the true poses."""
     from graphnav.sim.render.camera import R_world_camera
 
     R_c2w = R_world_camera(p2[2]).T

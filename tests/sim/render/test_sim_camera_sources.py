@@ -1,4 +1,4 @@
-"""Realistic-lab sources of the renderer (issue 12 item 2 a-c, f; issue 16 item 2).
+"""Realistic-lab sources of the renderer (distortion, tilt, relief, photometry, anti-aliasing).
 
 Each test can fail: rendered dots are compared with independent projections
 (cv2.projectPoints), the prefiltered image with today's 2x-supersampled one (PSNR),
@@ -143,8 +143,8 @@ def test_prefilter_psnr_against_2x_supersampling() -> None:
 
 
 def test_optics_blur_folded_into_the_prefilter() -> None:
-    """The plain path's render (optics blur folded into the texture's pre-filter, issue
-    16) is at least as close to a 2x-supersampled render + GaussianBlur as the blur
+    """The plain path's render (optics blur folded into the texture's pre-filter) is at
+    least as close to a 2x-supersampled render + GaussianBlur as the blur
     applied after the warp was, and agrees with that old order to > 40 dB inside the
     image (GaussianBlur's reflected border differs at the edge rows)."""
     world = WorldParams(texture_size_m=8.0)
