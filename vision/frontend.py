@@ -13,9 +13,9 @@ Per frame (docs/design/vision.md "Pipeline per frame"):
    ``refresh_min_features``, starts a new set detected in the inner ROI.
 
 Samples follow docs/design/vision.md "Vision sample semantics". After a feature loss the
-next anchor's world pose is the last valid chained pose, re-seeded by
-``anchor_pose_callback(t_s)`` (or :meth:`Frontend.set_anchor_world_pose_over_d`); its
-first sample carries the reason :data:`REACQUIRED`.
+next anchor's world pose is the last valid chained pose, or the one that
+``anchor_pose_callback(t_s)`` returns; its first sample carries the reason
+:data:`REACQUIRED`.
 
 The front-end is given the CALIBRATED camera (K, ``dist_coeffs``) and mount
 (``mount_yaw_rad``, ``lever_arm_m``; d* for the lever arm from ``d_star_callback``),
@@ -191,17 +191,6 @@ class Frontend:
         self.revisit_counts = {"candidates": 0, "matched": 0}
 
     # -- public ------------------------------------------------------------------------
-
-    @property
-    def anchor_id(self) -> int:
-        return self._anchor_id
-
-    def set_anchor_world_pose_over_d(self, x_over_d: float, y_over_d: float, theta: float) -> None:
-        """Re-seed the CURRENT anchor's world pose (x/d*, y/d*, theta); affects later samples."""
-        vals = (float(x_over_d), float(y_over_d), float(theta))
-        if not all(math.isfinite(v) for v in vals):
-            raise ValueError(f"set_anchor_world_pose_over_d: non-finite pose {vals}")
-        self._anchor_world = vals
 
     def process(self, frame: CameraFrame) -> VisionSample:
         """One camera frame -> one VisionSample. Never raises on bad frames."""

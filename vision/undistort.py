@@ -27,7 +27,6 @@ import cv2
 import numpy as np
 
 __all__ = [
-    "distort_normalised",
     "Lens",
 ]
 
@@ -36,13 +35,6 @@ __all__ = [
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
 _MAP_STEP_PX = 8  # grid step of the anchor-warp map (Lens.warp_map)
 _MEMO_SETS = 4  # undistorted point sets kept (Lens.undistort_px)
-
-
-def distort_normalised(xy: np.ndarray, dist_coeffs: np.ndarray) -> np.ndarray:
-    """(N, 2) undistorted normalised points -> distorted normalised (OpenCV model above)."""
-    k1, k2, p1, p2, k3 = (float(c) for c in np.asarray(dist_coeffs, float).reshape(5))
-    xd, yd = _distort_xy(xy[:, 0], xy[:, 1], k1, k2, p1, p2, k3)
-    return np.stack([xd, yd], axis=1)
 
 
 def _distort_xy(
@@ -100,8 +92,8 @@ class Lens:
     def distort_px(self, pts_px: np.ndarray) -> np.ndarray:
         """(N, 2) undistorted pixels -> (N, 2) raw (distorted) float32 pixels.
 
-        Per coordinate: ((u - c) / f, distorted by :func:`distort_normalised`) f + c (the
-        same operations as on the (N, 2) array, on contiguous columns)."""
+        Per coordinate: ((u - c) / f, distorted by the OpenCV model above) f + c, on
+        contiguous columns."""
         pts = np.asarray(pts_px, dtype=float).reshape(-1, 2)
         out = np.empty((pts.shape[0], 2), np.float32)
         out[:, 0], out[:, 1] = self._distort_uv(pts[:, 0], pts[:, 1])

@@ -139,9 +139,6 @@ def test_black_frames_lose_features_then_recover_with_gap_anchor(ceiling):
     assert s.pose_valid and s.chain_event and s.anchor_id == 1 and fe.debug.new_anchor_after_gap
     assert seeded == [0.166] and (s.world_x_over_d, s.world_y_over_d) == (1.0, 2.0)
     assert s.reason.startswith("reacquired after feature loss")
-    fe.set_anchor_world_pose_over_d(0.0, 0.0, 0.0)
-    s = fe.process(CameraFrame(0.2, 6, ceiling.render(0.3, 0, 0, rng)))
-    assert s.pose_valid and abs(s.world_x_over_d) < 1e-3 and not s.chain_event
 
 
 def test_few_and_collinear_features():

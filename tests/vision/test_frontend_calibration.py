@@ -21,7 +21,7 @@ from vision.chain import (
 )
 from vision.frontend import Frontend
 from vision.params import VisionParams
-from vision.undistort import Lens, distort_normalised
+from vision.undistort import Lens
 
 W, H = 640, 480
 K = np.array([[500.0, 0.0, 319.5], [0.0, 500.0, 239.5], [0.0, 0.0, 1.0]])
@@ -209,19 +209,30 @@ def test_lens_model_matches_opencv() -> None:
     und = xn * 500.0 + K[:2, 2]
     np.testing.assert_allclose(lens.distort_px(und), raw, atol=1e-3)
     np.testing.assert_allclose(lens.undistort_px(raw), und, atol=1e-3)
-    assert distort_normalised(np.zeros((1, 2)), DIST) == pytest.approx(np.zeros((1, 2)))
+    assert lens.distort_px(K[:2, 2][None]) == pytest.approx(K[:2, 2][None])
+
+
+def _distort_normalised(xy: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """The OpenCV radial-tangential model on (N, 2) normalised points, as an array."""
+    k1, k2, p1, p2, k3 = (float(c) for c in dist)
+    x, y = xy[:, 0], xy[:, 1]
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+    return np.stack([xd, yd], axis=1)
 
 
 def test_distort_px_by_columns_equals_the_array_form_bit_for_bit() -> None:
     # Lens.distort_px works on contiguous columns; the reference is the (N, 2) array
-    # form (normalise, distort_normalised, back to pixels)
+    # form (normalise, distort, back to pixels)
     lens = Lens(K, DIST, (W, H))
     rng = np.random.default_rng(4)
     for n in (0, 1, 7, 2100):
         pts = rng.uniform(-40.0, 680.0, size=(n, 2))
         for p in (pts, pts.astype(np.float32)):
             xn = (np.asarray(p, float) - K[:2, 2]) / np.array([K[0, 0], K[1, 1]])
-            xd = distort_normalised(xn, DIST)
+            xd = _distort_normalised(xn, DIST)
             ref = (xd * np.array([K[0, 0], K[1, 1]]) + K[:2, 2]).astype(np.float32)
             out = lens.distort_px(p)
             assert out.dtype == np.float32 and out.shape == (n, 2)
