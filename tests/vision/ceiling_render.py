@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from graphnav.sim.unicycle import integrate_arc
+
 R_ROBOT_CAMERA = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 
 
@@ -120,13 +122,7 @@ def scripted_truth(
         v = om = 0.0
         for dur, v, om in script:  # noqa: B007
             dt = min(max(t - t0, 0.0), dur)
-            if abs(om) > 1e-12:
-                x += v / om * (math.sin(th + om * dt) - math.sin(th))
-                y += -v / om * (math.cos(th + om * dt) - math.cos(th))
-            else:
-                x += v * dt * math.cos(th)
-                y += v * dt * math.sin(th)
-            th += om * dt
+            x, y, th = integrate_arc(x, y, th, v, om, dt)  # (1a)-(1c), the simulator's
             if t < t0 + dur:
                 break
             t0 += dur
