@@ -1,4 +1,4 @@
-"""Front-end side of lens distortion and camera mount (issue 12 items 2a, 2b).
+"""Front-end side of lens distortion and camera mount (docs/design/vision.md).
 
 Synthetic feature points: ceiling points projected with ``cv2.projectPoints`` through a
 distorted lens from a camera with a mount yaw and a lever arm, then handed to the
@@ -21,11 +21,11 @@ from vision.chain import (
 )
 from vision.frontend import Frontend
 from vision.params import VisionParams
-from vision.undistort import Lens, distort_normalised
+from vision.undistort import Lens
 
 W, H = 640, 480
 K = np.array([[500.0, 0.0, 319.5], [0.0, 500.0, 239.5], [0.0, 0.0, 1.0]])
-DIST = np.array([-0.27, 0.1, 0.001, -0.0005, 0.0])  # a 640x480 wide lens (issue 12)
+DIST = np.array([-0.27, 0.1, 0.001, -0.0005, 0.0])  # a 640x480 wide lens
 D_STAR = 2.22
 YAW = 0.015  # mount yaw [rad]
 LEVER = (0.06, -0.03)  # camera centre in the robot frame [m]
@@ -209,19 +209,30 @@ def test_lens_model_matches_opencv() -> None:
     und = xn * 500.0 + K[:2, 2]
     np.testing.assert_allclose(lens.distort_px(und), raw, atol=1e-3)
     np.testing.assert_allclose(lens.undistort_px(raw), und, atol=1e-3)
-    assert distort_normalised(np.zeros((1, 2)), DIST) == pytest.approx(np.zeros((1, 2)))
+    assert lens.distort_px(K[:2, 2][None]) == pytest.approx(K[:2, 2][None])
+
+
+def _distort_normalised(xy: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """The OpenCV radial-tangential model on (N, 2) normalised points, as an array."""
+    k1, k2, p1, p2, k3 = (float(c) for c in dist)
+    x, y = xy[:, 0], xy[:, 1]
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+    return np.stack([xd, yd], axis=1)
 
 
 def test_distort_px_by_columns_equals_the_array_form_bit_for_bit() -> None:
-    # issue 16 fast path: Lens.distort_px works on contiguous columns; the reference is
-    # the (N, 2) array form of before (normalise, distort_normalised, back to pixels)
+    # Lens.distort_px works on contiguous columns; the reference is the (N, 2) array
+    # form (normalise, distort, back to pixels)
     lens = Lens(K, DIST, (W, H))
     rng = np.random.default_rng(4)
     for n in (0, 1, 7, 2100):
         pts = rng.uniform(-40.0, 680.0, size=(n, 2))
         for p in (pts, pts.astype(np.float32)):
             xn = (np.asarray(p, float) - K[:2, 2]) / np.array([K[0, 0], K[1, 1]])
-            xd = distort_normalised(xn, DIST)
+            xd = _distort_normalised(xn, DIST)
             ref = (xd * np.array([K[0, 0], K[1, 1]]) + K[:2, 2]).astype(np.float32)
             out = lens.distort_px(p)
             assert out.dtype == np.float32 and out.shape == (n, 2)
@@ -271,7 +282,7 @@ def test_warp_anchor_through_the_lens() -> None:
 
 
 def test_warp_anchor_box_equals_the_whole_image_warp_cropped_bit_for_bit() -> None:
-    # the front-end warps only the box its KLT reads (issue 16): it must see the same
+    # the front-end warps only the box its KLT reads: it must see the same
     # pixels as a crop of the whole-image warp, including boxes at the image borders
     lens = Lens(K, DIST, (W, H))
     G = np.array([[math.cos(0.15), -math.sin(0.15), 40.0],
