@@ -14,7 +14,7 @@ import math
 import numpy as np
 from matplotlib.figure import Figure
 
-from graphnav.evaluation.figures import _new_figure
+from graphnav.evaluation.figures import new_figure
 
 _MEASURES = (("rms_l2_m", "RMS L2 [mm]"), ("rms_theta_deg", "RMS theta [deg]"))
 
@@ -22,7 +22,7 @@ _MEASURES = (("rms_l2_m", "RMS L2 [mm]"), ("rms_theta_deg", "RMS theta [deg]"))
 def fig_budget(summary: dict, names: list[str], backends: list[str]) -> Figure:
     """The budget chart from budget.json's content (pure: nothing is written)."""
     n = len(names)
-    fig = _new_figure(11.0, max(2.5, 0.45 * n + 1.5) * len(backends))
+    fig = new_figure(11.0, max(2.5, 0.45 * n + 1.5) * len(backends))
     axes = np.atleast_2d(fig.subplots(len(backends), 2, squeeze=False))
     y = np.arange(n)
     h = 0.38

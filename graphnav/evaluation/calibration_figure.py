@@ -1,22 +1,28 @@
-"""The smoother's online calibration over time (issue 13 item 1): one panel per
-variable, the estimate with its +-1 sigma band against the truth and the calibrated
-copy the run started from. Same conventions as :mod:`graphnav.evaluation.figures`
-(pure ``fig_*`` on an Agg canvas, no pyplot).
+"""The smoother's online calibration over time: one panel per variable, the estimate
+with its +-1 sigma band against the truth and the calibrated copy the run started from.
 
 Input: the ``calib_<name>`` / ``calib_<name>_std`` columns of estimate.npz
-(graphnav.estimators.smoother.calibration.history_columns) and metrics.json's ``calibration``
-(``truth`` and ``calibrated`` by parameter name).
+(graphnav.estimators.smoother.calibration.history_columns) and metrics.json's
+``calibration`` (``truth`` and ``calibrated`` by parameter name). Pure ``fig_*`` on an
+Agg canvas as in :mod:`graphnav.evaluation.figures`. Nothing else of graphnav.evaluation
+is imported: the figure belongs with a run folder's outputs (docs/design/layering.md).
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from graphnav.evaluation.figures import _new_figure
+from graphnav.logs.runlog import read_npz
+
+__all__ = ["calibration_names", "fig_calibration_vs_time", "write_calibration_figure"]
+
+_DPI = 120  # the canvas of graphnav.evaluation.figures; the PNG is saved at 110
 
 # Display scale and unit per parameter (relative parameters in percent of the truth).
 _UNITS = {
@@ -43,7 +49,8 @@ def fig_calibration_vs_time(
     (blue dashed) and the calibrated copy (grey dotted), against time [s]. Time offsets
     in ms, d* in mm, the other parameters as relative error to the truth in %."""
     names = calibration_names(estimate)
-    fig = _new_figure(10.0, 2.2 * max(len(names), 1))
+    fig = Figure(figsize=(10.0, 2.2 * max(len(names), 1)), dpi=_DPI, layout="constrained")
+    FigureCanvasAgg(fig)
     axes = np.atleast_1d(fig.subplots(max(len(names), 1), 1, sharex=True))
     t = np.asarray(estimate["t_s"], dtype=float)
     for ax, name in zip(axes, names, strict=False):
@@ -80,12 +87,8 @@ def fig_calibration_vs_time(
 
 def write_calibration_figure(run_dir: Path, out_png: Path | None = None) -> Path | None:
     """calibration_vs_time.png of a run folder (None if it has no calibration columns)."""
-    import json
-
-    from graphnav.evaluation.figure_data import _read_npz
-
     run_dir = Path(run_dir)
-    est = _read_npz(run_dir / "estimate.npz")
+    est = {k: np.asarray(v) for k, v in read_npz(run_dir / "estimate.npz").items()}
     if not calibration_names(est):
         return None
     metrics = json.loads((run_dir / "metrics.json").read_text())

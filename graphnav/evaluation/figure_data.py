@@ -12,13 +12,13 @@ Angles in radians, positions in metres (world frame = initial robot pose), time 
 from __future__ import annotations
 
 import json
-import zipfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from graphnav.core.errors import UserError
+from graphnav.logs.runlog import RunLogError, read_npz
 
 Columns = dict[str, np.ndarray]
 
@@ -29,20 +29,13 @@ _TIME_TOL_S = 1e-6  # estimate and truth rows are paired when their stamps agree
 
 
 def _read_npz(path: Path) -> Columns:
-    """All arrays of an ``.npz`` file as a dict; a clear error naming the file."""
+    """All arrays of an ``.npz`` file as a dict; a UserError naming the file."""
     try:
-        from graphnav.logs.runlog import read_npz  # the project's reader, once it exists
-    except ImportError:
-        read_npz = None
-    try:
-        if read_npz is not None:
-            return {k: np.asarray(v) for k, v in read_npz(path).items()}
-        with np.load(path, allow_pickle=False) as z:
-            return {k: np.asarray(z[k]) for k in z.files}
+        return {k: np.asarray(v) for k, v in read_npz(path).items()}
     except FileNotFoundError as exc:
         raise UserError(f"{path}: no such file") from exc
-    except (OSError, ValueError, zipfile.BadZipFile) as exc:
-        raise UserError(f"{path}: not a readable .npz file ({exc})") from exc
+    except RunLogError as exc:
+        raise UserError(str(exc)) from exc
 
 
 def _require(cols: Columns, names: Sequence[str], path: Path) -> None:

@@ -62,6 +62,7 @@ __all__ = [
     "fig_xy_theta_vs_time",
     "load_run",
     "make_figures",
+    "new_figure",
     "unwrap_nan",
 ]
 
@@ -77,7 +78,8 @@ DEPTH_ZOOM_S = 3.0  # time span of the depth figure's zoom panel [s]
 # --------------------------------------------------------------------------- figures
 
 
-def _new_figure(width_in: float, height_in: float) -> Figure:
+def new_figure(width_in: float, height_in: float) -> Figure:
+    """An empty figure of that size [inch] on its own Agg canvas (no pyplot)."""
     fig = Figure(figsize=(width_in, height_in), dpi=DPI, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
@@ -104,7 +106,7 @@ def fig_xy_theta_vs_time(estimate: Columns, truth: Columns, *, title: str) -> Fi
     wrapped to (-180, 180] deg).
     """
     t = np.asarray(truth["t_s"], dtype=float)
-    fig = _new_figure(10.0, 8.0)
+    fig = new_figure(10.0, 8.0)
     axes = fig.subplots(3, 1, sharex=True)
     th_truth = unwrap_nan(truth["theta_rad"])
     th_est = unwrap_like(estimate["theta_rad"], th_truth)
@@ -131,7 +133,7 @@ def fig_xy_theta_vs_time(estimate: Columns, truth: Columns, *, title: str) -> Fi
 
 def fig_velocities(estimate: Columns, truth: Columns, *, title: str) -> Figure:
     """Linear and angular velocity, estimate vs truth (Fig. 9). Truth is the simulator's."""
-    fig = _new_figure(10.0, 6.0)
+    fig = new_figure(10.0, 6.0)
     axes = fig.subplots(2, 1, sharex=True)
     t_e = np.asarray(estimate["t_s"], dtype=float)
     t_t = np.asarray(truth["t_s"], dtype=float)
@@ -193,7 +195,7 @@ def fig_path_xy(
     pts = [xy for pair in tracks.values() for xy in pair]
     if path_xy_m is not None:
         pts.append(path_xy_m)
-    fig = _new_figure(panel_w * n, panel_w * _data_aspect(pts) + 1.6)
+    fig = new_figure(panel_w * n, panel_w * _data_aspect(pts) + 1.6)
     axes = np.atleast_1d(fig.subplots(1, n, sharex=True, sharey=True))
     for ax, (name, (est_xy, truth_xy)) in zip(axes, tracks.items(), strict=False):
         _path_panel(ax, path_xy_m, est_xy, truth_xy)
@@ -219,7 +221,7 @@ def fig_depth_vs_time(
     ``depth_tracks``: back-end -> list of (t_s (N,), d_star_m (N,)) per run (thin lines,
     one colour per back-end). With ``true_depth_m`` the truth line and a +-5 % band.
     """
-    fig = _new_figure(12.0, 5.5)
+    fig = new_figure(12.0, 5.5)
     ax, zoom = fig.subplots(1, 2, gridspec_kw={"width_ratios": [2, 1]})
     colors = matplotlib.colormaps["tab10"].colors
     for panel in (ax, zoom):
@@ -263,7 +265,7 @@ def fig_map_path(
     pts = [np.asarray(w, dtype=float).reshape(-1, 2) for w in walls or []]
     pts += [np.asarray(r, dtype=float).reshape(-1, 2) for r in regions or []]
     pts += list(driven.values()) + ([path_xy_m] if path_xy_m is not None else [])
-    fig = _new_figure(10.0, 10.0 * _data_aspect(pts) + 1.8)
+    fig = new_figure(10.0, 10.0 * _data_aspect(pts) + 1.8)
     ax = fig.subplots()
     for i, poly in enumerate(regions or []):
         p = np.asarray(poly, dtype=float).reshape(-1, 2)
@@ -325,7 +327,7 @@ def fig_latency_hist(latencies_s: Mapping[str, np.ndarray], *, title: str) -> Fi
     counts compare directly). The legend gives median / p99 / max per back-end;
     dashed lines mark the medians.
     """
-    fig = _new_figure(10.0, 5.5)
+    fig = new_figure(10.0, 5.5)
     ax = fig.subplots()
     us = {k: 1e6 * np.asarray(v, dtype=float) for k, v in latencies_s.items()}
     us = {k: v[np.isfinite(v) & (v > 0)] for k, v in us.items()}
@@ -490,7 +492,7 @@ def make_figures(
 
     from graphnav.evaluation.calibration_figure import calibration_names, fig_calibration_vs_time
 
-    for b, (seed, run) in first.items():  # the smoother's online calibration (issue 13)
+    for b, (seed, run) in first.items():  # the smoother's online calibration
         if calibration_names(run["estimate"]):
             cal = run["metrics"].get("calibration", {})
             fig = fig_calibration_vs_time(
