@@ -1,44 +1,24 @@
 """``graphnav bench``: every speed figure of the system beside a floor measured here.
 
-One run measures, on this machine, and prints as one table (nothing here is asserted
-in tests, except the table's structure):
+One run measures on this machine and prints one table (tests check its structure only):
 
-* **render**: frames/s of the sim's ceiling camera on a short arc at the camera rate;
-  floor: one ``cv2.warpPerspective`` of a 640x480-class image (the least a rendered
-  frame can cost).
-* **render, realistic lab**: the same on the [world] and [sensors.camera] of
-  graphnav/configs/lab_realistic.toml (every issue-12 source on: distortion, mount,
-  relief, photometry, motion blur, rolling shutter; issue 12 item 5 asks >= 150
-  frames/s); floor: one ``cv2.remap`` of 640x480 (the map path's least cost per frame).
-  Both renders draw the frames at the camera rate along the arc with its pose history,
-  so rolling shutter and motion blur are rendered as in a run.
-* **front-end**: frames/s of ``vision.frontend.Frontend`` on those frames; floor: the
-  least work of its algorithm per frame: one warpPerspective, one level-0 KLT of
-  ``max_features`` points with its window, one RANSAC homography of those points.
-* **back-end update latency** (median / p95 / p99 / max per sample kind) when every
-  back-end replays the same closed-loop log; floor: the EKF's pure maths per sample
-  (``ekf_reference.filter`` predict + one scalar update on its 7-state), and for the
-  smoother the cheapest GTSAM update with its lag and keyframe rate
-  (IncrementalFixedLagSmoother, one Pose2 and one BetweenFactorPose2 per keyframe),
-  shown on the sample kind that makes keyframes.
-* **closed-loop real-time factor** per back-end: simulated s per wall s of the loop
-  ("RTF loop": without the one-time set-up of world, texture, estimator and front-end,
-  which metrics.json keeps as ``setup_wall_s``; the floor has no set-up either), per
-  wall s of the whole run ("RTF wall") and per process CPU s ("RTF cpu", set-up and
-  run-folder writing included; a shared machine disturbs it less); floor: the real-time factor
-  if every frame cost the render and front-end floors and every sample the back-end
-  floor, 1 / (camera_rate (render + front-end) + sample_rate ekf_floor
-  [+ keyframe_rate smoother_floor]).
-* **closed loop as ``graphnav run`` runs it**: every figure above is measured with one
-  OpenCV thread (what one core does; the parallel workers of ``compare`` and ``budget``
-  also run with one, graphnav.evaluation.executor). A single ``graphnav run`` leaves
-  OpenCV at its default, one thread per core, so its warps, blurs and KLT use the
-  machine's other cores; the closed loop is measured again that way when the default
-  is more than one thread (the same results, bit for bit: OpenCV's threads split rows or
-  points, not sums; tests/evaluation/test_executor_reuse.py runs the realistic lab
-  both ways).
+* **render** [frames/s] of the ceiling camera along an arc at the camera rate, on the
+  config and on graphnav/configs/lab_realistic.toml's [world] and [sensors.camera]
+  (every realistic error source on); floors: one ``cv2.warpPerspective``, one
+  ``cv2.remap`` of the image size;
+* **front-end** [frames/s] of ``vision.frontend.Frontend`` on those frames; floor: one
+  warp, one level-0 KLT of ``max_features`` points, one RANSAC homography;
+* **back-end update latency** [us] (median / p95 / p99 / max per sample kind) of every
+  back-end on one replayed closed-loop log; floors: the EKF's predict (15a) and one
+  scalar update (15b), and the smoother's cheapest fixed-lag update
+  (graphnav.estimators.smoother.floor) on the sample kind that makes keyframes;
+* **closed-loop real-time factor** per back-end (simulated s per wall s of the loop
+  without set-up, of the whole run, and per process CPU s); floor:
+  1 / (camera_rate (render + front-end) + sample_rate ekf [+ keyframe_rate smoother]).
 
-Micro-measurements use thread CPU time, best of 3 repeats (the machine may be shared).
+Everything runs with one OpenCV thread; when OpenCV's default is more, the closed loop
+is measured again with it (as ``graphnav run`` runs). Micro-measurements are thread CPU
+time, best of 3. The table's columns: docs/results/evaluation.md.
 """
 
 from __future__ import annotations
@@ -97,11 +77,6 @@ def _arc_pose_at(t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return v / om * np.sin(om * t), v / om * (1 - np.cos(om * t)), om * t
 
 
-def _drive_poses(n: int, rate_hz: float) -> np.ndarray:
-    """(n, 3) x, y, theta of the arc sampled at ``rate_hz``."""
-    return np.column_stack(_arc_pose_at(np.arange(n) / rate_hz))
-
-
 def render_frames(cfg: Config, n: int) -> tuple[np.ndarray, list[np.ndarray], float]:
     """K, ``n`` rendered frames along an arc, and the render CPU seconds per frame.
 
@@ -126,7 +101,7 @@ def render_frames(cfg: Config, n: int) -> tuple[np.ndarray, list[np.ndarray], fl
 
 def realistic_render_s(cfg: Config, n: int) -> float:
     """Render CPU seconds per frame with graphnav/configs/lab_realistic.toml's [world]
-    and [sensors.camera] (every issue-12 source), on this config's run seed."""
+    and [sensors.camera] (every realistic error source), on this config's run seed."""
     import dataclasses
 
     from graphnav import config as config_mod
@@ -211,35 +186,12 @@ def ekf_update_floor_s() -> float:
 
 
 def smoother_update_floor_s(cfg: Config) -> float:
-    """The cheapest GTSAM fixed-lag update with the smoother's lag and keyframe rate."""
-    import gtsam
+    """Thread CPU seconds of the cheapest GTSAM fixed-lag update with the smoother's lag
+    and keyframe rate (graphnav.estimators.smoother.floor)."""
+    from graphnav.estimators.smoother.floor import cheapest_update
 
     sp = cfg.estimator.smoother
-    dt = 1.0 / sp.keyframe_rate_hz
-    isam = gtsam.ISAM2Params()
-    fls = gtsam.IncrementalFixedLagSmoother(sp.lag_s, isam)
-    noise = gtsam.noiseModel.Diagonal.Sigmas(np.array([0.01, 0.01, 0.01]))
-    step = gtsam.Pose2(0.005, 0.0, 0.003)
-    state = {"k": 0, "pose": gtsam.Pose2()}
-
-    def add() -> None:
-        k = state["k"]
-        graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
-        stamps = {}
-        if k == 0:
-            graph.add(gtsam.PriorFactorPose2(0, gtsam.Pose2(), noise))
-        else:
-            graph.add(gtsam.BetweenFactorPose2(k - 1, k, step, noise))
-        state["pose"] = state["pose"].compose(step)
-        values.insert(k, state["pose"])
-        stamps[k] = k * dt
-        fls.update(graph, values, stamps)
-        state["k"] = k + 1
-
-    n_window = int(math.ceil(sp.lag_s / dt)) + 5
-    for _ in range(n_window):  # fill the window first: marginalisation every update
-        add()
-    return cpu_per_call_s(add, 200)
+    return cpu_per_call_s(cheapest_update(sp.lag_s, sp.keyframe_rate_hz), 200)
 
 
 def _closed_loop(cfg: Config, backend: str, out_dir: Path, duration_s: float) -> dict:
