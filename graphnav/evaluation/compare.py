@@ -8,7 +8,7 @@ A run that raises writes ``error.txt`` (its traceback) and is reported with its 
 a run that is killed (no metrics, non-zero exit code) is reported the same way. The
 other runs' results are never lost: the summary and report are built from whatever
 ``metrics.json`` files exist.
-Runs go through :mod:`graphnav.evaluation.executor` (fault injection documented there).
+Runs go through :mod:`graphnav.evaluation.executor`.
 """
 
 from __future__ import annotations
@@ -23,7 +23,14 @@ from graphnav import config as config_mod
 from graphnav.config import Config
 from graphnav.core.errors import UserError
 from graphnav.core.provenance import code_version
-from graphnav.evaluation.executor import RunOutcome, RunTask, collect_outcome, run_tasks
+from graphnav.evaluation.executor import (
+    RunOutcome,
+    RunTask,
+    TaskFn,
+    closed_loop_task,
+    collect_outcome,
+    run_tasks,
+)
 from graphnav.evaluation.variants import Variant, plain
 
 
@@ -39,10 +46,12 @@ def execute_runs(
     scheduler: str | None = None,
     shared_fs: bool = True,
     resume: bool = False,
+    task: TaskFn = closed_loop_task,
 ) -> list[RunOutcome]:
     """Every (variant, seed) of one config as a task of :func:`run_tasks`; each outcome's
     ``backend`` is its variant's label (a plain back-end's label is its name).
-    ``resume``: reuse the finished runs of ``out_dir`` (:mod:`graphnav.evaluation.reuse`)."""
+    ``resume``: reuse the finished runs of ``out_dir`` (:mod:`graphnav.evaluation.reuse`);
+    ``task``: what a worker runs per task (:mod:`graphnav.evaluation.executor`)."""
     cfgs = {v.label: v.config(cfg) for v in variants}
     tasks = [
         RunTask(
@@ -65,6 +74,7 @@ def execute_runs(
         scheduler=scheduler,
         shared_fs=shared_fs,
         reuse=resume,
+        task=task,
     )
     return [dataclasses.replace(o, backend=o.tag or o.backend) for o in outcomes]
 
@@ -104,6 +114,7 @@ def run_compare(
     variants: list[Variant] | None = None,
     reference: str | None = None,
     resume: bool = False,
+    task: TaskFn = closed_loop_task,
 ) -> str:
     """The whole experiment; returns the report's text (also written to report.md).
 
@@ -112,7 +123,8 @@ def run_compare(
     ``variants`` (:mod:`graphnav.evaluation.variants`) replace ``backends`` when given;
     the report then has an ablation against ``reference``. ``resume``: the finished
     runs of ``out_dir`` whose receipt matches are read, not run again
-    (:mod:`graphnav.evaluation.reuse`)."""
+    (:mod:`graphnav.evaluation.reuse`). ``task``: what a worker runs per task
+    (:mod:`graphnav.evaluation.executor`)."""
     from graphnav.estimators.registry import BACKENDS
 
     unknown = [] if variants else [b for b in backends if b not in BACKENDS]
@@ -158,6 +170,7 @@ def run_compare(
             scheduler=scheduler,
             shared_fs=shared_fs,
             resume=resume,
+            task=task,
         )
     except KeyboardInterrupt:
         # Ctrl-C: the executor has stopped its processes; report what finished, then

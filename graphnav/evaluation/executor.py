@@ -15,9 +15,10 @@ its (config, back-end, seed): nothing a run leaves in its worker changes the nex
 Dask distributed (``scheduler="tcp://host:8786"``): the same tasks as futures on a
 cluster; see :func:`_run_on_dask`. This is the only module that imports dask.
 
-Fault injection for tests: the environment variable ``GRAPHNAV_FAIL_SEEDS``
-(comma-separated seeds, optionally ``backend:seed``) makes those runs raise, and
-``GRAPHNAV_KILL_SEEDS`` makes them die with ``os._exit(9)`` mid-run.
+What a worker runs for a task is ``task(cfg, backend, seed, run_dir, rerun)``, by
+default :func:`closed_loop_task`; another callable (a test's, that fails or dies on
+chosen seeds) is passed to :func:`run_tasks` and must be picklable by reference (a
+module-level function or an instance of a module-level class) for the workers.
 """
 
 from __future__ import annotations
@@ -69,36 +70,31 @@ class RunOutcome:
     reused: bool = False  # read from a finished run folder (--resume), not run again
 
 
-def _matches(env_name: str, backend: str, seed: int) -> bool:
-    raw = os.environ.get(env_name, "")
-    for item in (x.strip() for x in raw.split(",") if x.strip()):
-        b, sep, s = item.rpartition(":")
-        if s == str(seed) and (not sep or b == backend):
-            return True
-    return False
+TaskFn = Callable[[Config, str, int, Path, bool], object]
 
 
-def _run_one(cfg: Config, backend: str, seed: int, out: Path, rerun: bool) -> float:
-    """One closed-loop run into ``out`` (fault injection as documented above); returns
-    the CPU time of the run [s] (``time.thread_time``: this thread only, so that a
-    loaded machine or a worker's background threads do not count), also written to
-    ``out/task_cpu_s.txt``."""
+def closed_loop_task(cfg: Config, backend: str, seed: int, run_dir: Path, rerun: bool) -> None:
+    """The default task: one closed-loop run of ``cfg`` with ``estimator.backend =
+    backend``, seeded ``seed``, into ``run_dir`` (a Rerun recording ``run.rrd`` when
+    ``rerun``)."""
     from graphnav.runtime.closed_loop import run_closed_loop
 
-    cpu0 = time.thread_time()
-
-    if _matches("GRAPHNAV_FAIL_SEEDS", backend, seed):
-        raise RuntimeError(f"injected failure for {backend} seed {seed} (GRAPHNAV_FAIL_SEEDS)")
-    if _matches("GRAPHNAV_KILL_SEEDS", backend, seed):
-        os._exit(9)
     cfg_b = config_mod.override(cfg, "estimator.backend", backend)
     run_closed_loop(
         cfg_b,
-        out,
+        run_dir,
         seed=seed,
-        rerun_path=out / "run.rrd" if rerun else None,
+        rerun_path=run_dir / "run.rrd" if rerun else None,
         progress=False,
     )
+
+
+def _run_one(task: TaskFn, cfg: Config, backend: str, seed: int, out: Path, rerun: bool) -> float:
+    """``task`` for one run into ``out``; returns the CPU time of the run [s]
+    (``time.thread_time``: this thread only, so that a loaded machine or a worker's
+    background threads do not count), also written to ``out/task_cpu_s.txt``."""
+    cpu0 = time.thread_time()
+    task(cfg, backend, seed, out, rerun)
     cpu_s = time.thread_time() - cpu0
     (out / "task_cpu_s.txt").write_text(f"{cpu_s:.6f}\n")
     return cpu_s
@@ -141,6 +137,7 @@ def run_tasks(
     shared_fs: bool = True,
     on_outcome: Callable[[RunOutcome], None] | None = None,
     reuse: bool = False,
+    task: TaskFn = closed_loop_task,
 ) -> list[RunOutcome]:
     """Run every task; outcomes in finishing order.
 
@@ -154,7 +151,8 @@ def run_tasks(
     Every task that finishes ok gets a receipt (:mod:`graphnav.evaluation.reuse`);
     ``reuse=True`` (``--resume``) reads the outcome of a task whose folder holds a
     finished run with a matching receipt instead of running it (``reused`` set; those
-    outcomes come first, each with its line).
+    outcomes come first, each with its line). ``task``: what a worker runs per task
+    (module docstring).
     """
     if not tasks:
         return []
@@ -194,8 +192,8 @@ def run_tasks(
     if not todo:
         return outcomes
     if scheduler is None:
-        return outcomes + _run_local(todo, jobs, progress, desc, line, done)
-    return outcomes + _run_on_dask(todo, scheduler, shared_fs, progress, desc, line, done)
+        return outcomes + _run_local(todo, task, jobs, progress, desc, line, done)
+    return outcomes + _run_on_dask(todo, task, scheduler, shared_fs, progress, desc, line, done)
 
 
 def _reused_outcome(task: RunTask) -> RunOutcome:
@@ -259,11 +257,11 @@ def _pool_worker(conn, cv_threads: int = 0) -> None:
                 return
             if msg is None:
                 return
-            cfg, backend, seed, run_dir, rerun = msg
+            task, cfg, backend, seed, run_dir, rerun = msg
             out = Path(run_dir)
             try:
                 out.mkdir(parents=True, exist_ok=True)
-                _run_one(cfg, backend, seed, out, rerun)
+                _run_one(task, cfg, backend, seed, out, rerun)
             except BaseException as exc:  # noqa: BLE001 - reported through error.txt
                 (out / "error.txt").write_text(traceback.format_exc())
                 if not isinstance(exc, Exception):  # KeyboardInterrupt, SystemExit
@@ -285,6 +283,7 @@ class _LocalWorker:
 
 def _run_local(
     tasks: Sequence[RunTask],
+    task_fn: TaskFn,
     jobs: int,
     progress: bool,
     desc: str,
@@ -334,7 +333,8 @@ def _run_local(
                     for stale in ("metrics.json", "error.txt", "task_cpu_s.txt"):
                         (run_dir / stale).unlink(missing_ok=True)
                     wk.task, wk.t0 = task, time.perf_counter()
-                    wk.conn.send((task.cfg, task.backend, task.seed, str(run_dir), task.rerun))
+                    msg = (task_fn, task.cfg, task.backend, task.seed, str(run_dir), task.rerun)
+                    wk.conn.send(msg)
             while queue and len(workers) < min(max(1, jobs), len(tasks)):
                 workers.append(start_worker())
             bar.set_counts(running=sum(w.task is not None for w in workers))
@@ -398,8 +398,10 @@ REPORT_FILES = (
 )
 
 
-def _dask_task(cfg: Config, backend: str, seed: int, run_dir: str, rerun: bool, shared_fs: bool):
-    """Worker side of one Dask task: the run, in the worker process.
+def _dask_task(
+    task: TaskFn, cfg: Config, backend: str, seed: int, run_dir: str, rerun: bool, shared_fs: bool
+):
+    """Worker side of one Dask task: ``task``'s run, in the worker process.
 
     Returns ``{"ok", "error", "metrics", "wall_s", "worker", "files"}``; a run that
     raises is an outcome with its error (a deterministic failure is not retried),
@@ -423,7 +425,7 @@ def _dask_task(cfg: Config, backend: str, seed: int, run_dir: str, rerun: bool, 
     t0 = time.perf_counter()
     result: dict = {"ok": False, "error": "", "metrics": None, "worker": worker, "files": {}}
     try:
-        result["cpu_s"] = _run_one(cfg, backend, seed, out, rerun)
+        result["cpu_s"] = _run_one(task, cfg, backend, seed, out, rerun)
         result["ok"] = True
         result["metrics"] = json.loads((out / "metrics.json").read_text())
     except Exception:  # noqa: BLE001 - reported as the task's outcome
@@ -459,6 +461,7 @@ def _running_on(client) -> int:
 
 def _run_on_dask(
     tasks: Sequence[RunTask],
+    task_fn: TaskFn,
     scheduler: str,
     shared_fs: bool,
     progress: bool,
@@ -487,7 +490,7 @@ def _run_on_dask(
         with client.as_current():
             for i, task in enumerate(tasks):
                 run_dir = Path(task.run_dir).resolve()
-                futures[_submit(client, task, i, run_dir, shared_fs, desc)] = (
+                futures[_submit(client, task_fn, task, i, run_dir, shared_fs, desc)] = (
                     task,
                     run_dir,
                     time.perf_counter(),
@@ -502,12 +505,15 @@ def _run_on_dask(
     return outcomes
 
 
-def _submit(client, task: RunTask, i: int, run_dir: Path, shared_fs: bool, desc: str):
+def _submit(
+    client, task_fn: TaskFn, task: RunTask, i: int, run_dir: Path, shared_fs: bool, desc: str
+):
     if not shared_fs:
         for stale in ("metrics.json", "error.txt", "task_cpu_s.txt"):
             (run_dir / stale).unlink(missing_ok=True)
     return client.submit(
         _dask_task,
+        task_fn,
         task.cfg,
         task.backend,
         task.seed,

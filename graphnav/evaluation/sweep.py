@@ -26,7 +26,7 @@ from pathlib import Path
 
 from graphnav.core.errors import UserError
 from graphnav.core.provenance import code_version
-from graphnav.evaluation.executor import RunOutcome, RunTask, run_tasks
+from graphnav.evaluation.executor import RunOutcome, RunTask, TaskFn, closed_loop_task, run_tasks
 from graphnav.evaluation.sweep_results import (
     JOURNAL_FILE,
     RESULTS_FILE,
@@ -96,8 +96,10 @@ def run_sweep(
     shared_fs: bool = True,
     overrides: list[str] | None = None,
     progress: bool = True,
+    task: TaskFn = closed_loop_task,
 ) -> str:
-    """The whole sweep; returns sweep.md's text."""
+    """The whole sweep; returns sweep.md's text. ``task``: what a worker runs per task
+    (:mod:`graphnav.evaluation.executor`)."""
     from graphnav.runtime.setup import prepare_out_dir
 
     spec = load_sweep(sweep_path, overrides)  # validates everything before any task
@@ -140,6 +142,7 @@ def run_sweep(
             scheduler=scheduler,
             shared_fs=shared_fs,
             on_outcome=record,
+            task=task,
         )
     finally:
         # Also after Ctrl-C: the table holds whatever finished.

@@ -8,7 +8,10 @@ import sys
 
 import pytest
 
+from graphnav import config
+from graphnav.evaluation.compare import run_compare
 from tests.conftest import CONFIGS
+from tests.evaluation.faulty_task import FaultyTask
 
 SUMMARY_KEYS = [
     f"{k}_{s}" for k in ("rms_x_m", "rms_y_m", "rms_theta_deg", "rms_l2_m") for s in ("mean", "std")
@@ -22,49 +25,35 @@ SUMMARY_KEYS = [
 
 @pytest.fixture(scope="module")
 def compare_out(tmp_path_factory):
+    """3 seeds x (ekf, smoother, oracle) in 2 worker processes; smoother seed 11 raises
+    and ekf seed 12 kills its worker (tests/evaluation/faulty_task.py)."""
     out = tmp_path_factory.mktemp("compare")
-    env = {
-        **__import__("os").environ,
-        "GRAPHNAV_FAIL_SEEDS": "smoother:11",
-        "GRAPHNAV_KILL_SEEDS": "ekf:12",
-        "RERUN_TELEMETRY_ENABLED": "false",
-    }
-    cmd = [
-        sys.executable,
-        "-m",
-        "graphnav.cli",
-        "compare",
-        str(CONFIGS / "paper_known_depth.toml"),
-        "--runs",
-        "3",
-        "--first-seed",
-        "10",
-        "--backends",
-        "ekf,smoother,oracle",
-        "--jobs",
-        "2",
-        "--out",
-        str(out),
-        "--quiet",
-        "--set",
-        'vision.mode="ideal"',
-        "--set",
-        "run.closed_loop_max_s=6.0",
-    ]
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
-    return out, proc
+    overrides = ['vision.mode="ideal"', "run.closed_loop_max_s=6.0"]
+    cfg = config.apply_overrides(config.load(CONFIGS / "paper_known_depth.toml"), overrides)
+    report = run_compare(
+        cfg,
+        config_path=CONFIGS / "paper_known_depth.toml",
+        out_dir=out,
+        backends=["ekf", "smoother", "oracle"],
+        runs=3,
+        first_seed=10,
+        jobs=2,
+        progress=False,
+        overrides=overrides,
+        task=FaultyTask(fail=frozenset({("smoother", 11)}), kill=frozenset({("ekf", 12)})),
+    )
+    return out, report
 
 
 def test_compare_completes_despite_a_failed_and_a_killed_run(compare_out):
-    out, proc = compare_out
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    out, report = compare_out
     summary = json.loads((out / "summary.json").read_text())
     failed = {(f["backend"], f["seed"]) for f in summary["failed_runs"]}
     assert failed == {("smoother", 11), ("ekf", 12)}
     assert summary["backends"]["ekf"]["runs_ok"] == 2
     assert summary["backends"]["smoother"]["runs_ok"] == 2
     assert summary["backends"]["oracle"]["runs_ok"] == 3
-    report = (out / "report.md").read_text()
+    assert report == (out / "report.md").read_text()
     assert "smoother seed 11" in report and "injected failure" in report
     assert "ekf seed 12" in report and "exit code" in report
 

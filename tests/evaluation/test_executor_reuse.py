@@ -13,6 +13,7 @@ from pathlib import Path
 from graphnav import config
 from graphnav.evaluation.executor import RunTask, run_tasks
 from tests.conftest import CONFIGS
+from tests.evaluation.faulty_task import failing, killing
 
 
 def _cfg(seconds: float) -> config.Config:
@@ -20,8 +21,7 @@ def _cfg(seconds: float) -> config.Config:
     return config.apply_overrides(cfg, [f"run.closed_loop_max_s={seconds}"])
 
 
-def test_a_reused_worker_reproduces_a_run_bit_for_bit(tmp_path, monkeypatch) -> None:
-    monkeypatch.setenv("GRAPHNAV_KILL_SEEDS", "ekf:5")
+def test_a_reused_worker_reproduces_a_run_bit_for_bit(tmp_path) -> None:
     cfg = _cfg(1.0)
     tasks = [
         RunTask(cfg, "ekf", 3, tmp_path / "a3"),
@@ -29,7 +29,8 @@ def test_a_reused_worker_reproduces_a_run_bit_for_bit(tmp_path, monkeypatch) -> 
         RunTask(cfg, "ekf", 5, tmp_path / "killed"),  # its worker dies: replaced
         RunTask(cfg, "ekf", 3, tmp_path / "b3"),
     ]
-    out = {o.run_dir.name: o for o in run_tasks(tasks, jobs=1, progress=False)}
+    task = killing(("ekf", 5))
+    out = {o.run_dir.name: o for o in run_tasks(tasks, jobs=1, progress=False, task=task)}
     assert out["a3"].ok and out["a4"].ok and out["b3"].ok
     assert not out["killed"].ok and "exit code 9" in out["killed"].error
     # a3 and a4 ran in one worker; b3 in the replacement, after the kill
@@ -43,11 +44,11 @@ def test_a_reused_worker_reproduces_a_run_bit_for_bit(tmp_path, monkeypatch) -> 
     ).read_bytes()
 
 
-def test_a_worker_runs_on_after_a_task_raises(tmp_path, monkeypatch) -> None:
-    monkeypatch.setenv("GRAPHNAV_FAIL_SEEDS", "ekf:1")
+def test_a_worker_runs_on_after_a_task_raises(tmp_path) -> None:
     cfg = _cfg(0.5)
     tasks = [RunTask(cfg, "ekf", 1, tmp_path / "f1"), RunTask(cfg, "ekf", 2, tmp_path / "ok2")]
-    out = {o.run_dir.name: o for o in run_tasks(tasks, jobs=1, progress=False)}
+    task = failing(("ekf", 1))
+    out = {o.run_dir.name: o for o in run_tasks(tasks, jobs=1, progress=False, task=task)}
     assert not out["f1"].ok and "injected failure" in out["f1"].error
     assert out["ok2"].ok
     assert out["f1"].worker == out["ok2"].worker

@@ -12,6 +12,7 @@ from graphnav.cli import main
 from graphnav.evaluation import reuse
 from graphnav.evaluation.executor import RunTask, run_tasks
 from tests.conftest import CONFIGS
+from tests.evaluation.faulty_task import failing, killing
 
 
 def _cfg(seconds: float = 0.5) -> config.Config:
@@ -113,19 +114,17 @@ def test_resume_reads_finished_runs_and_runs_the_rest(tmp_path: Path) -> None:
     assert not any(o.reused for o in run_tasks(tasks[:1], jobs=1, progress=False))
 
 
-def test_a_failed_or_interrupted_run_is_not_reused(tmp_path: Path, monkeypatch) -> None:
+def test_a_failed_or_interrupted_run_is_not_reused(tmp_path: Path) -> None:
     cfg = _cfg()
-    monkeypatch.setenv("GRAPHNAV_FAIL_SEEDS", "ekf:3")
     task = RunTask(cfg, "ekf", 3, tmp_path / "s3")
-    (out,) = run_tasks([task], jobs=1, progress=False)
+    (out,) = run_tasks([task], jobs=1, progress=False, task=failing(("ekf", 3)))
     assert not out.ok and not (task.run_dir / reuse.RECEIPT_FILE).exists()
-    monkeypatch.delenv("GRAPHNAV_FAIL_SEEDS")
     (out,) = run_tasks([task], jobs=1, progress=False, reuse=True)
     assert out.ok and not out.reused
     # a run that starts again loses its receipt first: killed now, it is not "finished"
-    monkeypatch.setenv("GRAPHNAV_KILL_SEEDS", "ekf:3")
     stale_cfg = config.apply_overrides(cfg, ["run.closed_loop_max_s=0.7"])
-    (out,) = run_tasks([RunTask(stale_cfg, "ekf", 3, task.run_dir)], jobs=1, progress=False)
+    stale = RunTask(stale_cfg, "ekf", 3, task.run_dir)
+    (out,) = run_tasks([stale], jobs=1, progress=False, task=killing(("ekf", 3)))
     assert not out.ok and not (task.run_dir / reuse.RECEIPT_FILE).exists()
     assert not reuse.is_reusable(task.run_dir, reuse.task_fingerprint(cfg, "ekf", 3, False))
 

@@ -20,6 +20,7 @@ from graphnav.evaluation.executor import REPORT_FILES
 from graphnav.evaluation.reuse import RECEIPT_FILE
 from graphnav.evaluation.sweep_results import is_timing_column, read_journal, read_results
 from tests.conftest import CONFIGS, REPO
+from tests.evaluation.faulty_task import failing
 
 distributed = pytest.importorskip("distributed")
 
@@ -124,9 +125,8 @@ def test_dask_without_shared_filesystem_returns_the_report_files(cluster, local_
         assert files <= {*REPORT_FILES, RECEIPT_FILE}
 
 
-# slow (2026-12-16): the default run was 655 s on an idle 2-core machine, over its
-# 10-minute budget; the two Dask equivalence tests above stay in it, the fault-tolerance
-# ones run with `pytest -m slow`.
+# slow: with these the default run exceeds its 10-minute budget on 2 cores; the two Dask
+# equivalence tests above stay in it, the fault-tolerance ones run with `pytest -m slow`.
 @pytest.mark.slow
 def test_resume_after_a_killed_sweep_runs_only_the_missing_tasks(cluster, local_rows, tmp_path):
     out = tmp_path / "out"
@@ -250,24 +250,22 @@ def test_a_task_whose_worker_is_killed_is_retried_and_the_sweep_completes(cluste
 
 
 @pytest.mark.slow  # see test_resume_after_a_killed_sweep_runs_only_the_missing_tasks
-def test_a_failed_task_is_recorded_and_run_again_on_resume(tmp_path):
+def test_a_failed_task_is_recorded_and_run_again_on_resume(tmp_path, capsys):
+    from graphnav.evaluation.sweep import run_sweep
+
     path = tmp_path / "fail.toml"
     path.write_text(
         f'config = "{CONFIGS / "paper_known_depth.toml"}"\nbackends = ["ekf"]\nseeds = [0, 1]\n'
         '[set]\n"vision.mode" = "ideal"\n"run.closed_loop_max_s" = 1.0\n'
     )
     out = tmp_path / "out"
-    env = {**os.environ, "PYTHONPATH": str(REPO), "GRAPHNAV_FAIL_SEEDS": "ekf:1"}
-    base = [sys.executable, "-m", "graphnav.cli", "sweep", str(path), "--out", str(out)]
-    proc = subprocess.run([*base, "--jobs", "2"], capture_output=True, text=True, env=env)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    run_sweep(path, out_dir=out, jobs=2, progress=False, task=failing(("ekf", 1)))
     rows = {r["seed"]: r for r in read_results(out / "results.parquet")}
     assert rows[0]["status"] == "ok" and rows[1]["status"] == "failed"
     assert "injected failure" in rows[1]["error"] and rows[1]["rms_l2_m"] is None
     assert "## Failed runs" in (out / "sweep.md").read_text()
-    env.pop("GRAPHNAV_FAIL_SEEDS")
-    again = subprocess.run([*base, "--resume", "--quiet"], capture_output=True, text=True, env=env)
-    assert again.returncode == 0, again.stderr[-3000:]
-    assert "1 finished before, 1 to run" in again.stdout
+    capsys.readouterr()
+    run_sweep(path, out_dir=out, jobs=2, progress=False, resume=True)
+    assert "1 finished before, 1 to run" in capsys.readouterr().out
     rows = {r["seed"]: r for r in read_results(out / "results.parquet")}
     assert rows[1]["status"] == "ok" and rows[1]["error"] == ""
