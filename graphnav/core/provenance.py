@@ -1,25 +1,34 @@
-"""Which code produced a result: the package version and, in a git checkout, the commit.
+"""Which code produced a result: the package version and the git commit it ran from.
 
 Recorded in every run's metrics.json (``code_version``) and in every experiment's
-summary (compare, budget, faults, sweep), so that a table can be traced to the code that
-measured it. ``git`` is asked once per process (2 s timeout); outside a git checkout, or
-without git, only the package version is recorded.
+summary, so that a table can be traced to the code that measured it. The checkout is
+the git work tree whose top level is the folder holding the imported ``graphnav``
+package (an editable install or PYTHONPATH); an installed copy, or one inside some other
+repository, is not a checkout, and the record says so.
 """
 
 from __future__ import annotations
 
 import functools
+import shutil
 import subprocess
-from importlib import metadata
+from importlib import metadata, resources
 from pathlib import Path
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
+__all__ = ["NOT_A_CHECKOUT", "code_version", "describe", "source_root", "version_of"]
+
+NOT_A_CHECKOUT = "none (not a git checkout)"
 
 
-def _git(*args: str) -> str | None:
+def source_root() -> Path:
+    """The folder holding the imported ``graphnav`` package."""
+    return Path(str(resources.files("graphnav"))).resolve().parent
+
+
+def _git(root: Path, *args: str) -> str | None:
     try:
         out = subprocess.run(
-            ["git", "-C", str(REPO_ROOT), *args],
+            ["git", "-C", str(root), *args],
             capture_output=True, text=True, timeout=2.0, check=True,
         )  # fmt: skip
     except (OSError, subprocess.SubprocessError):
@@ -27,27 +36,46 @@ def _git(*args: str) -> str | None:
     return out.stdout.strip()
 
 
+def version_of(root: Path, package: str | None) -> dict[str, str | bool | None]:
+    """{"package", "git_commit", "git_dirty", "checkout"} of the sources at ``root``.
+
+    ``checkout``: the work tree's path; :data:`NOT_A_CHECKOUT`; or "unknown (...)" when
+    git cannot be asked. ``git_dirty``: tracked files differ from the commit (untracked
+    files are ignored). Commit and dirty are None outside a checkout.
+    """
+    record: dict[str, str | bool | None] = {
+        "package": package, "git_commit": None, "git_dirty": None, "checkout": NOT_A_CHECKOUT,
+    }  # fmt: skip
+    if shutil.which("git") is None:
+        record["checkout"] = "unknown (git is not installed)"
+        return record
+    top = _git(root, "rev-parse", "--show-toplevel")
+    if top is None or Path(top).resolve() != Path(root).resolve():
+        return record
+    commit = _git(root, "rev-parse", "HEAD")
+    if not commit:
+        record["checkout"] = f"unknown (git rev-parse HEAD failed in {root})"
+        return record
+    status = _git(root, "status", "--porcelain", "--untracked-files=no")
+    record.update(
+        git_commit=commit, git_dirty=None if status is None else bool(status), checkout=top
+    )
+    return record
+
+
 @functools.cache
 def code_version() -> dict[str, str | bool | None]:
-    """{"package": version, "git_commit": sha or None, "git_dirty": bool or None}.
-
-    ``git_dirty``: tracked files differ from the commit (untracked files are ignored).
-    """
+    """:func:`version_of` this process's graphnav (git is asked once per process)."""
     try:
-        version = metadata.version("graphnav")
+        package = metadata.version("graphnav")
     except metadata.PackageNotFoundError:
-        version = None
-    commit = _git("rev-parse", "HEAD") if (REPO_ROOT / ".git").exists() else None
-    dirty = None
-    if commit:
-        status = _git("status", "--porcelain", "--untracked-files=no")
-        dirty = None if status is None else bool(status)
-    return {"package": version, "git_commit": commit, "git_dirty": dirty}
+        package = None
+    return version_of(source_root(), package)
 
 
 def describe(version: dict | None) -> str:
-    """One-line form for report headers: "graphnav 0.1.0, commit 1a2b3c4d (with
-    uncommitted changes)"."""
+    """One line for report headers: "graphnav 0.1.0, commit 1a2b3c4d (with uncommitted
+    changes)", or "graphnav 0.1.0, none (not a git checkout)"."""
     if not version:
         return "code version not recorded"
     text = f"graphnav {version.get('package') or '?'}"
@@ -55,4 +83,6 @@ def describe(version: dict | None) -> str:
         text += f", commit {str(version['git_commit'])[:8]}"
         if version.get("git_dirty"):
             text += " (with uncommitted changes)"
+    elif version.get("checkout"):
+        text += f", {version['checkout']}"
     return text

@@ -29,11 +29,10 @@ import functools
 import hashlib
 import json
 import platform
-from importlib import metadata
+from importlib import metadata, resources
 from pathlib import Path
 
 from graphnav.config import Config, resolve_path
-from graphnav.core.provenance import REPO_ROOT
 
 RECEIPT_FILE = "task.json"
 RECEIPT_SCHEMA = "graphnav-task-receipt"
@@ -45,14 +44,18 @@ def _sha256_file(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-@functools.cache
-def code_fingerprint() -> str:
-    """sha256 over the ``*.py`` files of :data:`CODE_PACKAGES` (path and content) and
-    the library versions; computed once per process."""
+def package_dirs() -> list[Path]:
+    """The folders of the imported :data:`CODE_PACKAGES` (installed or a checkout)."""
+    return [Path(str(resources.files(pkg))).resolve() for pkg in CODE_PACKAGES]
+
+
+def sources_fingerprint(dirs: list[Path]) -> str:
+    """sha256 over the ``*.py`` files under each package folder of ``dirs`` (path
+    relative to the folder's parent, and content) and the library versions."""
     h = hashlib.sha256()
-    for pkg in CODE_PACKAGES:
-        for path in sorted((REPO_ROOT / pkg).rglob("*.py")):
-            h.update(path.relative_to(REPO_ROOT).as_posix().encode())
+    for pkg_dir in dirs:
+        for path in sorted(pkg_dir.rglob("*.py")):
+            h.update(path.relative_to(pkg_dir.parent).as_posix().encode())
             h.update(b"\0")
             h.update(_sha256_file(path).encode())
     versions = {"python": platform.python_version()}
@@ -63,6 +66,12 @@ def code_fingerprint() -> str:
             versions[lib] = None
     h.update(json.dumps(versions, sort_keys=True).encode())
     return h.hexdigest()
+
+
+@functools.cache
+def code_fingerprint() -> str:
+    """:func:`sources_fingerprint` of this process's packages; computed once per process."""
+    return sources_fingerprint(package_dirs())
 
 
 def input_files(cfg: Config) -> list[Path]:

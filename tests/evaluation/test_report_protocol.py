@@ -3,13 +3,21 @@
 from __future__ import annotations
 
 import re
+import subprocess
+from pathlib import Path
 
 import pytest
 
 from graphnav import config as config_mod
-from graphnav.core.provenance import REPO_ROOT, code_version, describe
+from graphnav.core.provenance import (
+    NOT_A_CHECKOUT,
+    code_version,
+    describe,
+    source_root,
+    version_of,
+)
 from graphnav.evaluation import report
-from tests.conftest import CONFIGS
+from tests.conftest import CONFIGS, REPO
 
 
 @pytest.mark.parametrize(
@@ -55,14 +63,31 @@ def test_side_by_side_names_no_paper_table_for_a_map_run():
 def test_code_version_names_the_commit_in_a_git_checkout():
     v = code_version()
     assert v["package"] == "0.1.0"
-    if (REPO_ROOT / ".git").exists():
+    assert source_root() == REPO  # the tests import this tree's graphnav
+    if (REPO / ".git").exists():
         assert re.fullmatch(r"[0-9a-f]{40}", v["git_commit"])
         assert isinstance(v["git_dirty"], bool)
+        assert Path(v["checkout"]) == REPO
         assert v["git_commit"][:8] in describe(v)
+    else:
+        assert v["git_commit"] is None and v["checkout"] == NOT_A_CHECKOUT
     assert describe(None) == "code version not recorded"
     assert describe({"package": "0.1.0", "git_commit": "ab" * 20, "git_dirty": True}) == (
         "graphnav 0.1.0, commit abababab (with uncommitted changes)"
     )
+
+
+def test_sources_outside_a_checkout_say_so(tmp_path: Path):
+    """A folder that is no work tree, and one inside another repository (an installed
+    copy in a repository's virtualenv), both record that they are no checkout."""
+    alone = version_of(tmp_path, "0.1.0")
+    assert alone["git_commit"] is None and alone["checkout"] == NOT_A_CHECKOUT
+    assert describe(alone) == "graphnav 0.1.0, none (not a git checkout)"
+    repo = tmp_path / "repo"
+    (repo / "site-packages").mkdir(parents=True)
+    subprocess.run(["git", "init", "-q", str(repo)], check=True)
+    nested = version_of(repo / "site-packages", "0.1.0")
+    assert nested["git_commit"] is None and nested["checkout"] == NOT_A_CHECKOUT
 
 
 def test_the_report_header_says_when_there_is_no_paper_table():

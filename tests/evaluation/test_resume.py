@@ -36,22 +36,22 @@ def test_the_fingerprint_names_config_backend_seed_recording_and_code() -> None:
     assert fp not in others and len(others) == 5
 
 
-def test_the_code_fingerprint_covers_every_source_file(monkeypatch, tmp_path: Path) -> None:
+def test_the_code_fingerprint_covers_every_source_file(tmp_path: Path) -> None:
     """A copy of the packages with one byte changed in one module has another print."""
     import shutil
 
-    for pkg in reuse.CODE_PACKAGES:
-        shutil.copytree(reuse.REPO_ROOT / pkg, tmp_path / pkg)
-    monkeypatch.setattr(reuse, "REPO_ROOT", tmp_path)
-    reuse.code_fingerprint.cache_clear()
-    try:
-        before = reuse.code_fingerprint()
-        module = tmp_path / "vision" / "homography.py"
-        module.write_text(module.read_text() + "#\n")
-        reuse.code_fingerprint.cache_clear()
-        assert reuse.code_fingerprint() != before
-    finally:
-        reuse.code_fingerprint.cache_clear()
+    dirs = reuse.package_dirs()
+    assert [d.name for d in dirs] == list(reuse.CODE_PACKAGES)
+    assert all(any(d.rglob("*.py")) for d in dirs)
+    copies = []
+    for d in dirs:
+        shutil.copytree(d, tmp_path / d.name, ignore=shutil.ignore_patterns("__pycache__"))
+        copies.append(tmp_path / d.name)
+    before = reuse.sources_fingerprint(copies)
+    assert before == reuse.code_fingerprint()  # the same files, wherever they are
+    module = tmp_path / "vision" / "homography.py"
+    module.write_text(module.read_text() + "#\n")
+    assert reuse.sources_fingerprint(copies) != before
 
 
 def test_a_texture_image_is_part_of_the_task(tmp_path: Path) -> None:
