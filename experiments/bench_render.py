@@ -2,7 +2,7 @@
 
 Prints frames/s at 640x480 on ONE core (cv2.setNumThreads(1)), the median over N
 frames of a drive along a 1 m-radius arc at 0.15 m/s (the paper's speed class), for:
-the ideal lab with 2x supersampling (before issue 16) and with the prefilter, each
+the ideal lab with 2x supersampling and with the prefilter, each
 realistic-lab source alone (on top of the prefilter, figures of
 graphnav/configs/lab_realistic.toml), and all sources on (that file's
 [sensors.camera] and [world]). "fps cpu" is from time.process_time, what one

@@ -2,30 +2,19 @@
 "the other sigma terms are constants determined by the sample variance of each
 measurement"), on the simulator's scripted drive with rendered images.
 
-For every valid vision sample it compares against ground truth:
-
-* omega_c [rad/s] and v_c / d* [1/s] (continuous homography);
-* the anchor-relative pose (rel_x/d*, rel_y/d*, rel_theta) against the true pose of
-  the robot relative to its pose at the anchor time (discrete homography);
-
-and prints the sample standard deviations next to the values in the config, so that
-the shared ``[vision] sigma_*`` figures (read by BOTH back-ends) are measured, not
-tuned.
-
-The front-end is built as the closed loop builds it (``graphnav.runtime.setup.make_frontend``):
-from the CALIBRATED copy of the camera (K, distortion, mount yaw, lever arm, d*), never
-the truth, so that on a realistic lab (``lab_realistic.toml`` and the protocols that
-extend it) the calibration errors show in the figures. The truth is interpolated from
-the 100 Hz ground truth at two times per sample: the sample's stamp ("at stamp": the
-front-end's own error, timing offsets included) and the stamp plus
-``[vision] processing_latency_s`` ("as applied": where today's back-ends apply a late
-sample, as if current; ekf_reference/ekf.py ``feed``). The second is the error an
-estimator's R must cover. On the ideal lab (no stamp offset, no latency) both equal
-the truth at the frame time. It does the same for the encoder model (16) (NOTES
-erratum 7): each encoder
-sample's v and omega against the true mean velocity over its interval, and a fit of
-std = delta * dt * (|omega| + |v|) + floor (least squares on |error| * sqrt(pi / 2),
-the std of a zero-mean normal), printed beside ``[sensors.encoder]``. Usage::
+For every valid vision sample it compares against ground truth omega_c [rad/s],
+v_c / d* [1/s] (continuous homography) and the anchor-relative pose (rel_x/d*,
+rel_y/d*, rel_theta; discrete homography), and prints the sample standard deviations
+next to the config's shared ``[vision] sigma_*`` (read by both back-ends), so that
+they are measured, not tuned. The front-end is built as the closed loop builds it
+(``graphnav.runtime.setup.make_frontend``), from the calibrated copy of the camera,
+never the truth. The truth is interpolated at the sample's stamp ("at stamp": the
+front-end's own error) and at the stamp plus ``[vision] processing_latency_s`` ("as
+applied": where a back-end that applies a late sample as current uses it; the error
+its R must cover). Each encoder sample's v and omega are compared with the true mean
+velocity over its interval and the model (16) (docs/design/paper_errata.md) is fitted,
+std = delta * dt * (|omega| + |v|) + floor (least squares on |error| * sqrt(pi / 2)),
+beside ``[sensors.encoder]``. Usage::
 
     .venv/bin/python experiments/calibrate_noise.py [CONFIG] [--seed 0] [--duration 60]
 """

@@ -1,4 +1,4 @@
-"""Online calibration at the end of the first circuit (issue 13's tolerance check).
+"""Online calibration at the end of the first circuit (the tolerance check).
 
 Reads run folders of a comparison whose smoother estimated calibration variables
 (``calib_*`` columns of estimate.npz, e.g. the ``smoother_calib`` variant of

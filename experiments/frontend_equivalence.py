@@ -1,6 +1,6 @@
 """Same samples? The vision front-end of two code trees on the same rendered frames.
 
-Three steps (issue 16 item 3: an optimisation of the front-end should give the same
+Three steps (an optimisation of the front-end should give the same
 VisionSamples, bit for bit or to float rounding):
 
 1. ``capture``: run the closed loop of a config for ``--duration`` s and store every

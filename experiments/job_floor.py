@@ -35,8 +35,8 @@ from graphnav.evaluation.budget_registry import DEFAULT_REGISTRY  # noqa: E402
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-# Mean simulated length of a Table I run: 130.7 s (the 16 runs of `graphnav compare
-# graphnav/configs/paper_known_depth.toml` at commit 2708031, 2026-12-18: 129.4-131.5 s)
+# Mean simulated length of a Table I run [s] (the 16 runs of `graphnav compare
+# graphnav/configs/paper_known_depth.toml`: 129.4-131.5 s; README.md)
 TABLE1_RUN_S = 130.7
 BACKENDS = ("ekf", "smoother")
 

@@ -1,31 +1,23 @@
 """Profile of the closed loop: where the milliseconds of one camera frame go.
 
-Runs ``graphnav.runtime.closed_loop.run_closed_loop`` for ``--duration`` simulated seconds with
-the named back-end and wraps the stages with perf_counter / thread CPU timers. The
-timers are EXCLUSIVE: a stage's time excludes any timed stage called inside it (the
-render is timed inside ``World.advance``, tracking inside ``Frontend.process``, ...),
-so the rows add up to the loop's total; "python overhead" is the loop's time outside
-every timed stage (the pipeline's own bookkeeping, sample objects, tqdm, dispatch).
-The render is broken down by source ("render: ..." rows, exclusive like the rest): the
-base plane (one warp per frame on the ideal lab; one remap per motion-blur
-sub-exposure with distortion / rolling shutter, or with ``motion_blur = "warp"`` one
-remap and one warpAffine per later sub-exposure), the relief patches, the map set-up and
-blur-length estimate, the pose-history look-ups of rolling shutter and blur,
-photometry (vignetting, flicker), pixel noise, and the rest of ``render`` (optics blur,
-auto-exposure, emitter saturation). Figures are per camera frame (the loop runs at the
-camera rate, 30 Hz); the CPU column is thread CPU time, the figure to quote on a shared
-machine:
+Runs ``graphnav.runtime.closed_loop.run_closed_loop`` for ``--duration`` simulated
+seconds with the named back-end and wraps the stages with perf_counter / thread CPU
+timers. The timers are exclusive: a stage's time excludes any timed stage called inside
+it (the render inside ``World.advance``, tracking inside ``Frontend.process``, ...), so
+the rows add up to the loop's total; "python overhead" is the loop's time outside every
+timed stage. The render is broken down by source ("render: ..." rows: base plane,
+relief patches, map set-up, pose-history look-ups, photometry, pixel noise, the rest).
+Figures are per camera frame (30 Hz); the CPU column is thread CPU time, the figure to
+quote on a shared machine:
 
     .venv/bin/python experiments/profile_loop.py graphnav/configs/default.toml \
         [--backend ekf|smoother] [--duration 30] [--set KEY=VALUE ...] [--cprofile N]
 
-``--cprofile N`` additionally prints cProfile's N hottest functions (tottime).
-``--kernels`` adds a column: the thread-CPU time per frame spent inside OpenCV calls
-(every ``cv2`` function the loop calls, timed at the call; part of the stage's own
-time), and prints their sum per frame: the compiled image kernels of a frame (warps,
-remaps, blurs, KLT, RANSAC, ...), which no Python-side change removes. That sum plus
-the estimator's own row bounds from below what the same kernels can do per frame.
-The wrappers cost ~1 us per call; with ~20 timed calls per frame that is < 0.05 ms.
+``--cprofile N`` also prints cProfile's N hottest functions (tottime). ``--kernels``
+adds the thread-CPU time per frame spent inside OpenCV calls (every ``cv2`` function the
+loop calls, timed at the call) and their sum per frame: the compiled image kernels,
+which no Python-side change removes; that sum plus the estimator's row bounds from
+below what the same kernels can do per frame (the wrappers cost about 1 us per call).
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
-"""How the heading error of runs would read under the paper's evaluation (issue 12 check:
-"name the real effect the lab still lacks"), from finished run folders, no new runs.
+"""How the heading error of runs would read under the paper's evaluation ("name the real
+effect the lab still lacks"), from finished run folders, no new runs.
 
 The paper's theta figures are Vicon-vs-estimate RMS (Section V: "the Vicon data was
 downsampled to match the robot rate"). Two evaluation errors a Vicon comparison carries
