@@ -1,5 +1,6 @@
-"""Every relative link of README.md and docs/*.md names a file that exists and, with a
-``#fragment``, a heading of that file (GitHub's anchor rule)."""
+"""Every relative link of README.md and of every Markdown file under docs/ (subfolders
+included) names a file that exists and, with a ``#fragment``, a heading of that file
+(GitHub's anchor rule)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,8 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-DOCS = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
+UNDER_DOCS = sorted((REPO / "docs").rglob("*.md"))
+DOCS = [REPO / "README.md", *UNDER_DOCS]
 LINK = re.compile(r"\]\(([^)\s]+)\)")
 
 
@@ -38,6 +40,12 @@ def links(path: Path) -> list[str]:
         elif not fence:
             out += LINK.findall(line)
     return [x for x in out if not x.startswith(("http://", "https://", "mailto:"))]
+
+
+def test_the_docs_are_found() -> None:
+    """Not hollow: the Markdown files under docs/, those of its subfolders too."""
+    assert UNDER_DOCS, "no Markdown file under docs/"
+    assert any(p.parent != REPO / "docs" for p in UNDER_DOCS), "no docs/*/ Markdown file"
 
 
 def test_the_anchor_rule_matches_githubs() -> None:
