@@ -1,2 +1,4 @@
-"""Experiments over many runs: compare, report, figures, bench (and, as they land,
-budget, sweep and faults), sharing one executor (ARCHITECTURE "Evaluation")."""
+"""Experiments over many runs: compare, report, figures, budget, sweep, faults and
+bench, sharing one executor (docs/design/layering.md)."""
+
+__all__: list[str] = []

@@ -36,6 +36,19 @@ import numpy as np
 from graphnav.config import Config
 from graphnav.config.packaged import CONFIG_DIR
 
+__all__ = [
+    "Floors",
+    "cpu_per_call_s",
+    "ekf_update_floor_s",
+    "floor_rtf",
+    "frontend_cpu_per_frame_s",
+    "measure_floors",
+    "realistic_render_s",
+    "render_frames",
+    "run_bench",
+    "smoother_update_floor_s",
+]
+
 _REPEATS = 3
 
 

@@ -1,4 +1,4 @@
-"""``graphnav budget``: which error source costs what (issue 12 item 4).
+"""``graphnav budget``: which error source costs what.
 
 For a config (a protocol, e.g. the Table I one) and a registry of error sources
 (:mod:`graphnav.evaluation.budget_registry`), the budget runs the protocol with every
@@ -44,6 +44,14 @@ from graphnav.evaluation.budget_registry import (
     load_registry,
 )
 from graphnav.evaluation.executor import RunOutcome, RunTask, run_tasks
+
+__all__ = [
+    "MEASURES",
+    "render_markdown",
+    "run_budget",
+    "summarise",
+    "write_budget",
+]
 
 MEASURES = (("rms_l2_m", 1000.0, "RMS L2 [mm]"), ("rms_theta_deg", 1.0, "RMS theta [deg]"))
 

@@ -16,6 +16,10 @@ from matplotlib.figure import Figure
 
 from graphnav.evaluation.figures import new_figure
 
+__all__ = [
+    "fig_budget",
+]
+
 _MEASURES = (("rms_l2_m", "RMS L2 [mm]"), ("rms_theta_deg", "RMS theta [deg]"))
 
 

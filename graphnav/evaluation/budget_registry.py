@@ -32,6 +32,16 @@ from graphnav import config as config_mod
 from graphnav.config import Config
 from graphnav.core.errors import UserError
 
+__all__ = [
+    "DEFAULT_REGISTRY",
+    "KINDS",
+    "Source",
+    "Variant",
+    "build_variants",
+    "load_registry",
+    "variant_sources",
+]
+
 DEFAULT_REGISTRY = Path(str(resources.files("graphnav.evaluation"))) / "budget_sources.toml"
 
 

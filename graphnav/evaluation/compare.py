@@ -1,14 +1,11 @@
-"""``graphnav compare``: N seeded closed-loop runs per back-end, in parallel processes
-(or on a Dask cluster with ``--scheduler``).
+"""``graphnav compare``: N seeded closed-loop runs per back-end (or per variant), in
+parallel worker processes or on a Dask cluster (:mod:`graphnav.evaluation.executor`).
 
-Each run is its own process (``multiprocessing`` "spawn" context) writing its own
-folder ``OUT/runs/<backend>/<seed>/`` exactly as ``graphnav run`` does; the parent
-keeps ``jobs`` processes busy, shows a progress bar and one line per finished run.
-A run that raises writes ``error.txt`` (its traceback) and is reported with its seed;
-a run that is killed (no metrics, non-zero exit code) is reported the same way. The
-other runs' results are never lost: the summary and report are built from whatever
-``metrics.json`` files exist.
-Runs go through :mod:`graphnav.evaluation.executor`.
+Each run writes its own folder ``OUT/runs/<backend>/<seed>/`` exactly as ``graphnav
+run`` does; the parent shows a progress bar and one line per finished run. A run that
+raises (``error.txt``, its traceback) or is killed (no metrics, non-zero exit code) is
+reported with its seed; the other runs' results are never lost: the summary, report.md
+and the figures are built from whatever ``metrics.json`` files exist.
 """
 
 from __future__ import annotations
@@ -32,6 +29,14 @@ from graphnav.evaluation.executor import (
     run_tasks,
 )
 from graphnav.evaluation.variants import Variant, plain
+
+__all__ = [
+    "execute_runs",
+    "rebuild_report",
+    "run_compare",
+    "run_line",
+    "summarise",
+]
 
 
 def execute_runs(
@@ -70,7 +75,7 @@ def execute_runs(
         jobs=jobs,
         progress=progress,
         desc="compare",
-        line=_run_line,
+        line=run_line,
         scheduler=scheduler,
         shared_fs=shared_fs,
         reuse=resume,
@@ -79,7 +84,7 @@ def execute_runs(
     return [dataclasses.replace(o, backend=o.tag or o.backend) for o in outcomes]
 
 
-def _run_line(out: RunOutcome, i: int, n: int) -> str:
+def run_line(out: RunOutcome, i: int, n: int) -> str:
     # the variant's label (its tag), so two variants of one back-end are told apart
     head = f"[{i}/{n}] {out.tag or out.backend:<13} seed {out.seed:<4}"
     if not out.ok:
@@ -260,10 +265,17 @@ def rebuild_report(out_dir: Path) -> str:
 
 
 def _map_geometry(cfg: Config):
+    """The map's walls as ((x0, y0), (x1, y1)) and forbidden regions as (K, 2) arrays,
+    world frame [m]; (None, None) for a path without a map."""
     if cfg.path.kind != "map":
         return None, None
+    import numpy as np
+
     from control.factory import make_path
-    from graphnav.runtime.path_metrics import _scene_geometry
 
     _, scene = make_path(cfg.path, cfg.base_dir)
-    return _scene_geometry(scene)
+    map_data = getattr(scene, "map", None)
+    if map_data is None:
+        return [], []
+    walls = [(tuple(w.p0), tuple(w.p1)) for w in map_data.walls]
+    return walls, [np.asarray(r.polygon_xy_m, dtype=float) for r in map_data.regions]

@@ -5,7 +5,7 @@ A task is one closed-loop run: (resolved config, back-end, seed) -> a run folder
 
 Local (``scheduler=None``, the default): ``jobs`` worker processes
 (``multiprocessing`` "spawn" context) run the tasks one at a time each and are reused
-from task to task (imports and the ceiling texture are paid once per worker, issue 16);
+from task to task (imports and the ceiling texture are paid once per worker);
 a task that raises writes ``error.txt`` (its traceback), a task whose worker dies is
 reported with its exit code and the worker is replaced, and neither stops the others:
 outcomes are collected from whatever ``metrics.json`` files exist. A run depends only on
@@ -41,6 +41,19 @@ from graphnav.config import Config
 from graphnav.core.errors import UserError
 from graphnav.evaluation.reuse import clear_receipt, is_reusable, task_fingerprint, write_receipt
 from graphnav.runtime.progress import Progress
+
+__all__ = [
+    "REPORT_FILES",
+    "RunOutcome",
+    "RunTask",
+    "TaskFn",
+    "closed_loop_task",
+    "collect_outcome",
+    "connect",
+    "pool_worker",
+    "run_tasks",
+    "worker_cv_threads",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -141,8 +154,8 @@ def run_tasks(
 ) -> list[RunOutcome]:
     """Run every task; outcomes in finishing order.
 
-    ``scheduler=None``: a local pool, each task in its own process, ``jobs`` at a
-    time. ``scheduler="tcp://host:8786"``: a Dask distributed cluster (its workers'
+    ``scheduler=None``: a local pool of ``jobs`` reused worker processes.
+    ``scheduler="tcp://host:8786"``: a Dask distributed cluster (its workers'
     threads set the parallelism; ``jobs`` is not used), see :func:`_run_on_dask` for
     ``shared_fs``. ``line(outcome, i, n)`` formats the one line printed per finished
     task; ``on_outcome(outcome)`` is called as each task finishes (a sweep journals
@@ -226,16 +239,13 @@ def worker_cv_threads(jobs: int, cpu_count: int | None = None) -> int:
     """OpenCV threads of each of ``jobs`` local workers: its share of the cores, at least 1.
 
     OpenCV's default pool has one thread per core in every process, so ``jobs`` workers
-    on as many cores oversubscribe them: during a 2-worker budget each worker's extra
-    OpenCV thread held ~4 % of a core (42 s against 1089 s of its main thread),
-    competing with the other worker's main thread (issue 16). The images do not depend on
-    the thread count (OpenCV splits by pixel stripes; a realistic run folder with 1 thread
-    is byte-identical to one with the default)."""
+    would oversubscribe the cores (docs/results/evaluation.md). A run does not depend on
+    the thread count (OpenCV splits by pixel stripes, not sums)."""
     n = os.cpu_count() if cpu_count is None else cpu_count
     return max(1, (n or 1) // max(1, jobs))
 
 
-def _pool_worker(conn, cv_threads: int = 0) -> None:
+def pool_worker(conn, cv_threads: int = 0) -> None:
     """Child-process entry of a reused local worker: runs the tasks sent on ``conn`` one
     at a time, answers each with its exit code (0, or 1 after writing the traceback to
     run_dir/error.txt), and returns on ``None``. Imports, the texture
@@ -308,7 +318,7 @@ def _run_local(
 
     def start_worker() -> _LocalWorker:
         parent, child = ctx.Pipe()
-        proc = ctx.Process(target=_pool_worker, args=(child, cv_threads))
+        proc = ctx.Process(target=pool_worker, args=(child, cv_threads))
         proc.start()
         child.close()
         return _LocalWorker(proc, parent)

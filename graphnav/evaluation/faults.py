@@ -13,9 +13,8 @@ seed, so the runs share their noise processes. Per (fault, back-end) row:
 * ``recover_s``: time after the window's end until the error is back within
   ``ratio`` (2) x the reference run's error at the same control tick AND stays there
   until the end of the run; None (never) when it does not recover;
-* ``ratio_2s``: error / reference error at the first control tick >= end + 2 s (the
-  check of issue 17: recovered within 2 s means ratio_2s <= 2; when it is not, this is
-  by how much it misses);
+* ``ratio_2s``: error / reference error at the first control tick >= end + 2 s
+  (recovered within 2 s means ratio_2s <= 2; otherwise, by how much it misses);
 * ``final_error_m`` and ``final_ratio``: the error at the last control tick, and its
   ratio to the reference's;
 * ``safe_stop``: the ``safe_stop`` record of the run's metrics.json (None = not fired).
@@ -39,6 +38,16 @@ from graphnav.config import Config
 from graphnav.core.errors import UserError
 from graphnav.core.provenance import code_version
 from graphnav.evaluation.executor import RunOutcome, RunTask, collect_outcome, run_tasks
+
+__all__ = [
+    "REFERENCE",
+    "fault_row",
+    "fault_tasks",
+    "position_error",
+    "recovery_time_s",
+    "render_table",
+    "run_faults",
+]
 
 REFERENCE = "fault-free"
 

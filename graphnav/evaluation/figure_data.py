@@ -20,6 +20,17 @@ import numpy as np
 from graphnav.core.errors import UserError
 from graphnav.logs.runlog import RunLogError, read_npz
 
+__all__ = [
+    "Columns",
+    "average_path",
+    "circular_mean",
+    "load_run",
+    "rms_finite",
+    "unwrap_like",
+    "unwrap_nan",
+    "wrap_pi",
+]
+
 Columns = dict[str, np.ndarray]
 
 _TIME_TOL_S = 1e-6  # estimate and truth rows are paired when their stamps agree this well

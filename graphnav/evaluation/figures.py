@@ -1,8 +1,8 @@
 """Paper-style figures of a comparison experiment (Section V, Figs. 7-18).
 
 Input is a ``graphnav compare`` output folder ``DIR`` with one folder per run,
-``DIR/runs/<backend>/<seed>/``, holding the files :func:`graphnav.runtime.output._finish`
-writes: ``estimate.npz`` and ``truth_at_control.npz`` (same control ticks), ``path.npz``
+``DIR/runs/<backend>/<seed>/``, holding the outputs of a run (graphnav.runtime.output):
+``estimate.npz`` and ``truth_at_control.npz`` (same control ticks), ``path.npz``
 (``xy_m`` (M, 2), the intended path), ``path_error.npz``, ``metrics.json`` and, when
 present, ``latency.npz`` (``latency_s``, one entry per estimator update).
 

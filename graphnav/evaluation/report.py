@@ -3,8 +3,8 @@
 Layout of Tables I/II (Tick et al. 2013): per-run RMS of X, Y, theta and the L2
 position error, as mean and STD over the runs; the RMS of the "average path" (the
 runs averaged sample by sample); and percentages: L2 RMS / distance travelled and
-theta RMS / total rotation. The paper's own figures (NOTES.md; the text gives only
-the L2 and theta ones) are printed beside ours, labelled as the paper's.
+theta RMS / total rotation. The paper's own figures (its Tables I and II give only the
+L2 and theta ones) are printed beside ours, labelled as the paper's.
 
 Consistency: the average NEES of the pose (x, y, theta; 3 dof) over all control
 ticks and runs, against the two-sided 95 % band of the average of ``n_runs``
@@ -24,7 +24,28 @@ from graphnav.core.provenance import describe
 from graphnav.evaluation.figure_data import average_path
 from graphnav.runtime.metrics import chi2_band, latency_stats_us, rms, wrap
 
-# The paper's figures (NOTES.md "Experiment protocol"); X and Y are not in the text.
+__all__ = [
+    "ABLATION_COUNTERS",
+    "NO_PAPER_TABLE",
+    "PAPER",
+    "PER_RUN_KEYS",
+    "ablation_summary",
+    "ablation_table",
+    "average_path_errors",
+    "build_summary",
+    "consistency_table",
+    "depth_convergence_s",
+    "header",
+    "paired_difference",
+    "paired_stats",
+    "paper_figures",
+    "paper_table",
+    "protocol_of",
+    "side_by_side",
+    "write_report",
+]
+
+# The paper's figures (Tables I and II of Tick et al. 2013); X and Y are not in the text.
 PAPER = {
     "known": {
         "table": "Table I (known d*)",
@@ -106,7 +127,7 @@ def _mean_std(values: list[float | None]) -> tuple[float, float]:
 
 def build_summary(cfg: Config, outcomes, backends: list[str], seeds: list[int]) -> dict:
     """summary.json content: per back-end statistics over the successful runs."""
-    out: dict = {"backends": {}, "failed_runs": [], "protocol": _protocol(cfg)}
+    out: dict = {"backends": {}, "failed_runs": [], "protocol": protocol_of(cfg)}
     for o in outcomes:
         if not o.ok:
             out["failed_runs"].append({"backend": o.backend, "seed": o.seed, "error": o.error})
@@ -207,7 +228,7 @@ def paired_stats(a_by_seed: dict[int, float], b_by_seed: dict[int, float]) -> di
     }
 
 
-def _protocol(cfg: Config) -> str:
+def protocol_of(cfg: Config) -> str:
     """ "known" / "estimated" (Table I / II: three circuits of the Lissajous path), else the
     path it ran ("map", "waypoints", "lissajous x1" ...), which the paper has no table for."""
     path = cfg.path
@@ -216,7 +237,8 @@ def _protocol(cfg: Config) -> str:
     return "estimated" if cfg.estimator.depth.estimate else "known"
 
 
-def _paper(protocol: str) -> dict:
+def paper_figures(protocol: str) -> dict:
+    """The paper's figures of a protocol (:data:`PAPER`), or :data:`NO_PAPER_TABLE`."""
     return PAPER.get(protocol, NO_PAPER_TABLE)
 
 
@@ -276,7 +298,7 @@ def paper_table(name: str, e: dict, paper: dict) -> list[str]:
 
 def side_by_side(summary: dict) -> list[str]:
     bs = [b for b, e in summary["backends"].items() if e.get("runs_ok")]
-    paper = _paper(summary["protocol"])
+    paper = paper_figures(summary["protocol"])
     lines = [
         "## Side by side",
         "",
@@ -339,7 +361,7 @@ def _reused_text(exp: dict) -> str:
 
 def header(summary: dict) -> list[str]:
     """The report's title, protocol line (with the code version) and paper note."""
-    paper = _paper(summary["protocol"])
+    paper = paper_figures(summary["protocol"])
     exp = summary.get("experiment", {})
     return [
         f"# Comparison: {exp.get('config', '')}",
@@ -348,7 +370,7 @@ def header(summary: dict) -> list[str]:
         f"seeds {exp.get('seeds', [])}; {exp.get('jobs', '?')} parallel jobs; "
         f"wall time {_f(exp.get('wall_time_s', math.nan), 1, 0)} s{_reused_text(exp)}; "
         f"date {exp.get('date', '')}; {describe(exp.get('code_version'))}.",
-        "Paper columns are the paper's own figures (Tick et al. 2013, as quoted in NOTES.md), "
+        "Paper columns are the paper's own figures (Tick et al. 2013, Tables I and II), "
         "measured on a real robot with Vicon; ours come from the simulator."
         if summary["protocol"] in PAPER
         else "The paper reports no table for this path, so there are no paper columns.",
@@ -405,7 +427,7 @@ def consistency_table(summary: dict) -> list[str]:
 
 
 def write_report(out_dir: Path, summary: dict, figures: list[Path]) -> str:
-    paper = _paper(summary["protocol"])
+    paper = paper_figures(summary["protocol"])
     lines = header(summary)
     if summary["failed_runs"]:
         lines += ["## Failed runs", ""]
@@ -481,7 +503,7 @@ ABLATION_COUNTERS = (
     "out_of_order_rejected",
     "vision_rejected_chi2",
     "late_vision_attached",
-    # loop closures: chain events that matched an older anchor (pipeline) and the
+    # loop closures: chain events that matched an older anchor (the run loop) and the
     # smoother's revisit factors ("revisits": added, old_anchor_not_kept, anchors_kept)
     "revisit_samples",
     "revisits",

@@ -34,6 +34,21 @@ from pathlib import Path
 
 from graphnav.config import Config, resolve_path
 
+__all__ = [
+    "CODE_PACKAGES",
+    "LIBRARIES",
+    "RECEIPT_FILE",
+    "RECEIPT_SCHEMA",
+    "clear_receipt",
+    "code_fingerprint",
+    "input_files",
+    "is_reusable",
+    "package_dirs",
+    "sources_fingerprint",
+    "task_fingerprint",
+    "write_receipt",
+]
+
 RECEIPT_FILE = "task.json"
 RECEIPT_SCHEMA = "graphnav-task-receipt"
 CODE_PACKAGES = ("graphnav", "ekf_reference", "vision", "control")

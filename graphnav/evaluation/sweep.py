@@ -37,6 +37,12 @@ from graphnav.evaluation.sweep_results import (
 )
 from graphnav.evaluation.sweep_spec import SweepSpec, SweepTask, load_sweep
 
+__all__ = [
+    "build_rows",
+    "journal_entry",
+    "run_sweep",
+]
+
 
 def _task_line(tasks_by_key: dict[str, SweepTask], spec: SweepSpec):
     def line(out: RunOutcome, i: int, n: int) -> str:

@@ -25,6 +25,18 @@ from matplotlib.figure import Figure
 from graphnav.evaluation.sweep_spec import SweepSpec
 from graphnav.evaluation.sweep_stats import paired_by_point, point_stats, report_metrics
 
+__all__ = [
+    "DPI",
+    "Row",
+    "fig_metrics_vs_param",
+    "fig_paired_vs_param",
+    "line_groups",
+    "make_sweep_figures",
+    "sweep_markdown",
+    "write_sweep_report",
+    "x_positions",
+]
+
 DPI = 110
 _COLOURS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown")
 _STYLES = (("-", "o"), ("--", "s"), (":", "^"), ("-.", "D"), ((0, (1, 3)), "v"))

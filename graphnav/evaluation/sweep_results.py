@@ -23,6 +23,20 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+__all__ = [
+    "JOURNAL_FILE",
+    "RESULTS_FILE",
+    "SWEEP_ID_COLUMNS",
+    "TIMING_PREFIXES",
+    "append_journal",
+    "flatten_metrics",
+    "is_timing_column",
+    "read_journal",
+    "read_results",
+    "result_row",
+    "write_results",
+]
+
 JOURNAL_FILE = "tasks.jsonl"
 RESULTS_FILE = "results.parquet"
 

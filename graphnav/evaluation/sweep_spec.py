@@ -8,27 +8,20 @@ seeds = [0, 1, 2, 3]               # or: seeds = { first = 0, count = 4 }
 [set]                              # overrides of every point ("--set" keys and values)
 "vision.mode" = "ideal"
 
-[grid]                             # the cartesian product of the listed values
+[grid]                             # the cartesian product (or [[points]]: a list)
 "estimator.smoother.lag_s" = [0.5, 1.0, 2.0, 4.0]
-
-# instead of [grid], an explicit list of points:
-# [[points]]
-# "estimator.smoother.lag_s" = 0.5
-# "sensors.camera.jitter_std_s" = 0.002
 
 [report]                           # optional: the metrics of sweep.md and its figures
 metrics = ["rms_l2_m", "latency_us.median"]   # or "all"; default DEFAULT_METRICS
 ```
 
-Keys may also be written as TOML nested tables (``[grid.estimator.smoother]``,
-``lag_s = [...]``); they are flattened to dotted keys. Everything is resolved and
-validated when the file is loaded, before any task runs: each point's overrides
-([set], the point's own, then the command line's ``--set``) are applied together
-and validated once (:func:`graphnav.config.override_many`); an unknown key or a
-bad value is one :class:`UserError` line naming the file, the point and the key.
-
-Each (point, back-end, seed) is one task, keyed by :func:`task_key`, a hash of the
-resolved config (with the back-end set), the seed and the back-end.
+Keys may also be nested TOML tables (``[grid.estimator.smoother]``); they are flattened
+to dotted keys. Everything is validated when the file is loaded, before any task runs:
+each point's overrides ([set], the point's own, then ``--set``) are applied together
+(:func:`graphnav.config.override_many`); an unknown key or a bad value is one
+:class:`UserError` line naming the file, the point and the key. Each (point, back-end,
+seed) is one task, keyed by :func:`task_key` (a hash of the resolved config with the
+back-end set, the seed and the back-end).
 """
 
 from __future__ import annotations
@@ -45,6 +38,16 @@ from graphnav import config as config_mod
 from graphnav.config import Config, ConfigError
 from graphnav.config.packaged import packaged_config
 from graphnav.core.errors import UserError
+
+__all__ = [
+    "DEFAULT_METRICS",
+    "SweepPoint",
+    "SweepSpec",
+    "SweepTask",
+    "get_value",
+    "load_sweep",
+    "task_key",
+]
 
 # The metrics of sweep.md and its figures unless [report] metrics says otherwise.
 DEFAULT_METRICS = (

@@ -20,6 +20,17 @@ import numpy as np
 from graphnav.evaluation.report import paired_stats
 from graphnav.evaluation.sweep_results import SWEEP_ID_COLUMNS, is_timing_column
 
+__all__ = [
+    "ID_COLUMNS",
+    "Row",
+    "mean_std",
+    "metric_columns",
+    "number",
+    "paired_by_point",
+    "point_stats",
+    "report_metrics",
+]
+
 # Columns of results.parquet that are not metrics.
 ID_COLUMNS = (*SWEEP_ID_COLUMNS, "task_key")
 

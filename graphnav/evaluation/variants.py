@@ -1,19 +1,16 @@
 """Named variants of a comparison: a back-end plus config overrides, under a label.
 
 ``graphnav compare CONFIG --variants FILE`` runs each variant for every seed, in the
-run folder ``runs/<label>/<seed>/``, and the report sets them side by side with an
-ablation table (:func:`graphnav.evaluation.report.ablation_table`): each variant's
-paired difference against the reference variant on the same seeds, so that a change
-of *model* (e.g. the smoother's calibration variables) and a change of *method* (e.g.
-the EKF's history for late measurements) are separated run for run.
+run folder ``runs/<label>/<seed>/``, and the report's ablation table
+(:func:`graphnav.evaluation.report.ablation_table`) gives each variant's paired
+difference against the reference variant on the same seeds.
 
 ```toml
 reference = "ekf"                   # the variant the others are compared with
 
-[[variants]]
-name = "ekf"                        # a folder name: letters, digits, _ - + .
-backend = "ekf"
-note = "the paper's EKF"            # optional, printed in the report
+[[variants]]                        # name: a folder name (letters, digits, _ - + .)
+name = "ekf"
+backend = "ekf"                     # note (optional, printed in the report)
 
 [[variants]]
 name = "ekf_gated"
@@ -22,9 +19,9 @@ backend = "ekf"
 "estimator.ekf.vision_rejection_threshold" = 3.0
 ```
 
-Everything is validated when the file is loaded, before any run: an unknown key, a
-bad value, a duplicate name or an unknown back-end is one :class:`UserError` line
-naming the file, the variant and the key.
+Everything is validated when the file is loaded, before any run: an unknown key, a bad
+value, a duplicate name or an unknown back-end is one :class:`UserError` line naming
+the file, the variant and the key.
 """
 
 from __future__ import annotations
@@ -38,6 +35,12 @@ from typing import Any
 from graphnav import config as config_mod
 from graphnav.config import Config, ConfigError
 from graphnav.core.errors import UserError
+
+__all__ = [
+    "Variant",
+    "load_variants",
+    "plain",
+]
 
 _NAME = re.compile(r"^[A-Za-z0-9_+.-]+$")
 _VARIANT_KEYS = ("name", "backend", "note", "set")

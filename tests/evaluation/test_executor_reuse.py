@@ -129,13 +129,13 @@ def test_a_pool_worker_sets_its_opencv_threads() -> None:
 
     import cv2
 
-    from graphnav.evaluation.executor import _pool_worker
+    from graphnav.evaluation.executor import pool_worker
 
     before = cv2.getNumThreads()
     parent, child = mp.Pipe()
     parent.send(None)  # no task: the worker sets up and returns
     try:
-        _pool_worker(child, 1)
+        pool_worker(child, 1)
         assert cv2.getNumThreads() == 1
     finally:
         cv2.setNumThreads(before)

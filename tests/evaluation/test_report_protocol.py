@@ -30,7 +30,7 @@ from tests.conftest import CONFIGS, REPO
     ],
 )
 def test_protocol_follows_the_path_and_the_depth_mode(name, protocol):
-    assert report._protocol(config_mod.load(CONFIGS / name)) == protocol
+    assert report.protocol_of(config_mod.load(CONFIGS / name)) == protocol
 
 
 def _entry() -> dict:
@@ -44,11 +44,11 @@ def _entry() -> dict:
 
 
 def test_a_path_without_a_paper_table_gets_no_paper_figures():
-    rows = "\n".join(report.paper_table("ekf", _entry(), report._paper("map")))
+    rows = "\n".join(report.paper_table("ekf", _entry(), report.paper_figures("map")))
     assert "124.147" not in rows and "9.231" not in rows
     first = next(r for r in rows.splitlines() if r.startswith("| mean of per-run RMS"))
     assert first.endswith("| - | - |")
-    table_one = "\n".join(report.paper_table("ekf", _entry(), report._paper("known")))
+    table_one = "\n".join(report.paper_table("ekf", _entry(), report.paper_figures("known")))
     assert "124.147" in table_one and "9.231" in table_one
 
 

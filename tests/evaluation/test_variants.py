@@ -119,7 +119,7 @@ def test_bad_variants_file_is_one_line_naming_the_fault(tmp_path, body, message)
 
 
 def test_progress_line_names_the_variant_not_only_its_backend(tmp_path):
-    from graphnav.evaluation.compare import _run_line
+    from graphnav.evaluation.compare import run_line
     from graphnav.evaluation.executor import RunOutcome
 
     m = {
@@ -128,9 +128,9 @@ def test_progress_line_names_the_variant_not_only_its_backend(tmp_path):
         "path_rms_lateral_m": 0.03,
         "depth_final_m": 2.2,
     }
-    line = _run_line(
+    line = run_line(
         RunOutcome("smoother", 3, tmp_path, True, metrics=m, tag="smoother_calib"), 2, 8
     )
     assert line.startswith("[2/8] smoother_calib seed 3") and "rms_l2  43.62 mm" in line
-    plain = _run_line(RunOutcome("ekf", 0, tmp_path, True, metrics=m), 1, 8)
+    plain = run_line(RunOutcome("ekf", 0, tmp_path, True, metrics=m), 1, 8)
     assert plain.startswith("[1/8] ekf ")
