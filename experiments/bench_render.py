@@ -30,6 +30,16 @@ from graphnav import config  # noqa: E402
 from graphnav.config.sim import CameraParams, WorldParams  # noqa: E402
 from graphnav.sim.render.camera import CeilingCamera  # noqa: E402
 
+__all__ = [
+    "RADIUS_M",
+    "REALISTIC",
+    "SPEED_MPS",
+    "arc_pose",
+    "bench",
+    "configurations",
+    "main",
+]
+
 REALISTIC = Path(__file__).resolve().parent / "configs" / "lab_realistic.toml"
 SPEED_MPS = 0.15
 RADIUS_M = 1.0

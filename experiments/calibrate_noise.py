@@ -44,6 +44,15 @@ from vision.frontend import Frontend  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 
+__all__ = [
+    "REPO",
+    "collect",
+    "encoder_errors",
+    "fit_encoder_model",
+    "integrated_autocorrelation",
+    "main",
+]
+
 
 def _wrap(a: np.ndarray) -> np.ndarray:
     return np.angle(np.exp(1j * a))

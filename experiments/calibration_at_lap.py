@@ -31,6 +31,15 @@ sys.path.insert(0, str(REPO))
 from graphnav.logs.runlog import read_npz  # noqa: E402
 from graphnav.runtime.metrics import after_first_circuit  # noqa: E402
 
+__all__ = [
+    "ABSOLUTE_MS",
+    "REPO",
+    "VARIABLES",
+    "lap_end_index",
+    "main",
+    "run_errors",
+]
+
 # variable -> (estimate.npz column, key of metrics.json calibration.truth / .calibrated)
 VARIABLES = {
     "gyro scale": ("calib_gyro_scale", "gyro_scale"),

@@ -31,6 +31,13 @@ from pathlib import Path
 
 import numpy as np
 
+__all__ = [
+    "capture",
+    "compare",
+    "main",
+    "replay",
+]
+
 
 def capture(config: Path, out: Path, duration_s: float) -> None:
     """Closed loop of ``config``; store the frames the front-end processed."""

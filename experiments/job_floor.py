@@ -35,6 +35,16 @@ from graphnav.evaluation.budget_registry import DEFAULT_REGISTRY  # noqa: E402
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+__all__ = [
+    "BACKENDS",
+    "REPO",
+    "TABLE1_RUN_S",
+    "Profiled",
+    "main",
+    "profile",
+    "variants",
+]
+
 # Mean simulated length of a Table I run [s] (the 16 runs of `graphnav compare
 # graphnav/configs/paper_known_depth.toml`: 129.4-131.5 s; README.md)
 TABLE1_RUN_S = 130.7

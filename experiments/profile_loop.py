@@ -38,6 +38,14 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+__all__ = [
+    "REPO",
+    "StageTimer",
+    "install",
+    "install_kernel_timers",
+    "main",
+]
+
 
 class StageTimer:
     """Exclusive wall and thread-CPU time per stage name (nesting subtracts children)."""

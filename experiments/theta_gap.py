@@ -30,6 +30,16 @@ from pathlib import Path
 
 import numpy as np
 
+__all__ = [
+    "estimate_lag_s",
+    "main",
+    "read_tum_yaw",
+    "rms_deg",
+    "rms_mm",
+    "run_errors",
+    "wrap",
+]
+
 
 def read_tum_yaw(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """t [s], x [m], y [m], yaw [rad] (unwrapped) of a TUM file (planar quaternion)."""
