@@ -1,4 +1,4 @@
-"""Online calibration at the end of the first circuit (issue 13's tolerance check).
+"""Online calibration at the end of the first circuit (the tolerance check).
 
 Reads run folders of a comparison whose smoother estimated calibration variables
 (``calib_*`` columns of estimate.npz, e.g. the ``smoother_calib`` variant of
@@ -30,6 +30,15 @@ sys.path.insert(0, str(REPO))
 
 from graphnav.logs.runlog import read_npz  # noqa: E402
 from graphnav.runtime.metrics import after_first_circuit  # noqa: E402
+
+__all__ = [
+    "ABSOLUTE_MS",
+    "REPO",
+    "VARIABLES",
+    "lap_end_index",
+    "main",
+    "run_errors",
+]
 
 # variable -> (estimate.npz column, key of metrics.json calibration.truth / .calibrated)
 VARIABLES = {

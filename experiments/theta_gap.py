@@ -1,5 +1,5 @@
-"""How the heading error of runs would read under the paper's evaluation (issue 12 check:
-"name the real effect the lab still lacks"), from finished run folders, no new runs.
+"""How the heading error of runs would read under the paper's evaluation ("name the real
+effect the lab still lacks"), from finished run folders, no new runs.
 
 The paper's theta figures are Vicon-vs-estimate RMS (Section V: "the Vicon data was
 downsampled to match the robot rate"). Two evaluation errors a Vicon comparison carries
@@ -29,6 +29,16 @@ import math
 from pathlib import Path
 
 import numpy as np
+
+__all__ = [
+    "estimate_lag_s",
+    "main",
+    "read_tum_yaw",
+    "rms_deg",
+    "rms_mm",
+    "run_errors",
+    "wrap",
+]
 
 
 def read_tum_yaw(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

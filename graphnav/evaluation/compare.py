@@ -1,14 +1,11 @@
-"""``graphnav compare``: N seeded closed-loop runs per back-end, in parallel processes
-(or on a Dask cluster with ``--scheduler``).
+"""``graphnav compare``: N seeded closed-loop runs per back-end (or per variant), in
+parallel worker processes or on a Dask cluster (:mod:`graphnav.evaluation.executor`).
 
-Each run is its own process (``multiprocessing`` "spawn" context) writing its own
-folder ``OUT/runs/<backend>/<seed>/`` exactly as ``graphnav run`` does; the parent
-keeps ``jobs`` processes busy, shows a progress bar and one line per finished run.
-A run that raises writes ``error.txt`` (its traceback) and is reported with its seed;
-a run that is killed (no metrics, non-zero exit code) is reported the same way. The
-other runs' results are never lost: the summary and report are built from whatever
-``metrics.json`` files exist.
-Runs go through :mod:`graphnav.evaluation.executor` (fault injection documented there).
+Each run writes its own folder ``OUT/runs/<backend>/<seed>/`` exactly as ``graphnav
+run`` does; the parent shows a progress bar and one line per finished run. A run that
+raises (``error.txt``, its traceback) or is killed (no metrics, non-zero exit code) is
+reported with its seed; the other runs' results are never lost: the summary, report.md
+and the figures are built from whatever ``metrics.json`` files exist.
 """
 
 from __future__ import annotations
@@ -23,8 +20,23 @@ from graphnav import config as config_mod
 from graphnav.config import Config
 from graphnav.core.errors import UserError
 from graphnav.core.provenance import code_version
-from graphnav.evaluation.executor import RunOutcome, RunTask, collect_outcome, run_tasks
+from graphnav.evaluation.executor import (
+    RunOutcome,
+    RunTask,
+    TaskFn,
+    closed_loop_task,
+    collect_outcome,
+    run_tasks,
+)
 from graphnav.evaluation.variants import Variant, plain
+
+__all__ = [
+    "execute_runs",
+    "rebuild_report",
+    "run_compare",
+    "run_line",
+    "summarise",
+]
 
 
 def execute_runs(
@@ -39,10 +51,12 @@ def execute_runs(
     scheduler: str | None = None,
     shared_fs: bool = True,
     resume: bool = False,
+    task: TaskFn = closed_loop_task,
 ) -> list[RunOutcome]:
     """Every (variant, seed) of one config as a task of :func:`run_tasks`; each outcome's
     ``backend`` is its variant's label (a plain back-end's label is its name).
-    ``resume``: reuse the finished runs of ``out_dir`` (:mod:`graphnav.evaluation.reuse`)."""
+    ``resume``: reuse the finished runs of ``out_dir`` (:mod:`graphnav.evaluation.reuse`);
+    ``task``: what a worker runs per task (:mod:`graphnav.evaluation.executor`)."""
     cfgs = {v.label: v.config(cfg) for v in variants}
     tasks = [
         RunTask(
@@ -61,15 +75,16 @@ def execute_runs(
         jobs=jobs,
         progress=progress,
         desc="compare",
-        line=_run_line,
+        line=run_line,
         scheduler=scheduler,
         shared_fs=shared_fs,
         reuse=resume,
+        task=task,
     )
     return [dataclasses.replace(o, backend=o.tag or o.backend) for o in outcomes]
 
 
-def _run_line(out: RunOutcome, i: int, n: int) -> str:
+def run_line(out: RunOutcome, i: int, n: int) -> str:
     # the variant's label (its tag), so two variants of one back-end are told apart
     head = f"[{i}/{n}] {out.tag or out.backend:<13} seed {out.seed:<4}"
     if not out.ok:
@@ -104,6 +119,7 @@ def run_compare(
     variants: list[Variant] | None = None,
     reference: str | None = None,
     resume: bool = False,
+    task: TaskFn = closed_loop_task,
 ) -> str:
     """The whole experiment; returns the report's text (also written to report.md).
 
@@ -112,7 +128,8 @@ def run_compare(
     ``variants`` (:mod:`graphnav.evaluation.variants`) replace ``backends`` when given;
     the report then has an ablation against ``reference``. ``resume``: the finished
     runs of ``out_dir`` whose receipt matches are read, not run again
-    (:mod:`graphnav.evaluation.reuse`)."""
+    (:mod:`graphnav.evaluation.reuse`). ``task``: what a worker runs per task
+    (:mod:`graphnav.evaluation.executor`)."""
     from graphnav.estimators.registry import BACKENDS
 
     unknown = [] if variants else [b for b in backends if b not in BACKENDS]
@@ -158,6 +175,7 @@ def run_compare(
             scheduler=scheduler,
             shared_fs=shared_fs,
             resume=resume,
+            task=task,
         )
     except KeyboardInterrupt:
         # Ctrl-C: the executor has stopped its processes; report what finished, then
@@ -247,10 +265,17 @@ def rebuild_report(out_dir: Path) -> str:
 
 
 def _map_geometry(cfg: Config):
+    """The map's walls as ((x0, y0), (x1, y1)) and forbidden regions as (K, 2) arrays,
+    world frame [m]; (None, None) for a path without a map."""
     if cfg.path.kind != "map":
         return None, None
+    import numpy as np
+
     from control.factory import make_path
-    from graphnav.runtime.path_metrics import _scene_geometry
 
     _, scene = make_path(cfg.path, cfg.base_dir)
-    return _scene_geometry(scene)
+    map_data = getattr(scene, "map", None)
+    if map_data is None:
+        return [], []
+    walls = [(tuple(w.p0), tuple(w.p1)) for w in map_data.walls]
+    return walls, [np.asarray(r.polygon_xy_m, dtype=float) for r in map_data.regions]

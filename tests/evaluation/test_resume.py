@@ -12,6 +12,7 @@ from graphnav.cli import main
 from graphnav.evaluation import reuse
 from graphnav.evaluation.executor import RunTask, run_tasks
 from tests.conftest import CONFIGS
+from tests.evaluation.faulty_task import failing, killing
 
 
 def _cfg(seconds: float = 0.5) -> config.Config:
@@ -35,22 +36,22 @@ def test_the_fingerprint_names_config_backend_seed_recording_and_code() -> None:
     assert fp not in others and len(others) == 5
 
 
-def test_the_code_fingerprint_covers_every_source_file(monkeypatch, tmp_path: Path) -> None:
+def test_the_code_fingerprint_covers_every_source_file(tmp_path: Path) -> None:
     """A copy of the packages with one byte changed in one module has another print."""
     import shutil
 
-    for pkg in reuse.CODE_PACKAGES:
-        shutil.copytree(reuse.REPO_ROOT / pkg, tmp_path / pkg)
-    monkeypatch.setattr(reuse, "REPO_ROOT", tmp_path)
-    reuse.code_fingerprint.cache_clear()
-    try:
-        before = reuse.code_fingerprint()
-        module = tmp_path / "vision" / "homography.py"
-        module.write_text(module.read_text() + "#\n")
-        reuse.code_fingerprint.cache_clear()
-        assert reuse.code_fingerprint() != before
-    finally:
-        reuse.code_fingerprint.cache_clear()
+    dirs = reuse.package_dirs()
+    assert [d.name for d in dirs] == list(reuse.CODE_PACKAGES)
+    assert all(any(d.rglob("*.py")) for d in dirs)
+    copies = []
+    for d in dirs:
+        shutil.copytree(d, tmp_path / d.name, ignore=shutil.ignore_patterns("__pycache__"))
+        copies.append(tmp_path / d.name)
+    before = reuse.sources_fingerprint(copies)
+    assert before == reuse.code_fingerprint()  # the same files, wherever they are
+    module = tmp_path / "vision" / "homography.py"
+    module.write_text(module.read_text() + "#\n")
+    assert reuse.sources_fingerprint(copies) != before
 
 
 def test_a_texture_image_is_part_of_the_task(tmp_path: Path) -> None:
@@ -113,19 +114,17 @@ def test_resume_reads_finished_runs_and_runs_the_rest(tmp_path: Path) -> None:
     assert not any(o.reused for o in run_tasks(tasks[:1], jobs=1, progress=False))
 
 
-def test_a_failed_or_interrupted_run_is_not_reused(tmp_path: Path, monkeypatch) -> None:
+def test_a_failed_or_interrupted_run_is_not_reused(tmp_path: Path) -> None:
     cfg = _cfg()
-    monkeypatch.setenv("GRAPHNAV_FAIL_SEEDS", "ekf:3")
     task = RunTask(cfg, "ekf", 3, tmp_path / "s3")
-    (out,) = run_tasks([task], jobs=1, progress=False)
+    (out,) = run_tasks([task], jobs=1, progress=False, task=failing(("ekf", 3)))
     assert not out.ok and not (task.run_dir / reuse.RECEIPT_FILE).exists()
-    monkeypatch.delenv("GRAPHNAV_FAIL_SEEDS")
     (out,) = run_tasks([task], jobs=1, progress=False, reuse=True)
     assert out.ok and not out.reused
     # a run that starts again loses its receipt first: killed now, it is not "finished"
-    monkeypatch.setenv("GRAPHNAV_KILL_SEEDS", "ekf:3")
     stale_cfg = config.apply_overrides(cfg, ["run.closed_loop_max_s=0.7"])
-    (out,) = run_tasks([RunTask(stale_cfg, "ekf", 3, task.run_dir)], jobs=1, progress=False)
+    stale = RunTask(stale_cfg, "ekf", 3, task.run_dir)
+    (out,) = run_tasks([stale], jobs=1, progress=False, task=killing(("ekf", 3)))
     assert not out.ok and not (task.run_dir / reuse.RECEIPT_FILE).exists()
     assert not reuse.is_reusable(task.run_dir, reuse.task_fingerprint(cfg, "ekf", 3, False))
 
