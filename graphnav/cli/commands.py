@@ -34,7 +34,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         cfg,
         Path(args.out),
         seed=args.seed,
-        saveimages_every=images_every(args.save_images),
+        save_images_every=images_every(args.save_images),
         image_encoding=args.image_format,
         progress=not args.quiet,
     )
@@ -136,7 +136,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         rerun_path=Path(args.rerun) if args.rerun else None,
         spawn=args.spawn,
         progress=not args.quiet,
-        saveimages_every=images_every(args.save_images),
+        save_images_every=images_every(args.save_images),
         image_encoding=args.image_format,
     )
     _print_metrics(result)
