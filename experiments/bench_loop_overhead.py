@@ -1,7 +1,7 @@
 """Per-sample Python cost of the closed loop's bookkeeping, in isolation (thread CPU).
 
 Measures, per sample, on a synthetic 2:1:2 mix of gyro, encoder and ground-truth
-samples (the default rates 100 / 50 / 100 Hz): ``graphnav.pipeline.feed_sample`` with
+samples (the default rates 100 / 50 / 100 Hz): ``graphnav.runtime.feed.feed_sample`` with
 a no-op estimator (isinstance dispatch, latency bookkeeping), ``RunLogWriter.add``
 (the run log; graphnav/logs/runlog.py), and the EKF's and the smoother's ``feed`` on a
 replay of the same encoder/gyro stream (buffered by the smoother between keyframes).
@@ -25,7 +25,8 @@ from graphnav.config.packaged import CONFIG_DIR  # noqa: E402
 from graphnav.core.measurements import EncoderSample, GroundTruthSample, GyroSample  # noqa: E402
 from graphnav.estimators.registry import build_estimator  # noqa: E402
 from graphnav.logs.runlog import RunLogWriter  # noqa: E402
-from graphnav.pipeline import FeedStats, _null_recorder, feed_sample  # noqa: E402
+from graphnav.recording.null import NullRecorder  # noqa: E402
+from graphnav.runtime.feed import FeedStats, feed_sample  # noqa: E402
 
 
 class _Noop:
@@ -60,7 +61,7 @@ def main() -> None:
     args = ap.parse_args()
     samples = _samples(args.seconds)
     sensor = [s for s in samples if not isinstance(s, GroundTruthSample)]
-    rec = _null_recorder()
+    rec = NullRecorder()
 
     def feed_noop() -> None:
         st, est = FeedStats(), _Noop()
@@ -86,7 +87,7 @@ def main() -> None:
     print(f"{n} samples ({args.seconds:g} simulated s), thread CPU, best of {args.repeats}")
     print(f"{'what':<46}{'us/sample':>10}")
     us = _best_us(feed_noop, n, args.repeats)
-    print(f"{'feed_sample, no-op estimator (pipeline)':<46}{us:>10.2f}")
+    print(f"{'feed_sample, no-op estimator (runtime/feed.py)':<46}{us:>10.2f}")
     print(f"{'RunLogWriter.add (runlog.py)':<46}{_best_us(runlog_add, n, args.repeats):>10.2f}")
     for b in ("ekf", "smoother"):
         us = _best_us(backend(b), m, args.repeats)

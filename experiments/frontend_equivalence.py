@@ -34,12 +34,8 @@ import numpy as np
 
 def capture(config: Path, out: Path, duration_s: float) -> None:
     """Closed loop of ``config``; store the frames the front-end processed."""
+    import graphnav.runtime.closed_loop as pl  # the loop's module: it looks make_frontend up
     from graphnav import config as config_mod
-
-    try:  # the loop's module, where it looks make_frontend up (before the split: pipeline)
-        import graphnav.runtime.closed_loop as pl
-    except ImportError:
-        import graphnav.pipeline as pl
 
     cfg = config_mod.load(config)
     frames: list[np.ndarray] = []

@@ -118,17 +118,13 @@ def _patch(obj, attr: str, timer: StageTimer, name: str) -> None:
 def install(timer: StageTimer) -> None:
     """Wrap the stages of the loop (module attributes, looked up at call time)."""
     import control.factory
+    import graphnav.runtime.closed_loop as pl  # the loop's module: it looks these names up
     import vision.frontend as fe
     from graphnav.logs.runlog import RunLogWriter
     from graphnav.sim.render.camera import CeilingCamera
     from graphnav.sim.render.relief_paint import ReliefPainter
     from graphnav.sim.render.sensor_output import SensorOutput
     from graphnav.sim.world import World
-
-    try:  # the loop's module, where it looks these names up (before the split: pipeline)
-        import graphnav.runtime.closed_loop as pl
-    except ImportError:
-        import graphnav.pipeline as pl
 
     _patch(CeilingCamera, "render", timer, "render: optics blur, AE, emitters, other")
     # render by source (exclusive: "render: ..." rows add up to the render)
@@ -207,7 +203,7 @@ def main() -> None:
     import cv2
 
     from graphnav import config as config_mod
-    from graphnav.pipeline import run_closed_loop
+    from graphnav.runtime.closed_loop import run_closed_loop
 
     cv2.setNumThreads(1)
     cfg = config_mod.load(args.config)

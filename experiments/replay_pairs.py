@@ -23,7 +23,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's packages
 
 from graphnav.evaluation.report import paired_stats  # noqa: E402
-from graphnav.pipeline import replay  # noqa: E402
+from graphnav.runtime.replay import replay  # noqa: E402
 
 
 def main() -> None:

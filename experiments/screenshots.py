@@ -51,7 +51,7 @@ def _rerun_cli() -> str:
 def record_run(out_dir: Path, duration_s: float) -> tuple[Path, str]:
     """A short closed-loop smoother run with a recording; (rrd path, application id)."""
     from graphnav import config as config_mod
-    from graphnav.pipeline import run_closed_loop
+    from graphnav.runtime.closed_loop import run_closed_loop
 
     cfg = config_mod.load(CONFIG_DIR / "default.toml")
     cfg = config_mod.apply_overrides(

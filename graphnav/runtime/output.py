@@ -1,14 +1,13 @@
 """A run's outputs: what it collects per control tick and what it writes at the end.
 
-:class:`Trace` holds the truth, estimates and commands at the control ticks
-(:func:`_trace_truth` appends one truth sample). :func:`_finish` writes the run folder's
-outputs from it: ``estimate.npz`` / ``.tum`` (with the smoother's online-calibration
-columns), ``truth_at_control.npz`` / ``.tum``, ``smoothed.tum``, ``path_error.npz``,
-``path.npz``, ``vision_delivery.npz`` (when a vision latency delayed a sample),
-``latency.npz`` and ``metrics.json``; :func:`_finish_without_truth` the same without the
-accuracy figures, for the replay of a log without ground truth. :func:`evaluate_run_dir`
-computes the accuracy figures from the files written; :func:`json_safe` makes metrics
-JSON-safe. :func:`_record_camera` logs the front-end's view to the recorder.
+:class:`Trace` holds the truth, estimates and commands at the control ticks.
+:func:`write_outputs` writes the run folder from it: ``estimate.npz`` / ``.tum`` (with
+the smoother's online-calibration columns), ``truth_at_control.npz`` / ``.tum``,
+``smoothed.tum``, ``path_error.npz``, ``path.npz``, ``vision_delivery.npz`` (when a
+vision latency delayed a sample), ``latency.npz`` and ``metrics.json``; without ground
+truth (a replay of such a log) the same without the accuracy figures.
+:func:`evaluate_run_dir` computes the accuracy figures from the files written;
+:func:`json_safe` makes metrics JSON-safe. The file formats: docs/design/runtime.md.
 """
 
 from __future__ import annotations
@@ -23,13 +22,11 @@ import numpy as np
 
 from graphnav.config import Config
 from graphnav.core.measurements import (
-    CameraFrame,
     ControlCommand,
     Estimator,
     EstimatorMode,
     GroundTruthSample,
     StateEstimate,
-    VisionSample,
 )
 from graphnav.core.provenance import code_version
 from graphnav.runtime.feed import FeedStats
@@ -40,7 +37,9 @@ from graphnav.runtime.metrics import (
     nees,
     rms,
 )
-from graphnav.runtime.path_metrics import _path_points, driven_clearance_m, lateral_errors
+from graphnav.runtime.path_metrics import driven_clearance_m, lateral_errors, path_points
+
+__all__ = ["Trace", "estimates_array", "evaluate_run_dir", "json_safe", "write_outputs"]
 
 
 @dataclass
@@ -51,35 +50,25 @@ class Trace:
     estimates: list[StateEstimate] = field(default_factory=list)
     commands: list[ControlCommand] = field(default_factory=list)
 
-
-def _trace_truth(trace: Trace, truth: GroundTruthSample) -> None:
-    trace.truth.append(
-        (
-            truth.t_s,
-            truth.x_m,
-            truth.y_m,
-            truth.theta_rad,
-            truth.v_mps,
-            truth.omega_radps,
-            truth.gyro_bias_radps,
-        )
-    )
-
-
-def _record_camera(recorder, frontend, frame: CameraFrame, vs: VisionSample) -> None:
-    if not getattr(recorder, "enabled", False):
-        return
-    dbg = frontend.debug
-    recorder.log_camera(
-        frame.t_s,
-        frame.image,
-        dbg.points_px,
-        dbg.inner_roi_px,
-        dbg.outer_roi_px,
-        vs.chain_event,
-        vs.anchor_id,
-    )
-    recorder.log_scalar("vision/features_tracked", frame.t_s, vs.n_features)
+    def add(
+        self, est: StateEstimate, command: ControlCommand, truth: GroundTruthSample | None
+    ) -> None:
+        """One control tick: the estimate the controller used, its command and, when
+        there is ground truth, the true state at the same time."""
+        self.estimates.append(est)
+        self.commands.append(command)
+        if truth is not None:
+            self.truth.append(
+                (
+                    truth.t_s,
+                    truth.x_m,
+                    truth.y_m,
+                    truth.theta_rad,
+                    truth.v_mps,
+                    truth.omega_radps,
+                    truth.gyro_bias_radps,
+                )
+            )
 
 
 def _write_smoothed(out_dir: Path, estimator: Estimator) -> None:
@@ -94,6 +83,7 @@ def _write_smoothed(out_dir: Path, estimator: Estimator) -> None:
 
 
 def estimates_array(estimates: Iterable[StateEstimate]) -> dict[str, np.ndarray]:
+    """The estimates as columns (the fields of :class:`StateEstimate`, ``P_pose`` (N, 3, 3))."""
     ests = list(estimates)
     cols = {
         "t_s": [e.t_s for e in ests],
@@ -114,7 +104,7 @@ def estimates_array(estimates: Iterable[StateEstimate]) -> dict[str, np.ndarray]
     return out
 
 
-def _finish(
+def write_outputs(
     cfg: Config,
     out_dir: Path,
     backend: str,
@@ -129,6 +119,12 @@ def _finish(
     extra: dict | None = None,
     has_truth: bool = True,
 ) -> dict:
+    """Write the run folder's outputs and metrics.json; returns the metrics.
+
+    ``scene_path`` is the path followed (control/path.py), ``scene`` its context (the
+    map, for the clearance), ``wall_s`` the run's wall time [s]; ``extra`` is merged
+    into metrics.json last.
+    """
     from graphnav.logs.runlog import write_npz, write_tum
 
     est = estimates_array(trace.estimates)
@@ -165,7 +161,7 @@ def _finish(
     write_npz(
         out_dir / "path_error.npz", {"t_s": lat[:, 0], "s_m": lat[:, 1], "lateral_m": lat[:, 2]}
     )
-    write_npz(out_dir / "path.npz", {"xy_m": _path_points(scene_path)})
+    write_npz(out_dir / "path.npz", {"xy_m": path_points(scene_path)})
     clearance = driven_clearance_m(scene, truth_ctrl[:, 1:3], cfg.robot.radius_m)
     late = getattr(estimator, "late_vision", None)
     timing = late.summary() if late is not None else {}
@@ -235,9 +231,9 @@ def _finish(
 
 def _estimator_counters(estimator: Estimator) -> dict:
     """``smoother_resets``: window re-initialisations after a GTSAM failure (smoother only);
-    plus the back-end's ``extra_metrics()`` (issue 13: the EKF's ``out_of_order``,
-    ``gating``, ``ekf_history``, ekf_reference/ekf.py; the smoother's online calibration
-    and late / out-of-order / rejected counters, graphnav/estimators/smoother/readout.py)."""
+    plus the back-end's ``extra_metrics()`` (the EKF's ``out_of_order``, ``gating``,
+    ``ekf_history``; the smoother's online calibration and late / out-of-order /
+    rejected counters, graphnav/estimators/smoother/readout.py)."""
     resets = getattr(estimator, "resets", None)
     out: dict = {} if resets is None else {"smoother_resets": int(resets)}
     extra = getattr(estimator, "extra_metrics", None)
@@ -272,7 +268,7 @@ def _finish_without_truth(
     write_npz(out_dir / "estimate.npz", est)
     write_tum(out_dir / "estimate.tum", est["t_s"], est["x_m"], est["y_m"], est["theta_rad"])
     _write_smoothed(out_dir, estimator)
-    write_npz(out_dir / "path.npz", {"xy_m": _path_points(scene_path)})
+    write_npz(out_dir / "path.npz", {"xy_m": path_points(scene_path)})
     latencies_s = np.asarray(stats.latencies_s, dtype=float)
     kinds = np.asarray(stats.kinds, dtype=str)
     write_npz(out_dir / "latency.npz", {"latency_s": latencies_s, "kind": kinds})

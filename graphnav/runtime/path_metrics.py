@@ -1,11 +1,11 @@
 """Path and map geometry of a run: pure functions of the scene, the path and positions.
 
-The scene's walls and forbidden regions (:func:`_scene_geometry`, for the recorder and
-the comparison figures), the path's points (:func:`_path_points`, ``path.npz``), the
-controller's target point (:func:`_target_xy`), the arclength and lateral distance of
+The scene's walls and forbidden regions (:func:`scene_geometry`, for the recorder and
+the comparison figures), the path's points (:func:`path_points`, ``path.npz``), the
+controller's target point (:func:`target_xy`), the arclength and lateral distance of
 true positions to the path (:func:`lateral_errors`, ``path_error.npz``) and the
 smallest clearance of the driven trajectory to the map (:func:`driven_clearance_m`,
-metrics.json ``min_obstacle_clearance_m``).
+metrics.json ``min_obstacle_clearance_m``). World frame, metres.
 """
 
 from __future__ import annotations
@@ -14,8 +14,10 @@ import math
 
 import numpy as np
 
+__all__ = ["driven_clearance_m", "lateral_errors", "path_points", "scene_geometry", "target_xy"]
 
-def _scene_geometry(scene) -> tuple[list, list]:
+
+def scene_geometry(scene) -> tuple[list, list]:
     """Walls as ((x0, y0), (x1, y1)) and forbidden regions as (K, 2) arrays, world [m]."""
     map_data = getattr(scene, "map", None)
     if map_data is None:
@@ -43,13 +45,13 @@ def driven_clearance_m(scene, xy_m: np.ndarray, robot_radius_m: float) -> float 
     return float(min(d)) - robot_radius_m
 
 
-def _path_points(path) -> np.ndarray:
-    """(600, 2) path points for path.npz: one vectorised position call (issue 16: equal
-    bit for bit to the 600 scalar calls it replaces, ~130 ms -> ~1.5 ms of CPU per run)."""
+def path_points(path) -> np.ndarray:
+    """(600, 2) points [m] of the path at equally spaced arclengths, for path.npz."""
     return np.asarray(path.position(np.linspace(0.0, path.length_m, 600)), dtype=float)
 
 
-def _target_xy(path, s_m: float) -> tuple[float, float]:
+def target_xy(path, s_m: float) -> tuple[float, float]:
+    """The path point [m] at arclength ``s_m`` (NaN, NaN before the first command)."""
     if not math.isfinite(s_m):
         return float("nan"), float("nan")
     p = path.position(s_m)
@@ -57,12 +59,15 @@ def _target_xy(path, s_m: float) -> tuple[float, float]:
 
 
 def lateral_errors(path, xy_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Arclength of the nearest path point and the distance to it, for (N, 2) true
-    positions: one vectorised global projection at the end of a run (the same
-    ``path.project`` as it was per tick, ~0.4 ms of CPU per tick saved)."""
+    """Arclength [m] of the nearest path point and the distance [m] to it, for (N, 2)
+    true positions: one vectorised global projection at the end of a run."""
     xy_m = np.asarray(xy_m, dtype=float).reshape(-1, 2)
     if xy_m.shape[0] == 0:
         return np.zeros(0), np.zeros(0)
     s_m = np.asarray(path.project(xy_m), dtype=float).reshape(-1)
     p = np.asarray(path.position(s_m), dtype=float).reshape(-1, 2)
     return s_m, np.hypot(xy_m[:, 0] - p[:, 0], xy_m[:, 1] - p[:, 1])
+
+
+# The old private name, for graphnav/evaluation/compare.py until it imports scene_geometry.
+_scene_geometry = scene_geometry

@@ -1,9 +1,9 @@
 """Open-loop replay of a recorded run log (``graphnav replay``).
 
-The log's samples are fed to a back-end in the order the closed loop feeds them
-(graphnav/runtime/closed_loop.py, timing model), and the estimate is queried at the recorded
-command times, so closed-loop and open-loop figures are computed the same way; the
-outputs are a run's (graphnav/runtime/output.py).
+The log's samples are fed to a back-end through the step the closed loop uses
+(graphnav/runtime/session.py), in the same order, and the estimate is taken at the
+recorded command times, so closed-loop and open-loop figures are computed the same
+way; the outputs are a run's (graphnav/runtime/output.py).
 """
 
 from __future__ import annotations
@@ -23,18 +23,12 @@ from graphnav.core.measurements import (
     VisionSample,
 )
 from graphnav.estimators.registry import build_estimator
-from graphnav.runtime.feed import (
-    FeedStats,
-    estimate_at,
-    feed_sample,
-    gate_vision,
-    make_gate,
-    make_rechain,
-)
-from graphnav.runtime.output import Trace, _finish, _record_camera, _trace_truth
-from graphnav.runtime.path_metrics import _path_points, _scene_geometry
-from graphnav.runtime.setup import _open_recorder, _progress, make_frontend, prepare_out_dir
+from graphnav.runtime.feed import estimate_at, feed_sample
+from graphnav.runtime.session import RunSession, run_frontend
+from graphnav.runtime.setup import make_frontend, prepare_out_dir
 from graphnav.sim.calibration import calibrated_copy, calibration_report
+
+__all__ = ["replay"]
 
 
 def replay(
@@ -51,34 +45,22 @@ def replay(
     """Feed a recorded run log to ``backend`` open loop; same outputs as a run.
 
     ``cfg`` defaults to the config stored in the log; ``overrides`` (``KEY=VALUE``, as
-    ``--set``) are applied on top of either.
+    ``--set``) are applied on top of either. Inputs, in order of preference: the stored
+    camera frames with ``vision.mode = "real"`` (the real front-end runs on them, with
+    K from ``[sensors.camera]``); else the stored vision samples; else neither (reduced
+    mode, listed in metrics.json ``missing_streams``).
 
-    Inputs, in order of preference (a simulated and a recorded log are replayed the
-    same way):
-
-    * stored camera frames (run-log schema 2, ``camera_images.zip``) with
-      ``vision.mode = "real"``: the real front-end (:class:`vision.frontend.Frontend`)
-      runs on them, with K from ``[sensors.camera]`` of the config (for an imported
-      log, the recorded CameraInfo);
-    * else the stored vision samples;
-    * else neither: reduced mode (encoder + gyro), said in metrics.json
-      (``missing_streams``). Without a gyro the back-ends run on encoder + vision.
-
-    The estimate is taken at the recorded command times of a closed-loop log, or, for
-    a log without commands at the control rate (imported, or `simulate`'s segment
-    changes only), at every ground-truth time (or, without ground
-    truth, at ``controller.rate_hz`` ticks from t = 0). Without
-    ground truth every output except the accuracy figures is written and
-    metrics.json says so (``ground_truth: false``).
-
-    Vision samples are delivered as in the run: at the delivery times of the log's
-    ``vision_delivery.npz`` when it has one (samples the run never delivered are
-    skipped), else at stamp + ``vision.processing_latency_s``.
+    The estimate is taken at the recorded command times of a closed-loop log, else at
+    every ground-truth time (or at ``controller.rate_hz`` ticks without ground truth,
+    when metrics.json says ``ground_truth: false`` and has no accuracy figures). Vision
+    samples are delivered at the times of the log's ``vision_delivery.npz`` when it has
+    one (samples the run never delivered are skipped), else at stamp +
+    ``vision.processing_latency_s``.
     """
     from control.factory import make_path
     from graphnav.logs.images import open_images
-    from graphnav.logs.runlog import read_meta, samples_from_runlog, stored_streams
-    from graphnav.runtime.delivery import VisionDelivery
+    from graphnav.logs.runlog import copy_streams, read_meta, samples_from_runlog, stored_streams
+    from graphnav.sim.faults import estimator_config
 
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
@@ -116,112 +98,80 @@ def replay(
     has_truth = "groundtruth" in stored
     out_dir = prepare_out_dir(out_dir)
     path, scene = make_path(cfg.path, cfg.base_dir)
-    from graphnav.sim.faults import estimator_config
-
     calib = calibrated_copy(cfg, seed)
     estimator = build_estimator(estimator_config(cfg), calibration=calib)
     frontend = make_frontend(cfg, calib, estimator) if images is not None else None
-    gate = make_gate(cfg)
-    rechain = make_rechain(cfg)
-    recorder = _open_recorder(rerun_path, spawn, app_id=f"graphnav-replay-{backend}")
-    recorder.log_map(*_scene_geometry(scene))
-    recorder.log_path(_path_points(path))
-    stats = FeedStats(rechain=rechain)
-    trace = Trace()
+
+    def vision_input(sample: CameraFrame | VisionSample):
+        if isinstance(sample, VisionSample):
+            return [(sample, 0.0)]
+        if sample.index not in images:
+            return []  # a frame whose image was not stored (save every N-th)
+        frame = CameraFrame(sample.t_s, sample.index, images.get(sample.index))
+        return [(run_frontend(frontend, session.recorder, frame)[0], 0.0)]
+
     recorded = _recorded_delivery(run_dir)
-    delivery = stats.delivery = VisionDelivery(
-        cfg.vision.processing_latency_s if recorded is None else 0.0
+    session = RunSession(
+        cfg,
+        estimator,
+        vision_input,
+        path=path,
+        scene=scene,
+        latency_s=cfg.vision.processing_latency_s if recorded is None else 0.0,
+        recorded_delivery=recorded,
+        real_vision=frontend is not None,
+        rerun_path=rerun_path,
+        spawn=spawn,
+        app_id=f"graphnav-replay-{backend}",
+        ticks=len(commands),
+        desc=f"replay {backend}",
+        progress=progress,
     )
-
-    def deliver(now_s: float) -> None:
-        for vs in delivery.due(now_s):
-            feed_sample(estimator, gate_vision(gate, estimator, rechain.apply(vs)), stats, recorder)
-
-    def push(vs: VisionSample) -> None:
-        """Queue a vision sample: at its recorded delivery time when the log has them
-        (a sample the log never delivered is not queued), else by the processing time."""
-        if recorded is None:
-            delivery.push(vs)
-        elif (t_d := recorded.get(vs.t_s)) is not None:
-            delivery.push(vs, t_deliver_s=t_d)
-
+    trace = session.trace
     wall0 = time.perf_counter()
-    bar = _progress(len(commands), f"replay {backend}", progress)
     truth_at = _truth_at_control(run_dir)
     truth_last: GroundTruthSample | None = None
     try:
-        for sample in samples:
-            if not math.isfinite(sample.t_s):  # refused with its reason, never queued
-                feed_sample(estimator, sample, stats, recorder)
-                continue
-            deliver(sample.t_s)
-            if isinstance(sample, VisionSample):
-                push(sample)
-                deliver(sample.t_s)
-                continue
-            if isinstance(sample, ControlCommand):
-                bar.update(1)
+        with session:
+            for sample in samples:
+                if not math.isfinite(sample.t_s):  # refused with its reason, never queued
+                    feed_sample(estimator, sample, session.stats, session.recorder)
+                    continue
+                if not isinstance(sample, ControlCommand):
+                    if isinstance(sample, GroundTruthSample):
+                        truth_last = sample
+                    session.step(sample)
+                    continue
+                session.deliver(sample.t_s)
+                session.bar.update(1)
                 if not has_truth:
-                    trace.estimates.append(estimate_at(estimator, sample.t_s))
-                    trace.commands.append(sample)
+                    trace.add(estimate_at(estimator, sample.t_s), sample, None)
                     continue
                 truth = truth_at.get(round(sample.t_s, 6), truth_last)
                 if truth is None:
                     continue  # nothing to evaluate against yet
                 est = estimate_at(estimator, sample.t_s)
-                trace.estimates.append(est)
-                trace.commands.append(sample)
-                _trace_truth(trace, truth)
+                trace.add(est, sample, truth)
                 if abs(truth.t_s - sample.t_s) < 1e-6:
-                    recorder.log_estimate(backend, est, truth)
-                continue
-            if isinstance(sample, GroundTruthSample):
-                truth_last = sample
-                recorder.log_truth(sample.t_s, sample.x_m, sample.y_m, sample.theta_rad)
-            if isinstance(sample, CameraFrame):
-                if sample.index not in images:
-                    continue  # a frame whose image was not stored (save every N-th)
-                frame = CameraFrame(sample.t_s, sample.index, images.get(sample.index))
-                vs = frontend.process(frame)
-                _record_camera(recorder, frontend, frame, vs)
-                push(vs)
-                deliver(sample.t_s)
-                continue
-            feed_sample(estimator, sample, stats, recorder)
-        wall_s = time.perf_counter() - wall0
-        # The replay's own copy of the ground truth for the output folder.
-        from graphnav.logs.runlog import copy_streams
-
-        if has_truth:
-            copy_streams(run_dir, out_dir)
-        extra = {
-            "replayed_from": str(run_dir),
-            "vision_source": "frames"
-            if images is not None
-            else ("vision samples" if "vision" in stored else "none"),
-            "missing_streams": missing,
-            "ground_truth": has_truth,
-        }
-        metrics = _finish(
-            cfg,
-            out_dir,
-            backend,
-            seed,
-            estimator,
-            trace,
-            stats,
-            scene_path=path,
-            wall_s=wall_s,
-            scene=scene,
-            extra={**extra, "calibration": calibration_report(cfg, seed)},
-            has_truth=has_truth,
-        )
+                    session.recorder.log_estimate(backend, est, truth)
+            wall_s = time.perf_counter() - wall0
+            if has_truth:  # the replay's own copy of the ground truth for the output folder
+                copy_streams(run_dir, out_dir)
+            extra = {
+                "replayed_from": str(run_dir),
+                "vision_source": "frames"
+                if images is not None
+                else ("vision samples" if "vision" in stored else "none"),
+                "missing_streams": missing,
+                "ground_truth": has_truth,
+                "calibration": calibration_report(cfg, seed),
+            }
+            return session.finish(
+                out_dir, backend, seed, wall_s=wall_s, extra=extra, has_truth=has_truth
+            )
     finally:
-        bar.close()
-        recorder.close()
         if images is not None:
             images.close()
-    return metrics
 
 
 def _missing_streams(stored: Sequence[str], has_frames: bool) -> list[str]:

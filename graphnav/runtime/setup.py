@@ -1,9 +1,9 @@
 """What a closed-loop run and a replay open before they feed samples.
 
-The output folder (:func:`prepare_out_dir`), the recorder (:func:`_open_recorder`: a
+The output folder (:func:`prepare_out_dir`), the recorder (:func:`open_recorder`: a
 :class:`graphnav.recording.null.NullRecorder` unless a recording is asked for, so rerun
 is imported only then), the real vision front-end told the calibrated copy
-(:func:`make_frontend`) and the progress bar (:func:`_progress`).
+(:func:`make_frontend`) and the progress bar (:func:`progress_bar`).
 """
 
 from __future__ import annotations
@@ -13,6 +13,8 @@ from pathlib import Path
 from graphnav.config import Config
 from graphnav.core.errors import UserError
 from graphnav.runtime.feed import estimate_at
+
+__all__ = ["make_frontend", "open_recorder", "prepare_out_dir", "progress_bar"]
 
 
 def prepare_out_dir(out_dir: Path) -> Path:
@@ -27,15 +29,13 @@ def prepare_out_dir(out_dir: Path) -> Path:
     return out_dir
 
 
-def _null_recorder():
-    from graphnav.recording.null import NullRecorder  # no rerun import
-
-    return NullRecorder()
-
-
-def _open_recorder(path: Path | None, spawn: bool, app_id: str):
+def open_recorder(path: Path | None, spawn: bool = False, app_id: str = "graphnav"):
+    """A Rerun recorder writing ``path`` (and a viewer with ``spawn``), or, for None, a
+    :class:`graphnav.recording.null.NullRecorder` (rerun is then not imported)."""
     if path is None:
-        return _null_recorder()
+        from graphnav.recording.null import NullRecorder
+
+        return NullRecorder()
     from graphnav.recording.recorder import Recorder
 
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -76,7 +76,7 @@ def make_frontend(cfg: Config, calib, estimator):
     )
 
 
-def _progress(total: int, desc: str, enabled: bool):
+def progress_bar(total: int, desc: str, enabled: bool):
     """A bar on a terminal, a plain line per 10 % otherwise (graphnav/runtime/progress.py)."""
     from graphnav.runtime.progress import Progress
 

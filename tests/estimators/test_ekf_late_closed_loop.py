@@ -8,7 +8,7 @@ from pathlib import Path
 
 from graphnav import config
 from graphnav.config.packaged import CONFIG_DIR
-from graphnav.pipeline import run_closed_loop
+from graphnav.runtime.closed_loop import run_closed_loop
 
 DEFAULT = CONFIG_DIR / "default.toml"
 

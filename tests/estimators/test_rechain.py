@@ -14,7 +14,7 @@ from graphnav.core.errors import UserError
 from graphnav.core.measurements import VisionSample
 from graphnav.estimators.rechain import Rechainer
 from graphnav.estimators.registry import build_estimator
-from graphnav.pipeline import make_rechain
+from graphnav.runtime.feed import make_rechain
 from tests.estimators.smoother.scenario import l2_errors, rms, run
 from tests.estimators.smoother.test_revisit import LAP_S, DriftingChainWithRevisits, _cfg
 from vision.chain import chain_pose

@@ -11,7 +11,7 @@ from bag_helpers import DEFAULT
 
 from graphnav import config as config_mod
 from graphnav.io.export import export_run
-from graphnav.pipeline import run_closed_loop
+from graphnav.runtime.closed_loop import run_closed_loop
 
 # The run-log files proper (what RunLogWriter and the image writer produce), without the
 # run's evaluation outputs (truth_at_control.npz, estimate.npz, ...).

@@ -14,7 +14,7 @@ from graphnav.cli import main
 from graphnav.io.export import _Msgs
 from graphnav.io.importer import import_log
 from graphnav.logs.runlog import read_meta, read_npz
-from graphnav.pipeline import replay
+from graphnav.runtime.replay import replay
 
 
 def _one_line_error(capsys) -> str:

@@ -15,7 +15,7 @@ import pytest
 from graphnav import config as config_mod
 from graphnav.io.importer import import_log
 from graphnav.logs.runlog import read_meta
-from graphnav.pipeline import replay
+from graphnav.runtime.replay import replay
 
 ABS_KEYS = ("rms_x_m", "rms_y_m", "rms_l2_m", "rms_theta_deg", "smoothed_rms_l2_m",
             "depth_final_m", "duration_s", "distance_m")  # fmt: skip

@@ -10,7 +10,7 @@ import pytest
 from graphnav.cli import main
 from graphnav.io.importer import import_log
 from graphnav.logs.runlog import read_npz, write_tum
-from graphnav.pipeline import replay
+from graphnav.runtime.replay import replay
 
 V, W = 0.2, 0.1  # m/s, rad/s: a circle of radius 2 m
 

@@ -77,7 +77,7 @@ def test_simulate_save_images_all_replays_through_the_front_end(tmp_path) -> Non
     from bag_helpers import DEFAULT
 
     from graphnav.cli import main
-    from graphnav.pipeline import replay
+    from graphnav.runtime.replay import replay
 
     code = main(["simulate", str(DEFAULT), "--set", "run.duration_s=1.5",
                  "--save-images", "all", "--out", str(tmp_path / "sim"), "--quiet"])  # fmt: skip

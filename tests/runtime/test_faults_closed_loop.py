@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from graphnav import config
-from graphnav.pipeline import run_closed_loop
+from graphnav.runtime.closed_loop import run_closed_loop
 from tests.conftest import CONFIGS
 
 

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from graphnav import config
-from graphnav.pipeline import replay, run_closed_loop
+from graphnav.runtime.closed_loop import run_closed_loop
+from graphnav.runtime.replay import replay
 from tests.conftest import CONFIGS
 
 METRIC_KEYS = (

@@ -16,7 +16,7 @@ from graphnav.core.measurements import StateEstimate
 from graphnav.estimators import registry as backends
 from graphnav.estimators.ekf import build_ekf
 from graphnav.logs.runlog import read_npz
-from graphnav.pipeline import run_closed_loop
+from graphnav.runtime.closed_loop import run_closed_loop
 from graphnav.runtime.safety import SafeStop, position_std_m
 from tests.conftest import CONFIGS
 

@@ -20,7 +20,7 @@ from graphnav.core.measurements import (
 )
 from graphnav.estimators.registry import build_estimator
 from graphnav.logs.runlog import read_npz
-from graphnav.pipeline import run_closed_loop
+from graphnav.runtime.closed_loop import run_closed_loop
 from graphnav.runtime.delivery import VisionDelivery
 from graphnav.sim.world import World
 
@@ -113,7 +113,7 @@ def test_zero_latency_delivers_nothing_late(tmp_path: Path) -> None:
 
 
 def test_replay_delivers_vision_as_the_run_did(tmp_path: Path) -> None:
-    from graphnav.pipeline import replay
+    from graphnav.runtime.replay import replay
 
     cfg = _cfg(
         "vision.processing_latency_s=0.04",

@@ -217,7 +217,7 @@ def test_the_grep_finds_a_planted_truth_read(tmp_path: Path) -> None:
 
 
 def test_run_writes_truth_and_copy_to_meta_and_metrics(tmp_path: Path) -> None:
-    from graphnav.pipeline import run_closed_loop
+    from graphnav.runtime.closed_loop import run_closed_loop
 
     cfg = _cfg(*ALL_ON, 'vision.mode="ideal"', 'estimator.backend="deadreckoning"',
                "run.closed_loop_max_s=1.0")  # fmt: skip
