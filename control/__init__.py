@@ -9,3 +9,5 @@ Leaf package: numpy/scipy and, for types only, ``graphnav.core.measurements``.
 * :mod:`control.pure_pursuit`: a pure-pursuit baseline behind the same interface.
 * :mod:`control.factory`: ``make_path`` and ``make_controller`` from the config sections.
 """
+
+__all__: list[str] = []

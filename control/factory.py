@@ -12,6 +12,8 @@ from control.params import ControllerParams, PathParams
 from control.path import Path, PathError
 from control.pure_pursuit import PurePursuitController
 
+__all__ = ["Controller", "PathContext", "make_controller", "make_path"]
+
 Controller = FrenetController | PurePursuitController
 
 

@@ -39,6 +39,8 @@ from control.params import ControllerParams
 from control.path import Path, PathSample
 from graphnav.core.measurements import ControlCommand
 
+__all__ = ["FrenetController", "frenet_control", "frenet_errors", "lyapunov_v", "lyapunov_v_dot"]
+
 
 def frenet_errors(
     x_m: np.ndarray | float, y_m: np.ndarray | float, theta_rad: np.ndarray | float, g: PathSample

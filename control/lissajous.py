@@ -29,6 +29,8 @@ import numpy as np
 
 from control.path import Path
 
+__all__ = ["lissajous_path", "lissajous_waypoints"]
+
 
 def lissajous_waypoints(
     ax_m: float = 1.0, ay_m: float = 0.5, centre_xy_m: tuple[float, float] = (1.5, 1.5)

@@ -48,6 +48,21 @@ from scipy.optimize import minimize_scalar
 
 from control.path import Path, PathError
 
+__all__ = [
+    "ClearanceReport",
+    "ClearanceViolation",
+    "ForbiddenRegion",
+    "MapData",
+    "MapError",
+    "PointOfInterest",
+    "WallSegment",
+    "check_clearance",
+    "load_map",
+    "parse_map",
+    "point_segment_distance",
+    "signed_polygon_distance",
+]
+
 
 class MapError(ValueError):
     """A bad map file; the message names the file and the key."""

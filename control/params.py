@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+__all__ = ["ControllerParams", "PathParams"]
+
 
 @dataclass(frozen=True)
 class PathParams:

@@ -33,6 +33,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+__all__ = ["Path", "PathError", "PathSample"]
+
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(6)  # arclength table
 _GL3_X, _GL3_W = np.polynomial.legendre.leggauss(3)  # partial sub-interval (<= 1 cm) in Newton
 _GL3_X_LIST, _GL3_W_LIST = _GL3_X.tolist(), _GL3_W.tolist()

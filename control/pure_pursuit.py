@@ -25,6 +25,8 @@ from control.params import ControllerParams
 from control.path import Path
 from graphnav.core.measurements import ControlCommand
 
+__all__ = ["PurePursuitController", "pure_pursuit_omega"]
+
 
 def pure_pursuit_omega(
     x_m: float,

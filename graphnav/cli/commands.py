@@ -18,6 +18,8 @@ from graphnav import config as config_mod
 from graphnav.core.errors import EstimatorError, UserError
 from graphnav.logs.runlog import RunLogError
 
+__all__ = ["build_parser", "executor_options", "images_every", "main", "resume_option"]
+
 os.environ.setdefault("RERUN_TELEMETRY_ENABLED", "false")
 
 

@@ -8,3 +8,5 @@ turns run logs into the ecosystem's. Only this package imports rosbags or mcap.
 * :mod:`graphnav.io.tabular`: CSV and TUM import;
 * :mod:`graphnav.io.export`: run log -> bag.
 """
+
+__all__: list[str] = []

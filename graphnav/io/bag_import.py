@@ -37,6 +37,8 @@ from graphnav.core.errors import UserError
 from graphnav.io.streams import RawLog, Stream
 from graphnav.io.topic_map import ROLE_TYPES, TopicMap, auto_role, normalise_type, resolve_roles
 
+__all__ = ["image_to_gray", "list_topics", "read_bag"]
+
 
 def _reader_errors() -> tuple[type[BaseException], ...]:
     from rosbags.highlevel import AnyReaderError

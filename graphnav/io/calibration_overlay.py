@@ -20,6 +20,8 @@ from pathlib import Path
 from graphnav.core.errors import UserError
 from graphnav.sim.calibration import SCALAR_NAMES
 
+__all__ = ["overlay_text", "read_estimates", "write_overlay"]
+
 
 def read_estimates(run_dir: Path) -> dict[str, tuple[float, float]]:
     """{name: (estimate, std)} of RUNDIR/metrics.json's ``online_calibration``."""

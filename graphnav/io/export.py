@@ -45,10 +45,12 @@ import numpy as np
 
 from graphnav.core.errors import UserError
 
+__all__ = ["RosMessages", "export_run"]
+
 _TF2_MSG = "geometry_msgs/TransformStamped[] transforms"
 
 
-class _Msgs:
+class RosMessages:
     """Message constructors for one typestore (ROS 1 or ROS 2 field names)."""
 
     def __init__(self, fmt: str) -> None:
@@ -135,7 +137,9 @@ def _load(run_dir: Path, name: str) -> dict[str, np.ndarray] | None:
     return read_npz(p) if p.is_file() else None
 
 
-def _messages(run_dir: Path, m: _Msgs, cfg, origin_ns: int) -> list[tuple[int, str, str, Any]]:
+def _messages(
+    run_dir: Path, m: RosMessages, cfg, origin_ns: int
+) -> list[tuple[int, str, str, Any]]:
     """(t_ns, topic, msgtype, message) of every non-image topic."""
     out: list[tuple[int, str, str, Any]] = []
     T = m.T
@@ -243,7 +247,7 @@ def _messages(run_dir: Path, m: _Msgs, cfg, origin_ns: int) -> list[tuple[int, s
 
 
 def _camera_messages(
-    run_dir: Path, m: _Msgs, cfg, origin_ns: int
+    run_dir: Path, m: RosMessages, cfg, origin_ns: int
 ) -> Iterator[tuple[int, str, str, Any]]:
     """Image and CameraInfo messages, decoded one frame at a time, in time order."""
     from graphnav.logs.images import open_images
@@ -290,7 +294,7 @@ def export_run(run_dir: Path, out: Path, fmt: str = "ros2") -> dict[str, Any]:
     meta = read_meta(run_dir)
     cfg = config_mod.from_dict(meta["config"], source=str(run_dir / "meta.json"))
     origin_ns = int(meta.get("extra", {}).get("import", {}).get("time_origin_ns", 0))
-    m = _Msgs(fmt)
+    m = RosMessages(fmt)
     msgs = sorted(_messages(run_dir, m, cfg, origin_ns), key=lambda r: r[0])
     stream = heapq.merge(msgs, _camera_messages(run_dir, m, cfg, origin_ns), key=lambda r: r[0])
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent or "."))

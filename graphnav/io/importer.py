@@ -7,6 +7,8 @@ from pathlib import Path
 from graphnav.io.streams import convert, discard, finish_output, prepare_temp_dir, write_runlog
 from graphnav.io.topic_map import TopicMap, load_map
 
+__all__ = ["BAG_SUFFIXES", "import_log", "is_bag", "list_source"]
+
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
 
 

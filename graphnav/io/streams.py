@@ -50,6 +50,21 @@ from graphnav.core.measurements import (
     wrap_angle,
 )
 
+__all__ = [
+    "DEFAULT_CONFIG",
+    "GAP_FACTOR",
+    "RawLog",
+    "Stream",
+    "build_config",
+    "check_stamps",
+    "convert",
+    "discard",
+    "finish_output",
+    "prepare_temp_dir",
+    "source_sha256",
+    "write_runlog",
+]
+
 GAP_FACTOR = 5.0  # an interval over 5x the stream's median interval is reported as a gap
 DEFAULT_CONFIG = CONFIG_DIR / "default.toml"
 

@@ -31,6 +31,8 @@ import numpy as np
 from graphnav.core.errors import UserError
 from graphnav.io.streams import RawLog, Stream
 
+__all__ = ["LAYOUTS", "match_header", "read_tabular"]
+
 LAYOUTS: dict[tuple[str, ...], str] = {
     ("t_s", "v_mps", "omega_radps"): "encoder",
     ("t_s", "ticks_left", "ticks_right"): "encoder_ticks",

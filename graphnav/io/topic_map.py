@@ -41,6 +41,17 @@ from typing import Any
 
 from graphnav.core.errors import UserError
 
+__all__ = [
+    "EncoderGeometry",
+    "ROLES",
+    "ROLE_TYPES",
+    "TopicMap",
+    "auto_role",
+    "load_map",
+    "normalise_type",
+    "resolve_roles",
+]
+
 ROLES = ("camera", "camera_info", "gyro", "encoder", "groundtruth", "command")
 
 #: role -> message types it accepts (ROS 2 names; ROS 1 types are normalised to these).

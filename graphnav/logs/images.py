@@ -25,6 +25,18 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+__all__ = [
+    "ENCODINGS",
+    "IMAGES_FILE",
+    "ImageArchive",
+    "ImageArchiveError",
+    "ImageWriter",
+    "decode_image",
+    "encode_image",
+    "entry_name",
+    "open_images",
+]
+
 IMAGES_FILE = "camera_images.zip"
 ENCODINGS = {"png": ".png", "jpeg": ".jpg"}
 _FIXED_DATE = (1980, 1, 1, 0, 0, 0)

@@ -89,6 +89,26 @@ from graphnav.core.measurements import (
     VisionSample,
 )
 
+__all__ = [
+    "PARTIAL_DIR",
+    "RunLogError",
+    "RunLogWriter",
+    "SCHEMA_VERSION",
+    "STREAMS",
+    "copy_streams",
+    "info",
+    "is_complete",
+    "read_meta",
+    "read_npz",
+    "read_runlog",
+    "read_tum",
+    "samples_from_runlog",
+    "stored_streams",
+    "write_npz",
+    "write_tum",
+    "yaw_quaternion",
+]
+
 SCHEMA_VERSION = 2
 _FIXED_DATE = (1980, 1, 1, 0, 0, 0)
 

@@ -1,1 +1,3 @@
 """Rerun: the one package that imports rerun (recorder, its null twin, the layout)."""
+
+__all__: list[str] = []

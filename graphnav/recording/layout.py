@@ -25,6 +25,27 @@ import numpy as np
 
 from graphnav.core.measurements import GroundTruthSample, StateEstimate, wrap_angle
 
+__all__ = [
+    "Edge",
+    "FACTOR_TYPES",
+    "GraphDrawing",
+    "Node",
+    "PALETTE",
+    "RecordingOptions",
+    "Rgb",
+    "Roi",
+    "Segment",
+    "VARIABLE_KINDS",
+    "covariance_ellipse_xy",
+    "factor_color",
+    "graph_drawing",
+    "newest_keyframes",
+    "pose_errors",
+    "rerun_cli_path",
+    "source_color",
+    "viewer_status",
+]
+
 VARIABLE_KINDS = ("pose", "velocity", "bias", "depth", "calibration")
 FACTOR_TYPES = (
     "motion",
@@ -77,6 +98,8 @@ _KIND_ROW = MappingProxyType(
 _WINDOW_KINDS = ("depth", "calibration")
 Node = tuple[str, str, float]  # (key name, kind in VARIABLE_KINDS, t_s; NaN if none)
 Edge = tuple[str, Sequence[str]]  # (factor type, key names of its variables)
+Roi = tuple[float, float, float, float]  # (u_min, v_min, u_max, v_max) [px]
+Segment = tuple[tuple[float, float], tuple[float, float]]  # ((x0, y0), (x1, y1)) [m]
 
 
 @dataclass(frozen=True)

@@ -15,8 +15,9 @@ if TYPE_CHECKING:
     import numpy as np
 
     from graphnav.core.measurements import GroundTruthSample, StateEstimate
-    from graphnav.recording.layout import Edge, Node
-    from graphnav.recording.recorder import Roi, Segment
+    from graphnav.recording.layout import Edge, Node, Roi, Segment
+
+__all__ = ["NullRecorder"]
 
 
 class NullRecorder:

@@ -74,6 +74,8 @@ from graphnav.recording.layout import (  # noqa: E402
     Node,
     RecordingOptions,
     Rgb,
+    Roi,
+    Segment,
     covariance_ellipse_xy,
     factor_color,
     graph_drawing,
@@ -119,9 +121,6 @@ TIMELINE = "sim_time"
 TEXT_LOG_LEVELS = ("TRACE", "DEBUG", "INFO", "WARN", "ERROR", "CRITICAL")
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9_\-]+(/[A-Za-z0-9_\-]+)*$")
-
-Roi = tuple[float, float, float, float]  # (u_min, v_min, u_max, v_max) [px]
-Segment = tuple[tuple[float, float], tuple[float, float]]  # ((x0, y0), (x1, y1)) [m]
 
 
 # --------------------------------------------------------------------------- rrd files

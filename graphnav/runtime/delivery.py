@@ -18,6 +18,8 @@ import math
 
 from graphnav.core.measurements import VisionSample
 
+__all__ = ["VisionDelivery"]
+
 
 class VisionDelivery:
     """The queue of processed vision samples waiting for their delivery time."""

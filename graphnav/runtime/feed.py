@@ -30,6 +30,16 @@ from graphnav.core.measurements import (
     VisionSample,
 )
 
+__all__ = [
+    "FeedStats",
+    "apply_blackouts",
+    "estimate_at",
+    "feed_sample",
+    "gate_vision",
+    "make_gate",
+    "make_rechain",
+]
+
 # Per-sample outcome counters and latencies collected while feeding an estimator.
 
 

@@ -19,6 +19,21 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
+__all__ = [
+    "PoseErrors",
+    "accuracy_summary",
+    "after_first_circuit",
+    "associate",
+    "chi2_band",
+    "distance_travelled_m",
+    "latency_stats_us",
+    "nees",
+    "pose_errors",
+    "rms",
+    "total_rotation_deg",
+    "wrap",
+]
+
 
 def wrap(a: np.ndarray) -> np.ndarray:
     """Wrap angles to (-pi, pi]."""

@@ -14,6 +14,8 @@ import math
 import sys
 from typing import TextIO
 
+__all__ = ["Progress"]
+
 
 class Progress:
     """Counts ``total`` units of work; optional ``running`` / ``failed`` counters.

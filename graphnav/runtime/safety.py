@@ -24,6 +24,8 @@ import numpy as np
 from graphnav.config.runtime import LostParams
 from graphnav.core.measurements import ControlCommand, StateEstimate
 
+__all__ = ["SafeStop", "estimate_is_finite", "position_std_m"]
+
 
 def estimate_is_finite(est: StateEstimate) -> bool:
     """True when the fields a controller uses are finite."""

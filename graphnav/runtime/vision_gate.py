@@ -33,6 +33,8 @@ import numpy as np
 
 from graphnav.core.measurements import StateEstimate, VisionSample
 
+__all__ = ["VisionGate"]
+
 
 class VisionGate:
     """Stateful gate; see the module docstring."""

@@ -8,14 +8,14 @@ from pathlib import Path
 import numpy as np
 
 from graphnav.config.packaged import CONFIG_DIR
-from graphnav.io.export import _Msgs
+from graphnav.io.export import RosMessages
 
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT = CONFIG_DIR / "default.toml"
 REAL_BAG = REPO / "tests" / "data" / "bags" / "robot_localization_test2.bag"
 
 
-def write_bag(path: Path, fmt: str, messages: list[tuple[int, str, str, object]], m: _Msgs,
+def write_bag(path: Path, fmt: str, messages: list[tuple[int, str, str, object]], m: RosMessages,
               storage: str = "mcap") -> Path:  # fmt: skip
     """Write (t_ns, topic, msgtype, msg) records; ``fmt`` ros1 (.bag) or ros2 (a rosbag2
     folder with ``storage`` mcap or sqlite3)."""
@@ -37,7 +37,7 @@ def write_bag(path: Path, fmt: str, messages: list[tuple[int, str, str, object]]
     return path
 
 
-def imu(m: _Msgs, t_ns: int, wz: float):
+def imu(m: RosMessages, t_ns: int, wz: float):
     T = m.T
     z9 = np.zeros(9)
     return T["sensor_msgs/msg/Imu"](
@@ -47,7 +47,7 @@ def imu(m: _Msgs, t_ns: int, wz: float):
     )  # fmt: skip
 
 
-def pose_stamped(m: _Msgs, t_ns: int, x: float, y: float, th: float):
+def pose_stamped(m: RosMessages, t_ns: int, x: float, y: float, th: float):
     return m.T["geometry_msgs/msg/PoseStamped"](header=m.header(t_ns, "mocap"),
                                                 pose=m.pose(x, y, th))  # fmt: skip
 
@@ -58,7 +58,7 @@ def circle_drive(fmt: str, path: Path, *, duration_s: float = 4.0, storage: str 
     """A robot on a circle (v = 0.2 m/s, omega = 0.1 rad/s): Imu at 100 Hz, wheel
     Odometry at 50 Hz, motion-capture PoseStamped at 100 Hz in a frame offset by
     ``mocap_offset`` (x, y, yaw), stamps from ``stamp_origin_ns`` (wall-clock epoch)."""
-    m = _Msgs(fmt)
+    m = RosMessages(fmt)
     v, w = 0.2, 0.1
     x0, y0, th0 = mocap_offset
     msgs = []

@@ -11,7 +11,7 @@ import pytest
 from bag_helpers import REAL_BAG, circle_drive, imu, write_bag
 
 from graphnav.cli import main
-from graphnav.io.export import _Msgs
+from graphnav.io.export import RosMessages
 from graphnav.io.importer import import_log
 from graphnav.logs.runlog import read_meta, read_npz
 from graphnav.runtime.replay import replay
@@ -172,7 +172,7 @@ def test_truncated_bag(ros1_bag, tmp_path, capsys) -> None:
 
 
 def test_bag_without_mappable_topic(tmp_path, capsys) -> None:
-    m = _Msgs("ros2")
+    m = RosMessages("ros2")
     msg = m.T["std_msgs/msg/String"](data="hello")
     src = write_bag(tmp_path / "strings", "ros2", [(1, "/chatter", "std_msgs/msg/String", msg)], m)
     code = main(["import", str(src), "--out", str(tmp_path / "out")])
@@ -192,7 +192,7 @@ def test_unknown_message_type_in_the_map(ros1_bag, tmp_path, capsys) -> None:
 
 
 def test_time_running_backwards(tmp_path, capsys) -> None:
-    m = _Msgs("ros2")
+    m = RosMessages("ros2")
     recs = [(k * 10**7, "/imu/data", "sensor_msgs/msg/Imu", imu(m, t, 0.0))
             for k, t in enumerate([0, 10**7, 2 * 10**7, 15 * 10**6, 3 * 10**7])]  # fmt: skip
     src = write_bag(tmp_path / "back", "ros2", recs, m)
@@ -208,7 +208,7 @@ def test_existing_output_is_not_overwritten(ros1_bag, tmp_path, capsys) -> None:
 
 def test_header_stamps_by_default_receive_times_on_request(tmp_path) -> None:
     """Each Imu is logged 5 ms after its header stamp (transport delay)."""
-    m = _Msgs("ros2")
+    m = RosMessages("ros2")
     recs = [(k * 10**7 + 5 * 10**6, "/imu/data", "sensor_msgs/msg/Imu", imu(m, k * 10**7, 0.1))
             for k in range(1, 51)]  # fmt: skip
     src = write_bag(tmp_path / "delayed", "ros2", recs, m)
