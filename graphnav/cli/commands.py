@@ -60,25 +60,24 @@ def images_every(value: str | None) -> int:
 
 
 def _stamp_issues(run_dir: Path) -> dict[str, dict[str, float]]:
-    """Per stream: duplicate stamps, gaps (an interval over 5x the stream's median)
-    and the longest interval [s], from the ``t_s`` columns."""
+    """Per stream of a run log: duplicate stamps, backward steps, gaps and the longest
+    interval [s] of its ``t_s`` column (graphnav/logs/stamps.py)."""
     import numpy as np
 
     from graphnav.logs.runlog import STREAMS, read_runlog
+    from graphnav.logs.stamps import stamp_issues
 
     out = {}
     for name, table in read_runlog(run_dir).items():
         t = table.get("t_s")
         if name not in STREAMS or t is None or len(t) < 2:
             continue
-        d = np.diff(np.asarray(t, dtype=float))
-        pos = d[d > 0]
-        med = float(np.median(pos)) if pos.size else 0.0
+        issues = stamp_issues(np.asarray(t, dtype=float))
         out[name] = {
-            "duplicates": int(np.sum(d == 0)),
-            "backwards": int(np.sum(d < 0)),
-            "gaps": int(np.sum(d > 5.0 * med)) if med > 0 else 0,
-            "longest_interval_s": float(d.max()),
+            "duplicates": int(issues.duplicates.size),
+            "backwards": int(issues.backwards.size),
+            "gaps": int(issues.gaps.size),
+            "longest_interval_s": issues.longest_interval,
         }
     return out
 

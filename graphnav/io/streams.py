@@ -49,10 +49,10 @@ from graphnav.core.measurements import (
     GyroSample,
     wrap_angle,
 )
+from graphnav.logs.stamps import GAP_FACTOR, stamp_issues
 
 __all__ = [
     "DEFAULT_CONFIG",
-    "GAP_FACTOR",
     "RawLog",
     "Stream",
     "build_config",
@@ -65,7 +65,6 @@ __all__ = [
     "write_runlog",
 ]
 
-GAP_FACTOR = 5.0  # an interval over 5x the stream's median interval is reported as a gap
 DEFAULT_CONFIG = CONFIG_DIR / "default.toml"
 
 
@@ -116,34 +115,33 @@ def source_sha256(path: Path) -> str:
 
 
 def check_stamps(name: str, t_ns: np.ndarray) -> list[str]:
-    """Notes on one stream's stamps; UserError if time runs backwards."""
+    """Notes on one stream's stamps (graphnav/logs/stamps.py); UserError if time runs
+    backwards."""
     notes: list[str] = []
     if t_ns.size < 2:
         return notes
-    d = np.diff(t_ns)
-    back = np.flatnonzero(d < 0)
-    if back.size:
-        i = int(back[0]) + 1
+    issues = stamp_issues(t_ns)
+    d = issues.intervals
+    if issues.backwards.size:
+        i = int(issues.backwards[0]) + 1
         raise UserError(
             f"{name}: time runs backwards at sample {i}: {t_ns[i] / 1e9:.9f} s after "
-            f"{t_ns[i - 1] / 1e9:.9f} s ({back.size} such steps)"
+            f"{t_ns[i - 1] / 1e9:.9f} s ({issues.backwards.size} such steps)"
         )
-    dup = int(np.sum(d == 0))
-    if dup:
-        first = int(np.flatnonzero(d == 0)[0]) + 1
+    if issues.duplicates.size:
+        first = int(issues.duplicates[0]) + 1
         notes.append(
-            f"{name}: {dup} duplicate stamps (first at sample {first}); all kept, in recorded order"
+            f"{name}: {issues.duplicates.size} duplicate stamps (first at sample {first}); "
+            "all kept, in recorded order"
         )
-    pos = d[d > 0]
-    if pos.size:
-        med = float(np.median(pos))
-        gaps = np.flatnonzero(d > GAP_FACTOR * med)
-        if gaps.size:
-            worst = int(gaps[np.argmax(d[gaps])])
-            notes.append(
-                f"{name}: {gaps.size} gaps over {GAP_FACTOR:g}x the median interval "
-                f"({med / 1e6:.3f} ms); longest {d[worst] / 1e9:.3f} s after sample {worst}"
-            )
+    gaps = issues.gaps
+    if gaps.size:
+        med = issues.median_interval
+        worst = int(gaps[np.argmax(d[gaps])])
+        notes.append(
+            f"{name}: {gaps.size} gaps over {GAP_FACTOR:g}x the median interval "
+            f"({med / 1e6:.3f} ms); longest {d[worst] / 1e9:.3f} s after sample {worst}"
+        )
     return notes
 
 
