@@ -37,6 +37,7 @@ import numpy as np
 
 from control.params import ControllerParams
 from control.path import Path, PathSample
+from control.progress import PathProgress, check_pose
 from graphnav.core.measurements import ControlCommand
 
 __all__ = ["FrenetController", "frenet_control", "frenet_errors", "lyapunov_v", "lyapunov_v_dot"]
@@ -112,72 +113,63 @@ class FrenetController:
         self.path = path
         self.params = params
         self.omega_max_radps = float(omega_max_radps)
-        self._s: float | None = None
-        self._s_end = math.nan
-        self._s_start = math.nan
+        self.progress = PathProgress(path)
         self._s_dot = 0.0
         self._t_prev = math.nan
-        self._done = False
 
     @property
     def s_m(self) -> float:
         """Virtual-target arclength (unwrapped; NaN before the first step)."""
-        return math.nan if self._s is None else self._s
+        return self.progress.s_m
 
     @property
     def lap(self) -> int:
         """Circuit index of the virtual target (0-based; 0 for open paths)."""
-        return 0 if self._s is None else self.path.lap(self._s)
+        return self.progress.lap
 
     @property
     def s_start_m(self) -> float:
-        return self._s_start
+        return self.progress.s_start_m
 
     @property
     def done(self) -> bool:
-        return self._done
+        return self.progress.done
 
     def _stop(self, t_s: float) -> ControlCommand:
-        self._done = True
+        self.progress.done = True
         self._s_dot = 0.0
         return ControlCommand(t_s=t_s, v_mps=0.0, omega_radps=0.0, s_m=self.s_m)
 
     def step(self, t_s: float, x_m: float, y_m: float, theta_rad: float) -> ControlCommand:
         """One control tick at time ``t_s`` with the (estimated) robot pose, world frame."""
-        for name, val in (("t_s", t_s), ("x_m", x_m), ("y_m", y_m), ("theta_rad", theta_rad)):
-            if not math.isfinite(val):
-                raise ValueError(f"FrenetController.step: {name} = {val!r} is not finite")
-        p = self.params
-        if self._s is None:  # first call: join at the nearest point (global search)
-            self._s = float(self.path.project(np.array([x_m, y_m])))
-            self._s_start = self._s
-            self._s_end = (
-                self.path.length_m if not self.path.closed else (self._s + self.path.total_length_m)
-            )
+        check_pose("FrenetController.step", t_s, x_m, y_m, theta_rad)
+        p, prog = self.params, self.progress
+        if not prog.joined:  # first call: join at the nearest point (global search)
+            s = prog.join(x_m, y_m)
         else:
             dt = t_s - self._t_prev
             if dt < 0.0:
                 raise ValueError(
                     f"FrenetController.step: time went backwards ({t_s} < {self._t_prev})"
                 )
-            self._s = min(self._s + self._s_dot * dt, self._s_end)  # s_dot = u3 (14c), ZOH
+            s = min(prog.s + self._s_dot * dt, prog.s_end_m)  # s_dot = u3 (14c), ZOH
             if not self.path.closed:
-                self._s = max(self._s, 0.0)
+                s = max(s, 0.0)
+            prog.s = s
         self._t_prev = t_s
-        if self._done:
+        if prog.done:
             return self._stop(t_s)
-        g = self.path.evaluate(self._s)
+        g = self.path.evaluate(s)
         x1, x2, x3 = frenet_errors(x_m, y_m, theta_rad, g)
         v, omega, s_dot = frenet_control(x1, x2, x3, g.kappa_per_m, p.u10_mps, p.lambda2, p.lambda3)
-        at_end = self._s >= self._s_end - 1e-9
-        if at_end:
+        if prog.at_end(s):
             if float(x1) >= 0.0 or math.hypot(float(x1), float(x2)) <= p.stop_radius_m:
                 return self._stop(t_s)
             s_dot = 0.0 * s_dot  # target frozen at the end
-        if not self.path.closed and self._s <= 0.0:
+        if not self.path.closed and s <= 0.0:
             s_dot = np.maximum(s_dot, 0.0)  # the target cannot run off the start
         omega = float(omega)
         if p.saturate:  # outside Theorem 1
             omega = min(max(omega, -self.omega_max_radps), self.omega_max_radps)
         self._s_dot = float(s_dot)
-        return ControlCommand(t_s=t_s, v_mps=float(v), omega_radps=omega, s_m=self._s)
+        return ControlCommand(t_s=t_s, v_mps=float(v), omega_radps=omega, s_m=s)

@@ -23,6 +23,7 @@ import numpy as np
 
 from control.params import ControllerParams
 from control.path import Path
+from control.progress import PathProgress, check_pose
 from graphnav.core.measurements import ControlCommand
 
 __all__ = ["PurePursuitController", "pure_pursuit_omega"]
@@ -58,52 +59,44 @@ class PurePursuitController:
         self.path = path
         self.params = params
         self.omega_max_radps = float(omega_max_radps)
-        self._s: float | None = None
-        self._s_start = math.nan
-        self._s_end = math.nan
-        self._done = False
+        self.progress = PathProgress(path)
 
     @property
     def s_m(self) -> float:
         """Arclength of the robot's projection on the path (unwrapped; NaN before step 1)."""
-        return math.nan if self._s is None else self._s
+        return self.progress.s_m
 
     @property
     def lap(self) -> int:
-        return 0 if self._s is None else self.path.lap(self._s)
+        return self.progress.lap
 
     @property
     def done(self) -> bool:
-        return self._done
+        return self.progress.done
 
     def step(self, t_s: float, x_m: float, y_m: float, theta_rad: float) -> ControlCommand:
-        for name, val in (("t_s", t_s), ("x_m", x_m), ("y_m", y_m), ("theta_rad", theta_rad)):
-            if not math.isfinite(val):
-                raise ValueError(f"PurePursuitController.step: {name} = {val!r} is not finite")
-        p = self.params
-        xy = np.array([x_m, y_m])
-        if self._s is None:
-            self._s = float(self.path.project(xy))
-            self._s_start = self._s
-            self._s_end = (
-                self._s + self.path.total_length_m if self.path.closed else self.path.length_m
-            )
-        elif not self._done:
+        """One control tick at time ``t_s`` with the (estimated) robot pose, world frame."""
+        check_pose("PurePursuitController.step", t_s, x_m, y_m, theta_rad)
+        p, prog = self.params, self.progress
+        if not prog.joined:
+            prog.join(x_m, y_m)
+        elif not prog.done:
             window = 0.1  # the robot moves millimetres per tick
-            s_new = float(self.path.project(xy, s_hint_m=self._s, window_m=window))
-            self._s = min(max(s_new, self._s - window), self._s_end)
-        if self._done:
-            return ControlCommand(t_s=t_s, v_mps=0.0, omega_radps=0.0, s_m=self._s)
-        s_goal = min(self._s + p.lookahead_m, self._s_end)
+            s_new = float(self.path.project(np.array([x_m, y_m]), s_hint_m=prog.s, window_m=window))
+            prog.s = min(max(s_new, prog.s - window), prog.s_end_m)
+        s = prog.s
+        if prog.done:
+            return ControlCommand(t_s=t_s, v_mps=0.0, omega_radps=0.0, s_m=s)
+        s_goal = min(s + p.lookahead_m, prog.s_end_m)
         goal = self.path.position(s_goal)
-        near_end = s_goal >= self._s_end - 1e-9 and (
+        near_end = prog.at_end(s_goal) and (
             math.hypot(goal[0] - x_m, goal[1] - y_m) <= p.stop_radius_m
         )
-        if self._s >= self._s_end - 1e-9 or near_end:
-            self._done = True
-            return ControlCommand(t_s=t_s, v_mps=0.0, omega_radps=0.0, s_m=self._s)
+        if prog.at_end(s) or near_end:
+            prog.done = True
+            return ControlCommand(t_s=t_s, v_mps=0.0, omega_radps=0.0, s_m=s)
         v = p.u10_mps
         omega = pure_pursuit_omega(x_m, y_m, theta_rad, goal, v)
         if p.saturate:
             omega = min(max(omega, -self.omega_max_radps), self.omega_max_radps)
-        return ControlCommand(t_s=t_s, v_mps=v, omega_radps=omega, s_m=self._s)
+        return ControlCommand(t_s=t_s, v_mps=v, omega_radps=omega, s_m=s)

@@ -1,6 +1,5 @@
 """make_path / make_controller, the pure-pursuit baseline, and closed loops on shipped paths."""
 
-import math
 from pathlib import Path as FsPath
 
 import numpy as np
@@ -14,13 +13,15 @@ from control.pure_pursuit import PurePursuitController, pure_pursuit_omega
 from graphnav import config
 from graphnav.config.packaged import CONFIG_DIR
 from graphnav.config.sim import RobotParams
+from graphnav.sim.unicycle import integrate_arc
 
 REPO = FsPath(__file__).resolve().parents[2]
 ROBOT = RobotParams()
 
 
 def drive(controller, pose=(0.0, 0.0, 0.0), rate_hz=30.0, t_max_s=600.0):
-    """Exact unicycle (1) under zero-order-held commands at the control rate."""
+    """The exact unicycle (graphnav.sim.unicycle) under zero-order-held commands at the control
+    rate; returns the poses and the time [s] at the end."""
     x, y, th = pose
     dt = 1.0 / rate_hz
     t = 0.0
@@ -28,14 +29,7 @@ def drive(controller, pose=(0.0, 0.0, 0.0), rate_hz=30.0, t_max_s=600.0):
     while t < t_max_s and not controller.done:
         cmd = controller.step(t, x, y, th)
         assert abs(cmd.omega_radps) <= ROBOT.omega_max_radps + 1e-12
-        v, w = cmd.v_mps, cmd.omega_radps
-        if abs(w) > 1e-9:
-            x += v / w * (math.sin(th + w * dt) - math.sin(th))
-            y -= v / w * (math.cos(th + w * dt) - math.cos(th))
-        else:
-            x += v * dt * math.cos(th)
-            y += v * dt * math.sin(th)
-        th += w * dt
+        x, y, th = integrate_arc(x, y, th, cmd.v_mps, cmd.omega_radps, dt)
         t += dt
         traj.append((x, y, th))
     return np.array(traj), t

@@ -20,6 +20,7 @@ from control.lissajous import lissajous_path
 from control.params import ControllerParams
 from control.path import Path
 from graphnav import config
+from graphnav.sim.unicycle import integrate_arc
 
 GAINS = ControllerParams()  # u10 = 0.15 m/s, lambda2 = 8, lambda3 = 0.5
 
@@ -180,7 +181,8 @@ def test_saturation_clips_the_yaw_rate():
 
 
 def drive(controller, pose, rate_hz=30.0, t_max_s=400.0):
-    """Exact unicycle under zero-order-held commands; returns the pose list and last command."""
+    """The exact unicycle (graphnav.sim.unicycle) under zero-order-held commands; returns the
+    poses, the last command and the time [s]."""
     x, y, th = pose
     dt = 1.0 / rate_hz
     t = 0.0
@@ -188,14 +190,7 @@ def drive(controller, pose, rate_hz=30.0, t_max_s=400.0):
     cmd = None
     while t < t_max_s and not controller.done:
         cmd = controller.step(t, x, y, th)
-        v, w = cmd.v_mps, cmd.omega_radps
-        if abs(w) > 1e-9:
-            x += v / w * (math.sin(th + w * dt) - math.sin(th))
-            y -= v / w * (math.cos(th + w * dt) - math.cos(th))
-        else:
-            x += v * dt * math.cos(th)
-            y += v * dt * math.sin(th)
-        th += w * dt
+        x, y, th = integrate_arc(x, y, th, cmd.v_mps, cmd.omega_radps, dt)
         t += dt
         traj.append((x, y, th))
     return np.array(traj), cmd, t
