@@ -1,32 +1,11 @@
 """The Frenet-Serret path-following controller (Section III, (9), (12), (14); Appendix A (21)).
 
-Sign conventions (NOTES errata 1, 2):
-
-* This project's yaw rate is CCW positive (theta_dot = omega (1c)). The paper's (12c)
-  ``x3_dot = -omega - kappa s_dot`` and its proof hold for a CLOCKWISE-positive omega, so
-  ``omega_paper = -omega_ours`` and the commanded yaw rate is ``omega_cmd = -u2`` (erratum 1).
-  With that, (12c) holds exactly in our frame: ``x3_dot = omega_ours - kappa s_dot
-  = -u2 - kappa s_dot``.
-* The Frenet frame uses the LEFT normal, ``R = R(theta_f)`` in (9a), and the signed curvature
-  (erratum 2), so (12a), (12b) hold with kappa > 0 for CCW turns.
-
-Virtual target: ``s_dot = u3`` (14c). It is integrated in ONE place, :meth:`FrenetController.step`,
-as a zero-order hold: between calls the command (v, omega, s_dot) computed at the previous call
-is held, so ``s += s_dot_prev * dt`` is the exact ZOH integral (the robot holds v, omega the same
-way). The controller owns s (unwrapped arclength; the path gives its lap).
-
-Yaw-rate saturation (``ControllerParams.saturate``): ``omega_cmd`` is clipped to the robot's
-limit ``omega_max_radps``. This is OUTSIDE Theorem 1 (the proof assumes unbounded u2); s_dot is
-still u3 of the unsaturated law.
-
-Stopping: the target stops at the end (open path: s = L; closed path: s_start + total_length_m,
-i.e. ``laps`` circuits from where the robot joined). The robot is stopped (v = omega = 0, for
-good) once the target is at the end AND the robot is within ``stop_radius_m`` of the end point
-or has passed it (x1 >= 0 in the end point's Frenet frame). Until then the law runs with the
-target frozen (s_dot = 0), which drives the robot forward onto the end point.
-
-Gains: Theorem 1 with erratum 4 (lambda2, lambda3 > 0, lambda3 / lambda2 <= u10) is checked at
-config load in :class:`control.params.ControllerParams`.
+Counter-clockwise yaw rate, so ``omega_cmd = -u2`` (erratum 1); left normal and signed
+curvature (erratum 2). The virtual target ``s_dot = u3`` (14c) is integrated as a
+zero-order hold in :meth:`FrenetController.step`; ``saturate`` clips omega_cmd to the
+robot's limit (outside Theorem 1). The robot joins the path at its nearest point and stops
+for good at the end (control/progress.py). Errata: docs/design/paper_errata.md; the sign
+conventions, the hold and the stop rule: docs/design/runtime.md, "Path following".
 """
 
 from __future__ import annotations

@@ -1,38 +1,16 @@
-"""Map files (the paper's path-planning GUI map, Section V-A, Figs. 5 and 12) and clearance.
+"""Map files (the paper's path-planning map, Section V-A, Figs. 5 and 12) and clearance.
 
-A map is a TOML file, world frame (= the robot's initial pose), metres, radians::
+A map is a TOML file in the world frame (= the robot's initial pose), metres, radians:
+``[[walls]]`` polylines (``points``; zero-thickness segments), ``[[forbidden_regions]]``
+simple polygons (``polygon``, >= 3 vertices, not closed explicitly),
+``[[points_of_interest]]`` (``xy_m``) and ``[path]`` (``waypoints``, optional ``closed``,
+``laps``, ``start_heading_rad``, ``end_heading_rad``); an example is
+``graphnav/configs/maps/deployment_rooms.toml``. Errors are :class:`MapError` naming the
+file and the key, e.g. ``rooms.toml: walls[2].points[1]: expected [x, y] numbers, got [1.0]``.
 
-    name = "deployment_rooms"
-    description = "..."
-
-    [[walls]]                      # polylines; each consecutive pair of points is a segment
-    name = "home lab north wall"
-    points = [[-2.0, 4.0], [5.0, 4.0]]
-
-    [[forbidden_regions]]          # simple polygons (not closed explicitly), >= 3 vertices
-    name = "bench"
-    polygon = [[3.5, -2.5], [5.0, -2.5], [5.0, -1.0], [3.5, -1.0]]
-
-    [[points_of_interest]]
-    name = "start"
-    xy_m = [0.0, 0.0]
-
-    [path]
-    waypoints = [[0.0, 0.0], [1.0, 0.0], ...]
-    closed = false                 # optional, default false
-    laps = 1                       # optional, closed paths only
-    start_heading_rad = 0.0        # optional: clamped start tangent (open paths)
-    end_heading_rad = 1.5708       # optional: clamped end tangent (open paths)
-
-Walls are zero-thickness segments (draw them on the wall's face if thickness matters).
-Errors are :class:`MapError` naming the file and the key, e.g.
-``rooms.toml: walls[2].points[1]: expected [x, y] numbers, got [1.0]``.
-
-Clearance: the path is sampled every ``step_m``; for every wall segment and region the distance
-from the path to it is computed (negative inside a region) and compared with the robot radius
-(+ margin): the disc of the robot swept along the path must not touch them. Every contiguous
-arclength interval that is too close is reported with the obstacle, the interval, the worst
-arclength (refined by a bounded 1-D minimisation) and the clearance there.
+Clearance (:func:`check_clearance`): the disc of the robot (radius + margin) swept along
+the path must not touch a wall or region; every contiguous arclength interval that is too
+close is reported with the obstacle and its worst point (docs/design/runtime.md).
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ __all__ = ["ControllerParams", "PathParams"]
 @dataclass(frozen=True)
 class PathParams:
     kind: Literal["lissajous", "waypoints", "map"] = "lissajous"
-    # Lissajous (Section V, Fig. 6; our reconstruction, NOTES "Experiment protocol").
+    # Lissajous (Section V, Fig. 6; the reconstruction of control/lissajous.py).
     ax_m: float = field(default=1.0, metadata={"gt": 0.0})
     ay_m: float = field(default=0.5, metadata={"gt": 0.0})
     circuits: int = field(default=3, metadata={"ge": 1})
@@ -62,5 +62,5 @@ class ControllerParams:
         if self.lambda3 / self.lambda2 > self.u10_mps:
             raise ValueError(
                 f"lambda3: lambda3/lambda2 = {self.lambda3 / self.lambda2:.4g} must be "
-                f"<= u10_mps = {self.u10_mps:.4g} (Theorem 1, NOTES erratum 4)"
+                f"<= u10_mps = {self.u10_mps:.4g} (Theorem 1, erratum 4)"
             )

@@ -1,13 +1,13 @@
-"""Waypoints -> C2 cubic spline, reparametrised by arclength (Section III, NOTES errata 2, 3).
+"""Waypoints -> C2 cubic spline, reparametrised by arclength (Section III; errata 2 and 3 of
+docs/design/paper_errata.md).
 
 The paper fits a NURBS through the user's waypoints with SISL (Section V-A). Our stand-in is a
 C2 cubic spline from ``scipy.interpolate.CubicSpline`` over a chord-length parameter ``u``:
 
 * closed paths: periodic boundary conditions (the curve and its first two derivatives close);
-* open paths: clamped end tangents, i.e. the first derivative at each end is prescribed as the
-  unit vector of the given start/end heading (default: the direction of the first/last chord).
-  (A "clamped" NURBS interpolates its end points; we additionally fix the end tangent so that a
-  path that starts at the robot's start pose leaves it along the robot's heading.)
+* open paths: clamped end tangents, the unit vector of the given start/end heading (default:
+  the first/last chord's direction), so that a path from the robot's start pose leaves it
+  along the robot's heading.
 
 Arclength (erratum 3: (12) assumes ``|gamma'(s)| = 1``). ``s(u)`` is tabulated with 6-point
 Gauss-Legendre quadrature on sub-intervals of at most ``table_step_m``; ``u(s)`` is the linear
@@ -149,8 +149,8 @@ class Path:
         self._u_max = float(u[-1])
         self._table_xy = self._spline(self._U)
         # the last scalar _locate: (s, u, interval). Per control tick the controller
-        # evaluates the path at its target s and the pipeline logs the target's position
-        # at the same s (issue 16: one table search + Newton step instead of two)
+        # evaluates the path at its target s and the recorder logs the target's position
+        # at the same s: one table search + Newton step serves both
         self._last_locate: tuple[float, np.ndarray, np.ndarray] | None = None
         # plain-float copies for the scalar evaluate of the control tick (_evaluate_scalar)
         self._S_list: list[float] = self._S.tolist()
@@ -167,7 +167,7 @@ class Path:
     def _poly(self, u: np.ndarray, interval: np.ndarray, order: int):
         """Position and derivatives 1..order of the spline at u (known knot interval).
 
-        Direct Horner evaluation of the local cubic (faster than four PPoly calls).
+        Direct Horner evaluation of the local cubic (one call instead of four PPoly calls).
         """
         c = self._coef[interval]  # (..., 4, 2)
         c0, c1, c2, c3 = c[..., 0, :], c[..., 1, :], c[..., 2, :], c[..., 3, :]
@@ -245,8 +245,8 @@ class Path:
         return self._poly(*self._locate(np.asarray(s_m, dtype=float)), 1)[0]
 
     def _evaluate_scalar(self, s_m: float) -> PathSample:
-        """:meth:`evaluate` at one arclength in plain float arithmetic (issue 16: the
-        control tick's one path evaluation, ~10x less time than the array code).
+        """:meth:`evaluate` at one arclength in plain float arithmetic (the control tick's
+        one path evaluation; its cost: docs/results/runtime.md).
 
         The same operations in the same order as :meth:`_locate`, :meth:`_poly` and
         :meth:`evaluate` (bisect for searchsorted, sqrt(x^2 + y^2) as np.linalg.norm

@@ -1,18 +1,13 @@
 """Pure-pursuit baseline tracker (Coulter 1992), same path, limits and interface as Frenet.
 
-Not in the paper: a standard geometric baseline for comparison runs. Each tick:
-
-1. project the robot onto the path (global on the first call, then local around the previous
-   projection, so a self-crossing path is not jumped across);
-2. goal point = gamma(s_proj + L_d), ``L_d = ControllerParams.lookahead_m`` (clipped to the end);
-3. goal in the robot frame (x forward, y left): ``(gx, gy)``; arc curvature through it
-   ``k = 2 gy / (gx^2 + gy^2)``; command ``v = u10``, ``omega = v k`` (CCW positive, (1c)),
-   clipped to ``omega_max_radps`` when ``saturate``.
-
-Stopping: like :class:`control.frenet.FrenetController`: the end is s = L (open) or
-s_start + total_length_m (closed, ``laps`` circuits from the joining point); the robot stops
-for good when its projection reaches the end, or the goal is the end point and the robot is
-within ``stop_radius_m`` of it.
+Not in the paper: a standard geometric baseline for comparison runs. Each tick: project
+the robot onto the path (globally at the first tick, then within 0.1 m of the previous
+projection, so a self-crossing path is not jumped across); take the goal point
+``gamma(s_proj + lookahead_m)`` (clipped to the end); in the robot frame (x forward,
+y left) the arc through it has curvature ``k = 2 gy / (gx^2 + gy^2)``, so ``v = u10``,
+``omega = v k`` (CCW positive, (1c)), clipped to ``omega_max_radps`` when ``saturate``.
+It stops for good when its projection reaches the end (control/progress.py), or the goal
+is the end point and the robot is within ``stop_radius_m`` of it.
 """
 
 from __future__ import annotations

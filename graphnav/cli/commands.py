@@ -1,5 +1,5 @@
-"""The ``graphnav`` command: simulate | info | run | replay | compare | sweep | budget | report |
-bench | import | export.
+"""The ``graphnav`` command: simulate | calibrate | info | run | replay | compare | budget |
+sweep | faults | report | import | export | bench.
 
 Thin I/O layer: parses arguments, loads the config, calls the library, prints.
 User errors (bad config, missing run log, bad option) print one line to stderr and

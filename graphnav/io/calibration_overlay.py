@@ -1,5 +1,5 @@
 """``graphnav calibrate RUNDIR --out calibrated.toml``: a run's online calibration as a
-config overlay (issue 13 item 2).
+config overlay.
 
 The smoother with ``[estimator.smoother.calibration]`` switches on writes its final
 calibration estimates to metrics.json under ``online_calibration`` ({name: {"estimate",

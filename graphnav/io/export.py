@@ -1,34 +1,11 @@
 """``graphnav export``: a run folder -> a ROS 2 MCAP file (CDR) or a ROS 1 bag.
 
-Topics (standard messages only, so robot_localization, RViz, Foxglove Studio and
-estimators of other projects can read them; frames ``world`` = the run's world frame,
-the robot's initial pose, and ``base_link``; a topic is written when its source is in
-the folder):
-
-======================  ===============================  ===================================
-topic                   type                             from
-======================  ===============================  ===================================
-/camera/image_raw       sensor_msgs/Image (mono8)        camera_images.zip + camera.npz
-/camera/camera_info     sensor_msgs/CameraInfo           [sensors.camera] (K; D = 0)
-/imu/data               sensor_msgs/Imu                  gyro.npz (angular_velocity.z only;
-                                                         orientation covariance[0] = -1:
-                                                         no orientation, REP 145)
-/joint_states           sensor_msgs/JointState           encoder.npz ticks -> wheel angles
-/wheel_odom             nav_msgs/Odometry                encoder.npz v, omega (twist); pose
-                                                         = the twist integrated (Euler)
-/cmd_vel                geometry_msgs/TwistStamped       command.npz
-/ground_truth           nav_msgs/Odometry                groundtruth.npz
-/graphnav/odom          nav_msgs/Odometry                estimate.npz (pose covariance from
-                                                         P_pose: x, y, yaw)
-/tf                     tf2_msgs/TFMessage               world -> base_link_estimate
-/graphnav/path          nav_msgs/Path                    path.npz (intended path, once)
-/graphnav/vision        diagnostic_msgs/DiagnosticArray  vision.npz quality per frame
-======================  ===============================  ===================================
-
-Stamps: header stamp = log time = ``t_s`` in integer nanoseconds
-(``round(t_s * 1e9)``) plus, for an imported log, its recorded time origin, so the
-stamps of an imported bag come back as they were. A simulated log's stamps start at
-0 (sim time); import it back with ``time_origin = 0.0``.
+Standard messages only (sensor_msgs, nav_msgs, geometry_msgs, tf2_msgs,
+diagnostic_msgs), in the frames ``world`` (the run's world frame, the robot's initial
+pose) and ``base_link``; a topic is written when its source is in the folder. The topics
+and their sources: docs/design/runtime.md, "Logs in and out". Stamps: header stamp =
+log time = ``round(t_s * 1e9)`` ns plus, for an imported log, its recorded time origin,
+so an imported bag's stamps come back as they were; a simulated log's start at 0.
 """
 
 from __future__ import annotations

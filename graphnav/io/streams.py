@@ -1,28 +1,18 @@
 """Imported streams -> run-log samples: stamp checks, frames, atomic writing.
 
 Importers (bags, CSV, TUM) fill a :class:`RawLog` with integer-nanosecond stamps per
-stream, in the order the source holds them. :func:`write_imported_runlog` then
+stream, in the source's order. :func:`convert` checks the stamps of every stream
+(:func:`check_stamps`: time running backwards is an error naming the stream and the
+sample; duplicates, gaps and early streams are notes, every sample is kept), converts
+them to run-log seconds, ``t_s = (t_ns - origin_ns) / 1e9`` with ``origin_ns`` the
+earliest stamp of any stream (or the map's ``time_origin``), and builds the config from
+the packaged ``default.toml`` (rates measured from the log, the source's camera
+intrinsics and wheel geometry, the map's ``[config]``); :func:`write_runlog` writes the
+run log into a temporary folder that :func:`finish_output` renames (graphnav/io/importer.py).
 
-1. checks the stamps of every stream (:func:`check_stamps`): time running backwards
-   is an error naming the stream and the sample; duplicate stamps, gaps (an interval
-   over 5x the stream's median) and streams starting before the others are reported
-   as one line each and every sample is kept;
-2. converts stamps to run-log seconds, ``t_s = (t_ns - origin_ns) / 1e9`` with
-   ``origin_ns`` the earliest stamp of any stream (or the map's ``time_origin``);
-3. builds the config (``graphnav/configs/default.toml`` with the rates measured
-   from the log, the camera intrinsics and the wheel geometry of the source, and the
-   map's ``[config]`` overrides);
-4. writes the run log into a temporary folder beside ``out`` and renames it, so a
-   failed import leaves no output folder.
-
-Ground truth convention: with ``groundtruth_frame = "initial_pose"`` (the default)
-poses recorded in another frame (a motion-capture world) are expressed in the run's
-world frame, the robot's pose at the first ground-truth sample:
-``T_world_robot(t) = T_mocap_robot(t0)^-1 T_mocap_robot(t)``. This is evo's
-``PoseTrajectory3D.transform(inv(T_mocap_robot(t0)))`` (tests/io compare with evo);
-the estimators start at the world origin, so the metrics are evo's APE (translation,
-no alignment) between estimate.tum and this ground truth. The motion-capture body
-frame is taken to be at the robot's rotation centre.
+Ground truth with ``groundtruth_frame = "initial_pose"`` is expressed in the run's world
+frame, ``T_world_robot(t) = T_mocap_robot(t0)^-1 T_mocap_robot(t)`` (evo's convention;
+docs/design/runtime.md, "Logs in and out").
 """
 
 from __future__ import annotations

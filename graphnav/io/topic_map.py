@@ -1,34 +1,13 @@
 """The ``--map`` file of ``graphnav import`` and the rules that map topics to roles.
 
-A map file is TOML::
-
-    [topics]                      # role = topic; any role left out is found by type
-    camera = "/camera/image_raw"          # sensor_msgs/Image or CompressedImage
-    camera_info = "/camera/camera_info"   # sensor_msgs/CameraInfo
-    gyro = "/imu/data"                    # sensor_msgs/Imu
-    encoder = "/wheel_odom"               # nav_msgs/Odometry (twist) or sensor_msgs/JointState
-    groundtruth = "/mocap/pose"           # PoseStamped, TransformStamped or Odometry
-    command = "/cmd_vel"                  # geometry_msgs/TwistStamped or Twist
-
-    [options]
-    stamp = "header"              # "header" (default) or "receive" (the bag's log time)
-    time_origin = "first"         # "first" mapped message = t 0, or a number of seconds
-    groundtruth_frame = "initial_pose"    # or "as_recorded"
-    gyro_axis = "z"               # "x", "y", "z", "-x", "-y", "-z" of the Imu frame
-
-    [encoder]                     # robot geometry (needed for JointState; Odometry
-    wheel_radius_m = 0.098        # ticks are reconstructed with it)
-    axle_track_m = 0.37559
-    ticks_per_rev = 19150
-    left_joint = "left_wheel"     # JointState names (default: first name containing
-    right_joint = "right_wheel"   # "left" / "right")
-
-    [config]                      # graphnav config overrides, dotted keys
-    "world.d_star_m" = 2.5
-
-A role set to ``""`` is not imported. A topic may fill two roles only when the map
-says so (e.g. a robot's own wheel odometry as encoder AND as the reference
-trajectory when there is no motion capture).
+A map file is TOML: ``[topics]`` (role = topic for the roles camera, camera_info, gyro,
+encoder, groundtruth, command; a role left out is found by message type, ``""`` is not
+imported), ``[options]`` (``stamp`` "header" | "receive", ``time_origin`` "first" or
+seconds, ``groundtruth_frame`` "initial_pose" | "as_recorded", ``gyro_axis``),
+``[encoder]`` (wheel_radius_m, axle_track_m, ticks_per_rev, left_joint, right_joint) and
+``[config]`` (graphnav config overrides, dotted keys). An example and the roles' message
+types: docs/run_on_your_robot.md. A topic may fill two roles only when the map says so
+(e.g. a robot's wheel odometry as encoder and as the reference trajectory).
 """
 
 from __future__ import annotations

@@ -1,19 +1,13 @@
 """Camera frames inside a run log (schema version 2 of :mod:`graphnav.logs.runlog`).
 
-Layout. A run log may hold ``DIR/camera_images.zip``: one entry per stored frame,
-``frame_<index:06d>.png`` (8-bit grayscale PNG, lossless) or ``frame_<index:06d>.jpg``
-(JPEG, lossy), where ``index`` is the camera tick of the ``camera`` stream row with the
-same index (``camera.npz``: t_s, index). Entries are stored uncompressed (the images
-are compressed already) with a fixed date 1980-01-01, in the order written, so the
-same frames give the same bytes. ``meta.json`` describes the archive under
-``extra.images``: ``{"file": "camera_images.zip", "encoding": "png" | "jpeg",
-"count": N, "every": K}`` (every K-th camera tick is stored; 1 = all).
-
-Version-1 logs have no archive; :func:`open_images` returns None for them, and replay
-feeds their stored vision samples instead of running the front-end.
-
-Frames are written one by one as they are produced (:class:`ImageWriter`), so a long
-run does not keep its images in memory.
+``DIR/camera_images.zip`` holds one entry per stored frame, ``frame_<index:06d>.png``
+(8-bit grey, lossless) or ``.jpg`` (lossy), ``index`` being the camera tick of the
+``camera`` stream row; entries are stored uncompressed with a fixed date, in the order
+written, so the same frames give the same bytes. ``meta.json`` describes the archive
+under ``extra.images``: ``{"file", "encoding": "png" | "jpeg", "count", "every"}``
+(every K-th camera tick stored). A version-1 log has no archive: :func:`open_images`
+returns None and a replay feeds its stored vision samples instead. :class:`ImageWriter`
+writes frames one by one as they come, so a long run does not keep them in memory.
 """
 
 from __future__ import annotations

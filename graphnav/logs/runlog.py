@@ -1,67 +1,16 @@
 """Run log: an open, documented on-disk format for everything a run produced.
 
-Schema (version 2; version 1 is read unchanged). A run log is a directory DIR holding
-
-* ``DIR/meta.json``: ``{"schema": "graphnav-runlog", "schema_version": 2,
-  "seed": int, "config": {...}, "base_dir": str, "versions": {...},
-  "streams": {name: count}, "extra": {...}, "complete": bool}`` (keys sorted,
-  2-space indent; a log without "complete" is complete);
-  ``config`` is the full config as a TOML-like table (``graphnav.config.to_dict``
-  without ``base_dir``), so ``graphnav.config.from_dict(meta["config"])`` rebuilds it.
-* ``DIR/groundtruth.tum``: the ground-truth stream as a TUM trajectory (below).
-* one ``DIR/<stream>.npz`` per non-empty stream: a zip of ``.npy`` arrays, one
-  1-D array per column, all of the stream's length, in time order. Readable with
-  ``numpy.load``. Columns (units in the names):
-
-  ==============  ==================================================================
-  stream          columns
-  ==============  ==================================================================
-  groundtruth     t_s, x_m, y_m, theta_rad, v_mps, omega_radps, gyro_bias_radps
-  encoder         t_s, ticks_left, ticks_right (int64, cumulative), dt_s, v_mps,
-                  omega_radps
-  gyro            t_s, omega_radps
-  camera          t_s, index (int64 camera tick; the frames themselves, when
-                  stored, are in DIR/camera_images.zip: graphnav.logs.images)
-  vision          t_s, anchor_id (int64), anchor_t_s, chain_event (bool),
-                  rel_x_over_d, rel_y_over_d, rel_theta_rad, world_x_over_d,
-                  world_y_over_d, world_theta_rad, omega_radps, v_over_d_per_s,
-                  vy_over_d_per_s, pose_valid (bool), velocity_valid (bool),
-                  reason (unicode), n_features (int64), inlier_ratio, reproj_error_px,
-                  revisit_anchor_id (int64), revisit_anchor_t_s, revisit_rel_x_over_d,
-                  revisit_rel_y_over_d, revisit_rel_theta_rad (absent in logs written
-                  before 2026-12-16: read as "no revisit")
-  command         t_s, v_mps, omega_radps, s_m
-  estimate        t_s, x_m, y_m, theta_rad, v_mps, omega_radps, gyro_bias_radps,
-                  d_star_m, d_star_var_m2, P_pose (N, 3, 3)
-  ==============  ==================================================================
-
-  Fields are those of the dataclasses in ``graphnav.core.measurements`` of the same
-  name; floats are float64. Angles in rad wrapped to (-pi, pi], world frame =
-  initial robot pose.
-
-Version 2 adds the optional camera-image archive ``DIR/camera_images.zip``,
-described by ``meta["extra"]["images"]`` (:mod:`graphnav.logs.images`); a version-1
-log is a version-2 log without it.
-
-Writing is deterministic: the same samples give byte-identical files (zip
-entries with a fixed date 1980-01-01, fixed order, no pickles).
-
-Incremental writing (issue 17: a killed run leaves a readable log). After
-:meth:`RunLogWriter.open`, meta.json says ``"complete": false`` and each stream is
-written as it comes, in chunks ``DIR/partial/<stream>.<k>.npz`` (k = 000000, 000001,
-...; the same columns, ``chunk_rows`` samples each); every file is written to a
-temporary name and renamed, so a kill leaves only whole files. :meth:`write` writes
-the final ``<stream>.npz`` files, meta.json with ``"complete": true`` and removes
-``partial/``. Readers (:func:`read_runlog`, :func:`info`, :func:`samples_from_runlog`)
-take an incomplete log's chunks in order, cut every stream at the earliest last
-sample time among the streams (so that replay sees all streams up to the same time),
-and :func:`is_complete` tells which kind of log it is.
-
-TUM trajectory format: one line ``t x y z qx qy qz qw`` per pose, z = 0,
-quaternion of the yaw (the format of ``evo``).
-
-Other ``.npz`` files a run folder may hold (estimate.npz, path.npz, ... written by
-the pipeline with :func:`write_npz`) use the same one-array-per-column layout.
+A run log is a folder: ``meta.json`` (schema ``graphnav-runlog`` version 2, the seed, the
+full config, the stream counts, ``extra``, ``complete``), ``groundtruth.tum`` and one
+``<stream>.npz`` per non-empty stream (one 1-D array per column, time order; columns are
+the fields of the :mod:`graphnav.core.measurements` dataclass of the same name, units in
+the names), plus the optional camera-image archive (:mod:`graphnav.logs.images`).
+Version 1 (no archive) is read unchanged. Writing is deterministic (the same samples give
+the same bytes) and incremental (:meth:`RunLogWriter.open`: a killed run leaves a
+readable log, chunks under ``partial/``, ``"complete": false``); readers cut an
+incomplete log's streams at the same time. TUM: ``t x y z qx qy qz qw`` per line, z = 0,
+the yaw quaternion (evo's format). The format in full: docs/design/runtime.md, "The run
+log format".
 """
 
 from __future__ import annotations

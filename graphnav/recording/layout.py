@@ -87,7 +87,7 @@ _KIND_COLORS: Mapping[str, Rgb] = MappingProxyType(
         "velocity": (44, 160, 44),
         "bias": (255, 127, 14),
         "depth": (148, 103, 189),
-        "calibration": (140, 86, 75),  # the smoother's online calibration (issue 13)
+        "calibration": (140, 86, 75),  # the smoother's online calibration
     }
 )
 _KIND_ROW = MappingProxyType(
@@ -111,8 +111,8 @@ class RecordingOptions:
     Images are JPEG-encoded (``jpeg_quality``) every ``image_every``-th camera frame
     (chain frames always), optionally downscaled by ``image_scale``; a token bucket
     caps the JPEG bytes at ``image_kbytes_per_s`` per simulated second on average (0 =
-    no cap; frames over budget are skipped), so that a 180 s run stays below ~110 MB
-    of images whatever the ceiling texture.
+    no cap; frames over budget are skipped), so that a recording's size does not depend
+    on the ceiling texture.
     """
 
     image_every: int = field(default=2, metadata={"ge": 1})
@@ -129,8 +129,7 @@ class RecordingOptions:
     flush_rows: int = field(default=256, metadata={"ge": 1})
     flush_s: float = field(default=1.0, metadata={"ge": 0.0})
     graph_layout: Literal["time", "force"] = "time"
-    # Draw only the newest N keyframes of the window (0 = all): a 2 s window at 30 Hz
-    # keyframes is ~60 columns, whose labels are unreadable at the default zoom.
+    # Draw only the newest N keyframes of the window (0 = all; docs/design/runtime.md).
     graph_max_keyframes: int = field(default=10, metadata={"ge": 0})
 
     def __post_init__(self) -> None:

@@ -1,8 +1,8 @@
 """Recording off: :class:`NullRecorder`, every hook a no-op (no ``rerun`` import).
 
-Kept apart from :mod:`graphnav.recording.recorder` so that a run without a recording does not
-import the Rerun SDK (measured ~1 s of CPU per process on this machine, mostly
-``attrs`` class building); ``graphnav.recording.recorder`` re-exports it.
+Kept apart from :mod:`graphnav.recording.recorder` so that a run without a recording does
+not import the Rerun SDK (its import cost: docs/results/runtime.md);
+``graphnav.recording.recorder`` re-exports it.
 """
 
 from __future__ import annotations

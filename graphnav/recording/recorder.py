@@ -2,42 +2,17 @@
 
 One :class:`Recorder` writes one ``.rrd`` file (and optionally streams to a viewer);
 :class:`NullRecorder` has the same methods and does nothing, so that recording off
-costs one no-op method call per hook. :func:`open_recorder` picks between them.
-The rerun-free parts (options, colours, covariance outlines, pose errors, the
-factor-graph layout, the viewer look-up) live in :mod:`graphnav.recording.layout`
-and are re-exported here.
+costs one no-op method call per hook. :func:`open_recorder` picks between them. The
+rerun-free parts (types, options, colours, covariance outlines, pose errors, the
+factor-graph layout, the viewer look-up) live in :mod:`graphnav.recording.layout` and
+are re-exported here.
 
-Conventions of what is logged:
-
-* One timeline, ``sim_time`` (:data:`TIMELINE`): simulated seconds since the run
-  start (``rr.set_time(..., duration=t_s)``). The SDK's wall-clock ``log_time`` and
-  ``log_tick`` timelines are disabled. Map, path and series styles are static.
-* World view (``/world``): world frame = initial robot pose, metres (REP-103: x
-  forward / y left at t = 0). Values are logged in world coordinates; a static
-  ``Transform3D(scale=(1, -1, 1))`` at ``/world`` makes the 2D view (origin ``/``)
-  draw y up, i.e. a top view with counter-clockwise turns drawn counter-clockwise.
-  Trails are logged as one point per sample (never the whole trail again); the
-  blueprint shows ``/world/**`` with a visible time range from -inf to the time
-  cursor, so trails and 2-sigma ellipses accumulate, while ``/world/current``
-  (heading arrows of every source) is overridden to a short window, i.e. shows only
-  the latest poses.
-* Camera view (``/camera``): image pixels (u right, v down), latest-at.
-* Factor graph (``/graph/window``): variables and factors are all nodes; each factor
-  node is labelled with its type and joined by undirected edges to its variables.
-  With ``graph_layout="time"`` nodes get fixed positions: one column per keyframe,
-  newest at x = 0, rows pose / velocity / bias / depth, factors between the rows of
-  their variables.
-* Time series (``/series/<quantity>/<source>``), events (``/events``, text log).
-
-Entity paths (``<b>`` a back-end name, ``<src>`` a truth name, default ``truth``):
-``/world/walls``, ``/world/regions``, ``/world/path``, ``/world/<src>/trail``,
-``/world/target/trail``, ``/world/estimate/<b>/trail``, ``/world/estimate/<b>/ellipse``,
-``/world/current``, ``/camera/image``, ``/camera/features``, ``/camera/roi/inner``,
-``/camera/roi/outer``, ``/camera/chain``, ``/graph/window``,
-``/series/position_error_m/<b>``, ``/series/heading_error_rad/<b>``,
-``/series/depth_m/{<b>,<src>}``, ``/series/gyro_bias_radps/{<b>,truth}``,
-``/series/features_tracked``, ``/series/<name>`` for :meth:`Recorder.log_scalar`
-(e.g. ``latency_us/<b>``, ``vision/features_tracked``), ``/events``.
+One timeline, ``sim_time`` (:data:`TIMELINE`, simulated seconds since the run start).
+The world view ``/world`` is in the world frame (= initial robot pose, metres, REP-103),
+drawn y up; the camera view ``/camera`` in image pixels (u right, v down); the factor
+graph ``/graph/window`` one column per keyframe; time series under ``/series``, events
+under ``/events``. The entity paths and the conventions in full: docs/design/runtime.md,
+"Recording".
 """
 
 from __future__ import annotations
@@ -328,7 +303,7 @@ class Recorder:
     Build with :meth:`create`. Hooks may be called at any rate: decimation to the
     rates of :class:`RecordingOptions` happens here, per source, on simulated time.
     Times must be finite; hooks validate their inputs and raise ValueError naming
-    the argument. Not thread-safe (one caller, the pipeline loop).
+    the argument. Not thread-safe (one caller, the run loop).
     """
 
     enabled = True
@@ -787,7 +762,7 @@ class Recorder:
         self.close()
 
 
-RunRecorder = Recorder | NullRecorder  # what the pipeline holds
+RunRecorder = Recorder | NullRecorder  # what a run holds
 
 
 def open_recorder(

@@ -1,9 +1,9 @@
-"""Delivery of vision samples after their processing time (issue 12 item 2g).
+"""Delivery of vision samples after their processing time.
 
 A camera frame arrives at its stamp; the front-end needs a processing time before
 its vision sample exists. :class:`VisionDelivery` holds each vision sample until its
 delivery time ``t_deliver = stamp + processing_latency_s (+ measured front-end wall
-time)`` and releases it to the back-end once the pipeline's clock (the stamp of the
+time)`` and releases it to the back-end once the run's clock (the stamp of the
 next sensor sample, or the control tick) reaches that time. The sample keeps its
 stamp (capture time), so a back-end receives it after samples with later stamps: it
 is LATE. Order rules: samples released by one call come in (delivery time, push

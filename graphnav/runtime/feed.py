@@ -40,11 +40,11 @@ __all__ = [
     "make_rechain",
 ]
 
-# Per-sample outcome counters and latencies collected while feeding an estimator.
-
 
 @dataclass
 class FeedStats:
+    """Per-sample outcome counters and latencies [s] collected while feeding an estimator."""
+
     latencies_s: list[float] = field(default_factory=list)
     kinds: list[str] = field(default_factory=list)
     rejected: int = 0
@@ -70,7 +70,7 @@ def feed_sample(
     ``t_max_s`` (closed loop: the control time the sample is delivered at): a sample
     stamped later than that, or with a non-finite stamp, is rejected here, before the
     estimator (a sensor clock that jumps ahead would otherwise move the estimator's
-    time past the controller's, issue 17). Returns False when the sample was rejected.
+    time past the controller's). Returns False when the sample was rejected.
     """
     if isinstance(sample, GroundTruthSample) and not getattr(estimator, "wants_truth", False):
         return True
@@ -150,7 +150,7 @@ def gate_vision(gate, estimator: Estimator, sample):
 
 def estimate_at(estimator: Estimator, t_s: float) -> StateEstimate:
     """The estimate at ``t_s``; the latest one if the estimator's time is past ``t_s``
-    (it cannot be with the pipeline's stamp check, but a back-end must never crash the
+    (it cannot be with the closed loop's stamp check, but a back-end must never crash the
     loop by refusing a query)."""
     try:
         return estimator.estimate(t_s)

@@ -1,4 +1,4 @@
-"""A frozen camera detector at the vision input (issue 17: "the same image repeated").
+"""A frozen camera detector at the vision input ("the same image repeated").
 
 A camera driver that hangs often keeps delivering its last buffer with fresh stamps.
 The front-end would then report a valid pose that does not move (identical images:
@@ -6,7 +6,7 @@ zero motion) while the robot drives, and the estimators would believe it; when t
 driver recovers, the view has jumped and the next feature set is chained to the
 wrong state. A real sensor's pixel noise (and the simulated one, ``pixel_noise_std``)
 makes two consecutive frames byte-identical only when the driver repeated a buffer,
-so such a frame is not given to the front-end: the pipeline reports an invalid
+so such a frame is not given to the front-end: the closed loop reports an invalid
 VisionSample instead (reason "frozen camera ..."), like a blackout. Ideal vision (no
 images): a sample whose poses repeat the previous sample's exactly is treated the same.
 

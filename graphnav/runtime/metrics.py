@@ -1,8 +1,8 @@
 """Accuracy, consistency and latency metrics (pure functions on arrays).
 
-The evaluation protocol follows NOTES.md "Experiment protocol": per run, the RMS of
-the x, y, theta and L2 (Euclidean) position errors of the estimate against ground
-truth; percentages are RMS / distance travelled and RMS / total rotation.
+The evaluation protocol (docs/design/runtime.md, "Metrics"): per run, the RMS of the x,
+y, theta and L2 (Euclidean) position errors of the estimate against ground truth;
+percentages are RMS / distance travelled and RMS / total rotation.
 
 Association: each estimate is paired with the ground-truth sample nearest in time
 (within ``max_diff_s``), the same rule as evo's ``sync.associate_trajectories``, so
@@ -92,10 +92,9 @@ def rms(a: np.ndarray) -> float:
 
 def after_first_circuit(s_m: np.ndarray, lap_length_m: float) -> np.ndarray:
     """Mask of the control ticks after the first circuit of a closed path: the virtual
-    target's arclength ``s_m`` (monotone over laps) at least one lap past its FIRST
-    value. The run starts wherever the robot projects onto the path (on the Table I
-    Lissajous at s = 5.1 m of a 6.1 m lap), so s >= one lap, used before 2026-12-18,
-    came after about 1 m of travel, not a circuit."""
+    target's arclength ``s_m`` [m] (monotone over laps) at least one lap
+    (``lap_length_m``) past its FIRST value, since the run starts wherever the robot
+    projects onto the path (docs/design/runtime.md, "Metrics")."""
     s = np.asarray(s_m, dtype=float)
     if s.size == 0:
         return np.zeros(0, dtype=bool)

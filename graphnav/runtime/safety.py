@@ -1,4 +1,4 @@
-"""Safe stop: when the estimator is lost, the robot stops (issue 17).
+"""Safe stop: when the estimator is lost, the robot stops.
 
 "Lost" (``[estimator.lost]``, every test off by default except the NaN guard):
 
@@ -7,11 +7,11 @@
 * ``position std``: sqrt of the largest eigenvalue of the (x, y) covariance exceeds
   ``max_position_std_m`` (0 = off);
 * ``rejections``: ``max_consecutive_rejections`` samples in a row were rejected by the
-  estimator or at the pipeline boundary (0 = off).
+  estimator or at the closed loop's stamp check (0 = off).
 
 The stop latches: once fired, the command is (0, 0) for the rest of the run (a robot
 that lost its position waits for an operator; resuming on the first good estimate
-would drive on a belief that has just been shown unreliable). The pipeline records
+would drive on a belief that has just been shown unreliable). The closed loop records
 ``safe_stop: {t_s, reason}`` in metrics.json and an event in the recording.
 """
 

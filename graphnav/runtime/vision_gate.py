@@ -1,5 +1,5 @@
-"""A consistency gate on vision poses at the estimator input (issue 17: "a wrong
-homography every 10th frame"), the same for every back-end.
+"""A consistency gate on vision poses at the estimator input ("a wrong homography every
+10th frame"), the same for every back-end.
 
 A vision sample's world pose z = (world_x_over_d * d*, world_y_over_d * d*,
 world_theta) is compared with the estimator's current estimate (predicted to the
