@@ -1,4 +1,5 @@
-"""The Lissajous test path (Section V-A, Fig. 6), our reconstruction (NOTES)."""
+"""The Lissajous test path (Section V-A, Fig. 6), this project's reconstruction
+(docs/design/runtime.md, "Path following")."""
 
 import math
 
@@ -21,7 +22,7 @@ def test_eight_points_with_the_centre_twice():
 def test_lengths_and_circuits():
     path = lissajous_path()
     assert path.closed and path.laps == 3
-    assert path.length_m == pytest.approx(6.1, abs=0.05)  # NOTES: ~6.1 m per circuit
+    assert path.length_m == pytest.approx(6.1, abs=0.05)  # ~6.1 m per circuit
     assert path.total_length_m == pytest.approx(18.3, abs=0.15)  # the paper's ~18 m
 
 

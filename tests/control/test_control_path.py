@@ -137,7 +137,7 @@ def test_bad_waypoints_are_named(pts, closed, needle):
 
 @pytest.mark.parametrize("which", ["lissajous", "open", "closed_laps"])
 def test_scalar_evaluate_equals_the_array_code(which):
-    # the control tick's float evaluate (issue 16) against the array code at 0-d arrays,
+    # the control tick's float evaluate against the array code at 0-d arrays,
     # over laps, table nodes, both ends and outside an open path's range
     if which == "lissajous":
         path = lissajous_path()

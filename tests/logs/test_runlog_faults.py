@@ -1,4 +1,4 @@
-"""Run-level faults (issue 17): a killed run, a corrupted log, an unwritable or full disk."""
+"""Run-level faults: a killed run, a corrupted log, an unwritable or full disk."""
 
 from __future__ import annotations
 

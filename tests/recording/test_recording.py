@@ -237,7 +237,7 @@ def test_graph_drawing_layout_and_ids() -> None:
 
 
 def test_graph_drawing_places_calibration_variables_like_the_depth() -> None:
-    # The smoother's online calibration keys (issue 13) are window-wide like d*: one
+    # The smoother's online calibration keys are window-wide like d*: one
     # node, centred, its own row; an encoder factor ties a twist to the wheel radii.
     nodes, edges = graph_window(3.0)
     nodes = [*nodes, ("c2", "calibration", nodes[-1][2])]

@@ -1,5 +1,4 @@
-"""Vision samples delivered after a processing time; back-ends that accept them late
-(issue 12 item 2g)."""
+"""Vision samples delivered after a processing time; back-ends that accept them late."""
 
 from __future__ import annotations
 
