@@ -119,19 +119,19 @@ def run_closed_loop(
         desc=f"run {backend} seed {seed}",
         progress=progress,
     )
-    recorder, trace = session.recorder, session.trace
-    log.open(out_dir, cfg=cfg, seed=seed)  # incremental: a killed run leaves a partial log
-    if save_images_every > 0 and frontend is not None:
-        from graphnav.logs.images import ImageWriter
+    with session:  # the recorder and the progress bar, closed whatever happens
+        recorder, trace = session.recorder, session.trace
+        log.open(out_dir, cfg=cfg, seed=seed)  # incremental: a killed run leaves a partial log
+        if save_images_every > 0 and frontend is not None:
+            from graphnav.logs.images import ImageWriter
 
-        images = ImageWriter(out_dir, image_encoding, every=save_images_every)
-    # one-time set-up (world and texture, estimator, front-end, run folder) before the
-    # loop: metrics.json keeps it apart from the loop's own real-time factor
-    setup_wall_s = time.perf_counter() - wall0
-    command = ControlCommand(0.0, 0.0, 0.0)
-    graph_on = session.rec_on and hasattr(estimator, "graph_snapshot")
-    blackouts = cfg.world.camera_blackouts_s
-    with session:
+            images = ImageWriter(out_dir, image_encoding, every=save_images_every)
+        # one-time set-up (world and texture, estimator, front-end, run folder) before the
+        # loop: metrics.json keeps it apart from the loop's own real-time factor
+        setup_wall_s = time.perf_counter() - wall0
+        command = ControlCommand(0.0, 0.0, 0.0)
+        graph_on = session.rec_on and hasattr(estimator, "graph_snapshot")
+        blackouts = cfg.world.camera_blackouts_s
         for k in range(1, n_ticks + 1):
             t_k = k / cfg.controller.rate_hz  # the same form as the sensor clocks (k / rate)
             faults.before_advance(world, t_k)

@@ -110,29 +110,29 @@ def replay(
         frame = CameraFrame(sample.t_s, sample.index, images.get(sample.index))
         return [(run_frontend(frontend, session.recorder, frame)[0], 0.0)]
 
-    recorded = _recorded_delivery(run_dir)
-    session = RunSession(
-        cfg,
-        estimator,
-        vision_input,
-        path=path,
-        scene=scene,
-        latency_s=cfg.vision.processing_latency_s if recorded is None else 0.0,
-        recorded_delivery=recorded,
-        real_vision=frontend is not None,
-        rerun_path=rerun_path,
-        spawn=spawn,
-        app_id=f"graphnav-replay-{backend}",
-        ticks=len(commands),
-        desc=f"replay {backend}",
-        progress=progress,
-    )
-    trace = session.trace
-    wall0 = time.perf_counter()
-    truth_at = _truth_at_control(run_dir)
-    truth_last: GroundTruthSample | None = None
     try:
+        recorded = _recorded_delivery(run_dir)
+        session = RunSession(
+            cfg,
+            estimator,
+            vision_input,
+            path=path,
+            scene=scene,
+            latency_s=cfg.vision.processing_latency_s if recorded is None else 0.0,
+            recorded_delivery=recorded,
+            real_vision=frontend is not None,
+            rerun_path=rerun_path,
+            spawn=spawn,
+            app_id=f"graphnav-replay-{backend}",
+            ticks=len(commands),
+            desc=f"replay {backend}",
+            progress=progress,
+        )
+        trace = session.trace
+        truth_at = _truth_at_control(run_dir)
+        truth_last: GroundTruthSample | None = None
         with session:
+            wall0 = time.perf_counter()
             for sample in samples:
                 if not math.isfinite(sample.t_s):  # refused with its reason, never queued
                     feed_sample(estimator, sample, session.stats, session.recorder)

@@ -4,7 +4,8 @@ A :class:`RunSession` holds what a run feeds and collects while it drives one
 estimator: the vision gate and revisit re-chaining, the vision delivery queue, the
 recorder, the feed counters and the trace. :meth:`RunSession.step` takes the next
 sample in time order, :meth:`RunSession.finish` writes the run folder and
-metrics.json, and leaving the ``with`` block closes the progress bar and the recorder.
+metrics.json; entering its ``with`` block opens the recorder and the progress bar, and
+leaving it closes them.
 The timing model (when a vision sample reaches the estimator): docs/design/runtime.md.
 """
 
@@ -102,19 +103,27 @@ class RunSession:
         self.clamp = clamp
         self.on_outcome = on_outcome
         self.real_vision = real_vision
-        self.recorder = open_recorder(rerun_path, spawn, app_id=app_id)
-        self.recorder.log_map(*scene_geometry(scene))
-        self.recorder.log_path(path_points(path))
-        #: recording on: the per-tick recorder work (and its look-ups) is done at all
-        self.rec_on = bool(getattr(self.recorder, "enabled", False))
         self.stats = FeedStats(rechain=self.rechain)
         self.delivery = self.stats.delivery = VisionDelivery(latency_s)
         self.trace = Trace()
-        self._ticks, self._desc, self._progress = ticks, desc, progress
+        self._recording = (rerun_path, spawn, app_id)
+        self._bar_args = (ticks, desc, progress)
+        self.recorder = None
+        self.rec_on = False  # recording on: the per-tick recorder work is done at all
         self.bar = None
 
     def __enter__(self) -> RunSession:
-        self.bar = progress_bar(self._ticks, self._desc, self._progress)
+        """Open the recorder (with the map and the path) and the progress bar."""
+        rerun_path, spawn, app_id = self._recording
+        self.recorder = open_recorder(rerun_path, spawn, app_id=app_id)
+        try:
+            self.recorder.log_map(*scene_geometry(self.scene))
+            self.recorder.log_path(path_points(self.path))
+            self.bar = progress_bar(*self._bar_args)
+        except BaseException:
+            self.recorder.close()
+            raise
+        self.rec_on = bool(getattr(self.recorder, "enabled", False))
         return self
 
     def __exit__(self, *exc: object) -> None:
