@@ -1,5 +1,5 @@
-"""The ``graphnav`` command: simulate | info | run | replay | compare | sweep | budget | report |
-bench | import | export.
+"""The ``graphnav`` command: simulate | calibrate | info | run | replay | compare | budget |
+sweep | faults | report | import | export | bench.
 
 Thin I/O layer: parses arguments, loads the config, calls the library, prints.
 User errors (bad config, missing run log, bad option) print one line to stderr and
@@ -18,6 +18,8 @@ from graphnav import config as config_mod
 from graphnav.core.errors import EstimatorError, UserError
 from graphnav.logs.runlog import RunLogError
 
+__all__ = ["build_parser", "executor_options", "images_every", "main", "resume_option"]
+
 os.environ.setdefault("RERUN_TELEMETRY_ENABLED", "false")
 
 
@@ -34,7 +36,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         cfg,
         Path(args.out),
         seed=args.seed,
-        saveimages_every=images_every(args.save_images),
+        save_images_every=images_every(args.save_images),
         image_encoding=args.image_format,
         progress=not args.quiet,
     )
@@ -58,25 +60,24 @@ def images_every(value: str | None) -> int:
 
 
 def _stamp_issues(run_dir: Path) -> dict[str, dict[str, float]]:
-    """Per stream: duplicate stamps, gaps (an interval over 5x the stream's median)
-    and the longest interval [s], from the ``t_s`` columns."""
+    """Per stream of a run log: duplicate stamps, backward steps, gaps and the longest
+    interval [s] of its ``t_s`` column (graphnav/logs/stamps.py)."""
     import numpy as np
 
     from graphnav.logs.runlog import STREAMS, read_runlog
+    from graphnav.logs.stamps import stamp_issues
 
     out = {}
     for name, table in read_runlog(run_dir).items():
         t = table.get("t_s")
         if name not in STREAMS or t is None or len(t) < 2:
             continue
-        d = np.diff(np.asarray(t, dtype=float))
-        pos = d[d > 0]
-        med = float(np.median(pos)) if pos.size else 0.0
+        issues = stamp_issues(np.asarray(t, dtype=float))
         out[name] = {
-            "duplicates": int(np.sum(d == 0)),
-            "backwards": int(np.sum(d < 0)),
-            "gaps": int(np.sum(d > 5.0 * med)) if med > 0 else 0,
-            "longest_interval_s": float(d.max()),
+            "duplicates": int(issues.duplicates.size),
+            "backwards": int(issues.backwards.size),
+            "gaps": int(issues.gaps.size),
+            "longest_interval_s": issues.longest_interval,
         }
     return out
 
@@ -136,7 +137,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         rerun_path=Path(args.rerun) if args.rerun else None,
         spawn=args.spawn,
         progress=not args.quiet,
-        saveimages_every=images_every(args.save_images),
+        save_images_every=images_every(args.save_images),
         image_encoding=args.image_format,
     )
     _print_metrics(result)

@@ -1,5 +1,5 @@
 """``graphnav calibrate RUNDIR --out calibrated.toml``: a run's online calibration as a
-config overlay (issue 13 item 2).
+config overlay.
 
 The smoother with ``[estimator.smoother.calibration]`` switches on writes its final
 calibration estimates to metrics.json under ``online_calibration`` ({name: {"estimate",
@@ -19,6 +19,8 @@ from pathlib import Path
 
 from graphnav.core.errors import UserError
 from graphnav.sim.calibration import SCALAR_NAMES
+
+__all__ = ["overlay_text", "read_estimates", "write_overlay"]
 
 
 def read_estimates(run_dir: Path) -> dict[str, tuple[float, float]]:

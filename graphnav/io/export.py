@@ -1,34 +1,11 @@
 """``graphnav export``: a run folder -> a ROS 2 MCAP file (CDR) or a ROS 1 bag.
 
-Topics (standard messages only, so robot_localization, RViz, Foxglove Studio and
-estimators of other projects can read them; frames ``world`` = the run's world frame,
-the robot's initial pose, and ``base_link``; a topic is written when its source is in
-the folder):
-
-======================  ===============================  ===================================
-topic                   type                             from
-======================  ===============================  ===================================
-/camera/image_raw       sensor_msgs/Image (mono8)        camera_images.zip + camera.npz
-/camera/camera_info     sensor_msgs/CameraInfo           [sensors.camera] (K; D = 0)
-/imu/data               sensor_msgs/Imu                  gyro.npz (angular_velocity.z only;
-                                                         orientation covariance[0] = -1:
-                                                         no orientation, REP 145)
-/joint_states           sensor_msgs/JointState           encoder.npz ticks -> wheel angles
-/wheel_odom             nav_msgs/Odometry                encoder.npz v, omega (twist); pose
-                                                         = the twist integrated (Euler)
-/cmd_vel                geometry_msgs/TwistStamped       command.npz
-/ground_truth           nav_msgs/Odometry                groundtruth.npz
-/graphnav/odom          nav_msgs/Odometry                estimate.npz (pose covariance from
-                                                         P_pose: x, y, yaw)
-/tf                     tf2_msgs/TFMessage               world -> base_link_estimate
-/graphnav/path          nav_msgs/Path                    path.npz (intended path, once)
-/graphnav/vision        diagnostic_msgs/DiagnosticArray  vision.npz quality per frame
-======================  ===============================  ===================================
-
-Stamps: header stamp = log time = ``t_s`` in integer nanoseconds
-(``round(t_s * 1e9)``) plus, for an imported log, its recorded time origin, so the
-stamps of an imported bag come back as they were. A simulated log's stamps start at
-0 (sim time); import it back with ``time_origin = 0.0``.
+Standard messages only (sensor_msgs, nav_msgs, geometry_msgs, tf2_msgs,
+diagnostic_msgs), in the frames ``world`` (the run's world frame, the robot's initial
+pose) and ``base_link``; a topic is written when its source is in the folder. The topics
+and their sources: docs/design/runtime.md, "Logs in and out". Stamps: header stamp =
+log time = ``round(t_s * 1e9)`` ns plus, for an imported log, its recorded time origin,
+so an imported bag's stamps come back as they were; a simulated log's start at 0.
 """
 
 from __future__ import annotations
@@ -45,10 +22,12 @@ import numpy as np
 
 from graphnav.core.errors import UserError
 
+__all__ = ["RosMessages", "export_run"]
+
 _TF2_MSG = "geometry_msgs/TransformStamped[] transforms"
 
 
-class _Msgs:
+class RosMessages:
     """Message constructors for one typestore (ROS 1 or ROS 2 field names)."""
 
     def __init__(self, fmt: str) -> None:
@@ -135,7 +114,9 @@ def _load(run_dir: Path, name: str) -> dict[str, np.ndarray] | None:
     return read_npz(p) if p.is_file() else None
 
 
-def _messages(run_dir: Path, m: _Msgs, cfg, origin_ns: int) -> list[tuple[int, str, str, Any]]:
+def _messages(
+    run_dir: Path, m: RosMessages, cfg, origin_ns: int
+) -> list[tuple[int, str, str, Any]]:
     """(t_ns, topic, msgtype, message) of every non-image topic."""
     out: list[tuple[int, str, str, Any]] = []
     T = m.T
@@ -243,7 +224,7 @@ def _messages(run_dir: Path, m: _Msgs, cfg, origin_ns: int) -> list[tuple[int, s
 
 
 def _camera_messages(
-    run_dir: Path, m: _Msgs, cfg, origin_ns: int
+    run_dir: Path, m: RosMessages, cfg, origin_ns: int
 ) -> Iterator[tuple[int, str, str, Any]]:
     """Image and CameraInfo messages, decoded one frame at a time, in time order."""
     from graphnav.logs.images import open_images
@@ -290,7 +271,7 @@ def export_run(run_dir: Path, out: Path, fmt: str = "ros2") -> dict[str, Any]:
     meta = read_meta(run_dir)
     cfg = config_mod.from_dict(meta["config"], source=str(run_dir / "meta.json"))
     origin_ns = int(meta.get("extra", {}).get("import", {}).get("time_origin_ns", 0))
-    m = _Msgs(fmt)
+    m = RosMessages(fmt)
     msgs = sorted(_messages(run_dir, m, cfg, origin_ns), key=lambda r: r[0])
     stream = heapq.merge(msgs, _camera_messages(run_dir, m, cfg, origin_ns), key=lambda r: r[0])
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent or "."))

@@ -1,28 +1,18 @@
 """Imported streams -> run-log samples: stamp checks, frames, atomic writing.
 
 Importers (bags, CSV, TUM) fill a :class:`RawLog` with integer-nanosecond stamps per
-stream, in the order the source holds them. :func:`write_imported_runlog` then
+stream, in the source's order. :func:`convert` checks the stamps of every stream
+(:func:`check_stamps`: time running backwards is an error naming the stream and the
+sample; duplicates, gaps and early streams are notes, every sample is kept), converts
+them to run-log seconds, ``t_s = (t_ns - origin_ns) / 1e9`` with ``origin_ns`` the
+earliest stamp of any stream (or the map's ``time_origin``), and builds the config from
+the packaged ``default.toml`` (rates measured from the log, the source's camera
+intrinsics and wheel geometry, the map's ``[config]``); :func:`write_runlog` writes the
+run log into a temporary folder that :func:`finish_output` renames (graphnav/io/importer.py).
 
-1. checks the stamps of every stream (:func:`check_stamps`): time running backwards
-   is an error naming the stream and the sample; duplicate stamps, gaps (an interval
-   over 5x the stream's median) and streams starting before the others are reported
-   as one line each and every sample is kept;
-2. converts stamps to run-log seconds, ``t_s = (t_ns - origin_ns) / 1e9`` with
-   ``origin_ns`` the earliest stamp of any stream (or the map's ``time_origin``);
-3. builds the config (``graphnav/configs/default.toml`` with the rates measured
-   from the log, the camera intrinsics and the wheel geometry of the source, and the
-   map's ``[config]`` overrides);
-4. writes the run log into a temporary folder beside ``out`` and renames it, so a
-   failed import leaves no output folder.
-
-Ground truth convention: with ``groundtruth_frame = "initial_pose"`` (the default)
-poses recorded in another frame (a motion-capture world) are expressed in the run's
-world frame, the robot's pose at the first ground-truth sample:
-``T_world_robot(t) = T_mocap_robot(t0)^-1 T_mocap_robot(t)``. This is evo's
-``PoseTrajectory3D.transform(inv(T_mocap_robot(t0)))`` (tests/io compare with evo);
-the estimators start at the world origin, so the metrics are evo's APE (translation,
-no alignment) between estimate.tum and this ground truth. The motion-capture body
-frame is taken to be at the robot's rotation centre.
+Ground truth with ``groundtruth_frame = "initial_pose"`` is expressed in the run's world
+frame, ``T_world_robot(t) = T_mocap_robot(t0)^-1 T_mocap_robot(t)`` (evo's convention;
+docs/design/runtime.md, "Logs in and out").
 """
 
 from __future__ import annotations
@@ -49,8 +39,22 @@ from graphnav.core.measurements import (
     GyroSample,
     wrap_angle,
 )
+from graphnav.logs.stamps import GAP_FACTOR, stamp_issues
 
-GAP_FACTOR = 5.0  # an interval over 5x the stream's median interval is reported as a gap
+__all__ = [
+    "DEFAULT_CONFIG",
+    "RawLog",
+    "Stream",
+    "build_config",
+    "check_stamps",
+    "convert",
+    "discard",
+    "finish_output",
+    "prepare_temp_dir",
+    "source_sha256",
+    "write_runlog",
+]
+
 DEFAULT_CONFIG = CONFIG_DIR / "default.toml"
 
 
@@ -101,34 +105,33 @@ def source_sha256(path: Path) -> str:
 
 
 def check_stamps(name: str, t_ns: np.ndarray) -> list[str]:
-    """Notes on one stream's stamps; UserError if time runs backwards."""
+    """Notes on one stream's stamps (graphnav/logs/stamps.py); UserError if time runs
+    backwards."""
     notes: list[str] = []
     if t_ns.size < 2:
         return notes
-    d = np.diff(t_ns)
-    back = np.flatnonzero(d < 0)
-    if back.size:
-        i = int(back[0]) + 1
+    issues = stamp_issues(t_ns)
+    d = issues.intervals
+    if issues.backwards.size:
+        i = int(issues.backwards[0]) + 1
         raise UserError(
             f"{name}: time runs backwards at sample {i}: {t_ns[i] / 1e9:.9f} s after "
-            f"{t_ns[i - 1] / 1e9:.9f} s ({back.size} such steps)"
+            f"{t_ns[i - 1] / 1e9:.9f} s ({issues.backwards.size} such steps)"
         )
-    dup = int(np.sum(d == 0))
-    if dup:
-        first = int(np.flatnonzero(d == 0)[0]) + 1
+    if issues.duplicates.size:
+        first = int(issues.duplicates[0]) + 1
         notes.append(
-            f"{name}: {dup} duplicate stamps (first at sample {first}); all kept, in recorded order"
+            f"{name}: {issues.duplicates.size} duplicate stamps (first at sample {first}); "
+            "all kept, in recorded order"
         )
-    pos = d[d > 0]
-    if pos.size:
-        med = float(np.median(pos))
-        gaps = np.flatnonzero(d > GAP_FACTOR * med)
-        if gaps.size:
-            worst = int(gaps[np.argmax(d[gaps])])
-            notes.append(
-                f"{name}: {gaps.size} gaps over {GAP_FACTOR:g}x the median interval "
-                f"({med / 1e6:.3f} ms); longest {d[worst] / 1e9:.3f} s after sample {worst}"
-            )
+    gaps = issues.gaps
+    if gaps.size:
+        med = issues.median_interval
+        worst = int(gaps[np.argmax(d[gaps])])
+        notes.append(
+            f"{name}: {gaps.size} gaps over {GAP_FACTOR:g}x the median interval "
+            f"({med / 1e6:.3f} ms); longest {d[worst] / 1e9:.3f} s after sample {worst}"
+        )
     return notes
 
 
