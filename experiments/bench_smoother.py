@@ -40,16 +40,14 @@ from graphnav.core.measurements import (  # noqa: E402
     VisionSample,
 )
 from graphnav.estimators.smoother import build_smoother  # noqa: E402
+from graphnav.sim.runner import command_at as script_command_at  # noqa: E402
 from graphnav.sim.world import World  # noqa: E402
 
 
 def command_at(cfg: gconfig.Config, t_s: float) -> ControlCommand:
-    t0 = 0.0
-    for seg in cfg.run.script:
-        if t_s < t0 + seg.duration_s:
-            return ControlCommand(t_s, seg.v_mps, seg.omega_radps)
-        t0 += seg.duration_s
-    return ControlCommand(t_s, 0.0, 0.0)
+    """The scripted command at ``t_s`` (graphnav.sim.runner.command_at; (0, 0) after it)."""
+    v_mps, omega_radps, _ = script_command_at(cfg.run.script, t_s)
+    return ControlCommand(t_s, v_mps, omega_radps)
 
 
 def bench(cfg: gconfig.Config) -> dict[str, float]:

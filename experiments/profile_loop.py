@@ -121,6 +121,8 @@ def install(timer: StageTimer) -> None:
     import graphnav.runtime.closed_loop as pl  # the loop's module: it looks these names up
     import vision.frontend as fe
     from graphnav.logs.runlog import RunLogWriter
+    from graphnav.runtime.output import Trace
+    from graphnav.runtime.session import RunSession
     from graphnav.sim.render.camera import CeilingCamera
     from graphnav.sim.render.relief_paint import ReliefPainter
     from graphnav.sim.render.sensor_output import SensorOutput
@@ -165,9 +167,9 @@ def install(timer: StageTimer) -> None:
         _patch(fe, f, timer, "vision: decompositions")
     _patch(RunLogWriter, "add", timer, "logging (run log, recorder)")
     _patch(RunLogWriter, "write", timer, "finish (write run folder, metrics)")
-    _patch(pl, "_finish", timer, "finish (write run folder, metrics)")
-    _patch(pl, "_record_camera", timer, "logging (run log, recorder)")
-    _patch(pl, "_trace_truth", timer, "logging (run log, recorder)")
+    _patch(RunSession, "finish", timer, "finish (write run folder, metrics)")
+    _patch(pl, "run_frontend", timer, "logging (run log, recorder)")  # exclusive: the recording
+    _patch(Trace, "add", timer, "logging (run log, recorder)")
 
     orig_build = pl.build_estimator
 

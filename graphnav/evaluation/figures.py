@@ -490,7 +490,7 @@ def make_figures(
         )
         _save(fig, out / "map_path.png", written)
 
-    from graphnav.evaluation.calibration_figure import calibration_names, fig_calibration_vs_time
+    from graphnav.runtime.calibration_figure import calibration_names, fig_calibration_vs_time
 
     for b, (seed, run) in first.items():  # the smoother's online calibration
         if calibration_names(run["estimate"]):

@@ -223,7 +223,7 @@ def write_outputs(
     metrics = json_safe(metrics)
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True))
     if any(k.startswith("calib_") for k in est):  # the smoother's online calibration
-        from graphnav.evaluation.calibration_figure import write_calibration_figure
+        from graphnav.runtime.calibration_figure import write_calibration_figure
 
         write_calibration_figure(out_dir)
     return metrics

@@ -68,6 +68,3 @@ def lateral_errors(path, xy_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     p = np.asarray(path.position(s_m), dtype=float).reshape(-1, 2)
     return s_m, np.hypot(xy_m[:, 0] - p[:, 0], xy_m[:, 1] - p[:, 1])
 
-
-# The old private name, for graphnav/evaluation/compare.py until it imports scene_geometry.
-_scene_geometry = scene_geometry
