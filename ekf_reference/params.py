@@ -1,82 +1,77 @@
-"""[estimator.ekf] config section: the EKF's structural constants only.
+"""The figures and options the paper's EKF is given (Section IV).
 
-Sensor noise figures are NOT here: they come from [sensors.*] and [vision], shared
-with the simulator and the smoother (issue 4 item 7). The white-noise intensities
-q_omega, q_v (process model, erratum 6) and q_depth (19) are filter tuning, so they
-live here; the gyro-bias random walk comes from [sensors.gyro] unless
-``bias_q_from_gyro = false`` (then ``q_bias`` is used).
+Neither type has defaults for what the configuration sets: the one home of those is
+``[sensors.*]``, ``[vision]``, ``[estimator.depth]`` and ``[estimator.ekf]``, mapped by
+field name in ``graphnav.estimators.ekf``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
+
+__all__ = ["EkfNoise", "EkfOptions"]
 
 
 @dataclass(frozen=True)
-class EkfParams:
-    paper_literal_F: bool = False  # noqa: N815 (the paper's symbol F)
-    # White-noise (random walk) intensities q per channel, Q discretisation (erratum 6).
-    q_omega: float = field(default=0.5, metadata={"gt": 0.0, "doc": "[rad^2/s^3]"})
-    q_v: float = field(default=0.05, metadata={"gt": 0.0, "doc": "[m^2/s^3]"})
-    q_bias: float = field(default=1e-6, metadata={"gt": 0.0, "doc": "[rad^2/s^3]"})
-    q_depth: float = field(default=1e-6, metadata={"ge": 0.0, "doc": "(19) [m^2/s]"})
-    depth_converged_std_m: float = field(default=0.05, metadata={"gt": 0.0})
-    depth_filter: bool = False  # the separate 1-D depth KF instead of the 7th state
-    sigma_depth_meas_m: float = field(default=0.2, metadata={"gt": 0.0})
-    # --- added by the EKF owner (all with defaults) ---
-    # true: q_bias = sensors.gyro.bias_rw_density_radps_sqrts**2 (the shared figure).
-    bias_q_from_gyro: bool = True
-    # Initial 1-sigma of the state (world frame = initial pose, so the pose is ~known).
-    initial_pose_std_m: float = field(default=1e-3, metadata={"gt": 0.0})
-    initial_theta_std_rad: float = field(default=1e-3, metadata={"gt": 0.0})
-    initial_bias_std_radps: float = field(default=0.03, metadata={"gt": 0.0})
-    initial_velocity_std: float = field(default=0.1, metadata={"gt": 0.0, "doc": "m/s, rad/s"})
-    # Paper IV-B: sigma_x_d, sigma_y_d x this factor until d* converged (erratum 10).
-    depth_unconverged_inflation: float = field(default=10.0, metadata={"ge": 1.0})
-    # Also inflate the v_c row (v_c = v_over_d * d_hat has the same scale problem).
-    depth_inflate_v_c: bool = True
-    # (20) is used only when |T_d| >= this (T_d = 0 guard, erratum 10) [units of d*].
-    depth_min_baseline_over_d: float = field(default=0.05, metadata={"gt": 0.0})
-    # Deviation (in the spirit of NOTES erratum 5, true Jacobians): x_d = world_x_over_d * d*,
-    # y_d and v_c likewise, so their H rows carry d/d(d*). The paper's H treats the depth
-    # as independent of the other measurements (Section IV-B); false reproduces it. With
-    # the measured (tight) vision noise figures the paper's form locks d* onto its first
-    # estimate: on depth_2p22.toml, seed 0, it settles at 2.95 m (truth 2.22 m), the
-    # coupled form at 2.223 m within 2 s (graphnav run ... --set
-    # estimator.ekf.depth_coupled_jacobian=false to compare).
-    depth_coupled_jacobian: bool = True
-    # smoothed(): filtered estimate after every sample ("all"), vision samples only, none.
-    # (Not the history of late samples: that is history_length_s.)
-    history: Literal["all", "vision", "none"] = "vision"
-    # --- issue 13 (late samples and outliers; ekf_reference/ekf.py module doc) ---
-    # History mode, robot_localization's history_length: the span of stamps [s] whose
-    # samples and states are kept; a late sample rewinds to its stamp and what followed is
-    # applied again. 0 = the paper's filter (a late vision sample applied as current).
-    # Give it at least [estimator] out_of_order_horizon_s (a late sample older than the
-    # history is rejected). At most 5 s: the filter's 1024-entry pose buffer (anchor
-    # look-ups) must outlast it (~5.7 s at the 180 samples/s of the lab) for a rewind to
-    # be exact.
-    history_length_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 5.0})
-    # Place samples at their capture time, stamp - the CALIBRATED time offset of their
-    # stream ([calibration] camera/encoder/gyro_time_offset_s of the calibrated copy:
-    # what the robot was told, e.g. by Kalibr). Needs history_length_s > 0.
-    correct_time_offsets: bool = False
-    # Mahalanobis gates per sensor group, robot_localization's *_rejection_threshold: a
-    # group whose innovation distance sqrt(y' S^-1 y) exceeds this [sigma] is not
-    # applied. 0 = off (robot_localization's off is the largest double; the config
-    # loader takes finite numbers only). Pass rate of good samples: chi2.cdf(k^2, m),
-    # m = 1 (gyro), 2 (encoder: omega_w, v_w; vision velocity: omega_c, v_c), 3 (vision
-    # pose: theta_d, x_d, y_d); e.g. k = 3.29 passes 99.9 % at m = 1 (chi2.ppf(0.999,
-    # 1) = 10.83 = 3.29^2) -- pick k from the false-rejection rate you accept.
-    gyro_rejection_threshold: float = field(default=0.0, metadata={"ge": 0.0})
-    encoder_rejection_threshold: float = field(default=0.0, metadata={"ge": 0.0})
-    vision_velocity_rejection_threshold: float = field(default=0.0, metadata={"ge": 0.0})
-    vision_pose_rejection_threshold: float = field(default=0.0, metadata={"ge": 0.0})
+class EkfNoise:
+    """Noise figures: standard deviations, except the q_* (white-noise intensities).
 
-    def __post_init__(self) -> None:
-        if self.correct_time_offsets and self.history_length_s == 0.0:
-            raise ValueError(
-                "correct_time_offsets: needs history_length_s > 0 (the corrected stamps of "
-                "the streams interleave out of order; only the history mode places them)"
-            )
+    Encoder (16): std = delta * dt * (|omega_w| + |v_w|) + floor (erratum 7).
+    Gyro: per-sample std [rad/s]. Vision: theta_d [rad], x_d/y_d [units of d*],
+    omega_c [rad/s], v_c [(m/s)/d*]. Process (15a), erratum 6: q_omega [rad^2/s^3],
+    q_v [m^2/s^3], q_bias [rad^2/s^3], q_depth (19) [m^2/s]. Depth measurement (20) [m].
+    """
+
+    delta_v: float
+    delta_omega: float
+    v_std_floor_mps: float
+    omega_std_floor_radps: float
+    gyro_std_radps: float
+    sigma_theta_d_rad: float
+    sigma_xy_d_over_d: float
+    sigma_omega_c_radps: float
+    sigma_v_c_over_d_per_s: float
+    q_omega: float
+    q_v: float
+    q_bias: float
+    q_depth: float
+    sigma_depth_meas_m: float
+
+
+@dataclass(frozen=True)
+class EkfOptions:
+    """Structural options of the filter.
+
+    ``paper_literal_F``: the paper's F of (15a) (erratum 5). ``estimate_depth``: d* is
+    estimated, as the 7th state (19)/(20), or by the separate 1-D filter when
+    ``depth_filter``. ``d_star_m``: the known depth, or the initial guess when
+    estimated, with prior std ``d_star_std_m`` [m]. Until the depth std falls below
+    ``depth_converged_std_m`` (latched) sigma_x_d, sigma_y_d (and sigma_v_c when
+    ``depth_inflate_v_c``) are multiplied by ``depth_unconverged_inflation``; (20) is
+    used when |T_d| >= ``depth_min_baseline_over_d`` (erratum 10).
+    ``depth_coupled_jacobian``: the vision rows carry d/d(d*) (erratum 5, a deviation;
+    false = the paper's H). ``history``: what ``smoothed()`` returns (after every
+    sample, after vision samples, none). Initial stds: pose [m], theta [rad], bias
+    [rad/s], velocities [m/s, rad/s]. ``t0_s``: the filter's start time;
+    ``initial_state``: the initial mean (6 or 7 values in (15a) order), None = at rest
+    at the world origin (the initial robot pose) with zero bias and d* = ``d_star_m``.
+    """
+
+    paper_literal_F: bool  # noqa: N815 (the paper's symbol F)
+    estimate_depth: bool
+    depth_filter: bool
+    d_star_m: float
+    d_star_std_m: float
+    depth_converged_std_m: float
+    depth_unconverged_inflation: float
+    depth_inflate_v_c: bool
+    depth_min_baseline_over_d: float
+    depth_coupled_jacobian: bool
+    history: Literal["all", "vision", "none"]
+    initial_pose_std_m: float
+    initial_theta_std_rad: float
+    initial_bias_std_radps: float
+    initial_velocity_std: float
+    t0_s: float = 0.0
+    initial_state: tuple[float, ...] | None = None

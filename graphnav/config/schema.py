@@ -1,7 +1,7 @@
 """The configuration's schema: the :class:`Config` aggregate of every section.
 
 Each section is a frozen dataclass owned by its subsystem's config module (or by a leaf
-package: vision, control, ekf_reference); fields carry their defaults, units (in the
+package: vision, control); fields carry their defaults, units (in the
 name) and, in ``field(metadata=...)``, bounds and a ``doc`` string.
 """
 
@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from control.params import ControllerParams, PathParams
-from ekf_reference.params import EkfParams
+from graphnav.config.ekf import EkfParams
 from graphnav.config.faults import FaultSpec
 from graphnav.config.runtime import GateParams, LostParams
 from graphnav.config.sim import (
@@ -59,16 +59,15 @@ class EstimatorParams:
     depth: DepthParams = field(default_factory=DepthParams)
     ekf: EkfParams = field(default_factory=EkfParams)
     smoother: SmootherParams = field(default_factory=SmootherParams)
-    lost: LostParams = field(default_factory=LostParams)  # safe stop (graphnav/runtime/safety.py)
-    gate: GateParams = field(
-        default_factory=GateParams
-    )  # vision gate (graphnav/runtime/vision_gate.py)
-    # Out-of-order samples (issue 13 item 4): a back-end accepts a sample older than the
-    # newest one it has seen by at most this much [s] (inserted at its own time, or, by
-    # the paper-faithful EKF, applied as current); an older one is rejected with a
-    # SampleError naming the reason, and counted. 0.5 s covers the realistic lab's
-    # camera delay (30 ms stamp offset + 20 ms processing) ten times over and is
-    # robot_localization's order of history_length (its examples use 0.5-1 s).
+    # safe stop (graphnav/runtime/safety.py) and vision gate (graphnav/runtime/vision_gate.py)
+    lost: LostParams = field(default_factory=LostParams)
+    gate: GateParams = field(default_factory=GateParams)
+    # Out-of-order samples: a back-end accepts a sample older than the newest one it has
+    # seen by at most this much [s] (inserted at its own time, or, by the paper-faithful
+    # EKF, applied as current); an older one is rejected with a SampleError naming the
+    # reason, and counted. 0.5 s covers the realistic lab's camera delay (30 ms stamp
+    # offset + 20 ms processing) ten times over and is robot_localization's order of
+    # history_length (its examples use 0.5-1 s).
     out_of_order_horizon_s: float = field(default=0.5, metadata={"ge": 0.0})
     # Loop closures for a filter (graphnav/estimators/rechain.py; not in the paper): at a revisit
     # ([vision.revisit] enabled) the vision world pose is re-derived from the old
@@ -76,16 +75,11 @@ class EstimatorParams:
     # back-ends that read the chained pose (ekf); the smoother takes revisits as factors.
     rechain_at_revisits: bool = False
     # Where in the frame a vision sample's measurement lies, before the frame's capture
-    # time (its stamp minus the camera's calibrated time offset, which the simulator
-    # and a USB camera's driver refer to the END of the readout of the last row). A
-    # rolling-shutter image exposes row r over [t_r - exposure, t_r], t_r spread over
-    # the readout, so its homographies describe the pose at about
-    # t_end - readout / 2 - exposure / 2 (features fill the centred ROI). Set it from the
-    # camera's register settings (line time x rows, exposure), as Kalibr and OpenVINS
-    # model a rolling shutter's readout; 0 (default) = the frame-end time, the
-    # behaviour before. Used where the stamps are corrected: the smoother's
-    # [estimator.smoother.calibration] stamp_offsets or time_offset, the EKF's
-    # correct_time_offsets.
+    # time (its stamp minus the camera's calibrated time offset, which refers to the END
+    # of the readout of the last row): about readout / 2 + exposure / 2 for a rolling
+    # shutter (docs/design/estimators.md "Stamp offsets"). 0 = the frame-end time. Used
+    # where the stamps are corrected: the smoother's [estimator.smoother.calibration]
+    # stamp_offsets or time_offset, the EKF's correct_time_offsets.
     vision_time_before_frame_end_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 0.2})
 
 

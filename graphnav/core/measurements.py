@@ -1,18 +1,14 @@
-"""The shared contract: timestamped sensor samples, vision samples and estimates.
+"""The shared contract: timestamped sensor samples, vision samples, estimates, and the
+one validation of a sample at an estimator's boundary (:func:`validate_sample`).
 
-Only numpy and dataclasses live here, so that the leaf packages (``vision``,
+Only numpy and the standard library live here, so that the leaf packages (``vision``,
 ``control``, ``ekf_reference``) may import these types without pulling in the rest
-of ``graphnav``.
-
-Conventions (``../shared/paper/NOTES.md``):
-
-* SI units; times ``t_s`` in seconds of simulated time since the run start.
-* World frame = initial robot pose; robot frame REP-103 (x forward, y left, z up).
-* Yaw rate is counter-clockwise positive: ``theta_dot = omega`` (1c).
-* Angles wrapped to (-pi, pi].
-* Quantities measured by vision only up to the ceiling depth d* carry ``_over_d``
-  in their names and are in units of d* (dimensionless for positions, 1/s for
-  velocities).
+of ``graphnav``. Conventions (``docs/design/conventions.md``): SI units; times ``t_s``
+in seconds since the run start; world frame = the initial robot pose; robot frame
+REP-103 (x forward, y left, z up); yaw rate counter-clockwise positive,
+``theta_dot = omega`` (1c); angles wrapped to (-pi, pi]. Quantities vision measures
+only up to the ceiling depth d* carry ``_over_d`` in their names and are in units of
+d* (dimensionless for positions, 1/s for velocities).
 """
 
 from __future__ import annotations
@@ -25,6 +21,32 @@ from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+
+__all__ = [
+    "MAX_ABS_TIME_S",
+    "MAX_ABS_VALUE",
+    "MAX_ODOMETRY_OMEGA_RADPS",
+    "MAX_ODOMETRY_V_MPS",
+    "MAX_VISION_OMEGA_RADPS",
+    "MAX_VISION_V_OVER_D_PER_S",
+    "CameraFrame",
+    "ControlCommand",
+    "EncoderSample",
+    "Estimator",
+    "EstimatorMode",
+    "GroundTruthSample",
+    "GyroSample",
+    "LateVisionCounter",
+    "Sample",
+    "SampleError",
+    "StateEstimate",
+    "VisionSample",
+    "as_current",
+    "check_finite",
+    "stream_name",
+    "validate_sample",
+    "wrap_angle",
+]
 
 
 def wrap_angle(angle_rad: float) -> float:
@@ -53,7 +75,7 @@ class EncoderSample:
     ``ticks_left``/``ticks_right`` are the cumulative quantised tick counts;
     ``v_mps`` and ``omega_radps`` are the robot-frame velocities over the interval
     ``dt_s`` ending at ``t_s``, from (2a) and (2b) with the CCW-positive sign of
-    NOTES erratum 1: ``omega = (v_R - v_L) / b``.
+    erratum 1 (docs/design/paper_errata.md): ``omega = (v_R - v_L) / b``.
     """
 
     t_s: float
@@ -85,32 +107,27 @@ class CameraFrame:
 class VisionSample:
     """What the vision front-end reports for one camera frame (Section IV-A).
 
-    Discrete homography (pose), all in the ROBOT frame, translation in units of d*:
+    Discrete homography (pose), robot frame, translations in units of d*:
+    ``anchor_id`` names the current feature set, acquired at the anchor frame of time
+    ``anchor_t_s``; ``rel_*`` is the robot now relative to the robot at the anchor
+    frame (in the anchor robot frame); ``world_*`` the chained world pose (17a), (17b)
+    (anchor world pose composed with ``rel_*``), scaled by 1/d* (the EKF multiplies by
+    its d*). ``chain_event``: first sample of a new feature set (``rel_*`` restarts
+    from zero).
 
-    * ``anchor_id``: integer id of the current feature set; ``anchor_t_s`` the time
-      of the anchor frame where that set was acquired.
-    * ``rel_x_over_d``, ``rel_y_over_d``, ``rel_theta_rad``: pose of the robot now
-      relative to the robot at the anchor frame (expressed in the anchor robot frame).
-    * ``world_x_over_d``, ``world_y_over_d``, ``world_theta_rad``: the chained world
-      pose (17a), (17b): anchor world pose composed with the relative pose. Scaled
-      by 1/d*: the EKF multiplies by its d* (known or estimated).
-    * ``chain_event``: True on the first sample of a new feature set (the anchor
-      switched at this frame; the relative pose restarts from zero).
+    Continuous homography (velocity), robot frame: ``omega_radps`` yaw rate,
+    ``v_over_d_per_s`` forward velocity over d*, ``vy_over_d_per_s`` lateral (zero for
+    a unicycle; diagnostics).
 
-    Continuous homography (velocity), robot frame: ``omega_radps`` yaw rate and
-    ``v_over_d_per_s`` forward velocity divided by d*; ``vy_over_d_per_s`` lateral
-    (zero for a unicycle, reported for diagnostics).
+    Quality: ``pose_valid`` / ``velocity_valid`` with ``reason`` ("" when valid), the
+    tracked feature count, the RANSAC inlier ratio and the RMS reprojection error [px].
+    Fields of an invalid part may be NaN; estimators check the flags.
 
-    Quality: ``pose_valid``/``velocity_valid`` with ``reason`` ("" when valid), the
-    number of tracked features, the RANSAC inlier ratio and the RMS reprojection
-    error in pixels. Invalid fields may hold NaN; estimators must check the flags.
-
-    Revisit (graphnav addition, [vision.revisit], :mod:`vision.revisit`; not in the
-    paper): on a chain-event sample, when the new anchor frame sees the place of an
-    OLDER anchor again, ``revisit_anchor_id`` / ``revisit_anchor_t_s`` name that older
-    anchor and ``revisit_rel_*`` give the robot at this (new anchor) frame relative to
-    the robot at the older anchor frame, like ``rel_*``. ``revisit_anchor_id`` = -1
-    (the other revisit fields 0) otherwise. The world_* chain is unchanged by a revisit.
+    Revisit (a graphnav addition, :mod:`vision.revisit`): on a chain-event sample whose
+    new anchor frame sees an older anchor's place again, ``revisit_anchor_id`` /
+    ``revisit_anchor_t_s`` name that anchor and ``revisit_rel_*`` give the robot at this
+    frame relative to the robot at the older anchor frame (like ``rel_*``);
+    ``revisit_anchor_id`` = -1 (the other revisit fields 0) otherwise.
     """
 
     t_s: float
@@ -208,18 +225,17 @@ class SampleError(ValueError):
 class Estimator(Protocol):
     """What every back-end implements (EKF, smoother, baselines).
 
-    * ``feed(sample)``: consume one sample. Samples older than the newest one seen
-      (vision after its processing time; any stream out of order) are accepted up to
-      ``[estimator] out_of_order_horizon_s`` and counted: by default the EKF and the
-      smoother apply a late vision sample as if it were current (:func:`as_current`,
-      the paper's behaviour); the EKF's history mode (``[estimator.ekf]
-      history_length_s``) rewinds to it and the smoother's ``late_vision = "insert"``
-      puts it at its capture time (issue 13). Older samples, and any bad sample,
-      raise :class:`SampleError` naming the reason, with the state unchanged.
+    * ``feed(sample)``: consume one sample. A sample older than the newest one seen is
+      accepted up to ``[estimator] out_of_order_horizon_s`` and counted: by default a
+      late vision sample is applied as if current (:func:`as_current`, the paper's
+      behaviour); the EKF's history mode and the smoother's ``late_vision = "insert"``
+      place it at its own time. Older samples, and any bad sample
+      (:func:`validate_sample`), raise :class:`SampleError` naming the reason, with the
+      state unchanged.
     * ``estimate(t_s)``: the current estimate, extrapolated with the motion model to
       ``t_s`` (>= the last sample's time) when given; used by the controller.
-    * ``smoothed()``: the estimator's final trajectory for evaluation (the smoother's
-      smoothed window values; filters return their filtered estimates).
+    * ``smoothed()``: the final trajectory for evaluation (the smoother's smoothed
+      window values; filters return their filtered estimates).
     """
 
     name: str
@@ -231,26 +247,30 @@ class Estimator(Protocol):
     def smoothed(self) -> list[StateEstimate]: ...
 
 
-# Magnitude limits at the estimator boundary (issue 17 fuzzing). No field of a sample
-# is meaningful beyond 1e6 in its SI unit (1000 km/s, 1e6 rad/s, 1e6 d*); a larger
-# value is a corrupted word, and squaring it in a covariance overflows float64
-# (1e300**2 = inf) or loses every other digit. Times may be Unix-epoch stamps
-# (~1.7e9 s), so they are bounded at 1e10 s (year 2286).
+# Magnitude limits of any field at the estimator boundary: beyond 1e6 in its SI unit a
+# value is a corrupted word (squared in a covariance it overflows float64 or loses
+# every other digit). Times may be Unix-epoch stamps, so they are bounded at 1e10 s.
 MAX_ABS_VALUE = 1e6
 MAX_ABS_TIME_S = 1e10
+# Plausibility bounds of a measured motion, far outside any indoor robot: 10 m/s and
+# 100 rad/s for the odometry (a MEMS gyro's full scale is at most ~35 rad/s), and for
+# vision 100 rad/s and |v/d*| <= 100 1/s (10 m/s under a ceiling 0.1 m away). Where
+# they come from: docs/design/estimators.md "Sample validation".
+MAX_ODOMETRY_V_MPS = 10.0
+MAX_ODOMETRY_OMEGA_RADPS = 100.0
+MAX_VISION_V_OVER_D_PER_S = 100.0
+MAX_VISION_OMEGA_RADPS = 100.0
 
 
 def check_finite(stream: str, t_s: float, **values: float) -> None:
     """Raise :class:`SampleError` naming stream and time if the time or any value is
     not finite, or beyond :data:`MAX_ABS_TIME_S` / :data:`MAX_ABS_VALUE` in magnitude."""
-    # Fast path (issue 16: ~40 us per EKF sample went here): plain floats within the
-    # bounds (NaN and inf fail the comparisons and take the checks below).
     if (
         type(t_s) is float
         and -MAX_ABS_TIME_S <= t_s <= MAX_ABS_TIME_S
         and all(type(v) is float and -MAX_ABS_VALUE <= v <= MAX_ABS_VALUE for v in values.values())
     ):
-        return
+        return  # plain floats within the bounds (NaN and inf fail the comparisons)
     if not isinstance(t_s, numbers.Real) or not math.isfinite(t_s):
         raise SampleError(f"{stream} sample has non-finite time {t_s!r}")
     if abs(t_s) > MAX_ABS_TIME_S:
@@ -265,13 +285,87 @@ def check_finite(stream: str, t_s: float, **values: float) -> None:
             )
 
 
+def _plain(t_s: float, *values: float) -> bool:
+    """True if :func:`check_finite` would pass ``t_s`` and ``values`` (plain floats
+    within its bounds), without building its keyword dict."""
+    if type(t_s) is not float or not -MAX_ABS_TIME_S <= t_s <= MAX_ABS_TIME_S:
+        return False
+    for v in values:
+        if type(v) is not float or not -MAX_ABS_VALUE <= v <= MAX_ABS_VALUE:
+            return False
+    return True
+
+
+def _bound(stream: str, t_s: float, name: str, value: float, limit: float, unit: str) -> None:
+    """SampleError naming the field when |value| > limit (a finite value: not a motion)."""
+    if not -limit <= value <= limit:
+        raise SampleError(
+            f"{stream} sample at t={t_s:.6f} s: {name} = {value:.4g} {unit} is beyond "
+            f"+-{limit:g} {unit} (not a robot's motion)"
+        )
+
+
+def stream_name(sample: object) -> str:
+    """ "encoder" | "gyro" | "vision" (anything else: "vision"), for messages and counters."""
+    if isinstance(sample, EncoderSample):
+        return "encoder"
+    if isinstance(sample, GyroSample):
+        return "gyro"
+    return "vision"
+
+
+def validate_sample(s: object) -> None:
+    """Check one sample's values (not its order): raise :class:`SampleError` naming the
+    stream, the time and the field for a non-finite or corrupted field
+    (:func:`check_finite`; vision: only the parts flagged valid), an encoder ``dt_s``
+    <= 0, a motion beyond the plausibility bounds (:data:`MAX_ODOMETRY_V_MPS`,
+    :data:`MAX_ODOMETRY_OMEGA_RADPS`, and for a valid vision velocity
+    :data:`MAX_VISION_V_OVER_D_PER_S`, :data:`MAX_VISION_OMEGA_RADPS`), or a type that
+    is not an encoder, gyro or vision sample."""
+    if isinstance(s, EncoderSample):
+        stream = "encoder"
+        if not _plain(s.t_s, s.v_mps, s.omega_radps, s.dt_s):
+            check_finite(stream, s.t_s, v_mps=s.v_mps, omega_radps=s.omega_radps, dt_s=s.dt_s)
+        if s.dt_s <= 0.0:
+            raise SampleError(f"encoder sample at t={s.t_s:.6f} s: dt_s = {s.dt_s} must be > 0")
+        _bound(stream, s.t_s, "v_mps", s.v_mps, MAX_ODOMETRY_V_MPS, "m/s")
+        _bound(stream, s.t_s, "omega_radps", s.omega_radps, MAX_ODOMETRY_OMEGA_RADPS, "rad/s")
+    elif isinstance(s, GyroSample):
+        stream = "gyro"
+        if not _plain(s.t_s, s.omega_radps):
+            check_finite(stream, s.t_s, omega_radps=s.omega_radps)
+        _bound(stream, s.t_s, "omega_radps", s.omega_radps, MAX_ODOMETRY_OMEGA_RADPS, "rad/s")
+    elif isinstance(s, VisionSample):
+        stream = "vision"
+        check_finite(stream, s.t_s)
+        if s.pose_valid:
+            check_finite(
+                stream,
+                s.t_s,
+                anchor_t_s=s.anchor_t_s,
+                rel_x_over_d=s.rel_x_over_d,
+                rel_y_over_d=s.rel_y_over_d,
+                rel_theta_rad=s.rel_theta_rad,
+                world_x_over_d=s.world_x_over_d,
+                world_y_over_d=s.world_y_over_d,
+                world_theta_rad=s.world_theta_rad,
+            )
+        if s.velocity_valid:
+            check_finite(stream, s.t_s, omega_radps=s.omega_radps, v_over_d_per_s=s.v_over_d_per_s)
+            v_d, limit = s.v_over_d_per_s, MAX_VISION_V_OVER_D_PER_S
+            _bound(stream, s.t_s, "v_over_d_per_s", v_d, limit, "1/s")
+            _bound(stream, s.t_s, "omega_radps", s.omega_radps, MAX_VISION_OMEGA_RADPS, "rad/s")
+    else:
+        raise SampleError(f"unknown sample type {type(s).__name__}")
+
+
 def as_current(sample: VisionSample, t_s: float) -> VisionSample:
     """A late vision sample (stamp < ``t_s``, the back-end's newest time) as if it were
     captured at ``t_s``: the paper's behaviour (a measurement is applied when it arrives,
     as if current; Section IV processes each frame as it comes). Its anchor time moves by
     the same amount, so that a feature set's anchor frame (itself applied late, by about
     as much) is found where it was applied. The error this makes is the motion over the
-    lateness, which the report must show (issue 12 item 2g)."""
+    lateness, which the report shows."""
     shift = t_s - sample.t_s
     return dataclasses.replace(sample, t_s=t_s, anchor_t_s=sample.anchor_t_s + shift)
 

@@ -1,90 +1,106 @@
-"""Adapter: graphnav Config -> the paper's EKF (``ekf_reference``).
+"""The EKF back-end: a graphnav Config -> the paper's EKF with graphnav's extensions.
 
-The shared noise figures come from the sections that the simulator and the smoother
-also read (issue 4 item 7); only structural constants come from [estimator.ekf]:
+Every field of ``EkfNoise``, ``EkfOptions`` and ``EkfExtensions`` is taken by its name
+from the config section that holds it (:func:`fields_by_name`), so each figure and each
+default has one home:
 
-* [sensors.encoder] delta_v, delta_omega, v_std_floor_mps, omega_std_floor_radps (16).
-* [sensors.gyro] per-sample std = noise_density * sqrt(rate_hz); bias random-walk
-  intensity q_bias = bias_rw_density**2 (unless ekf.bias_q_from_gyro = false).
-* [vision] sigma_theta_d_rad, sigma_xy_d_over_d, sigma_omega_c_radps, sigma_v_c_over_d_per_s.
-* [estimator.depth] estimate / initial_m / initial_std_m; known depth = the CALIBRATED
-  d* (graphnav.sim.calibration: what the robot was told, not the truth).
-* [estimator] out_of_order_horizon_s and [estimator.ekf] history_length_s,
-  *_rejection_threshold (0 = off -> inf), correct_time_offsets (the calibrated copy's
-  stamp offsets): late samples and gating (issue 13).
+* [sensors.encoder]: delta_v, delta_omega, v_std_floor_mps, omega_std_floor_radps (16);
+  [vision]: the sigma_* of the vision rows; [estimator.ekf]: the rest.
+* Derived: the gyro's per-sample std = noise_density * sqrt(rate_hz); the bias
+  random-walk intensity q_bias = bias_rw_density**2 (unless ekf.bias_q_from_gyro =
+  false); the depth from [estimator.depth] (estimate, initial_m, initial_std_m) or,
+  known, the CALIBRATED d*; a gate threshold of 0 (off) -> inf; the stamp offsets of
+  the calibrated copy when ekf.correct_time_offsets.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from typing import Any
 
-from ekf_reference.ekf import Ekf, EkfNoise, EkfOptions
+from ekf_reference.params import EkfNoise, EkfOptions
 from graphnav.config import Config
-from graphnav.core.measurements import Estimator
-from graphnav.sim.calibration import Calibration, calibrated_copy, vision_time_offset_s
+from graphnav.core.calibration import Calibration, default_calibration, vision_time_offset_s
+from graphnav.estimators.ekf_extensions import EkfExtensions, GraphnavEkf
+
+__all__ = [
+    "build_ekf",
+    "ekf_extensions_from_config",
+    "ekf_noise_from_config",
+    "ekf_options_from_config",
+    "fields_by_name",
+]
+
+
+def fields_by_name(cls: type, sources: tuple[object, ...], **derived: Any) -> Any:
+    """An instance of the dataclass ``cls`` whose fields are ``derived`` where given,
+    else the attribute of that name of the one section in ``sources`` that has it, else
+    the field's default. TypeError when a field is in more than one section (the
+    mapping must not depend on their order) or, without a default, in none."""
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        if f.name in derived:
+            values[f.name] = derived[f.name]
+            continue
+        found = [s for s in sources if hasattr(s, f.name)]
+        if len(found) > 1:
+            raise TypeError(f"{cls.__name__}.{f.name}: in more than one config section")
+        if found:
+            values[f.name] = getattr(found[0], f.name)
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise TypeError(f"{cls.__name__}.{f.name}: in no config section")
+    return cls(**values)
 
 
 def ekf_noise_from_config(cfg: Config) -> EkfNoise:
-    """The EKF's noise dataclass from the shared config sections."""
-    enc, gyro, vis, ekf = cfg.sensors.encoder, cfg.sensors.gyro, cfg.vision, cfg.estimator.ekf
+    """The EKF's noise figures from the shared config sections."""
+    gyro, ekf = cfg.sensors.gyro, cfg.estimator.ekf
     q_bias = gyro.bias_rw_density_radps_sqrts**2 if ekf.bias_q_from_gyro else ekf.q_bias
     # A zero-noise gyro config would make R singular; keep a tiny floor.
     gyro_std = max(gyro.noise_density_radps_sqrthz * math.sqrt(gyro.rate_hz), 1e-6)
-    return EkfNoise(
-        delta_v=enc.delta_v,
-        delta_omega=enc.delta_omega,
-        v_std_floor_mps=enc.v_std_floor_mps,
-        omega_std_floor_radps=enc.omega_std_floor_radps,
+    return fields_by_name(
+        EkfNoise,
+        (cfg.sensors.encoder, cfg.vision, ekf),
         gyro_std_radps=gyro_std,
-        sigma_theta_d_rad=vis.sigma_theta_d_rad,
-        sigma_xy_d_over_d=vis.sigma_xy_d_over_d,
-        sigma_omega_c_radps=vis.sigma_omega_c_radps,
-        sigma_v_c_over_d_per_s=vis.sigma_v_c_over_d_per_s,
-        q_omega=ekf.q_omega,
-        q_v=ekf.q_v,
         q_bias=max(q_bias, 1e-15),
-        q_depth=ekf.q_depth,
-        sigma_depth_meas_m=ekf.sigma_depth_meas_m,
     )
 
 
 def ekf_options_from_config(cfg: Config, calibration: Calibration | None = None) -> EkfOptions:
     """The EKF's structural options from [estimator.ekf] and [estimator.depth]; the
-    known d* from ``calibration`` (default: ``calibrated_copy(cfg)``)."""
-    ekf, dep = cfg.estimator.ekf, cfg.estimator.depth
-    calib = calibrated_copy(cfg) if calibration is None else calibration
-    return EkfOptions(
-        paper_literal_F=ekf.paper_literal_F,
+    known d* from ``calibration`` (default: ``default_calibration(cfg)``)."""
+    dep = cfg.estimator.depth
+    calib = default_calibration(cfg) if calibration is None else calibration
+    return fields_by_name(
+        EkfOptions,
+        (cfg.estimator.ekf,),
         estimate_depth=dep.estimate,
-        depth_filter=ekf.depth_filter,
         d_star_m=dep.initial_m if dep.estimate else calib.d_star_m,
         d_star_std_m=dep.initial_std_m,
-        depth_converged_std_m=ekf.depth_converged_std_m,
-        depth_unconverged_inflation=ekf.depth_unconverged_inflation,
-        depth_inflate_v_c=ekf.depth_inflate_v_c,
-        depth_min_baseline_over_d=ekf.depth_min_baseline_over_d,
-        depth_coupled_jacobian=ekf.depth_coupled_jacobian,
-        history=ekf.history,
-        initial_pose_std_m=ekf.initial_pose_std_m,
-        initial_theta_std_rad=ekf.initial_theta_std_rad,
-        initial_bias_std_radps=ekf.initial_bias_std_radps,
-        initial_velocity_std=ekf.initial_velocity_std,
-        history_length_s=ekf.history_length_s,
-        time_offsets_s=(
-            (
-                calib.gyro_time_offset_s,
-                calib.encoder_time_offset_s,
-                vision_time_offset_s(cfg, calib),
-            )
-            if ekf.correct_time_offsets
-            else (0.0, 0.0, 0.0)
-        ),
-        out_of_order_horizon_s=cfg.estimator.out_of_order_horizon_s,
-        gyro_rejection_threshold=_threshold(ekf.gyro_rejection_threshold),
-        encoder_rejection_threshold=_threshold(ekf.encoder_rejection_threshold),
-        vision_velocity_rejection_threshold=_threshold(ekf.vision_velocity_rejection_threshold),
-        vision_pose_rejection_threshold=_threshold(ekf.vision_pose_rejection_threshold),
     )
+
+
+def ekf_extensions_from_config(
+    cfg: Config, calibration: Calibration | None = None
+) -> EkfExtensions:
+    """History, stamp offsets and gates from [estimator.ekf] and [estimator]; the stamp
+    offsets (gyro, encoder, vision) from ``calibration`` (default: ``default_calibration``)."""
+    ekf = cfg.estimator.ekf
+    offsets = (0.0, 0.0, 0.0)
+    if ekf.correct_time_offsets:
+        calib = default_calibration(cfg) if calibration is None else calibration
+        offsets = (
+            calib.gyro_time_offset_s,
+            calib.encoder_time_offset_s,
+            vision_time_offset_s(calib, cfg.estimator.vision_time_before_frame_end_s),
+        )
+    thresholds = {
+        f.name: _threshold(getattr(ekf, f.name))
+        for f in dataclasses.fields(EkfExtensions)
+        if f.name.endswith("_rejection_threshold")
+    }
+    return fields_by_name(EkfExtensions, (ekf, cfg.estimator), time_offsets_s=offsets, **thresholds)
 
 
 def _threshold(k_sigma: float) -> float:
@@ -92,7 +108,12 @@ def _threshold(k_sigma: float) -> float:
     return k_sigma if k_sigma > 0.0 else math.inf
 
 
-def build_ekf(cfg: Config, calibration: Calibration | None = None) -> Estimator:
-    """Build the paper's EKF from a Config and the calibrated copy (an
-    :class:`ekf_reference.Ekf`)."""
-    return Ekf(ekf_noise_from_config(cfg), ekf_options_from_config(cfg, calibration))
+def build_ekf(cfg: Config, calibration: Calibration | None = None) -> GraphnavEkf:
+    """The paper's EKF with graphnav's extensions, from a Config and the calibrated copy
+    (default: :func:`~graphnav.core.calibration.default_calibration`)."""
+    calib = default_calibration(cfg) if calibration is None else calibration
+    return GraphnavEkf(
+        ekf_noise_from_config(cfg),
+        ekf_options_from_config(cfg, calib),
+        ekf_extensions_from_config(cfg, calib),
+    )

@@ -5,10 +5,10 @@
 an EKF run never imports gtsam.
 
 Every back-end is built from the CALIBRATED copy of the lab's parameters
-(:func:`graphnav.sim.calibration.calibrated_copy`), never from the truth: the known
+(:class:`graphnav.core.calibration.Calibration`), never from the truth: the known
 depth d* is ``calibration.d_star_m``, and a gyro scale factor other than 1 is divided
 out of each gyro reading (:class:`GyroScaleCorrected`) as a robot's driver would apply
-its calibrated sensitivity. The oracle is the exception by design: it reads the truth.
+its calibrated sensitivity. The oracle is the exception by design: it reports the truth.
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ import dataclasses
 from collections.abc import Callable
 
 from graphnav.config import Config
+from graphnav.core.calibration import Calibration, default_calibration
 from graphnav.core.errors import UserError
 from graphnav.core.measurements import Estimator, GyroSample
-from graphnav.sim.calibration import Calibration, calibrated_copy, true_calibration
 
 
 def _ekf(cfg: Config, calib: Calibration) -> Estimator:
@@ -38,7 +38,7 @@ def _oracle(cfg: Config, calib: Calibration) -> Estimator:
     from graphnav.estimators.baselines import OracleEstimator
 
     # The oracle reports the truth, its depth included (it is not an estimator).
-    return OracleEstimator(true_calibration(cfg).d_star_m)
+    return OracleEstimator(float(cfg.world.d_star_m))
 
 
 def _deadreckoning(cfg: Config, calib: Calibration) -> Estimator:
@@ -87,9 +87,10 @@ def build_estimator(
     cfg: Config, name: str | None = None, *, calibration: Calibration | None = None
 ) -> Estimator:
     """Build the back-end ``name`` (default: ``cfg.estimator.backend``) from
-    ``calibration`` (default: ``calibrated_copy(cfg)``, i.e. seeded from run.seed)."""
+    ``calibration`` (default: :func:`~graphnav.core.calibration.default_calibration`,
+    the simulator's copy seeded from run.seed)."""
     name = name or cfg.estimator.backend
-    calib = calibrated_copy(cfg) if calibration is None else calibration
+    calib = default_calibration(cfg) if calibration is None else calibration
     try:
         factory = BACKENDS[name]
     except KeyError:

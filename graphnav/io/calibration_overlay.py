@@ -17,8 +17,8 @@ import math
 import os
 from pathlib import Path
 
+from graphnav.core.calibration import SCALAR_NAMES
 from graphnav.core.errors import UserError
-from graphnav.sim.calibration import SCALAR_NAMES
 
 
 def read_estimates(run_dir: Path) -> dict[str, tuple[float, float]]:

@@ -1,106 +1,44 @@
-"""Truth and calibration, split (issue 12 item 1): the ONE place the calibrated copy is built.
+"""Truth and calibration, split: the one place the calibrated copy is drawn.
 
 The simulator renders and samples from the TRUE parameters ([sensors.camera],
-[sensors.encoder], [sensors.gyro], [robot], [world]); the vision front-end and every
-estimator are built from the :class:`Calibration` returned by :func:`calibrated_copy`,
-what a real robot's software would have been told after its calibration. No module
-outside ``graphnav/sim/`` reads a true calibration parameter
-(tests/sim/test_calibration.py greps for it).
+[sensors.encoder], [sensors.gyro], [robot], [world]); the front-end and every
+estimator are built from the :class:`~graphnav.core.calibration.Calibration` that
+:func:`calibrated_copy` returns. No module outside ``graphnav/sim/`` reads a true
+calibration parameter (tests/sim/test_calibration.py greps for it).
 
-For each parameter p (the names of :class:`Calibration`; K is built from fx, fy, cx, cy
-and dist_coeffs from k1, k2, p1, p2, k3 in OpenCV's order):
+For each parameter p of :data:`~graphnav.core.calibration.SCALAR_NAMES`:
 
     p_cal = [calibration.value].<name>                   if set explicitly,
             p_base + std * n,  n ~ N(0, 1)               otherwise,
 
-with n drawn from ``stream_rng(run.seed, "calibration.<name>")`` (one draw per
-parameter, so a run is reproducible and one parameter's draw does not depend on another's
-std) and std from [calibration] (relative stds are multiplied by p_base). The two wheel
-radii are drawn jointly: r_L,R = base (1 + s n_s -+ d n_d / 2) with a common scale error
-(``wheel_radius_rel_std``) and a differential one (``wheel_radius_diff_rel_std``), the two
-quantities a UMBmark-style calibration measures separately; the radial distortion
-coefficients k1, k2, k3 are drawn jointly with the correlations
-``distortion_radial_corr`` (a checkerboard calibration's errors in them are strongly
-correlated). p_base is the
-truth, except for the odometry and the gyro scale factor, whose base is chosen by
-``calibration.odometry_from`` / ``gyro_scale_from``:
-
-* "nominal" (default): the spec-sheet values the firmware ships with: [robot]
-  wheel_radius_m for both wheels, [robot] axle_track_m, a gyro scale of 1. The true
-  values differ by [sensors.encoder] wheel_radius_error_left/right, axle_track_error and
-  [sensors.gyro] scale_factor_error (an uncalibrated robot; today's lab).
-* "truth": a calibration measured them (UMBmark for the wheels, Borenstein & Feng 1996;
-  a turntable or a counted number of turns for the gyro), leaving a residual error of
-  the configured std.
-
-The true time offsets are the timing model's (the ``time_offset_s`` key of
-[sensors.camera] / [sensors.encoder] / [sensors.gyro] when the timing model defines it,
-0 otherwise); this module only carries their calibrated values.
+n drawn from ``stream_rng(run.seed, "calibration.<name>")`` (one draw per parameter),
+std from [calibration] (relative stds times p_base). The wheel radii are drawn jointly
+(a common scale and a differential error), and so are the radial distortion
+coefficients k1, k2, k3 (``distortion_radial_corr``). p_base is the truth, except for
+the odometry and the gyro scale, whose base ``calibration.odometry_from`` /
+``gyro_scale_from`` chooses: "nominal" (the spec sheet's values, an uncalibrated robot)
+or "truth" (a calibration measured them, leaving the configured std). The true time
+offsets are the timing model's ``time_offset_s`` of each sensor section (0 when
+absent). Why these models: docs/design/estimators.md "The calibrated copy".
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
 from graphnav.config import Config
+from graphnav.core.calibration import (
+    DISTORTION_NAMES,
+    SCALAR_NAMES,
+    Calibration,
+    assemble,
+    set_calibration_source,
+)
 from graphnav.sim.streams import stream_rng
 
-
-@dataclass(frozen=True)
-class Calibration:
-    """Camera, mount, odometry, gyro, depth and clock parameters in one set.
-
-    The same class holds the truth (:func:`true_calibration`) and the calibrated copy
-    (:func:`calibrated_copy`). K is (3, 3) [px], dist_coeffs (5,) OpenCV (k1, k2, p1, p2,
-    k3); the mount yaw is about the optical axis (= robot z), the lever arm is the
-    camera centre in the robot frame relative to the rotation centre [m]; gyro_scale
-    multiplies the true rate in the reading (a reading divided by it is the rate).
-    """
-
-    K: np.ndarray = field(repr=False)
-    dist_coeffs: np.ndarray = field(repr=False)
-    mount_roll_rad: float
-    mount_pitch_rad: float
-    mount_yaw_rad: float
-    lever_arm_x_m: float
-    lever_arm_y_m: float
-    wheel_radius_left_m: float
-    wheel_radius_right_m: float
-    axle_track_m: float
-    gyro_scale: float
-    d_star_m: float
-    camera_time_offset_s: float
-    encoder_time_offset_s: float
-    gyro_time_offset_s: float
-
-    @property
-    def has_distortion(self) -> bool:
-        return bool(np.any(self.dist_coeffs != 0.0))
-
-    @property
-    def lever_arm_m(self) -> tuple[float, float]:
-        return (self.lever_arm_x_m, self.lever_arm_y_m)
-
-    def to_dict(self) -> dict:
-        """Plain JSON-able dict (scalars by name, K entries, distortion by coefficient)."""
-        d = {k: v for k, v in asdict(self).items() if k not in ("K", "dist_coeffs")}
-        K, c = np.asarray(self.K, float), np.asarray(self.dist_coeffs, float)
-        d.update(fx_px=K[0, 0], fy_px=K[1, 1], cx_px=K[0, 2], cy_px=K[1, 2])
-        d.update(dict(zip(DISTORTION_NAMES, c.tolist(), strict=True)))
-        return {k: float(v) for k, v in d.items()}
-
-
-DISTORTION_NAMES = ("distortion_k1", "distortion_k2", "distortion_p1", "distortion_p2",
-                    "distortion_k3")  # fmt: skip
-SCALAR_NAMES = (
-    "fx_px", "fy_px", "cx_px", "cy_px", *DISTORTION_NAMES,
-    "mount_roll_rad", "mount_pitch_rad", "mount_yaw_rad", "lever_arm_x_m", "lever_arm_y_m",
-    "wheel_radius_left_m", "wheel_radius_right_m", "axle_track_m", "gyro_scale", "d_star_m",
-    "camera_time_offset_s", "encoder_time_offset_s", "gyro_time_offset_s",
-)  # fmt: skip
+__all__ = ["calibrated_copy", "calibration_report", "true_calibration", "true_values"]
 
 
 def _true_time_offset(section: object) -> float:
@@ -209,30 +147,9 @@ def _wheel_radii(cfg: Config, seed: int) -> tuple[float, float]:
     return base_l * (1.0 + scale - 0.5 * diff), base_r * (1.0 + scale + 0.5 * diff)
 
 
-def _assemble(values: dict[str, float]) -> Calibration:
-    K = np.array(
-        [
-            [values["fx_px"], 0.0, values["cx_px"]],
-            [0.0, values["fy_px"], values["cy_px"]],
-            [0.0, 0.0, 1.0],
-        ]
-    )
-    dist = np.array([values[n] for n in DISTORTION_NAMES], dtype=float)
-    matrix_names = ("fx_px", "fy_px", "cx_px", "cy_px", *DISTORTION_NAMES)
-    rest = {k: float(v) for k, v in values.items() if k not in matrix_names}
-    return Calibration(K=K, dist_coeffs=dist, **rest)
-
-
-def vision_time_offset_s(cfg: Config, calib: Calibration) -> float:
-    """How far before its stamp a vision sample's measurement lies, for back-ends that
-    correct stamps: the calibrated camera offset (to the frame end) plus
-    [estimator] vision_time_before_frame_end_s (to the image's mid-exposure)."""
-    return calib.camera_time_offset_s + cfg.estimator.vision_time_before_frame_end_s
-
-
 def true_calibration(cfg: Config) -> Calibration:
     """The truth, in the form of a :class:`Calibration` (for reports and tests)."""
-    return _assemble(true_values(cfg))
+    return assemble(true_values(cfg))
 
 
 def calibrated_copy(cfg: Config, seed: int | None = None) -> Calibration:
@@ -260,7 +177,7 @@ def calibrated_copy(cfg: Config, seed: int | None = None) -> Calibration:
                  "axle_track_m", "gyro_scale", "d_star_m"):  # fmt: skip
         if not (values[name] > 0.0 and math.isfinite(values[name])):
             raise ValueError(f"calibration: calibrated {name} = {values[name]!r} is not positive")
-    return _assemble(values)
+    return assemble(values)
 
 
 def calibration_report(cfg: Config, seed: int | None = None) -> dict[str, dict[str, float]]:
@@ -273,3 +190,7 @@ def calibration_report(cfg: Config, seed: int | None = None) -> dict[str, dict[s
         "calibrated": cal,
         "error": {k: cal[k] - truth[k] for k in truth},
     }
+
+
+# The estimators are built from a config alone with this copy (graphnav.core.calibration).
+set_calibration_source(calibrated_copy)

@@ -8,11 +8,12 @@ import math
 
 import numpy as np
 import pytest
+from ekf_figures import NOISE, OPTIONS, options
 from ekf_testgen import generate
 from scipy.stats import chi2
 
 import graphnav.config as gconfig
-from ekf_reference.ekf import Ekf, EkfNoise, EkfOptions
+from ekf_reference.ekf import Ekf
 from ekf_reference.filter import nees, predict, update, update_rows
 from ekf_reference.model import (
     TH,
@@ -25,6 +26,7 @@ from ekf_reference.model import (
     vision_pose_rows,
     vision_velocity_rows,
 )
+from ekf_reference.params import EkfNoise, EkfOptions
 from graphnav.core.measurements import (
     EncoderSample,
     Estimator,
@@ -33,8 +35,6 @@ from graphnav.core.measurements import (
     SampleError,
     VisionSample,
 )
-
-NOISE = EkfNoise()
 
 
 def _vision(t: float, **kw) -> VisionSample:
@@ -122,7 +122,7 @@ def test_class_agrees_with_pure_form() -> None:
         dataclasses.replace(s, pose_valid=False) if isinstance(s, VisionSample) else s
         for s in samples[300:500]
     ]
-    opt = EkfOptions(history="all")
+    opt = options(history="all")
     ekf = Ekf(NOISE, opt)
     for s, (x, P) in zip(samples, _pure_replay(samples, NOISE, opt), strict=True):
         ekf.feed(s)
@@ -133,7 +133,7 @@ def test_class_agrees_with_pure_form() -> None:
 
 
 def test_estimate_extrapolates_without_changing_state() -> None:
-    ekf = Ekf(NOISE)
+    ekf = Ekf(NOISE, OPTIONS)
     ekf.feed(EncoderSample(0.02, 0, 0, 0.02, 0.3, 0.5))
     x0, P0 = ekf.x, ekf.P
     est = ekf.estimate(0.5)
@@ -159,7 +159,7 @@ def test_estimate_extrapolates_without_changing_state() -> None:
     ],
 )
 def test_bad_sample_rejected_state_unchanged(sample, stream: str) -> None:
-    ekf = Ekf(NOISE, EkfOptions(history="all"))
+    ekf = Ekf(NOISE, options(history="all"))
     ekf.feed(GyroSample(0.05, 0.01))
     x0, P0, n0 = ekf.x, ekf.P, len(ekf.smoothed())
     with pytest.raises(SampleError, match=stream):
@@ -170,7 +170,7 @@ def test_bad_sample_rejected_state_unchanged(sample, stream: str) -> None:
 
 
 def test_out_of_order_rejected_equal_time_accepted() -> None:
-    ekf = Ekf(NOISE)
+    ekf = Ekf(NOISE, OPTIONS)
     ekf.feed(GyroSample(0.10, 0.01))
     ekf.feed(EncoderSample(0.10, 0, 0, 0.02, 0.0, 0.0))  # equal time: dt = 0, fine
     x0 = ekf.x
@@ -183,7 +183,7 @@ def test_out_of_order_rejected_equal_time_accepted() -> None:
 
 def test_invalid_vision_fields_may_be_nan_and_modes() -> None:
     nan = float("nan")
-    ekf = Ekf(NOISE)
+    ekf = Ekf(NOISE, OPTIONS)
     assert ekf.estimate().mode is EstimatorMode.REDUCED  # no vision pose yet
     ekf.feed(_vision(0.033))
     assert ekf.estimate().mode is EstimatorMode.FULL
@@ -208,12 +208,12 @@ def test_invalid_vision_fields_may_be_nan_and_modes() -> None:
 
 
 def test_history_vision_only() -> None:
-    ekf = Ekf(NOISE)
+    ekf = Ekf(NOISE, OPTIONS)
     ekf.feed(GyroSample(0.01, 0.0))
     ekf.feed(_vision(0.033))
     ekf.feed(GyroSample(0.04, 0.0))
     assert [e.t_s for e in ekf.smoothed()] == [0.033]
-    ekf = Ekf(NOISE, EkfOptions(history="none"))
+    ekf = Ekf(NOISE, options(history="none"))
     ekf.feed(_vision(0.033))
     assert ekf.smoothed() == []
 
@@ -255,7 +255,7 @@ def test_nees_consistent_on_linear_gaussian_toy() -> None:
     # Exact models: encoder noise constant (delta = 0, floors only), small process noise.
     noise = dataclasses.replace(NOISE, delta_v=0.0, delta_omega=0.0, q_omega=1e-3, q_v=1e-3,
                                 q_bias=1e-7)  # fmt: skip
-    opt = EkfOptions(history="none")
+    opt = options(history="none")
     rng = np.random.default_rng(2024)
     runs = 50
     nees_runs = np.array([_toy_run(rng, noise, opt, 500) for _ in range(runs)])  # (50, 10)
@@ -281,7 +281,7 @@ def test_depth_measurement_guard_and_value() -> None:
 
 
 def test_anchor_pose_stored_on_chain_and_anchor_change() -> None:
-    opt = EkfOptions(estimate_depth=True, d_star_m=2.0, history="none")
+    opt = options(estimate_depth=True, d_star_m=2.0, history="none")
     ekf = Ekf(NOISE, opt)
     ekf.feed(_vision(0.033, anchor_id=0, anchor_t_s=0.033, chain_event=True))
     assert ekf._anchor_id == 0 and ekf._anchor_pose is not None  # noqa: SLF001
@@ -296,8 +296,8 @@ def test_anchor_pose_stored_on_chain_and_anchor_change() -> None:
 def test_paper_literal_F_runs_and_differs() -> None:
     cfg = gconfig.from_dict({"vision": {"mode": "ideal"}})
     samples, _ = generate(cfg, seed=4, script=[(3.0, 0.3, 0.5)])
-    a = Ekf(NOISE, EkfOptions(paper_literal_F=True))
-    b = Ekf(NOISE)
+    a = Ekf(NOISE, options(paper_literal_F=True))
+    b = Ekf(NOISE, OPTIONS)
     for s in samples:
         a.feed(s)
         b.feed(s)

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 import scipy.linalg
+from ekf_figures import NOISE
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ekf_reference.ekf import EkfNoise
 from ekf_reference.model import (
     TH,
     V,
@@ -31,8 +31,6 @@ from ekf_reference.model import (
     vision_pose_rows,
     vision_velocity_rows,
 )
-
-NOISE = EkfNoise()
 
 
 def numerical_jacobian(f, x: np.ndarray, eps: float = 1e-6) -> np.ndarray:

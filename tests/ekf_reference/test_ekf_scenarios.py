@@ -11,10 +11,10 @@ import pytest
 from ekf_scenario import HAVE_SIM, position_errors, rms, scenario
 
 import graphnav.config as gconfig
-from ekf_reference.ekf import Ekf
 from ekf_reference.model import B
 from graphnav.core.measurements import EstimatorMode, VisionSample
 from graphnav.estimators.ekf import build_ekf
+from graphnav.estimators.ekf_extensions import GraphnavEkf
 
 MOVING = {"duration_s": 10.0, "script": [{"duration_s": 10.0, "v_mps": 0.15, "omega_radps": 0.05}]}
 
@@ -37,7 +37,7 @@ def test_build_ekf_reads_shared_figures() -> None:
         }
     )
     ekf = build_ekf(cfg)
-    assert isinstance(ekf, Ekf)
+    assert isinstance(ekf, GraphnavEkf)
     assert ekf.noise.gyro_std_radps == pytest.approx(0.01 * math.sqrt(200.0))
     assert ekf.noise.q_bias == pytest.approx(cfg.sensors.gyro.bias_rw_density_radps_sqrts**2)
     assert ekf.noise.sigma_xy_d_over_d == 0.007 and ekf.options.paper_literal_F

@@ -1,5 +1,5 @@
 """The history EKF in the closed loop: late vision inserted at its stamp, counters in
-metrics.json (issue 13 items 3-5; ekf_reference/ekf.py)."""
+metrics.json (graphnav/estimators/ekf_extensions.py)."""
 
 from __future__ import annotations
 

@@ -12,12 +12,8 @@ import pytest
 from graphnav import config
 from graphnav.config import ConfigError
 from graphnav.config.packaged import CONFIG_DIR
-from graphnav.sim.calibration import (
-    SCALAR_NAMES,
-    calibrated_copy,
-    calibration_report,
-    true_calibration,
-)
+from graphnav.core.calibration import SCALAR_NAMES
+from graphnav.sim.calibration import calibrated_copy, calibration_report, true_calibration
 
 REPO = Path(__file__).resolve().parents[2]
 CONFIGS = CONFIG_DIR

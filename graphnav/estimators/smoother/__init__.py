@@ -11,8 +11,8 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from graphnav.config import Config
+    from graphnav.core.calibration import Calibration
     from graphnav.estimators.smoother.smoother import Smoother
-    from graphnav.sim.calibration import Calibration
 
 
 def build_smoother(cfg: Config, calibration: Calibration | None = None) -> Smoother:

@@ -20,6 +20,7 @@ from graphnav.core.measurements import (
     SampleError,
     VisionSample,
     as_current,
+    stream_name,
 )
 from graphnav.estimators.smoother import samples
 from graphnav.estimators.smoother.keyframe import _SAME_TIME_S
@@ -98,7 +99,7 @@ class IntakeMixin:
             samples.validate(sample, newest, self._sp.max_gap_s)
             return self._feed_in_order(sample)
         samples.validate(sample, None)  # finite fields; the order is handled here
-        stream = samples.stream_name(sample)
+        stream = stream_name(sample)
         age = newest - sample.t_s
         horizon = self._cfg.estimator.out_of_order_horizon_s
         if age > horizon:

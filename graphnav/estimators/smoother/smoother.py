@@ -112,6 +112,7 @@ from typing import TYPE_CHECKING
 import gtsam
 import numpy as np
 
+from graphnav.core.calibration import Calibration, default_calibration, vision_time_offset_s
 from graphnav.core.errors import EstimatorError
 from graphnav.core.measurements import (
     EncoderSample,
@@ -135,7 +136,6 @@ from graphnav.estimators.smoother.keys import (
 )
 from graphnav.estimators.smoother.readout import ReadoutMixin
 from graphnav.estimators.smoother.vision_factors import VisionFactorsMixin
-from graphnav.sim.calibration import Calibration, calibrated_copy, vision_time_offset_s
 
 if TYPE_CHECKING:
     from graphnav.config import Config
@@ -178,7 +178,7 @@ class Smoother(IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFactorsMixin):
 
     def __init__(self, cfg: Config, calibration: Calibration | None = None) -> None:
         sp = cfg.estimator.smoother
-        calib = calibrated_copy(cfg) if calibration is None else calibration
+        calib = default_calibration(cfg) if calibration is None else calibration
         self._d_star_known_m = calib.d_star_m  # the calibrated d*, when "known"
         self._sp = sp
         self._cfg = cfg
@@ -290,7 +290,9 @@ class Smoother(IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFactorsMixin):
         # offset factors extrapolate by t_d - t_d,cal from there, as before.
         self._stamp_offsets = (
             {
-                VisionSample: vision_time_offset_s(cfg, calib),
+                VisionSample: vision_time_offset_s(
+                    calib, cfg.estimator.vision_time_before_frame_end_s
+                ),
                 EncoderSample: calib.encoder_time_offset_s,
                 GyroSample: calib.gyro_time_offset_s,
             }

@@ -90,15 +90,15 @@ def _no_vision(t_s: float) -> VisionSample:
 
 
 def test_implausible_samples_are_rejected_at_the_boundary():
-    """The bounds the slow fuzz profile needed (graphnav/estimators/smoother/samples.py):
-    each side of
-    each bound."""
-    from graphnav.core.measurements import EncoderSample, GyroSample
-    from graphnav.estimators.smoother.samples import (
+    """The bounds the slow fuzz profile needed (graphnav.core.measurements.validate_sample):
+    each side of each bound."""
+    from graphnav.core.measurements import (
         MAX_ODOMETRY_OMEGA_RADPS,
         MAX_ODOMETRY_V_MPS,
         MAX_VISION_OMEGA_RADPS,
         MAX_VISION_V_OVER_D_PER_S,
+        EncoderSample,
+        GyroSample,
     )
 
     validate(_velocity_only(0.0, 0.0, MAX_VISION_V_OVER_D_PER_S), None)

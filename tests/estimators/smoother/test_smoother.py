@@ -379,12 +379,13 @@ def test_failure_after_reset_is_one_line(monkeypatch):
 def test_cli_prints_an_estimator_failure_in_one_line(monkeypatch, capsys):
     """A back-end failure reaches the user as one line and exit status 1, no traceback."""
     import graphnav.cli as cli
+    import graphnav.cli.commands as commands
     from graphnav.estimators.smoother.smoother import SmootherError
 
     def fail(_args):
         raise SmootherError("smoother: GTSAM update at t=1.000000 s failed, and again")
 
-    monkeypatch.setattr(cli, "_cmd_replay", fail)
+    monkeypatch.setattr(commands, "_cmd_replay", fail)
     monkeypatch.delenv("GRAPHNAV_DEBUG", raising=False)
     assert cli.main(["replay", "somewhere", "--backend", "smoother", "--out", "x"]) == 1
     err = capsys.readouterr().err

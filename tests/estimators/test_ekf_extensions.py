@@ -1,5 +1,6 @@
-"""The EKF's history mode (late samples rewound and re-applied), the out-of-order horizon
-and the Mahalanobis gates (issue 13 items 3-5; ekf_reference/ekf.py module doc)."""
+"""graphnav's extensions of the paper's EKF (graphnav/estimators/ekf_extensions.py): the
+history mode (late samples rewound and re-applied), the out-of-order horizon, the known
+stamp offsets and the Mahalanobis gates."""
 
 from __future__ import annotations
 
@@ -8,15 +9,18 @@ import math
 
 import numpy as np
 import pytest
-from ekf_testgen import generate
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.stats import chi2
 
 import graphnav.config as gconfig
-from ekf_reference.ekf import Ekf, EkfNoise, EkfOptions
 from graphnav.core.measurements import EncoderSample, GyroSample, SampleError, VisionSample
 from graphnav.estimators.ekf import build_ekf, ekf_noise_from_config
+from graphnav.estimators.ekf_extensions import EkfExtensions, GraphnavEkf
+from graphnav.sim.calibration import calibrated_copy
+from tests.ekf_reference.ekf_figures import NOISE as LOOSE_NOISE
+from tests.ekf_reference.ekf_figures import OPTIONS
+from tests.ekf_reference.ekf_testgen import generate
 
 CFG = gconfig.from_dict({"vision": {"mode": "ideal"}})
 NOISE = ekf_noise_from_config(CFG)
@@ -33,15 +37,38 @@ def _samples(seed: int = 5, script=SCRIPT, duration_s: float | None = None) -> l
     return samples
 
 
-def _options(**kw) -> EkfOptions:
-    return dataclasses.replace(EkfOptions(d_star_m=CFG.world.d_star_m, history="all"), **kw)
+_EXTENSION_FIELDS = {f.name for f in dataclasses.fields(EkfExtensions)}
+_OFF = EkfExtensions(
+    history_length_s=0.0,
+    out_of_order_horizon_s=0.5,
+    time_offsets_s=(0.0, 0.0, 0.0),
+    gyro_rejection_threshold=math.inf,
+    encoder_rejection_threshold=math.inf,
+    vision_velocity_rejection_threshold=math.inf,
+    vision_pose_rejection_threshold=math.inf,
+)
 
 
-def _state(ekf: Ekf) -> tuple:
+def _options(**kw) -> dict:
+    """Options of the paper's filter and of the extensions (all off), ``kw`` replaced."""
+    ext = {k: v for k, v in kw.items() if k in _EXTENSION_FIELDS}
+    opt = {k: v for k, v in kw.items() if k not in _EXTENSION_FIELDS}
+    base = dataclasses.replace(OPTIONS, d_star_m=CFG.world.d_star_m, history="all")
+    return {
+        "options": dataclasses.replace(base, **opt),
+        "extensions": dataclasses.replace(_OFF, **ext),
+    }
+
+
+def Ekf(noise, opts: dict) -> GraphnavEkf:  # noqa: N802 (reads as the filter it builds)
+    return GraphnavEkf(noise, opts["options"], opts["extensions"])
+
+
+def _state(ekf: GraphnavEkf) -> tuple:
     return ekf.x, ekf.P, ekf.t_s, ekf.d_star_m, ekf.d_star_var_m2, ekf.estimate().mode
 
 
-def _smoothed_array(ekf: Ekf) -> np.ndarray:
+def _smoothed_array(ekf: GraphnavEkf) -> np.ndarray:
     return np.array(
         [[e.t_s, e.x_m, e.y_m, e.theta_rad, e.v_mps, e.omega_radps, e.d_star_m]
          for e in ekf.smoothed()]
@@ -196,7 +223,7 @@ def test_history_is_bounded_by_time() -> None:
 # ----------------------------------------------------------------------------- gating
 
 
-def _gated(**k) -> EkfOptions:
+def _gated(**k) -> dict:
     return _options(
         gyro_rejection_threshold=k.get("gyro", 5.0),
         encoder_rejection_threshold=k.get("encoder", 5.0),
@@ -249,7 +276,7 @@ def test_gating_rejects_injected_outliers_and_keeps_good_samples() -> None:
     assert counts["vision_pose"]["tested"] > 150
     assert gated.estimate().mode.value == "full"
 
-    def pos_err(e: Ekf) -> np.ndarray:
+    def pos_err(e: GraphnavEkf) -> np.ndarray:
         est = e.smoothed()
         i = [truth.at(s.t_s) for s in est]
         return np.hypot([s.x_m for s in est] - truth.x_m[i], [s.y_m for s in est] - truth.y_m[i])
@@ -265,7 +292,8 @@ def test_gating_rejects_injected_outliers_and_keeps_good_samples() -> None:
 
 def test_gating_counts_survive_rewinds_once() -> None:
     bad, injected = _corrupt(_samples(script=ARC, duration_s=ARC_S))
-    opts = dataclasses.replace(_gated(), history_length_s=0.5)
+    opts = _gated()
+    opts["extensions"] = dataclasses.replace(opts["extensions"], history_length_s=0.5)
     late = Ekf(NOISE, opts)
     for s in _delayed(bad, lambda s: 0.06 if isinstance(s, VisionSample) else 0.0):
         late.feed(s)
@@ -277,14 +305,14 @@ def test_gating_counts_survive_rewinds_once() -> None:
     np.testing.assert_allclose(late.x, ordered.x, atol=1e-9)
 
 
-# Prior of a fresh filter (EkfOptions defaults): diagonal P of the initial stds.
-_P0 = EkfOptions()
+# Prior of a fresh filter (the loose test options): diagonal P of the initial stds.
+_P0 = OPTIONS
 
 
 def _draw(group: str, rng: np.random.Generator):
     """One sample of ``group`` at the prior (t0 = 0: no predict), its innovation drawn
     from N(0, S) with S = H P0 H' + R (15b) computed here by hand."""
-    n = EkfNoise()
+    n = LOOSE_NOISE
     if group == "gyro":
         s = math.sqrt(_P0.initial_bias_std_radps**2 + _P0.initial_velocity_std**2
                       + n.gyro_std_radps**2)  # fmt: skip
@@ -323,10 +351,10 @@ def test_gate_passes_chi_square_fraction_of_consistent_innovations(
     m = {"gyro": 1, "encoder": 2, "vision_pose": 3}[group]
     rng = np.random.default_rng(seed)
     n = 1000
-    opts = dataclasses.replace(EkfOptions(), **{f"{group}_rejection_threshold": k_sigma})
+    ext = dataclasses.replace(_OFF, **{f"{group}_rejection_threshold": k_sigma})
     rejected = 0
     for _ in range(n):
-        ekf = Ekf(EkfNoise(), opts)
+        ekf = GraphnavEkf(LOOSE_NOISE, OPTIONS, ext)
         ekf.feed(_draw(group, rng))
         c = ekf.gate_counts()[group]
         assert c["tested"] == 1
@@ -345,14 +373,14 @@ def test_config_keys_build_history_and_gates() -> None:
             "estimator.out_of_order_horizon_s=0.3",
         ],
     )
-    ekf = build_ekf(cfg)
-    assert ekf.options.history_length_s == 0.5
-    assert ekf.options.out_of_order_horizon_s == 0.3
-    assert ekf.options.vision_pose_rejection_threshold == 4.03
-    assert ekf.options.gyro_rejection_threshold == math.inf  # 0 in the config = off
-    paper = build_ekf(CFG)
-    assert paper.options.history_length_s == 0.0
-    assert math.isinf(paper.options.encoder_rejection_threshold)
+    ekf = build_ekf(cfg, calibrated_copy(cfg))
+    assert ekf.extensions.history_length_s == 0.5
+    assert ekf.extensions.out_of_order_horizon_s == 0.3
+    assert ekf.extensions.vision_pose_rejection_threshold == 4.03
+    assert ekf.extensions.gyro_rejection_threshold == math.inf  # 0 in the config = off
+    paper = build_ekf(CFG, calibrated_copy(CFG))
+    assert paper.extensions.history_length_s == 0.0
+    assert math.isinf(paper.extensions.encoder_rejection_threshold)
     with pytest.raises(gconfig.ConfigError, match="history_length_s"):
         gconfig.apply_overrides(CFG, ["estimator.ekf.history_length_s=-1"])
 
@@ -392,8 +420,7 @@ def test_known_stamp_offsets_place_samples_at_capture_time() -> None:
 def test_vision_time_before_frame_end_adds_to_the_camera_offset():
     """[estimator] vision_time_before_frame_end_s moves the EKF's corrected vision stamps
     back by that much more than the camera's calibrated offset."""
-    from graphnav.estimators.ekf import ekf_options_from_config
-    from graphnav.sim.calibration import calibrated_copy
+    from graphnav.estimators.ekf import ekf_extensions_from_config
 
     cfg = gconfig.apply_overrides(
         CFG,
@@ -404,5 +431,5 @@ def test_vision_time_before_frame_end_adds_to_the_camera_offset():
             "estimator.vision_time_before_frame_end_s=0.02",
         ],
     )
-    offsets = ekf_options_from_config(cfg).time_offsets_s
+    offsets = ekf_extensions_from_config(cfg, calibrated_copy(cfg)).time_offsets_s
     assert offsets[2] == pytest.approx(calibrated_copy(cfg).camera_time_offset_s + 0.02)
