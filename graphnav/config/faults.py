@@ -1,12 +1,13 @@
-"""``[[faults]]`` config tables: the fault catalogue (issue 17), default empty.
+"""``[[faults]]`` config tables: the fault catalogue, default empty.
 
 Each table is one fault: ``kind``, ``onset_s``, ``duration_s`` and the parameters of
 that kind (every parameter has a default; a kind ignores the others). The figures
-below are the catalogue's definitions of the faults (issue 17 names them: a 10 s
-blackout, a 0.5 deg/s bias step, a 0.3 m / 20 deg kidnap, a 5 s clock jump, bursts of
-100 samples, a depth prior 3x off, 50 % of frames dropped, a wrong homography every
-10th frame); they are test inputs, not measured sensor figures. Where the issue gives
-no figure, the comment beside the field says where ours comes from.
+below are the catalogue's definitions of the faults (a 10 s blackout, a 0.5 deg/s bias
+step, a 0.3 m / 20 deg kidnap, a 5 s clock jump, bursts of 100 samples, a depth prior
+3x off, 50 % of frames dropped, a wrong homography every 10th frame); they are test
+inputs, not measured sensor figures. Where a figure is not the catalogue's, the
+comment beside the field says where it comes from. The kinds: :data:`FaultKind`;
+docs/faults.md describes each.
 """
 
 from __future__ import annotations
@@ -15,25 +16,37 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
+__all__ = ["VISION_KINDS", "FaultKind", "FaultSpec"]
+
+#: vision_blackout: lens covered, black frames; vision_textureless: a uniform grey
+#: ceiling; vision_frozen: the driver repeats its last image; vision_lights: lights off
+#: and back on; vision_drop: a fraction of the frames dropped at random;
+#: vision_wrong_homography: every n-th vision sample a wrong pose, flagged valid;
+#: gyro_bias_step / gyro_saturation / gyro_spike: a bias jump, readings clipped, a
+#: shock added; wheel_slip: one wheel's travel reads (1 + slip_fraction) x; kidnap: the
+#: robot is pushed (the true pose jumps); encoder_reset: the tick counters restart;
+#: samples_nan_inf / samples_duplicated / samples_backwards / samples_clock_jump /
+#: samples_burst: corrupted delivery; depth_prior: the estimators' depth prior is
+#: depth_factor x the true d*.
 FaultKind = Literal[
-    "vision_blackout",  # lens covered: black frames
-    "vision_textureless",  # a uniform grey ceiling (nothing to track)
-    "vision_frozen",  # the camera driver repeats its last image
-    "vision_lights",  # lights off (dark, noisy frames) and back on
-    "vision_drop",  # a fraction of the frames dropped at random
-    "vision_wrong_homography",  # every n-th vision sample a wrong pose, flagged valid
-    "gyro_bias_step",  # the gyro bias jumps by bias_step_radps
-    "gyro_saturation",  # readings clipped to +-saturation_radps
-    "gyro_spike",  # spike_radps added to the readings while active (a shock)
-    "wheel_slip",  # one wheel spins: its travel reads (1 + slip_fraction) x
-    "kidnap",  # the robot is pushed (wheels locked): the true pose jumps
-    "encoder_reset",  # the cumulative tick counters restart from 0
-    "samples_nan_inf",  # NaN / inf in the fields of every n-th sample
-    "samples_duplicated",  # every sample delivered twice
-    "samples_backwards",  # every n-th sample stamped backwards_s earlier
-    "samples_clock_jump",  # the sensor clock runs clock_jump_s ahead
-    "samples_burst",  # samples held back and delivered burst_size at a time
-    "depth_prior",  # the estimators' depth prior is depth_factor x the true d*
+    "vision_blackout",
+    "vision_textureless",
+    "vision_frozen",
+    "vision_lights",
+    "vision_drop",
+    "vision_wrong_homography",
+    "gyro_bias_step",
+    "gyro_saturation",
+    "gyro_spike",
+    "wheel_slip",
+    "kidnap",
+    "encoder_reset",
+    "samples_nan_inf",
+    "samples_duplicated",
+    "samples_backwards",
+    "samples_clock_jump",
+    "samples_burst",
+    "depth_prior",
 ]
 
 VISION_KINDS = frozenset(k for k in FaultKind.__args__ if k.startswith("vision_"))  # type: ignore[attr-defined]
@@ -51,10 +64,10 @@ class FaultSpec:
     kind: FaultKind = "vision_blackout"
     onset_s: float = field(default=15.0, metadata={"ge": 0.0})
     duration_s: float = field(default=10.0, metadata={"ge": 0.0})
-    # vision_drop: issue 17 "50 % of frames dropped".
+    # vision_drop: the catalogue's "50 % of frames dropped".
     drop_fraction: float = field(default=0.5, metadata={"ge": 0.0, "le": 1.0})
     # vision_wrong_homography / samples_nan_inf / samples_backwards: every n-th sample
-    # (issue 17: "a wrong homography every 10th frame").
+    # (the catalogue's "a wrong homography every 10th frame").
     every_n: int = field(default=10, metadata={"ge": 1})
     # vision_wrong_homography: the corrupted anchor-relative pose error, world frame:
     # 0.3 d* and 0.3 rad (a plausible wrong RANSAC consensus on a repetitive ceiling:
@@ -66,13 +79,13 @@ class FaultSpec:
     lights_gain: float = field(default=0.03, metadata={"ge": 0.0, "le": 1.0})
     # vision_textureless: the uniform grey level (mid-grey of an 8-bit image).
     textureless_grey: int = field(default=128, metadata={"ge": 0, "le": 255})
-    # gyro_bias_step: issue 17 "a bias step of 0.5 deg/s".
+    # gyro_bias_step: the catalogue's "a bias step of 0.5 deg/s".
     bias_step_radps: float = math.radians(0.5)
     # gyro_saturation: the clip level; 0.05 rad/s (3 deg/s) is below the Lissajous'
     # yaw rates (up to ~0.4 rad/s) so the clip bites (a real MEMS range is +-250 deg/s;
     # the fault stands for a misconfigured range register).
     saturation_radps: float = field(default=0.05, metadata={"gt": 0.0})
-    # gyro_spike (issue 13 "a gyro spike"): a knock (a bumper contact, a floor joint
+    # gyro_spike: a knock (a bumper contact, a floor joint
     # under a caster) drives a consumer MEMS gyro towards its output range for the
     # samples of the shock; 2 rad/s (115 deg/s) is about half the +-250 deg/s range of
     # the lowest full-scale setting of the common InvenSense MPU-6050 (datasheet
@@ -81,17 +94,17 @@ class FaultSpec:
     # wheel_slip: the left wheel's reported travel is (1 + slip_fraction) x its true
     # travel (wheel spinning on a slippery patch: 50 % spin).
     slip_fraction: float = 0.5
-    # kidnap: issue 17 "pushed 0.3 m and 20 deg", in the robot frame at onset.
+    # kidnap: the catalogue's "pushed 0.3 m and 20 deg", in the robot frame at onset.
     kidnap_dx_m: float = 0.3
     kidnap_dy_m: float = 0.0
     kidnap_dtheta_rad: float = math.radians(20.0)
     # samples_backwards: how far back the stamps go (3 camera periods at 30 Hz).
     backwards_s: float = field(default=0.1, metadata={"ge": 0.0})
-    # samples_clock_jump: issue 17 "a clock jump of 5 s".
+    # samples_clock_jump: the catalogue's "a clock jump of 5 s".
     clock_jump_s: float = 5.0
-    # samples_burst: issue 17 "bursts of 100 samples at once".
+    # samples_burst: the catalogue's "bursts of 100 samples at once".
     burst_size: int = field(default=100, metadata={"ge": 1})
-    # depth_prior: issue 17 "a prior 3x off".
+    # depth_prior: the catalogue's "a prior 3x off".
     depth_factor: float = field(default=3.0, metadata={"gt": 0.0})
     # Label in the report (default: kind).
     name: str = ""

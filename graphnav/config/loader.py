@@ -26,6 +26,19 @@ from typing import Any, Literal
 from graphnav.config.packaged import packaged_config
 from graphnav.config.schema import Config
 
+__all__ = [
+    "ConfigError",
+    "apply_overrides",
+    "from_dict",
+    "load",
+    "override",
+    "override_many",
+    "parse_overrides",
+    "parse_value",
+    "resolve_path",
+    "to_dict",
+]
+
 
 class ConfigError(ValueError):
     """A configuration problem, with a one-line message naming file and key."""

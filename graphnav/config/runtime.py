@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+__all__ = ["GateParams", "LostParams"]
+
 
 @dataclass(frozen=True)
 class LostParams:

@@ -27,6 +27,8 @@ from graphnav.config.sim import (
 from graphnav.config.smoother import SmootherParams
 from vision.params import VisionParams
 
+__all__ = ["BackendName", "Config", "DepthParams", "EstimatorParams", "SensorsParams"]
+
 
 @dataclass(frozen=True)
 class SensorsParams:

@@ -1,16 +1,32 @@
 """Config sections of the simulated lab: [run], [world], [robot], [sensors.*].
 
-Defaults model the paper's hardware (NOTES.md, "Hardware figures"): a Pioneer 3-DX,
-a consumer MEMS yaw gyro (Wiimote MotionPlus class), a 640x480 mvBlueFOX-class
-camera looking up at a ceiling d* = 2.22 m above it (the paper's first depth
-experiment). Noise figures are the single source for the simulator AND the
-estimators (issue 4 item 7): estimators read these same sections.
+Defaults model the paper's hardware (docs/design/paper_errata.md "Hardware the
+defaults model"): a Pioneer 3-DX, a consumer MEMS yaw gyro (Wiimote MotionPlus class),
+a 640x480 mvBlueFOX-class camera looking up at a ceiling d* = 2.22 m above it (the
+paper's first depth experiment). The noise figures are the simulator's truth and, by
+default, what the estimators are told: they read these same sections.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import Literal
+
+__all__ = [
+    "CalibrationParams",
+    "CalibrationValues",
+    "CameraParams",
+    "EncoderParams",
+    "GroundTruthParams",
+    "GyroParams",
+    "Patch",
+    "ReliefPatch",
+    "RobotParams",
+    "RunParams",
+    "ScriptSegment",
+    "StreamTiming",
+    "WorldParams",
+]
 
 
 @dataclass(frozen=True)
@@ -133,14 +149,25 @@ class RobotParams:
 
 @dataclass(frozen=True)
 class StreamTiming:
-    """Common timing options of a sensor stream."""
+    """Timing of a sensor stream, the same keys in [sensors.encoder], [sensors.gyro] and
+    [sensors.camera].
+
+    ``jitter_std_s``: white jitter of the sample times [s]; ``dropout_prob``: the
+    probability that a sample is lost. Timestamp error (graphnav/sim/stamps.py): the
+    host stamps a sample late by ``time_offset_s`` + N(0, ``stamp_jitter_std_s``^2)
+    after its true time (the delay clipped at 0 and to +-0.25 / rate_hz about the
+    offset); only the stamp moves, not the measurement. 0 = stamped at the true time;
+    realistic figures: lab_realistic.toml.
+    """
 
     jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
     dropout_prob: float = field(default=0.0, metadata={"ge": 0.0, "lt": 1.0})
+    time_offset_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 1.0})
+    stamp_jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
 
 
 @dataclass(frozen=True)
-class EncoderParams:
+class EncoderParams(StreamTiming):
     rate_hz: float = field(default=50.0, metadata={"gt": 0.0})
     # P3-DX: 500-tick encoders behind a 38.3:1 gearbox -> 19150 ticks per wheel rev.
     ticks_per_rev: int = field(default=19150, metadata={"gt": 0})
@@ -164,39 +191,24 @@ class EncoderParams:
     slip_burst_rate_per_m: float = field(default=0.0, metadata={"ge": 0.0})
     slip_burst_duration_s: float = field(default=0.2, metadata={"gt": 0.0})
     slip_burst_std: float = field(default=0.0, metadata={"ge": 0.0, "lt": 0.5})
-    # (16): encoder std = delta * dt * (|omega_w| + |v_w|) + floor (errata 7), read by
-    # both back-ends; the paper gives no figures. v is measured, like the vision
-    # sigmas: `experiments/calibrate_noise.py` (default scripted drive, seed 0, 2998
-    # samples) fits delta_v = 0.102 and a floor of 6.8e-4 m/s (mean 8e-6), rounded up
-    # here. (A guess of delta_v = 2.0 made v 7-27x weaker than it is; the smoother's
-    # d* then settled 0.04 % low on the Table II protocol, the many v/d* factors
-    # setting the scale against too little metric information.)
-    # omega is NOT set to its fit (delta 0.40, floor 4.2e-3 rad/s): its error has a
-    # constant part, 2.0e-3 rad/s from the wheel-radius mismatch, which no white-noise
-    # std represents; at the fitted figures both back-ends trust the encoder's omega
-    # over 30 s and the gyro-bias estimate absorbs it (EKF, 4x quieter gyro: 21 % bias
-    # error at 30 s, tests/ekf_reference). It stays weak (4.0, 4e-3), so that the
-    # unbiased vision omega and the gyro set the heading rate.
+    # (16): encoder std = delta * dt * (|omega_w| + |v_w|) + floor (erratum 7), read by
+    # both back-ends; the paper gives no figures. v: the fit of
+    # experiments/calibrate_noise.py, rounded up; omega deliberately weaker than its
+    # fit (its error has a constant part no white-noise std represents), so that the
+    # vision omega and the gyro set the heading rate. The fits and why:
+    # docs/results/estimators.md "Encoder noise figures".
     delta_v: float = field(default=0.1, metadata={"ge": 0.0})
     delta_omega: float = field(default=4.0, metadata={"ge": 0.0})
     v_std_floor_mps: float = field(default=0.001, metadata={"gt": 0.0})
     omega_std_floor_radps: float = field(default=0.004, metadata={"gt": 0.0})
-    jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
-    dropout_prob: float = field(default=0.0, metadata={"ge": 0.0, "lt": 1.0})
-    # Timestamp error (graphnav.sim.stamps): the host stamps a sample late by
-    # time_offset_s + N(0, stamp_jitter_std_s^2) after its true time (delay clipped at 0
-    # and to +-0.25 / rate_hz about the offset); only the stamp moves, not the
-    # measurement. 0 = stamped at the true time. Figures: lab_realistic.toml.
-    time_offset_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 1.0})
-    stamp_jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
 
 
 @dataclass(frozen=True)
-class GyroParams:
+class GyroParams(StreamTiming):
     rate_hz: float = field(default=100.0, metadata={"gt": 0.0})
     # Consumer MEMS (Wiimote MotionPlus class): ~0.2 deg/s/sqrt(Hz) rate noise.
     noise_density_radps_sqrthz: float = field(default=0.0035, metadata={"ge": 0.0})
-    # Issue 4: initial bias 0.5 deg/s = 0.008727 rad/s.
+    # Initial bias 0.5 deg/s = 0.008727 rad/s (a consumer MEMS part's turn-on bias).
     bias_initial_radps: float = 0.008727
     bias_rw_density_radps_sqrts: float = field(default=0.0002, metadata={"ge": 0.0})
     # True scale-factor error: omega_g = (1 + scale_factor_error) omega + b + n. 0 = exact.
@@ -204,18 +216,10 @@ class GyroParams:
     # Output quantisation step (one LSB) [rad/s]: the reading is rounded to a multiple.
     # 0 = continuous output.
     quantisation_lsb_radps: float = field(default=0.0, metadata={"ge": 0.0})
-    jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
-    dropout_prob: float = field(default=0.0, metadata={"ge": 0.0, "lt": 1.0})
-    # Timestamp error (graphnav.sim.stamps): the host stamps a sample late by
-    # time_offset_s + N(0, stamp_jitter_std_s^2) after its true time (delay clipped at 0
-    # and to +-0.25 / rate_hz about the offset); only the stamp moves, not the
-    # measurement. 0 = stamped at the true time. Figures: lab_realistic.toml.
-    time_offset_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 1.0})
-    stamp_jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
 
 
 @dataclass(frozen=True)
-class CameraParams:
+class CameraParams(StreamTiming):
     rate_hz: float = field(default=30.0, metadata={"gt": 0.0})
     width_px: int = field(default=640, metadata={"gt": 0})
     height_px: int = field(default=480, metadata={"gt": 0})
@@ -250,13 +254,11 @@ class CameraParams:
     # 0 = instantaneous); timing convention in graphnav.sim.render.camera.
     readout_time_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 0.2})
     exposure_time_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 0.1})
-    # Motion blur (graphnav.sim.render.camera): "exact" renders every sub-exposure with its own
-    # remap; "warp" renders the first and warps it by the fitted affine image motion to
-    # each later one (map path only). PSNR of "warp" against "exact", realistic lab,
-    # noise-free, experiments/motion_blur_psnr.py: 49.3 dB min at 0.15 m/s, 43.7 dB at
-    # 0.5 m/s (1.5-grey pixel noise alone: 44.6 dB); ~12-14 % less render CPU time.
-    # "mid" renders one image at the middle of the exposure (no motion blur): PSNR and
-    # CPU time in graphnav.sim.render.camera's docstring (experiments/motion_blur_psnr.py --mode).
+    # Motion blur (graphnav.sim.render.camera): "exact" renders every sub-exposure with its
+    # own remap; "warp" renders the first and warps it by the fitted affine image motion
+    # to each later one (map path only); "mid" renders one image at the middle of the
+    # exposure (no motion blur). Their PSNR against "exact" and their CPU time:
+    # docs/results/simulator.md (experiments/motion_blur_psnr.py).
     motion_blur: Literal["exact", "warp", "mid"] = "exact"
     # Photometry (graphnav.sim.render.photometry), all off by default: vignetting as a
     # fraction of the cos^4 law; lamp flicker frequency [Hz] (2 x mains) and depth
@@ -269,20 +271,12 @@ class CameraParams:
     ae_step_db: float = field(default=0.5, metadata={"gt": 0.0, "le": 12.0})
     ae_gain_max: float = field(default=4.0, metadata={"ge": 1.0, "le": 64.0})
     # true: per-frame pixel noise is a random window of a (2H, 2W) bank of white
-    # Gaussian noise drawn once from the camera's Generator (~0.1 ms per frame);
-    # false: fresh noise every frame (~3 ms per frame at 640x480).
+    # Gaussian noise drawn once from the camera's Generator; false: fresh noise every
+    # frame (slower; docs/results/simulator.md).
     pixel_noise_bank: bool = True
-    jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
-    dropout_prob: float = field(default=0.0, metadata={"ge": 0.0, "lt": 1.0})
-    # Timestamp error (graphnav.sim.stamps): the host stamps a sample late by
-    # time_offset_s + N(0, stamp_jitter_std_s^2) after its true time (delay clipped at 0
-    # and to +-0.25 / rate_hz about the offset); only the stamp moves, not the
-    # measurement. 0 = stamped at the true time. Figures: lab_realistic.toml.
-    time_offset_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 1.0})
-    stamp_jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
     # Camera tilt (graphnav.sim.render.tilt): the real camera is not exactly level (roll
     # about robot x, pitch about robot y, in the robot frame). Neither figure is in
-    # the paper (NOTES "Hardware figures" has none); both are engineering estimates.
+    # the paper (it gives no mounting figures); both are engineering estimates.
     # Fixed mounting misalignment between chassis and camera: a bracket aligned by eye
     # is good to ~0.5 deg (0.0087 rad), the default on both axes. The front-end assumes
     # the ceiling normal along the camera axis, so a constant tilt biases heading per

@@ -3,7 +3,7 @@
 Noise figures are NOT here: the smoother reads the same sections as the EKF
 ([sensors.*], [vision] sigma_*, [estimator.depth] and the motion intensities
 q_v / q_omega / q_bias of [estimator.ekf], so that both back-ends use one
-continuous-time model, NOTES erratum 6). What is here is the smoother's own:
+continuous-time model, erratum 6). What is here is the smoother's own:
 window, keyframing, relinearisation, kernels, and the unicycle / prior settings
 that have no EKF counterpart.
 """
@@ -13,16 +13,18 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+__all__ = ["CalibrationParams", "SmootherParams"]
+
 
 @dataclass(frozen=True)
 class CalibrationParams:
-    """[estimator.smoother.calibration]: online calibration variables (issue 13 item 1).
+    """[estimator.smoother.calibration]: online calibration variables.
 
     Each switch adds one variable to the smoother, with a prior at the CALIBRATED copy
-    (graphnav.sim.calibration.calibrated_copy) and the [calibration] std of that
+    (graphnav.core.calibration.Calibration) and the [calibration] std of that
     parameter; the variables are re-stamped at every update so the fixed-lag window never
-    marginalises them (graphnav/estimators/smoother/calibration.py). All off (default) = the
-    smoother of before issue 13, factor for factor.
+    marginalises them (graphnav/estimators/smoother/calibration.py). All off (default) =
+    the smoother without calibration variables, factor for factor.
 
     A [calibration] std of 0 says "exactly known" to the simulator, but an estimator that
     estimates the parameter needs a finite prior: the ``*_prior_std*`` fields below are
@@ -62,7 +64,7 @@ class CalibrationParams:
     # sqrt(d_star_std^2 + (d* (fx_rel_std + fy_rel_std) / 2)^2) (a focal-length error acts
     # on x/d* like a depth error), instead of known_depth_std_m, and the vision factors
     # are the (X, D) custom ones. Without it the wheel radii take up the vision's scale
-    # error (measured: -0.75 % on both radii, lab_realistic seed 0, the report says).
+    # error (docs/results/estimators.md "Online calibration").
     vision_scale: bool = False
     # Camera yaw about the optical axis (mount yaw) as a variable: every anchor-relative
     # discrete-homography factor predicts its translation rotated by the yaw's error
@@ -114,8 +116,8 @@ class SmootherParams:
     # keyframes ms apart make the motion prior ill-conditioned (see intake.py).
     min_keyframe_interval_s: float = field(default=0.01, metadata={"gt": 0.0})
     # iSAM2's step: "gauss_newton" (one GN step per update) or "dogleg" (Powell's dogleg,
-    # adaptive trust region; ~2.4x the cost per update on a Table II log). GN is safe with
-    # an estimated depth because the depth variable is 1/d* (factors.py says why).
+    # adaptive trust region; costlier per update, docs/results/estimators.md). GN is safe
+    # with an estimated depth because the depth variable is 1/d* (factors.py says why).
     optimizer: Literal["gauss_newton", "dogleg"] = "gauss_newton"
     relinearize_threshold: float = field(default=0.01, metadata={"gt": 0.0})
     relinearize_skip: int = field(default=1, metadata={"ge": 1})
@@ -135,48 +137,42 @@ class SmootherParams:
     known_depth_std_m: float = field(default=1e-4, metadata={"gt": 0.0})
     # Known depth: vision factors as GTSAM built-ins with d* fixed (fast; see
     # smoother/factors.py "known depth"); false = the (X, D) custom factors with the
-    # tight depth prior (the literal form, ~4x slower marginalisation updates).
+    # tight depth prior (the literal form, slower: docs/results/estimators.md).
     known_depth_builtin_factors: bool = True
     # Marginal covariance of the newest pose in estimate(): at most once per N keyframes
     # (0 = never, P_pose is NaN; Smoother.newest_covariance() computes it on request).
-    # iSAM2 gives it in ~0.15 ms (bench_smoother.py --covariance-every 1); the batch
-    # smoother needs a full gtsam.Marginals (~window-size cost): raise N or use 0 there.
+    # iSAM2 gives it cheaply; the batch smoother needs a full gtsam.Marginals (a
+    # window-size cost): raise N or use 0 there (docs/results/estimators.md).
     covariance_every_n_keyframes: int = field(default=1, metadata={"ge": 0})
     # A vision sample older than this no longer counts for the FULL mode flag [s].
     vision_timeout_s: float = field(default=0.2, metadata={"gt": 0.0})
     # A sample more than this after the previous one is rejected (SampleError) [s]: the
     # motion prior across a longer gap carries so little information (~1/dt^3) that
-    # GTSAM reports an indeterminate system (issue 17 fuzzing: gaps of 10-30 s after
+    # GTSAM reports an indeterminate system (found by fuzzing: gaps of 10-30 s after
     # start-up). No stream of a running robot pauses for 5 s; such a gap is a clock
     # fault. The smoother then stays at its last state (and the safe stop's rejection
     # count, [estimator.lost], can stop the robot). 0 = no limit.
     max_gap_s: float = field(default=5.0, metadata={"ge": 0.0})
     # A vision sample older than the newest sample (delivered after its processing
-    # time; issue 13 item 3): "insert" = a keyframe at its own (capture) time, between
-    # the keyframes around it, or attached to the nearest one when that is closer than
+    # time): "insert" = a keyframe at its own (capture) time, between the keyframes
+    # around it, or attached to the nearest one when that is closer than
     # min_keyframe_interval_s; "as_current" = applied at the newest time
-    # (measurements.as_current, the paper's behaviour). Default "as_current" so that
-    # runs of before issue 13 (Table I baselines, the golden test) reproduce exactly;
-    # graphnav/configs/paper_known_depth_calib.toml selects "insert".
+    # (measurements.as_current, the paper's behaviour; the default, which the Table I
+    # baselines and the golden test hold). paper_known_depth_calib.toml selects "insert".
     late_vision: Literal["insert", "as_current"] = "as_current"
-    # Chi-square test at insertion (issue 13 item 5), robot_localization's
-    # *_rejection_threshold convention: a vision factor whose whitened residual at the
+    # Chi-square test at insertion, robot_localization's *_rejection_threshold
+    # convention: a vision factor whose whitened residual at the
     # current estimate has a Mahalanobis distance (sqrt of chi^2, not squared) above
     # this is not added, and counted per sensor. Unset (None, the default) = off (the
     # config loader takes finite numbers only, so "inf" cannot be written).
     vision_rejection_threshold: float | None = field(default=None, metadata={"gt": 0.0})
     # When a frame's continuous-homography twist applies. "frame": at the frame's own
-    # (keyframe) time, as the paper's EKF reads it (the current velocity) and as the
-    # smoother did before 2026-12-18. "midpoint": half a camera frame period
-    # (0.5 / [sensors.camera] rate_hz) before the frame, between the keyframes around
-    # that time (Smoother._velocity_at): the front-end forms it from the flow between the
-    # previous frame and this one at the points' midpoints (vision/frontend.py
-    # _velocity, u = (x1 - x0) / dt), i.e. the mean twist over that interval, and ideal
-    # vision reports the twist executed over the last control period. Read at the frame,
-    # it is half a frame (17 ms at 30 fps) late, and an estimated camera time offset
-    # absorbs the lag: on the smoother's ideal-vision test drive with no offset, t_d went
-    # to -9.8 +- 2.0 ms ("frame") against +1.5 +- 1.4 ms with the velocity factors
-    # weightless (tests/estimators/smoother/test_calibration.py).
+    # (keyframe) time, as the paper's EKF reads it (the current velocity; the default).
+    # "midpoint": half a camera frame period (0.5 / [sensors.camera] rate_hz) before
+    # the frame, between the keyframes around that time (Smoother._velocity_at): the
+    # front-end's twist is the mean over the interval from the previous frame. Read at
+    # the frame it is half a frame late, which an estimated camera time offset absorbs
+    # (docs/design/estimators.md "Vision velocity time").
     vision_velocity_time: Literal["frame", "midpoint"] = "frame"
     calibration: CalibrationParams = field(default_factory=CalibrationParams)
 

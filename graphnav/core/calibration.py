@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -20,7 +20,9 @@ __all__ = [
     "DISTORTION_NAMES",
     "SCALAR_NAMES",
     "Calibration",
+    "CalibrationSource",
     "assemble",
+    "calibration_source",
     "default_calibration",
     "set_calibration_source",
     "vision_time_offset_s",
@@ -103,26 +105,39 @@ def vision_time_offset_s(calib: Calibration, before_frame_end_s: float) -> float
     return calib.camera_time_offset_s + before_frame_end_s
 
 
-_SOURCE: list[Callable[[Any], Calibration]] = []
+class CalibrationSource(NamedTuple):
+    """Where calibrations come from: ``calibrated(cfg)`` the calibrated copy of a config,
+    ``truth(cfg)`` its truth (only for the oracle baseline, which reports the truth)."""
+
+    calibrated: Callable[[Any], Calibration]
+    truth: Callable[[Any], Calibration]
 
 
-def set_calibration_source(source: Callable[[Any], Calibration]) -> None:
-    """Set how :func:`default_calibration` turns a config into its calibrated copy.
+_SOURCE: list[CalibrationSource] = []
 
-    ``graphnav.sim.calibration`` sets its ``calibrated_copy`` when it is imported, so
-    that the estimators (which must not import the simulator) can still be built from a
-    config alone; a later call replaces the source.
+
+def set_calibration_source(source: CalibrationSource) -> None:
+    """Set where :func:`calibration_source` takes calibrations from.
+
+    ``graphnav.sim.calibration`` sets its ``calibrated_copy`` and ``true_calibration``
+    when it is imported, so that the estimators (which must not import the simulator)
+    can still be built from a config alone; a later call replaces the source.
     """
     _SOURCE[:] = [source]
 
 
-def default_calibration(cfg: Any) -> Calibration:
-    """The calibrated copy of ``cfg`` (a ``graphnav.config.Config``) from the source set
-    by :func:`set_calibration_source`; RuntimeError when none is set. Back-ends use it
-    when they are given no calibration; the run loop always passes one."""
+def calibration_source() -> CalibrationSource:
+    """The source :func:`set_calibration_source` set; RuntimeError when none is set."""
     if not _SOURCE:
         raise RuntimeError(
             "no calibration given and no calibration source set: pass calibration= "
             "(e.g. graphnav.sim.calibration.calibrated_copy(cfg))"
         )
-    return _SOURCE[0](cfg)
+    return _SOURCE[0]
+
+
+def default_calibration(cfg: Any) -> Calibration:
+    """The calibrated copy of ``cfg`` (a ``graphnav.config.Config``) from the
+    :func:`calibration_source`. Back-ends use it when they are given no calibration;
+    the run loop always passes one."""
+    return calibration_source().calibrated(cfg)

@@ -10,6 +10,8 @@ import math
 
 from graphnav.core.measurements import wrap_angle
 
+__all__ = ["Pose2", "between", "compose", "inverse"]
+
 Pose2 = tuple[float, float, float]
 
 

@@ -17,7 +17,7 @@ import dataclasses
 from collections.abc import Callable
 
 from graphnav.config import Config
-from graphnav.core.calibration import Calibration, default_calibration
+from graphnav.core.calibration import Calibration, calibration_source, default_calibration
 from graphnav.core.errors import UserError
 from graphnav.core.measurements import Estimator, GyroSample
 
@@ -38,7 +38,7 @@ def _oracle(cfg: Config, calib: Calibration) -> Estimator:
     from graphnav.estimators.baselines import OracleEstimator
 
     # The oracle reports the truth, its depth included (it is not an estimator).
-    return OracleEstimator(float(cfg.world.d_star_m))
+    return OracleEstimator(calibration_source().truth(cfg).d_star_m)
 
 
 def _deadreckoning(cfg: Config, calib: Calibration) -> Estimator:

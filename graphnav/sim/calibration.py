@@ -33,6 +33,7 @@ from graphnav.core.calibration import (
     DISTORTION_NAMES,
     SCALAR_NAMES,
     Calibration,
+    CalibrationSource,
     assemble,
     set_calibration_source,
 )
@@ -192,5 +193,5 @@ def calibration_report(cfg: Config, seed: int | None = None) -> dict[str, dict[s
     }
 
 
-# The estimators are built from a config alone with this copy (graphnav.core.calibration).
-set_calibration_source(calibrated_copy)
+# The estimators are built from a config alone with these (graphnav.core.calibration).
+set_calibration_source(CalibrationSource(calibrated_copy, true_calibration))
