@@ -3,12 +3,15 @@
 y_d = T_d^T T / |T_d|^2, with T_d = (rel_x_over_d, rel_y_over_d) the scaled
 translation from the discrete homography since the last chaining event and T the
 filter's ESTIMATED translation over the same interval, both in the anchor robot frame
-(erratum 10). Pure functions plus the separate 1-D Kalman filter option.
+(erratum 10). Pure functions plus the update of the separate 1-D Kalman filter (its
+prediction (19), var += q_depth dt, is inlined in ``Ekf.step``).
 """
 
 from __future__ import annotations
 
 import math
+
+__all__ = ["TD_NORM2_EPS", "depth_kf_update", "depth_measurement", "translation_in_anchor"]
 
 # Replacement for |T_d|^2 = 0 (erratum 10, "a small constant"); in practice the
 # filter gates the measurement by a minimum baseline first (see depth_measurement).
@@ -46,11 +49,6 @@ def depth_measurement(
     y_d = (tdx * T_m[0] + tdy * T_m[1]) / n2  # (20)
     var = sigma_meas_m**2 + (d_hat_m * sigma_xy_over_d) ** 2 / n2
     return y_d, var
-
-
-def depth_kf_predict(d_m: float, var_m2: float, q_depth: float, dt_s: float) -> tuple[float, float]:
-    """1-D KF prediction (19): d unchanged, var += q_d dt."""
-    return d_m, var_m2 + q_depth * dt_s
 
 
 def depth_kf_update(d_m: float, var_m2: float, y_d_m: float, r_m2: float) -> tuple[float, float]:

@@ -14,6 +14,8 @@ import numpy as np
 
 from ekf_reference.model import TH, Row, motion_jacobian, motion_model, process_noise
 
+__all__ = ["nees", "predict", "update", "update_rows", "update_rows_inplace"]
+
 
 def predict(
     x: np.ndarray,

@@ -18,6 +18,31 @@ from typing import NamedTuple
 
 import numpy as np
 
+__all__ = [
+    "B",
+    "D",
+    "STATE_NAMES",
+    "TH",
+    "V",
+    "W",
+    "X",
+    "Y",
+    "Row",
+    "encoder_rows",
+    "encoder_std",
+    "gyro_rows",
+    "h_encoder",
+    "h_gyro",
+    "h_vision_pose",
+    "h_vision_velocity",
+    "motion_jacobian",
+    "motion_model",
+    "process_noise",
+    "rows_to_dense",
+    "vision_pose_rows",
+    "vision_velocity_rows",
+]
+
 # State indices (15a); D only in the 7-state filter (19).
 TH, B, W, X, Y, V, D = 0, 1, 2, 3, 4, 5, 6
 STATE_NAMES = ("theta_rad", "b_omega_radps", "omega_z_radps", "x_r_m", "y_r_m", "v_x_mps", "d_m")
@@ -158,7 +183,7 @@ def h_vision_pose(x: np.ndarray, d_lin_m: float, coupled: bool) -> np.ndarray:
 
 
 def encoder_rows(x: np.ndarray, omega_w: float, v_w: float, dt_s: float, noise) -> list[Row]:
-    """Rows omega_w, v_w with the motion-dependent std (16) (``noise``: EkfNoise)."""
+    """Rows omega_w, v_w with the motion-dependent std (16) (``noise``: an EkfNoise)."""
     s_w = encoder_std(noise.delta_omega, dt_s, omega_w, v_w, noise.omega_std_floor_radps)
     s_v = encoder_std(noise.delta_v, dt_s, omega_w, v_w, noise.v_std_floor_mps)
     return [

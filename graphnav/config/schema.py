@@ -95,9 +95,9 @@ class Config:
     path: PathParams = field(default_factory=PathParams)
     controller: ControllerParams = field(default_factory=ControllerParams)
     estimator: EstimatorParams = field(default_factory=EstimatorParams)
-    # What the front-end and the estimators are told (graphnav/sim/calibration.py).
+    # What the front-end and the estimators are told (sim/calibration.py).
     calibration: CalibrationParams = field(default_factory=CalibrationParams)
-    # [[faults]]: injected faults (graphnav/sim/faults.py); default none.
+    # [[faults]]: injected faults (sim/faults.py); default none.
     faults: tuple[FaultSpec, ...] = ()
     # Directory of the config file, for resolving relative paths (texture images, maps).
     base_dir: str = "."

@@ -31,7 +31,7 @@ __all__ = [
 
 @dataclass(frozen=True)
 class ScriptSegment:
-    """One segment of the scripted drive of ``graphnav simulate``."""
+    """One segment of the scripted drive of the ``simulate`` command."""
 
     duration_s: float = field(default=1.0, metadata={"gt": 0.0})
     v_mps: float = 0.0
@@ -54,7 +54,7 @@ class RunParams:
     duration_s: float = field(default=60.0, metadata={"gt": 0.0, "doc": "simulated time [s]"})
     seed: int = field(default=0, metadata={"ge": 0, "doc": "master seed of all noise"})
     script: tuple[ScriptSegment, ...] = field(default_factory=_default_script)
-    # What ``graphnav simulate`` does once the script is exhausted before duration_s:
+    # What the ``simulate`` command does once the script is exhausted before duration_s:
     # "stop" commands (0, 0); "hold" keeps the last segment's command.
     after_script: Literal["stop", "hold"] = "stop"
     # Closed loop (`graphnav run`, `compare`): stop at the end of the path, or after
@@ -79,7 +79,7 @@ class Patch:
 
 @dataclass(frozen=True)
 class ReliefPatch:
-    """A ceiling patch on its own plane (graphnav.sim.render.relief), world frame [m].
+    """A ceiling patch on its own plane (sim/render/relief.py), world frame [m].
 
     ``dz_m``: height of the patch's plane above the ceiling plane Z_world = d*; > 0 a
     recessed patch (light troffer, vent), < 0 one hanging below (fixture, tegular tile
@@ -105,7 +105,7 @@ class WorldParams:
     d_star_m: float = field(
         default=2.22, metadata={"gt": 0.0, "doc": "ceiling distance above the camera [m]"}
     )
-    # "tiles": 600 mm acoustic tiles on a T-bar grid (graphnav.sim.render.tiles).
+    # "tiles": 600 mm acoustic tiles on a T-bar grid (sim/render/tiles.py).
     texture: Literal["procedural", "image", "tiles"] = "procedural"
     texture_seed: int = field(default=7, metadata={"ge": 0})
     texture_image: str = ""  # path (relative to the config file) for texture = "image"
@@ -119,9 +119,9 @@ class WorldParams:
     # Camera covered (lens occluded) during these [t_start_s, t_end_s] windows: real
     # vision sees black frames, ideal vision reports invalid samples ("camera blackout").
     camera_blackouts_s: tuple[tuple[float, float], ...] = ()
-    # texture = "tiles": tile pitch [m] (graphnav.sim.render.tiles; metric lay-in module).
+    # texture = "tiles": tile pitch [m] (sim/render/tiles.py; metric lay-in module).
     tile_size_m: float = field(default=0.6, metadata={"gt": 0.0})
-    # Relief (graphnav.sim.render.relief): patches on their own planes, rendered with their
+    # Relief (sim/render/relief.py): patches on their own planes, rendered with their
     # own maps and composited. Explicit list, plus relief_random_count patches placed
     # from the stream ("camera.relief", world.texture_seed) in a square of side
     # relief_area_m centred on the world origin. Defaults: none (one flat plane).
@@ -153,7 +153,7 @@ class StreamTiming:
     [sensors.camera].
 
     ``jitter_std_s``: white jitter of the sample times [s]; ``dropout_prob``: the
-    probability that a sample is lost. Timestamp error (graphnav/sim/stamps.py): the
+    probability that a sample is lost. Timestamp error (sim/stamps.py): the
     host stamps a sample late by ``time_offset_s`` + N(0, ``stamp_jitter_std_s``^2)
     after its true time (the delay clipped at 0 and to +-0.25 / rate_hz about the
     offset); only the stamp moves, not the measurement. 0 = stamped at the true time;
@@ -230,8 +230,8 @@ class CameraParams(StreamTiming):
     pixel_noise_std: float = field(default=1.5, metadata={"ge": 0.0, "doc": "grey levels"})
     blur_sigma_px: float = field(default=0.6, metadata={"ge": 0.0})
     supersample: int = field(default=2, metadata={"ge": 1, "le": 4})
-    # Anti-aliasing (graphnav.sim.render.camera): "prefilter" samples a pre-filtered texture
-    # once per pixel (pixel-aperture Gaussian, ~4x faster); "supersample" renders at
+    # Anti-aliasing (sim/render/camera.py): "prefilter" samples a pre-filtered texture
+    # once per pixel (pixel-aperture Gaussian, the cheaper one); "supersample" renders at
     # `supersample` x the resolution and shrinks with INTER_AREA (the code path of the
     # golden regression test, tests/sim/test_golden_regression.py).
     antialias: Literal["prefilter", "supersample"] = "prefilter"
@@ -239,28 +239,28 @@ class CameraParams(StreamTiming):
     # exactly before bilinear upsampling (distortion, rolling shutter, relief, blur);
     # 8 px: upsampling error < 0.06 px with the lab_realistic lens (16 px: 0.21 px).
     map_grid_px: int = field(default=8, metadata={"ge": 2, "le": 64})
-    # TRUE lens distortion, OpenCV radial-tangential model (graphnav.sim.render.lens); 0 = none.
+    # TRUE lens distortion, OpenCV radial-tangential model (sim/render/lens.py); 0 = none.
     distortion_k1: float = field(default=0.0, metadata={"ge": -1.0, "le": 1.0})
     distortion_k2: float = field(default=0.0, metadata={"ge": -1.0, "le": 1.0})
     distortion_p1: float = field(default=0.0, metadata={"ge": -0.1, "le": 0.1})
     distortion_p2: float = field(default=0.0, metadata={"ge": -0.1, "le": 0.1})
     distortion_k3: float = field(default=0.0, metadata={"ge": -1.0, "le": 1.0})
     # TRUE mount yaw about the optical axis [rad] and lever arm: camera centre in the
-    # robot frame relative to the rotation centre [m] (graphnav.sim.render.camera). 0 = none.
+    # robot frame relative to the rotation centre [m] (sim/render/camera.py). 0 = none.
     mount_yaw_rad: float = field(default=0.0, metadata={"ge": -0.5, "le": 0.5})
     lever_arm_x_m: float = field(default=0.0, metadata={"ge": -1.0, "le": 1.0})
     lever_arm_y_m: float = field(default=0.0, metadata={"ge": -1.0, "le": 1.0})
     # Rolling shutter readout [s] (0 = global shutter) and exposure [s] (motion blur,
-    # 0 = instantaneous); timing convention in graphnav.sim.render.camera.
+    # 0 = instantaneous); timing convention in sim/render/camera.py.
     readout_time_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 0.2})
     exposure_time_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 0.1})
-    # Motion blur (graphnav.sim.render.camera): "exact" renders every sub-exposure with its
+    # Motion blur (sim/render/camera.py): "exact" renders every sub-exposure with its
     # own remap; "warp" renders the first and warps it by the fitted affine image motion
     # to each later one (map path only); "mid" renders one image at the middle of the
     # exposure (no motion blur). Their PSNR against "exact" and their CPU time:
     # docs/results/simulator.md (experiments/motion_blur_psnr.py).
     motion_blur: Literal["exact", "warp", "mid"] = "exact"
-    # Photometry (graphnav.sim.render.photometry), all off by default: vignetting as a
+    # Photometry (sim/render/photometry.py), all off by default: vignetting as a
     # fraction of the cos^4 law; lamp flicker frequency [Hz] (2 x mains) and depth
     # (percent flicker / 100); auto-exposure target mean grey (0 = fixed gain), its
     # gain step [dB] and the largest gain either way [x].
@@ -274,7 +274,7 @@ class CameraParams(StreamTiming):
     # Gaussian noise drawn once from the camera's Generator; false: fresh noise every
     # frame (slower; docs/results/simulator.md).
     pixel_noise_bank: bool = True
-    # Camera tilt (graphnav.sim.render.tilt): the real camera is not exactly level (roll
+    # Camera tilt (sim/render/tilt.py): the real camera is not exactly level (roll
     # about robot x, pitch about robot y, in the robot frame). Neither figure is in
     # the paper (it gives no mounting figures); both are engineering estimates.
     # Fixed mounting misalignment between chassis and camera: a bracket aligned by eye
@@ -335,13 +335,13 @@ class CalibrationParams:
 
     Each parameter p is told to the front-end and the estimators as
     p_cal = p_base + std * n, n ~ N(0, 1) from stream_rng(run.seed, "calibration.<name>")
-    (graphnav/sim/calibration.py), or as [calibration.value] <name> when set. The base is
+    (sim/calibration.py), or as [calibration.value] <name> when set. The base is
     the TRUE value, except for the odometry (wheel radii, axle track) and the gyro scale,
     whose base is chosen by ``odometry_from`` / ``gyro_scale_from``: "nominal" = the
     spec-sheet values the firmware ships with ([robot] wheel_radius_m, axle_track_m, a
-    gyro scale of 1: the robot was never calibrated, today's behaviour), "truth" = a
+    gyro scale of 1: the robot was never calibrated, the default), "truth" = a
     calibration (UMBmark, a turntable) measured them. Every std defaults to 0 (the copy
-    equals its base: today's lab). Relative stds (``*_rel_std``) are fractions.
+    equals its base). Relative stds (``*_rel_std``) are fractions.
     """
 
     fx_rel_std: float = field(default=0.0, metadata={"ge": 0.0, "lt": 0.5})

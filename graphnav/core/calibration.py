@@ -2,7 +2,7 @@
 
 :class:`Calibration` holds the camera, mount, odometry, gyro, depth and clock
 parameters in one frozen set. The simulator draws the calibrated copy from the truth
-(``graphnav.sim.calibration.calibrated_copy``), a real robot reads it from its
+(``calibrated_copy`` of its calibration module), a real robot reads it from its
 calibration; the estimators only ever see this type. :func:`default_calibration` is
 the copy a back-end builds itself from when it is given none (see its docstring).
 Conventions: ``docs/design/conventions.md`` "Truth and the calibrated copy".
@@ -119,9 +119,10 @@ _SOURCE: list[CalibrationSource] = []
 def set_calibration_source(source: CalibrationSource) -> None:
     """Set where :func:`calibration_source` takes calibrations from.
 
-    ``graphnav.sim.calibration`` sets its ``calibrated_copy`` and ``true_calibration``
-    when it is imported, so that the estimators (which must not import the simulator)
-    can still be built from a config alone; a later call replaces the source.
+    The simulator's calibration module (sim/calibration.py) sets its
+    ``calibrated_copy`` and ``true_calibration`` when it is imported, so that the
+    estimators (which must not import the simulator) can still be built from a config
+    alone; a later call replaces the source.
     """
     _SOURCE[:] = [source]
 
@@ -131,7 +132,7 @@ def calibration_source() -> CalibrationSource:
     if not _SOURCE:
         raise RuntimeError(
             "no calibration given and no calibration source set: pass calibration= "
-            "(e.g. graphnav.sim.calibration.calibrated_copy(cfg))"
+            "(the simulator's calibrated_copy(cfg))"
         )
     return _SOURCE[0]
 

@@ -1,6 +1,5 @@
 """SE(2) on (x, y, theta) tuples: pure functions shared by the simulator's ideal vision
-(graphnav.sim.ideal_vision) and the smoother's vision factors
-(graphnav.estimators.smoother.vision_factors). Translations in any common unit (metres, or over
+and the smoother's vision factors. Translations in any common unit (metres, or over
 d*); angles wrapped to (-pi, pi] (graphnav.core.measurements.wrap_angle).
 """
 

@@ -1,2 +1,3 @@
-"""Estimator back-ends behind one protocol: the registry, the EKF adapter and its
-extensions, the baselines, and the GTSAM smoother (:mod:`graphnav.estimators.smoother`)."""
+"""Estimator back-ends behind one protocol: the registry, the EKF back-end (the paper's
+filter with graphnav's extensions), the baselines, the rechain adapter, and the GTSAM
+smoother (:mod:`graphnav.estimators.smoother`)."""

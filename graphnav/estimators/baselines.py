@@ -26,6 +26,8 @@ from graphnav.core.measurements import (
     wrap_angle,
 )
 
+__all__ = ["DeadReckoningEstimator", "OracleEstimator", "arc_step"]
+
 _TRUTH_FIELDS = ("x_m", "y_m", "theta_rad", "v_mps", "omega_radps", "gyro_bias_radps")
 
 

@@ -1,29 +1,20 @@
-"""Loop closures for a filter: re-chain the vision world pose at revisits (issue 13).
+"""Loop closures for a filter: re-chain the vision world pose at revisits.
 
 A graphnav addition, not in the paper, off by default (``[estimator]
-rechain_at_revisits``). The smoother takes a revisit (vision/revisit.py) as a factor
-between the two anchor keys; the paper's EKF reads only the chained world pose (17) and
-has no old state to tie a revisit to. This adapter gives the EKF the same information in
-the form it reads: at a revisit, the new anchor's world pose is re-derived from the OLD
-anchor's world pose instead of from the chain,
+rechain_at_revisits``). The paper's EKF reads only the chained world pose (17); at a
+revisit (vision/revisit.py) this adapter re-derives the new anchor's world pose from
+the OLD anchor's instead of from the chain,
 
     W_new = W_old * rel_revisit,     C = W_new * inv(world_chain)          (SE(2))
 
 (``rel_revisit`` = the robot at the new anchor frame in the frame of the robot at the
 old anchor, ``revisit_rel_*``; the product is (17)'s, :func:`vision.chain.chain_pose`),
-and every later vision pose of the chain is delivered as C * world_chain, until the next
-revisit replaces C. The chain's increments after the revisit are relative to the new
-anchor, so one rigid correction maps all of them. Each anchor's corrected world pose is
-stored at its chain event (the pose the back-end was told), so a revisit of an anchor
-that was itself corrected inherits that correction, as a chain of loop closures should.
-
-What it is not: a pose graph. The old anchor's pose is taken as exact (the error of the
-loop is not spread over it), and the filter is told the corrected pose with the same
-[vision] sigma as any chained pose. Translations are in units of d* like world_*.
-
-After a gap (a sample with reason "reacquired ...") the front-end chains the new set to
-the estimator's own estimate (vision/frontend.py, ``anchor_pose_callback``), which is
-already in the corrected world: C is reset to the identity there.
+and delivers every later vision pose of the chain as C * world_chain until the next
+revisit replaces C. Each anchor's corrected world pose is stored at its chain event,
+so a revisit of a corrected anchor inherits that correction. After a gap (a sample
+with reason "reacquired ...") C is reset to the identity. Translations are in units
+of d* like world_*. Not a pose graph: docs/design/estimators.md "Loop closures for a
+filter (rechain)".
 """
 
 from __future__ import annotations
@@ -35,8 +26,10 @@ from graphnav.core.measurements import VisionSample
 from vision.chain import Pose2, chain_pose
 from vision.revisit import relative_pose
 
+__all__ = ["MAX_STORED_ANCHORS", "Rechainer"]
+
 _IDENTITY: Pose2 = (0.0, 0.0, 0.0)
-MAX_STORED_ANCHORS = 100_000  # ~75 per Table I run; a bound, not a tuning figure
+MAX_STORED_ANCHORS = 100_000  # a memory bound, not a tuning figure (a Table I run has ~75)
 
 
 class Rechainer:

@@ -21,6 +21,8 @@ from graphnav.core.calibration import Calibration, calibration_source, default_c
 from graphnav.core.errors import UserError
 from graphnav.core.measurements import Estimator, GyroSample
 
+__all__ = ["BACKENDS", "GyroScaleCorrected", "build_estimator"]
+
 
 def _ekf(cfg: Config, calib: Calibration) -> Estimator:
     from graphnav.estimators.ekf import build_ekf

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from graphnav.core.measurements import EncoderSample
 
+__all__ = ["encoder_sigmas", "encoder_time_s", "mean"]
+
 
 def encoder_sigmas(
     sample: EncoderSample,
@@ -24,8 +26,8 @@ def encoder_sigmas(
 ) -> tuple[float, float]:
     """Motion-dependent encoder stds (16a), (16b) with absolute values and a floor.
 
-    sigma_omega = delta_omega dt (|omega_w| + |v_w|) + floor   (16a, NOTES erratum 7)
-    sigma_v     = delta_v     dt (|omega_w| + |v_w|) + floor   (16b, NOTES erratum 7)
+    sigma_omega = delta_omega dt (|omega_w| + |v_w|) + floor   (16a, erratum 7)
+    sigma_v     = delta_v     dt (|omega_w| + |v_w|) + floor   (16b, erratum 7)
     The paper's terms are products that go negative when turning right and vanish at
     rest; absolute values and the floor keep the factor well conditioned.
     Returns (sigma_v_mps, sigma_omega_radps).

@@ -1,81 +1,27 @@
-"""Online calibration variables of the smoother (issue 13 item 1): keys, priors, factors.
+"""Online calibration variables of the smoother: keys, priors, factors.
 
 Variables (``[estimator.smoother.calibration]`` switches; each a GTSAM vector key of
-character ``c``, :func:`calib_key`):
+character ``c``, :func:`calib_key`), all errors against the calibrated copy:
 
-* ``time_offset`` (c0, [s]): the camera's stamp offset t_d (stamp = capture + t_d).
-  The keyframe of a vision sample is made at stamp - t_d_cal (t_d_cal: the calibrated
-  copy), and its pose factors are evaluated at stamp - t_d, i.e. at the keyframe time
-  - (t_d - t_d_cal) =: t_k - Delta, with the constant-twist (WNOA mean) extrapolation
-  X(t_k - Delta) = X_k Exp(-Delta V_k) that the motion prior implies over one short
-  interval (:func:`offset_pose_residual`). The anchor frame of a relative measurement
-  was captured Delta earlier too: X_a Exp(-Delta V_a). Deviation: the WNOA posterior
-  mean between two keyframes also depends on the next keyframe's state; over |Delta| of
-  a few ms the one-sided extrapolation differs from it by O(accel Delta^2) ~ 1e-6 m.
-  The continuous-homography twist is not shifted by Delta (error O(accel Delta)); it is
-  read at V_k or, with [estimator.smoother] vision_velocity_time = "midpoint", at the
-  midpoint of its frame interval (the flow's own time). Read at V_k it is half a frame
-  late, and t_d takes up that lag: -9 ms on the realistic Table I protocol (8 seeds,
-  first circuit), -0.3 ms with "midpoint" (README, "Calibration at the end of the first
-  circuit"). The image's own time matters the same way: a rolling-shutter frame
-  describes the pose at about mid-readout, mid-exposure ([estimator]
-  vision_time_before_frame_end_s), and without that placement t_d absorbs the 20 ms
-  only in part (+8.6 ms).
-* ``gyro_scale`` (c1, [1]): k = s / s_cal. graphnav.estimators.registry.GyroScaleCorrected divides
-  every reading by the calibrated scale s_cal before the smoother sees it (the driver's
-  calibrated sensitivity, common to all back-ends), so the smoother receives
-  omega_g / s_cal = k omega + b / s_cal: estimating k (prior N(1, rel std)) leaves the
-  wrapper and the other back-ends unchanged, and the absolute scale is k s_cal. The bias
-  variable is then b / s_cal, as before.
+* ``time_offset`` (c0, [s]): the camera's stamp offset t_d (stamp = capture + t_d);
+  pose factors at stamp - t_d, i.e. X_k Exp(-Delta V_k) with Delta = t_d - t_d,cal
+  (:func:`offset_pose_residual`), the anchor frame likewise.
+* ``gyro_scale`` (c1, [1]): k = s / s_cal (the readings arrive divided by s_cal,
+  graphnav.estimators.registry.GyroScaleCorrected): omega_g / s_cal = k omega + b / s_cal.
 * ``wheel_radii`` (c2, [m], (left, right)) and ``axle_track`` (c3, [m]): the encoder
-  factor (2a)/(2b) as a function of them (:func:`encoder_calibration_residual`). Its
-  input is each wheel's angular rate phi = 2 pi dticks / (ticks_per_rev dt), recovered
-  exactly from the sample's (v, omega) and the calibrated copy that formed them
-  (v_L,R = v -+ omega b_cal / 2, phi = v_L,R / r_cal): the same numbers as from the
-  ticks, without the ticks_per_rev of each source (a bag defines its own) and without
-  the previous sample's count (the first sample has none). The residual is in wheel
-  rates (ticks per second as angular rates: :func:`encoder_calibration_residual` says
-  why not in (v, omega)), with the stds (16a)/(16b) carried into that domain.
-* ``camera_yaw`` (c4, [rad]): psi = the mount yaw's error against the calibrated copy;
-  every anchor-relative discrete-homography factor predicts R(-psi) t_rel
-  (:func:`yaw_pose_factor`); reported as yaw_cal + psi (``mount_yaw_rad``).
-* ``lever_arm`` (c5, [m], (x, y) robot frame): delta = the lever arm's error against the
-  calibrated copy; every anchor-relative discrete-homography factor predicts
+  factor (2a)/(2b) as a function of them, in wheel angular rates recovered from the
+  sample's (v, omega) and the calibrated copy (:func:`encoder_calibration_residual`).
+* ``camera_yaw`` (c4, [rad]): psi; anchor-relative discrete-homography factors predict
+  R(-psi) t_rel (:func:`yaw_pose_factor`); reported as yaw_cal + psi.
+* ``lever_arm`` (c5, [m], (x, y) robot frame): delta; those factors predict
   t_rel - (I - R(theta_rel)) delta / d* (:func:`mount_pose_factor`); reported as
-  lever_cal + delta (``lever_arm_x_m``, ``lever_arm_y_m``).
+  lever_cal + delta.
 
-Priors: the calibrated copy (graphnav.sim.calibration.calibrated_copy) with the
-[calibration] std of the parameter (wheel radii: the joint common / differential
-covariance that calibrated_copy draws from), or the ``*_prior_*`` std of
-CalibrationParams when [calibration] says 0. The keys are re-stamped with the smoother's
-newest time at every update (Smoother._update), so the fixed-lag window never
-marginalises them.
-
-Observability on planar motion with a yaw-only gyro (what this module estimates and why):
-wheel radii and track are observable against vision translation / rotation (vision
-gives metric motion with d* known); the gyro scale against vision rotation (any
-turning); the time offset against any acceleration (Lissajous: continual). The camera
-yaw about the optical axis psi is observable too: it rotates
-every measured relative translation by R(-psi) while the relative rotations are
-unchanged, so vision alone would see the robot move at psi to its heading; vision-only
-motion would trade psi with the heading of the whole trajectory, but the unicycle
-constraint (the lateral-velocity prior v_y = 0) and the encoders' forward travel tie
-the direction of motion to the heading, and a straight 0.35 m chain link at psi =
-0.5 deg is 3 mm off sideways against a vision sigma of 0.55 mm. (An earlier version of
-this docstring said psi traded exactly with the world heading and left it out; that
-ignored the nonholonomic constraint. tests/estimators/smoother/test_mount_yaw.py shows it: on the
-scenario drive its std falls from the prior's 8.7 mrad to 1.4 mrad and it finds an
-injected 10 mrad error to 0.4 mrad.) The lever arm is observable only through rotation:
-the front-end turns the camera's relative pose into the robot's with its calibrated lever
-arm l_cal (vision/chain.py: the robot translation is the camera-derived one plus
-(I - R(theta_rel)) l / d*), so a lever error delta = l - l_cal leaves a reported
-translation short by (I - R(theta_rel)) delta / d*, which vanishes without rotation
-between the anchor and the frame. On a straight drive its std stays at the prior's; on
-the scenario's arcs (theta_rel up to ~0.3 rad per feature set) it shrinks and finds an
-injected error (tests/estimators/smoother/test_lever_arm.py). Its effect on the continuous
-homography (the velocity v - omega x delta) is below the velocity sigma (0.3 rad/s x
-5 mm = 1.5 mm/s against ~13 mm/s) and is not modelled; nor is the product of a yaw
-and a lever error (second order, < 0.05 mm for the priors' 0.5 deg and 5 mm).
+Priors (:func:`priors`): the calibrated copy with the [calibration] std of the
+parameter (the wheel radii: the joint common / differential covariance of the draw),
+or the ``*_prior_*`` std of the section when [calibration] says 0. The keys are
+re-stamped at every update, so the window never marginalises them. Deviations and
+observability: docs/design/estimators.md "Online calibration in the smoother".
 """
 
 from __future__ import annotations
@@ -89,6 +35,30 @@ import numpy as np
 
 from graphnav.core.measurements import wrap_angle
 from graphnav.estimators.smoother.factors import discrete_homography_residual, inverse_depth
+
+__all__ = [
+    "AXLE_TRACK",
+    "GYRO_SCALE",
+    "LEVER_ARM",
+    "MOUNT_YAW",
+    "NAMES",
+    "TIME_OFFSET",
+    "WHEEL_RADII",
+    "Prior",
+    "calib_key",
+    "encoder_calibration_factor",
+    "encoder_calibration_residual",
+    "gyro_scale_factor",
+    "history_columns",
+    "mount_pose_factor",
+    "named_values",
+    "offset_pose_factor",
+    "offset_pose_residual",
+    "priors",
+    "wheel_rate_covariance",
+    "wheel_rates",
+    "yaw_pose_factor",
+]
 
 NAMES = ("camera_time_offset_s", "gyro_scale", "wheel_radius_left_m", "wheel_radius_right_m",
          "axle_track_m", "mount_yaw_rad", "lever_arm_x_m", "lever_arm_y_m")  # fmt: skip
@@ -137,7 +107,7 @@ def priors(cfg, calib) -> dict[int, Prior]:
             s, d = sw.wheel_radius_prior_rel_std, 0.0
             cov = np.diag([(s * rl) ** 2, (s * rr) ** 2])
         else:
-            # r_L,R = base (1 + s n_s -+ d n_d / 2) (graphnav.sim.calibration._wheel_radii)
+            # r_L,R = base (1 + s n_s -+ d n_d / 2), as the calibrated copy is drawn
             var_l, var_r = (s**2 + d**2 / 4) * rl**2, (s**2 + d**2 / 4) * rr**2
             cov_lr = (s**2 - d**2 / 4) * rl * rr
             cov = np.array([[var_l, cov_lr], [cov_lr, var_r]])
@@ -161,7 +131,7 @@ def named_values(
     mount_yaw_cal_rad: float = 0.0,
     lever_arm_cal_m: tuple[float, float] = (0.0, 0.0),
 ) -> dict[str, tuple[float, float]]:
-    """{parameter name of graphnav.sim.calibration: (estimate, std)} of the variables in
+    """{parameter name of graphnav.core.calibration: (estimate, std)} of the variables in
     ``values`` (std NaN where ``cov`` lacks the key); the gyro ratio k times s_cal, the
     mount yaw and the lever arm as the calibrated values plus the estimated errors."""
     out: dict[str, tuple[float, float]] = {}
@@ -196,7 +166,7 @@ def named_values(
 def wheel_rates(v_mps: float, omega_radps: float, radii_cal_m: tuple[float, float],
                 track_cal_m: float) -> tuple[float, float]:  # fmt: skip
     """(phi_L, phi_R) [rad/s]: the wheel angular rates that (2a)/(2b) with the calibrated
-    radii and track turned into (v, omega) (the inverse of graphnav.sim.sensors._twist)."""
+    radii and track turned into (v, omega) (the inverse of the simulator's encoder model)."""
     half = 0.5 * omega_radps * track_cal_m
     return (v_mps - half) / radii_cal_m[0], (v_mps + half) / radii_cal_m[1]
 
@@ -213,12 +183,12 @@ def encoder_calibration_residual(
 
         e = [ (v - omega b / 2) / r_L - phi_L ; (v + omega b / 2) / r_R - phi_R ]   (2,)
 
-    the inverse of (2a)/(2b) (NOTES erratum 1), [v, omega](t_i) = (1 - a) V_{k-1} + a V_k
+    the inverse of (2a)/(2b) (erratum 1), [v, omega](t_i) = (1 - a) V_{k-1} + a V_k
     (aggregate.py). Written in wheel rates, not in (v, omega): a residual
     v - r phi scales with a common scale of (v, r), so a fit whose encoder residuals are
     larger than their stds (slip, quantisation) lowers its cost by shrinking v and both
-    radii together (measured: -1.3 % on tests/estimators/smoother/scenario.py's drive); phi_pred =
-    v / r is invariant to it, so the scale comes from vision and gyro only.
+    radii together (docs/results/estimators.md "Online calibration"); phi_pred = v / r is
+    invariant to it, so the scale comes from vision and gyro only.
     Returns (e, J_prev (2,3) or None, J_k (2,3), J_radii (2,2), J_track (2,1)).
     """
     pl, pr = phi_lr_radps
@@ -312,7 +282,7 @@ def gyro_scale_factor(
     sigma: float,
 ) -> gtsam.CustomFactor:
     """All gyro samples since the previous keyframe: omega_g = k omega(t_i) + b
-    (H row 2 with a scale factor, NOTES erratum 8), omega interpolated as the encoders'."""
+    (H row 2 with a scale factor, erratum 8), omega interpolated as the encoders'."""
     keys = [k for k in (key_vel_prev, key_vel, key_bias, key_scale) if k is not None]
     a = np.asarray(weights, dtype=float)
     z = np.asarray(omega_g_radps, dtype=float)

@@ -8,39 +8,18 @@ Variables (GTSAM keys, see :mod:`graphnav.estimators.smoother.keys`):
   (the WNOA velocity of ``gtsam.WnoaMotionFactorPose2``; v_y is held at zero).
 * ``b_k``: ``Vector1`` gyro bias [rad/s].
 * ``d0``: ``Vector1`` LOG inverse ceiling depth l = log(rho) = -log(d*), rho = 1 / d*
-  [1/m] (:func:`inverse_depth`). Deviation from the paper's state (which carries d*
-  itself, (19)), in two steps:
-
-  1. Inverse depth rho: every vision model here, x / d* and v / d*, is bilinear in
-     rho. In d* the 1/d curvature made the smoother's first step with a wrong prior
-     overshoot to d* < 0 (ideal vision, Table II protocol, seed 0: 3.33 m -> -0.22 m
-     at the second keyframe, never recovered). This is the inverse-depth
-     parametrisation of monocular SLAM (Civera, Davison, Montiel 2008).
-  2. Its logarithm: rho itself is unconstrained, and on the realistic lab
-     (lab_realistic.toml) seed 1 the first vision sample, captured with the robot
-     still (v_c / d* = -0.004 1/s) but delivered late and applied as if current
-     (measurements.as_current) at a keyframe where the encoders say 0.15 m/s, is
-     best explained, under the weak depth prior, by rho = -0.0099 1/m: the (nearly
-     linear) least-squares solution itself had d* = -101 m at the third keyframe.
-     d* < 0 is not a ceiling; in l = log(rho) every value is a positive depth, and
-     the same sample moves d* to a finite positive value that the following frames
-     correct (tests/runtime/test_run_loop.py ``diverge``). A log keeps the bilinear
-     residuals smooth (J_l = rho J_rho) and needs no clamp or guard in the solver.
-
-  The residuals below are written in rho (pure maths, J_rho); the factor builders
-  apply the chain rule d rho / d l = rho. The smoother converts at its edges (prior,
-  estimate, covariance) with :func:`depth_variable` and :func:`d_star_from_variable`.
+  [1/m] (:func:`inverse_depth`): a deviation from the paper's d* (19), so that every
+  vision model (x / d*, v / d*) is bilinear in rho and every value of l a positive
+  depth. The residuals below are written in rho (J_rho); the builders apply
+  d rho / d l = rho, and the smoother converts at its edges (prior, estimate,
+  covariance) with :func:`depth_variable` and :func:`d_star_from_variable`.
 
 Pose2 Jacobians are w.r.t. GTSAM's local coordinates: a right perturbation
 ``X * Exp([dx, dy, dtheta])`` with (dx, dy) in the robot frame. Vector variables
-are perturbed additively.
-
-Only the vision factors with an estimated depth are Python ``CustomFactor`` s (at
-most one per keyframe, :func:`vision_factor`; their maths in plain floats, one
-numpy allocation each); with a known depth they are built-ins ("known depth"
-below). Motion, random walk, encoder, gyro and lateral priors are GTSAM built-ins
-or ``LinearContainerFactor`` s (exact for linear models over vector-space
-variables), so they cost no Python call when relinearised.
+are perturbed additively. Only the vision factors with an estimated depth are Python
+``CustomFactor`` s (at most one per keyframe, :func:`vision_factor`); the others are
+GTSAM built-ins or ``LinearContainerFactor`` s (exact for linear models over
+vector-space variables). Why: docs/design/estimators.md "The smoother's depth variable".
 """
 
 from __future__ import annotations
@@ -53,6 +32,35 @@ import gtsam
 import numpy as np
 
 from graphnav.core.measurements import wrap_angle
+
+__all__ = [
+    "AT_KEYFRAME",
+    "VelocityAt",
+    "bias_random_walk_factor",
+    "cached_model",
+    "chained_pose_factor",
+    "chained_pose_factor_known_depth",
+    "chained_pose_residual",
+    "continuous_homography_factor",
+    "continuous_homography_factor_known_depth",
+    "continuous_homography_residual",
+    "d_star_from_variable",
+    "depth_variable",
+    "discrete_homography_factor",
+    "discrete_homography_factor_known_depth",
+    "discrete_homography_residual",
+    "encoder_factor",
+    "gaussian",
+    "gyro_factor",
+    "interpolation_weight",
+    "inverse_depth",
+    "lateral_velocity_factor",
+    "linear_factor",
+    "motion_factor",
+    "robustify",
+    "vision_factor",
+    "zero_point",
+]
 
 # ----------------------------------------------------------------------------- pure maths
 
@@ -174,9 +182,9 @@ def cached_model(
     sigmas: tuple[float, ...], kernel: str = "none", k: float = 1.345
 ) -> gtsam.noiseModel.Base:
     """``robustify(gaussian(sigmas), kernel, k)``, built once per distinct argument
-    (issue 16: ~1.2 us per model, several per keyframe, most of them constant).
-    GTSAM noise models are immutable, so factors can share one. Equal floats are
-    equal bits here (a sigma is > 0, never -0.0; a NaN misses the cache)."""
+    (several per keyframe, most of them constant). GTSAM noise models are immutable, so
+    factors can share one. Equal floats are equal bits here (a sigma is > 0, never
+    -0.0; a NaN misses the cache)."""
     return robustify(gaussian(sigmas), kernel, k)
 
 
@@ -445,7 +453,7 @@ def linear_factor(
     ``terms`` = [(key, A_i (m, n_i))] (1 to 3 terms), ``z`` (m,), ``sigmas`` (m,);
     ``model``: the noise model of ``sigmas`` if the caller has it (:func:`cached_model`);
     ``lin``: a :func:`zero_point` holding (at least) the terms' keys, which several
-    factors can share: the container copies its own keys' values from it (issue 16).
+    factors can share: the container copies its own keys' values from it.
     """
     if model is None:
         model = gaussian(sigmas)
@@ -471,8 +479,8 @@ _ZERO1 = _const([0.0])
 
 
 def _weighted_rows(rows: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """``np.vstack([rows * w for w in weights])`` in one broadcast (issue 16: one numpy
-    call instead of n + 1; the same products, so the same bits)."""
+    """``np.vstack([rows * w for w in weights])`` in one broadcast (the same products,
+    so the same bits)."""
     return (weights[:, None, None] * rows).reshape(-1, rows.shape[1])
 
 
@@ -525,13 +533,13 @@ def gyro_factor(
     lin: gtsam.Values | None = None,
 ) -> gtsam.LinearContainerFactor:
     """All gyro samples since the previous keyframe: omega_g = omega + b (H row 2,
-    NOTES erratum 8), omega interpolated as in :func:`encoder_factor`, bias b_k.
+    erratum 8), omega interpolated as in :func:`encoder_factor`, bias b_k.
     ``lin``: see :func:`linear_factor`."""
     a = np.asarray(weights, dtype=float)
     n = len(a)
     z = np.asarray(omega_g_radps, dtype=float)
     sig = (sigma,) * n
-    model = cached_model(sig)  # one per sample count (issue 16)
+    model = cached_model(sig)  # one per sample count
     a_b = np.ones((n, 1))
     if key_vel_prev is None:
         terms = [(key_vel, np.tile(_ROW_OMEGA, (n, 1))), (key_bias, a_b)]
@@ -564,7 +572,7 @@ def motion_factor(
 
     GTSAM 4.3's ``WnoaMotionFactorPose2``: e = [Log(X_1^-1 X_2) - dt V_1 ;
     J_r^-1 V_2 - V_1] with covariance q (x) [[dt^3/3, dt^2/2], [dt^2/2, dt]] per
-    body-twist channel. That is the EKF's Q of NOTES erratum 6 (pose / velocity
+    body-twist channel. That is the EKF's Q of erratum 6 (pose / velocity
     random walk pair per channel), on the manifold; ``q_psd`` = [q_v, q_lateral,
     q_omega]. Constant twist (v, 0, omega) gives the unicycle arc exactly.
     """

@@ -2,8 +2,8 @@
 a keyframe update (a mixin of :class:`graphnav.estimators.smoother.smoother.Smoother`, whose
 ``__init__`` holds the state).
 
-The stamp offsets and the held vision samples, the out-of-order and late samples
-(issue 13), and the keyframe triggers ("Keyframing" in the docstring of
+The stamp offsets and the held vision samples, the out-of-order and late samples,
+and the keyframe triggers ("Keyframing" in the docstring of
 graphnav/estimators/smoother/smoother.py).
 """
 
@@ -23,8 +23,10 @@ from graphnav.core.measurements import (
     stream_name,
 )
 from graphnav.estimators.smoother import samples
-from graphnav.estimators.smoother.keyframe import _SAME_TIME_S
+from graphnav.estimators.smoother.keyframe import SAME_TIME_S
 from graphnav.estimators.smoother.keys import pose_key, velocity_key
+
+__all__ = ["IntakeMixin"]
 
 # Longest hold of a vision sample for the odometry to pass its time (stamp_offsets):
 # the realistic lab's odometry stamp offsets (9-12 ms) plus a 50 Hz encoder period, x3.
@@ -156,7 +158,7 @@ class IntakeMixin:
         self._update(t, None, s, k_target=j)
 
     def _feed_in_order(self, sample: Sample) -> None:
-        """A sample not older than the newest one (the pre-issue-13 path)."""
+        """A sample not older than the newest one (the in-order path)."""
         t = sample.t_s
         self._last_t = t
         if isinstance(sample, VisionSample):
@@ -175,7 +177,7 @@ class IntakeMixin:
         if not self._kf_t:
             self._update(t, 0, None)
         elif (
-            t - self._kf_t[-1] >= self._kf_period_s - _SAME_TIME_S
+            t - self._kf_t[-1] >= self._kf_period_s - SAME_TIME_S
             and t - self._last_vision_arrival_t > self._vision_gap_s
         ):
             self._update(t, len(self._kf_t), None)

@@ -18,7 +18,9 @@ from graphnav.estimators.smoother import calibration as calibvars
 from graphnav.estimators.smoother.calibration import AXLE_TRACK, GYRO_SCALE, WHEEL_RADII
 from graphnav.estimators.smoother.keys import bias_key, pose_key, velocity_key
 
-_SAME_TIME_S = 1e-9
+__all__ = ["SAME_TIME_S", "KeyframeMixin"]
+
+SAME_TIME_S = 1e-9
 
 
 def _split_at(pending: list, t_max_s: float) -> tuple[list, list]:
@@ -46,9 +48,9 @@ class KeyframeMixin:
         vk_prev = velocity_key(k - 1) if k > 0 else None
         # The pending odometry up to t (all of it unless a late vision sample makes this
         # keyframe before the newest encoder / gyro samples: those stay pending).
-        enc, rest_enc = _split_at(self._pending_enc, t + _SAME_TIME_S)
-        gyro, rest_gyro = _split_at(self._pending_gyro, t + _SAME_TIME_S)
-        # The initial twist, in floats (issue 16: the same operations as on arrays).
+        enc, rest_enc = _split_at(self._pending_enc, t + SAME_TIME_S)
+        gyro, rest_gyro = _split_at(self._pending_gyro, t + SAME_TIME_S)
+        # The initial twist, in floats (the same operations as on arrays).
         v0, vy0, omega0 = self._twist.tolist()
         v, omega = v0, omega0
         if enc:
@@ -89,7 +91,7 @@ class KeyframeMixin:
             bias_rw = factors.bias_random_walk_factor(bp, bk, dt, self._q_bias)
             self._add(graph, bias_rw, "motion", (bp, bk))
             bias0 = self._bias
-        # one zero linearisation point for the keyframe's linear factors (issue 16)
+        # one zero linearisation point for the keyframe's linear factors
         lin_dims = {vk: 3, bk: 1} if vk_prev is None else {vk_prev: 3, vk: 3, bk: 1}
         lin = factors.zero_point(lin_dims)
         lateral = factors.lateral_velocity_factor(vk, sp.lateral_velocity_std_mps, lin)

@@ -6,10 +6,21 @@ ceiling plane j (one plane in this project: ``d0``).
 A key is GTSAM's ``Symbol`` encoding, character in the top 8 bits and index in the
 low 56 (``gtsam.symbol(c, j) == ord(c) << 56 | j``, tests/estimators/smoother/test_keys.py),
 computed here in plain integers: the smoother makes ~20 keys per keyframe, and a
-``gtsam.symbol`` / ``gtsam.Symbol`` call costs a pybind11 dispatch each (issue 16).
+``gtsam.symbol`` / ``gtsam.Symbol`` call costs a pybind11 dispatch each.
 """
 
 from __future__ import annotations
+
+__all__ = [
+    "KIND_OF_CHAR",
+    "bias_key",
+    "depth_key",
+    "key_index",
+    "key_kind",
+    "key_name",
+    "pose_key",
+    "velocity_key",
+]
 
 KIND_OF_CHAR = {"x": "pose", "v": "velocity", "b": "bias", "d": "depth", "c": "calibration"}
 

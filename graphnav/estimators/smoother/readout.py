@@ -17,6 +17,8 @@ from graphnav.estimators.smoother import calibration as calibvars
 from graphnav.estimators.smoother import factors
 from graphnav.estimators.smoother.keys import bias_key, key_kind, pose_key, velocity_key
 
+__all__ = ["ReadoutMixin"]
+
 
 class ReadoutMixin:
     """:meth:`estimate`, :meth:`smoothed` and the extras that read the window."""
@@ -32,7 +34,7 @@ class ReadoutMixin:
         pose = self._pose.expmap(self._twist * dt) if dt > 0 else self._pose  # X Exp(V dt)
         n = self._sp.covariance_every_n_keyframes
         if n and self._kf_t and (self._cov is None or len(self._kf_t) - self._cov_k >= n):
-            # a known depth's variance is reported as 0: not computed (issue 16)
+            # a known depth's variance is reported as 0: not computed
             try:
                 self.newest_covariance(with_depth=self._depth_estimated)
             except RuntimeError:
@@ -140,7 +142,7 @@ class ReadoutMixin:
         return P, d_var
 
     def calibration_estimate(self, with_std: bool = True) -> dict[str, tuple[float, float]]:
-        """{parameter name (graphnav.sim.calibration): (estimate, std)} of the online
+        """{parameter name (graphnav.core.calibration): (estimate, std)} of the online
         calibration variables (empty when none is on); std NaN if ``with_std`` is
         false or the marginal cannot be had."""
         if not (self._calib_keys or self._sp.calibration.vision_scale) or not self._kf_t:
@@ -176,7 +178,7 @@ class ReadoutMixin:
         return calibvars.history_columns(self.calibration_history, t_s)
 
     def extra_metrics(self) -> dict:
-        """metrics.json entries of issue 13 (run_output._estimator_counters): the final
+        """metrics.json entries (graphnav/runtime/output.py): the final
         calibration ("online_calibration": {name: {"estimate", "std"}}; the truth and the
         calibrated copy are under "calibration"), late / out-of-order /
         rejected sample counters and the chi-square rejections per vision factor kind."""

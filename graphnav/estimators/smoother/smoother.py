@@ -1,106 +1,27 @@
 """The sliding-window smoother back-end (ARCHITECTURE.md "The smoother, in words").
 
-A thin stateful wrapper over a GTSAM fixed-lag smoother (``IncrementalFixedLagSmoother``
-by default, ``BatchFixedLagSmoother`` with ``kind = "batch"``); the factor maths lives
-in :mod:`graphnav.estimators.smoother.factors`, the sample handling in
-:mod:`graphnav.estimators.smoother.aggregate`.
+A stateful wrapper over a GTSAM fixed-lag smoother (``IncrementalFixedLagSmoother``, or
+``BatchFixedLagSmoother`` with ``kind = "batch"``). Per keyframe k: pose x_k (Pose2),
+body twist v_k = [v_x, v_y, omega] (Vector3, robot frame), gyro bias b_k; one depth
+variable d0 = log(1/d*) (factors.py). Factors, with the noise figures the EKF reads
+([sensors.*], [vision] sigma_*, [estimator.depth], q_v / q_omega / q_bias of
+[estimator.ekf]): motion (white noise on acceleration, the Q of (15a), erratum 6) with a
+lateral-velocity prior (a unicycle, (1a)-(1c)); bias random walk; encoders (16) and gyro
+(erratum 8) per sample, the twist interpolated to its time; continuous homography on
+(v_k, d0); discrete homography on (x_anchor, x_k, d0), the anchor-relative pose (the
+chained world pose when the anchor left the window); chain links and revisits between
+anchors; priors on the first keyframe and on d0 (known: tight at the CALIBRATED d*).
 
-Variables per keyframe k: pose x_k (Pose2), body twist v_k = [v_x, v_y, omega]
-(Vector3), gyro bias b_k; one depth variable d0 = log(1/d*) for the (single) ceiling
-plane (factors.py says why log inverse depth: d* > 0 by construction).
+Keyframes: one per vision sample; without vision for 1.5 camera periods, one at the
+first odometry sample 1 / keyframe_rate_hz after the previous. REDUCED mode: no vision
+factors (the last vision sample invalid or older than vision_timeout_s). A GTSAM update
+that fails re-initialises the window from its last estimate (``resets``).
 
-Factors (noise figures shared with the EKF: [sensors.*], [vision] sigma_*,
-[estimator.depth], and q_v / q_omega / q_bias of [estimator.ekf]):
-
-* motion (x_{k-1}, v_{k-1}, x_k, v_k): GTSAM's ``WnoaMotionFactorPose2``, white noise
-  on acceleration = the EKF's Q of (15a) as discretised in NOTES erratum 6, on SE(2);
-  a lateral-velocity prior v_y = 0 per keyframe makes it a unicycle (1a)-(1c).
-* bias random walk (b_{k-1}, b_k), variance q_bias dt.
-* encoders (v_{k-1}, v_k): one row pair per sample since the previous keyframe,
-  std (16a)/(16b) with |.| and floors (NOTES erratum 7), the twist linearly
-  interpolated to the sample time (every sample reaches the graph; aggregate.py).
-* gyro (v_{k-1}, v_k, b_k): omega_g = omega + b (NOTES erratum 8), one row per
-  sample, std = noise_density sqrt(rate).
-* continuous homography (v_k, d0): omega_c and v_c / d*.
-* discrete homography (x_anchor, x_k, d0): rel_* = anchor-relative pose, translation
-  over d* (the camera->robot form of (17a)/(17b) before chaining). This relative form
-  is what the smoother gains over the EKF, which uses the chained world pose.
-  Fallback: a feature set whose anchor frame is not a keyframe of the window (never
-  seen, or marginalised) uses the chained world pose world_* on (x_k, d0).
-  Chain event (the new set's anchor is this keyframe, rel = identity): the old set's
-  relative pose at the switch frame, inv(W_old anchor) world_*, on (x_old anchor, x_k),
-  so consecutive anchors are tied by vision, not by one frame of odometry; the first
-  set's anchor gets a prior at world_* (the world origin) as tight as x_0's; after a
-  gap (re-seeded world pose) nothing (:meth:`Smoother._chain_link`).
-* revisit (x_old anchor, x_new anchor), graphnav addition ([vision.revisit] enabled,
-  :mod:`vision.revisit`): a chain-event sample whose new anchor frame saw an OLDER
-  anchor's ceiling again carries the pose between the two anchor frames; it is a
-  discrete-homography factor between their keys (the same model and kernel as the
-  set's own, :meth:`Smoother._revisit_factor`). A loop closure: it bounds the chain's
-  random walk on a path that comes back. To have the old anchor to close on, every
-  anchor key is then kept in the window (re-stamped like the current anchor), so the
-  window holds the anchors' pose graph; each anchor costs 3 variables.
-* priors on the first keyframe and on d0: known depth (estimate = false) = tight prior
-  at the CALIBRATED d* (graphnav.sim.calibration, never the truth); unknown =
-  (initial_m, initial_std_m), estimated jointly (no (20)).
-  d* is a constant (no random walk (19)).
-
-Keyframing: a keyframe at every vision sample (valid or not: the camera rate); when
-no vision sample has arrived for 1.5 camera periods, a keyframe at the first
-encoder/gyro sample at least 1 / keyframe_rate_hz after the previous keyframe.
-Reduced mode (EstimatorMode.REDUCED) = no vision factors: the last vision sample is
-invalid or older than vision_timeout_s.
-
-Anchor: the keyframe of the chain-event sample of the current feature set (or the
-keyframe at its ``anchor_t_s``). Its pose key is re-stamped with the smoother's
-newest time at every update so the fixed-lag smoother does not marginalise it while
-the set is tracked (depth likewise); a new ``anchor_id`` starts a new anchor and the
-old one then leaves the window normally.
-
-Cost (measured; see experiments/bench_smoother.py): iSAM2 re-eliminates and
-relinearises the whole window when it marginalises (the marginalised keys are the
-deepest cliques), so (a) keyframe keys are stamped with the end of a
-``marginalize_every_s`` chunk, making one update in ~8 pay that and the rest cheap;
-(b) with a known depth the vision factors are GTSAM built-ins with d0 fixed at d*
-(factors.py "known depth"; ``known_depth_builtin_factors = false`` keeps the
-custom (x, d0) factors with the tight prior); (c) with an estimated depth and no
-robust kernel the two homography factors of a frame are one stacked CustomFactor.
-Robust kernels (Huber / Cauchy) apply to each vision factor separately.
-
-Failure: a GTSAM update that throws (IndeterminateSystemException, seen on a real
-bag without vision) re-initialises the window from its last estimate with priors
-(:meth:`Smoother._reset_window`, counted in ``resets`` / metrics ``smoother_resets``).
-
-Issue 13 (all opt-in, [estimator.smoother] and [estimator.smoother.calibration]):
-online calibration variables (graphnav/estimators/smoother/calibration.py: gyro scale, wheel
-radii, axle track, camera time offset; vision scale = the depth variable with the
-calibration's scale std), re-stamped at every update so they are never marginalised;
-stamp offsets (every stream on the capture clock, vision held until the odometry has
-passed it); late vision inserted at its capture time (``late_vision = "insert"``);
-out-of-order samples within [estimator] out_of_order_horizon_s; a chi-square test
-at insertion of vision factors (``vision_rejection_threshold``). Counters and the
-final calibration: :meth:`Smoother.extra_metrics` (metrics.json).
-
-Covariance: the newest pose's marginal (an iSAM2 Bayes-tree query, ~0.15 ms here;
-a full ``gtsam.Marginals`` of the window for the batch smoother) is computed lazily by
-``estimate()`` at most once per ``covariance_every_n_keyframes`` keyframes (default 1;
-0 = never: P_pose NaN) and reused between; :meth:`Smoother.newest_covariance`
-computes it on request. Its extrapolation to
-``t_s`` adds no process noise (the newest keyframe is at most one period old).
-
-The methods live in the modules of their concept, each a mixin of :class:`Smoother`
-(whose ``__init__`` here holds all the state):
-
-* graphnav/estimators/smoother/intake.py: :meth:`Smoother.feed` and its paths (stamp offsets,
-  held vision, out-of-order and late samples, the keyframe triggers);
-* graphnav/estimators/smoother/keyframe.py: a new keyframe's variables and odometry factors;
-* graphnav/estimators/smoother/vision_factors.py: a vision sample's factors (anchor, chain link,
-  revisit, chi-square test);
-* graphnav/estimators/smoother/readout.py: ``estimate()``, ``smoothed()``, the covariances, the
-  calibration estimate, ``extra_metrics()``.
-
-This module keeps the state, the keyframe update (:meth:`Smoother._update`: stamps,
-marginalisation, the GTSAM call) and the window reset after a GTSAM failure.
+Methods live in mixins of :class:`Smoother` by concept: intake.py (feed, stamp offsets,
+late samples, keyframe triggers), keyframe.py (a keyframe's variables and odometry
+factors), vision_factors.py, readout.py (estimate, smoothed, covariances, metrics);
+this module keeps the state, the keyframe update and the window reset. Design, cost
+and failure choices: docs/design/estimators.md "The smoother".
 """
 
 from __future__ import annotations
@@ -140,6 +61,8 @@ from graphnav.estimators.smoother.vision_factors import VisionFactorsMixin
 if TYPE_CHECKING:
     from graphnav.config import Config
 
+__all__ = ["Smoother", "SmootherError"]
+
 
 def _new_fixed_lag_smoother(sp) -> gtsam.FixedLagSmoother:
     """An empty GTSAM fixed-lag smoother for the [estimator.smoother] settings ``sp``."""
@@ -168,10 +91,9 @@ class Smoother(IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFactorsMixin):
     """GTSAM fixed-lag smoother implementing the Estimator protocol.
 
     Attributes: ``last_update_latency_s`` wall time of the last keyframe update
-    (factor building + smoother update + bookkeeping); ``update_latencies_s`` all of
-    them; ``update_cpu_s`` the CPU time of each (robust to machine load): this thread's
-    (GTSAM here is built without TBB, so the update runs in the calling thread; the
-    process clock cost 13 us per call on an idle machine, milliseconds on a loaded one).
+    (factor building + smoother update + bookkeeping) [s]; ``update_latencies_s`` all
+    of them; ``update_cpu_s`` this thread's CPU time of each [s] (GTSAM runs the update
+    in the calling thread).
     """
 
     name = "smoother"
@@ -185,11 +107,8 @@ class Smoother(IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFactorsMixin):
         enc = cfg.sensors.encoder
         self._enc = (enc.delta_v, enc.delta_omega, enc.v_std_floor_mps, enc.omega_std_floor_radps)
         # A zero-noise gyro config (an error-budget variant) would make the gyro factor
-        # singular. Floor 1e-4 rad/s: 350x below the default per-sample std (0.035 rad/s)
-        # and below any real gyro's quantisation (ITG-3200 class: 1 LSB = 1/14.375 deg/s
-        # = 1.2e-3 rad/s, std LSB/sqrt(12) = 3.5e-4 rad/s). The EKF's 1e-6
-        # (graphnav/estimators/ekf.py) makes iSAM2's system indeterminate at the first
-        # keyframe (measured: `graphnav run` with noise_density 0 and bias_rw 0).
+        # singular: floor 1e-4 rad/s, below any real gyro's quantisation (the EKF's 1e-6
+        # is too small for iSAM2; docs/results/estimators.md "Gyro noise floor").
         self._gyro_sigma = max(
             cfg.sensors.gyro.noise_density_radps_sqrthz * math.sqrt(cfg.sensors.gyro.rate_hz),
             1e-4,
@@ -225,7 +144,8 @@ class Smoother(IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFactorsMixin):
             and not sp.calibration.vision_scale
         )
         self._vision_gap_s = 1.5 / cfg.sensors.camera.rate_hz
-        # "midpoint": a frame's twist applies half a frame period before it (params.py)
+        # "midpoint": a frame's twist applies half a frame period before it
+        # (graphnav/config/smoother.py vision_velocity_time)
         self._velocity_back_s = (
             0.5 / cfg.sensors.camera.rate_hz if sp.vision_velocity_time == "midpoint" else 0.0
         )
@@ -273,7 +193,7 @@ class Smoother(IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFactorsMixin):
         self.last_update_latency_s = float("nan")
         self.update_latencies_s: list[float] = []
         self.update_cpu_s: list[float] = []
-        # Issue 13: online calibration, late / out-of-order samples, gating.
+        # Online calibration, late / out-of-order samples, gating.
         self._calib = calib
         self._calib_priors = calibvars.priors(cfg, calib)
         self._calib_keys = list(self._calib_priors)
@@ -339,7 +259,7 @@ class Smoother(IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFactorsMixin):
     ) -> None:
         """Add ``factor`` to ``graph`` and register its ``kind`` for graph_snapshot.
         ``keys``: the factor's keys in its order, when the caller built it from them
-        (issue 16: saves the ``factor.keys()`` call of GTSAM)."""
+        (saves the ``factor.keys()`` call of GTSAM)."""
         graph.add(factor)
         ident = (tuple(factor.keys()) if keys is None else keys, type(factor).__name__)
         self._registry.setdefault(ident, []).append(kind)
@@ -430,7 +350,7 @@ class Smoother(IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFactorsMixin):
         """The live keys stamped before ``cutoff``, in ``self._stamps`` order. Stamps
         only grow (re-stamping) and keyframes are stamped in ``marginalize_every_s``
         chunks, so most updates have none: the window is scanned only when its lowest
-        stamp, kept as ``self._stamp_floor``, is below the cutoff (issue 16)."""
+        stamp, kept as ``self._stamp_floor``, is below the cutoff."""
         if self._stamp_floor >= cutoff:
             return []
         leaving = [key for key, st in self._stamps.items() if st < cutoff]

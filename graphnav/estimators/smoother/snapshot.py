@@ -6,6 +6,8 @@ import gtsam
 
 from graphnav.estimators.smoother.keys import key_index, key_kind, key_name
 
+__all__ = ["Registry", "graph_snapshot"]
+
 Registry = dict[tuple[tuple[int, ...], str], list[str]]
 
 

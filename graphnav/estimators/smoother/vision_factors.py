@@ -21,6 +21,8 @@ from graphnav.estimators.smoother import factors
 from graphnav.estimators.smoother.calibration import TIME_OFFSET
 from graphnav.estimators.smoother.keys import key_index, key_kind, pose_key, velocity_key
 
+__all__ = ["VisionFactorsMixin"]
+
 _ANCHOR_MATCH_S = 1e-6
 
 
@@ -250,11 +252,9 @@ class VisionFactorsMixin:
         later measurement of the set is relative to the anchor image, T(t_image)^-1 T(t),
         so it is re-expressed from the keyframe: T(t_kf)^-1 T(t) = B^-1 z, with B = T(t_image)^-1
         T(t_kf) the opening sample's shifted rel (the WNOA mean, second-order error).
-        Without it the set's whole chain is rotated by omega (t_kf - t_image): on the
-        Table I start's 0.92 rad/s turn, the first set opened on the late first frame,
-        attached 20 ms away, left a +0.7 to +1.5 deg heading offset for the run
-        (README, issue 13's latency check). Identity for an anchor keyframe made at its
-        image's time, the usual case.
+        Without it the set's whole chain is rotated by omega (t_kf - t_image)
+        (docs/results/estimators.md "Late opening frame"). Identity for an anchor
+        keyframe made at its image's time, the usual case.
         """
         B = self._anchor_shift.get(anchor)
         return z if B is None else compose(inverse(B), z)
@@ -293,9 +293,8 @@ class VisionFactorsMixin:
         if old is None:
             # The old set was in the chained fallback (its anchor frame not in the
             # window): its measurement at the switch frame is the chained world pose
-            # itself, not a pose relative to the set's world pose (issue 17: a rejected
-            # chain-event frame left set 5 without an anchor key, and the relative z
-            # read as a world pose made the pose jump 0.79 m / 0.86 rad).
+            # itself, not a pose relative to the set's world pose (a rejected chain-event
+            # frame leaves the set without an anchor key; docs/design/estimators.md).
             return (None, world)
         if old == xk:
             return None
