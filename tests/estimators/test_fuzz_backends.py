@@ -1,4 +1,4 @@
-"""Fuzzing the estimator boundary (issue 17): random sample sequences into every back-end.
+"""Fuzzing the estimator boundary: random sample sequences into every back-end.
 
 Random types (encoder, gyro, vision, ground truth, and foreign objects), random times
 (increasing, repeated, backwards, NaN, inf, huge) and random values (NaN, inf, huge,

@@ -1,37 +1,27 @@
 """EKF and smoother on a linear-Gaussian toy: filtered, smoothed and batch solutions agree.
 
-Issue requirement: with both back-ends configured with the same linear models and noise,
-the smoother's newest-key estimate equals the EKF's filtered estimate (1e-6) and its
-smoothed window equals a full batch optimisation's.
+Held: with both back-ends configured with the same linear models and noise, the
+smoother's newest-key estimate equals the EKF's filtered estimate (1e-6) and its
+smoothed window equals a full batch optimisation's. The toy (motion along the world x
+axis only) is exactly linear-Gaussian in both:
 
-The toy (motion along the world x axis only) is exactly linear-Gaussian in both:
-
-* theta = y = omega = 0 hold exactly: the encoder omega and the vision theta / y read 0,
-  the initial means are 0, so every estimate of them stays exactly 0. The EKF's
-  Jacobian (midpoint model) then has F[x, theta] = F[x, omega] = 0 and Q[x, v] =
-  cos(0) q_v dt^2/2, so its (x, v) block is a 2-state linear KF decoupled from the
-  rest; the smoother's Pose2 factors (WNOA motion, chained-pose prior) are exactly
-  linear in (x, v_x) at theta = omega = 0 and their x rows touch nothing else.
-* Encoder v with a constant std: delta_v = delta_omega = 0 reduces (16) to its floor
-  (the same [sensors.encoder] figures feed both back-ends). Each encoder sample sits
-  at its keyframe's time (dt_s = 1e-12, interpolation weight 1 - 5e-13 in the smoother).
-* The chained world pose world_x_over_d with d* known: anchor_t_s lies before the
-  first keyframe and chain_event is False, so the smoother cannot find the anchor
-  keyframe and uses its chained-pose fallback (PriorFactorPose2 on x_k), the EKF's
-  absolute x_d row. sigma = sigma_xy_d_over_d * d* in both.
-* WNOA on (x, v): the EKF's Q (NOTES erratum 6) and GTSAM's WnoaMotionFactorPose2 with
-  the same q_v ([estimator.ekf]); equal initial stds through each back-end's own keys.
-* Optionally the continuous-homography v (velocity_valid): the EKF's v_c row and the
-  smoother's known-depth twist prior (its v_y std 1e3 touches only v_y).
+* theta = y = omega = 0 hold exactly (the encoder omega and the vision theta / y read 0),
+  so the EKF's (x, v) block is a 2-state linear KF decoupled from the rest and the
+  smoother's Pose2 factors are exactly linear in (x, v_x).
+* Encoder v with a constant std: delta_v = delta_omega = 0 reduces (16) to its floor;
+  each encoder sample sits at its keyframe's time (dt_s = 1e-12).
+* The chained world pose world_x_over_d with d* known: the anchor frame lies before the
+  first keyframe, so the smoother uses its chained-pose fallback (PriorFactorPose2 on
+  x_k), the EKF's absolute x_d row; sigma = sigma_xy_d_over_d * d* in both.
+* WNOA on (x, v): the EKF's Q (erratum 6) and GTSAM's WnoaMotionFactorPose2 with the
+  same q_v; equal initial stds. Optionally the continuous-homography v in both.
 * A keyframe per vision sample (camera 10 Hz, dt = 0.1 s), encoder sample first.
 
 The independent references are a dense linear least-squares over all (x_k, v_k)
 (whitened rows, np.linalg.lstsq) and a Rauch-Tung-Striebel pass over the EKF's filtered
-(x, v) block. Measured (this file's seeds): newest smoother vs EKF <= 8e-14 m, 6e-13 m/s,
-P_pose[0, 0] relative 2e-13; RTS vs batch 4e-15; batch fixed-lag smoother and iSAM2's
-full back-substitution vs batch 4e-13. The incremental smoother's smoothed() uses iSAM2's full
-back-substitution (calculateBestEstimate); with plain calculateEstimate it missed the
-1e-6 by ~1.6e-3 m (the wildfire threshold).
+(x, v) block. The incremental smoother's smoothed() uses iSAM2's full back-substitution
+(calculateBestEstimate; plain calculateEstimate misses the 1e-6 by the wildfire
+threshold's error). Agreement reached: docs/results/estimators.md.
 """
 
 from __future__ import annotations

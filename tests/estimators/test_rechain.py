@@ -16,7 +16,7 @@ from graphnav.estimators.rechain import Rechainer
 from graphnav.estimators.registry import build_estimator
 from graphnav.pipeline import make_rechain
 from tests.estimators.smoother.scenario import l2_errors, rms, run
-from tests.estimators.smoother.test_revisit import LAP_S, DriftingChainWithRevisits, _cfg
+from tests.estimators.smoother.test_revisit import LAP_S, DriftingChainWithRevisits, revisit_cfg
 from vision.chain import chain_pose
 from vision.frontend import REACQUIRED
 from vision.revisit import relative_pose
@@ -100,7 +100,7 @@ def test_rechaining_bounds_the_ekf_drift_of_the_second_lap():
     paper's EKF with and without re-chaining at the revisits."""
     errors = {}
     for on in (False, True):
-        cfg = _cfg(True)
+        cfg = revisit_cfg(True)
         filt = DriftingChainWithRevisits(eps=0.03, revisits=True)
         rechain = Rechainer(on)
 

@@ -1,4 +1,4 @@
-"""Issue 13, smoother side: online calibration factors (Jacobians vs central
+"""The smoother's online calibration factors (Jacobians vs central
 differences), the constant-twist shift, calibration recovery on a short simulated drive,
 late / out-of-order samples and the chi-square test at insertion."""
 
@@ -204,7 +204,7 @@ def calib_run():
 
 def test_calibration_recovery(calib_run):
     """From a nominal (spec-sheet) calibration off by 1 % (gyro scale), 0.25 % (radii)
-    and 1 % (track): the radii end within the issue's 0.1 %, which the nominal values
+    and 1 % (track): the radii end within 0.1 % (the required tolerance), which the nominal values
     are not; the gyro scale and the track move towards the truth (measured here: gyro
     +0.40 %, matching a least-squares fit of the readings to the true rate, 1.0141;
     track -0.64 %: an open bias, the report says); every std shrinks below the prior's."""

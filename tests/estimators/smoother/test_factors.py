@@ -191,7 +191,7 @@ def test_motion_factor_zero_on_unicycle_arc():
     vals.insert(velocity_key(0), twist)
     vals.insert(velocity_key(1), twist)
     assert f.error(vals) < 1e-18
-    # Covariance = q [[dt^3/3, dt^2/2], [dt^2/2, dt]] per channel (NOTES erratum 6).
+    # Covariance = q [[dt^3/3, dt^2/2], [dt^2/2, dt]] per channel (erratum 6).
     info = f.noiseModel().information()
     cov = np.linalg.inv(info)
     q = 0.05

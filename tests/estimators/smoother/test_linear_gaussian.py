@@ -1,7 +1,7 @@
 """The smoother's newest estimate is the Kalman filter's on a linear-Gaussian toy.
 
 Straight-line motion along x (theta = y = 0 measured exactly, so the (x, v) block
-decouples and is linear): WNOA prior (= the EKF's Q, NOTES erratum 6) on (x, v),
+decouples and is linear): WNOA prior (= the EKF's Q, erratum 6) on (x, v),
 encoder v at each keyframe, and the chained world pose (fallback factor: the anchor
 is not a keyframe) as an x measurement. A 2-state KF with the same Q and R must give
 the same filtered mean and variance at every keyframe, across marginalisation.

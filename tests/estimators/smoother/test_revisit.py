@@ -70,7 +70,7 @@ class DriftingChainWithRevisits:
         )  # fmt: skip
 
 
-def _cfg(enabled: bool):
+def revisit_cfg(enabled: bool):
     return make_cfg(
         {
             "run": {
@@ -90,7 +90,7 @@ def laps():
     out = {}
     for enabled in (False, True):
         filt = DriftingChainWithRevisits(eps=0.03, revisits=enabled)
-        out[enabled] = (run(_cfg(enabled), vision_filter=filt), filt)
+        out[enabled] = (run(revisit_cfg(enabled), vision_filter=filt), filt)
     return out
 
 
@@ -121,7 +121,7 @@ def test_old_anchors_stay_in_the_window(laps) -> None:
 
 
 def test_a_revisit_to_an_unknown_anchor_is_counted_not_used() -> None:
-    cfg = _cfg(True)
+    cfg = revisit_cfg(True)
     cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, duration_s=6.0))
 
     def unknown_revisit(s: VisionSample) -> VisionSample:

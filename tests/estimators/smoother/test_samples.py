@@ -57,7 +57,7 @@ def test_validate_names_stream_and_field():
 
 
 def test_a_gap_longer_than_max_gap_is_rejected_and_the_state_kept():
-    """Issue 17 fuzzing: a 30 s gap made GTSAM report an indeterminate system."""
+    """Found by fuzzing: a 30 s gap made GTSAM report an indeterminate system."""
     from graphnav import config as config_mod
     from graphnav.core.measurements import EncoderSample, GyroSample
     from graphnav.estimators.registry import build_estimator

@@ -393,7 +393,7 @@ def test_cli_prints_an_estimator_failure_in_one_line(monkeypatch, capsys):
 
 
 def test_late_opening_sample_attached_to_a_keyframe_keeps_the_heading():
-    """Issue 13's latency check, in miniature: turning on the spot at 0.9 rad/s from t = 0,
+    """The latency check, in miniature: turning on the spot at 0.9 rad/s from t = 0,
     every camera frame delivered 50 ms after its capture. Before the first frame arrives
     the odometry has made keyframes of its own, so the frame that opens the feature set
     is attached to the nearest one, up to a keyframe period from its capture time, and
