@@ -5,7 +5,7 @@ simulator and the smoother read too. The white-noise intensities q_omega, q_v (1
 erratum 6) and q_depth (19) are filter tuning, so they live here; the gyro-bias random
 walk comes from [sensors.gyro] unless ``bias_q_from_gyro = false`` (then ``q_bias``).
 Each field's meaning as the filter takes it: ``ekf_reference.params`` (the paper's
-part) and ``graphnav.estimators.ekf_history`` (history, stamp offsets, gates).
+part) and ``graphnav.estimators.ekf_extensions`` (history, stamp offsets, gates).
 """
 
 from __future__ import annotations

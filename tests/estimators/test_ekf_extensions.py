@@ -60,7 +60,8 @@ def _options(**kw) -> dict:
     }
 
 
-def Ekf(noise, opts: dict) -> GraphnavEkf:  # noqa: N802 (reads as the filter it builds)
+def make_ekf(noise, opts: dict) -> GraphnavEkf:
+    """The wrapped filter with the options and extensions of :func:`_options`."""
     return GraphnavEkf(noise, opts["options"], opts["extensions"])
 
 
@@ -84,8 +85,8 @@ def _delayed(samples: list, delay_s, rng=None) -> list:
 
 def test_history_mode_on_time_equals_paper_mode_exactly() -> None:
     samples = _samples()
-    paper = Ekf(NOISE, _options())
-    hist = Ekf(NOISE, _options(history_length_s=0.5))
+    paper = make_ekf(NOISE, _options())
+    hist = make_ekf(NOISE, _options(history_length_s=0.5))
     for s in samples:
         paper.feed(s)
         hist.feed(s)
@@ -102,12 +103,12 @@ def test_history_mode_on_time_equals_paper_mode_exactly() -> None:
 )
 def test_late_vision_in_history_mode_equals_time_order(opts: dict) -> None:
     samples = _samples()
-    ordered = Ekf(NOISE, _options(**opts))
+    ordered = make_ekf(NOISE, _options(**opts))
     for s in samples:
         ordered.feed(s)
     # vision delivered 53 ms after its stamp (the realistic lab's 33 ms of processing
     # plus 20 ms): every vision sample is late, after gyro/encoder samples stamped later
-    late = Ekf(NOISE, _options(history_length_s=0.5, **opts))
+    late = make_ekf(NOISE, _options(history_length_s=0.5, **opts))
     arrivals = _delayed(samples, lambda s: 0.053 if isinstance(s, VisionSample) else 0.0)
     assert arrivals != samples
     for s in arrivals:
@@ -120,7 +121,7 @@ def test_late_vision_in_history_mode_equals_time_order(opts: dict) -> None:
     assert late.t_s == ordered.t_s
     np.testing.assert_allclose(_smoothed_array(late), _smoothed_array(ordered), atol=1e-9)
     # the paper mode on the same arrivals applies vision as current: a different answer
-    paper = Ekf(NOISE, _options(**opts))
+    paper = make_ekf(NOISE, _options(**opts))
     for s in arrivals:
         paper.feed(s)
     assert paper.out_of_order["accepted_as_current"] == late.rewinds
@@ -129,13 +130,13 @@ def test_late_vision_in_history_mode_equals_time_order(opts: dict) -> None:
 
 def test_samples_shuffled_within_100ms_equal_time_order() -> None:
     samples = _samples(seed=8)
-    ordered = Ekf(NOISE, _options())
+    ordered = make_ekf(NOISE, _options())
     for s in samples:
         ordered.feed(s)
     rng = np.random.default_rng(1)
     delays = {id(s): float(rng.uniform(0.0, 0.1)) for s in samples}
     arrivals = _delayed(samples, lambda s: delays[id(s)])
-    late = Ekf(NOISE, _options(history_length_s=0.5))
+    late = make_ekf(NOISE, _options(history_length_s=0.5))
     for s in arrivals:
         late.feed(s)
     newest, kinds = -math.inf, set()
@@ -153,7 +154,7 @@ def test_samples_shuffled_within_100ms_equal_time_order() -> None:
 def test_sample_beyond_horizon_rejected_with_reason_state_unchanged(
     history_length_s: float,
 ) -> None:
-    ekf = Ekf(NOISE, _options(history_length_s=history_length_s, out_of_order_horizon_s=0.2))
+    ekf = make_ekf(NOISE, _options(history_length_s=history_length_s, out_of_order_horizon_s=0.2))
     samples = _samples()
     for s in samples[:200]:
         ekf.feed(s)
@@ -177,8 +178,8 @@ def test_paper_mode_rejects_late_encoder_history_mode_inserts_it() -> None:
     enc = [i for i, s in enumerate(samples) if isinstance(s, EncoderSample)][10]
     held = samples[enc]
     rest = samples[:enc] + samples[enc + 1 : enc + 6]
-    paper = Ekf(NOISE, _options())
-    hist = Ekf(NOISE, _options(history_length_s=0.5))
+    paper = make_ekf(NOISE, _options())
+    hist = make_ekf(NOISE, _options(history_length_s=0.5))
     for s in rest:
         paper.feed(s)
         hist.feed(s)
@@ -186,14 +187,14 @@ def test_paper_mode_rejects_late_encoder_history_mode_inserts_it() -> None:
         paper.feed(held)
     assert paper.out_of_order["rejected_out_of_order"] == 1
     hist.feed(held)
-    ordered = Ekf(NOISE, _options())
+    ordered = make_ekf(NOISE, _options())
     for s in samples[: enc + 6]:
         ordered.feed(s)
     np.testing.assert_allclose(hist.x, ordered.x, atol=1e-12)
 
 
 def test_late_sample_older_than_history_rejected() -> None:
-    ekf = Ekf(NOISE, _options(history_length_s=0.05, out_of_order_horizon_s=0.5))
+    ekf = make_ekf(NOISE, _options(history_length_s=0.05, out_of_order_horizon_s=0.5))
     samples = _samples()
     for s in samples[:300]:
         ekf.feed(s)
@@ -207,7 +208,7 @@ def test_late_sample_older_than_history_rejected() -> None:
 
 def test_history_is_bounded_by_time() -> None:
     samples = _samples(script=[(12.0, 0.2, 0.3)])
-    ekf = Ekf(NOISE, _options(history_length_s=0.3, history="none"))
+    ekf = make_ekf(NOISE, _options(history_length_s=0.3, history="none"))
     arrivals = _delayed(samples, lambda s: 0.05 if isinstance(s, VisionSample) else 0.0)
     rate = 50 + 100 + 30  # samples per second of the generator (encoder, gyro, vision)
     bound = int(0.3 * rate) + 3
@@ -262,9 +263,9 @@ def test_gating_rejects_injected_outliers_and_keeps_good_samples() -> None:
     samples, truth = generate(CFG, seed=5, script=ARC, duration_s=ARC_S)
     bad, injected = _corrupt(samples)
     assert all(v > 0 for v in injected.values())
-    clean = Ekf(NOISE, _options())
-    gated = Ekf(NOISE, _gated())
-    ungated = Ekf(NOISE, _options())
+    clean = make_ekf(NOISE, _options())
+    gated = make_ekf(NOISE, _gated())
+    ungated = make_ekf(NOISE, _options())
     for s, b in zip(samples, bad, strict=True):
         clean.feed(s)
         gated.feed(b)
@@ -294,10 +295,10 @@ def test_gating_counts_survive_rewinds_once() -> None:
     bad, injected = _corrupt(_samples(script=ARC, duration_s=ARC_S))
     opts = _gated()
     opts["extensions"] = dataclasses.replace(opts["extensions"], history_length_s=0.5)
-    late = Ekf(NOISE, opts)
+    late = make_ekf(NOISE, opts)
     for s in _delayed(bad, lambda s: 0.06 if isinstance(s, VisionSample) else 0.0):
         late.feed(s)
-    ordered = Ekf(NOISE, _gated())
+    ordered = make_ekf(NOISE, _gated())
     for s in bad:
         ordered.feed(s)
     assert late.gate_counts() == ordered.gate_counts()
@@ -399,11 +400,11 @@ def test_known_stamp_offsets_place_samples_at_capture_time() -> None:
         return dataclasses.replace(s, t_s=s.t_s + o)
 
     arrivals = sorted((stamped(s) for s in samples), key=lambda s: s.t_s)
-    ordered = Ekf(NOISE, _options())
+    ordered = make_ekf(NOISE, _options())
     for s in samples:
         ordered.feed(s)
-    known = Ekf(NOISE, _options(history_length_s=0.5, time_offsets_s=(0.009, 0.012, 0.030)))
-    unknown = Ekf(NOISE, _options(history_length_s=0.5))
+    known = make_ekf(NOISE, _options(history_length_s=0.5, time_offsets_s=(0.009, 0.012, 0.030)))
+    unknown = make_ekf(NOISE, _options(history_length_s=0.5))
     for s in arrivals:
         known.feed(s)
         unknown.feed(s)
@@ -412,7 +413,7 @@ def test_known_stamp_offsets_place_samples_at_capture_time() -> None:
     np.testing.assert_allclose(known.P, ordered.P, rtol=0, atol=1e-9)
     assert np.max(np.abs(unknown.x[:6] - ordered.x[:6])) > 1e-4
     with pytest.raises(ValueError, match="history_length_s"):
-        Ekf(NOISE, _options(time_offsets_s=(0.0, 0.0, 0.03)))
+        make_ekf(NOISE, _options(time_offsets_s=(0.0, 0.0, 0.03)))
     with pytest.raises(gconfig.ConfigError, match="correct_time_offsets"):
         gconfig.apply_overrides(CFG, ["estimator.ekf.correct_time_offsets=true"])
 
