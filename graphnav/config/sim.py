@@ -1,10 +1,10 @@
 """Config sections of the simulated lab: [run], [world], [robot], [sensors.*].
 
-Defaults model the paper's hardware (NOTES.md, "Hardware figures"): a Pioneer 3-DX,
-a consumer MEMS yaw gyro (Wiimote MotionPlus class), a 640x480 mvBlueFOX-class
-camera looking up at a ceiling d* = 2.22 m above it (the paper's first depth
-experiment). Noise figures are the single source for the simulator AND the
-estimators (issue 4 item 7): estimators read these same sections.
+Defaults model the paper's hardware (docs/design/paper_errata.md "Hardware the
+defaults model"): a Pioneer 3-DX, a consumer MEMS yaw gyro (Wiimote MotionPlus class),
+a 640x480 mvBlueFOX-class camera looking up at a ceiling d* = 2.22 m above it (the
+paper's first depth experiment). The noise figures are the simulator's truth and, by
+default, what the estimators are told: they read these same sections.
 """
 
 from __future__ import annotations
@@ -12,10 +12,26 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+__all__ = [
+    "CalibrationParams",
+    "CalibrationValues",
+    "CameraParams",
+    "EncoderParams",
+    "GroundTruthParams",
+    "GyroParams",
+    "Patch",
+    "ReliefPatch",
+    "RobotParams",
+    "RunParams",
+    "ScriptSegment",
+    "StreamTiming",
+    "WorldParams",
+]
+
 
 @dataclass(frozen=True)
 class ScriptSegment:
-    """One segment of the scripted drive of ``graphnav simulate``."""
+    """One segment of the scripted drive of the ``simulate`` command."""
 
     duration_s: float = field(default=1.0, metadata={"gt": 0.0})
     v_mps: float = 0.0
@@ -38,7 +54,7 @@ class RunParams:
     duration_s: float = field(default=60.0, metadata={"gt": 0.0, "doc": "simulated time [s]"})
     seed: int = field(default=0, metadata={"ge": 0, "doc": "master seed of all noise"})
     script: tuple[ScriptSegment, ...] = field(default_factory=_default_script)
-    # What ``graphnav simulate`` does once the script is exhausted before duration_s:
+    # What the ``simulate`` command does once the script is exhausted before duration_s:
     # "stop" commands (0, 0); "hold" keeps the last segment's command.
     after_script: Literal["stop", "hold"] = "stop"
     # Closed loop (`graphnav run`, `compare`): stop at the end of the path, or after
@@ -63,7 +79,7 @@ class Patch:
 
 @dataclass(frozen=True)
 class ReliefPatch:
-    """A ceiling patch on its own plane (graphnav.sim.render.relief), world frame [m].
+    """A ceiling patch on its own plane (sim/render/relief.py), world frame [m].
 
     ``dz_m``: height of the patch's plane above the ceiling plane Z_world = d*; > 0 a
     recessed patch (light troffer, vent), < 0 one hanging below (fixture, tegular tile
@@ -89,7 +105,7 @@ class WorldParams:
     d_star_m: float = field(
         default=2.22, metadata={"gt": 0.0, "doc": "ceiling distance above the camera [m]"}
     )
-    # "tiles": 600 mm acoustic tiles on a T-bar grid (graphnav.sim.render.tiles).
+    # "tiles": 600 mm acoustic tiles on a T-bar grid (sim/render/tiles.py).
     texture: Literal["procedural", "image", "tiles"] = "procedural"
     texture_seed: int = field(default=7, metadata={"ge": 0})
     texture_image: str = ""  # path (relative to the config file) for texture = "image"
@@ -103,9 +119,9 @@ class WorldParams:
     # Camera covered (lens occluded) during these [t_start_s, t_end_s] windows: real
     # vision sees black frames, ideal vision reports invalid samples ("camera blackout").
     camera_blackouts_s: tuple[tuple[float, float], ...] = ()
-    # texture = "tiles": tile pitch [m] (graphnav.sim.render.tiles; metric lay-in module).
+    # texture = "tiles": tile pitch [m] (sim/render/tiles.py; metric lay-in module).
     tile_size_m: float = field(default=0.6, metadata={"gt": 0.0})
-    # Relief (graphnav.sim.render.relief): patches on their own planes, rendered with their
+    # Relief (sim/render/relief.py): patches on their own planes, rendered with their
     # own maps and composited. Explicit list, plus relief_random_count patches placed
     # from the stream ("camera.relief", world.texture_seed) in a square of side
     # relief_area_m centred on the world origin. Defaults: none (one flat plane).
@@ -133,14 +149,25 @@ class RobotParams:
 
 @dataclass(frozen=True)
 class StreamTiming:
-    """Common timing options of a sensor stream."""
+    """Timing of a sensor stream, the same keys in [sensors.encoder], [sensors.gyro] and
+    [sensors.camera].
+
+    ``jitter_std_s``: white jitter of the sample times [s]; ``dropout_prob``: the
+    probability that a sample is lost. Timestamp error (sim/stamps.py): the
+    host stamps a sample late by ``time_offset_s`` + N(0, ``stamp_jitter_std_s``^2)
+    after its true time (the delay clipped at 0 and to +-0.25 / rate_hz about the
+    offset); only the stamp moves, not the measurement. 0 = stamped at the true time;
+    realistic figures: lab_realistic.toml.
+    """
 
     jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
     dropout_prob: float = field(default=0.0, metadata={"ge": 0.0, "lt": 1.0})
+    time_offset_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 1.0})
+    stamp_jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
 
 
 @dataclass(frozen=True)
-class EncoderParams:
+class EncoderParams(StreamTiming):
     rate_hz: float = field(default=50.0, metadata={"gt": 0.0})
     # P3-DX: 500-tick encoders behind a 38.3:1 gearbox -> 19150 ticks per wheel rev.
     ticks_per_rev: int = field(default=19150, metadata={"gt": 0})
@@ -164,39 +191,24 @@ class EncoderParams:
     slip_burst_rate_per_m: float = field(default=0.0, metadata={"ge": 0.0})
     slip_burst_duration_s: float = field(default=0.2, metadata={"gt": 0.0})
     slip_burst_std: float = field(default=0.0, metadata={"ge": 0.0, "lt": 0.5})
-    # (16): encoder std = delta * dt * (|omega_w| + |v_w|) + floor (errata 7), read by
-    # both back-ends; the paper gives no figures. v is measured, like the vision
-    # sigmas: `experiments/calibrate_noise.py` (default scripted drive, seed 0, 2998
-    # samples) fits delta_v = 0.102 and a floor of 6.8e-4 m/s (mean 8e-6), rounded up
-    # here. (A guess of delta_v = 2.0 made v 7-27x weaker than it is; the smoother's
-    # d* then settled 0.04 % low on the Table II protocol, the many v/d* factors
-    # setting the scale against too little metric information.)
-    # omega is NOT set to its fit (delta 0.40, floor 4.2e-3 rad/s): its error has a
-    # constant part, 2.0e-3 rad/s from the wheel-radius mismatch, which no white-noise
-    # std represents; at the fitted figures both back-ends trust the encoder's omega
-    # over 30 s and the gyro-bias estimate absorbs it (EKF, 4x quieter gyro: 21 % bias
-    # error at 30 s, tests/ekf_reference). It stays weak (4.0, 4e-3), so that the
-    # unbiased vision omega and the gyro set the heading rate.
+    # (16): encoder std = delta * dt * (|omega_w| + |v_w|) + floor (erratum 7), read by
+    # both back-ends; the paper gives no figures. v: the fit of
+    # experiments/calibrate_noise.py, rounded up; omega deliberately weaker than its
+    # fit (its error has a constant part no white-noise std represents), so that the
+    # vision omega and the gyro set the heading rate. The fits and why:
+    # docs/results/estimators.md "Encoder noise figures".
     delta_v: float = field(default=0.1, metadata={"ge": 0.0})
     delta_omega: float = field(default=4.0, metadata={"ge": 0.0})
     v_std_floor_mps: float = field(default=0.001, metadata={"gt": 0.0})
     omega_std_floor_radps: float = field(default=0.004, metadata={"gt": 0.0})
-    jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
-    dropout_prob: float = field(default=0.0, metadata={"ge": 0.0, "lt": 1.0})
-    # Timestamp error (graphnav.sim.stamps): the host stamps a sample late by
-    # time_offset_s + N(0, stamp_jitter_std_s^2) after its true time (delay clipped at 0
-    # and to +-0.25 / rate_hz about the offset); only the stamp moves, not the
-    # measurement. 0 = stamped at the true time. Figures: lab_realistic.toml.
-    time_offset_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 1.0})
-    stamp_jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
 
 
 @dataclass(frozen=True)
-class GyroParams:
+class GyroParams(StreamTiming):
     rate_hz: float = field(default=100.0, metadata={"gt": 0.0})
     # Consumer MEMS (Wiimote MotionPlus class): ~0.2 deg/s/sqrt(Hz) rate noise.
     noise_density_radps_sqrthz: float = field(default=0.0035, metadata={"ge": 0.0})
-    # Issue 4: initial bias 0.5 deg/s = 0.008727 rad/s.
+    # Initial bias 0.5 deg/s = 0.008727 rad/s (a consumer MEMS part's turn-on bias).
     bias_initial_radps: float = 0.008727
     bias_rw_density_radps_sqrts: float = field(default=0.0002, metadata={"ge": 0.0})
     # True scale-factor error: omega_g = (1 + scale_factor_error) omega + b + n. 0 = exact.
@@ -204,18 +216,10 @@ class GyroParams:
     # Output quantisation step (one LSB) [rad/s]: the reading is rounded to a multiple.
     # 0 = continuous output.
     quantisation_lsb_radps: float = field(default=0.0, metadata={"ge": 0.0})
-    jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
-    dropout_prob: float = field(default=0.0, metadata={"ge": 0.0, "lt": 1.0})
-    # Timestamp error (graphnav.sim.stamps): the host stamps a sample late by
-    # time_offset_s + N(0, stamp_jitter_std_s^2) after its true time (delay clipped at 0
-    # and to +-0.25 / rate_hz about the offset); only the stamp moves, not the
-    # measurement. 0 = stamped at the true time. Figures: lab_realistic.toml.
-    time_offset_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 1.0})
-    stamp_jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
 
 
 @dataclass(frozen=True)
-class CameraParams:
+class CameraParams(StreamTiming):
     rate_hz: float = field(default=30.0, metadata={"gt": 0.0})
     width_px: int = field(default=640, metadata={"gt": 0})
     height_px: int = field(default=480, metadata={"gt": 0})
@@ -226,8 +230,8 @@ class CameraParams:
     pixel_noise_std: float = field(default=1.5, metadata={"ge": 0.0, "doc": "grey levels"})
     blur_sigma_px: float = field(default=0.6, metadata={"ge": 0.0})
     supersample: int = field(default=2, metadata={"ge": 1, "le": 4})
-    # Anti-aliasing (graphnav.sim.render.camera): "prefilter" samples a pre-filtered texture
-    # once per pixel (pixel-aperture Gaussian, ~4x faster); "supersample" renders at
+    # Anti-aliasing (sim/render/camera.py): "prefilter" samples a pre-filtered texture
+    # once per pixel (pixel-aperture Gaussian, the cheaper one); "supersample" renders at
     # `supersample` x the resolution and shrinks with INTER_AREA (the code path of the
     # golden regression test, tests/sim/test_golden_regression.py).
     antialias: Literal["prefilter", "supersample"] = "prefilter"
@@ -235,30 +239,28 @@ class CameraParams:
     # exactly before bilinear upsampling (distortion, rolling shutter, relief, blur);
     # 8 px: upsampling error < 0.06 px with the lab_realistic lens (16 px: 0.21 px).
     map_grid_px: int = field(default=8, metadata={"ge": 2, "le": 64})
-    # TRUE lens distortion, OpenCV radial-tangential model (graphnav.sim.render.lens); 0 = none.
+    # TRUE lens distortion, OpenCV radial-tangential model (sim/render/lens.py); 0 = none.
     distortion_k1: float = field(default=0.0, metadata={"ge": -1.0, "le": 1.0})
     distortion_k2: float = field(default=0.0, metadata={"ge": -1.0, "le": 1.0})
     distortion_p1: float = field(default=0.0, metadata={"ge": -0.1, "le": 0.1})
     distortion_p2: float = field(default=0.0, metadata={"ge": -0.1, "le": 0.1})
     distortion_k3: float = field(default=0.0, metadata={"ge": -1.0, "le": 1.0})
     # TRUE mount yaw about the optical axis [rad] and lever arm: camera centre in the
-    # robot frame relative to the rotation centre [m] (graphnav.sim.render.camera). 0 = none.
+    # robot frame relative to the rotation centre [m] (sim/render/camera.py). 0 = none.
     mount_yaw_rad: float = field(default=0.0, metadata={"ge": -0.5, "le": 0.5})
     lever_arm_x_m: float = field(default=0.0, metadata={"ge": -1.0, "le": 1.0})
     lever_arm_y_m: float = field(default=0.0, metadata={"ge": -1.0, "le": 1.0})
     # Rolling shutter readout [s] (0 = global shutter) and exposure [s] (motion blur,
-    # 0 = instantaneous); timing convention in graphnav.sim.render.camera.
+    # 0 = instantaneous); timing convention in sim/render/camera.py.
     readout_time_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 0.2})
     exposure_time_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 0.1})
-    # Motion blur (graphnav.sim.render.camera): "exact" renders every sub-exposure with its own
-    # remap; "warp" renders the first and warps it by the fitted affine image motion to
-    # each later one (map path only). PSNR of "warp" against "exact", realistic lab,
-    # noise-free, experiments/motion_blur_psnr.py: 49.3 dB min at 0.15 m/s, 43.7 dB at
-    # 0.5 m/s (1.5-grey pixel noise alone: 44.6 dB); ~12-14 % less render CPU time.
-    # "mid" renders one image at the middle of the exposure (no motion blur): PSNR and
-    # CPU time in graphnav.sim.render.camera's docstring (experiments/motion_blur_psnr.py --mode).
+    # Motion blur (sim/render/camera.py): "exact" renders every sub-exposure with its
+    # own remap; "warp" renders the first and warps it by the fitted affine image motion
+    # to each later one (map path only); "mid" renders one image at the middle of the
+    # exposure (no motion blur). Their PSNR against "exact" and their CPU time:
+    # docs/results/simulator.md (experiments/motion_blur_psnr.py).
     motion_blur: Literal["exact", "warp", "mid"] = "exact"
-    # Photometry (graphnav.sim.render.photometry), all off by default: vignetting as a
+    # Photometry (sim/render/photometry.py), all off by default: vignetting as a
     # fraction of the cos^4 law; lamp flicker frequency [Hz] (2 x mains) and depth
     # (percent flicker / 100); auto-exposure target mean grey (0 = fixed gain), its
     # gain step [dB] and the largest gain either way [x].
@@ -269,20 +271,12 @@ class CameraParams:
     ae_step_db: float = field(default=0.5, metadata={"gt": 0.0, "le": 12.0})
     ae_gain_max: float = field(default=4.0, metadata={"ge": 1.0, "le": 64.0})
     # true: per-frame pixel noise is a random window of a (2H, 2W) bank of white
-    # Gaussian noise drawn once from the camera's Generator (~0.1 ms per frame);
-    # false: fresh noise every frame (~3 ms per frame at 640x480).
+    # Gaussian noise drawn once from the camera's Generator; false: fresh noise every
+    # frame (slower; docs/results/simulator.md).
     pixel_noise_bank: bool = True
-    jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
-    dropout_prob: float = field(default=0.0, metadata={"ge": 0.0, "lt": 1.0})
-    # Timestamp error (graphnav.sim.stamps): the host stamps a sample late by
-    # time_offset_s + N(0, stamp_jitter_std_s^2) after its true time (delay clipped at 0
-    # and to +-0.25 / rate_hz about the offset); only the stamp moves, not the
-    # measurement. 0 = stamped at the true time. Figures: lab_realistic.toml.
-    time_offset_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 1.0})
-    stamp_jitter_std_s: float = field(default=0.0, metadata={"ge": 0.0})
-    # Camera tilt (graphnav.sim.render.tilt): the real camera is not exactly level (roll
+    # Camera tilt (sim/render/tilt.py): the real camera is not exactly level (roll
     # about robot x, pitch about robot y, in the robot frame). Neither figure is in
-    # the paper (NOTES "Hardware figures" has none); both are engineering estimates.
+    # the paper (it gives no mounting figures); both are engineering estimates.
     # Fixed mounting misalignment between chassis and camera: a bracket aligned by eye
     # is good to ~0.5 deg (0.0087 rad), the default on both axes. The front-end assumes
     # the ceiling normal along the camera axis, so a constant tilt biases heading per
@@ -341,13 +335,13 @@ class CalibrationParams:
 
     Each parameter p is told to the front-end and the estimators as
     p_cal = p_base + std * n, n ~ N(0, 1) from stream_rng(run.seed, "calibration.<name>")
-    (graphnav/sim/calibration.py), or as [calibration.value] <name> when set. The base is
+    (sim/calibration.py), or as [calibration.value] <name> when set. The base is
     the TRUE value, except for the odometry (wheel radii, axle track) and the gyro scale,
     whose base is chosen by ``odometry_from`` / ``gyro_scale_from``: "nominal" = the
     spec-sheet values the firmware ships with ([robot] wheel_radius_m, axle_track_m, a
-    gyro scale of 1: the robot was never calibrated, today's behaviour), "truth" = a
+    gyro scale of 1: the robot was never calibrated, the default), "truth" = a
     calibration (UMBmark, a turntable) measured them. Every std defaults to 0 (the copy
-    equals its base: today's lab). Relative stds (``*_rel_std``) are fractions.
+    equals its base). Relative stds (``*_rel_std``) are fractions.
     """
 
     fx_rel_std: float = field(default=0.0, metadata={"ge": 0.0, "lt": 0.5})

@@ -1,6 +1,5 @@
 """SE(2) on (x, y, theta) tuples: pure functions shared by the simulator's ideal vision
-(graphnav.sim.ideal_vision) and the smoother's vision factors
-(graphnav.estimators.smoother.vision_factors). Translations in any common unit (metres, or over
+and the smoother's vision factors. Translations in any common unit (metres, or over
 d*); angles wrapped to (-pi, pi] (graphnav.core.measurements.wrap_angle).
 """
 
@@ -9,6 +8,8 @@ from __future__ import annotations
 import math
 
 from graphnav.core.measurements import wrap_angle
+
+__all__ = ["Pose2", "between", "compose", "inverse"]
 
 Pose2 = tuple[float, float, float]
 

@@ -17,8 +17,8 @@ import math
 import os
 from pathlib import Path
 
+from graphnav.core.calibration import SCALAR_NAMES
 from graphnav.core.errors import UserError
-from graphnav.sim.calibration import SCALAR_NAMES
 
 __all__ = ["overlay_text", "read_estimates", "write_overlay"]
 

@@ -67,4 +67,3 @@ def lateral_errors(path, xy_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     s_m = np.asarray(path.project(xy_m), dtype=float).reshape(-1)
     p = np.asarray(path.position(s_m), dtype=float).reshape(-1, 2)
     return s_m, np.hypot(xy_m[:, 0] - p[:, 0], xy_m[:, 1] - p[:, 1])
-

@@ -1,8 +1,8 @@
 """GTSAM sliding-window smoother back-end (the only package that imports gtsam).
 
 ``graphnav.config`` imports ``graphnav.config.smoother``, so this package imports
-nothing heavy (no gtsam, no config) at import time: ``build_smoother`` and
-``Smoother`` load :mod:`graphnav.estimators.smoother.smoother` on first use.
+nothing heavy (no gtsam, no config) at import time: ``build_smoother`` and ``Smoother``
+load gtsam on first use.
 """
 
 from __future__ import annotations
@@ -11,13 +11,16 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from graphnav.config import Config
+    from graphnav.core.calibration import Calibration
     from graphnav.estimators.smoother.smoother import Smoother
-    from graphnav.sim.calibration import Calibration
+
+__all__ = ["Smoother", "build_smoother"]
 
 
 def build_smoother(cfg: Config, calibration: Calibration | None = None) -> Smoother:
     """The smoother configured by ``cfg`` ([estimator.smoother] plus the shared noise
-    figures) and told the calibrated copy ``calibration`` (default: calibrated_copy(cfg))."""
+    figures) and told the calibrated copy ``calibration`` (default:
+    ``graphnav.core.calibration.default_calibration(cfg)``)."""
     from graphnav.estimators.smoother.smoother import Smoother
 
     return Smoother(cfg, calibration)
@@ -29,6 +32,3 @@ def __getattr__(name: str) -> Any:
 
         return Smoother
     raise AttributeError(f"module 'graphnav.estimators.smoother' has no attribute {name!r}")
-
-
-__all__ = ["Smoother", "build_smoother"]

@@ -378,13 +378,14 @@ def test_failure_after_reset_is_one_line(monkeypatch):
 
 def test_cli_prints_an_estimator_failure_in_one_line(monkeypatch, capsys):
     """A back-end failure reaches the user as one line and exit status 1, no traceback."""
-    import graphnav.cli.commands as cli
+    import graphnav.cli as cli
+    import graphnav.cli.commands as commands
     from graphnav.estimators.smoother.smoother import SmootherError
 
     def fail(_args):
         raise SmootherError("smoother: GTSAM update at t=1.000000 s failed, and again")
 
-    monkeypatch.setattr(cli, "_cmd_replay", fail)
+    monkeypatch.setattr(commands, "_cmd_replay", fail)
     monkeypatch.delenv("GRAPHNAV_DEBUG", raising=False)
     assert cli.main(["replay", "somewhere", "--backend", "smoother", "--out", "x"]) == 1
     err = capsys.readouterr().err
@@ -392,7 +393,7 @@ def test_cli_prints_an_estimator_failure_in_one_line(monkeypatch, capsys):
 
 
 def test_late_opening_sample_attached_to_a_keyframe_keeps_the_heading():
-    """Issue 13's latency check, in miniature: turning on the spot at 0.9 rad/s from t = 0,
+    """The latency check, in miniature: turning on the spot at 0.9 rad/s from t = 0,
     every camera frame delivered 50 ms after its capture. Before the first frame arrives
     the odometry has made keyframes of its own, so the frame that opens the feature set
     is attached to the nearest one, up to a keyframe period from its capture time, and
