@@ -35,7 +35,6 @@ def bench(n_workers: int, out: Path, max_s: float) -> dict:
     from graphnav.evaluation.sweep import run_sweep
 
     text = (REPO / "experiments" / "sweeps" / "camera_jitter.toml").read_text()
-    text = text.replace('config = "../configs/', f'config = "{REPO}/experiments/configs/')
     text = text.replace("seeds = { first = 0, count = 4 }", "seeds = { first = 0, count = 8 }")
     sweep = out / "bench64.toml"
     out.mkdir(parents=True, exist_ok=True)

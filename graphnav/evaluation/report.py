@@ -494,7 +494,7 @@ ABLATION_COUNTERS = (
     "late_vision_samples",
     "rejected_samples",
     "smoother_resets",
-    # the EKF's (ekf_reference/ekf.py Ekf.extra_metrics)
+    # the EKF's (graphnav/estimators/ekf_extensions.py GraphnavEkf.extra_metrics)
     "out_of_order",
     "gating",
     "ekf_history",

@@ -19,7 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from graphnav.config import Config
+from graphnav.config.sim import ScriptSegment
 from graphnav.core.measurements import EncoderSample, GyroSample, VisionSample
+from graphnav.sim.runner import command_at
 
 RATE_HZ = 600  # integration; multiple of 30, 50, 100
 
@@ -73,11 +75,10 @@ def generate(
     rob, enc, gyr, vis = cfg.robot, cfg.sensors.encoder, cfg.sensors.gyro, cfg.vision.ideal
     d = cfg.world.d_star_m
     dt = 1.0 / RATE_HZ
-    seg_end = np.cumsum([s[0] for s in script])
+    segments = tuple(ScriptSegment(*s) for s in script)
 
     def command(t: float) -> tuple[float, float]:
-        i = int(np.searchsorted(seg_end, t, side="right"))
-        return (0.0, 0.0) if i >= len(script) else (script[i][1], script[i][2])
+        return command_at(segments, t)[:2]
 
     arr = {k: np.zeros(n + 1) for k in ("x", "y", "th", "v", "w", "b")}
     x = y = th = 0.0

@@ -18,6 +18,7 @@ from graphnav.core.measurements import (
     VisionSample,
 )
 from graphnav.estimators.smoother import build_smoother
+from graphnav.sim.runner import command_at as script_command_at
 from graphnav.sim.world import World
 
 
@@ -55,12 +56,9 @@ class RunResult:
 
 
 def command_at(cfg: Config, t_s: float) -> ControlCommand:
-    t0 = 0.0
-    for seg in cfg.run.script:
-        if t_s < t0 + seg.duration_s:
-            return ControlCommand(t_s, seg.v_mps, seg.omega_radps)
-        t0 += seg.duration_s
-    return ControlCommand(t_s, 0.0, 0.0)
+    """The scripted command at ``t_s`` (graphnav.sim.runner.command_at; (0, 0) after it)."""
+    v_mps, omega_radps, _ = script_command_at(cfg.run.script, t_s)
+    return ControlCommand(t_s, v_mps, omega_radps)
 
 
 def run(cfg: Config, vision_filter=None, step_s: float = 1.0 / 30.0, estimator=None) -> RunResult:

@@ -113,7 +113,7 @@ def test_old_anchors_stay_in_the_window(laps) -> None:
     kept = set(sm._kept_anchors.values())
     assert len(kept) >= 10
     assert kept <= live
-    # the Rerun factor-graph view draws them (graphnav/recording_layout.FACTOR_TYPES)
+    # the Rerun factor-graph view draws them (graphnav/recording/layout.py FACTOR_TYPES)
     _, edges = sm.graph_snapshot()
     revisit_edges = [keys for kind, keys in edges if kind == "revisit"]
     assert len(revisit_edges) == sm.extra_metrics()["revisits"]["added"]
