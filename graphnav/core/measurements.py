@@ -29,6 +29,8 @@ __all__ = [
     "MAX_ODOMETRY_V_MPS",
     "MAX_VISION_OMEGA_RADPS",
     "MAX_VISION_V_OVER_D_PER_S",
+    "OrientationSample",
+    "PositionFixSample",
     "CameraFrame",
     "ControlCommand",
     "EncoderSample",
@@ -84,14 +86,50 @@ class EncoderSample:
     dt_s: float
     v_mps: float
     omega_radps: float
+    # The message's own variances [(m/s)^2], [(rad/s)^2]; NaN: not given (the
+    # estimator's configured figure applies). Simulated encoders leave them NaN.
+    v_var_m2ps2: float = math.nan
+    omega_var_rad2ps2: float = math.nan
 
 
 @dataclass(frozen=True, slots=True)
 class GyroSample:
-    """Yaw-rate gyro reading: ``omega_g = omega + b + noise`` (H row 2, erratum 8)."""
+    """Yaw-rate gyro reading: ``omega_g = omega + b + noise`` (H row 2, erratum 8).
+    ``omega_var_rad2ps2``: the message's variance, NaN when not given."""
 
     t_s: float
     omega_radps: float
+    omega_var_rad2ps2: float = math.nan
+
+
+@dataclass(frozen=True, slots=True)
+class OrientationSample:
+    """An absolute orientation of the robot (an IMU's fused orientation, a compass, a
+    motion-capture yaw), already rotated from the sensor's mount into the robot frame:
+    ``yaw_rad`` about z from the sensor's own reference (east for ENU IMUs), wrapped to
+    (-pi, pi]; ``roll_rad``/``pitch_rad`` REP-103 (0 when not given);
+    ``yaw_var_rad2`` the message's yaw variance, NaN when not given."""
+
+    t_s: float
+    yaw_rad: float
+    roll_rad: float = 0.0
+    pitch_rad: float = 0.0
+    yaw_var_rad2: float = math.nan
+
+
+@dataclass(frozen=True, slots=True)
+class PositionFixSample:
+    """A position fix used as ground truth (GPS): ``x_m`` east and ``y_m`` north of the
+    first valid fix (a local ENU tangent plane), ``status`` the receiver's fix status
+    (sensor_msgs/NavSatStatus: -1 no fix, 0 fix, 1 SBAS, 2 GBAS), and the horizontal
+    variances [m^2] (NaN when not given)."""
+
+    t_s: float
+    x_m: float
+    y_m: float
+    status: int = 0
+    var_x_m2: float = math.nan
+    var_y_m2: float = math.nan
 
 
 @dataclass(frozen=True, slots=True)
