@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from control.params import ControllerParams, PathParams
+from graphnav.config.absolute import OrientationParams, ZuptParams
 from graphnav.config.ekf import EkfParams
 from graphnav.config.faults import FaultSpec
 from graphnav.config.runtime import GateParams, LostParams
@@ -64,6 +65,9 @@ class EstimatorParams:
     # safe stop (graphnav/runtime/safety.py) and vision gate (graphnav/runtime/vision_gate.py)
     lost: LostParams = field(default_factory=LostParams)
     gate: GateParams = field(default_factory=GateParams)
+    # absolute yaw and zero-velocity updates (graphnav/config/absolute.py), off by default
+    orientation: OrientationParams = field(default_factory=OrientationParams)
+    zupt: ZuptParams = field(default_factory=ZuptParams)
     # Out-of-order samples: a back-end accepts a sample older than the newest one it has
     # seen by at most this much [s] (inserted at its own time, or, by the paper-faithful
     # EKF, applied as current); an older one is rejected with a SampleError naming the
