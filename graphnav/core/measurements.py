@@ -344,11 +344,14 @@ def _bound(stream: str, t_s: float, name: str, value: float, limit: float, unit:
 
 
 def stream_name(sample: object) -> str:
-    """ "encoder" | "gyro" | "vision" (anything else: "vision"), for messages and counters."""
+    """ "encoder" | "gyro" | "orientation" | "vision" (anything else: "vision"), for
+    messages and counters."""
     if isinstance(sample, EncoderSample):
         return "encoder"
     if isinstance(sample, GyroSample):
         return "gyro"
+    if isinstance(sample, OrientationSample):
+        return "orientation"
     return "vision"
 
 
@@ -358,8 +361,9 @@ def validate_sample(s: object) -> None:
     (:func:`check_finite`; vision: only the parts flagged valid), an encoder ``dt_s``
     <= 0, a motion beyond the plausibility bounds (:data:`MAX_ODOMETRY_V_MPS`,
     :data:`MAX_ODOMETRY_OMEGA_RADPS`, and for a valid vision velocity
-    :data:`MAX_VISION_V_OVER_D_PER_S`, :data:`MAX_VISION_OMEGA_RADPS`), or a type that
-    is not an encoder, gyro or vision sample."""
+    :data:`MAX_VISION_V_OVER_D_PER_S`, :data:`MAX_VISION_OMEGA_RADPS`), an orientation
+    whose angles are not finite or whose yaw variance is given (not NaN) but negative or
+    infinite, or a type that is not an encoder, gyro, orientation or vision sample."""
     if isinstance(s, EncoderSample):
         stream = "encoder"
         if not _plain(s.t_s, s.v_mps, s.omega_radps, s.dt_s):
@@ -393,6 +397,15 @@ def validate_sample(s: object) -> None:
             v_d, limit = s.v_over_d_per_s, MAX_VISION_V_OVER_D_PER_S
             _bound(stream, s.t_s, "v_over_d_per_s", v_d, limit, "1/s")
             _bound(stream, s.t_s, "omega_radps", s.omega_radps, MAX_VISION_OMEGA_RADPS, "rad/s")
+    elif isinstance(s, OrientationSample):
+        stream = "orientation"
+        check_finite(stream, s.t_s, yaw_rad=s.yaw_rad, roll_rad=s.roll_rad, pitch_rad=s.pitch_rad)
+        var = s.yaw_var_rad2
+        if not (isinstance(var, numbers.Real) and (math.isnan(var) or 0.0 <= var < math.inf)):
+            raise SampleError(
+                f"orientation sample at t={s.t_s:.6f} s: yaw_var_rad2 = {var!r} must be >= 0 "
+                "and finite (NaN: not given)"
+            )
     else:
         raise SampleError(f"unknown sample type {type(s).__name__}")
 
