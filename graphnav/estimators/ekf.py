@@ -116,4 +116,5 @@ def build_ekf(cfg: Config, calibration: Calibration | None = None) -> GraphnavEk
         ekf_noise_from_config(cfg),
         ekf_options_from_config(cfg, calib),
         ekf_extensions_from_config(cfg, calib),
+        (cfg.estimator.orientation, cfg.estimator.zupt),
     )

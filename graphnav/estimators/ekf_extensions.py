@@ -17,6 +17,8 @@ takes samples in time order only) and implements the Estimator protocol:
 * Mahalanobis gates per sensor group (``ROW_GROUPS``): a group whose innovation
   distance sqrt(y' S^-1 y), S = H P H' + R (15b), exceeds its threshold [sigma] is not
   applied and counted in ``gating``; inf = off.
+* Absolute yaw and zero-velocity updates (``absolute``, graphnav/estimators/ekf_absolute.py):
+  an OrientationSample is a row of its own, ignored and counted when off.
 
 Counters in :meth:`GraphnavEkf.extra_metrics` (metrics.json). Why and how, with the
 caveats of gating an overconfident filter: docs/design/estimators.md.
@@ -35,10 +37,12 @@ import numpy as np
 from ekf_reference.ekf import ROW_GROUPS, Ekf, EkfState
 from ekf_reference.model import Row, rows_to_dense
 from ekf_reference.params import EkfNoise, EkfOptions
+from graphnav.config.absolute import OrientationParams, ZuptParams
 from graphnav.core.measurements import (
     EncoderSample,
     GyroSample,
     LateVisionCounter,
+    OrientationSample,
     SampleError,
     StateEstimate,
     VisionSample,
@@ -46,10 +50,11 @@ from graphnav.core.measurements import (
     stream_name,
     validate_sample,
 )
+from graphnav.estimators.ekf_absolute import AbsoluteState, EkfAbsolute
 
 __all__ = ["EkfExtensions", "GraphnavEkf", "innovation_distance2"]
 
-_Sample = EncoderSample | GyroSample | VisionSample
+_Sample = EncoderSample | GyroSample | VisionSample | OrientationSample
 
 
 @dataclass(frozen=True)
@@ -111,11 +116,13 @@ def innovation_distance2(rows: list[Row], x: np.ndarray, P: np.ndarray) -> float
 
 
 class _Saved(NamedTuple):
-    """The state just before one sample: the filter's and the gate counts."""
+    """The state just before one sample: the filter's, the gate counts, and absolute
+    yaw's and the ZUPT's."""
 
     ekf: EkfState
     gate_tested: tuple[int, ...]
     gate_rejected: tuple[int, ...]
+    absolute: AbsoluteState
 
 
 class _Entry(NamedTuple):
@@ -131,9 +138,17 @@ class GraphnavEkf:
 
     name = "ekf"
 
-    def __init__(self, noise: EkfNoise, options: EkfOptions, extensions: EkfExtensions) -> None:
+    def __init__(
+        self,
+        noise: EkfNoise,
+        options: EkfOptions,
+        extensions: EkfExtensions,
+        absolute: tuple[OrientationParams, ZuptParams] | None = None,
+    ) -> None:
         self._ekf = Ekf(noise, options)
         self.extensions = extensions
+        #: Absolute yaw and ZUPT ([estimator.orientation], [estimator.zupt]; None: off).
+        self.absolute = EkfAbsolute(*(absolute or (OrientationParams(), ZuptParams())))
         self.late_vision = LateVisionCounter()
         self._gate_k = extensions.thresholds
         self._gates_on = any(k != math.inf for k in self._gate_k)
@@ -193,17 +208,20 @@ class GraphnavEkf:
         return self._ekf.depth_converged
 
     def estimate(self, t_s: float | None = None) -> StateEstimate:
-        """The filter's estimate extrapolated to ``t_s`` (``Ekf.estimate``)."""
-        return self._ekf.estimate(t_s)
+        """The filter's estimate extrapolated to ``t_s`` (``Ekf.estimate``), in the
+        reported frame (``start_at_first_yaw``: the yaw source's)."""
+        return self.absolute.reported(self._ekf.estimate(t_s))
 
     def smoothed(self) -> list[StateEstimate]:
-        """The filtered history (``Ekf.smoothed``)."""
-        return self._ekf.smoothed()
+        """The filtered history (``Ekf.smoothed``), in the reported frame."""
+        return [self.absolute.reported(e) for e in self._ekf.smoothed()]
 
     # ------------------------------------------------------------------ protocol
     def feed(self, sample: _Sample) -> None:
         """Validate, place at the capture time, then apply, insert or reject (module doc)."""
         validate_sample(sample)
+        if isinstance(sample, OrientationSample) and not self.absolute.arrived(sample):
+            return  # orientation fusion off: ignored, counted
         if self._offsets_on:
             sample = self._at_capture_time(sample)
         t = float(sample.t_s)
@@ -241,6 +259,23 @@ class GraphnavEkf:
     # ------------------------------------------------------------------ internals
     def _step(self, sample: _Sample) -> None:
         """One in-order step of the filter through the gates; counts committed with it."""
+        if isinstance(sample, OrientationSample):
+            self.absolute.yaw_step(self._ekf, sample)
+            return
+        if self.absolute.odometry_hooks:
+            before = self._save()
+            try:
+                sample = self.absolute.before_odometry(self._ekf, sample)
+                self._step_paper(sample)
+            except SampleError:
+                self._restore(before)
+                raise
+            self.absolute.after_odometry(sample)
+            return
+        self._step_paper(sample)
+
+    def _step_paper(self, sample: EncoderSample | GyroSample | VisionSample) -> None:
+        """The paper's step of ``sample`` through the gates."""
         if not self._gates_on:
             self._ekf.step(sample)
             return
@@ -265,7 +300,7 @@ class GraphnavEkf:
         """``sample`` moved to its capture time: stamp minus its stream's offset (a vision
         sample's anchor time too: the anchor frame was stamped with the same offset)."""
         g, e, v = self.extensions.time_offsets_s
-        if isinstance(sample, GyroSample):
+        if isinstance(sample, GyroSample | OrientationSample):  # one IMU message: one stamp
             return dataclasses.replace(sample, t_s=sample.t_s - g) if g else sample
         if isinstance(sample, EncoderSample):
             return dataclasses.replace(sample, t_s=sample.t_s - e) if e else sample
@@ -274,11 +309,12 @@ class GraphnavEkf:
         return dataclasses.replace(sample, t_s=sample.t_s - v, anchor_t_s=sample.anchor_t_s - v)
 
     def _save(self) -> _Saved:
-        return _Saved(self._ekf.save(), self._gate_tested, self._gate_rejected)
+        return _Saved(self._ekf.save(), self._gate_tested, self._gate_rejected, self.absolute.state)
 
     def _restore(self, s: _Saved) -> None:
         self._ekf.restore(s.ekf)
         self._gate_tested, self._gate_rejected = s.gate_tested, s.gate_rejected
+        self.absolute.state = s.absolute
 
     def _apply_recorded(self, sample: _Sample) -> None:
         """Apply an in-order sample; in history mode save it with the state before it."""
@@ -363,6 +399,7 @@ class GraphnavEkf:
             k = self._gate_k[i]
             gating[g]["threshold_sigma"] = k if math.isfinite(k) else None  # type: ignore[assignment]
         return {
+            **self.absolute.metrics(),
             "out_of_order": dict(self.out_of_order),
             "gating": gating,
             "ekf_history": {
