@@ -19,9 +19,9 @@ that fails re-initialises the window from its last estimate (``resets``).
 
 Methods live in mixins of :class:`Smoother` by concept: intake.py (feed, stamp offsets,
 late samples, keyframe triggers), keyframe.py (a keyframe's variables and odometry
-factors), vision_factors.py, readout.py (estimate, smoothed, covariances, metrics);
-this module keeps the state, the keyframe update and the window reset. Design, cost
-and failure choices: docs/design/estimators.md "The smoother".
+factors), vision_factors.py, readout.py (estimate, smoothed, covariances, metrics),
+absolute.py (absolute yaw, ZUPT); this module keeps the state, the keyframe update and
+the window reset. Design: docs/design/estimators.md "The smoother".
 """
 
 from __future__ import annotations
@@ -44,6 +44,7 @@ from graphnav.core.measurements import (
 )
 from graphnav.estimators.smoother import calibration as calibvars
 from graphnav.estimators.smoother import factors, samples, snapshot
+from graphnav.estimators.smoother.absolute import AbsoluteMixin
 from graphnav.estimators.smoother.calibration import LEVER_ARM, MOUNT_YAW, TIME_OFFSET
 from graphnav.estimators.smoother.intake import IntakeMixin
 from graphnav.estimators.smoother.keyframe import KeyframeMixin
@@ -87,7 +88,7 @@ class SmootherError(EstimatorError):
     """GTSAM could not solve the window even after re-initialising it (one-line message)."""
 
 
-class Smoother(IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFactorsMixin):
+class Smoother(AbsoluteMixin, IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFactorsMixin):
     """GTSAM fixed-lag smoother implementing the Estimator protocol.
 
     Attributes: ``last_update_latency_s`` wall time of the last keyframe update
@@ -228,6 +229,7 @@ class Smoother(IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFactorsMixin):
         self.vision_attached = 0  # late vision samples attached to an existing keyframe
         # (t_s, {name: (value, std)}) after keyframe updates (calibration on)
         self.calibration_history: list[tuple[float, dict[str, tuple[float, float]]]] = []
+        self._absolute_init(cfg)  # absolute yaw and ZUPT (absolute.py)
 
     # ------------------------------------------------------------------ extras
 
