@@ -1,11 +1,14 @@
 """Run log: an open, documented on-disk format for everything a run produced.
 
-A run log is a folder: ``meta.json`` (schema ``graphnav-runlog`` version 2, the seed, the
+A run log is a folder: ``meta.json`` (schema ``graphnav-runlog`` version 3, the seed, the
 full config, the stream counts, ``extra``, ``complete``), ``groundtruth.tum`` and one
 ``<stream>.npz`` per non-empty stream (one 1-D array per column, time order; columns are
 the fields of the :mod:`graphnav.core.measurements` dataclass of the same name, units in
 the names), plus the optional camera-image archive (:mod:`graphnav.logs.images`).
-Version 1 (no archive) is read unchanged. Writing is deterministic (the same samples give
+Version 3 adds the ``orientation`` and ``gps`` streams and the messages' own variances
+(:data:`VARIANCE_COLUMNS`: written only when some value is not NaN, read as NaN when
+absent). Versions 1 (no archive) and 2 (no variances) are read unchanged, their
+absent columns taking the field's default. Writing is deterministic (the same samples give
 the same bytes) and incremental (:meth:`RunLogWriter.open`: a killed run leaves a
 readable log, chunks under ``partial/``, ``"complete": false``); readers cut an
 incomplete log's streams at the same time. TUM: ``t x y z qx qy qz qw`` per line, z = 0,
@@ -34,6 +37,8 @@ from graphnav.core.measurements import (
     EncoderSample,
     GroundTruthSample,
     GyroSample,
+    OrientationSample,
+    PositionFixSample,
     StateEstimate,
     VisionSample,
 )
@@ -44,6 +49,7 @@ __all__ = [
     "RunLogWriter",
     "SCHEMA_VERSION",
     "STREAMS",
+    "VARIANCE_COLUMNS",
     "copy_streams",
     "info",
     "is_complete",
@@ -58,7 +64,7 @@ __all__ = [
     "yaw_quaternion",
 ]
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 _FIXED_DATE = (1980, 1, 1, 0, 0, 0)
 
 
@@ -73,6 +79,8 @@ STREAMS: dict[str, tuple[type, tuple[str, ...]]] = {
     "groundtruth": (GroundTruthSample, _names(GroundTruthSample)),
     "encoder": (EncoderSample, _names(EncoderSample)),
     "gyro": (GyroSample, _names(GyroSample)),
+    "orientation": (OrientationSample, _names(OrientationSample)),
+    "gps": (PositionFixSample, _names(PositionFixSample)),
     "camera": (CameraFrame, ("t_s", "index")),
     "vision": (VisionSample, _names(VisionSample)),
     "command": (ControlCommand, _names(ControlCommand)),
@@ -84,8 +92,14 @@ STREAMS: dict[str, tuple[type, tuple[str, ...]]] = {
 }  # fmt: skip
 _STREAM_OF_TYPE = {cls: name for name, (cls, _) in STREAMS.items()}
 _INT_COLUMNS = {"ticks_left", "ticks_right", "index", "anchor_id", "n_features",
-                "revisit_anchor_id"}  # fmt: skip
+                "revisit_anchor_id", "status"}  # fmt: skip
 _BOOL_COLUMNS = {"chain_event", "pose_valid", "velocity_valid"}
+#: The messages' own variances (schema 3): a final stream file holds such a column only
+#: when some value is not NaN (a simulated log's files stay those of schema 2); an absent
+#: column reads as NaN, the field's default ("not given").
+VARIANCE_COLUMNS = frozenset(
+    {"v_var_m2ps2", "omega_var_rad2ps2", "yaw_var_rad2", "var_x_m2", "var_y_m2"}
+)
 
 
 class RunLogError(ValueError):
@@ -246,10 +260,14 @@ class RunLogWriter:
         return len(self._rows[stream])
 
     def columns(self, stream: str) -> dict[str, np.ndarray]:
-        """The column arrays of one stream, time-sorted."""
+        """The column arrays of one stream, time-sorted; a :data:`VARIANCE_COLUMNS`
+        column that is NaN throughout is left out (read back as NaN)."""
         _, cols = STREAMS[stream]
         rows = sorted(self._rows[stream], key=lambda s: s.t_s)
-        return {c: _column_array(c, [getattr(s, c) for s in rows]) for c in cols}
+        out = {c: _column_array(c, [getattr(s, c) for s in rows]) for c in cols}
+        return {
+            c: a for c, a in out.items() if c not in VARIANCE_COLUMNS or not np.all(np.isnan(a))
+        }
 
     def write(self, out_dir: str | Path, *, cfg: Any = None, seed: int | None = None) -> Path:
         """Write DIR/meta.json, DIR/<stream>.npz (non-empty streams) and
@@ -415,7 +433,8 @@ def samples_from_runlog(run_dir: str | Path, streams: Sequence[str] | None = Non
         cls, cols = STREAMS[name]
         table = data[name]
         # A column whose field has a default may be absent (logs written before it
-        # existed: the revisit_* columns of the vision stream): the default is used.
+        # existed: the revisit_* columns of the vision stream, the variances of schema
+        # 2; or a variance NaN throughout): the default is used.
         defaults = _field_defaults(cls)
         missing = [c for c in cols if c not in table and c not in defaults]
         if missing:

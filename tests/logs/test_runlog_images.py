@@ -52,7 +52,7 @@ def test_version_1_log_reads_without_images(tmp_path) -> None:
     w.add(GyroSample(0.01, 0.1))
     w.write(tmp_path)
     meta = runlog.read_meta(tmp_path)
-    assert meta["schema_version"] == runlog.SCHEMA_VERSION == 2
+    assert meta["schema_version"] == runlog.SCHEMA_VERSION == 3
     meta["schema_version"] = 1  # a log written before images existed
     import json
 
