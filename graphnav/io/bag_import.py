@@ -1,27 +1,26 @@
-"""ROS 1 (.bag) and ROS 2 (sqlite3 .db3, MCAP, or a rosbag2 folder) bags -> run logs.
+"""ROS 1 (.bag) and ROS 2 (sqlite3 .db3, MCAP, rosbag2 folder) bags -> run logs, read
+by ``rosbags.highlevel.AnyReader`` (no ROS install). Roles (:mod:`graphnav.io.topic_map`;
+the full table: docs/design/import.md "Roles"):
 
-``rosbags.highlevel.AnyReader`` reads all of them without a ROS install. Each topic is
-mapped to a role by its message type (:mod:`graphnav.io.topic_map`):
+===========  ==========================================  ================================
+role         message types                               becomes
+===========  ==========================================  ================================
+camera       sensor_msgs/Image, CompressedImage          frames (8-bit grey, PNG archive)
+camera_info  sensor_msgs/CameraInfo                      K, size (config), D (meta.json)
+gyro         sensor_msgs/Imu                             GyroSample (base_link z, variance)
+encoder      nav_msgs/Odometry (twist), JointState       EncoderSample (twist, variances;
+                                                         or (2a), (2b) from wheel angles)
+groundtruth  PoseStamped, TransformStamped, Odometry     GroundTruthSample
+command      geometry_msgs/TwistStamped, Twist           ControlCommand (evaluation ticks)
+orientation  sensor_msgs/Imu, PoseStamped,               OrientationSample (base_link)
+             PoseWithCovarianceStamped, Odometry (pose)
+gps          sensor_msgs/NavSatFix                       PositionFixSample (local ENU)
+===========  ==========================================  ================================
 
-==============  ==========================================  ================================
-role            message types                               becomes
-==============  ==========================================  ================================
-camera          sensor_msgs/Image (mono8, rgb8, bgr8,       camera frames (8-bit grey, PNG
-                mono16), sensor_msgs/CompressedImage        in camera_images.zip)
-camera_info     sensor_msgs/CameraInfo                      K, size (config), D (meta.json)
-gyro            sensor_msgs/Imu                             GyroSample: angular_velocity.z
-                                                            (or the map's gyro_axis)
-encoder         nav_msgs/Odometry (twist), or               EncoderSample: v = twist.linear.x,
-                sensor_msgs/JointState (wheel positions)    omega = twist.angular.z; or (2a),
-                                                            (2b) from wheel positions
-groundtruth     geometry_msgs/PoseStamped,                  GroundTruthSample (x, y, yaw; v,
-                TransformStamped, nav_msgs/Odometry         omega from Odometry's twist)
-command         geometry_msgs/TwistStamped, Twist           ControlCommand (evaluation ticks)
-==============  ==========================================  ================================
-
-Stamps are the messages' header stamps (``stamp = "header"``), or the bag's receive
-(log) times with ``stamp = "receive"``; Twist has no header and always uses the
-receive time.
+Stamps: header stamps (``stamp = "header"``) or receive times (``"receive"``; Twist
+always). Covariances, quaternions and fixes are checked per message
+(:mod:`graphnav.io.ros_fields`): what is not imported as given is counted and said in
+one line per stream and outcome.
 """
 
 from __future__ import annotations
@@ -34,6 +33,17 @@ import cv2
 import numpy as np
 
 from graphnav.core.errors import UserError
+from graphnav.io.gps import NO_FIX
+from graphnav.io.ros_fields import (
+    QUATERNION_NORM_TOLERANCE,
+    Covariance,
+    FieldLedger,
+    classify_covariance,
+    matrix_from_rpy,
+    quaternion_matrix,
+    rpy_from_matrix,
+    variance_along,
+)
 from graphnav.io.streams import RawLog, Stream
 from graphnav.io.topic_map import ROLE_TYPES, TopicMap, auto_role, normalise_type, resolve_roles
 
@@ -91,7 +101,10 @@ def list_topics(source: Path, tmap: TopicMap) -> list[dict[str, Any]]:
         raise
     except _reader_errors() as exc:
         raise UserError(f"{source}: cannot read the bag ({type(exc).__name__}: {exc})") from None
-    mapped = {v: k for k, v in tmap.topics.items() if v}
+    mapped: dict[str, str] = {}
+    for role, topic in tmap.topics.items():
+        if topic:
+            mapped[topic] = f"{mapped[topic]}+{role}" if topic in mapped else role
     out = []
     for t in sorted(topics.values(), key=lambda r: r["topic"]):
         span = (t["t1"] - t["t0"]) / 1e9
@@ -173,7 +186,7 @@ def read_bag(source: Path, tmap: TopicMap, images) -> RawLog:
     source = Path(source)
     raw = RawLog(source=source, source_format=_format_of(source))
     use_header = tmap.stamp == "header"
-    axis, sign = tmap.gyro_axis_index_sign
+    fields = _FieldReader(tmap)
     try:
         with _open(source) as reader:
             types = {c.topic: c.msgtype for c in reader.connections}
@@ -190,7 +203,7 @@ def read_bag(source: Path, tmap: TopicMap, images) -> RawLog:
             by_topic: dict[str, list[str]] = {}
             for role, topic in roles.items():
                 by_topic.setdefault(topic, []).append(role)
-            for role in ("gyro", "encoder", "groundtruth", "command"):
+            for role in ("gyro", "encoder", "groundtruth", "command", "orientation", "gps"):
                 if role in roles:
                     raw.streams[role] = Stream(role, roles[role])
             enc_type = normalise_type(types[roles["encoder"]]) if "encoder" in roles else ""
@@ -204,12 +217,12 @@ def read_bag(source: Path, tmap: TopicMap, images) -> RawLog:
                 t_ns = _stamp_ns(msg, logtime, use_header)
                 for role in by_topic[conn.topic]:
                     where = f"{source}: {conn.topic}"
-                    if role == "gyro":
-                        av = msg.angular_velocity
-                        raw.streams[role].append(t_ns, omega_radps=sign * (av.x, av.y, av.z)[axis])
-                    elif role == "encoder" and raw.encoder_kind == "twist":
-                        tw = msg.twist.twist
-                        raw.streams[role].append(t_ns, v_mps=tw.linear.x, omega_radps=tw.angular.z)
+                    if role in ("gyro", "orientation", "gps") or (
+                        role == "encoder" and raw.encoder_kind == "twist"
+                    ):
+                        cols = fields.read(role, msg, msgtype, t_ns)
+                        if cols is not None:
+                            raw.streams[role].append(t_ns, **cols)
                     elif role == "encoder":
                         if joints is None:
                             joints = _wheel_joint_indices(list(msg.name), tmap, where)
@@ -226,31 +239,178 @@ def read_bag(source: Path, tmap: TopicMap, images) -> RawLog:
                         images.add(len(raw.camera_ns), image_to_gray(msg, msgtype, where))
                         raw.camera_ns.append(t_ns)
                     elif role == "camera_info" and raw.camera_info is None:
-                        raw.camera_info = {
-                            "topic": conn.topic,
-                            "width": int(msg.width),
-                            "height": int(msg.height),
-                            # ROS 1 names the arrays K, D; ROS 2 k, d.
-                            "K": [float(v) for v in getattr(msg, "k", getattr(msg, "K", []))],
-                            "D": [float(v) for v in getattr(msg, "d", getattr(msg, "D", []))],
-                            "distortion_model": str(msg.distortion_model),
-                        }
+                        raw.camera_info = _camera_info(conn.topic, msg)
     except UserError:
         raise
     except _reader_errors() as exc:
         raise UserError(f"{source}: cannot read the bag ({type(exc).__name__}: {exc})") from None
-    if raw.camera_info and (
-        raw.camera_info["distortion_model"] not in ("plumb_bob", "")
-        or len(raw.camera_info["D"]) != 5
-    ):
-        raw.notes.append(
-            f"{raw.camera_info['topic']}: distortion model "
-            f"{raw.camera_info['distortion_model']!r} is not OpenCV's 5-coefficient "
-            "radial-tangential (plumb_bob); its coefficients are recorded in meta.json and not used"
-        )
-    if raw.camera_ns and raw.camera_info is None:
-        raw.notes.append(f"{raw.camera_source}: no CameraInfo; the config's intrinsics are used")
+    raw.notes += fields.ledger.notes({r: s.source for r, s in raw.streams.items()})
+    raw.field_counts = fields.summary()
+    raw.notes += _camera_notes(raw)
     return raw
+
+
+def _camera_info(topic: str, msg: Any) -> dict[str, Any]:
+    return {
+        "topic": topic,
+        "width": int(msg.width),
+        "height": int(msg.height),
+        # ROS 1 names the arrays K, D; ROS 2 k, d.
+        "K": [float(v) for v in getattr(msg, "k", getattr(msg, "K", []))],
+        "D": [float(v) for v in getattr(msg, "d", getattr(msg, "D", []))],
+        "distortion_model": str(msg.distortion_model),
+    }
+
+
+def _camera_notes(raw: RawLog) -> list[str]:
+    notes = []
+    ci = raw.camera_info
+    if ci and (ci["distortion_model"] not in ("plumb_bob", "") or len(ci["D"]) != 5):
+        notes.append(
+            f"{ci['topic']}: distortion model {ci['distortion_model']!r} is not OpenCV's "
+            "5-coefficient radial-tangential (plumb_bob); its coefficients are recorded in "
+            "meta.json and not used"
+        )
+    if raw.camera_ns and ci is None:
+        notes.append(f"{raw.camera_source}: no CameraInfo; the config's intrinsics are used")
+    return notes
+
+
+_NAN = float("nan")
+_NOT_UNIT = f"quaternion not unit (||q| - 1| > {QUATERNION_NORM_TOLERANCE:g})"
+# What graphnav does with a message whose covariance is not given (one wording each).
+_OUTCOME = {
+    Covariance.NOT_PROVIDED: "the field is not provided: sample not imported (not fused)",
+    Covariance.UNKNOWN: "variance unknown: NaN in the log, the config's figure applies",
+    Covariance.BAD: "bad covariance: NaN in the log, the config's figure applies",
+}
+_WHAT = {
+    Covariance.NOT_PROVIDED: "covariance[0] = -1",
+    Covariance.UNKNOWN: "covariance all zeros (or a zero variance)",
+    Covariance.BAD: "covariance with a NaN, negative or infinite variance",
+}
+
+
+class _FieldReader:
+    """The gyro, twist, orientation and fix fields of one message, checked; the
+    outcomes counted in ``ledger`` (module docstring)."""
+
+    def __init__(self, tmap: TopicMap) -> None:
+        self.ledger = FieldLedger()
+        mount = tmap.imu_mount_rpy_rad
+        self.R_base_imu = matrix_from_rpy(*mount) if mount is not None else None
+        axis, sign = tmap.gyro_axis_index_sign
+        # The row taking an Imu angular velocity to base_link's z (yaw rate).
+        row = np.zeros(3)
+        row[axis] = sign
+        self.yaw_row = self.R_base_imu[2] if self.R_base_imu is not None else row
+        self.fix_status: dict[int, int] = {}
+        self.fix_cov_types: dict[int, int] = {}
+
+    def read(self, role: str, msg: Any, msgtype: str, t_ns: int) -> dict[str, float] | None:
+        """The stream columns of ``msg`` for ``role``, or None when it is refused."""
+        i = self.ledger.seen(role)
+        if role == "gyro":
+            return self._gyro(msg, i, t_ns)
+        if role == "encoder":
+            return self._twist(msg, i, t_ns)
+        if role == "orientation":
+            return self._orientation(msg, msgtype, i, t_ns)
+        return self._fix(msg, i, t_ns)
+
+    def _variance(self, role: str, field: str, outcome: Covariance, i: int, t_ns: int) -> bool:
+        """Count a covariance that is not GIVEN; True when the sample is kept."""
+        if outcome is not Covariance.GIVEN:
+            self.ledger.add(role, f"{field} {_WHAT[outcome]}", _OUTCOME[outcome], i, t_ns)
+        return outcome is not Covariance.NOT_PROVIDED
+
+    def _gyro(self, msg: Any, i: int, t_ns: int) -> dict[str, float] | None:
+        cov = msg.angular_velocity_covariance
+        # The variance of the yaw rate: the sensor-frame covariance along yaw_row.
+        used = [int(j) for j in np.flatnonzero(np.abs(self.yaw_row) > 1e-9)]
+        outcome = classify_covariance(cov, 3, used)
+        if not self._variance("gyro", "angular_velocity", outcome, i, t_ns):
+            return None
+        av = msg.angular_velocity
+        var = variance_along(cov, self.yaw_row) if outcome is Covariance.GIVEN else _NAN
+        w = float(self.yaw_row @ np.array([av.x, av.y, av.z]))
+        return {"omega_radps": w, "omega_var_rad2ps2": var}
+
+    def _twist(self, msg: Any, i: int, t_ns: int) -> dict[str, float] | None:
+        cov = msg.twist.covariance  # 6x6 (vx, vy, vz, wx, wy, wz) in child_frame_id
+        outcome = classify_covariance(cov, 6, (0, 5))
+        if not self._variance("encoder", "twist", outcome, i, t_ns):
+            return None
+        tw = msg.twist.twist
+        given = outcome is Covariance.GIVEN
+        return {"v_mps": tw.linear.x, "omega_radps": tw.angular.z,
+                "v_var_m2ps2": float(cov[0]) if given else _NAN,
+                "omega_var_rad2ps2": float(cov[35]) if given else _NAN}  # fmt: skip
+
+    def _orientation(self, msg: Any, msgtype: str, i: int, t_ns: int) -> dict[str, float] | None:
+        is_imu = msgtype.endswith("Imu")
+        if is_imu:
+            q, cov, n, k = msg.orientation, msg.orientation_covariance, 3, 2
+        elif msgtype.endswith("PoseStamped") and not msgtype.endswith("CovarianceStamped"):
+            q, cov, n, k = msg.pose.orientation, None, 6, 5
+        else:  # PoseWithCovarianceStamped, Odometry: pose.pose, 6x6 (x y z roll pitch yaw)
+            q, cov, n, k = msg.pose.pose.orientation, msg.pose.covariance, 6, 5
+        if cov is None:
+            outcome = Covariance.UNKNOWN
+            self.ledger.add("orientation", "PoseStamped (no covariance)", _OUTCOME[outcome], i,
+                            t_ns)  # fmt: skip
+        else:
+            outcome = classify_covariance(cov, n, (k,))
+            if not self._variance("orientation", "orientation", outcome, i, t_ns):
+                return None
+        R, norm = quaternion_matrix(q.x, q.y, q.z, q.w)
+        if R is None:
+            self.ledger.add("orientation", _NOT_UNIT, "sample not imported", i, t_ns)
+            return None
+        if is_imu and self.R_base_imu is not None:
+            R = R @ self.R_base_imu.T  # R_world_base = R_world_imu R_imu_base
+        roll, pitch, yaw = rpy_from_matrix(R)
+        # Yaw variance: the covariance's yaw element (RPY about fixed axes, as
+        # robot_localization reads it; a mount's yaw leaves it unchanged).
+        var = float(cov[n * k + k]) if outcome is Covariance.GIVEN else _NAN
+        return {"yaw_rad": yaw, "roll_rad": roll, "pitch_rad": pitch, "yaw_var_rad2": var}
+
+    def _fix(self, msg: Any, i: int, t_ns: int) -> dict[str, float] | None:
+        status = int(msg.status.status)
+        self.fix_status[status] = self.fix_status.get(status, 0) + 1
+        if status <= NO_FIX:
+            self.ledger.add("gps", "status -1 (no fix)", "not used as truth", i, t_ns)
+            return None
+        if not (math.isfinite(msg.latitude) and math.isfinite(msg.longitude)):
+            self.ledger.add("gps", "latitude or longitude not finite", "not used as truth", i,
+                            t_ns)  # fmt: skip
+            return None
+        ctype = int(msg.position_covariance_type)
+        self.fix_cov_types[ctype] = self.fix_cov_types.get(ctype, 0) + 1
+        cov = msg.position_covariance  # ENU at the fix
+        if ctype == 0:
+            outcome = Covariance.UNKNOWN
+            self.ledger.add("gps", "position_covariance_type 0 (unknown)", _OUTCOME[outcome], i,
+                            t_ns)  # fmt: skip
+        else:
+            outcome = classify_covariance(cov, 3, (0, 1))
+            if outcome is Covariance.NOT_PROVIDED:  # a fix without its covariance: kept
+                self.ledger.add("gps", "position_covariance[0] = -1", "variances NaN, fix kept",
+                                i, t_ns)  # fmt: skip
+            else:
+                self._variance("gps", "position", outcome, i, t_ns)
+        given = outcome is Covariance.GIVEN
+        return {"lat_deg": msg.latitude, "lon_deg": msg.longitude, "alt_m": msg.altitude,
+                "status": status, "var_x_m2": float(cov[0]) if given else _NAN,
+                "var_y_m2": float(cov[4]) if given else _NAN}  # fmt: skip
+
+    def summary(self) -> dict[str, Any]:
+        """Counts for meta.json: messages per stream, fix statuses, covariance types."""
+        out: dict[str, Any] = {"messages": dict(self.ledger.totals)}
+        if self.fix_status:
+            out["gps_status"] = {str(k): v for k, v in sorted(self.fix_status.items())}
+            out["gps_covariance_type"] = {str(k): v for k, v in sorted(self.fix_cov_types.items())}
+        return out
 
 
 def _pose_columns(msg: Any, msgtype: str) -> dict[str, float]:

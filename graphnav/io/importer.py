@@ -1,9 +1,12 @@
-"""``graphnav import``: a bag, or a folder of CSV / TUM files -> a run log (atomic)."""
+"""``graphnav import``: a bag, or a folder of CSV / TUM files -> a run log (atomic), and
+beside it the config overlay of the messages' rates and noise figures
+(:mod:`graphnav.io.import_overlay`)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+from graphnav.io.import_overlay import IMPORT_OVERLAY, overlay_text
 from graphnav.io.streams import convert, discard, finish_output, prepare_temp_dir, write_runlog
 from graphnav.io.topic_map import TopicMap, load_map
 
@@ -40,7 +43,9 @@ def import_log(source: str | Path, out: str | Path, map_path: str | Path | None 
             images.path.unlink()
             images_meta = None
         samples, cfg, record = convert(raw, tmap)
+        record["overlay"] = IMPORT_OVERLAY
         write_runlog(tmp, samples, cfg, record, images_meta)
+        (tmp / IMPORT_OVERLAY).write_text(overlay_text(samples, record), encoding="utf-8")
         finish_output(tmp, out)
     except BaseException:
         discard(tmp)

@@ -37,6 +37,8 @@ from graphnav.core.measurements import (
     EncoderSample,
     GroundTruthSample,
     GyroSample,
+    OrientationSample,
+    PositionFixSample,
     wrap_angle,
 )
 from graphnav.logs.stamps import GAP_FACTOR, stamp_issues
@@ -89,6 +91,7 @@ class RawLog:
     camera_info: dict[str, Any] | None = None
     mapping: dict[str, Any] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    field_counts: dict[str, Any] = field(default_factory=dict)  # per-message checks (meta.json)
 
 
 def source_sha256(path: Path) -> str:
@@ -138,7 +141,7 @@ def check_stamps(name: str, t_ns: np.ndarray) -> list[str]:
 def _rate_hz(t_ns: np.ndarray) -> float:
     if t_ns.size < 2 or t_ns[-1] <= t_ns[0]:
         return 0.0
-    return round((t_ns.size - 1) / ((t_ns[-1] - t_ns[0]) / 1e9), 3)
+    return round(float((t_ns.size - 1) / ((t_ns[-1] - t_ns[0]) / 1e9)), 3)
 
 
 def _encoder_samples(
@@ -181,12 +184,15 @@ def _encoder_samples(
             ticks_r = np.rint(travel_r / (2 * math.pi * r) * tpr)
         else:
             ticks_l = ticks_r = np.zeros(n)
+    nan = np.full(n, np.nan)
+    v_var, w_var = cols.get("v_var_m2ps2", nan), cols.get("omega_var_rad2ps2", nan)
     samples = [
         EncoderSample(
-            float(t_s[i]), int(ticks_l[i]), int(ticks_r[i]), float(dt[i]), float(v[i]), float(w[i])
+            float(t_s[i]), int(ticks_l[i]), int(ticks_r[i]), float(dt[i]), float(v[i]),
+            float(w[i]), _var(v_var[i]), _var(w_var[i]),
         )
         for i in keep
-    ]
+    ]  # fmt: skip
     bad = int(np.sum(dt[keep] <= 0)) if keep.size else 0
     if bad:
         notes.append(
@@ -194,6 +200,40 @@ def _encoder_samples(
             "log; the back-ends reject and count them"
         )
     return samples, notes
+
+
+def _var(value: float) -> float:
+    """A variance column's value as a float; NaN as :data:`math.nan` itself, the
+    dataclass default (so that a sample without a variance equals a default one)."""
+    return math.nan if math.isnan(value) else float(value)
+
+
+def _orientation_samples(t_s: np.ndarray, cols: dict[str, np.ndarray]) -> list:
+    """OrientationSamples (already in base_link: graphnav/io/bag_import.py)."""
+    yaw, roll, pitch, var = (cols[k] for k in ("yaw_rad", "roll_rad", "pitch_rad",
+                                                "yaw_var_rad2"))  # fmt: skip
+    return [
+        OrientationSample(
+            float(t_s[i]), wrap_angle(float(yaw[i])), float(roll[i]), float(pitch[i]), _var(var[i])
+        )  # fmt: skip
+        for i in range(t_s.size)
+    ]
+
+
+def _gps_samples(t_s: np.ndarray, cols: dict[str, np.ndarray]) -> tuple[list, dict[str, float]]:
+    """PositionFixSamples in the ENU plane at the first fix, and that origin
+    (graphnav/io/gps.py)."""
+    from graphnav.io.gps import enu_of_fixes
+
+    east, north, origin = enu_of_fixes(cols["lat_deg"], cols["lon_deg"], cols["alt_m"])
+    status, vx, vy = cols["status"], cols["var_x_m2"], cols["var_y_m2"]
+    samples = [
+        PositionFixSample(
+            float(t_s[i]), float(east[i]), float(north[i]), int(status[i]), _var(vx[i]), _var(vy[i])
+        )  # fmt: skip
+        for i in range(t_s.size)
+    ]
+    return samples, origin
 
 
 def _groundtruth_samples(t_s: np.ndarray, cols: dict[str, np.ndarray], frame: str) -> list:
@@ -299,11 +339,21 @@ def convert(raw: RawLog, tmap) -> tuple[list[Any], config_mod.Config, dict[str, 
         return (t - origin_ns) / 1e9
 
     samples: list[Any] = []
+    gps_origin: dict[str, float] = {}
     for name, s in streams.items():
         t_s = secs(stamps[name])
         cols = {k: np.asarray(v, dtype=float) for k, v in s.cols.items()}
         if name == "gyro":
-            samples += [GyroSample(float(t), float(w)) for t, w in zip(t_s, cols["omega_radps"])]
+            w_var = cols.get("omega_var_rad2ps2", np.full(t_s.size, np.nan))
+            samples += [
+                GyroSample(float(t), float(w), _var(var))
+                for t, w, var in zip(t_s, cols["omega_radps"], w_var)
+            ]
+        elif name == "orientation":
+            samples += _orientation_samples(t_s, cols)
+        elif name == "gps":
+            fixes, gps_origin = _gps_samples(t_s, cols)
+            samples += fixes
         elif name == "encoder":
             first_dt = float(t_s[0]) if tmap.time_origin != "first" else None
             enc, enc_notes = _encoder_samples(t_s, cols, raw.encoder_kind, tmap.encoder, first_dt)
@@ -327,8 +377,13 @@ def convert(raw: RawLog, tmap) -> tuple[list[Any], config_mod.Config, dict[str, 
         "mapping": raw.mapping,
         "map": tmap.as_dict(),
         "time_origin_ns": origin_ns,
+        "rates_hz": rates,
         "notes": notes,
     }
+    if raw.field_counts:
+        record["checks"] = raw.field_counts
+    if gps_origin:
+        record["gps_origin"] = gps_origin
     if raw.camera_info:
         record["camera_info"] = raw.camera_info
     return samples, cfg, record
@@ -356,13 +411,16 @@ def discard(tmp: Path) -> None:
 
 def write_runlog(
     tmp: Path, samples: list[Any], cfg, record: dict, images_meta: dict | None
-) -> None:
-    """The run log of the imported samples into ``tmp``."""
-    from graphnav.logs.runlog import RunLogWriter
+) -> dict[str, int]:
+    """The run log of the imported samples into ``tmp``; returns the stream counts
+    (also ``record["counts"]``, in meta.json)."""
+    from graphnav.logs.runlog import STREAMS, RunLogWriter
 
     writer = RunLogWriter(cfg, seed=0)
     writer.extend(samples)
+    record["counts"] = {name: writer.count(name) for name in STREAMS if writer.count(name)}
     writer.extra["import"] = record
     if images_meta:
         writer.extra["images"] = images_meta
     writer.write(tmp)
+    return record["counts"]

@@ -1,13 +1,15 @@
 """The ``--map`` file of ``graphnav import`` and the rules that map topics to roles.
 
 A map file is TOML: ``[topics]`` (role = topic for the roles camera, camera_info, gyro,
-encoder, groundtruth, command; a role left out is found by message type, ``""`` is not
-imported), ``[options]`` (``stamp`` "header" | "receive", ``time_origin`` "first" or
-seconds, ``groundtruth_frame`` "initial_pose" | "as_recorded", ``gyro_axis``),
+encoder, groundtruth, command, orientation, gps; a role left out is found by message
+type, except orientation, which is imported only when mapped; ``""`` is not imported),
+``[options]`` (``stamp`` "header" | "receive", ``time_origin`` "first" or seconds,
+``groundtruth_frame`` "initial_pose" | "as_recorded", ``gyro_axis``), ``[imu]``
+(``mount_rpy_rad``: the IMU frame in base_link, docs/design/import.md "Mount"),
 ``[encoder]`` (wheel_radius_m, axle_track_m, ticks_per_rev, left_joint, right_joint) and
 ``[config]`` (graphnav config overrides, dotted keys). An example and the roles' message
 types: docs/run_on_your_robot.md. A topic may fill two roles only when the map says so
-(e.g. a robot's wheel odometry as encoder and as the reference trajectory).
+(e.g. an Imu as gyro and orientation, or wheel odometry as encoder and reference).
 """
 
 from __future__ import annotations
@@ -31,7 +33,8 @@ __all__ = [
     "resolve_roles",
 ]
 
-ROLES = ("camera", "camera_info", "gyro", "encoder", "groundtruth", "command")
+ROLES = ("camera", "camera_info", "gyro", "encoder", "groundtruth", "command", "orientation",
+         "gps")  # fmt: skip
 
 #: role -> message types it accepts (ROS 2 names; ROS 1 types are normalised to these).
 ROLE_TYPES: dict[str, tuple[str, ...]] = {
@@ -45,6 +48,13 @@ ROLE_TYPES: dict[str, tuple[str, ...]] = {
         "nav_msgs/msg/Odometry",
     ),
     "command": ("geometry_msgs/msg/TwistStamped", "geometry_msgs/msg/Twist"),
+    "orientation": (
+        "sensor_msgs/msg/Imu",
+        "geometry_msgs/msg/PoseStamped",
+        "geometry_msgs/msg/PoseWithCovarianceStamped",
+        "nav_msgs/msg/Odometry",
+    ),
+    "gps": ("sensor_msgs/msg/NavSatFix",),
 }
 
 # Topic-name hints that an Odometry topic is motion capture (ground truth), or the
@@ -73,6 +83,9 @@ class TopicMap:
     time_origin: str | float = "first"
     groundtruth_frame: str = "initial_pose"
     gyro_axis: str = "z"
+    # The IMU frame in base_link, (roll, pitch, yaw) [rad], R = Rz(yaw) Ry(pitch) Rx(roll)
+    # (REP-103, static_transform_publisher's --roll --pitch --yaw); None: not given.
+    imu_mount_rpy_rad: tuple[float, float, float] | None = None
     encoder: EncoderGeometry = field(default_factory=EncoderGeometry)
     config: dict[str, Any] = field(default_factory=dict)
     source: str = "<default map>"
@@ -91,6 +104,9 @@ class TopicMap:
             "time_origin": self.time_origin,
             "groundtruth_frame": self.groundtruth_frame,
             "gyro_axis": self.gyro_axis,
+            "imu": {"mount_rpy_rad": list(self.imu_mount_rpy_rad)}
+            if self.imu_mount_rpy_rad is not None
+            else {},
             "encoder": dict(self.encoder.__dict__),
             "config": dict(self.config),
             "source": self.source,
@@ -119,10 +135,10 @@ def load_map(path: str | Path | None) -> TopicMap:
         raise UserError(f"{src}: no such map file") from None
     except tomllib.TOMLDecodeError as exc:
         raise UserError(f"{src}: not valid TOML: {exc}") from None
-    unknown = set(table) - {"topics", "options", "encoder", "config"}
+    unknown = set(table) - {"topics", "options", "imu", "encoder", "config"}
     if unknown:
         raise _bad(src, sorted(unknown)[0], "unknown section (expected topics, options, "
-                   "encoder, config)")  # fmt: skip
+                   "imu, encoder, config)")  # fmt: skip
     topics = table.get("topics", {})
     for role, topic in topics.items():
         if role not in ROLES:
@@ -149,6 +165,10 @@ def load_map(path: str | Path | None) -> TopicMap:
     axis = opts.get("gyro_axis", "z")
     if not isinstance(axis, str) or axis.lstrip("-") not in _AXES or axis.count("-") > 1:
         raise _bad(src, "options.gyro_axis", f"expected x, y, z, -x, -y or -z, got {axis!r}")
+    mount = _imu_mount(src, dict(table.get("imu", {})))
+    if mount is not None and axis != "z":
+        raise _bad(src, "imu.mount_rpy_rad", f"give the mount or options.gyro_axis = {axis!r}, "
+                   "not both (the mount rotates the angular velocity into base_link)")  # fmt: skip
     enc = dict(table.get("encoder", {}))
     fields = EncoderGeometry.__dataclass_fields__
     for k, v in enc.items():
@@ -168,14 +188,34 @@ def load_map(path: str | Path | None) -> TopicMap:
         time_origin=origin if origin == "first" else float(origin),
         groundtruth_frame=gt_frame,
         gyro_axis=axis,
+        imu_mount_rpy_rad=mount,
         encoder=EncoderGeometry(**enc),
         config=dict(config),
         source=src,
     )
 
 
+def _imu_mount(src: str, imu: dict[str, Any]) -> tuple[float, float, float] | None:
+    """``[imu] mount_rpy_rad`` as three finite floats (None when not given)."""
+    for k in imu:
+        if k != "mount_rpy_rad":
+            raise _bad(src, f"imu.{k}", "unknown key (expected mount_rpy_rad)")
+    if "mount_rpy_rad" not in imu:
+        return None
+    rpy = imu["mount_rpy_rad"]
+    if (
+        not isinstance(rpy, list)
+        or len(rpy) != 3
+        or not all(isinstance(a, int | float) and math.isfinite(a) for a in rpy)
+    ):
+        raise _bad(src, "imu.mount_rpy_rad", f"expected [roll, pitch, yaw] in rad, got {rpy!r}")
+    return (float(rpy[0]), float(rpy[1]), float(rpy[2]))
+
+
 def auto_role(topic: str, msgtype: str) -> str | None:
-    """The role a topic of this type would fill without a map, or None."""
+    """The role a topic of this type would fill without a map, or None. Never
+    "orientation": an Imu is the gyro unless the map also names it the orientation
+    source (its orientation is an estimate that the user chooses to import)."""
     t = normalise_type(msgtype)
     name = topic.lower()
     if any(h in name for h in _OUTPUT_HINTS):
@@ -194,6 +234,8 @@ def auto_role(topic: str, msgtype: str) -> str | None:
         return "groundtruth"
     if t in ROLE_TYPES["command"]:
         return "command"
+    if t in ROLE_TYPES["gps"]:
+        return "gps"
     return None
 
 

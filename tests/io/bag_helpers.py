@@ -92,3 +92,46 @@ def circle_drive(fmt: str, path: Path, *, duration_s: float = 4.0, storage: str 
                      pose_stamped(m, n, xm, ym, th0 + thr)))  # fmt: skip
     msgs.sort(key=lambda r: r[0])
     return write_bag(path, fmt, msgs, m, storage)
+
+
+def imu_msg(m: RosMessages, t_ns: int, *, q=(0.0, 0.0, 0.0, 1.0), av=(0.0, 0.0, 0.0),
+            cov_o=None, cov_av=None, frame: str = "imu_link"):  # fmt: skip
+    """An Imu with quaternion ``q`` (x, y, z, w), angular velocity ``av`` and the two
+    covariances (9 values each; zeros when None)."""
+    T = m.T
+    z9 = np.zeros(9)
+    quat = T["geometry_msgs/msg/Quaternion"](x=float(q[0]), y=float(q[1]), z=float(q[2]),
+                                             w=float(q[3]))  # fmt: skip
+    return T["sensor_msgs/msg/Imu"](
+        header=m.header(t_ns, frame), orientation=quat,
+        orientation_covariance=np.asarray(z9 if cov_o is None else cov_o, dtype=float),
+        angular_velocity=m.vec3(*av),
+        angular_velocity_covariance=np.asarray(z9 if cov_av is None else cov_av, dtype=float),
+        linear_acceleration=m.vec3(), linear_acceleration_covariance=z9,
+    )  # fmt: skip
+
+
+def odom_msg(m: RosMessages, t_ns: int, v: float, w: float, twist_cov=None):
+    """Wheel odometry (odom -> base_link) with twist (v, w) and its 36-value covariance."""
+    msg = m.odometry(t_ns, "odom", "base_link", 0, 0, 0, v, w)
+    if twist_cov is not None:
+        msg.twist.covariance = np.asarray(twist_cov, dtype=float)
+    return msg
+
+
+def navsatfix_msg(m: RosMessages, t_ns: int, lat: float, lon: float, alt: float = 10.0, *,
+                  status: int = 0, cov=(1.0, 0, 0, 0, 2.0, 0, 0, 0, 4.0),
+                  cov_type: int = 2):  # fmt: skip
+    """A NavSatFix (frame gps) with status, position covariance (ENU) and its type."""
+    T = m.T
+    st = T["sensor_msgs/msg/NavSatStatus"](status=int(status), service=1)
+    return T["sensor_msgs/msg/NavSatFix"](
+        header=m.header(t_ns, "gps"), status=st, latitude=float(lat), longitude=float(lon),
+        altitude=float(alt), position_covariance=np.asarray(cov, dtype=float),
+        position_covariance_type=int(cov_type),
+    )  # fmt: skip
+
+
+def diag_cov(*variances: float) -> np.ndarray:
+    """A row-major covariance with ``variances`` on its diagonal."""
+    return np.diag(np.asarray(variances, dtype=float)).ravel()

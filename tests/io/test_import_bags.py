@@ -86,7 +86,7 @@ def test_import_ros1_ros2_equal_and_groundtruth_in_initial_pose_frame(
     np.testing.assert_allclose(a["y_m"], 2.0 * (1 - np.cos(0.1 * t)), atol=1e-12)
     np.testing.assert_allclose(a["theta_rad"], 0.1 * t, atol=1e-12)
     meta = read_meta(runs[0])
-    assert meta["schema_version"] == 2 and meta["config"]["sensors"]["gyro"]["rate_hz"] == 100.0
+    assert meta["schema_version"] == 3 and meta["config"]["sensors"]["gyro"]["rate_hz"] == 100.0
 
 
 def test_metrics_agree_with_evo_ape_in_the_initial_pose_frame(sqlite_bag, tmp_path) -> None:

@@ -1,0 +1,120 @@
+"""The config overlay that ``graphnav import`` writes beside the run log.
+
+``RUNDIR/import_overlay.toml`` holds the streams' measured rates and the noise figures
+read from the messages' covariances, as the estimator's keys (``[estimator.noise]
+noise_from = "message"``, ``[estimator.noise.encoder] v_std_mps, omega_std_radps``,
+``[estimator.noise.gyro] white_std_radps`` (per-sample std), ``[estimator.noise.
+orientation] yaw_std_rad``). Each figure is the square root of the median of the
+stream's finite per-message variances (the run log keeps every one); a stream whose
+messages give none has no figure (the config's applies, and the import said so).
+``graphnav replay`` loads the overlay above the log's config and below ``--set``
+(graphnav/runtime/overlays.py; docs/design/import.md "The overlay").
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from graphnav.core.errors import UserError
+from graphnav.core.measurements import EncoderSample, GyroSample, OrientationSample
+
+__all__ = ["IMPORT_OVERLAY", "flatten", "noise_figures", "overlay_text", "read_overlay"]
+
+IMPORT_OVERLAY = "import_overlay.toml"
+
+# (section, key, sample type, variance field, what the variance is in the message)
+_FIGURES = (
+    ("encoder", "v_std_mps", EncoderSample, "v_var_m2ps2", "twist.covariance[0] (linear.x)"),
+    ("encoder", "omega_std_radps", EncoderSample, "omega_var_rad2ps2",
+     "twist.covariance[35] (angular.z)"),
+    ("gyro", "white_std_radps", GyroSample, "omega_var_rad2ps2",
+     "angular_velocity_covariance about base_link z (per-sample std)"),
+    ("orientation", "yaw_std_rad", OrientationSample, "yaw_var_rad2",
+     "the orientation covariance's yaw element"),
+)  # fmt: skip
+# Streams whose rate has a config key (the others are written as comments).
+_RATE_KEYS = {"encoder": "sensors.encoder.rate_hz", "gyro": "sensors.gyro.rate_hz",
+              "camera": "sensors.camera.rate_hz",
+              "groundtruth": "sensors.groundtruth.rate_hz"}  # fmt: skip
+
+
+def noise_figures(samples: Sequence[Any]) -> dict[tuple[str, str], dict[str, Any]]:
+    """(section, key) -> {"value": std, "n": messages with a variance, "of": messages,
+    "min", "max" (std), "source"} for each figure the messages give."""
+    out = {}
+    for section, key, cls, var_field, source in _FIGURES:
+        var = np.array([getattr(s, var_field) for s in samples if type(s) is cls], dtype=float)
+        finite = var[np.isfinite(var)]
+        if finite.size == 0:
+            continue
+        out[(section, key)] = {
+            "value": math.sqrt(float(np.median(finite))),
+            "n": int(finite.size), "of": int(var.size),
+            "min": math.sqrt(float(finite.min())), "max": math.sqrt(float(finite.max())),
+            "source": source,
+        }  # fmt: skip
+    return out
+
+
+def overlay_text(samples: Sequence[Any], record: dict[str, Any]) -> str:
+    """The TOML overlay of an import (``record``: its meta.json ``extra.import``)."""
+    lines = [
+        "# Config overlay of a `graphnav import`: the streams' measured rates and the noise",
+        "# figures read from the messages' covariances. graphnav replay loads it above the",
+        "# log's config and below --set (docs/design/import.md).",
+        f"# source: {record['source']}",
+    ]
+    rates = record.get("rates_hz", {})
+    tables: dict[str, list[str]] = {}
+    for stream, rate in sorted(rates.items()):
+        key = _RATE_KEYS.get(stream)
+        note = f"measured: (N - 1) / span of the {stream} stamps"
+        if key is None:
+            lines.append(f"# {stream} rate: {rate!r} Hz ({note}; no config key)")
+        elif rate > 0:
+            section, name = key.rsplit(".", 1)
+            tables.setdefault(section, []).append(f"{name} = {float(rate)!r}  # {note}")
+    figures = noise_figures(samples)
+    if figures:
+        tables["estimator.noise"] = [
+            'noise_from = "message"  # the run log\'s per-message variances; NaN: the figures below'
+        ]
+    for (section, key), f in figures.items():
+        spread = f"std {f['min']:.4g}..{f['max']:.4g}" if f["min"] != f["max"] else "constant"
+        tables.setdefault(f"estimator.noise.{section}", []).append(
+            f"{key} = {f['value']!r}  # sqrt(median) of {f['source']}, {f['n']} of {f['of']} "
+            f"messages, {spread}"
+        )
+    for section, rows in tables.items():
+        lines += ["", f"[{section}]", *rows]
+    return "\n".join(lines) + "\n"
+
+
+def flatten(table: dict[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+    """A TOML table -> (dotted key, value) pairs, in the file's order."""
+    out: list[tuple[str, Any]] = []
+    for k, v in table.items():
+        key = f"{prefix}.{k}" if prefix else k
+        out += flatten(v, key) if isinstance(v, dict) else [(key, v)]
+    return out
+
+
+def read_overlay(path: str | Path) -> list[tuple[str, Any]]:
+    """The (dotted key, value) pairs of an overlay file (its own keys: an ``extends``
+    is not followed, the base being the config the overlay is applied to); UserError
+    naming the file."""
+    p = Path(path)
+    try:
+        table = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise UserError(f"{p}: no such overlay file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"{p}: not valid TOML: {exc}") from None
+    table.pop("extends", None)  # the base is the config it is applied to
+    return flatten(table)
