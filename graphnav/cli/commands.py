@@ -157,7 +157,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 def _cmd_replay(args: argparse.Namespace) -> int:
     from graphnav.runtime.replay import replay
 
-    # Without --config the log's own config is used; --set applies to either.
+    # Without --config the log's own config and its import overlay are used; --overlay
+    # files and --set apply to either (graphnav/runtime/overlays.py).
     cfg = config_mod.load(args.config) if args.config else None
     result = replay(
         Path(args.dir),
@@ -165,10 +166,13 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         Path(args.out),
         cfg=cfg,
         overrides=list(args.set or []),
+        overlays=[Path(p) for p in args.overlay or []],
         rerun_path=Path(args.rerun) if args.rerun else None,
         spawn=args.spawn,
         progress=not args.quiet,
     )
+    for note in result.get("replay_notes", []):
+        print(note, file=sys.stderr)
     _print_metrics(result)
     return 0
 
@@ -341,6 +345,8 @@ def _cmd_import(args: argparse.Namespace) -> int:
         f"{role}={m.get('topic', m.get('file'))}" for role, m in sorted(record["mapping"].items())
     )
     print(f"run log written to {args.out} ({roles})")
+    counts = ", ".join(f"{name} {n}" for name, n in record.get("counts", {}).items())
+    print(f"streams: {counts}; config overlay {Path(args.out) / record['overlay']}")
     return 0
 
 
@@ -449,6 +455,13 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--backend", required=True)
     rp.add_argument("--out", required=True)
     rp.add_argument("--config", default=None, help="config (default: the one stored in the log)")
+    rp.add_argument(
+        "--overlay",
+        action="append",
+        metavar="FILE.toml",
+        help="config overlay applied above the log's config and its import overlay, below "
+        "--set (repeatable), e.g. a graphnav identify file",
+    )
     rp.add_argument("--set", action="append", metavar="KEY=VALUE")
     rp.add_argument("--rerun", default=None, metavar="PATH.rrd")
     rp.add_argument("--spawn", action="store_true")

@@ -24,6 +24,7 @@ from graphnav.core.measurements import (
 )
 from graphnav.estimators.registry import build_estimator
 from graphnav.runtime.feed import estimate_at, feed_sample
+from graphnav.runtime.overlays import build_replay_config, noise_sources
 from graphnav.runtime.session import RunSession, run_frontend
 from graphnav.runtime.setup import make_frontend, prepare_out_dir
 from graphnav.sim.calibration import calibrated_copy, calibration_report
@@ -38,17 +39,21 @@ def replay(
     *,
     cfg: Config | None = None,
     overrides: Sequence[str] = (),
+    overlays: Sequence[Path] = (),
     rerun_path: Path | None = None,
     spawn: bool = False,
     progress: bool = True,
 ) -> dict:
     """Feed a recorded run log to ``backend`` open loop; same outputs as a run.
 
-    ``cfg`` defaults to the config stored in the log; ``overrides`` (``KEY=VALUE``, as
-    ``--set``) are applied on top of either. Inputs, in order of preference: the stored
-    camera frames with ``vision.mode = "real"`` (the real front-end runs on them, with
-    K from ``[sensors.camera]``); else the stored vision samples; else neither (reduced
-    mode, listed in metrics.json ``missing_streams``).
+    ``cfg`` defaults to the config stored in the log, with the import's overlay on top;
+    then each of ``overlays`` and ``overrides`` (``KEY=VALUE``, as ``--set``)
+    (graphnav/runtime/overlays.py; metrics.json ``config_layers``, ``noise_figures_from``,
+    ``replay_notes``). Inputs, in order of preference: the stored camera frames with
+    ``vision.mode = "real"`` (the real front-end runs on them, with K from
+    ``[sensors.camera]``); else the stored vision samples; else neither (reduced mode,
+    listed in metrics.json ``missing_streams``). An ``orientation`` stream is fed too;
+    a ``gps`` stream (truth) is not, and is copied to the output folder.
 
     The estimate is taken at the recorded command times of a closed-loop log, else at
     every ground-truth time (or at ``controller.rate_hz`` ticks without ground truth,
@@ -66,9 +71,7 @@ def replay(
     if not run_dir.is_dir():
         raise UserError(f"{run_dir}: no such run folder")
     meta = read_meta(run_dir)
-    if cfg is None:
-        cfg = config_mod.from_dict(meta["config"], source=str(run_dir / "meta.json"))
-    cfg = config_mod.apply_overrides(cfg, list(overrides))
+    cfg, layers = build_replay_config(run_dir, meta, cfg, overlays, overrides)
     cfg = config_mod.override(cfg, "estimator.backend", backend)
     seed = int(meta.get("seed", cfg.run.seed))
     images = open_images(run_dir) if cfg.vision.mode == "real" else None
@@ -77,8 +80,9 @@ def replay(
     stored = [
         name
         for name in stored_streams(run_dir)
-        if name in ("groundtruth", "encoder", "gyro", "vision", "command")
+        if name in ("groundtruth", "encoder", "gyro", "orientation", "vision", "command")
     ]
+    noise_from = noise_sources(run_dir, meta, layers, cfg, stored)
     if images is not None:
         stored = [s for s in stored if s != "vision"] + ["camera"]
     samples = samples_from_runlog(run_dir, stored)
@@ -157,6 +161,8 @@ def replay(
             wall_s = time.perf_counter() - wall0
             if has_truth:  # the replay's own copy of the ground truth for the output folder
                 copy_streams(run_dir, out_dir)
+            if "gps" in stored_streams(run_dir):  # GPS truth, for the evaluation
+                copy_streams(run_dir, out_dir, ("gps",))
             extra = {
                 "replayed_from": str(run_dir),
                 "vision_source": "frames"
@@ -165,6 +171,9 @@ def replay(
                 "missing_streams": missing,
                 "ground_truth": has_truth,
                 "calibration": calibration_report(cfg, seed),
+                "config_layers": layers.as_dict(),
+                "noise_figures_from": noise_from,
+                "replay_notes": layers.notes,
             }
             return session.finish(
                 out_dir, backend, seed, wall_s=wall_s, extra=extra, has_truth=has_truth
