@@ -1,9 +1,9 @@
 """[estimator.ekf]: the EKF's tuning, its structural options and graphnav's extensions.
 
-Sensor noise figures are not here: they come from [sensors.*] and [vision], which the
-simulator and the smoother read too. The white-noise intensities q_omega, q_v (15a),
-erratum 6) and q_depth (19) are filter tuning, so they live here; the gyro-bias random
-walk comes from [sensors.gyro] unless ``bias_q_from_gyro = false`` (then ``q_bias``).
+Sensor noise figures are not here: they are [estimator.noise] (graphnav/config/noise.py,
+by default derived from [sensors.*] and [vision]), which the smoother reads too, the
+gyro-bias random walk included. The white-noise intensities q_omega, q_v ((15a),
+erratum 6) and q_depth (19) are filter tuning, so they live here.
 Each field's meaning as the filter takes it: ``ekf_reference.params`` (the paper's
 part) and ``graphnav.estimators.ekf_extensions`` (history, stamp offsets, gates).
 """
@@ -24,16 +24,14 @@ class EkfParams:
     # White-noise (random walk) intensities q per channel, Q discretisation (erratum 6).
     q_omega: float = field(default=0.5, metadata={"gt": 0.0, "doc": "[rad^2/s^3]"})
     q_v: float = field(default=0.05, metadata={"gt": 0.0, "doc": "[m^2/s^3]"})
-    q_bias: float = field(default=1e-6, metadata={"gt": 0.0, "doc": "[rad^2/s^3]"})
     q_depth: float = field(default=1e-6, metadata={"ge": 0.0, "doc": "(19) [m^2/s]"})
     depth_converged_std_m: float = field(default=0.05, metadata={"gt": 0.0})
     depth_filter: bool = False  # the separate 1-D depth KF instead of the 7th state
     sigma_depth_meas_m: float = field(default=0.2, metadata={"gt": 0.0})
-    # true: q_bias = sensors.gyro.bias_rw_density_radps_sqrts**2 (the shared figure).
-    bias_q_from_gyro: bool = True
     # Initial 1-sigma of the state (world frame = initial pose, so the pose is ~known).
     initial_pose_std_m: float = field(default=1e-3, metadata={"gt": 0.0})
     initial_theta_std_rad: float = field(default=1e-3, metadata={"gt": 0.0})
+    # (unless [estimator.noise.gyro] bias_prior_std_radps is set)
     initial_bias_std_radps: float = field(default=0.03, metadata={"gt": 0.0})
     initial_velocity_std: float = field(default=0.1, metadata={"gt": 0.0, "doc": "m/s, rad/s"})
     # Section IV-B: sigma_x_d, sigma_y_d x this factor until d* converged (erratum 10).

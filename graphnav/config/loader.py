@@ -23,6 +23,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Literal
 
+from graphnav.config.noise import NoiseParams
 from graphnav.config.packaged import packaged_config
 from graphnav.config.schema import Config
 
@@ -31,6 +32,7 @@ __all__ = [
     "apply_overrides",
     "from_dict",
     "load",
+    "load_noise_file",
     "override",
     "override_many",
     "parse_overrides",
@@ -152,10 +154,42 @@ def _build(cls: type, table: dict[str, Any], prefix: str) -> Any:
         raise ConfigError(f"{where}{exc}") from None
 
 
+# [estimator.ekf] q_bias's old default: a stored config (meta.json) holds every key.
+_OLD_Q_BIAS = 1e-6
+
+
+def _migrated(table: dict[str, Any]) -> dict[str, Any]:
+    """``table`` with the keys that moved replaced by their new homes: [estimator.ekf]
+    ``bias_q_from_gyro`` / ``q_bias`` -> [estimator.noise.gyro]
+    bias_rw_density_radps_sqrts = sqrt(q_bias) when bias_q_from_gyro was false; dropped
+    when it was true (the gyro's figure, the default now) and q_bias is the old
+    default. ValueError (naming the key) for a q_bias that would have changed a run."""
+    ekf = (
+        table.get("estimator", {}).get("ekf") if isinstance(table.get("estimator"), dict) else None
+    )
+    if not isinstance(ekf, dict) or not ({"q_bias", "bias_q_from_gyro"} & set(ekf)):
+        return table
+    ekf = dict(ekf)
+    from_gyro = ekf.pop("bias_q_from_gyro", True)
+    q_bias = ekf.pop("q_bias", _OLD_Q_BIAS)
+    est = {**table["estimator"], "ekf": ekf}
+    if from_gyro is False and isinstance(q_bias, int | float) and q_bias > 0:
+        noise = dict(est.get("noise", {}))
+        gyro = {"bias_rw_density_radps_sqrts": math.sqrt(q_bias), **noise.get("gyro", {})}
+        est["noise"] = {**noise, "gyro": gyro}
+    elif q_bias != _OLD_Q_BIAS:
+        raise ConfigError(
+            "estimator.ekf.q_bias: moved; set estimator.noise.gyro."
+            "bias_rw_density_radps_sqrts (q_bias = its square) for both back-ends"
+        )
+    return {**table, "estimator": est}
+
+
 def from_dict(table: dict[str, Any], *, source: str = "<dict>", base_dir: str = ".") -> Config:
-    """Build a Config from a parsed TOML table; errors name ``source``."""
+    """Build a Config from a parsed TOML table (keys that moved are migrated,
+    :func:`_migrated`); errors name ``source``."""
     try:
-        cfg = _build(Config, {k: v for k, v in table.items()}, "")
+        cfg = _build(Config, _migrated({k: v for k, v in table.items()}), "")
     except ConfigError as exc:
         raise ConfigError(f"{source}: {exc}") from None
     return dataclasses.replace(cfg, base_dir=base_dir)
@@ -203,6 +237,31 @@ def load(path: str | Path) -> Config:
         path = packaged
     table = _read_table(path)
     return from_dict(table, source=str(path), base_dir=str(path.resolve().parent))
+
+
+def load_noise_file(path: str | Path) -> NoiseParams:
+    """A noise file (``[estimator.noise] noise_from = "file"``; ``graphnav identify``
+    writes it): TOML whose only tables are [estimator.noise.encoder|gyro|vision] with
+    the keys of those sections, validated like a config. Returns its figures as the
+    subsections of a :class:`NoiseParams` (unset where the file has none)."""
+    path = Path(path)
+    table = _read_table(path)
+    est = table.get("estimator")
+    noise = est.get("noise") if isinstance(est, dict) else None
+    extra = [k for k in table if k != "estimator"]
+    if isinstance(est, dict):
+        extra += [f"estimator.{k}" for k in est if k != "noise"]
+    if isinstance(noise, dict):
+        extra += [f"estimator.noise.{k}" for k in noise if k not in ("encoder", "gyro", "vision")]
+    if extra or not isinstance(noise, dict):
+        what = f"unexpected key {extra[0]}" if extra else "no [estimator.noise.*] table"
+        raise ConfigError(
+            f"{path}: {what} (a noise file holds only [estimator.noise.encoder|gyro|vision])"
+        )
+    try:
+        return _build(NoiseParams, noise, "estimator.noise")
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
 
 
 def override(cfg: Config, dotted_key: str, value: Any) -> Config:

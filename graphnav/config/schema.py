@@ -13,6 +13,7 @@ from typing import Literal
 from control.params import ControllerParams, PathParams
 from graphnav.config.ekf import EkfParams
 from graphnav.config.faults import FaultSpec
+from graphnav.config.noise import FuseParams, NoiseParams
 from graphnav.config.runtime import GateParams, LostParams
 from graphnav.config.sim import (
     CalibrationParams,
@@ -61,6 +62,10 @@ class EstimatorParams:
     depth: DepthParams = field(default_factory=DepthParams)
     ekf: EkfParams = field(default_factory=EkfParams)
     smoother: SmootherParams = field(default_factory=SmootherParams)
+    # What both back-ends are told of their sensors and which fields they fuse
+    # (graphnav/config/noise.py, docs/design/sensor_model.md).
+    noise: NoiseParams = field(default_factory=NoiseParams)
+    fuse: FuseParams = field(default_factory=FuseParams)
     # safe stop (graphnav/runtime/safety.py) and vision gate (graphnav/runtime/vision_gate.py)
     lost: LostParams = field(default_factory=LostParams)
     gate: GateParams = field(default_factory=GateParams)
@@ -83,6 +88,18 @@ class EstimatorParams:
     # where the stamps are corrected: the smoother's [estimator.smoother.calibration]
     # stamp_offsets or time_offset, the EKF's correct_time_offsets.
     vision_time_before_frame_end_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 0.2})
+
+    def __post_init__(self) -> None:
+        cal = self.smoother.calibration
+        if (cal.wheel_radii or cal.axle_track) and set(self.fuse.encoder) != {"v", "omega"}:
+            raise ValueError(
+                "fuse.encoder: the smoother's wheel_radii / axle_track calibration "
+                '([estimator.smoother.calibration]) needs ["v", "omega"] (wheel rates mix both)'
+            )
+        if cal.gyro_scale and "omega" not in self.fuse.gyro:
+            raise ValueError(
+                'fuse.gyro: the smoother\'s gyro_scale calibration needs ["omega"] fused'
+            )
 
 
 @dataclass(frozen=True)

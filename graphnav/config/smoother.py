@@ -1,8 +1,8 @@
 """[estimator.smoother] config section: structural settings of the smoother only.
 
-Noise figures are NOT here: the smoother reads the same sections as the EKF
-([sensors.*], [vision] sigma_*, [estimator.depth] and the motion intensities
-q_v / q_omega / q_bias of [estimator.ekf], so that both back-ends use one
+Noise figures are NOT here: the smoother reads the same as the EKF ([estimator.noise],
+the sensor model, with its gyro bias random walk; [estimator.depth]; the motion
+intensities q_v / q_omega of [estimator.ekf], so that both back-ends use one
 continuous-time model, erratum 6). What is here is the smoother's own:
 window, keyframing, relinearisation, kernels, and the unicycle / prior settings
 that have no EKF counterpart.
@@ -132,6 +132,7 @@ class SmootherParams:
     initial_pose_std_rad: float = field(default=1e-4, metadata={"gt": 0.0})
     initial_velocity_std_mps: float = field(default=1.0, metadata={"gt": 0.0})
     initial_omega_std_radps: float = field(default=1.0, metadata={"gt": 0.0})
+    # (unless [estimator.noise.gyro] bias_prior_std_radps is set)
     initial_bias_std_radps: float = field(default=0.02, metadata={"gt": 0.0})
     # Known depth (estimator.depth.estimate = false): tight prior at the calibrated d*.
     known_depth_std_m: float = field(default=1e-4, metadata={"gt": 0.0})
@@ -166,6 +167,11 @@ class SmootherParams:
     # this is not added, and counted per sensor. Unset (None, the default) = off (the
     # config loader takes finite numbers only, so "inf" cannot be written).
     vision_rejection_threshold: float | None = field(default=None, metadata={"gt": 0.0})
+    # The same test on each encoder sample, the EKF's encoder_rejection_threshold: the
+    # Mahalanobis distance [sigma] of its fused fields against the twist predicted from
+    # the newest keyframe (constant twist), S = the twist's marginal + q dt + the
+    # sample's noise; a sample above it is not added, counted. None = off.
+    encoder_rejection_threshold: float | None = field(default=None, metadata={"gt": 0.0})
     # When a frame's continuous-homography twist applies. "frame": at the frame's own
     # (keyframe) time, as the paper's EKF reads it (the current velocity; the default).
     # "midpoint": half a camera frame period (0.5 / [sensors.camera] rate_hz) before

@@ -4,13 +4,16 @@ Every field of ``EkfNoise``, ``EkfOptions`` and ``EkfExtensions`` is taken by it
 from the config section that holds it (:func:`fields_by_name`), so each figure and each
 default has one home:
 
-* [sensors.encoder]: delta_v, delta_omega, v_std_floor_mps, omega_std_floor_radps (16);
-  [vision]: the sigma_* of the vision rows; [estimator.ekf]: the rest.
-* Derived: the gyro's per-sample std = noise_density * sqrt(rate_hz); the bias
-  random-walk intensity q_bias = bias_rw_density**2 (unless ekf.bias_q_from_gyro =
-  false); the depth from [estimator.depth] (estimate, initial_m, initial_std_m) or,
-  known, the CALIBRATED d*; a gate threshold of 0 (off) -> inf; the stamp offsets of
-  the calibrated copy when ekf.correct_time_offsets.
+* the sensor model (graphnav.estimators.noise, [estimator.noise]): delta_v,
+  delta_omega, v_std_floor_mps, omega_std_floor_radps (16) and the sigma_* of the
+  vision rows; [estimator.ekf]: the rest.
+* Derived: the gyro's per-sample std = noise_density * sqrt(rate_hz) and the bias
+  random-walk intensity q_bias = bias_rw_density**2, both of the sensor model; the
+  bias prior of the sensor model when it sets one; the depth from [estimator.depth]
+  (estimate, initial_m, initial_std_m) or, known, the CALIBRATED d*; a gate
+  threshold of 0 (off) -> inf; the stamp offsets of the calibrated copy when
+  ekf.correct_time_offsets. The fusion masks and the samples' own variances
+  (noise_from = "message") act in the wrapper (graphnav.estimators.ekf_extensions).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from ekf_reference.params import EkfNoise, EkfOptions
 from graphnav.config import Config
 from graphnav.core.calibration import Calibration, default_calibration, vision_time_offset_s
 from graphnav.estimators.ekf_extensions import EkfExtensions, GraphnavEkf
+from graphnav.estimators.noise import SensorModel, resolve_sensor_model
 
 __all__ = [
     "build_ekf",
@@ -53,31 +57,38 @@ def fields_by_name(cls: type, sources: tuple[object, ...], **derived: Any) -> An
     return cls(**values)
 
 
-def ekf_noise_from_config(cfg: Config) -> EkfNoise:
-    """The EKF's noise figures from the shared config sections."""
-    gyro, ekf = cfg.sensors.gyro, cfg.estimator.ekf
-    q_bias = gyro.bias_rw_density_radps_sqrts**2 if ekf.bias_q_from_gyro else ekf.q_bias
+def ekf_noise_from_config(cfg: Config, model: SensorModel | None = None) -> EkfNoise:
+    """The EKF's noise figures: the sensor model's (default: resolved from ``cfg``) and
+    [estimator.ekf]'s process intensities."""
+    m = resolve_sensor_model(cfg) if model is None else model
     # A zero-noise gyro config would make R singular; keep a tiny floor.
-    gyro_std = max(gyro.noise_density_radps_sqrthz * math.sqrt(gyro.rate_hz), 1e-6)
+    gyro_std = max(m.gyro.std_radps, 1e-6)
     return fields_by_name(
         EkfNoise,
-        (cfg.sensors.encoder, cfg.vision, ekf),
+        (m.encoder, m.vision, cfg.estimator.ekf),
         gyro_std_radps=gyro_std,
-        q_bias=max(q_bias, 1e-15),
+        q_bias=max(m.gyro.bias_rw_q, 1e-15),
     )
 
 
-def ekf_options_from_config(cfg: Config, calibration: Calibration | None = None) -> EkfOptions:
+def ekf_options_from_config(
+    cfg: Config, calibration: Calibration | None = None, model: SensorModel | None = None
+) -> EkfOptions:
     """The EKF's structural options from [estimator.ekf] and [estimator.depth]; the
-    known d* from ``calibration`` (default: ``default_calibration(cfg)``)."""
+    known d* from ``calibration`` (default: ``default_calibration(cfg)``); the bias
+    prior from the sensor model ``model`` when it sets one."""
     dep = cfg.estimator.depth
     calib = default_calibration(cfg) if calibration is None else calibration
+    m = resolve_sensor_model(cfg) if model is None else model
+    prior = m.gyro.bias_prior_std_radps
+    derived = {} if prior is None else {"initial_bias_std_radps": prior}
     return fields_by_name(
         EkfOptions,
         (cfg.estimator.ekf,),
         estimate_depth=dep.estimate,
         d_star_m=dep.initial_m if dep.estimate else calib.d_star_m,
         d_star_std_m=dep.initial_std_m,
+        **derived,
     )
 
 
@@ -108,12 +119,17 @@ def _threshold(k_sigma: float) -> float:
     return k_sigma if k_sigma > 0.0 else math.inf
 
 
-def build_ekf(cfg: Config, calibration: Calibration | None = None) -> GraphnavEkf:
-    """The paper's EKF with graphnav's extensions, from a Config and the calibrated copy
-    (default: :func:`~graphnav.core.calibration.default_calibration`)."""
+def build_ekf(
+    cfg: Config, calibration: Calibration | None = None, model: SensorModel | None = None
+) -> GraphnavEkf:
+    """The paper's EKF with graphnav's extensions, from a Config, the calibrated copy
+    (default: :func:`~graphnav.core.calibration.default_calibration`) and the run's
+    sensor model (default: resolved from ``cfg``)."""
     calib = default_calibration(cfg) if calibration is None else calibration
+    m = resolve_sensor_model(cfg) if model is None else model
     return GraphnavEkf(
-        ekf_noise_from_config(cfg),
-        ekf_options_from_config(cfg, calib),
+        ekf_noise_from_config(cfg, m),
+        ekf_options_from_config(cfg, calib, m),
         ekf_extensions_from_config(cfg, calib),
+        m,
     )

@@ -12,14 +12,16 @@ takes samples in time order only) and implements the Estimator protocol:
   sample of the last ``history_length_s`` of stamps with the state just before it,
   and a late sample rewinds to its stamp, is applied there, and every later sample is
   applied again, so that the result equals the in-order one exactly.
-* ``time_offsets_s`` (history mode only): each stream's stamps minus its calibrated
-  offset, the capture time.
+* ``time_offsets_s`` (history mode only): stamps minus the stream's calibrated offset.
+* The sensor model (graphnav.estimators.noise): [estimator.fuse]'s masks and, with
+  noise_from = "message", each sample's own variance as its row's R entry. They act
+  through the paper's filter's row gate (``Ekf.step``), which applies the list of rows
+  it passed: the wrapper narrows that list and sets its variances in place.
 * Mahalanobis gates per sensor group (``ROW_GROUPS``): a group whose innovation
   distance sqrt(y' S^-1 y), S = H P H' + R (15b), exceeds its threshold [sigma] is not
   applied and counted in ``gating``; inf = off.
 
-Counters in :meth:`GraphnavEkf.extra_metrics` (metrics.json). Why and how, with the
-caveats of gating an overconfident filter: docs/design/estimators.md.
+Counters: :meth:`GraphnavEkf.extra_metrics`. Rationale: docs/design/estimators.md.
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ from graphnav.core.measurements import (
     stream_name,
     validate_sample,
 )
+from graphnav.estimators.noise import MessageCounts, SensorModel, encoder_stds, message_var
 
 __all__ = ["EkfExtensions", "GraphnavEkf", "innovation_distance2"]
 
@@ -131,12 +134,24 @@ class GraphnavEkf:
 
     name = "ekf"
 
-    def __init__(self, noise: EkfNoise, options: EkfOptions, extensions: EkfExtensions) -> None:
+    def __init__(
+        self,
+        noise: EkfNoise,
+        options: EkfOptions,
+        extensions: EkfExtensions,
+        sensors: SensorModel | None = None,
+    ) -> None:
+        """``sensors``: the run's sensor model for its masks and per-sample variances
+        (None: every field fused with the figures of ``noise``, the paper's filter)."""
         self._ekf = Ekf(noise, options)
         self.extensions = extensions
+        self.sensors = sensors
         self.late_vision = LateVisionCounter()
         self._gate_k = extensions.thresholds
-        self._gates_on = any(k != math.inf for k in self._gate_k)
+        per_sample = sensors is not None and sensors.per_sample
+        masked = sensors is not None and not sensors.fuses_everything
+        self._message_counts = MessageCounts() if per_sample else None
+        self._hook_on = any(k != math.inf for k in self._gate_k) or per_sample or masked
         self._offsets_on = any(o > 0.0 for o in extensions.time_offsets_s)
         # tested / rejected per group: part of the state (a rewind restores them, so a
         # re-applied sample is not counted twice)
@@ -204,6 +219,8 @@ class GraphnavEkf:
     def feed(self, sample: _Sample) -> None:
         """Validate, place at the capture time, then apply, insert or reject (module doc)."""
         validate_sample(sample)
+        if self._message_counts is not None:
+            self._message_counts.add(sample)
         if self._offsets_on:
             sample = self._at_capture_time(sample)
         t = float(sample.t_s)
@@ -240,14 +257,17 @@ class GraphnavEkf:
 
     # ------------------------------------------------------------------ internals
     def _step(self, sample: _Sample) -> None:
-        """One in-order step of the filter through the gates; counts committed with it."""
-        if not self._gates_on:
+        """One in-order step of the filter through the row hook (masks, the sample's
+        own variances, gates); gate counts committed with it."""
+        if not self._hook_on:
             self._ekf.step(sample)
             return
         k_sigma = self._gate_k
         tested, rejected = list(self._gate_tested), list(self._gate_rejected)
 
         def gate(group: int, rows: list[Row], x: np.ndarray, P: np.ndarray) -> bool:
+            if self.sensors is not None and not self._fused_rows(group, rows, sample):
+                return False
             k = k_sigma[group]
             if k == math.inf:
                 return True
@@ -260,6 +280,29 @@ class GraphnavEkf:
 
         self._ekf.step(sample, gate)
         self._gate_tested, self._gate_rejected = tuple(tested), tuple(rejected)
+
+    def _fused_rows(self, group: int, rows: list[Row], sample: _Sample) -> bool:
+        """Apply the sensor model to a group's ``rows`` in place: drop the masked
+        encoder rows and give the others the variance of
+        graphnav.estimators.noise.encoder_stds (the fused fields' (16), or the sample's
+        own), a gyro row the sample's own variance where it gives one (noise_from =
+        "message"). False: nothing of the group is fused."""
+        m = self.sensors
+        assert m is not None
+        if group == 2 or group == 3:  # vision velocity, vision pose
+            return m.vision.fuse_velocity if group == 2 else m.vision.fuse_pose
+        if group == 0 and not m.gyro.fuse:
+            return False
+        if group == 1 and (m.per_sample or not (m.encoder.fuse_v and m.encoder.fuse_omega)):
+            assert isinstance(sample, EncoderSample)
+            sv, sw = encoder_stds(m, sample)
+            keep = {"v_w": (m.encoder.fuse_v, sv * sv), "omega_w": (m.encoder.fuse_omega, sw * sw)}
+            rows[:] = [r._replace(var=keep[r.name][1]) for r in rows if keep[r.name][0]]
+        elif group == 0 and m.per_sample:
+            var = message_var(_own_var(sample), m.message_var_floor)
+            if var is not None:
+                rows[:] = [r._replace(var=var) for r in rows]
+        return bool(rows)
 
     def _at_capture_time(self, sample: _Sample) -> _Sample:
         """``sample`` moved to its capture time: stamp minus its stream's offset (a vision
@@ -354,15 +397,24 @@ class GraphnavEkf:
         }
 
     def extra_metrics(self) -> dict[str, object]:
-        """What metrics.json reports of late, out-of-order and gated samples:
-        ``out_of_order`` (arrival counts), ``gating`` (per sensor group: threshold
-        [sigma], None = off; tested; rejected) and ``ekf_history`` (history mode:
-        length [s], rewinds, samples re-applied, largest history)."""
+        """What metrics.json reports: ``sensor_model`` (the figures told, their sources,
+        the masks, and with noise_from = "message" the per-field counts of samples whose
+        own variance was used or not), ``out_of_order`` (arrival counts), ``gating``
+        (per sensor group: threshold [sigma], None = off; tested; rejected) and
+        ``ekf_history`` (history mode: length [s], rewinds, samples re-applied, largest
+        history)."""
         gating = self.gate_counts()
         for i, g in enumerate(ROW_GROUPS):
             k = self._gate_k[i]
             gating[g]["threshold_sigma"] = k if math.isfinite(k) else None  # type: ignore[assignment]
+        out: dict[str, object] = {}
+        if self.sensors is not None:
+            report = self.sensors.report()
+            if self._message_counts is not None:
+                report["message_variances"] = self._message_counts.counts
+            out["sensor_model"] = report
         return {
+            **out,
             "out_of_order": dict(self.out_of_order),
             "gating": gating,
             "ekf_history": {
@@ -372,3 +424,8 @@ class GraphnavEkf:
                 "max_history_samples": self.max_history_samples,
             },
         }
+
+
+def _own_var(sample: _Sample) -> float:
+    """A gyro sample's own variance (NaN: none, or not a gyro sample)."""
+    return sample.omega_var_rad2ps2 if isinstance(sample, GyroSample) else math.nan

@@ -9,6 +9,9 @@ Every back-end is built from the CALIBRATED copy of the lab's parameters
 depth d* is ``calibration.d_star_m``, and a gyro scale factor other than 1 is divided
 out of each gyro reading (:class:`GyroScaleCorrected`) as a robot's driver would apply
 its calibrated sensitivity. The oracle is the exception by design: it reports the truth.
+The EKF and the smoother are told one sensor model, resolved once per build
+(:func:`graphnav.estimators.noise.resolve_sensor_model`, [estimator.noise] and
+[estimator.fuse]).
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from graphnav.config import Config
 from graphnav.core.calibration import Calibration, calibration_source, default_calibration
 from graphnav.core.errors import UserError
 from graphnav.core.measurements import Estimator, GyroSample
+from graphnav.estimators.noise import resolve_sensor_model
 
 __all__ = ["BACKENDS", "GyroScaleCorrected", "build_estimator"]
 
@@ -27,13 +31,13 @@ __all__ = ["BACKENDS", "GyroScaleCorrected", "build_estimator"]
 def _ekf(cfg: Config, calib: Calibration) -> Estimator:
     from graphnav.estimators.ekf import build_ekf
 
-    return build_ekf(cfg, calib)
+    return build_ekf(cfg, calib, resolve_sensor_model(cfg))
 
 
 def _smoother(cfg: Config, calib: Calibration) -> Estimator:
     from graphnav.estimators.smoother import build_smoother
 
-    return build_smoother(cfg, calib)
+    return build_smoother(cfg, calib, resolve_sensor_model(cfg))
 
 
 def _oracle(cfg: Config, calib: Calibration) -> Estimator:

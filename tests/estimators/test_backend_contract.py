@@ -76,15 +76,14 @@ def test_ekf_figures_come_from_their_sections() -> None:
         [
             "sensors.encoder.delta_v=0.3",
             "vision.sigma_theta_d_rad=0.002",
-            "estimator.ekf.q_bias=3e-7",
-            "estimator.ekf.bias_q_from_gyro=false",
+            "estimator.noise.gyro.bias_rw_density_radps_sqrts=5e-4",
             "estimator.ekf.depth_unconverged_inflation=4.0",
             "estimator.out_of_order_horizon_s=0.25",
         ],
     )
     ekf = build_ekf(cfg, calibrated_copy(cfg))
     assert ekf.noise.delta_v == 0.3 and ekf.noise.sigma_theta_d_rad == 0.002
-    assert ekf.noise.q_bias == 3e-7  # [estimator.ekf] q_bias, not the gyro's figure
+    assert ekf.noise.q_bias == 5e-4**2  # [estimator.noise.gyro], not [sensors.gyro]
     assert ekf.options.depth_unconverged_inflation == 4.0
     assert ekf.extensions.out_of_order_horizon_s == 0.25
     default = build_ekf(CFG, calibrated_copy(CFG))

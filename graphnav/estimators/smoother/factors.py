@@ -472,6 +472,7 @@ def _const(rows: list[list[float]]) -> np.ndarray:
     return a
 
 
+_ROW_V = _const([[1.0, 0.0, 0.0]])
 _ROW_VY = _const([[0.0, 1.0, 0.0]])
 _ROW_OMEGA = _const([[0.0, 0.0, 1.0]])
 _ROWS_V_OMEGA = _const([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
@@ -500,6 +501,7 @@ def encoder_factor(
     sigma_v: Sequence[float],
     sigma_omega: Sequence[float],
     lin: gtsam.Values | None = None,
+    fuse: tuple[bool, bool] = (True, True),
 ) -> gtsam.LinearContainerFactor:
     """All encoder samples (2a)/(2b) since the previous keyframe, one row pair each.
 
@@ -507,15 +509,22 @@ def encoder_factor(
     at t_i, linearly interpolated between the keyframes:
     [v_w, omega_w]_i = (1 - a_i) [v_x, omega]_{k-1} + a_i [v_x, omega]_k.
     ``key_vel_prev`` None (first keyframe): the samples measure V_k directly.
-    ``lin``: see :func:`linear_factor`.
+    ``lin``: see :func:`linear_factor`. ``fuse`` (v, omega): the rows kept
+    ([estimator.fuse] encoder; one of the two at least).
     """
-    rows = _ROWS_V_OMEGA
     a = np.asarray(weights, dtype=float)
     n = len(a)
-    # interleaved per sample: [v_0, omega_0, v_1, omega_1, ...] (lists: linear_factor
-    # makes the arrays)
-    z = [x for pair in zip(v_mps, omega_radps, strict=True) for x in pair]
-    sig = [x for pair in zip(sigma_v, sigma_omega, strict=True) for x in pair]
+    if fuse == (True, True):
+        rows = _ROWS_V_OMEGA
+        # interleaved per sample: [v_0, omega_0, v_1, omega_1, ...] (lists:
+        # linear_factor makes the arrays)
+        z = [x for pair in zip(v_mps, omega_radps, strict=True) for x in pair]
+        sig = [x for pair in zip(sigma_v, sigma_omega, strict=True) for x in pair]
+    elif fuse[0] or fuse[1]:
+        rows = _ROW_V if fuse[0] else _ROW_OMEGA
+        z, sig = (list(v_mps), list(sigma_v)) if fuse[0] else (list(omega_radps), list(sigma_omega))
+    else:
+        raise ValueError("encoder_factor: fuse at least one of v, omega")
     if key_vel_prev is None:
         return linear_factor([(key_vel, np.tile(rows, (n, 1)))], z, sig, lin=lin)
     a_p = _weighted_rows(rows, 1.0 - a)
@@ -529,17 +538,21 @@ def gyro_factor(
     key_bias: int,
     weights: Sequence[float],
     omega_g_radps: Sequence[float],
-    sigma: float,
+    sigma: float | Sequence[float],
     lin: gtsam.Values | None = None,
 ) -> gtsam.LinearContainerFactor:
     """All gyro samples since the previous keyframe: omega_g = omega + b (H row 2,
-    erratum 8), omega interpolated as in :func:`encoder_factor`, bias b_k.
-    ``lin``: see :func:`linear_factor`."""
+    erratum 8), omega interpolated as in :func:`encoder_factor`, bias b_k. ``sigma``:
+    one std for all, or one per sample. ``lin``: see :func:`linear_factor`."""
     a = np.asarray(weights, dtype=float)
     n = len(a)
     z = np.asarray(omega_g_radps, dtype=float)
-    sig = (sigma,) * n
-    model = cached_model(sig)  # one per sample count
+    if isinstance(sigma, float):
+        sig = (sigma,) * n
+        model = cached_model(sig)  # one per sample count
+    else:
+        sig = tuple(sigma)
+        model = gaussian(sig)
     a_b = np.ones((n, 1))
     if key_vel_prev is None:
         terms = [(key_vel, np.tile(_ROW_OMEGA, (n, 1))), (key_bias, a_b)]

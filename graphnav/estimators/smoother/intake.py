@@ -57,10 +57,15 @@ class IntakeMixin:
         paper's behaviour). A late encoder / gyro sample is added to the pending samples
         of the next keyframe if it is newer than the newest keyframe, else rejected
         (reason "<stream>_before_newest_keyframe"): a keyframe's odometry factors are
-        final once made.
+        final once made. A vision part that [estimator.fuse] vision does not fuse is
+        taken as invalid (samples.fused_vision).
         """
         if not isinstance(sample, EncoderSample | GyroSample | VisionSample):
             samples.validate(sample, None)  # raises SampleError naming the type
+        if self._message_counts is not None:
+            self._message_counts.add(sample)
+        if isinstance(sample, VisionSample):
+            sample = samples.fused_vision(sample, self.sensors.vision)
         if not self._stamp_offsets:  # every stream on its own clock (the default)
             return self._feed_checked(sample)
         shift = self._stamp_offsets.get(type(sample), 0.0)

@@ -1,6 +1,8 @@
 """A new keyframe's variables and odometry factors: the start-up priors, motion,
 bias random walk, lateral velocity, encoder and gyro factors, in their calibrated
-forms when [estimator.smoother.calibration] asks (a mixin of
+forms when [estimator.smoother.calibration] asks, with the sensor model's figures and
+fusion masks, the samples' own variances (noise_from = "message") and the encoder
+gate (a mixin of
 :class:`graphnav.estimators.smoother.smoother.Smoother`, whose ``__init__`` holds the state; the
 factor maths is in :mod:`graphnav.estimators.smoother.factors` and
 :mod:`graphnav.estimators.smoother.calibration`).
@@ -13,6 +15,8 @@ import math
 import gtsam
 import numpy as np
 
+from graphnav.core.measurements import EncoderSample, GyroSample
+from graphnav.estimators.noise import encoder_stds, message_var
 from graphnav.estimators.smoother import aggregate, factors
 from graphnav.estimators.smoother import calibration as calibvars
 from graphnav.estimators.smoother.calibration import AXLE_TRACK, GYRO_SCALE, WHEEL_RADII
@@ -50,11 +54,19 @@ class KeyframeMixin:
         # keyframe before the newest encoder / gyro samples: those stay pending).
         enc, rest_enc = _split_at(self._pending_enc, t + SAME_TIME_S)
         gyro, rest_gyro = _split_at(self._pending_gyro, t + SAME_TIME_S)
-        # The initial twist, in floats (the same operations as on arrays).
+        m = self.sensors
+        fuse_v, fuse_omega = m.encoder.fuse_v, m.encoder.fuse_omega
+        gyro = gyro if m.gyro.fuse else []
+        enc_sig = [self._encoder_sigmas(s) for s in enc]
+        if enc and k > 0 and sp.encoder_rejection_threshold is not None:
+            enc, enc_sig = self._gate_encoders(enc, enc_sig, t_prev, k)
+        # The initial twist, in floats (the same operations as on arrays), from the
+        # fused fields only.
         v0, vy0, omega0 = self._twist.tolist()
         v, omega = v0, omega0
-        if enc:
+        if enc and fuse_v:
             v = aggregate.mean([s.v_mps for s in enc])
+        if enc and fuse_omega:
             omega = aggregate.mean([s.omega_radps for s in enc])
         elif gyro:
             omega = aggregate.mean([g.omega_radps for g in gyro]) - self._bias
@@ -67,7 +79,7 @@ class KeyframeMixin:
                 [sp.initial_velocity_std_mps, 1.0, sp.initial_omega_std_radps]
             )
             self._add(graph, gtsam.PriorFactorVector(vk, np.zeros(3), vmodel), "prior")
-            bmodel = factors.gaussian([sp.initial_bias_std_radps])
+            bmodel = factors.gaussian([self._bias_prior_std])
             self._add(graph, gtsam.PriorFactorVector(bk, np.zeros(1), bmodel), "prior")
             # The depth variable is l = log(1/d*) (factors.py): the configured prior on
             # d* (mean d0, std s) becomes l ~ N(-log d0, s/d0), its first-order image.
@@ -100,7 +112,7 @@ class KeyframeMixin:
         if enc and odo_calib:
             c = self._calib
             radii = (c.wheel_radius_left_m, c.wheel_radius_right_m)
-            sig = [aggregate.encoder_sigmas(s, *self._enc) for s in enc]
+            sig = enc_sig
             w = [factors.interpolation_weight(aggregate.encoder_time_s(s), t_prev, t) for s in enc]
             f = calibvars.encoder_calibration_factor(
                 vk_prev,
@@ -116,7 +128,7 @@ class KeyframeMixin:
             )
             self._add(graph, f, "encoder")
         elif enc:
-            sig = [aggregate.encoder_sigmas(s, *self._enc) for s in enc]
+            sig = enc_sig
             w = [factors.interpolation_weight(aggregate.encoder_time_s(s), t_prev, t) for s in enc]
             f = factors.encoder_factor(
                 vk_prev,
@@ -127,6 +139,7 @@ class KeyframeMixin:
                 [x[0] for x in sig],
                 [x[1] for x in sig],
                 lin,
+                (fuse_v, fuse_omega),
             )
             self._add(graph, f, "encoder", (vk,) if vk_prev is None else (vk_prev, vk))
         if gyro:
@@ -136,7 +149,8 @@ class KeyframeMixin:
                 f = calibvars.gyro_scale_factor(vk_prev, vk, bk, GYRO_SCALE, w, z, self._gyro_sigma)
                 self._add(graph, f, "gyro")
             else:
-                f = factors.gyro_factor(vk_prev, vk, bk, w, z, self._gyro_sigma, lin)
+                sigma = self._gyro_sigmas(gyro) if m.per_sample else self._gyro_sigma
+                f = factors.gyro_factor(vk_prev, vk, bk, w, z, sigma, lin)
                 self._add(graph, f, "gyro", (vk, bk) if vk_prev is None else (vk_prev, vk, bk))
         self._pending_enc = rest_enc
         self._pending_gyro = rest_gyro
@@ -148,3 +162,54 @@ class KeyframeMixin:
         for key in (xk, vk, bk):
             stamps[key] = stamp
         self._kf_t.append(t)
+
+    def _encoder_sigmas(self, s: EncoderSample) -> tuple[float, float]:
+        """(sigma_v, sigma_omega) of an encoder sample: (16), aggregate.encoder_sigmas,
+        with every field fused and no own variances; else
+        graphnav.estimators.noise.encoder_stds (the EKF's)."""
+        m = self.sensors
+        if not m.per_sample and m.encoder.fuse_v and m.encoder.fuse_omega:
+            return aggregate.encoder_sigmas(s, *self._enc)
+        return encoder_stds(m, s)
+
+    def _gyro_sigmas(self, gyro: list[GyroSample]) -> list[float]:
+        """Each gyro sample's own std where it gives one (noise_from = "message"), else
+        the model's, both with the smoother's 1e-4 rad/s floor (smoother.py)."""
+        floor = self.sensors.message_var_floor
+        out = []
+        for g in gyro:
+            var = message_var(g.omega_var_rad2ps2, floor)
+            out.append(self._gyro_sigma if var is None else max(math.sqrt(var), 1e-4))
+        return out
+
+    def _gate_encoders(
+        self, enc: list[EncoderSample], sig: list[tuple[float, float]], t_prev: float, k: int
+    ) -> tuple[list[EncoderSample], list[tuple[float, float]]]:
+        """The encoder samples (and their stds) that pass [estimator.smoother]
+        encoder_rejection_threshold k [sigma]: y = z - V_{k-1} over the fused fields,
+        S = P_V (the newest keyframe's twist marginal) + q dt + R, the EKF's innovation
+        test with the constant-twist prediction; d = sqrt(y' S^-1 y) > k: not added,
+        counted in ``encoder_gate``."""
+        m = self.sensors
+        idx = [i for i, on in ((0, m.encoder.fuse_v), (2, m.encoder.fuse_omega)) if on]
+        try:  # iSAM2's marginal; none for the batch smoother (prediction + R only)
+            P_v = np.asarray(self._fls.marginalCovariance(velocity_key(k - 1)))[np.ix_(idx, idx)]
+        except (AttributeError, RuntimeError):
+            P_v = np.zeros((len(idx), len(idx)))
+        pred = self._twist[idx]
+        q = self._q_psd[idx]
+        k2 = self._sp.encoder_rejection_threshold**2
+        keep, keep_sig = [], []
+        for s, (sv, sw) in zip(enc, sig, strict=True):
+            dt = max(aggregate.encoder_time_s(s) - t_prev, 0.0)
+            z = np.array([s.v_mps, 0.0, s.omega_radps])[idx]
+            r = np.array([sv * sv, 0.0, sw * sw])[idx]
+            y = z - pred  # y = z - h(x)
+            S = P_v + np.diag(q * dt + r)  # S = H P H' + R
+            self.encoder_gate["tested"] += 1
+            if float(y @ np.linalg.solve(S, y)) > k2:
+                self.encoder_gate["rejected"] += 1
+                continue
+            keep.append(s)
+            keep_sig.append((sv, sw))
+        return keep, keep_sig

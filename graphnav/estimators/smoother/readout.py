@@ -181,8 +181,16 @@ class ReadoutMixin:
         """metrics.json entries (graphnav/runtime/output.py): the final
         calibration ("online_calibration": {name: {"estimate", "std"}}; the truth and the
         calibrated copy are under "calibration"), late / out-of-order /
-        rejected sample counters and the chi-square rejections per vision factor kind."""
+        rejected sample counters, the chi-square rejections per vision factor kind, the
+        encoder gate ("gating": {"encoder": {"threshold_sigma", "tested", "rejected"}},
+        the EKF's layout) and the sensor model ("sensor_model", as the EKF's)."""
+        report = self.sensors.report()
+        if self._message_counts is not None:
+            report["message_variances"] = self._message_counts.counts
+        k = self._sp.encoder_rejection_threshold
         out: dict = {
+            "sensor_model": report,
+            "gating": {"encoder": {"threshold_sigma": k, **self.encoder_gate}},
             "out_of_order_accepted": dict(self.out_of_order),
             "out_of_order_rejected": dict(self.rejected),
             "vision_rejected_chi2": dict(self.vision_rejected),

@@ -5,6 +5,7 @@ keyframe. Pure functions (no smoother state)."""
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 import gtsam
 import numpy as np
@@ -17,7 +18,10 @@ from graphnav.core.measurements import (
     validate_sample,
 )
 
-__all__ = ["shift_to_keyframe", "validate"]
+if TYPE_CHECKING:
+    from graphnav.estimators.noise import VisionModel
+
+__all__ = ["fused_vision", "shift_to_keyframe", "validate"]
 
 
 def validate(s: Sample, last_t_s: float | None, max_gap_s: float = 0.0) -> None:
@@ -75,3 +79,14 @@ def shift_to_keyframe(
         world_y_over_d=wy,
         world_theta_rad=wth,
     )
+
+
+def fused_vision(s: VisionSample, model: VisionModel) -> VisionSample:
+    """``s`` with the parts that the sensor model does not fuse ([estimator.fuse]
+    vision) marked invalid, so that no factor is made of them (``s`` itself when
+    both are fused)."""
+    pose = s.pose_valid and model.fuse_pose
+    velocity = s.velocity_valid and model.fuse_velocity
+    if (pose, velocity) == (s.pose_valid, s.velocity_valid):
+        return s
+    return dataclasses.replace(s, pose_valid=pose, velocity_valid=velocity)

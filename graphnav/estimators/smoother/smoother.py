@@ -3,14 +3,14 @@
 A stateful wrapper over a GTSAM fixed-lag smoother (``IncrementalFixedLagSmoother``, or
 ``BatchFixedLagSmoother`` with ``kind = "batch"``). Per keyframe k: pose x_k (Pose2),
 body twist v_k = [v_x, v_y, omega] (Vector3, robot frame), gyro bias b_k; one depth
-variable d0 = log(1/d*) (factors.py). Factors, with the noise figures the EKF reads
-([sensors.*], [vision] sigma_*, [estimator.depth], q_v / q_omega / q_bias of
-[estimator.ekf]): motion (white noise on acceleration, the Q of (15a), erratum 6) with a
-lateral-velocity prior (a unicycle, (1a)-(1c)); bias random walk; encoders (16) and gyro
-(erratum 8) per sample, the twist interpolated to its time; continuous homography on
-(v_k, d0); discrete homography on (x_anchor, x_k, d0), the anchor-relative pose (the
-chained world pose when the anchor left the window); chain links and revisits between
-anchors; priors on the first keyframe and on d0 (known: tight at the CALIBRATED d*).
+variable d0 = log(1/d*) (factors.py). Factors, with the figures the EKF reads (the
+sensor model of graphnav.estimators.noise, its gyro bias random walk included;
+[estimator.depth]; q_v / q_omega of [estimator.ekf]) and its fusion masks: motion
+(white noise on acceleration, the Q of (15a), erratum 6) with a lateral-velocity prior
+(a unicycle, (1a)-(1c)); bias random walk; encoders (16) and gyro (erratum 8) per
+sample, the twist interpolated to its time; continuous homography on (v_k, d0);
+discrete homography on (x_anchor, x_k, d0), anchor-relative (chained when the anchor
+left the window); chain links, revisits; priors on x_0 and d0 (the CALIBRATED d*).
 
 Keyframes: one per vision sample; without vision for 1.5 camera periods, one at the
 first odometry sample 1 / keyframe_rate_hz after the previous. REDUCED mode: no vision
@@ -20,8 +20,8 @@ that fails re-initialises the window from its last estimate (``resets``).
 Methods live in mixins of :class:`Smoother` by concept: intake.py (feed, stamp offsets,
 late samples, keyframe triggers), keyframe.py (a keyframe's variables and odometry
 factors), vision_factors.py, readout.py (estimate, smoothed, covariances, metrics);
-this module keeps the state, the keyframe update and the window reset. Design, cost
-and failure choices: docs/design/estimators.md "The smoother".
+this module keeps the state, the keyframe update and the window reset. Design:
+docs/design/estimators.md "The smoother".
 """
 
 from __future__ import annotations
@@ -42,6 +42,7 @@ from graphnav.core.measurements import (
     LateVisionCounter,
     VisionSample,
 )
+from graphnav.estimators.noise import MessageCounts, SensorModel, resolve_sensor_model
 from graphnav.estimators.smoother import calibration as calibvars
 from graphnav.estimators.smoother import factors, samples, snapshot
 from graphnav.estimators.smoother.calibration import LEVER_ARM, MOUNT_YAW, TIME_OFFSET
@@ -98,25 +99,31 @@ class Smoother(IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFactorsMixin):
 
     name = "smoother"
 
-    def __init__(self, cfg: Config, calibration: Calibration | None = None) -> None:
+    def __init__(
+        self, cfg: Config, calibration: Calibration | None = None, model: SensorModel | None = None
+    ) -> None:
         sp = cfg.estimator.smoother
         calib = default_calibration(cfg) if calibration is None else calibration
         self._d_star_known_m = calib.d_star_m  # the calibrated d*, when "known"
         self._sp = sp
         self._cfg = cfg
-        enc = cfg.sensors.encoder
+        # The sensor model (figures, sources, masks), the EKF's (registry.py).
+        self.sensors = m = resolve_sensor_model(cfg) if model is None else model
+        enc = m.encoder
         self._enc = (enc.delta_v, enc.delta_omega, enc.v_std_floor_mps, enc.omega_std_floor_radps)
         # A zero-noise gyro config (an error-budget variant) would make the gyro factor
         # singular: floor 1e-4 rad/s, below any real gyro's quantisation (the EKF's 1e-6
         # is too small for iSAM2; docs/results/estimators.md "Gyro noise floor").
-        self._gyro_sigma = max(
-            cfg.sensors.gyro.noise_density_radps_sqrthz * math.sqrt(cfg.sensors.gyro.rate_hz),
-            1e-4,
-        )
+        self._gyro_sigma = max(m.gyro.std_radps, 1e-4)
+        self._q_bias = m.gyro.bias_rw_q  # the gyro's figure, as the EKF's Q
+        prior = m.gyro.bias_prior_std_radps
+        self._bias_prior_std = sp.initial_bias_std_radps if prior is None else prior
+        self._message_counts = MessageCounts() if m.per_sample else None
+        # [estimator.smoother] encoder_rejection_threshold (keyframe.py): tested, rejected
+        self.encoder_gate = {"tested": 0, "rejected": 0}
         ekf = cfg.estimator.ekf
-        self._q_bias = ekf.q_bias
         self._q_psd = np.array([ekf.q_v, sp.q_lateral, ekf.q_omega])
-        vis = cfg.vision
+        self._vis = vis = m.vision
         kern, k = sp.robust_kernel, sp.robust_k
         self._m_discrete = factors.robustify(
             factors.gaussian([vis.sigma_xy_d_over_d, vis.sigma_xy_d_over_d, vis.sigma_theta_d_rad]),
@@ -396,7 +403,7 @@ class Smoother(IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFactorsMixin):
         start_sigmas = {
             "pose": [sp.initial_pose_std_m] * 2 + [sp.initial_pose_std_rad],
             "velocity": [sp.initial_velocity_std_mps, 1.0, sp.initial_omega_std_radps],
-            "bias": [sp.initial_bias_std_radps],
+            "bias": [self._bias_prior_std],
         }
         keep = [pose_key(j), velocity_key(j), bias_key(j), self._dkey, *self._calib_keys]
         fresh = gtsam.NonlinearFactorGraph()

@@ -40,7 +40,7 @@ class VisionFactorsMixin:
         ``values``: this update's new variables (initial values), for the chi-square
         test at insertion (:meth:`_add_vision`)."""
         self._new_values = values if values is not None else gtsam.Values()
-        vis, sp = self._cfg.vision, self._sp
+        vis, sp = self._vis, self._sp
         builtin = self._builtin
         d_star, kern, kw = self._d_star_known_m, sp.robust_kernel, sp.robust_k
         xk, vk = pose_key(k), velocity_key(k)
@@ -191,7 +191,7 @@ class VisionFactorsMixin:
     def _pose_factor(self, anchor: int | None, xk: int, z: tuple[float, float, float]):
         """Discrete-homography factor anchor -> x_k (rel z), or the chained world pose z
         on x_k when ``anchor`` is None."""
-        vis, sp = self._cfg.vision, self._sp
+        vis, sp = self._vis, self._sp
         if TIME_OFFSET in self._calib_priors:
             v_anchor = None if anchor is None else velocity_key(key_index(anchor))
             if v_anchor is None or v_anchor in self._stamps:

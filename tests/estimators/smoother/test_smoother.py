@@ -323,8 +323,11 @@ def test_indeterminate_system_resets_the_window():
     IndeterminateSystemException (the window's pose marginal grows without vision while
     the twist stays tightly constrained). The smoother re-initialises its window from
     its last estimate (``resets``) and carries on: the estimate stays on the drive and
-    every keyframe keeps a finite smoothed value."""
-    sm = Smoother(make_cfg())
+    every keyframe keeps a finite smoothed value. With the bias random walk q = 1e-6
+    rad^2/s^3 the smoother read before it took the gyro's figure (25x the default
+    gyro's; with that one the window stays solvable for these 36 s)."""
+    noise = {"gyro": {"bias_rw_density_radps_sqrts": 1e-3}}
+    sm = Smoother(make_cfg({"estimator": {"noise": noise}}))
     rng = np.random.default_rng(0)
     v, t_end = 1.0, 36.0
     events = [(i / 10 + 3e-4, "e") for i in range(1, int(t_end * 10) + 1)]
