@@ -175,7 +175,9 @@ def _migrated(table: dict[str, Any]) -> dict[str, Any]:
     est = {**table["estimator"], "ekf": ekf}
     if from_gyro is False and isinstance(q_bias, int | float) and q_bias > 0:
         noise = dict(est.get("noise", {}))
-        gyro = {"bias_rw_density_radps_sqrts": math.sqrt(q_bias), **noise.get("gyro", {})}
+        gyro = dict(noise.get("gyro", {}))
+        if gyro.get("bias_rw_density_radps_sqrts") is None:  # unset (None in a stored one)
+            gyro["bias_rw_density_radps_sqrts"] = math.sqrt(q_bias)
         est["noise"] = {**noise, "gyro": gyro}
     elif q_bias != _OLD_Q_BIAS:
         raise ConfigError(
