@@ -11,8 +11,10 @@ import pytest
 
 from graphnav import config as config_mod
 from graphnav.config.absolute import ZuptParams
-from graphnav.core.measurements import EncoderSample, GyroSample
+from graphnav.core.measurements import EncoderSample, GyroSample, SampleError
 from graphnav.estimators import zupt
+from graphnav.estimators.smoother import build_smoother
+from graphnav.sim.calibration import calibrated_copy
 from tests.estimators.absolute_drive import make_drive, run_backend
 
 BACKENDS = ["ekf", "smoother"]
@@ -46,6 +48,7 @@ def test_zupt_recovers_a_known_gyro_bias_during_a_standstill(backend: str) -> No
     # the heading does not drift while the robot stands
     assert abs(zupted[-1].theta_rad) < abs(plain[-1].theta_rad)
     assert est.extra_metrics()["zupt"]["updates"] > 0
+    assert getattr(est, "resets", 0) == 0  # the tight prior keeps the smoother solvable
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -105,13 +108,10 @@ def test_the_ekf_rows_observe_a_zero_twist() -> None:
 def test_a_rejected_encoder_sample_leaves_the_detector_as_it_was() -> None:
     """The smoother moves the detector only for a sample it accepts."""
     cfg = config_mod.override_many(config_mod.from_dict({}), ON)
-    from graphnav.estimators.smoother import build_smoother
-    from graphnav.sim.calibration import calibrated_copy
-
     sm = build_smoother(cfg, calibrated_copy(cfg))
     sm.feed(GyroSample(1.0, 0.0))
     before = sm._standstill
-    with pytest.raises(Exception, match="older"):
+    with pytest.raises(SampleError, match="older"):
         sm.feed(EncoderSample(0.1, 0, 0, 0.02, 0.0, 0.0))  # beyond the horizon
     assert sm._standstill == before
     assert math.isinf(before.last_s)
