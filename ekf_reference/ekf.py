@@ -184,6 +184,8 @@ class Ekf:
     def feed(self, sample: EncoderSample | GyroSample | VisionSample) -> None:
         """Validate ``sample``, then :meth:`step` to it (module docstring)."""
         validate_sample(sample)
+        if not isinstance(sample, EncoderSample | GyroSample | VisionSample):
+            raise SampleError(f"{stream_name(sample)} sample: not one the paper's EKF takes")
         t = float(sample.t_s)
         if t < self._t:
             raise SampleError(

@@ -19,6 +19,7 @@ from graphnav.core.measurements import (
     EncoderSample,
     GroundTruthSample,
     GyroSample,
+    OrientationSample,
     Sample,
     SampleError,
     StateEstimate,
@@ -47,6 +48,8 @@ class OracleEstimator:
         self._history: list[StateEstimate] = []
 
     def feed(self, sample: Sample | GroundTruthSample) -> None:
+        if isinstance(sample, OrientationSample):
+            return  # the oracle reads the truth
         if not isinstance(sample, GroundTruthSample | EncoderSample | GyroSample | VisionSample):
             raise SampleError(f"oracle: unknown sample type {type(sample).__name__}")
         if isinstance(sample, GroundTruthSample):
@@ -110,8 +113,8 @@ class DeadReckoningEstimator:
         self._history: list[StateEstimate] = []
 
     def feed(self, sample: Sample | GroundTruthSample) -> None:
-        if isinstance(sample, GroundTruthSample | VisionSample):
-            return
+        if isinstance(sample, GroundTruthSample | VisionSample | OrientationSample):
+            return  # dead reckoning integrates the encoder's v and the raw gyro only
         if not isinstance(sample, EncoderSample | GyroSample):
             raise SampleError(f"deadreckoning: unknown sample type {type(sample).__name__}")
         if sample.t_s < self._t_s:

@@ -1,12 +1,13 @@
 """The config overlay that ``graphnav import`` writes beside the run log.
 
 ``RUNDIR/import_overlay.toml`` holds the streams' measured rates and the noise figures
-read from the messages' covariances, as the estimator's keys (``[estimator.noise]
-noise_from = "message"``, ``[estimator.noise.encoder] v_std_mps, omega_std_radps``,
-``[estimator.noise.gyro] white_std_radps`` (per-sample std), ``[estimator.noise.
-orientation] yaw_std_rad``). Each figure is the square root of the median of the
-stream's finite per-message variances (the run log keeps every one); a stream whose
-messages give none has no figure (the config's applies, and the import said so).
+read from the messages' covariances, as the sensor model's keys (``[estimator.noise]
+noise_from = "message"``; ``[estimator.noise.encoder]`` (16) with delta 0 and the std as
+its floor; ``[estimator.noise.gyro]`` the per-sample std as a density at the measured
+rate). Each figure is the square root of the median of the stream's finite
+per-message variances (the run log keeps every one, and ``noise_from = "message"``
+uses them per sample); a stream whose messages give none has no figure (the config's
+applies, and the import said so).
 ``graphnav replay`` loads the overlay above the log's config and below ``--set``
 (graphnav/runtime/overlays.py; docs/design/import.md "The overlay").
 """
@@ -87,13 +88,36 @@ def overlay_text(samples: Sequence[Any], record: dict[str, Any]) -> str:
         ]
     for (section, key), f in figures.items():
         spread = f"std {f['min']:.4g}..{f['max']:.4g}" if f["min"] != f["max"] else "constant"
-        tables.setdefault(f"estimator.noise.{section}", []).append(
-            f"{key} = {f['value']!r}  # sqrt(median) of {f['source']}, {f['n']} of {f['of']} "
-            f"messages, {spread}"
-        )
+        why = f"sqrt(median) of {f['source']}, {f['n']} of {f['of']} messages, {spread}"
+        rows = _model_keys(section, key, f["value"], rates.get(section, 0.0))
+        if not rows:
+            lines.append(f"# {section} {key}: {f['value']!r} ({why}; used per sample)")
+        for name, value, note in rows:
+            tables.setdefault(f"estimator.noise.{section}", []).append(
+                f"{name} = {value!r}  # {note or why}"
+            )
     for section, rows in tables.items():
         lines += ["", f"[{section}]", *rows]
     return "\n".join(lines) + "\n"
+
+
+def _model_keys(section: str, key: str, std: float, rate_hz: float) -> list[tuple[str, float, str]]:
+    """The sensor model's keys (graphnav/config/noise.py) for a constant per-message std:
+    the encoder's (16) as its floor alone (delta 0), the gyro's per-sample std as a noise
+    density at the stream's measured rate; none for the orientation (its per-message
+    variance applies, floored by [estimator.orientation])."""
+    if section == "encoder":
+        field = "v" if key == "v_std_mps" else "omega"
+        unit = "mps" if field == "v" else "radps"
+        off = "the messages give the std: (16)'s motion term off"
+        return [(f"delta_{field}", 0.0, off), (f"{field}_std_floor_{unit}", std, "")]
+    if section == "gyro" and rate_hz > 0:
+        density = std / math.sqrt(rate_hz)
+        return [
+            ("noise_density_radps_sqrthz", density, "the per-sample std below / sqrt(rate_hz)"),
+            ("rate_hz", rate_hz, f"measured; per-sample std {std!r} rad/s from the messages"),
+        ]
+    return []
 
 
 def flatten(table: dict[str, Any], prefix: str = "") -> list[tuple[str, Any]]:

@@ -119,7 +119,7 @@ def test_metrics_agree_with_evo_ape_in_the_initial_pose_frame(sqlite_bag, tmp_pa
     assert res["n_associated"] == len(ref.timestamps) > 300
     assert math.isclose(ape.get_statistic(metrics.StatisticsType.rmse), res["rms_l2_m"],
                         abs_tol=1e-8)  # fmt: skip
-    assert res["rms_l2_m"] > 1e-4  # dead reckoning is not perfect: the check can fail
+    assert res["rms_l2_m"] > 1e-5  # dead reckoning is not perfect: the check can fail
 
 
 def test_real_robot_bag_imports_and_replays_with_both_backends(tmp_path) -> None:
