@@ -14,7 +14,8 @@ applied": where a back-end that applies a late sample as current uses it; the er
 its R must cover). Each encoder sample's v and omega are compared with the true mean
 velocity over its interval and the model (16) (docs/design/paper_errata.md) is fitted,
 std = delta * dt * (|omega| + |v|) + floor (least squares on |error| * sqrt(pi / 2)),
-beside ``[sensors.encoder]``. Usage::
+beside ``[sensors.encoder]``; that maths and the correlation time are
+graphnav.evaluation.noise_fit's, shared with ``graphnav identify``. Usage::
 
     .venv/bin/python experiments/calibrate_noise.py [CONFIG] [--seed 0] [--duration 60]
 """
@@ -37,6 +38,11 @@ from graphnav.core.measurements import (  # noqa: E402
     EncoderSample,
     GroundTruthSample,
     VisionSample,
+)
+from graphnav.evaluation.noise_fit import (  # noqa: E402
+    fit_encoder_model,
+    integrated_autocorrelation,
+    interval_velocities,
 )
 from graphnav.sim.runner import command_at  # noqa: E402
 from graphnav.sim.world import World  # noqa: E402
@@ -149,33 +155,19 @@ def _truth_at(truth: np.ndarray, t_s: float) -> tuple[float, float, float, float
 
 def encoder_errors(truth: np.ndarray, enc: np.ndarray) -> dict[str, np.ndarray]:
     """Encoder v, omega minus the true mean velocity over each sample's interval
-    (displacement / dt from interpolated ground truth), and dt (|omega| + |v|)."""
+    (graphnav.evaluation.noise_fit.interval_velocities on the interpolated ground
+    truth), and dt (|omega| + |v|)."""
     t, dt, v, w = enc.T
     keep = (dt > 0) & (t - dt >= truth[0, 0])
     t, dt, v, w = t[keep], dt[keep], v[keep], w[keep]
-    th = np.unwrap(truth[:, 3])
-
-    def at(col: np.ndarray, tt: np.ndarray) -> np.ndarray:
-        return np.interp(tt, truth[:, 0], col)
-
-    ds = np.hypot(
-        at(truth[:, 1], t) - at(truth[:, 1], t - dt), at(truth[:, 2], t) - at(truth[:, 2], t - dt)
+    v_true, _, w_true = interval_velocities(
+        truth[:, 0], truth[:, 1], truth[:, 2], truth[:, 3], t, dt
     )
-    dth = at(th, t) - at(th, t - dt)
     return {
-        "enc_v": v - ds / dt,
-        "enc_omega": w - dth / dt,
+        "enc_v": v - v_true,
+        "enc_omega": w - w_true,
         "enc_motion": dt * (np.abs(w) + np.abs(v)),
     }
-
-
-def fit_encoder_model(err: np.ndarray, motion: np.ndarray) -> tuple[float, float]:
-    """(delta, floor) of std = delta * motion + floor, (16): least squares of
-    |err| * sqrt(pi / 2) (mean zero; the mean is removed first) on motion."""
-    y = np.abs(err - np.mean(err)) * math.sqrt(math.pi / 2.0)
-    A = np.column_stack([motion, np.ones_like(motion)])
-    (delta, floor), *_ = np.linalg.lstsq(A, y, rcond=None)
-    return float(delta), float(floor)
 
 
 def main() -> None:
@@ -233,21 +225,6 @@ def main() -> None:
         "samples as white must use the effective std = std * sqrt(tau_int) (variance of a\n"
         "mean of correlated samples), or it becomes over-confident."
     )
-
-
-def integrated_autocorrelation(x: np.ndarray, max_lag: int = 300) -> float:
-    """tau_int = 1 + 2 sum_k rho_k, summed until rho first drops below 0 (Geyer's rule)."""
-    x = np.asarray(x, dtype=float) - np.mean(x)
-    var = float(np.dot(x, x)) / x.size
-    if x.size < 3 or var == 0.0:
-        return 1.0
-    tau = 1.0
-    for k in range(1, min(max_lag, x.size - 1)):
-        rho = float(np.dot(x[:-k], x[k:])) / (x.size * var)
-        if rho <= 0.0:
-            break
-        tau += 2.0 * rho
-    return tau
 
 
 if __name__ == "__main__":
