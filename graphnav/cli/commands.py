@@ -18,14 +18,72 @@ from graphnav import config as config_mod
 from graphnav.core.errors import EstimatorError, UserError
 from graphnav.logs.runlog import RunLogError
 
-__all__ = ["build_parser", "executor_options", "images_every", "main", "resume_option"]
+__all__ = [
+    "build_parser",
+    "executor_options",
+    "images_every",
+    "main",
+    "overlay_option",
+    "resume_option",
+]
 
 os.environ.setdefault("RERUN_TELEMETRY_ENABLED", "false")
 
 
 def _load_config(path: str, args: argparse.Namespace) -> config_mod.Config:
-    cfg = config_mod.load(path)
+    cfg = _with_overlays(config_mod.load(path), getattr(args, "overlay", None) or [])
     return config_mod.apply_overrides(cfg, list(getattr(args, "set", None) or []))
+
+
+def _with_overlays(cfg: config_mod.Config, paths: list[str]) -> config_mod.Config:
+    """``cfg`` with each overlay file's tables merged over it, key by key, in order
+    (``--overlay``: e.g. the noise.toml of ``graphnav identify``), validated once."""
+    import tomllib
+
+    if not paths:
+        return cfg
+    table = config_mod.to_dict(cfg)
+    base_dir = table.pop("base_dir")
+    for path in paths:
+        try:
+            with open(path, "rb") as fh:
+                top = tomllib.load(fh)
+        except FileNotFoundError:
+            raise UserError(f"--overlay {path}: no such file") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise UserError(f"--overlay {path}: not valid TOML: {exc}") from None
+        if "extends" in top:
+            raise UserError(
+                f"--overlay {path}: an overlay has no 'extends' (it goes over the config)"
+            )
+        table = _merge_tables(table, top)
+    return config_mod.from_dict(table, source=" + ".join(paths), base_dir=base_dir)
+
+
+def _merge_tables(base: dict, top: dict) -> dict:
+    """``top`` over ``base``: tables merged recursively, any other value replaced."""
+    out = dict(base)
+    for key, value in top.items():
+        both = isinstance(value, dict) and isinstance(out.get(key), dict)
+        out[key] = _merge_tables(out[key], value) if both else value
+    return out
+
+
+def overlay_option(sp: argparse.ArgumentParser) -> None:
+    """--overlay FILE (repeatable) and --align of run and replay."""
+    sp.add_argument(
+        "--overlay",
+        action="append",
+        metavar="FILE.toml",
+        help="merge a config overlay over the config (repeatable, before --set), e.g. the "
+        "noise.toml of `graphnav identify`",
+    )
+    sp.add_argument(
+        "--align",
+        choices=("none", "first_pose", "se2"),
+        default=None,
+        help="align the estimate to the truth before the metrics ([evaluation] align)",
+    )
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
@@ -128,6 +186,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     cfg = _load_config(args.config, args)
     if args.backend:
         cfg = config_mod.override(cfg, "estimator.backend", args.backend)
+    if args.align:
+        cfg = config_mod.override(cfg, "evaluation.align", args.align)
     from graphnav.runtime.closed_loop import run_closed_loop
 
     result = run_closed_loop(
@@ -157,20 +217,30 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 def _cmd_replay(args: argparse.Namespace) -> int:
     from graphnav.runtime.replay import replay
 
-    # Without --config the log's own config is used; --set applies to either.
+    # Without --config the log's own config is used; --overlay and --set apply to either.
     cfg = config_mod.load(args.config) if args.config else None
+    if args.overlay:
+        cfg = _with_overlays(cfg or _log_config(Path(args.dir)), args.overlay)
+    align = [f"evaluation.align={args.align}"] if args.align else []
     result = replay(
         Path(args.dir),
         args.backend,
         Path(args.out),
         cfg=cfg,
-        overrides=list(args.set or []),
+        overrides=list(args.set or []) + align,
         rerun_path=Path(args.rerun) if args.rerun else None,
         spawn=args.spawn,
         progress=not args.quiet,
     )
     _print_metrics(result)
     return 0
+
+
+def _log_config(run_dir: Path) -> config_mod.Config:
+    """The config stored in a run log's meta.json (what replay uses without --config)."""
+    from graphnav.logs.runlog import read_meta
+
+    return config_mod.from_dict(read_meta(run_dir)["config"], source=str(run_dir / "meta.json"))
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -442,6 +512,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="store the camera frames in the run log (default all), for replay on frames",
     )
     r.add_argument("--image-format", choices=("png", "jpeg"), default="png")
+    overlay_option(r)
     r.set_defaults(func=_cmd_run)
 
     rp = sub.add_parser("replay", help="feed a recorded run log to a back-end, open loop")
@@ -453,6 +524,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--rerun", default=None, metavar="PATH.rrd")
     rp.add_argument("--spawn", action="store_true")
     rp.add_argument("--quiet", action="store_true")
+    overlay_option(rp)
     rp.set_defaults(func=_cmd_replay)
 
     c = sub.add_parser("compare", help="N seeded closed-loop runs per back-end; tables, figures")

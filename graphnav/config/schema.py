@@ -12,6 +12,7 @@ from typing import Literal
 
 from control.params import ControllerParams, PathParams
 from graphnav.config.ekf import EkfParams
+from graphnav.config.evaluation import EvaluationParams
 from graphnav.config.faults import FaultSpec
 from graphnav.config.runtime import GateParams, LostParams
 from graphnav.config.sim import (
@@ -99,5 +100,7 @@ class Config:
     calibration: CalibrationParams = field(default_factory=CalibrationParams)
     # [[faults]]: injected faults (sim/faults.py); default none.
     faults: tuple[FaultSpec, ...] = ()
+    # How accuracy figures are computed (alignment of estimate and truth).
+    evaluation: EvaluationParams = field(default_factory=EvaluationParams)
     # Directory of the config file, for resolving relative paths (texture images, maps).
     base_dir: str = "."

@@ -5,8 +5,10 @@
 the smoother's online-calibration columns), ``truth_at_control.npz`` / ``.tum``,
 ``smoothed.tum``, ``path_error.npz``, ``path.npz``, ``vision_delivery.npz`` (when a
 vision latency delayed a sample), ``latency.npz`` and ``metrics.json``; without ground
-truth (a replay of such a log) the same without the accuracy figures.
-:func:`evaluate_run_dir` computes the accuracy figures from the files written;
+truth (a replay of such a log) the same without the accuracy figures, or with position
+figures only against ``gps.npz`` when the folder holds one.
+:func:`evaluate_run_dir` computes the accuracy figures from the files written, after the
+``[evaluation] align`` alignment (graphnav/runtime/align.py);
 :func:`json_safe` makes metrics JSON-safe. The file formats: docs/design/runtime.md.
 """
 
@@ -29,17 +31,26 @@ from graphnav.core.measurements import (
     StateEstimate,
 )
 from graphnav.core.provenance import code_version
+from graphnav.runtime.align import Alignment, fit_alignment, interpolate_positions
 from graphnav.runtime.feed import FeedStats
 from graphnav.runtime.metrics import (
     accuracy_summary,
     after_first_circuit,
+    associate,
     latency_stats_us,
     nees,
     rms,
 )
 from graphnav.runtime.path_metrics import driven_clearance_m, lateral_errors, path_points
 
-__all__ = ["Trace", "estimates_array", "evaluate_run_dir", "json_safe", "write_outputs"]
+__all__ = [
+    "Trace",
+    "estimates_array",
+    "evaluate_positions_dir",
+    "evaluate_run_dir",
+    "json_safe",
+    "write_outputs",
+]
 
 
 @dataclass
@@ -296,6 +307,7 @@ def _finish_without_truth(
         if stats.vision_total
         else float("nan"),
         "wall_time_s": wall_s,
+        **evaluate_positions_dir(out_dir, cfg),
         **(extra or {}),
     }
     metrics = json_safe(metrics)
@@ -329,16 +341,22 @@ def evaluate_run_dir(out_dir: Path, cfg: Config) -> dict:
 
     truth_tum = read_tum(out_dir / "truth_at_control.tum")
     es = read_tum(out_dir / "estimate.tum")
-    acc = accuracy_summary(truth_tum, es, 1e-6)
+    kind = cfg.evaluation.align
+    align = _fit_pose_alignment(kind, truth_tum, es, 1e-6)
+    acc = accuracy_summary(truth_tum, align.apply(es), 1e-6)
+    acc["alignment"] = align.as_dict("groundtruth")
     est = read_npz(out_dir / "estimate.npz")
     sm = read_tum(out_dir / "smoothed.tum")
     gt = read_tum(out_dir / "groundtruth.tum")
     max_diff = 0.5 / cfg.sensors.groundtruth.rate_hz + 1e-9
+    sm = _fit_pose_alignment(kind, gt, sm, max_diff).apply(sm) if sm.shape[0] else sm
     acc["smoothed_rms_l2_m"] = (
         accuracy_summary(gt, sm, max_diff)["rms_l2_m"] if sm.shape[0] else float("nan")
     )
     # NEES of (x, y, theta) at the estimate times against truth at the same times.
     truth = read_npz(out_dir / "truth_at_control.npz")
+    if kind != "none":
+        est = _aligned_columns(est, align)
     e = np.stack(
         [
             est["x_m"] - truth["x_m"],
@@ -361,3 +379,66 @@ def evaluate_run_dir(out_dir: Path, cfg: Config) -> dict:
     acc["depth_true_m"] = cfg.world.d_star_m
     acc["reduced_fraction"] = float(np.mean(est["reduced"])) if est["reduced"].size else 0.0
     return acc
+
+
+def _fit_pose_alignment(kind: str, truth: np.ndarray, est: np.ndarray, max_diff_s: float):
+    """The :class:`Alignment` of ``[evaluation] align`` between two TUM arrays, on the
+    pairs that :func:`associate` makes (nearest stamp within ``max_diff_s``)."""
+    if kind == "none":
+        return Alignment("none")
+    i_ref, i_est = associate(truth[:, 0], est[:, 0], max_diff_s)
+    return fit_alignment(kind, est[i_est], truth[i_ref])
+
+
+def _aligned_columns(est: dict[str, np.ndarray], align: Alignment) -> dict[str, np.ndarray]:
+    """estimate.npz's pose columns moved by ``align``, the pose covariance rotated with
+    them (P' = A P A^T, A = diag(R, 1)), so that the NEES is that of the aligned error."""
+    out = dict(est)
+    traj = np.column_stack([est["t_s"], est["x_m"], est["y_m"], est["theta_rad"]])
+    moved = align.apply(traj)
+    out["x_m"], out["y_m"], out["theta_rad"] = moved[:, 1], moved[:, 2], moved[:, 3]
+    A = np.eye(3)
+    A[:2, :2] = align.R
+    out["P_pose"] = A @ np.asarray(est["P_pose"], dtype=float) @ A.T
+    return out
+
+
+def evaluate_positions_dir(out_dir: Path, cfg: Config) -> dict:
+    """Position figures against a position-only truth, ``gps.npz`` in the run folder
+    (the gps stream of the log: fixes with status >= 0), {} without one. Each estimate
+    (estimate.tum; smoothed.tum) is paired with the fixes interpolated at its stamp,
+    between fixes at most 3 median fix intervals apart, aligned by ``[evaluation]
+    align``; "first_pose" needs a heading, so those figures are not computed then."""
+    from graphnav.logs.runlog import read_npz, read_tum
+
+    path = out_dir / "gps.npz"
+    if not path.is_file():
+        return {}
+    fix = read_npz(path)
+    ok = np.isfinite(fix["x_m"]) & np.isfinite(fix["y_m"])
+    if "status" in fix:
+        ok &= np.asarray(fix["status"]) >= 0
+    t, xy = np.asarray(fix["t_s"], dtype=float)[ok], np.column_stack([fix["x_m"], fix["y_m"]])[ok]
+    kind = cfg.evaluation.align
+    out: dict = {"truth_stream": "gps", "position_truth_fixes": int(t.size)}
+    if kind == "first_pose":
+        out["position_accuracy"] = (
+            "not computed: align = 'first_pose' needs the truth's heading and the gps "
+            "stream has positions only (use 'se2')"
+        )
+        return out
+    max_gap_s = 3.0 * float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    for prefix, name in (("", "estimate.tum"), ("smoothed_", "smoothed.tum")):
+        traj = read_tum(out_dir / name) if (out_dir / name).is_file() else np.zeros((0, 4))
+        idx, truth_xy = interpolate_positions(t, xy, traj[:, 0], max_gap_s)
+        pairs = traj[idx]
+        truth = np.column_stack([pairs[:, 0], truth_xy])
+        align = fit_alignment(kind, pairs, truth) if idx.size >= 2 else Alignment("none")
+        e = align.apply(pairs)[:, 1:3] - truth_xy
+        out[f"{prefix}rms_x_m"] = rms(e[:, 0])
+        out[f"{prefix}rms_y_m"] = rms(e[:, 1])
+        out[f"{prefix}rms_l2_m"] = rms(np.hypot(e[:, 0], e[:, 1]))
+        out[f"{prefix}final_l2_m"] = float(np.hypot(*e[-1])) if idx.size else float("nan")
+        out[f"{prefix}n_associated"] = int(idx.size)
+        out[f"{prefix}alignment"] = align.as_dict("gps")
+    return out

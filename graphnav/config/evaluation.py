@@ -1,0 +1,23 @@
+"""``[evaluation]``: how a run's accuracy figures are computed (graphnav/runtime/output.py)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+__all__ = ["AlignKind", "EvaluationParams"]
+
+AlignKind = Literal["none", "first_pose", "se2"]
+
+
+@dataclass(frozen=True)
+class EvaluationParams:
+    """``align``: how the estimate is aligned to the truth before the metrics
+    (graphnav/runtime/align.py). "none": both in the run's world frame (the simulated
+    lab's tables); "first_pose": the estimate's first associated pose moved onto the
+    truth's (needs the truth's heading); "se2": the rotation and translation that
+    minimise the squared position errors over the whole run (Umeyama without scale in
+    the plane, as ``evo_ape --align --project_to_plane xy``), for truth recorded in a
+    frame whose heading is not the robot's start (GPS)."""
+
+    align: AlignKind = "none"
