@@ -1,5 +1,5 @@
 """The ``graphnav`` command: simulate | calibrate | info | run | replay | compare | budget |
-sweep | faults | report | import | export | bench.
+sweep | faults | report | import | export | identify | bench.
 
 Thin I/O layer: parses arguments, loads the config, calls the library, prints.
 User errors (bad config, missing run log, bad option) print one line to stderr and
@@ -241,6 +241,19 @@ def _log_config(run_dir: Path) -> config_mod.Config:
     from graphnav.logs.runlog import read_meta
 
     return config_mod.from_dict(read_meta(run_dir)["config"], source=str(run_dir / "meta.json"))
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    from graphnav.evaluation.identify import identify, write_overlay
+    from graphnav.evaluation.identify_report import write_report
+
+    ident = identify(Path(args.dir))
+    out = write_overlay(ident, Path(args.out))
+    report, figure = write_report(
+        ident, Path(args.report) if args.report else out.with_suffix(".md")
+    )
+    print(f"wrote {out} ({ident.truth} truth), report {report}, figure {figure}")
+    return 0
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -526,6 +539,16 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--quiet", action="store_true")
     overlay_option(rp)
     rp.set_defaults(func=_cmd_replay)
+
+    idn = sub.add_parser(
+        "identify", help="encoder and gyro noise figures from a log with truth -> an overlay"
+    )
+    idn.add_argument("dir", help="run log with a groundtruth (or gps) stream")
+    idn.add_argument("--out", required=True, help="overlay to write, e.g. noise.toml")
+    idn.add_argument(
+        "--report", default=None, help="Markdown report (default: --out with .md; figure .png)"
+    )
+    idn.set_defaults(func=_cmd_identify)
 
     c = sub.add_parser("compare", help="N seeded closed-loop runs per back-end; tables, figures")
     common(c)
