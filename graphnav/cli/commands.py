@@ -19,6 +19,7 @@ from graphnav.core.errors import EstimatorError, UserError
 from graphnav.logs.runlog import RunLogError
 
 __all__ = [
+    "align_option",
     "build_parser",
     "executor_options",
     "images_every",
@@ -70,7 +71,7 @@ def _merge_tables(base: dict, top: dict) -> dict:
 
 
 def overlay_option(sp: argparse.ArgumentParser) -> None:
-    """--overlay FILE (repeatable) and --align of run and replay."""
+    """--overlay FILE (repeatable) of run."""
     sp.add_argument(
         "--overlay",
         action="append",
@@ -78,6 +79,10 @@ def overlay_option(sp: argparse.ArgumentParser) -> None:
         help="merge a config overlay over the config (repeatable, before --set), e.g. the "
         "noise.toml of `graphnav identify`",
     )
+
+
+def align_option(sp: argparse.ArgumentParser) -> None:
+    """--align of run and replay ([evaluation] align)."""
     sp.add_argument(
         "--align",
         choices=("none", "first_pose", "se2"),
@@ -217,10 +222,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 def _cmd_replay(args: argparse.Namespace) -> int:
     from graphnav.runtime.replay import replay
 
-    # Without --config the log's own config is used; --overlay and --set apply to either.
+    # Without --config the log's own config is used; --set applies to either.
     cfg = config_mod.load(args.config) if args.config else None
-    if args.overlay:
-        cfg = _with_overlays(cfg or _log_config(Path(args.dir)), args.overlay)
     align = [f"evaluation.align={args.align}"] if args.align else []
     result = replay(
         Path(args.dir),
@@ -234,13 +237,6 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     )
     _print_metrics(result)
     return 0
-
-
-def _log_config(run_dir: Path) -> config_mod.Config:
-    """The config stored in a run log's meta.json (what replay uses without --config)."""
-    from graphnav.logs.runlog import read_meta
-
-    return config_mod.from_dict(read_meta(run_dir)["config"], source=str(run_dir / "meta.json"))
 
 
 def _cmd_identify(args: argparse.Namespace) -> int:
@@ -526,6 +522,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--image-format", choices=("png", "jpeg"), default="png")
     overlay_option(r)
+    align_option(r)
     r.set_defaults(func=_cmd_run)
 
     rp = sub.add_parser("replay", help="feed a recorded run log to a back-end, open loop")
@@ -537,7 +534,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--rerun", default=None, metavar="PATH.rrd")
     rp.add_argument("--spawn", action="store_true")
     rp.add_argument("--quiet", action="store_true")
-    overlay_option(rp)
+    align_option(rp)
     rp.set_defaults(func=_cmd_replay)
 
     idn = sub.add_parser(

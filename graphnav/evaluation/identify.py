@@ -8,9 +8,10 @@ the encoder's scale and offset per field, the residual std as the paper's (16) o
 constant (the lower AIC), the lateral velocity, the gyro's scale, bias, white noise,
 bias instability and random walk (Allan deviation), and each error's correlation time
 with its white-equivalent std. :func:`overlay_text` writes the figures an estimator is
-told as ``[estimator.noise.encoder]`` and ``[estimator.noise.gyro]`` keys with
-``noise_from = "file"`` (:data:`OVERLAY_KEYS`); the rest is in the comments and in
-the report (graphnav/evaluation/identify_report.py). Methods and criteria:
+told as a noise file, ``[estimator.noise.encoder]`` and ``[estimator.noise.gyro]`` keys
+(:data:`OVERLAY_KEYS`), read with ``[estimator.noise] noise_from = "file"`` or as a
+config overlay; the rest is in its comments and in the report
+(graphnav/evaluation/identify_report.py). Methods and criteria:
 docs/design/identify.md; figures on logs: docs/results/identify.md.
 """
 
@@ -45,18 +46,16 @@ __all__ = [
     "write_overlay",
 ]
 
-#: overlay key -> what it holds (the names of [estimator.noise.*], docs/design/identify.md)
+#: noise-file key -> what identify puts there: the keys of [estimator.noise.encoder|gyro]
+#: (graphnav/config/noise.py), a figure left out when it was not identified
 OVERLAY_KEYS = {
-    "encoder.v_std_mps": "white-equivalent constant std of v [m/s]",
-    "encoder.omega_std_radps": "white-equivalent constant std of omega [rad/s]",
-    "encoder.delta_v": "(16) coefficient of v (0 when the constant std fits better)",
+    "encoder.delta_v": "(16) coefficient of v (0 when a constant std fits better)",
     "encoder.v_std_floor_mps": "(16) floor of v [m/s] (the constant std when delta_v = 0)",
-    "encoder.delta_omega": "(16) coefficient of omega",
+    "encoder.delta_omega": "(16) coefficient of omega (0 when a constant std fits better)",
     "encoder.omega_std_floor_radps": "(16) floor of omega [rad/s]",
-    "gyro.noise_density_radps_sqrthz": "white rate noise N (Allan)",
-    "gyro.omega_std_radps": "per-sample white std N sqrt(rate) [rad/s]",
-    "gyro.bias_initial_radps": "bias at the log's start [rad/s]",
-    "gyro.bias_rw_density_radps_sqrts": "bias random walk K (Allan)",
+    "gyro.noise_density_radps_sqrthz": "white rate noise N (Allan deviation)",
+    "gyro.rate_hz": "the gyro's sample rate (per-sample std = N sqrt(rate))",
+    "gyro.bias_rw_density_radps_sqrts": "bias random walk K (Allan), when the record shows it",
 }
 
 
@@ -221,57 +220,49 @@ def _fmt(x: float) -> str:
 
 
 def overlay_values(ident: Identification) -> dict[str, dict[str, float]]:
-    """{"encoder"|"gyro": {key: value}}: the identified figures of :data:`OVERLAY_KEYS`
-    (white-equivalent: each std times sqrt(tau_int)); a figure not identified is left
-    out."""
+    """{"encoder"|"gyro": {key: value}}: the identified figures of :data:`OVERLAY_KEYS`,
+    white-equivalent (each encoder std times sqrt(tau_int) of its normalised residual);
+    a figure not identified is left out."""
     out: dict[str, dict[str, float]] = {"encoder": {}, "gyro": {}}
-    units = {"v": ("v_std_mps", "delta_v", "v_std_floor_mps"),
-             "omega": ("omega_std_radps", "delta_omega", "omega_std_floor_radps")}  # fmt: skip
+    keys = {"v": ("delta_v", "v_std_floor_mps"), "omega": ("delta_omega", "omega_std_floor_radps")}
     for name, fit in ident.encoder.items():
-        std_key, delta_key, floor_key = units[name]
+        delta_key, floor_key = keys[name]
         inflate = math.sqrt(fit.white.tau_int)
-        out["encoder"][std_key] = fit.constant.floor * inflate
         out["encoder"][delta_key] = fit.chosen.delta * inflate
         out["encoder"][floor_key] = fit.chosen.floor * inflate
     g = ident.gyro
     if g is not None and g.noise is not None:
         out["gyro"]["noise_density_radps_sqrthz"] = g.noise.white_density
-        out["gyro"]["omega_std_radps"] = g.noise.white_density * math.sqrt(g.rate_hz)
+        out["gyro"]["rate_hz"] = g.rate_hz
         if g.bias_terms_identified:
             out["gyro"]["bias_rw_density_radps_sqrts"] = g.noise.rate_random_walk
-    if g is not None and math.isfinite(g.bias_initial_radps):
-        out["gyro"]["bias_initial_radps"] = g.bias_initial_radps
     return out
 
 
-def overlay_text(ident: Identification) -> str:
-    """The TOML overlay: ``[estimator.noise.encoder]``/``[estimator.noise.gyro]`` with
-    ``noise_from = "file"`` and the identified keys; the fits behind them as comments."""
-    values = overlay_values(ident)
-    lines = [
-        f"# graphnav identify {ident.run_dir} ({ident.truth} truth, {ident.duration_s:.0f} s).",
-        "# Load it over a config: graphnav run CONFIG --overlay THIS, graphnav replay DIR",
-        "# --overlay THIS. Each std is white-equivalent (std * sqrt(tau_int)).",
-    ]
+def _comments(ident: Identification) -> list[str]:
+    """The fits behind the figures, one comment line each."""
+    lines = []
     for name, fit in ident.encoder.items():
         lines.append(
             f"# encoder {name}: measured = {fit.scale:.6g} * true + {fit.coupling:.4g} * v_true "
-            f"+ {fit.offset:.4g}; std model {fit.chosen.name} (AIC (16) {fit.model16.aic:.0f}, "
-            f"constant {fit.constant.aic:.0f}); tau_int {fit.white.tau_int:.2f}"
+            f"+ {fit.offset:.4g}; std {fit.chosen.name} (AIC (16) {fit.model16.aic:.0f}, "
+            f"constant {fit.constant.aic:.0f}: constant std {fit.constant.floor:.4g}); "
+            f"tau_int {fit.white.tau_int:.2f}"
         )
     if ident.gps_scale is not None:
         s = ident.gps_scale
         lines.append(f"# encoder v scale from GPS chords: {s.scale:.5g} +- {s.scale_se:.2g}")
     if ident.lateral is not None:
+        lat = ident.lateral
         lines.append(
-            f"# lateral velocity: mean {ident.lateral_mean_mps:.3g} m/s, std "
-            f"{ident.lateral.std:.3g} m/s, correlation time "
-            f"{ident.lateral.correlation_time_s:.3g} s"
+            f"# lateral velocity: mean {ident.lateral_mean_mps:.3g} m/s, std {lat.std:.3g} m/s, "
+            f"correlation time {lat.correlation_time_s:.3g} s, white-equivalent {lat.white_std:.3g}"
         )
     g = ident.gyro
     if g is not None:
         lines.append(
-            f"# gyro ({g.source}): scale {_fmt(g.scale)}, bias mean {_fmt(g.bias_mean_radps)} rad/s"
+            f"# gyro ({g.source}): scale {_fmt(g.scale)}, bias at start "
+            f"{_fmt(g.bias_initial_radps)} rad/s, mean {_fmt(g.bias_mean_radps)} rad/s"
         )
         if g.noise is not None:
             lines.append(
@@ -282,11 +273,25 @@ def overlay_text(ident: Identification) -> str:
     gyro_notes = ident.gyro.notes if ident.gyro is not None else ()
     for note in (*ident.notes, *(n for f in ident.encoder.values() for n in f.notes), *gyro_notes):
         lines.append(f"# note: {note}")
+    return lines
+
+
+def overlay_text(ident: Identification) -> str:
+    """The noise file: ``[estimator.noise.encoder]`` and ``[estimator.noise.gyro]`` with
+    the identified keys (no other table, docs/design/sensor_model.md "The noise
+    file"); the fits behind them as comments."""
+    values = overlay_values(ident)
+    lines = [
+        f"# graphnav identify {ident.run_dir} ({ident.truth} truth, {ident.duration_s:.0f} s).",
+        "# A noise file: --set estimator.noise.noise_from=file --set estimator.noise.file=THIS",
+        "# (its figures then count as 'file'), or an overlay: --overlay THIS ('config').",
+        "# Each std is white-equivalent (std * sqrt(tau_int)).",
+        *_comments(ident),
+    ]
     for section in ("encoder", "gyro"):
-        if not values[section]:
-            continue
-        lines += ["", f"[estimator.noise.{section}]", 'noise_from = "file"']
-        lines += [f"{k} = {_fmt(v)}" for k, v in values[section].items()]
+        if values[section]:
+            lines += ["", f"[estimator.noise.{section}]"]
+            lines += [f"{k} = {_fmt(v)}" for k, v in values[section].items()]
     return "\n".join(lines) + "\n"
 
 

@@ -219,7 +219,7 @@ def test_gps_truth_interpolated_at_the_estimate_stamps(tmp_path) -> None:
     assert evaluate_positions_dir(tmp_path, _cfg("se2")) == {}  # no gps.npz: nothing
 
 
-def test_align_is_an_evaluation_option_with_default_none(tmp_path) -> None:
+def test_align_is_an_evaluation_option_with_default_none() -> None:
     assert config.load("default").evaluation.align == "none"
     with pytest.raises(config.ConfigError, match="evaluation.align: expected one of"):
         config.override(config.load("default"), "evaluation.align", "umeyama")
@@ -227,7 +227,7 @@ def test_align_is_an_evaluation_option_with_default_none(tmp_path) -> None:
         fit_alignment("first_pose", _truth()[:, :3], _truth()[:, :3])
 
 
-def test_replay_align_and_overlay_options_reach_metrics_json(tmp_path, capsys) -> None:
+def test_replay_align_option_reaches_metrics_json(tmp_path) -> None:
     log = tmp_path / "log"
     assert main(["simulate", "default", "--out", str(log), "--set", "run.duration_s=8",
                  "--quiet"]) == 0  # fmt: skip
@@ -235,8 +235,18 @@ def test_replay_align_and_overlay_options_reach_metrics_json(tmp_path, capsys) -
     assert main([*base, "--out", str(tmp_path / "se2"), "--align", "se2"]) == 0
     m = json.loads((tmp_path / "se2" / "metrics.json").read_text())
     assert m["alignment"]["kind"] == "se2"
+    assert main([*base, "--out", str(tmp_path / "none")]) == 0
+    m = json.loads((tmp_path / "none" / "metrics.json").read_text())
+    assert m["alignment"]["kind"] == "none"
+
+
+def test_run_overlay_option(tmp_path, capsys) -> None:
+    """run --overlay FILE merges the file over the config (here [evaluation] align);
+    a key the config lacks is one line naming the file and the key."""
     overlay = tmp_path / "eval.toml"
     overlay.write_text('[evaluation]\nalign = "first_pose"\n')
+    base = ["run", "default", "--backend", "deadreckoning", "--quiet", "--set",
+            "run.closed_loop_max_s=2", "--set", 'vision.mode="ideal"']  # fmt: skip
     assert main([*base, "--out", str(tmp_path / "ov"), "--overlay", str(overlay)]) == 0
     m = json.loads((tmp_path / "ov" / "metrics.json").read_text())
     assert m["alignment"]["kind"] == "first_pose"

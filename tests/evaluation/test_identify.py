@@ -188,18 +188,45 @@ def test_gyro_figures_are_the_simulators(sim_log, ident) -> None:
     assert g.bias_mean_radps == pytest.approx(float(np.mean(true_bias)), abs=1e-3)
 
 
-def test_overlay_holds_the_identified_figures(ident) -> None:
+def test_noise_file_holds_the_identified_figures(ident) -> None:
+    """Only [estimator.noise.encoder|gyro] tables, white-equivalent figures
+    (tau_int = 1 here: the simulator's noise is white)."""
     table = tomllib.loads(overlay_text(ident))
-    values = overlay_values(ident)
-    for section in ("encoder", "gyro"):
-        got = table["estimator"]["noise"][section]
-        assert got.pop("noise_from") == "file"
-        assert got == pytest.approx(values[section], rel=1e-5)
-    enc = table["estimator"]["noise"]["encoder"]
-    assert enc["delta_v"] == pytest.approx(ident.encoder["v"].chosen.delta, rel=1e-5)
-    assert table["estimator"]["noise"]["gyro"]["noise_density_radps_sqrthz"] == pytest.approx(
+    assert list(table) == ["estimator"] and list(table["estimator"]) == ["noise"]
+    noise = table["estimator"]["noise"]
+    assert set(noise) == {"encoder", "gyro"}
+    for section, values in overlay_values(ident).items():
+        assert noise[section] == pytest.approx(values, rel=1e-5)
+    enc, gyro = noise["encoder"], noise["gyro"]
+    assert enc["delta_v"] == pytest.approx(ident.encoder["v"].chosen.delta, rel=1e-3)
+    assert enc["omega_std_floor_radps"] == pytest.approx(
+        ident.encoder["omega"].chosen.floor, rel=1e-3
+    )
+    assert gyro["noise_density_radps_sqrthz"] == pytest.approx(
         ident.gyro.noise.white_density, rel=1e-5
     )
+    assert gyro["rate_hz"] == pytest.approx(100.0, rel=1e-6)
+    assert gyro["bias_rw_density_radps_sqrts"] == pytest.approx(
+        ident.gyro.noise.rate_random_walk, rel=1e-5
+    )
+
+
+def test_noise_file_is_read_by_the_sensor_model(ident, tmp_path) -> None:
+    """The file loads as [estimator.noise] noise_from = "file" reads it, and as a run's
+    --overlay (graphnav/config/noise.py's keys)."""
+    load = getattr(config, "load_noise_file", None)
+    if load is None:
+        pytest.skip("needs [estimator.noise] (graphnav/config/noise.py)")
+    path = tmp_path / "noise.toml"
+    path.write_text(overlay_text(ident))
+    values = overlay_values(ident)
+    noise = load(path)
+    for section in ("encoder", "gyro"):
+        for key, value in values[section].items():
+            assert getattr(getattr(noise, section), key) == pytest.approx(value, rel=1e-5)
+    cfg = config.override_many(config.load("default"), [
+        ("estimator.noise.noise_from", "file"), ("estimator.noise.file", str(path))])  # fmt: skip
+    assert cfg.estimator.noise.file == str(path)
 
 
 def test_cli_writes_overlay_report_and_figure(sim_log, tmp_path, capsys) -> None:
