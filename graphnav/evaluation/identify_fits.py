@@ -198,13 +198,14 @@ def _allan(t_s: np.ndarray, err: np.ndarray) -> tuple[AllanCurve | None, AllanFi
 
 
 def _short_record_note(curve: AllanCurve | None, noise: AllanFit | None) -> list[str]:
-    """A note when the Allan minimum lies in the last half-decade of taus computed: the
-    record is too short to see the random walk, so K and B are bounds, not figures."""
-    if curve is None or noise is None or noise.tau_min_s < 0.3 * float(curve.tau_s[-1]):
+    """A note when the curve does not reach 6 times past its minimum (the rising branch
+    less than most of a decade): the record is too short to show the random walk, so K
+    and B are bounds, not figures (docs/design/identify.md "Gyro")."""
+    if curve is None or noise is None or 6.0 * noise.tau_min_s <= float(curve.tau_s[-1]):
         return []
     return [
         f"record too short for the bias terms: the Allan minimum is at {noise.tau_min_s:.3g} s, "
-        f"near the longest tau ({float(curve.tau_s[-1]):.3g} s); K and B are upper bounds"
+        f"the longest tau {float(curve.tau_s[-1]):.3g} s (< 6x); K and B are upper bounds"
     ]
 
 

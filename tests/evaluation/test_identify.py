@@ -175,17 +175,19 @@ def test_lateral_velocity_is_zero_for_the_simulated_unicycle(ident) -> None:
 
 
 def test_gyro_figures_are_the_simulators(sim_log, ident) -> None:
-    """Bounds: N 3 %, K 40 % (one 30 min record of a random walk), scale 2e-3, initial
-    bias 2e-3 rad/s, mean bias 1e-3 rad/s of the truth's own bias column."""
+    """Bounds (seeds 0-5 in docs/results/identify.md): N 3 %, K 40 % (one 30 min record
+    of a random walk), scale 3 of its standard errors, initial bias 2e-3 rad/s, mean
+    bias 5e-4 rad/s of the truth's own bias column."""
     run_dir, cfg = sim_log
     g, gyro = ident.gyro, cfg.sensors.gyro
     assert g.source == "truth" and g.bias_terms_identified
     assert g.noise.white_density == pytest.approx(gyro.noise_density_radps_sqrthz, rel=0.03)
     assert g.noise.rate_random_walk == pytest.approx(gyro.bias_rw_density_radps_sqrts, rel=0.4)
-    assert g.scale == pytest.approx(1.0 + GYRO_SCALE_ERROR, abs=2e-3)
+    assert g.scale == pytest.approx(1.0 + GYRO_SCALE_ERROR, abs=3 * g.scale_se)
+    assert g.scale_se < 2e-3
     assert g.bias_initial_radps == pytest.approx(gyro.bias_initial_radps, abs=2e-3)
     true_bias = read_npz(run_dir / "groundtruth.npz")["gyro_bias_radps"]
-    assert g.bias_mean_radps == pytest.approx(float(np.mean(true_bias)), abs=1e-3)
+    assert g.bias_mean_radps == pytest.approx(float(np.mean(true_bias)), abs=5e-4)
 
 
 def test_noise_file_holds_the_identified_figures(ident) -> None:
