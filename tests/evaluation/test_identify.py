@@ -305,3 +305,41 @@ def test_identify_reads_no_estimator_or_simulator_truth_parameter() -> None:
     for m in (mod, fits):
         src = Path(m.__file__).read_text()
         assert "cfg.sensors" not in src and "graphnav.sim" not in src
+
+
+def test_truth_without_a_yaw_rate_column_uses_the_heading(sim_log, tmp_path) -> None:
+    """Motion-capture truth has poses only (v, omega NaN): the gyro's true rate is the
+    heading change about each stamp, and the figures stay the simulator's."""
+    run_dir, cfg = sim_log
+    mocap = tmp_path / "mocap"
+    shutil.copytree(run_dir, mocap)
+    gt = read_npz(mocap / "groundtruth.npz")
+    for col in ("v_mps", "omega_radps", "gyro_bias_radps"):
+        gt[col] = np.full(gt["t_s"].size, np.nan)
+    write_npz(mocap / "groundtruth.npz", gt)
+    g = identify(mocap).gyro
+    assert g.noise.white_density == pytest.approx(
+        cfg.sensors.gyro.noise_density_radps_sqrthz, rel=0.03
+    )
+    assert g.scale == pytest.approx(1.0 + GYRO_SCALE_ERROR, abs=3 * g.scale_se)
+
+
+TEST1_BAG = Path(__file__).resolve().parents[1] / "data" / "bags" / "robot_localization_test1.bag"
+
+
+def test_a_real_log_with_gps_truth_gives_figures(tmp_path) -> None:
+    """robot_localization's test1.bag (Husky, /fix as the gps stream): the speed scale
+    from GPS chords and the gyro at standstill (docs/results/identify.md)."""
+    map_file = TEST1_BAG.with_name("robot_localization_test1.map.toml")
+    if not TEST1_BAG.is_file() or not map_file.is_file():
+        pytest.skip("needs tests/data/bags/robot_localization_test1.bag and its map file")
+    from graphnav.io.importer import import_log
+
+    import_log(TEST1_BAG, tmp_path / "t1", map_file)
+    got = identify(tmp_path / "t1")
+    assert got.truth == "gps" and got.encoder == {}
+    assert 0.9 < got.gps_scale.scale < 1.05 and got.gps_scale.scale_se < 0.05
+    assert 1e-5 < got.gyro.noise.white_density < 1e-2
+    values = overlay_values(got)
+    assert set(values["gyro"]) == {"noise_density_radps_sqrthz", "rate_hz"}
+    assert values["gyro"]["rate_hz"] == pytest.approx(30.0, rel=0.01)
