@@ -113,8 +113,9 @@ def fit_encoder_field(
 ) -> EncoderFieldFit:
     """:class:`EncoderFieldFit` of one field (``name`` "v" or "omega"): ``measured`` and
     ``true`` per sample, ``v_true`` the true forward speed (omega's coupling regressor),
-    ``motion`` = dt (|omega| + |v|) as measured, ((16)), ``speed`` = |v| + |omega| as
-    measured, ``still`` the standstill mask, ``rate_hz`` the encoder rate."""
+    ``motion`` = dt (|omega| + |v|) as measured (the motion term of (16)), ``speed`` =
+    |v| + |omega| as measured, ``still`` the standstill mask, ``rate_hz`` the encoder
+    rate, ``dt_s`` its median interval [s] (for the report's figure)."""
     notes: list[str] = []
     cols = [true, np.ones_like(true)]
     with_coupling = name == "omega" and _coupling_identifiable(v_true)
