@@ -98,10 +98,18 @@ def test_covariances_mount_and_overlay(tmp_path, capsys) -> None:
     np.testing.assert_allclose(ori["yaw_var_rad2"], 3e-3)
     overlay = dict(read_overlay(out / IMPORT_OVERLAY))
     assert overlay["estimator.noise.noise_from"] == "message"
-    assert overlay["estimator.noise.encoder.v_std_mps"] == pytest.approx(0.1)
-    assert overlay["estimator.noise.encoder.omega_std_radps"] == pytest.approx(0.2)
-    assert overlay["estimator.noise.gyro.white_std_radps"] == pytest.approx(0.02)
-    assert overlay["estimator.noise.orientation.yaw_std_rad"] == pytest.approx(math.sqrt(3e-3))
+    # The sensor model's keys: (16) with delta 0 and the message's std as its floor; the
+    # gyro's per-sample std as a density at the measured rate; no orientation figure
+    # (its per-message variance applies).
+    assert overlay["estimator.noise.encoder.delta_v"] == 0.0
+    assert overlay["estimator.noise.encoder.v_std_floor_mps"] == pytest.approx(0.1)
+    assert overlay["estimator.noise.encoder.delta_omega"] == 0.0
+    assert overlay["estimator.noise.encoder.omega_std_floor_radps"] == pytest.approx(0.2)
+    gyro_std = overlay["estimator.noise.gyro.noise_density_radps_sqrthz"] * math.sqrt(
+        overlay["estimator.noise.gyro.rate_hz"]
+    )
+    assert gyro_std == pytest.approx(0.02)
+    assert not any(k.startswith("estimator.noise.orientation") for k in overlay)
     assert overlay["sensors.gyro.rate_hz"] == 100.0 and overlay["sensors.encoder.rate_hz"] == 50.0
     meta = read_meta(out)
     assert meta["streams"] == {"encoder": 100, "gyro": 201, "orientation": 201}
@@ -274,12 +282,9 @@ def test_replay_loads_the_overlay_and_says_where_figures_came_from(tmp_path, cap
     layers = metrics["config_layers"]["applied"]
     assert layers[str(user)] == ["sensors.encoder.rate_hz"]
     keys = [k for k, _ in read_overlay(out / IMPORT_OVERLAY) if k.startswith("estimator.noise")]
-    assert len(keys) == 5
-    if all(map(is_config_key, keys)):
-        assert err == [] and set(metrics["noise_figures_from"].values()) == {"messages"}
-    else:
-        assert len(err) == 2 and "keys not in this graphnav's config" in err[0]
-        assert "from default.toml" in err[1]
+    assert len(keys) == 7  # noise_from, (16)'s four encoder keys, the gyro's density and rate
+    assert all(map(is_config_key, keys))
+    assert err == [] and set(metrics["noise_figures_from"].values()) == {"messages"}
 
 
 def test_orientation_from_a_motion_capture_pose(tmp_path, capsys) -> None:

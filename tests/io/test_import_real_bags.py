@@ -3,6 +3,8 @@ the stream counts, the covariances, the orientation through test1's IMU mount, G
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from bag_helpers import REAL_BAG, REPO
@@ -38,7 +40,9 @@ def test_test2_with_orientation(tmp_path) -> None:
     assert np.all(enc["v_var_m2ps2"] == 1e-3) and np.all(enc["omega_var_rad2ps2"] == 0.03)
     assert 0.9 < _yaw_rate_slope(out) < 1.1
     overlay = dict(read_overlay(out / IMPORT_OVERLAY))
-    assert overlay["estimator.noise.gyro.white_std_radps"] == pytest.approx(0.005)
+    gyro = "estimator.noise.gyro."
+    std = overlay[gyro + "noise_density_radps_sqrthz"] * math.sqrt(overlay[gyro + "rate_hz"])
+    assert std == pytest.approx(0.005)
 
 
 @pytest.mark.skipif(not BAG1.is_file(), reason=f"{BAG1} not present (committed with test1)")

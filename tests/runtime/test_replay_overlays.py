@@ -19,7 +19,10 @@ from graphnav.runtime.overlays import build_replay_config, is_config_key, noise_
 from graphnav.runtime.replay import replay
 
 DEFAULT = CONFIG_DIR / "default.toml"
-NOISE_KEYS = ("estimator.noise.gyro.white_std_radps", "estimator.noise.encoder.v_std_mps")
+NOISE_KEYS = (
+    "estimator.noise.gyro.noise_density_radps_sqrthz",
+    "estimator.noise.encoder.v_std_floor_mps",
+)
 
 
 def _log(tmp_path, *, imported: bool = True, variances: bool = False, overlay: str = ""):
@@ -50,9 +53,9 @@ rate_hz = 31.0
 [estimator.noise]
 noise_from = "message"
 [estimator.noise.gyro]
-white_std_radps = 0.02
+noise_density_radps_sqrthz = 0.0036
 [estimator.noise.encoder]
-v_std_mps = 0.0316
+v_std_floor_mps = 0.0316
 """
 
 
@@ -77,16 +80,14 @@ def test_layers_in_order_and_unknown_keys_named(tmp_path) -> None:
 
 
 def test_noise_keys_are_applied_or_named(tmp_path) -> None:
-    """Every key of the import overlay is applied, or named as not in this config."""
+    """Every key of the import overlay is applied (an unknown key is named: above)."""
     log = _log(tmp_path, overlay=OVERLAY)
     cfg, layers = build_replay_config(log, read_meta(log), None)
     own = str(log / IMPORT_OVERLAY)
     for key in (*NOISE_KEYS, "estimator.noise.noise_from"):
-        assert (key in layers.applied[own]) != (key in layers.skipped.get(own, [])), key
-        assert (key in layers.applied[own]) == is_config_key(key)
+        assert key in layers.applied[own] and key not in layers.skipped.get(own, []), key
     sources = noise_sources(log, read_meta(log), layers, cfg, ["encoder", "gyro"])
-    expected = "messages" if all(map(is_config_key, NOISE_KEYS)) else "default.toml"
-    assert sources == {"encoder": expected, "gyro": expected}
+    assert sources == {"encoder": "messages", "gyro": "messages"}
 
 
 def _fallback_lines(notes: list[str]) -> list[str]:
@@ -131,5 +132,4 @@ def test_replay_feeds_orientation_not_gps_and_copies_gps(tmp_path) -> None:
 def test_is_config_key() -> None:
     assert is_config_key("sensors.gyro.rate_hz") and not is_config_key("sensors.gyro.nope")
     assert not is_config_key("base_dir") and not is_config_key("sensors.gyro.rate_hz.x")
-    has_noise = hasattr(config_mod.load(DEFAULT).estimator, "noise")
-    assert all(is_config_key(k) == has_noise for k in NOISE_KEYS)
+    assert all(is_config_key(k) for k in NOISE_KEYS)
