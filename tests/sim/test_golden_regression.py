@@ -8,6 +8,7 @@ for a change that is meant to alter the ideal lab, and say so in the commit.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import sys
@@ -63,8 +64,15 @@ def world_digest(duration_s: float = 1.5) -> str:
                 h.update(f"cam {s.t_s!r} {s.index}".encode())
                 h.update(np.ascontiguousarray(s.image).tobytes())
             else:
-                h.update(repr(s).encode())
+                h.update(_sample_repr(s).encode())
     return h.hexdigest()
+
+
+def _sample_repr(s: object) -> str:
+    """The dataclass repr of ``s`` without the message-variance fields (NaN in a
+    simulated sample; added after the digest was recorded)."""
+    names = [f.name for f in dataclasses.fields(s) if "_var_" not in f.name]
+    return f"{type(s).__name__}({', '.join(f'{n}={getattr(s, n)!r}' for n in names)})"
 
 
 def test_images_bit_identical_with_new_sources_off() -> None:

@@ -65,7 +65,7 @@ def test_encoder_and_gyro_clock_offsets_move_only_the_stamps() -> None:
         for sa, sb in zip(a, b):
             assert sb.t_s - sa.t_s == pytest.approx(offset, abs=1e-12)
             fields = [f for f in sa.__dataclass_fields__ if f != "t_s"]
-            assert all(getattr(sa, f) == getattr(sb, f) for f in fields)
+            assert all(_same(getattr(sa, f), getattr(sb, f)) for f in fields)
 
 
 def test_stamp_jitter_of_encoder_and_gyro_has_its_std() -> None:
@@ -113,3 +113,8 @@ def test_camera_offset_shows_in_the_run_log(tmp_path) -> None:
     delay = np.array([t - true_t[i] for t, i in zip(cam["t_s"], cam["index"].tolist())])
     assert delay.size > 80
     np.testing.assert_allclose(delay, 0.025, atol=1e-12)
+
+
+def _same(a: object, b: object) -> bool:
+    """Equal, NaN equal to NaN (the samples' unset message variances)."""
+    return a == b or (a != a and b != b)
