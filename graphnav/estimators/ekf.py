@@ -84,8 +84,9 @@ def ekf_options_from_config(cfg: Config, calibration: Calibration | None = None)
 def ekf_extensions_from_config(
     cfg: Config, calibration: Calibration | None = None
 ) -> EkfExtensions:
-    """History, stamp offsets and gates from [estimator.ekf] and [estimator]; the stamp
-    offsets (gyro, encoder, vision) from ``calibration`` (default: ``default_calibration``)."""
+    """History, stamp offsets and gates from [estimator.ekf] and [estimator], max_gap_s
+    from [estimator.smoother]; the stamp offsets (gyro, encoder, vision) from
+    ``calibration`` (default: ``default_calibration``)."""
     ekf = cfg.estimator.ekf
     offsets = (0.0, 0.0, 0.0)
     if ekf.correct_time_offsets:
@@ -100,7 +101,13 @@ def ekf_extensions_from_config(
         for f in dataclasses.fields(EkfExtensions)
         if f.name.endswith("_rejection_threshold")
     }
-    return fields_by_name(EkfExtensions, (ekf, cfg.estimator), time_offsets_s=offsets, **thresholds)
+    return fields_by_name(
+        EkfExtensions,
+        (ekf, cfg.estimator),
+        time_offsets_s=offsets,
+        max_gap_s=cfg.estimator.smoother.max_gap_s,  # one figure: both restart alike
+        **thresholds,
+    )
 
 
 def _threshold(k_sigma: float) -> float:

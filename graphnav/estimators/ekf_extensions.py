@@ -17,6 +17,8 @@ takes samples in time order only) and implements the Estimator protocol:
 * Mahalanobis gates per sensor group (``ROW_GROUPS``): a group whose innovation
   distance sqrt(y' S^-1 y), S = H P H' + R (15b), exceeds its threshold [sigma] is not
   applied and counted in ``gating``; inf = off.
+* A sample more than ``max_gap_s`` after the newest restarts the filter from its last
+  estimate (``gap_restarts``).
 
 Counters in :meth:`GraphnavEkf.extra_metrics` (metrics.json). Why and how, with the
 caveats of gating an overconfident filter: docs/design/estimators.md.
@@ -60,6 +62,8 @@ class EkfExtensions:
     kept for rewinding). ``out_of_order_horizon_s`` [s]: the largest lateness
     accepted. ``time_offsets_s``: (gyro, encoder, vision) [s] subtracted from the
     stamps, zeros = off. ``*_rejection_threshold`` [sigma]: the gates, inf = off.
+    ``max_gap_s`` [s]: a sample more than this after the newest restarts the filter
+    from its last estimate (:meth:`GraphnavEkf._restart_after_gap`), 0 = off.
     """
 
     history_length_s: float
@@ -69,6 +73,7 @@ class EkfExtensions:
     encoder_rejection_threshold: float
     vision_velocity_rejection_threshold: float
     vision_pose_rejection_threshold: float
+    max_gap_s: float
 
     def __post_init__(self) -> None:
         if not (self.history_length_s >= 0.0 and self.out_of_order_horizon_s >= 0.0):
@@ -156,6 +161,8 @@ class GraphnavEkf:
         self.rewinds = 0
         self.reapplied_samples = 0
         self.max_history_samples = 0
+        #: Restarts after a gap longer than ``max_gap_s`` (:meth:`_restart_after_gap`).
+        self.gap_restarts = 0
 
     # ------------------------------------------------------------------ the filter
     @property
@@ -209,6 +216,8 @@ class GraphnavEkf:
         t = float(sample.t_s)
         now = self._ekf.t_s
         if t >= now:
+            if 0.0 < self.extensions.max_gap_s < t - now:
+                self._restart_after_gap()
             self._apply_recorded(sample)
             return
         stream = stream_name(sample)
@@ -239,6 +248,20 @@ class GraphnavEkf:
             self.late_vision.add(lateness)
 
     # ------------------------------------------------------------------ internals
+    def _restart_after_gap(self) -> None:
+        """Before a sample more than ``max_gap_s`` after the newest, as the smoother
+        does (docs/design/smoother_conditioning.md "Gaps"): the filter restarts from its
+        last estimate and covariance, which the next step's prediction (15a) carries
+        over the gap (mean: the unicycle at constant twist; covariance: F P F' + Q(gap),
+        the process noise integrated over the gap); the vision anchor is forgotten (the
+        next vision sample opens a new one) and so is the history (no rewind across
+        the gap). Counted in ``gap_restarts``."""
+        state = self._ekf.save()
+        self._ekf.restore(state._replace(anchor_id=None, anchor_pose=None))
+        if self._hist is not None:
+            self._hist.clear()
+        self.gap_restarts += 1
+
     def _step(self, sample: _Sample) -> None:
         """One in-order step of the filter through the gates; counts committed with it."""
         if not self._gates_on:
@@ -355,15 +378,16 @@ class GraphnavEkf:
 
     def extra_metrics(self) -> dict[str, object]:
         """What metrics.json reports of late, out-of-order and gated samples:
-        ``out_of_order`` (arrival counts), ``gating`` (per sensor group: threshold
-        [sigma], None = off; tested; rejected) and ``ekf_history`` (history mode:
-        length [s], rewinds, samples re-applied, largest history)."""
+        ``out_of_order`` (arrival counts), ``gap_restarts``, ``gating`` (per sensor
+        group: threshold [sigma], None = off; tested; rejected) and ``ekf_history``
+        (history mode: length [s], rewinds, samples re-applied, largest history)."""
         gating = self.gate_counts()
         for i, g in enumerate(ROW_GROUPS):
             k = self._gate_k[i]
             gating[g]["threshold_sigma"] = k if math.isfinite(k) else None  # type: ignore[assignment]
         return {
             "out_of_order": dict(self.out_of_order),
+            "gap_restarts": self.gap_restarts,
             "gating": gating,
             "ekf_history": {
                 "history_length_s": self.extensions.history_length_s,

@@ -46,6 +46,7 @@ _OFF = EkfExtensions(
     encoder_rejection_threshold=math.inf,
     vision_velocity_rejection_threshold=math.inf,
     vision_pose_rejection_threshold=math.inf,
+    max_gap_s=0.0,
 )
 
 
