@@ -100,6 +100,12 @@ class CalibrationParams:
 @dataclass(frozen=True)
 class SmootherParams:
     kind: Literal["incremental", "batch"] = "incremental"
+    # How the linearised window is factorised: "qr" (Householder QR of the whitened
+    # Jacobian) or "cholesky" (of the information matrix, whose condition number is the
+    # Jacobian's squared). Without vision the absolute pose is bounded by nothing and
+    # Cholesky meets IndeterminateSystemException after ~30 s; QR does not
+    # (docs/design/smoother_conditioning.md; cost: docs/results/smoother_conditioning.md).
+    factorization: Literal["qr", "cholesky"] = "qr"
     lag_s: float = field(default=2.0, metadata={"gt": 0.0, "doc": "fixed-lag window [s]"})
     keyframe_rate_hz: float = field(
         default=30.0,
@@ -146,12 +152,12 @@ class SmootherParams:
     covariance_every_n_keyframes: int = field(default=1, metadata={"ge": 0})
     # A vision sample older than this no longer counts for the FULL mode flag [s].
     vision_timeout_s: float = field(default=0.2, metadata={"gt": 0.0})
-    # A sample more than this after the previous one is rejected (SampleError) [s]: the
-    # motion prior across a longer gap carries so little information (~1/dt^3) that
-    # GTSAM reports an indeterminate system (found by fuzzing: gaps of 10-30 s after
-    # start-up). No stream of a running robot pauses for 5 s; such a gap is a clock
-    # fault. The smoother then stays at its last state (and the safe stop's rejection
-    # count, [estimator.lost], can stop the robot). 0 = no limit.
+    # A sample more than this after the previous one [s] restarts the window from the
+    # last estimate and its marginal, the next motion factor spanning the gap (its
+    # covariance grows by the process noise integrated over the gap); counted in
+    # metrics.json gap_restarts. Before, a gap of 10-30 s after start-up made GTSAM
+    # report an indeterminate system (fuzzing). 5 s: no stream of a running robot
+    # pauses that long (docs/design/smoother_conditioning.md "Gaps"). 0 = never.
     max_gap_s: float = field(default=5.0, metadata={"ge": 0.0})
     # A vision sample older than the newest sample (delivered after its processing
     # time): "insert" = a keyframe at its own (capture) time, between the keyframes

@@ -44,9 +44,10 @@ class IntakeMixin:
         Raises SampleError (state unchanged) for a non-finite sample, an implausible
         one (an odometry speed beyond 10 m/s or 100
         rad/s, a vision velocity beyond 100 1/s or 100 rad/s:
-        graphnav.estimators.smoother.samples), one more than
-        max_gap_s after the newest, or one older than the newest by more than
-        [estimator] out_of_order_horizon_s (reason counted in ``rejected``).
+        graphnav.estimators.smoother.samples), or one older than the newest by more
+        than [estimator] out_of_order_horizon_s (reason counted in ``rejected``).
+        A sample more than max_gap_s after the newest restarts the window from the
+        last estimate first (:meth:`_restart_after_gap`, counted in ``gap_restarts``).
         If a GTSAM update fails (IndeterminateSystemException), the window is
         re-initialised from its last estimate (:meth:`_reset_window`, counted in
         ``resets``); SmootherError (one line naming the time) if that fails too.
@@ -98,7 +99,10 @@ class IntakeMixin:
         """:meth:`feed` after the stamp offsets."""
         newest = self._last_t
         if newest is None or sample.t_s >= newest:
-            samples.validate(sample, newest, self._sp.max_gap_s)
+            samples.validate(sample, newest)
+            gap = self._sp.max_gap_s
+            if self._kf_t and newest is not None and 0.0 < gap < sample.t_s - newest:
+                self._restart_after_gap(sample.t_s)
             return self._feed_in_order(sample)
         samples.validate(sample, None)  # finite fields; the order is handled here
         stream = stream_name(sample)

@@ -181,8 +181,12 @@ class ReadoutMixin:
         """metrics.json entries (graphnav/runtime/output.py): the final
         calibration ("online_calibration": {name: {"estimate", "std"}}; the truth and the
         calibrated copy are under "calibration"), late / out-of-order /
-        rejected sample counters and the chi-square rejections per vision factor kind."""
+        rejected sample counters, the chi-square rejections per vision factor kind, the
+        restarts after a gap ("gap_restarts") and the factorisation in use (the resets
+        are ``resets``, which graphnav/runtime/output.py reports as smoother_resets)."""
         out: dict = {
+            "gap_restarts": self.gap_restarts,
+            "smoother_factorization": self.factorization,
             "out_of_order_accepted": dict(self.out_of_order),
             "out_of_order_rejected": dict(self.rejected),
             "vision_rejected_chi2": dict(self.vision_rejected),

@@ -14,8 +14,11 @@ anchors; priors on the first keyframe and on d0 (known: tight at the CALIBRATED 
 
 Keyframes: one per vision sample; without vision for 1.5 camera periods, one at the
 first odometry sample 1 / keyframe_rate_hz after the previous. REDUCED mode: no vision
-factors (the last vision sample invalid or older than vision_timeout_s). A GTSAM update
-that fails re-initialises the window from its last estimate (``resets``).
+factors (the last vision sample invalid or older than vision_timeout_s). The window is
+factorised by QR, well conditioned without vision at any length; a GTSAM update that
+fails still re-seeds the window from its marginals (``resets``, the last resort), and a
+gap longer than max_gap_s restarts it (``gap_restarts``): reseed.py and
+docs/design/smoother_conditioning.md.
 
 Methods live in mixins of :class:`Smoother` by concept: intake.py (feed, stamp offsets,
 late samples, keyframe triggers), keyframe.py (a keyframe's variables and odometry
@@ -43,7 +46,7 @@ from graphnav.core.measurements import (
     VisionSample,
 )
 from graphnav.estimators.smoother import calibration as calibvars
-from graphnav.estimators.smoother import factors, samples, snapshot
+from graphnav.estimators.smoother import factors, reseed, samples, snapshot
 from graphnav.estimators.smoother.calibration import LEVER_ARM, MOUNT_YAW, TIME_OFFSET
 from graphnav.estimators.smoother.intake import IntakeMixin
 from graphnav.estimators.smoother.keyframe import KeyframeMixin
@@ -64,17 +67,21 @@ if TYPE_CHECKING:
 __all__ = ["Smoother", "SmootherError"]
 
 
-def _new_fixed_lag_smoother(sp) -> gtsam.FixedLagSmoother:
-    """An empty GTSAM fixed-lag smoother for the [estimator.smoother] settings ``sp``."""
+def _new_fixed_lag_smoother(sp, factorization: str) -> gtsam.FixedLagSmoother:
+    """An empty GTSAM fixed-lag smoother for the [estimator.smoother] settings ``sp``,
+    factorising by ``factorization`` ("qr" or "cholesky")."""
     if sp.kind == "incremental":
         isam = gtsam.ISAM2Params()
         isam.setRelinearizeThreshold(sp.relinearize_threshold)
         isam.relinearizeSkip = sp.relinearize_skip
         isam.findUnusedFactorSlots = True
+        isam.setFactorization(factorization.upper())
         if sp.optimizer == "dogleg":
             isam.setOptimizationParams(gtsam.ISAM2DoglegParams())
         return gtsam.IncrementalFixedLagSmoother(sp.lag_s, isam)
-    return gtsam.BatchFixedLagSmoother(sp.lag_s, gtsam.LevenbergMarquardtParams())
+    lm = gtsam.LevenbergMarquardtParams()
+    lm.setLinearSolverType(f"MULTIFRONTAL_{factorization.upper()}")
+    return gtsam.BatchFixedLagSmoother(sp.lag_s, lm)
 
 
 def _first_lines(exc: Exception, n: int = 2) -> str:
@@ -151,8 +158,11 @@ class Smoother(IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFactorsMixin):
         )
         self._kf_period_s = 1.0 / sp.keyframe_rate_hz
 
-        self._fls: gtsam.FixedLagSmoother = _new_fixed_lag_smoother(sp)
+        # the configured factorisation; "qr" after a window reset (_reset_window)
+        self.factorization = sp.factorization
+        self._fls: gtsam.FixedLagSmoother = _new_fixed_lag_smoother(sp, self.factorization)
         self.resets = 0  # window re-initialisations after a GTSAM failure (_reset_window)
+        self.gap_restarts = 0  # window restarts after a gap (_restart_after_gap)
 
         self._dkey = depth_key(0)
         self._last_t: float | None = None
@@ -368,75 +378,39 @@ class Smoother(IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFactorsMixin):
         stamps: dict[int, float],
         exc: RuntimeError,
     ) -> None:
-        """Recover from a failed GTSAM update (e.g. IndeterminateSystemException on a real
-        bag, README "Worked example"): keep every live key's last value for
-        ``smoothed()``, start a new fixed-lag smoother whose window is the last good
-        keyframe j (pose, twist, bias) and the depth, each with a prior at its last
-        estimate and its last marginal (the start-up stds where the marginal cannot be
-        had), and apply the failed update's factors on that window; factors on keys
-        that left (the feature set's anchor) are dropped, and the current set continues
-        in the chained-pose fallback. Counted in ``resets`` (metrics ``smoother_resets``).
+        """Recover from a failed GTSAM update, the last resort (the QR factorisation
+        makes it rare: docs/design/smoother_conditioning.md): a fresh window of the last
+        good keyframe j seeded from the old window's marginals (:meth:`_seed_window`),
+        factorised by QR from then on, then the failed update's factors on that window;
+        factors on keys that left (the
+        feature set's anchor) are dropped, and the current set continues in the
+        chained-pose fallback. Counted in ``resets`` (metrics ``smoother_resets``).
         Raises SmootherError (one line) if the fresh window fails too.
         """
         where = f"smoother: GTSAM update at t={t:.6f} s failed"
         j = len(self._kf_t) - (2 if k is not None else 1)
         if j < 0:
             raise SmootherError(f"{where}: {_first_lines(exc)}") from exc
-        old = self._fls
         try:
-            best = old.calculateEstimate()
-        except RuntimeError as exc2:
+            best = self._fls.calculateEstimate()
+            fresh, fresh_values = self._seed_window(j, self._fls.getFactors(), best, values)
+        except (RuntimeError, ValueError, np.linalg.LinAlgError) as exc2:
             raise SmootherError(f"{where}: {_first_lines(exc)}; {_first_lines(exc2)}") from exc
-        for key in self._stamps:  # includes this update's new keys: not in the old window
-            if best.exists(key) and not values.exists(key):
-                kind = key_kind(key)
-                self._final[key] = best.atPose2(key) if kind == "pose" else best.atVector(key)
-        sp = self._sp
-        d0, dstd = self._depth_prior
-        start_sigmas = {
-            "pose": [sp.initial_pose_std_m] * 2 + [sp.initial_pose_std_rad],
-            "velocity": [sp.initial_velocity_std_mps, 1.0, sp.initial_omega_std_radps],
-            "bias": [sp.initial_bias_std_radps],
-        }
-        keep = [pose_key(j), velocity_key(j), bias_key(j), self._dkey, *self._calib_keys]
-        fresh = gtsam.NonlinearFactorGraph()
-        fresh_values = gtsam.Values()
-        # The pose, twist and bias restart with the start-up priors (the pose is
-        # re-anchored at its last estimate like x_0 at the origin): their last marginal
-        # (after the failed update GTSAM has none; the previous one, used as a prior,
-        # made the fresh window fail again on test1.bag: its position variance, grown
-        # without vision, against the tight twist is the ill-conditioning). The depth
-        # keeps its last marginal (what it has learnt) when there is one.
-        d_var = self._cov[1] if self._cov is not None and self._cov_k == j + 1 else math.nan
-        for key in keep:
-            kind = key_kind(key)
-            value = self._final.pop(key)
-            if kind == "calibration":  # restarts from its prior's spread at its estimate
-                model = gtsam.noiseModel.Gaussian.Covariance(self._calib_priors[key].cov)
-            elif kind == "depth" and self._depth_estimated and d_var > 0.0:
-                model = factors.gaussian([math.sqrt(d_var) / self._depth])  # var(l) d*^2
-            else:
-                model = factors.gaussian(start_sigmas.get(kind, [dstd / d0]))
-            if kind == "pose":
-                self._add(fresh, gtsam.PriorFactorPose2(key, value, model), "prior")
-                fresh_values.insert(key, value)
-            else:
-                self._add(fresh, gtsam.PriorFactorVector(key, value, model), "prior")
-                fresh_values.insert(key, np.asarray(value))
-        known = set(keep) | set(values.keys())
+        known = set(fresh_values.keys()) | set(values.keys())
         for i in range(graph.size()):
             f = graph.at(i)
             f_keys = f.keys()  # a GTSAM KeyVector
             if all(key in known for key in f_keys):
                 fresh.add(f)
         fresh_values.insert(values)
-        now = self._t_now
-        self._stamps = {key: now for key in keep}
         self._stamps.update({key: st for key, st in stamps.items() if key in known})
         self._stamp_floor = min(self._stamps.values())
         if self._anchor_key not in known:
             self._anchor_key = None
-        self._fls = _new_fixed_lag_smoother(sp)
+        # The honest marginal seeds a window that Cholesky could not factorise (a fresh
+        # window on test1.bag failed again): QR from here on.
+        self.factorization = "qr"
+        self._fls = _new_fixed_lag_smoother(self._sp, self.factorization)
         self.resets += 1
         try:
             self._fls.update(fresh, fresh_values, dict(self._stamps))
@@ -444,3 +418,73 @@ class Smoother(IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFactorsMixin):
             raise SmootherError(
                 f"{where}, and again after a window reset: {_first_lines(exc2)}"
             ) from exc
+
+    def _seed_window(
+        self,
+        j: int,
+        source: gtsam.NonlinearFactorGraph,
+        best: gtsam.Values,
+        new_values: gtsam.Values,
+    ) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
+        """The priors of a fresh window whose only keyframe is j: its pose, twist and
+        bias at their values in ``best`` with their joint marginal in ``source`` (the
+        old window's factors at ``best``; reseed.marginal_prior), the depth and each
+        calibration variable at its value with its own marginal. Every live key's value
+        in ``best`` (not in ``new_values``) is kept for ``smoothed()``; the window's
+        stamps become the kept keys at the smoother's "now". Returns (priors, values)."""
+        state = (pose_key(j), velocity_key(j), bias_key(j))
+        others = [self._dkey, *self._calib_keys]
+        R = reseed.sqrt_information(source, best, [*others, *state])
+        cov = reseed.covariance_from_sqrt_information(R)
+        for key in self._stamps:  # includes this update's new keys: not in the old window
+            if best.exists(key) and not new_values.exists(key):
+                kind = key_kind(key)
+                self._final[key] = best.atPose2(key) if kind == "pose" else best.atVector(key)
+        fresh = gtsam.NonlinearFactorGraph()
+        fresh_values = gtsam.Values()
+        n_state = R.shape[0] - 7  # the pose, twist and bias are the last 3 + 3 + 1 rows
+        prior = reseed.marginal_prior(state, best, R[n_state:, n_state:])
+        self._add(fresh, prior, "prior", state)
+        i = 0
+        for key in others:
+            value = np.asarray(self._final[key])
+            n = value.size
+            model = gtsam.noiseModel.Gaussian.Covariance(cov[i : i + n, i : i + n])
+            self._add(fresh, gtsam.PriorFactorVector(key, value, model), "prior")
+            i += n
+        for key in [*others, *state]:
+            value = self._final.pop(key)
+            fresh_values.insert(key, value if key_kind(key) == "pose" else np.asarray(value))
+        self._stamps = {key: self._t_now for key in [*state, *others]}
+        return fresh, fresh_values
+
+    def _restart_after_gap(self, t: float) -> None:
+        """A sample at ``t`` more than max_gap_s after the newest one: the pending
+        odometry gets its keyframe (at the newest sample's time, when that is at least
+        min_keyframe_interval_s after the newest keyframe; else it joins the next one),
+        then the window restarts from that keyframe seeded from its marginals
+        (:meth:`_seed_window`). The next keyframe's motion and bias random-walk factors
+        span the gap: its covariance grows by the process noise integrated over the gap.
+        The vision chain restarts (no anchor in the window). Counted in
+        ``gap_restarts``; raises SmootherError (one line) if GTSAM fails."""
+        newest = self._last_t
+        if (
+            self.pending_samples
+            and newest is not None
+            and newest - self._kf_t[-1] >= self._sp.min_keyframe_interval_s
+        ):
+            self._update(newest, len(self._kf_t), None)
+        j = len(self._kf_t) - 1
+        where = f"smoother: restart after the gap before t={t:.6f} s failed"
+        try:
+            best = self._best_estimate()
+            fresh, fresh_values = self._seed_window(j, self._fls.getFactors(), best, gtsam.Values())
+            self._stamp_floor = min(self._stamps.values())
+            self._fls = _new_fixed_lag_smoother(self._sp, self.factorization)
+            self._fls.update(fresh, fresh_values, dict(self._stamps))
+        except (RuntimeError, ValueError, np.linalg.LinAlgError) as exc:
+            raise SmootherError(f"{where}: {_first_lines(exc)}") from exc
+        self._anchor_key = None
+        self._set_world = None
+        self._cov = None
+        self.gap_restarts += 1

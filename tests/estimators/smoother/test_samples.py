@@ -56,23 +56,28 @@ def test_validate_names_stream_and_field():
         validate("x", None)  # type: ignore[arg-type]
 
 
-def test_a_gap_longer_than_max_gap_is_rejected_and_the_state_kept():
-    """Found by fuzzing: a 30 s gap made GTSAM report an indeterminate system."""
+def test_a_gap_longer_than_max_gap_restarts_the_window():
+    """Found by fuzzing: a 30 s gap made GTSAM report an indeterminate system. Now the
+    window restarts from the last estimate and the sample after the gap is used."""
     from graphnav import config as config_mod
     from graphnav.core.measurements import EncoderSample, GyroSample
     from graphnav.estimators.registry import build_estimator
+    from graphnav.sim.calibration import calibrated_copy
 
-    est = build_estimator(config_mod.from_dict({}), "smoother")
+    cfg = config_mod.from_dict({})
+    est = build_estimator(cfg, "smoother", calibration=calibrated_copy(cfg))
     for k in range(100):
         est.feed(GyroSample(k * 0.01, 0.0))
         if k % 2:
             est.feed(EncoderSample(k * 0.01, 0, 0, 0.02, 0.1, 0.0))
     before = est.estimate()
-    with pytest.raises(SampleError, match="max_gap_s"):
-        est.feed(GyroSample(31.0, 0.1))
+    est.feed(GyroSample(31.0, 0.1))
     after = est.estimate()
-    assert (after.t_s, after.x_m, after.v_mps) == (before.t_s, before.x_m, before.v_mps)
-    est.feed(GyroSample(1.5, 0.1))  # within the limit: accepted
+    assert est.gap_restarts == 1 and est.resets == 0 and not est.rejected
+    assert after.t_s == 31.0 and after.x_m > before.x_m  # carried on at constant twist
+    assert np.trace(after.P_pose) > 100.0 * np.trace(before.P_pose)
+    with pytest.raises(SampleError, match="out of order"):
+        est.feed(GyroSample(1.5, 0.1))  # before the gap: older than the newest keyframe
 
 
 def _velocity_only(t_s: float, omega: float, v_over_d: float) -> VisionSample:
@@ -139,19 +144,19 @@ def test_an_absurd_velocity_no_longer_breaks_the_depth_estimate(v_over_d):
     assert all(math.isfinite(v) for v in (e.x_m, e.y_m, e.theta_rad, e.v_mps, e.d_star_m))
 
 
-def test_a_window_gtsam_cannot_marginalise_gives_an_unknown_covariance():
+@pytest.mark.parametrize("factorization", ["cholesky", "qr"])
+def test_a_window_gtsam_cannot_marginalise_gives_an_unknown_covariance(factorization):
     """The slow fuzz profile's third failure, minimised (each value plausible alone, the
     sequence not): estimate() raised GTSAM's IndeterminateSystem from the depth's
-    marginal. The estimate now stands with its covariance unknown (NaN, as when it is not
-    computed)."""
-    import dataclasses
-
+    marginal. With Cholesky the estimate now stands with its covariance unknown (NaN, as
+    when it is not computed); with QR (the default) the marginal is had."""
     from graphnav import config as config_mod
     from graphnav.core.measurements import EncoderSample, GyroSample
     from graphnav.estimators.registry import build_estimator
 
     cfg = config_mod.override(config_mod.from_dict({}), "estimator.depth.estimate", True)
-    est = build_estimator(dataclasses.replace(cfg), "smoother")
+    cfg = config_mod.override(cfg, "estimator.smoother.factorization", factorization)
+    est = build_estimator(cfg, "smoother")
     for s in (
         GyroSample(0.0, 5e-324),
         _velocity_only(0.0, 3.4391562787259318, -10.0),
@@ -164,4 +169,7 @@ def test_a_window_gtsam_cannot_marginalise_gives_an_unknown_covariance():
         est.feed(s)
     e = est.estimate()
     assert all(math.isfinite(v) for v in (e.x_m, e.y_m, e.theta_rad, e.v_mps, e.d_star_m))
-    assert np.isnan(e.P_pose).all()
+    if factorization == "cholesky":
+        assert np.isnan(e.P_pose).all()
+    else:
+        assert np.allclose(e.P_pose, e.P_pose.T) and np.linalg.eigvalsh(e.P_pose).min() > 0.0

@@ -317,33 +317,6 @@ def test_late_vision_at_start_keeps_depth_positive():
     assert abs(sm.estimate().d_star_m - D_TRUE) < 0.5, sm.estimate().d_star_m
 
 
-def test_indeterminate_system_resets_the_window():
-    """A real-bag failure in miniature (README "Worked example", Husky test1.bag: encoder
-    10 Hz, gyro 30 Hz, no vision, ~1 m/s straight): after ~32 s GTSAM 4.3 throws
-    IndeterminateSystemException (the window's pose marginal grows without vision while
-    the twist stays tightly constrained). The smoother re-initialises its window from
-    its last estimate (``resets``) and carries on: the estimate stays on the drive and
-    every keyframe keeps a finite smoothed value."""
-    sm = Smoother(make_cfg())
-    rng = np.random.default_rng(0)
-    v, t_end = 1.0, 36.0
-    events = [(i / 10 + 3e-4, "e") for i in range(1, int(t_end * 10) + 1)]
-    events += [(i / 30 + 1e-4, "g") for i in range(1, int(t_end * 30) + 1)]
-    for t, kind in sorted(events):
-        if kind == "e":
-            w = 1e-3 * rng.standard_normal()
-            sm.feed(EncoderSample(t, 0, 0, 0.1, v + 0.01 * rng.standard_normal(), w))
-        else:
-            sm.feed(GyroSample(t, 5e-3 * rng.standard_normal()))
-    assert sm.resets >= 1  # the failure was met (gtsam 4.3) and survived
-    est = sm.estimate()
-    assert abs(est.x_m - v * est.t_s) < 0.05 * v * est.t_s, est.x_m
-    assert abs(est.y_m) < 0.05 * v * est.t_s and abs(est.v_mps - v) < 0.05
-    traj = sm.smoothed()
-    assert len(traj) == len(sm._kf_t)
-    assert all(math.isfinite(s.x_m) and math.isfinite(s.theta_rad) for s in traj)
-
-
 def test_failure_after_reset_is_one_line(monkeypatch):
     """If the re-initialised window fails too, SmootherError (an EstimatorError, which
     the CLI prints as one line) names the time and GTSAM's first lines, not the page."""
@@ -367,7 +340,9 @@ def test_failure_after_reset_is_one_line(monkeypatch):
         sm.feed(GyroSample(i / 30, 0.0))
     n_kf = len(sm._kf_t)
     real_new = smoother_mod._new_fixed_lag_smoother
-    monkeypatch.setattr(smoother_mod, "_new_fixed_lag_smoother", lambda sp: Broken(real_new(sp)))
+    monkeypatch.setattr(
+        smoother_mod, "_new_fixed_lag_smoother", lambda *args: Broken(real_new(*args))
+    )
     sm._fls = Broken(sm._fls)
     with pytest.raises(EstimatorError) as info:
         sm.feed(GyroSample(4 / 30, 0.0))
