@@ -26,21 +26,36 @@ def _dim(values: gtsam.Values, key: int) -> int:
     return 3 if key_kind(key) == "pose" else int(np.asarray(values.atVector(key)).size)
 
 
+def _signature(f: gtsam.NonlinearFactor) -> tuple[tuple[int, ...], str]:
+    f_keys = f.keys()  # a GTSAM KeyVector
+    return tuple(f_keys), type(f).__name__
+
+
 def sqrt_information(
-    factors: gtsam.NonlinearFactorGraph, values: gtsam.Values, keys: Sequence[int]
+    factors: gtsam.NonlinearFactorGraph,
+    values: gtsam.Values,
+    keys: Sequence[int],
+    exclude: gtsam.NonlinearFactorGraph | None = None,
 ) -> np.ndarray:
     """Upper-triangular R (n, n), n the total dimension of ``keys`` (in their order),
     with R^T R the marginal information of ``keys`` in the Gaussian of ``factors``
-    linearised at ``values`` (module docstring). Factors with a key that has no value
-    (a failed update's new factors) and empty factor slots are left out.
-    Raises ValueError if a key of ``keys`` is in none of the remaining factors."""
+    linearised at ``values`` (module docstring). Left out: empty factor slots, factors
+    with a key that has no value, and one factor of ``factors`` per factor of
+    ``exclude`` with the same keys and type (a failed update's factors, which iSAM2 may
+    have kept). Raises ValueError if a key of ``keys`` is in none of the others."""
+    skip: dict[tuple[tuple[int, ...], str], int] = {}
+    for i in range(exclude.size() if exclude is not None else 0):
+        sig = _signature(exclude.at(i))
+        skip[sig] = skip.get(sig, 0) + 1
     graph = gtsam.NonlinearFactorGraph()
     for i in range(factors.size()):
         f = factors.at(i)
         if f is None:  # a slot iSAM2 freed
             continue
-        f_keys = f.keys()  # a GTSAM KeyVector
-        if all(values.exists(k) for k in f_keys):
+        sig = _signature(f)
+        if skip.get(sig, 0) > 0:
+            skip[sig] -= 1
+        elif all(values.exists(k) for k in sig[0]):
             graph.add(f)
     linear = graph.linearize(values)
     present = set(linear.keyVector())

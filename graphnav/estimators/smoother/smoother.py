@@ -393,7 +393,7 @@ class Smoother(IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFactorsMixin):
             raise SmootherError(f"{where}: {_first_lines(exc)}") from exc
         try:
             best = self._fls.calculateEstimate()
-            fresh, fresh_values = self._seed_window(j, self._fls.getFactors(), best, values)
+            fresh, fresh_values = self._seed_window(j, self._fls.getFactors(), best, graph, values)
         except (RuntimeError, ValueError, np.linalg.LinAlgError) as exc2:
             raise SmootherError(f"{where}: {_first_lines(exc)}; {_first_lines(exc2)}") from exc
         known = set(fresh_values.keys()) | set(values.keys())
@@ -424,17 +424,19 @@ class Smoother(IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFactorsMixin):
         j: int,
         source: gtsam.NonlinearFactorGraph,
         best: gtsam.Values,
+        new_factors: gtsam.NonlinearFactorGraph,
         new_values: gtsam.Values,
     ) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
         """The priors of a fresh window whose only keyframe is j: its pose, twist and
         bias at their values in ``best`` with their joint marginal in ``source`` (the
-        old window's factors at ``best``; reseed.marginal_prior), the depth and each
-        calibration variable at its value with its own marginal. Every live key's value
-        in ``best`` (not in ``new_values``) is kept for ``smoothed()``; the window's
-        stamps become the kept keys at the smoother's "now". Returns (priors, values)."""
+        old window's factors at ``best``, without a failed update's ``new_factors``;
+        reseed.marginal_prior), the depth and each calibration variable at its value
+        with its own marginal. Every live key's value in ``best`` (not in ``new_values``)
+        is kept for ``smoothed()``; the window's stamps become the kept keys at the
+        smoother's "now". Returns (priors, values)."""
         state = (pose_key(j), velocity_key(j), bias_key(j))
         others = [self._dkey, *self._calib_keys]
-        R = reseed.sqrt_information(source, best, [*others, *state])
+        R = reseed.sqrt_information(source, best, [*others, *state], new_factors)
         cov = reseed.covariance_from_sqrt_information(R)
         for key in self._stamps:  # includes this update's new keys: not in the old window
             if best.exists(key) and not new_values.exists(key):
@@ -478,7 +480,10 @@ class Smoother(IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFactorsMixin):
         where = f"smoother: restart after the gap before t={t:.6f} s failed"
         try:
             best = self._best_estimate()
-            fresh, fresh_values = self._seed_window(j, self._fls.getFactors(), best, gtsam.Values())
+            no_factors, no_values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+            fresh, fresh_values = self._seed_window(
+                j, self._fls.getFactors(), best, no_factors, no_values
+            )
             self._stamp_floor = min(self._stamps.values())
             self._fls = _new_fixed_lag_smoother(self._sp, self.factorization)
             self._fls.update(fresh, fresh_values, dict(self._stamps))

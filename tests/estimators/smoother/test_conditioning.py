@@ -93,7 +93,7 @@ def test_sqrt_information_is_the_window_marginal():
 
 def test_a_reset_keeps_the_covariance_honest(monkeypatch):
     """A forced GTSAM failure: the fresh window is seeded from the old window's joint
-    marginal, so the reported covariance stays what it was (grown by one keyframe),
+    marginal, so the reported covariance stays what it was (grown over 0.2 s),
     not the start-up priors' 1e-4."""
     sm = Smoother(make_cfg())
     feed_no_vision(sm, 20.0, 2)
@@ -108,7 +108,7 @@ def test_a_reset_keeps_the_covariance_honest(monkeypatch):
             raise RuntimeError("Indeterminate linear system detected (forced)")
 
     sm._fls = FailOnce()
-    for i in range(1, 7):  # 0.2 s more: two keyframes at least
+    for i in range(1, 7):  # 0.2 s more
         sm.feed(GyroSample(20.0 + i / 30 + 1e-4, 0.0))
     after = sm.estimate().P_pose
     assert sm.resets == 1
