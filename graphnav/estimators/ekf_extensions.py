@@ -1,27 +1,24 @@
-"""graphnav's extensions of the paper's EKF: late samples, stamp offsets and gates.
+"""graphnav's extensions of the paper's EKF: late samples, stamp offsets, gates, the
+sensor model, absolute yaw, ZUPT and gaps.
 
-:class:`GraphnavEkf` wraps :class:`ekf_reference.ekf.Ekf` (the paper's filter, which
-takes samples in time order only) and implements the Estimator protocol:
+:class:`GraphnavEkf` wraps :class:`ekf_reference.ekf.Ekf` (the paper's filter, samples
+in time order only) and implements the Estimator protocol:
 
-* A sample older than the newest applied one (by its lateness) and later than
-  ``out_of_order_horizon_s`` is rejected (SampleError naming the reason, counted in
-  ``out_of_order["rejected_too_old"]``). Within the horizon: in paper mode
+* A sample older than the newest applied one and later than ``out_of_order_horizon_s``
+  is rejected (SampleError, counted). Within the horizon: in paper mode
   (``history_length_s = 0``) a late vision sample is applied as if current
-  (``as_current``, the paper's behaviour) and a late encoder / gyro sample is
-  rejected; in history mode (``history_length_s > 0``) the filter keeps every applied
-  sample of the last ``history_length_s`` of stamps with the state just before it,
-  and a late sample rewinds to its stamp, is applied there, and every later sample is
-  applied again, so that the result equals the in-order one exactly.
+  (``as_current``) and a late encoder / gyro sample is rejected; in history mode the
+  filter keeps the last ``history_length_s`` of samples with their states, and a late
+  sample rewinds to its stamp and re-applies the later ones (equal to in order).
 * ``time_offsets_s`` (history mode only): stamps minus the stream's calibrated offset.
 * The sensor model (graphnav.estimators.noise): [estimator.fuse]'s masks and, with
-  noise_from = "message", each sample's own variance as its row's R entry. They act
-  through the paper's filter's row gate (``Ekf.step``), which applies the list of rows
-  it passed: the wrapper narrows that list and sets its variances in place.
-* Mahalanobis gates per sensor group (``ROW_GROUPS``): a group whose innovation
-  distance sqrt(y' S^-1 y), S = H P H' + R (15b), exceeds its threshold [sigma] is not
-  applied and counted in ``gating``; inf = off.
-* Absolute yaw and zero-velocity updates (``absolute``, graphnav/estimators/ekf_absolute.py):
-  an OrientationSample is a row of its own, ignored and counted when off.
+  noise_from = "message", each sample's own variance as its R entry, through the paper's
+  row gate (``Ekf.step``).
+* Mahalanobis gates per sensor group (``ROW_GROUPS``) on sqrt(y' S^-1 y), S = H P H' + R
+  (15b); inf = off.
+* Absolute yaw and zero-velocity updates (graphnav/estimators/ekf_absolute.py).
+* A sample more than ``max_gap_s`` after the newest restarts the filter from its last
+  estimate (``gap_restarts``).
 
 Counters: :meth:`GraphnavEkf.extra_metrics`. Rationale: docs/design/estimators.md.
 """
@@ -68,6 +65,8 @@ class EkfExtensions:
     kept for rewinding). ``out_of_order_horizon_s`` [s]: the largest lateness
     accepted. ``time_offsets_s``: (gyro, encoder, vision) [s] subtracted from the
     stamps, zeros = off. ``*_rejection_threshold`` [sigma]: the gates, inf = off.
+    ``max_gap_s`` [s]: a sample more than this after the newest restarts the filter
+    from its last estimate (:meth:`GraphnavEkf._restart_after_gap`), 0 = off.
     """
 
     history_length_s: float
@@ -77,6 +76,7 @@ class EkfExtensions:
     encoder_rejection_threshold: float
     vision_velocity_rejection_threshold: float
     vision_pose_rejection_threshold: float
+    max_gap_s: float
 
     def __post_init__(self) -> None:
         if not (self.history_length_s >= 0.0 and self.out_of_order_horizon_s >= 0.0):
@@ -181,6 +181,8 @@ class GraphnavEkf:
         self.rewinds = 0
         self.reapplied_samples = 0
         self.max_history_samples = 0
+        #: Restarts after a gap longer than ``max_gap_s`` (:meth:`_restart_after_gap`).
+        self.gap_restarts = 0
 
     # ------------------------------------------------------------------ the filter
     @property
@@ -239,6 +241,8 @@ class GraphnavEkf:
         t = float(sample.t_s)
         now = self._ekf.t_s
         if t >= now:
+            if 0.0 < self.extensions.max_gap_s < t - now:
+                self._restart_after_gap()
             self._apply_recorded(sample)
             return
         stream = stream_name(sample)
@@ -269,6 +273,20 @@ class GraphnavEkf:
             self.late_vision.add(lateness)
 
     # ------------------------------------------------------------------ internals
+    def _restart_after_gap(self) -> None:
+        """Before a sample more than ``max_gap_s`` after the newest, as the smoother
+        does (docs/design/smoother_conditioning.md "Gaps"): the filter restarts from its
+        last estimate and covariance, which the next step's prediction (15a) carries
+        over the gap (mean: the unicycle at constant twist; covariance: F P F' + Q(gap),
+        the process noise integrated over the gap); the vision anchor is forgotten (the
+        next vision sample opens a new one) and so is the history (no rewind across
+        the gap). Counted in ``gap_restarts``."""
+        state = self._ekf.save()
+        self._ekf.restore(state._replace(anchor_id=None, anchor_pose=None))
+        if self._hist is not None:
+            self._hist.clear()
+        self.gap_restarts += 1
+
     def _step(self, sample: _Sample) -> None:
         """One in-order step of the filter through the gates; counts committed with it."""
         if isinstance(sample, OrientationSample):
@@ -429,11 +447,11 @@ class GraphnavEkf:
 
     def extra_metrics(self) -> dict[str, object]:
         """What metrics.json reports: ``sensor_model`` (the figures told, their sources,
-        the masks, and with noise_from = "message" the per-field counts of samples whose
-        own variance was used or not), ``out_of_order`` (arrival counts), ``gating``
-        (per sensor group: threshold [sigma], None = off; tested; rejected) and
-        ``ekf_history`` (history mode: length [s], rewinds, samples re-applied, largest
-        history)."""
+        the masks, with noise_from = "message" the per-field counts of samples whose own
+        variance was used or not), ``out_of_order`` (arrival counts), ``gap_restarts``,
+        ``gating`` (per sensor group: threshold [sigma], None = off; tested; rejected)
+        and ``ekf_history`` (history mode: length [s], rewinds, samples re-applied,
+        largest history)."""
         gating = self.gate_counts()
         for i, g in enumerate(ROW_GROUPS):
             k = self._gate_k[i]
@@ -448,6 +466,7 @@ class GraphnavEkf:
             **self.absolute.metrics(),
             **out,
             "out_of_order": dict(self.out_of_order),
+            "gap_restarts": self.gap_restarts,
             "gating": gating,
             "ekf_history": {
                 "history_length_s": self.extensions.history_length_s,

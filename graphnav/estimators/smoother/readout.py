@@ -183,7 +183,9 @@ class ReadoutMixin:
         calibrated copy are under "calibration"), late / out-of-order /
         rejected sample counters, the chi-square rejections per vision factor kind, the
         encoder gate ("gating": {"encoder": {"threshold_sigma", "tested", "rejected"}},
-        the EKF's layout) and the sensor model ("sensor_model", as the EKF's)."""
+        the EKF's layout), the sensor model ("sensor_model", as the EKF's), the restarts
+        after a gap ("gap_restarts") and the factorisation in use (the resets are
+        ``resets``, which graphnav/runtime/output.py reports as smoother_resets)."""
         report = self.sensors.report()
         if self._message_counts is not None:
             report["message_variances"] = self._message_counts.counts
@@ -191,6 +193,8 @@ class ReadoutMixin:
         out: dict = {
             "sensor_model": report,
             "gating": {"encoder": {"threshold_sigma": k, **self.encoder_gate}},
+            "gap_restarts": self.gap_restarts,
+            "smoother_factorization": self.factorization,
             "out_of_order_accepted": dict(self.out_of_order),
             "out_of_order_rejected": dict(self.rejected),
             "vision_rejected_chi2": dict(self.vision_rejected),
