@@ -41,6 +41,7 @@ __all__ = [
     "paper_figures",
     "paper_table",
     "protocol_of",
+    "sensor_model_table",
     "side_by_side",
     "write_report",
 ]
@@ -187,6 +188,8 @@ def build_summary(cfg: Config, outcomes, backends: list[str], seeds: list[int]) 
         entry["depth_within_5pct_s_max"] = float(np.max(t5))
         entry["depth_within_2pct_s_max"] = float(np.max(t2))
         entry["depth_within_2pct_s_mean"] = float(np.mean(t2))
+        if isinstance(ms[0].get("sensor_model"), dict):
+            entry["sensor_model"] = ms[0]["sensor_model"]
         out["backends"][b] = entry
     if "ekf" in out["backends"] and "smoother" in out["backends"]:
         e, s = out["backends"]["ekf"], out["backends"]["smoother"]
@@ -426,6 +429,32 @@ def consistency_table(summary: dict) -> list[str]:
     return lines
 
 
+def sensor_model_table(summary: dict) -> list[str]:
+    """The report's sensor-model section: per back-end, from its first run's
+    metrics.json ``sensor_model`` (graphnav.estimators.noise.SensorModel.report):
+    noise_from, each figure with its value and source, and the fusion masks."""
+    models = {b: e["sensor_model"] for b, e in summary["backends"].items() if e.get("sensor_model")}
+    if not models:
+        return []
+    lines = ["", "## Where each noise figure came from (first run of each back-end)"]
+    for b, m in models.items():
+        lines += [
+            "",
+            f"### {b}: noise_from = {m.get('noise_from', '?')}",
+            "",
+            "| figure | value | source |",
+            "|---|---:|---|",
+        ]
+        sources = m.get("noise_source", {})
+        for name, value in m.get("figures", {}).items():
+            shown = _g(float(value)) if isinstance(value, (int, float)) else "-"
+            lines.append(f"| {name} | {shown} | {sources.get(name, '-')} |")
+        fuse = m.get("fuse", {})
+        masks = "; ".join(f"{k}: {', '.join(v) or 'none'}" for k, v in fuse.items())
+        lines += ["", f"Fused: {masks or '-'}."]
+    return lines
+
+
 def write_report(out_dir: Path, summary: dict, figures: list[Path]) -> str:
     paper = paper_figures(summary["protocol"])
     lines = header(summary)
@@ -478,6 +507,7 @@ def write_report(out_dir: Path, summary: dict, figures: list[Path]) -> str:
         "keyframe (at each vision sample), so its VisionSample row is its per-update cost.",
     ]
     lines += consistency_table(summary)
+    lines += sensor_model_table(summary)
     if figures:
         lines += ["", "## Figures", ""]
         lines += [f"- [{p.name}](figures/{p.name})" for p in figures]
@@ -494,6 +524,7 @@ ABLATION_COUNTERS = (
     "late_vision_samples",
     "rejected_samples",
     "smoother_resets",
+    "gap_restarts",
     # the EKF's (graphnav/estimators/ekf_extensions.py GraphnavEkf.extra_metrics)
     "out_of_order",
     "gating",
@@ -508,6 +539,9 @@ ABLATION_COUNTERS = (
     "revisit_samples",
     "revisits",
 )
+
+
+_FACT = "smoother_factorization"  # a setting, not a counter: listed beside the resets
 
 
 def _counters(metrics: dict) -> dict[str, float]:
@@ -567,6 +601,9 @@ def ablation_summary(outcomes, variants: list[dict], reference: str) -> dict:
         counters = [_counters(m) for m in ms]
         names = sorted({k for c in counters for k in c})
         row["counters"] = {k: float(np.mean([c.get(k, 0.0) for c in counters])) for k in names}
+        facts = sorted({str(m[_FACT]) for m in ms if _FACT in m})
+        if facts:
+            row[_FACT] = ", ".join(facts)
         calib = [_calibration_rows(m) for m in ms]
         params = sorted({p for c in calib for p in c})
         row["calibration"] = {}
@@ -642,6 +679,9 @@ def ablation_table(ablation: dict) -> list[str]:
                 for r in ablation["variants"]
             )
             lines.append(f"| {k} | {vals} |")
+        if any("smoother_factorization" in r for r in ablation["variants"]):
+            vals = " | ".join(r.get("smoother_factorization", "-") for r in ablation["variants"])
+            lines.append(f"| smoother_factorization | {vals} |")
     calib_rows = [
         (r["label"], p, c) for r in ablation["variants"] for p, c in r["calibration"].items()
     ]
