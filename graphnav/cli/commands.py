@@ -32,42 +32,7 @@ os.environ.setdefault("RERUN_TELEMETRY_ENABLED", "false")
 
 
 def _load_config(path: str, args: argparse.Namespace) -> config_mod.Config:
-    cfg = _with_overlays(config_mod.load(path), getattr(args, "overlay", None) or [])
-    return config_mod.apply_overrides(cfg, list(getattr(args, "set", None) or []))
-
-
-def _with_overlays(cfg: config_mod.Config, paths: list[str]) -> config_mod.Config:
-    """``cfg`` with each overlay file's tables merged over it, key by key, in order
-    (``--overlay``: e.g. the noise.toml of ``graphnav identify``), validated once."""
-    import tomllib
-
-    if not paths:
-        return cfg
-    table = config_mod.to_dict(cfg)
-    base_dir = table.pop("base_dir")
-    for path in paths:
-        try:
-            with open(path, "rb") as fh:
-                top = tomllib.load(fh)
-        except FileNotFoundError:
-            raise UserError(f"--overlay {path}: no such file") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise UserError(f"--overlay {path}: not valid TOML: {exc}") from None
-        if "extends" in top:
-            raise UserError(
-                f"--overlay {path}: an overlay has no 'extends' (it goes over the config)"
-            )
-        table = _merge_tables(table, top)
-    return config_mod.from_dict(table, source=" + ".join(paths), base_dir=base_dir)
-
-
-def _merge_tables(base: dict, top: dict) -> dict:
-    """``top`` over ``base``: tables merged recursively, any other value replaced."""
-    out = dict(base)
-    for key, value in top.items():
-        both = isinstance(value, dict) and isinstance(out.get(key), dict)
-        out[key] = _merge_tables(out[key], value) if both else value
-    return out
+    return config_mod.apply_overrides(config_mod.load(path), list(getattr(args, "set", None) or []))
 
 
 def overlay_option(sp: argparse.ArgumentParser) -> None:
@@ -188,7 +153,14 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    cfg = _load_config(args.config, args)
+    from graphnav.runtime.overlays import ConfigLayers, apply_layers
+
+    # --overlay files, then --set, as a replay takes them (graphnav/runtime/overlays.py).
+    layers = ConfigLayers(user_config=True)
+    overlays = [Path(p) for p in args.overlay or []]
+    cfg = apply_layers(config_mod.load(args.config), overlays, args.set or [], layers, "run")
+    for note in layers.notes:
+        print(note, file=sys.stderr)
     if args.backend:
         cfg = config_mod.override(cfg, "estimator.backend", args.backend)
     if args.align:
@@ -204,6 +176,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         save_images_every=images_every(args.save_images),
         image_encoding=args.image_format,
+        config_layers=layers.as_dict(),
     )
     _print_metrics(result)
     return 0

@@ -42,6 +42,7 @@ def run_closed_loop(
     max_duration_s: float | None = None,
     save_images_every: int = 0,
     image_encoding: str = "png",
+    config_layers: dict | None = None,
 ) -> dict:
     """One closed-loop run; writes the run folder and returns metrics.json's content.
 
@@ -49,7 +50,8 @@ def run_closed_loop(
     when > 0, else until the controller is done or 1.5x the nominal time + 30 s) bounds
     the simulated time [s]. ``save_images_every = N > 0`` stores every N-th camera frame
     (as the front-end saw it) in the run log (:mod:`graphnav.logs.images`), so that a
-    replay can run the front-end on them.
+    replay can run the front-end on them. ``config_layers`` (what each ``--overlay`` and
+    ``--set`` set: graphnav/runtime/overlays.py) is recorded in metrics.json as given.
     """
     from control.factory import make_controller, make_path
     from graphnav.logs.runlog import RunLogWriter
@@ -179,6 +181,7 @@ def run_closed_loop(
                 ),
                 "safe_stop": safe.record(),
                 "faults": [f.label for f in cfg.faults],
+                **({} if config_layers is None else {"config_layers": config_layers}),
             },
         )
     return metrics

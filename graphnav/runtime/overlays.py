@@ -8,11 +8,13 @@ Layers, each above the one before (docs/design/import.md "The overlay"):
 3. each ``--overlay FILE`` in order (e.g. a ``graphnav identify`` file);
 4. ``--set KEY=VALUE``.
 
-An overlay key that this graphnav's config does not have is not applied and is named
-in one line. :func:`noise_sources` says, per sensor, whether the estimator's noise
-figures came from the log (its messages), from the user, or from neither (then the
-packaged default.toml's, which are the simulated Pioneer's), and makes the one line a
-replay prints in that last case.
+``graphnav run --overlay`` takes layers 3 and 4 over its config through the same
+:func:`apply_layers` (same messages, same metrics.json ``config_layers``). An overlay
+key that this graphnav's config does not have is not applied and is named in one line.
+:func:`noise_sources` says, per sensor, whether the estimator's noise figures came
+from the log (its messages), from the user, or from neither (then the packaged
+default.toml's, which are the simulated Pioneer's), and makes the one line a replay
+prints in that last case.
 """
 
 from __future__ import annotations
@@ -28,7 +30,13 @@ from graphnav import config as config_mod
 from graphnav.config import Config
 from graphnav.core.errors import UserError
 
-__all__ = ["ConfigLayers", "build_replay_config", "is_config_key", "noise_sources"]
+__all__ = [
+    "ConfigLayers",
+    "apply_layers",
+    "build_replay_config",
+    "is_config_key",
+    "noise_sources",
+]
 
 _NOISE_PREFIX = "estimator.noise."
 # The sensors whose noise figures an imported log's replay needs, and the stream each
@@ -64,7 +72,9 @@ def is_config_key(dotted_key: str) -> bool:
     return True
 
 
-def _apply(cfg: Config, name: str, pairs: list[tuple[str, Any]], layers: ConfigLayers) -> Config:
+def _apply(
+    cfg: Config, name: str, pairs: list[tuple[str, Any]], layers: ConfigLayers, who: str
+) -> Config:
     known = [(k, v) for k, v in pairs if is_config_key(k)]
     unknown = [k for k, _ in pairs if not is_config_key(k)]
     try:
@@ -75,7 +85,7 @@ def _apply(cfg: Config, name: str, pairs: list[tuple[str, Any]], layers: ConfigL
     if unknown:
         layers.skipped[name] = unknown
         layers.notes.append(
-            f"replay: {name}: {len(unknown)} keys not in this graphnav's config, not applied: "
+            f"{who}: {name}: {len(unknown)} keys not in this graphnav's config, not applied: "
             + ", ".join(unknown)
         )
     return cfg
@@ -96,13 +106,28 @@ def build_replay_config(
         cfg = config_mod.from_dict(meta["config"], source=str(run_dir / "meta.json"))
         own = Path(run_dir) / IMPORT_OVERLAY
         if own.is_file():
-            cfg = _apply(cfg, str(own), read_overlay(own), layers)
+            cfg = _apply(cfg, str(own), read_overlay(own), layers, "replay")
+    return apply_layers(cfg, overlays, overrides, layers, "replay"), layers
+
+
+def apply_layers(
+    cfg: Config,
+    overlays: Sequence[Path],
+    overrides: Sequence[str],
+    layers: ConfigLayers,
+    who: str,
+) -> Config:
+    """``cfg`` with each ``--overlay`` file's keys over it in order, then ``--set``
+    (layers 3 and 4), recording in ``layers`` what each set; ``who`` ("run", "replay")
+    starts the one-line notes. UserError naming the file for a missing or bad file."""
+    from graphnav.io.import_overlay import read_overlay
+
     for path in overlays:
-        cfg = _apply(cfg, str(path), read_overlay(path), layers)
+        cfg = _apply(cfg, str(path), read_overlay(path), layers, who)
     pairs = config_mod.parse_overrides(list(overrides))
     cfg = config_mod.apply_overrides(cfg, list(overrides))
     layers.applied["--set"] = [k for k, _ in pairs]
-    return cfg, layers
+    return cfg
 
 
 def noise_sources(

@@ -241,8 +241,8 @@ def test_replay_align_option_reaches_metrics_json(tmp_path) -> None:
 
 
 def test_run_overlay_option(tmp_path, capsys) -> None:
-    """run --overlay FILE merges the file over the config (here [evaluation] align);
-    a key the config lacks is one line naming the file and the key."""
+    """run --overlay FILE sets the file's keys over the config (here [evaluation] align);
+    a key the config lacks is not applied and is named in one line with the file."""
     overlay = tmp_path / "eval.toml"
     overlay.write_text('[evaluation]\nalign = "first_pose"\n')
     base = ["run", "default", "--backend", "deadreckoning", "--quiet", "--set",
@@ -250,8 +250,11 @@ def test_run_overlay_option(tmp_path, capsys) -> None:
     assert main([*base, "--out", str(tmp_path / "ov"), "--overlay", str(overlay)]) == 0
     m = json.loads((tmp_path / "ov" / "metrics.json").read_text())
     assert m["alignment"]["kind"] == "first_pose"
+    assert m["config_layers"]["applied"][str(overlay)] == ["evaluation.align"]
     capsys.readouterr()
     overlay.write_text("[evaluation]\nalign_with = 1\n")
-    assert main([*base, "--out", str(tmp_path / "bad"), "--overlay", str(overlay)]) == 2
-    err = capsys.readouterr().err.strip()
-    assert "\n" not in err and "evaluation.align_with: unknown key" in err and str(overlay) in err
+    assert main([*base, "--out", str(tmp_path / "bad"), "--overlay", str(overlay)]) == 0
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("run: ")]
+    assert len(err) == 1 and str(overlay) in err[0] and "evaluation.align_with" in err[0]
+    m = json.loads((tmp_path / "bad" / "metrics.json").read_text())
+    assert m["config_layers"]["not_in_config"][str(overlay)] == ["evaluation.align_with"]
