@@ -41,8 +41,8 @@ def overlay_option(sp: argparse.ArgumentParser) -> None:
         "--overlay",
         action="append",
         metavar="FILE.toml",
-        help="merge a config overlay over the config (repeatable, before --set), e.g. the "
-        "noise.toml of `graphnav identify`",
+        help="set a config overlay's keys over the config (repeatable, before --set), e.g. "
+        "the noise.toml of `graphnav identify`",
     )
 
 
