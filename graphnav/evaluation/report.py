@@ -448,7 +448,8 @@ def sensor_model_table(summary: dict) -> list[str]:
         sources = m.get("noise_source", {})
         for name, value in m.get("figures", {}).items():
             shown = _g(float(value)) if isinstance(value, (int, float)) else "-"
-            lines.append(f"| {name} | {shown} | {sources.get(name, '-')} |")
+            source = str(sources.get(name, "-")).replace("|", "\\|")  # a table cell
+            lines.append(f"| {name} | {shown} | {source} |")
         fuse = m.get("fuse", {})
         masks = "; ".join(f"{k}: {', '.join(v) or 'none'}" for k, v in fuse.items())
         lines += ["", f"Fused: {masks or '-'}."]

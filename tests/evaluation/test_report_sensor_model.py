@@ -24,7 +24,9 @@ def test_every_figure_is_printed_with_its_value_and_source():
     assert len(rows) == len(m["figures"])
     for name, value in m["figures"].items():
         shown = "-" if value is None else f"{float(value):.6g}"
-        assert f"| {name} | {shown} | {m['noise_source'][name]} |" in rows
+        source = m["noise_source"][name].replace("|", "\\|")
+        assert f"| {name} | {shown} | {source} |" in rows
+        assert rows[list(m["figures"]).index(name)].replace("\\|", "").count("|") == 4
     assert "Fused: encoder: v, omega; gyro: omega; vision: pose, velocity." in text
 
 
