@@ -66,8 +66,15 @@ def test_cholesky_meets_the_indeterminate_system_and_resets_the_window():
     vision, ~1 m/s straight): with Cholesky, GTSAM 4.3 throws
     IndeterminateSystemException after ~32 s (the window's pose marginal grows without
     vision while the twist stays tightly constrained); the window is reset from its
-    marginals (and factorised by QR from then on) and the smoother carries on."""
-    sm = Smoother(make_cfg({"estimator.smoother": {"factorization": "cholesky"}}))
+    marginals (and factorised by QR from then on) and the smoother carries on. The bias
+    random walk is the one the smoother read before it took the gyro's figure (25x the
+    default gyro's), with which the failure comes within these 36 s."""
+    noise = {"gyro": {"bias_rw_density_radps_sqrts": 1e-3}}
+    sm = Smoother(
+        make_cfg(
+            {"estimator.smoother": {"factorization": "cholesky"}, "estimator": {"noise": noise}}
+        )
+    )
     feed_no_vision(sm, 36.0, 0, v_mps=1.0)
     assert sm.resets == 1 and sm.factorization == "qr"  # met (gtsam 4.3) and survived
     est = sm.estimate()

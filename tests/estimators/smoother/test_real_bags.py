@@ -71,7 +71,9 @@ def test_a_20_s_gap_in_every_stream_replays_to_the_end(test1_log, tmp_path, back
     window once (before, it rejected every later sample) and never resets."""
     gap_log = tmp_path / "gap"
     kept = _cut(test1_log, gap_log, *GAP_S)
-    assert all(after > 1000 for _, after in kept.values())  # the cut is inside the drive
+    # the cut is inside the drive: most of every stream (the 2.5 Hz GPS fixes included)
+    # comes after it
+    assert all(after > 0.6 * n for n, after in kept.values()), kept
     m = replay(gap_log, backend, tmp_path / backend, progress=False)
     assert m["rejected_samples"] == 0
     assert m["duration_s"] == pytest.approx(395.3, abs=0.1)
