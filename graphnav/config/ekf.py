@@ -34,6 +34,11 @@ class EkfParams:
     # (unless [estimator.noise.gyro] bias_prior_std_radps is set)
     initial_bias_std_radps: float = field(default=0.03, metadata={"gt": 0.0})
     initial_velocity_std: float = field(default=0.1, metadata={"gt": 0.0, "doc": "m/s, rad/s"})
+    # The twist (v, omega) starts at the first sample that measures it, not at the prior
+    # 0 +- initial_velocity_std: a log may start in motion, and with omega measured by
+    # the gyro only, a false omega prior splits the first gyro rate into the bias
+    # (docs/design/estimators.md "The start-up twist"). False: the paper's start at rest.
+    twist_from_first_sample: bool = False
     # Section IV-B: sigma_x_d, sigma_y_d x this factor until d* converged (erratum 10).
     depth_unconverged_inflation: float = field(default=10.0, metadata={"ge": 1.0})
     # Also inflate the v_c row (v_c = v_over_d * d_hat has the same scale problem).

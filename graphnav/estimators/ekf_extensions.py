@@ -19,6 +19,8 @@ in time order only) and implements the Estimator protocol:
 * Absolute yaw and zero-velocity updates (graphnav/estimators/ekf_absolute.py).
 * A sample more than ``max_gap_s`` after the newest restarts the filter from its last
   estimate (``gap_restarts``).
+* ``twist_from_first_sample``: v and omega start at their first measurement
+  (:func:`seed_twist`), for a log that may start in motion.
 
 Counters: :meth:`GraphnavEkf.extra_metrics`. Rationale: docs/design/estimators.md.
 """
@@ -34,7 +36,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ekf_reference.ekf import ROW_GROUPS, Ekf, EkfState
-from ekf_reference.model import Row, rows_to_dense
+from ekf_reference.model import B, Row, V, W, rows_to_dense
 from ekf_reference.params import EkfNoise, EkfOptions
 from graphnav.config.absolute import OrientationParams, ZuptParams
 from graphnav.core.measurements import (
@@ -52,7 +54,7 @@ from graphnav.core.measurements import (
 from graphnav.estimators.ekf_absolute import AbsoluteState, EkfAbsolute
 from graphnav.estimators.noise import MessageCounts, SensorModel, encoder_stds, message_var
 
-__all__ = ["EkfExtensions", "GraphnavEkf", "innovation_distance2"]
+__all__ = ["EkfExtensions", "GraphnavEkf", "innovation_distance2", "seed_twist"]
 
 _Sample = EncoderSample | GyroSample | VisionSample | OrientationSample
 
@@ -67,6 +69,8 @@ class EkfExtensions:
     stamps, zeros = off. ``*_rejection_threshold`` [sigma]: the gates, inf = off.
     ``max_gap_s`` [s]: a sample more than this after the newest restarts the filter
     from its last estimate (:meth:`GraphnavEkf._restart_after_gap`), 0 = off.
+    ``twist_from_first_sample``: v and omega start at the first fused sample that
+    measures each (:func:`seed_twist`), not at the prior 0 (False: the paper's start).
     """
 
     history_length_s: float
@@ -77,6 +81,7 @@ class EkfExtensions:
     vision_velocity_rejection_threshold: float
     vision_pose_rejection_threshold: float
     max_gap_s: float
+    twist_from_first_sample: bool = False
 
     def __post_init__(self) -> None:
         if not (self.history_length_s >= 0.0 and self.out_of_order_horizon_s >= 0.0):
@@ -118,14 +123,33 @@ def innovation_distance2(rows: list[Row], x: np.ndarray, P: np.ndarray) -> float
     return float(y @ np.linalg.solve(S, y))
 
 
+def seed_twist(x: np.ndarray, P: np.ndarray, rows: list[Row]) -> tuple[np.ndarray, np.ndarray]:
+    """(x, P) with the twist states that ``rows`` measure started at the measurement:
+    the Kalman update of (15b) in the limit of a diffuse prior on that state. Row
+    omega_g = omega + b (var r): omega = z - b, cov(omega, s) = -P[B, s] for every
+    other state s, var(omega) = P[B, B] + r; rows omega_w, v_w (var r): the state = z,
+    uncorrelated, variance r. The other states are unchanged."""
+    x, P = x.copy(), P.copy()
+    for r in rows:
+        i = W if r.name in ("omega_g", "omega_w") else V
+        cross = -P[B, :] if r.name == "omega_g" else np.zeros(P.shape[0])
+        var = r.var + (P[B, B] if r.name == "omega_g" else 0.0)
+        x[i] = r.z - (x[B] if r.name == "omega_g" else 0.0)
+        P[i, :] = cross
+        P[:, i] = cross
+        P[i, i] = var
+    return x, P
+
+
 class _Saved(NamedTuple):
-    """The state just before one sample: the filter's, the gate counts, and absolute
-    yaw's and the ZUPT's."""
+    """The state just before one sample: the filter's, the gate counts, absolute yaw's
+    and the ZUPT's, and the twist states not yet seeded."""
 
     ekf: EkfState
     gate_tested: tuple[int, ...]
     gate_rejected: tuple[int, ...]
     absolute: AbsoluteState
+    unseeded: frozenset[str]
 
 
 class _Entry(NamedTuple):
@@ -161,7 +185,13 @@ class GraphnavEkf:
         per_sample = sensors is not None and sensors.per_sample
         masked = sensors is not None and not sensors.fuses_everything
         self._message_counts = MessageCounts() if per_sample else None
-        self._hook_on = any(k != math.inf for k in self._gate_k) or per_sample or masked
+        #: The twist states still to start at their first measurement (seed_twist).
+        self._unseeded = (
+            frozenset(("v_w", "omega")) if extensions.twist_from_first_sample else frozenset()
+        )
+        self._hook_on = (
+            any(k != math.inf for k in self._gate_k) or per_sample or masked or bool(self._unseeded)
+        )
         self._offsets_on = any(o > 0.0 for o in extensions.time_offsets_s)
         # tested / rejected per group: part of the state (a rewind restores them, so a
         # re-applied sample is not counted twice)
@@ -312,10 +342,16 @@ class GraphnavEkf:
             return
         k_sigma = self._gate_k
         tested, rejected = list(self._gate_tested), list(self._gate_rejected)
+        seeds: list[Row] = []
 
         def gate(group: int, rows: list[Row], x: np.ndarray, P: np.ndarray) -> bool:
             if self.sensors is not None and not self._fused_rows(group, rows, sample):
                 return False
+            if self._unseeded and group < 2:  # gyro, encoder: the twist's first rows
+                seeds.extend(r for r in rows if _twist_state(r) in self._unseeded)
+                rows[:] = [r for r in rows if _twist_state(r) not in self._unseeded]
+                if not rows:
+                    return False
             k = k_sigma[group]
             if k == math.inf:
                 return True
@@ -328,6 +364,11 @@ class GraphnavEkf:
 
         self._ekf.step(sample, gate)
         self._gate_tested, self._gate_rejected = tuple(tested), tuple(rejected)
+        if seeds:
+            state = self._ekf.save()
+            x, P = seed_twist(state.x, state.P, seeds)
+            self._ekf.restore(state._replace(x=x, P=P))
+            self._unseeded = self._unseeded - {_twist_state(r) for r in seeds}
 
     def _fused_rows(self, group: int, rows: list[Row], sample: _Sample) -> bool:
         """Apply the sensor model to a group's ``rows`` in place: drop the masked
@@ -365,12 +406,19 @@ class GraphnavEkf:
         return dataclasses.replace(sample, t_s=sample.t_s - v, anchor_t_s=sample.anchor_t_s - v)
 
     def _save(self) -> _Saved:
-        return _Saved(self._ekf.save(), self._gate_tested, self._gate_rejected, self.absolute.state)
+        return _Saved(
+            self._ekf.save(),
+            self._gate_tested,
+            self._gate_rejected,
+            self.absolute.state,
+            self._unseeded,
+        )
 
     def _restore(self, s: _Saved) -> None:
         self._ekf.restore(s.ekf)
         self._gate_tested, self._gate_rejected = s.gate_tested, s.gate_rejected
         self.absolute.state = s.absolute
+        self._unseeded = s.unseeded
 
     def _apply_recorded(self, sample: _Sample) -> None:
         """Apply an in-order sample; in history mode save it with the state before it."""
@@ -475,6 +523,11 @@ class GraphnavEkf:
                 "max_history_samples": self.max_history_samples,
             },
         }
+
+
+def _twist_state(row: Row) -> str:
+    """The twist state a gyro / encoder row measures: "omega" or "v_w"."""
+    return "omega" if row.name in ("omega_g", "omega_w") else "v_w"
 
 
 def _own_var(sample: _Sample) -> float:
