@@ -16,9 +16,8 @@ in time order only) and implements the Estimator protocol:
   row gate (``Ekf.step``).
 * Mahalanobis gates per sensor group (``ROW_GROUPS``) on sqrt(y' S^-1 y), S = H P H' + R
   (15b); inf = off.
-* Absolute yaw and zero-velocity updates (graphnav/estimators/ekf_absolute.py).
-* A sample more than ``max_gap_s`` after the newest restarts the filter from its last
-  estimate (``gap_restarts``).
+* Absolute yaw and ZUPT (graphnav/estimators/ekf_absolute.py); a sample more than
+  ``max_gap_s`` after the newest restarts the filter (``gap_restarts``).
 * ``twist_from_first_sample``: v and omega start at their first measurement
   (:func:`seed_twist`), for a log that may start in motion.
 

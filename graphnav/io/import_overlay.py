@@ -7,7 +7,8 @@ its floor; ``[estimator.noise.gyro]`` the per-sample std as a density at the mea
 rate). Each figure is the square root of the median of the stream's finite
 per-message variances (the run log keeps every one, and ``noise_from = "message"``
 uses them per sample); a stream whose messages give none has no figure (the config's
-applies, and the import said so).
+applies, and the import said so). ``[estimator.ekf] twist_from_first_sample``: a log
+may start in motion, so the EKF's twist starts at its first measurement.
 ``graphnav replay`` loads the overlay above the log's config and below ``--set``
 (graphnav/runtime/overlays.py; docs/design/import.md "The overlay").
 """
@@ -81,6 +82,10 @@ def overlay_text(samples: Sequence[Any], record: dict[str, Any]) -> str:
         elif rate > 0:
             section, name = key.rsplit(".", 1)
             tables.setdefault(section, []).append(f"{name} = {float(rate)!r}  # {note}")
+    tables["estimator.ekf"] = [
+        "twist_from_first_sample = true  # a log may start in motion: v and omega start at"
+        " their first measurement, not at rest (docs/design/estimators.md)"
+    ]
     figures = noise_figures(samples)
     if figures:
         tables["estimator.noise"] = [

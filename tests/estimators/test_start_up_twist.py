@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from ekf_reference.filter import update_rows_inplace
-from ekf_reference.model import B, TH, V, W, Row
+from ekf_reference.model import TH, B, Row, V, W
 from graphnav import config as config_mod
 from graphnav.core.measurements import EncoderSample, GyroSample
 from graphnav.estimators.ekf import build_ekf
