@@ -1,11 +1,14 @@
-"""The EKF's start-up twist ([estimator.ekf] twist_from_first_sample).
+"""The EKF's start-up twist ([estimator.ekf] twist_from_first_sample) and the
+smoother's bias without a second rate sensor.
 
 Held: :func:`seed_twist` is the Kalman update (15b) in the limit of a diffuse prior on
 the seeded state; on a drive that starts in motion with an unbiased gyro and the
 encoder's v only, the paper's start at rest (omega = 0 +- initial_velocity_std) puts a
 share P_bb / (P_bb + P_ww) of the first gyro rate into the bias for good and the
 heading drifts by it, while the seeded filter keeps the bias at its prior mean and the
-heading at the integrated rate; off, the filter is the paper's bit for bit.
+heading at the integrated rate; off, the filter is the paper's bit for bit. The
+smoother with the gyro the only rate sensor holds the bias at its prior mean; with the
+encoder's omega it estimates it.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from graphnav import config as config_mod
 from graphnav.core.measurements import EncoderSample, GyroSample
 from graphnav.estimators.ekf import build_ekf
 from graphnav.estimators.ekf_extensions import seed_twist
+from graphnav.estimators.smoother import build_smoother
 from graphnav.sim.calibration import calibrated_copy
 
 CFG = config_mod.apply_overrides(config_mod.load("default"), ['estimator.fuse.encoder=["v"]'])
@@ -89,3 +93,29 @@ def test_off_is_the_paper_filter_bit_for_bit() -> None:
         b.feed(GyroSample(0.02 * k, OMEGA + float(rng.normal(0.0, GYRO_STD))))
         b.feed(EncoderSample(0.02 * k + 0.01, 0, 0, 0.02, V_MPS, 0.0))
     assert np.array_equal(a.x, b.x) and np.array_equal(a.P, b.P)
+
+
+def _smoother_drive(cfg, gyro_bias: float, duration_s: float = 6.0):
+    """The smoother after the drive of :func:`_drive` with a gyro bias [rad/s] and the
+    encoder's omega (the truth) in every sample."""
+    sm = build_smoother(cfg, calibrated_copy(cfg))
+    rng = np.random.default_rng(7)
+    for k in range(int(duration_s * 50)):
+        t = 0.02 * k
+        sm.feed(GyroSample(t, OMEGA + gyro_bias + float(rng.normal(0.0, GYRO_STD))))
+        sm.feed(EncoderSample(t + 0.01, 0, 0, 0.02, V_MPS, OMEGA))
+    return sm, sm.estimate()
+
+
+def test_smoother_holds_an_unobservable_bias_and_estimates_an_observable_one() -> None:
+    # Gyro the only rate sensor: the bias stays at its prior mean, the heading is the
+    # integrated rate.
+    held, est = _smoother_drive(CFG, 0.0)
+    assert not held._bias_observable()
+    assert est.gyro_bias_radps == 0.0
+    assert abs(math.remainder(est.theta_rad - OMEGA * est.t_s, 2 * math.pi)) < 0.01
+    # The encoder's omega fused too: a 0.02 rad/s bias is estimated.
+    both = config_mod.apply_overrides(CFG, ['estimator.fuse.encoder=["v", "omega"]'])
+    sm, est = _smoother_drive(both, 0.02)
+    assert sm._bias_observable()
+    assert math.isclose(est.gyro_bias_radps, 0.02, abs_tol=0.005)

@@ -535,15 +535,16 @@ def encoder_factor(
 def gyro_factor(
     key_vel_prev: int | None,
     key_vel: int,
-    key_bias: int,
+    key_bias: int | None,
     weights: Sequence[float],
     omega_g_radps: Sequence[float],
     sigma: float | Sequence[float],
     lin: gtsam.Values | None = None,
 ) -> gtsam.LinearContainerFactor:
     """All gyro samples since the previous keyframe: omega_g = omega + b (H row 2,
-    erratum 8), omega interpolated as in :func:`encoder_factor`, bias b_k. ``sigma``:
-    one std for all, or one per sample. ``lin``: see :func:`linear_factor`."""
+    erratum 8), omega interpolated as in :func:`encoder_factor`, bias b_k (None: the
+    rates already have the bias taken off, omega_g - b = omega). ``sigma``: one std for
+    all, or one per sample. ``lin``: see :func:`linear_factor`."""
     a = np.asarray(weights, dtype=float)
     n = len(a)
     z = np.asarray(omega_g_radps, dtype=float)
@@ -553,13 +554,13 @@ def gyro_factor(
     else:
         sig = tuple(sigma)
         model = gaussian(sig)
-    a_b = np.ones((n, 1))
+    bias = [] if key_bias is None else [(key_bias, np.ones((n, 1)))]
     if key_vel_prev is None:
-        terms = [(key_vel, np.tile(_ROW_OMEGA, (n, 1))), (key_bias, a_b)]
+        terms = [(key_vel, np.tile(_ROW_OMEGA, (n, 1))), *bias]
         return linear_factor(terms, z, sig, model, lin)
     a_p = _weighted_rows(_ROW_OMEGA, 1.0 - a)
     a_k = _weighted_rows(_ROW_OMEGA, a)
-    terms = [(key_vel_prev, a_p), (key_vel, a_k), (key_bias, a_b)]
+    terms = [(key_vel_prev, a_p), (key_vel, a_k), *bias]
     return linear_factor(terms, z, sig, model, lin)
 
 

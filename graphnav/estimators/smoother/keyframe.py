@@ -150,8 +150,14 @@ class KeyframeMixin:
                 self._add(graph, f, "gyro")
             else:
                 sigma = self._gyro_sigmas(gyro) if m.per_sample else self._gyro_sigma
-                f = factors.gyro_factor(vk_prev, vk, bk, w, z, sigma, lin)
-                self._add(graph, f, "gyro", (vk, bk) if vk_prev is None else (vk_prev, vk, bk))
+                if self._bias_observable():
+                    f = factors.gyro_factor(vk_prev, vk, bk, w, z, sigma, lin)
+                    keys = (vk, bk) if vk_prev is None else (vk_prev, vk, bk)
+                else:  # the bias held at its estimate: omega = omega_g - b
+                    zb = [zi - self._bias for zi in z]
+                    f = factors.gyro_factor(vk_prev, vk, None, w, zb, sigma, lin)
+                    keys = (vk,) if vk_prev is None else (vk_prev, vk)
+                self._add(graph, f, "gyro", keys)
         self._pending_enc = rest_enc
         self._pending_gyro = rest_gyro
         values.insert(xk, pose)
@@ -162,6 +168,20 @@ class KeyframeMixin:
         for key in (xk, vk, bk):
             stamps[key] = stamp
         self._kf_t.append(t)
+
+    def _bias_observable(self) -> bool:
+        """Whether a sensor besides the gyro measures omega: the encoder's omega, absolute
+        yaw or ZUPT fused, or a fused vision sample received. Otherwise omega and the bias
+        are separated by the priors only, and the gyro factor holds the bias at its
+        estimate (docs/design/estimators.md "The bias without a second rate sensor")."""
+        m = self.sensors
+        vision = m.vision.fuse_velocity or m.vision.fuse_pose
+        return (
+            m.encoder.fuse_omega
+            or self._orient.enabled
+            or self._zupt.enabled
+            or (vision and self._last_vision_t > -math.inf)
+        )
 
     def _encoder_sigmas(self, s: EncoderSample) -> tuple[float, float]:
         """(sigma_v, sigma_omega) of an encoder sample: (16), aggregate.encoder_sigmas,
