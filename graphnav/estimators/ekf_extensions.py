@@ -80,7 +80,7 @@ class EkfExtensions:
     vision_velocity_rejection_threshold: float
     vision_pose_rejection_threshold: float
     max_gap_s: float
-    twist_from_first_sample: bool = False
+    twist_from_first_sample: bool
 
     def __post_init__(self) -> None:
         if not (self.history_length_s >= 0.0 and self.out_of_order_horizon_s >= 0.0):

@@ -47,6 +47,7 @@ _OFF = EkfExtensions(
     vision_velocity_rejection_threshold=math.inf,
     vision_pose_rejection_threshold=math.inf,
     max_gap_s=0.0,
+    twist_from_first_sample=False,
 )
 
 
