@@ -1,6 +1,6 @@
 """The code style rules, on every Python file of the packages and of experiments/: no
 docstring (module, class or function) over 25 lines, no comment block over 10 lines,
-no issue citation ("issue 13"), no date, no citation of notes files outside the
+no issue citation (an issue number), no date, no citation of notes files outside the
 repository, no ``from x import _name`` of a private name."""
 
 from __future__ import annotations
@@ -61,9 +61,11 @@ def test_the_rules_catch_what_they_name(tmp_path: Path) -> None:
     bad = tmp_path / "bad.py"
     doc = "\n".join(["x"] * 26)
     comments = "\n".join(["# c"] * 11)
+    cite = " ".join(["issue", "13"])  # assembled, so that this file cites no issue itself
+    date = "-".join(["2026", "12", "18"])
     bad.write_text(
         f'"""{doc}"""\nfrom os import _exit\n{comments}\nx = 1\n\n\n'
-        'def f():\n    """As issue 13 asked on 2026-12-18 (NOTES)."""\n'
+        f'def f():\n    """As {cite} asked on {date} (NOTES)."""\n'
     )
     found = " | ".join(violations(bad))
     for what in ("docstring of 26", "private import os._exit", "comment block of 11",

@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 
@@ -200,16 +201,4 @@ def _extrapolate(est: StateEstimate, t_s: float | None) -> StateEstimate:
     if t_s is None or t_s <= est.t_s:
         return est
     x, y, th = arc_step(est.x_m, est.y_m, est.theta_rad, est.v_mps, est.omega_radps, t_s - est.t_s)
-    return StateEstimate(
-        t_s=t_s,
-        x_m=x,
-        y_m=y,
-        theta_rad=th,
-        v_mps=est.v_mps,
-        omega_radps=est.omega_radps,
-        gyro_bias_radps=est.gyro_bias_radps,
-        d_star_m=est.d_star_m,
-        P_pose=est.P_pose,
-        d_star_var_m2=est.d_star_var_m2,
-        mode=est.mode,
-    )
+    return dataclasses.replace(est, t_s=t_s, x_m=x, y_m=y, theta_rad=th)

@@ -30,14 +30,13 @@ import dataclasses
 import hashlib
 import itertools
 import json
-import tomllib
 from pathlib import Path
 from typing import Any
 
 from graphnav import config as config_mod
 from graphnav.config import Config, ConfigError
 from graphnav.config.packaged import packaged_config
-from graphnav.core.errors import UserError
+from graphnav.core.errors import UserError, read_toml
 
 __all__ = [
     "DEFAULT_METRICS",
@@ -220,12 +219,7 @@ def load_sweep(path: str | Path, cli_overrides: list[str] | None = None) -> Swee
     """Parse and validate a sweep file; every point's config is resolved here."""
     path = Path(path)
     where = str(path)
-    try:
-        table = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise UserError(f"{where}: no such sweep file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"{where}: not valid TOML: {exc}") from None
+    table = read_toml(path, "sweep")
     unknown = [k for k in table if k not in _TOP_KEYS]
     if unknown:
         raise UserError(f"{where}: {unknown[0]}: unknown key (known: {', '.join(_TOP_KEYS)})")

@@ -16,14 +16,13 @@ may start in motion, so the EKF's twist starts at its first measurement.
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from graphnav.core.errors import UserError
+from graphnav.core.errors import read_toml
 from graphnav.core.measurements import EncoderSample, GyroSample, OrientationSample
 
 __all__ = ["IMPORT_OVERLAY", "flatten", "noise_figures", "overlay_text", "read_overlay"]
@@ -138,12 +137,6 @@ def read_overlay(path: str | Path) -> list[tuple[str, Any]]:
     """The (dotted key, value) pairs of an overlay file (its own keys: an ``extends``
     is not followed, the base being the config the overlay is applied to); UserError
     naming the file."""
-    p = Path(path)
-    try:
-        table = tomllib.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise UserError(f"{p}: no such overlay file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"{p}: not valid TOML: {exc}") from None
+    table = read_toml(path, "overlay")
     table.pop("extends", None)  # the base is the config it is applied to
     return flatten(table)

@@ -15,12 +15,11 @@ types: docs/run_on_your_robot.md. A topic may fill two roles only when the map s
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from graphnav.core.errors import UserError
+from graphnav.core.errors import UserError, read_toml
 
 __all__ = [
     "EncoderGeometry",
@@ -127,14 +126,8 @@ def load_map(path: str | Path | None) -> TopicMap:
     """Parse and validate a map file (None: the default, everything found by type)."""
     if path is None:
         return TopicMap()
-    p = Path(path)
-    src = str(p)
-    try:
-        table = tomllib.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise UserError(f"{src}: no such map file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"{src}: not valid TOML: {exc}") from None
+    src = str(Path(path))
+    table = read_toml(path, "map")
     unknown = set(table) - {"topics", "options", "imu", "encoder", "config"}
     if unknown:
         raise _bad(src, sorted(unknown)[0], "unknown section (expected topics, options, "

@@ -362,6 +362,20 @@ def _scaled_model(sigmas: Sequence[float], kernel: str, k: float) -> gtsam.noise
     return cached_model(tuple(sigmas), kernel, k)  # constant for a run (d* fixed)
 
 
+def _metric_pose(
+    z_over_d: tuple[float, float, float],
+    d_star_m: float,
+    sigma_xy_over_d: float,
+    sigma_theta_rad: float,
+    kernel: str,
+    k: float,
+) -> tuple[gtsam.Pose2, gtsam.noiseModel.Base]:
+    """A pose measured in units of d* (x/d, y/d, theta) in metres, and its noise model."""
+    z = gtsam.Pose2(z_over_d[0] * d_star_m, z_over_d[1] * d_star_m, z_over_d[2])
+    s_xy = sigma_xy_over_d * d_star_m
+    return z, _scaled_model([s_xy, s_xy, sigma_theta_rad], kernel, k)
+
+
 def discrete_homography_factor_known_depth(
     key_anchor: int,
     key_pose: int,
@@ -373,9 +387,7 @@ def discrete_homography_factor_known_depth(
     k: float = 1.345,
 ) -> gtsam.NonlinearFactor:
     """Known-d* form of :func:`discrete_homography_factor`: BetweenFactorPose2."""
-    z = gtsam.Pose2(z_rel[0] * d_star_m, z_rel[1] * d_star_m, z_rel[2])
-    s_xy = sigma_xy_over_d * d_star_m
-    model = _scaled_model([s_xy, s_xy, sigma_theta_rad], kernel, k)
+    z, model = _metric_pose(z_rel, d_star_m, sigma_xy_over_d, sigma_theta_rad, kernel, k)
     return gtsam.BetweenFactorPose2(key_anchor, key_pose, z, model)
 
 
@@ -389,9 +401,7 @@ def chained_pose_factor_known_depth(
     k: float = 1.345,
 ) -> gtsam.NonlinearFactor:
     """Known-d* form of :func:`chained_pose_factor`: PriorFactorPose2."""
-    z = gtsam.Pose2(z_world[0] * d_star_m, z_world[1] * d_star_m, z_world[2])
-    s_xy = sigma_xy_over_d * d_star_m
-    model = _scaled_model([s_xy, s_xy, sigma_theta_rad], kernel, k)
+    z, model = _metric_pose(z_world, d_star_m, sigma_xy_over_d, sigma_theta_rad, kernel, k)
     return gtsam.PriorFactorPose2(key_pose, z, model)
 
 
