@@ -40,7 +40,7 @@ __all__ = [
     "main",
 ]
 
-REALISTIC = Path(__file__).resolve().parent / "configs" / "lab_realistic.toml"
+REALISTIC = Path(__file__).resolve().parents[1] / "graphnav" / "configs" / "lab_realistic.toml"
 SPEED_MPS = 0.15
 RADIUS_M = 1.0
 

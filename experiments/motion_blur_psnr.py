@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's 
 from graphnav import config  # noqa: E402
 from graphnav.sim.render.camera import CeilingCamera  # noqa: E402
 
-REALISTIC = Path(__file__).resolve().parent / "configs" / "lab_realistic.toml"
+REALISTIC = Path(__file__).resolve().parents[1] / "graphnav" / "configs" / "lab_realistic.toml"
 # (speed m/s, turn rate rad/s): the paper's speed class on the bench arc
 # (experiments/bench_render.py), a turn on the spot and faster drives (the controller's
 # limits in default.toml are 0.75 m/s, 1.5 rad/s)

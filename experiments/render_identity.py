@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-CONFIG = Path(__file__).resolve().parent / "configs" / "paper_known_depth.toml"
+CONFIG = Path(__file__).resolve().parents[1] / "graphnav" / "configs" / "paper_known_depth.toml"
 STARTS = ((0.0, 0.0, 0.0), (2.0, -1.5, 0.7), (-3.0, 2.5, 2.0), (1.0, 4.0, -1.2))
 VARIANTS = {
     "lab": (0.15, []),
