@@ -9,25 +9,32 @@ patch in view, and the patches composited far to near (docs/design/simulator.md
 "Relief"); the light-emitter mask comes back for the camera to saturate after the gain
 (graphnav.sim.render.sensor_output). With ``antialias`` = "prefilter" each patch's
 surface is pre-filtered with the pixel aperture at its own depth
-(graphnav.sim.render.prefilter). The culling and block-wise forms give the pixels of
-the plain forms exactly (tests/sim/render/test_render_fast_paths.py).
+(graphnav.sim.render.prefilter). Each patch is drawn on the pixel block of the grid
+cells whose node hull meets its rectangle (conservative: the block holds every pixel of
+the patch, tests/sim/render/test_relief_paint.py); docs/results/relief_paint.md.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import cv2
 import numpy as np
 
-from graphnav.sim.render.maps import CoarseGrid, upsample_channels
+from graphnav.sim.render.maps import CoarseGrid
 from graphnav.sim.render.prefilter import prefilter_sigma_texels, prefilter_texture
 from graphnav.sim.render.relief import EMITTER_MIN_GREY, PatchSurface
 
 __all__ = [
+    "HULL_CELLS",
     "ReliefPainter",
 ]
+
+# side of the super-cells of the visibility test, in grid cells: the pixel blocks are
+# whole super-cells (docs/results/relief_paint.md: 2 beats 1, 3 and 4)
+HULL_CELLS = 2
+# slack of the hull test [texels]: covers the float32 node maps and their upsampling
+_HULL_EPS_TEXELS = 1e-2
 
 
 class ReliefPainter:
@@ -35,9 +42,10 @@ class ReliefPainter:
 
     ``grid``: the camera's coarse grid (render resolution); ``size_px`` (width, height) of
     the render; ``metres_per_texel``: the ceiling's texel size s; ``f_render_px``: the
-    smaller focal length at render resolution (the near-node margin);
-    ``prefilter_f_px``: the focal length of the pixel-aperture pre-filter of the patch
-    surfaces, None = sampled unfiltered (``antialias`` = "supersample").
+    smaller focal length at render resolution (kept for the callers; the blocks need no
+    focal-length margin); ``prefilter_f_px``: the focal length of the pixel-aperture
+    pre-filter of the patch surfaces, None = sampled unfiltered (``antialias`` =
+    "supersample").
     """
 
     def __init__(
@@ -51,29 +59,35 @@ class ReliefPainter:
     ) -> None:
         self.surfaces: list[PatchSurface] = list(surfaces)
         self._grid = grid
-        self._grid_uv = (grid.u.tolist(), grid.v.tolist())
         self._size = size_px
         self._s = metres_per_texel
         self._f_px = f_render_px
+        s = metres_per_texel
         # grey of each patch surface, sampled with one bilinear remap per patch in view
         if prefilter_f_px is None:
             self._surface_tex = [np.ascontiguousarray(ps.texture) for ps in surfaces]
         else:
             self._surface_tex = []
             for ps in surfaces:
-                sig = prefilter_sigma_texels(ps.depth_m, prefilter_f_px, metres_per_texel)
+                sig = prefilter_sigma_texels(ps.depth_m, prefilter_f_px, s)
                 self._surface_tex.append(prefilter_texture(ps.texture, sig, wrap=False))
-        self._surface_params = np.array(
-            [[ps.depth_m, ps.origin_x_m, ps.origin_y_m, *ps.bounds_texels] for ps in surfaces]
-        ).reshape(-1, 7)
-        self._surface_corners = np.array(
-            [[[x, y] for x in (ps.x_min_m, ps.x_max_m) for y in (ps.y_min_m, ps.y_max_m)]
-             for ps in surfaces]
-        ).reshape(-1, 4, 2)  # fmt: skip
-        self._surface_bounds = [ps.bounds_texels for ps in surfaces]
+        self._depth = np.array([ps.depth_m for ps in surfaces], float)
         self._surface_rects = np.array(
             [[ps.x_min_m, ps.x_max_m, ps.y_min_m, ps.y_max_m] for ps in surfaces]
         ).reshape(-1, 4)
+        self._depth_texels = (self._depth / s).tolist()
+        self._neg_origin = [(-ps.origin_x_m / s, -ps.origin_y_m / s) for ps in surfaces]
+        # inside test |t - centre| <= half on the float32 bounds of each rectangle
+        self._centre: list[tuple[float, float]] = []
+        self._half: list[tuple[float, float]] = []
+        for ps in surfaces:
+            a_lo, a_hi, b_lo, b_hi = (float(np.float32(b)) for b in ps.bounds_texels)
+            self._centre.append((0.5 * (a_lo + a_hi), 0.5 * (b_lo + b_hi)))
+            self._half.append((0.5 * (a_hi - a_lo), 0.5 * (b_hi - b_lo)))
+        self._saturates = [ps.saturates for ps in surfaces]
+        self._cols = _super_cell_pixels(grid.u, size_px[0])
+        self._rows = _super_cell_pixels(grid.v, size_px[1])
+        self._kernel = np.ones((HULL_CELLS + 1, HULL_CELLS + 1), np.uint8)
 
     def paint(
         self, img: np.ndarray, rays_M: np.ndarray, th: np.ndarray, cx: np.ndarray,
@@ -84,51 +98,33 @@ class ReliefPainter:
         ``rays_M`` (nv, nu, 3): the node rays rotated by M (graphnav.sim.render.maps);
         ``th``, ``cx``, ``cy`` (nv, 1): the camera's heading and centre per grid row.
         A plane at depth d is met at (X, Y) = c + d (o_x, o_y), o the ray offsets at unit
-        depth (shared by every plane). Patches that cannot be in view are skipped before
-        any per-node work, by two conservative tests: the footprint's bounding box at
-        their depth in the world frame, and in the camera's heading frame of the middle
-        row (the offsets q = R(-theta) o span a near-axis-aligned box there, grown by
-        |theta_row - theta_mid| |q| + |c_row - c_mid| / d for the other rows' poses; a
-        pixel's upsampled map lies in the hull of its nodes, so a patch outside both
-        boxes covers no pixel and skipping it changes no pixel).
+        depth (shared by every plane). Patches that cannot be in view are skipped by the
+        footprint's world-frame box at their depth, then each patch's pixel block is the
+        bounding box of the super-cells (:data:`HULL_CELLS` grid cells a side) whose node
+        hull, [min, max] of d o + c over their nodes and rows, meets the rectangle: an
+        upsampled map is a convex combination of its cell's nodes, so a pixel outside
+        every such super-cell is outside the patch.
         """
+        nv, nu = rays_M.shape[:2]
         lam = 1.0 / rays_M[..., 2]
         c, sn = np.cos(th), np.sin(th)
-        ox = lam * (c * rays_M[..., 0] - sn * rays_M[..., 1])
-        oy = lam * (sn * rays_M[..., 0] + c * rays_M[..., 1])
+        o = np.empty((nv, nu, 2))
+        ox, oy = o[..., 0], o[..., 1]
+        np.multiply(lam, c * rays_M[..., 0] - sn * rays_M[..., 1], out=ox)
+        np.multiply(lam, sn * rays_M[..., 0] + c * rays_M[..., 1], out=oy)
         cand = self._world_frame_visible(ox, oy, cx, cy)
         if len(cand) == 0:
             return None
-        cand = self._heading_frame_visible(cand, lam, rays_M, th, cx, cy)
-        if len(cand) == 0:
-            return None
-        ta, tb, blocks = self._relief_blocks(cand, ox, oy, cx, cy)
+        blocks = self._blocks(cand, o, np.concatenate([cx, cy], axis=1))
+        # node maps in texels: t = (d o + c - origin) / s = (d / s) o + c / s - origin / s
+        cs = np.empty((nv, nu, 2))
+        cs[..., 0] = cx * (1.0 / self._s)
+        cs[..., 1] = cy * (1.0 / self._s)
         light = None
-        for n_c, k in enumerate(cand.tolist()):
-            if blocks[n_c] is not None:
-                light = self._paint_patch(img, light, k, ta[n_c], tb[n_c], blocks[n_c])
+        for k, block in zip(cand.tolist(), blocks, strict=True):
+            if block is not None:
+                light = self._paint_patch(img, light, k, o, cs, block)
         return None if light is None else light.view(np.bool_)
-
-    def _heading_frame_visible(
-        self, cand: np.ndarray, lam: np.ndarray, rays_M: np.ndarray, th: np.ndarray,
-        cx: np.ndarray, cy: np.ndarray,
-    ) -> np.ndarray:  # fmt: skip
-        """The patches of ``cand`` that pass the heading-frame test of :meth:`paint`."""
-        qx, qy = lam * rays_M[..., 0], lam * rays_M[..., 1]
-        jm = len(th) // 2
-        th_m, cx_m, cy_m = float(th[jm, 0]), float(cx[jm, 0]), float(cy[jm, 0])
-        q_max = float(np.sqrt(np.max(qx * qx + qy * qy)))
-        d_th = float(np.max(np.abs(th - th_m)))
-        dc_m = float(np.max(np.hypot(cx - cx_m, cy - cy_m)))
-        cm, sm = math.cos(th_m), math.sin(th_m)
-        ex = self._surface_corners[cand, :, 0] - cx_m  # (P, 4) corners rel. the mid centre
-        ey = self._surface_corners[cand, :, 1] - cy_m
-        d_cand = self._surface_params[cand, 0, None]
-        hx, hy = (cm * ex + sm * ey) / d_cand, (cm * ey - sm * ex) / d_cand
-        pad = d_th * q_max + dc_m / d_cand[:, 0] + 1e-4  # + float32 map rounding
-        keep = (hx.max(axis=1) >= qx.min() - pad) & (hx.min(axis=1) <= qx.max() + pad)
-        keep &= (hy.max(axis=1) >= qy.min() - pad) & (hy.min(axis=1) <= qy.max() + pad)
-        return cand[keep]
 
     def _world_frame_visible(
         self, ox: np.ndarray, oy: np.ndarray, cx: np.ndarray, cy: np.ndarray
@@ -138,82 +134,87 @@ class ReliefPainter:
         ox_lo, ox_hi, oy_lo, oy_hi = ox.min(), ox.max(), oy.min(), oy.max()
         cx_lo, cx_hi, cy_lo, cy_hi = cx.min(), cx.max(), cy.min(), cy.max()
         rect = self._surface_rects  # (P, 4): x_min, x_max, y_min, y_max
-        dp = self._surface_params[:, 0]
+        dp = self._depth
         vis = (rect[:, 1] >= cx_lo + dp * ox_lo) & (rect[:, 0] <= cx_hi + dp * ox_hi)
         vis &= (rect[:, 3] >= cy_lo + dp * oy_lo) & (rect[:, 2] <= cy_hi + dp * oy_hi)
         return np.flatnonzero(vis)
 
-    def _relief_blocks(
-        self, cand: np.ndarray, ox: np.ndarray, oy: np.ndarray, cx: np.ndarray,
-        cy: np.ndarray,
-    ) -> tuple[np.ndarray, np.ndarray, list[tuple[int, int, int, int] | None]]:  # fmt: skip
-        """Texel coordinates (ta, tb) (P, nv, nu) of every node on each candidate's plane,
-        and each candidate's pixel block (x0, x1, y0, y1), None when no node is near it.
+    def _blocks(
+        self, cand: np.ndarray, o: np.ndarray, c_rows: np.ndarray
+    ) -> list[tuple[int, int, int, int] | None]:
+        """Pixel block (x0, x1, y0, y1) of each candidate, None when no super-cell's hull
+        meets its rectangle (the hull test of :meth:`paint`).
 
-        A node is near a patch within m texels of its rectangle, m > g / sqrt(2) px
-        (also at the corners of the lab_realistic lens, whose pixels cover up to 1.85x
-        more ceiling radially, 1 / (1 + 3 k1 r^2 + 5 k2 r^4)); every pixel is within
-        g / sqrt(2) of a node, so the pixels within g / 2 + 1 of the near nodes hold all
-        of the patch. The arrays are updated in place and the first and last near row and
-        column of all candidates found with one argmax each (the same values as per-patch
-        masks).
+        ``o`` (nv, nu, 2): the ray offsets; ``c_rows`` (nv, 2): the camera centre per row.
+        The hulls of all super-cells come from one erosion and one dilation of the grid
+        (float32; the slack of ``_HULL_EPS_TEXELS`` texels covers the rounding).
         """
-        w, h = self._size
-        s = self._s
-        g = self._grid.g
-        f_px = self._f_px
-        prm = self._surface_params[cand]  # depth, origin x, origin y, lo/hi a, lo/hi b
-        d = prm[:, 0, None, None]
-        # ta = (cx + d ox - origin_x) / s, evaluated in the same order as a single
-        # expression (elementwise the same roundings)
-        ta = d * ox
-        ta += cx
-        ta -= prm[:, 1, None, None]
-        ta *= 1.0 / s
-        tb = d * oy
-        tb += cy
-        tb -= prm[:, 2, None, None]
-        tb *= 1.0 / s
-        m = 1.5 * g * d / (f_px * s)
-        near = ta >= prm[:, 3, None, None] - m
-        near &= ta <= prm[:, 4, None, None] + m
-        near &= tb >= prm[:, 5, None, None] - m
-        near &= tb <= prm[:, 6, None, None] + m
-        cols_any = near.any(axis=1)  # (P, nu)
-        rows_any = near.any(axis=2)  # (P, nv)
-        nu, nv = cols_any.shape[1], rows_any.shape[1]
-        # per candidate: any near node, first / last near column, first / last near row
+        nv, nu = o.shape[:2]
+        L, K = HULL_CELLS, self._kernel
+        o32 = o.astype(np.float32)
+        lo = cv2.erode(o32, K, anchor=(0, 0))[0 : nv - 1 : L, 0 : nu - 1 : L]
+        hi = cv2.dilate(o32, K, anchor=(0, 0))[0 : nv - 1 : L, 0 : nu - 1 : L]
+        c_lo = cv2.erode(c_rows, K[:, :1], anchor=(0, 0))[0 : nv - 1 : L, None]
+        c_hi = cv2.dilate(c_rows, K[:, :1], anchor=(0, 0))[0 : nv - 1 : L, None]
+        eps = _HULL_EPS_TEXELS * self._s
+        rect = self._surface_rects[cand, None, None]  # (P, 1, 1, 4)
+        d = self._depth[cand, None, None]
+        # the super-cell's hull of d o + c meets [x_min, x_max] x [y_min, y_max]
+        bnd = np.empty((4, len(cand), lo.shape[0], 1), np.float32)
+        np.divide(rect[..., 0] - eps - c_hi[None, ..., 0], d, out=bnd[0])
+        np.divide(rect[..., 1] + eps - c_lo[None, ..., 0], d, out=bnd[1])
+        np.divide(rect[..., 2] - eps - c_hi[None, ..., 1], d, out=bnd[2])
+        np.divide(rect[..., 3] + eps - c_lo[None, ..., 1], d, out=bnd[3])
+        hit = hi[..., 0] >= bnd[0]  # (P, J, I)
+        hit &= lo[..., 0] <= bnd[1]
+        hit &= hi[..., 1] >= bnd[2]
+        hit &= lo[..., 1] <= bnd[3]
+        cols_any = hit.any(axis=1)  # (P, I)
+        rows_any = hit.any(axis=2)  # (P, J)
+        n_i, n_j = cols_any.shape[1], rows_any.shape[1]
         ends = np.stack([
             cols_any.any(axis=1),
-            cols_any.argmax(axis=1), nu - 1 - cols_any[:, ::-1].argmax(axis=1),
-            rows_any.argmax(axis=1), nv - 1 - rows_any[:, ::-1].argmax(axis=1),
+            cols_any.argmax(axis=1), n_i - 1 - cols_any[:, ::-1].argmax(axis=1),
+            rows_any.argmax(axis=1), n_j - 1 - rows_any[:, ::-1].argmax(axis=1),
         ], axis=1).tolist()  # fmt: skip
-        ext = g // 2 + 1
-        u, v = self._grid_uv
+        (xa, xb), (ya, yb) = self._cols, self._rows
         blocks: list[tuple[int, int, int, int] | None] = []
-        for has, c0, c1, r0, r1 in ends:
-            x0 = max(0, math.floor(u[c0]) - ext)
-            x1 = min(w, math.ceil(u[c1]) + ext + 1)
-            y0 = max(0, math.floor(v[r0]) - ext)
-            y1 = min(h, math.ceil(v[r1]) + ext + 1)
+        for has, i0, i1, j0, j1 in ends:
+            x0, x1, y0, y1 = xa[i0], xb[i1], ya[j0], yb[j1]
             blocks.append((x0, x1, y0, y1) if has and x0 < x1 and y0 < y1 else None)
-        return ta, tb, blocks
+        return blocks
 
     def _paint_patch(
-        self, img: np.ndarray, light: np.ndarray | None, k: int, ta: np.ndarray,
-        tb: np.ndarray, block: tuple[int, int, int, int],
+        self, img: np.ndarray, light: np.ndarray | None, k: int, o: np.ndarray,
+        cs: np.ndarray, block: tuple[int, int, int, int],
     ) -> np.ndarray | None:  # fmt: skip
-        """Paint patch ``k`` (its node texel maps ta, tb (nv, nu)) into the pixel ``block``
-        (x0, x1, y0, y1) of ``img``; the emitter mask (uint8 0 / 1, None until a light)."""
+        """Paint patch ``k`` into the pixel ``block`` (x0, x1, y0, y1) of ``img``; the
+        emitter mask (uint8 0 / 1, None until a light).
+
+        The node maps of the block's nodes only (float64, rounded to float32), enlarged
+        as graphnav.sim.render.maps.upsample_block does (the same node block and crop).
+        """
         x0, x1, y0, y1 = block
-        dense = upsample_channels((ta, tb), self._grid.g, x0, x1, y0, y1)
-        tex = self._surface_tex[k]
-        grey = cv2.remap(tex, dense, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-        # the pixel shows the patch where its (upsampled) ray meets the rectangle:
-        # the geometric test on the map itself (exact to the map's float32 and
-        # upsampling error)
-        a_lo, a_hi, b_lo, b_hi = self._surface_bounds[k]
-        inside8 = cv2.inRange(dense, (a_lo, b_lo), (a_hi, b_hi))
+        g = self._grid.g
+        # graphnav.sim.render.maps.node_index of the first and last pixel, in integers
+        i0, i1 = (2 * x0 + g + 1) // (2 * g), (2 * x1 - 1 + g) // (2 * g) + 1
+        j0, j1 = (2 * y0 + g + 1) // (2 * g), (2 * y1 - 1 + g) // (2 * g) + 1
+        nodes = cv2.add(
+            cv2.scaleAdd(o[j0 : j1 + 1, i0 : i1 + 1], self._depth_texels[k],
+                         cs[j0 : j1 + 1, i0 : i1 + 1]),
+            self._neg_origin[k], dtype=cv2.CV_32F,
+        )  # fmt: skip
+        nb_v, nb_u = j1 + 1 - j0, i1 + 1 - i0
+        full = cv2.resize(nodes, (nb_u * g, nb_v * g), interpolation=cv2.INTER_LINEAR)
+        ox, oy = x0 - g * (i0 - 1), y0 - g * (j0 - 1)
+        # contiguous: OpenCV's arithmetic on a strided 2-channel view is ~7x slower
+        dense = np.ascontiguousarray(full[oy : oy + (y1 - y0), ox : ox + (x1 - x0)])
+        grey = cv2.remap(self._surface_tex[k], dense, None, cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_CONSTANT)  # fmt: skip
+        # the pixel shows the patch where its (upsampled) map lies in the rectangle:
+        # |t - centre| <= half on both channels (255 255 = 0xFFFF as one uint16)
+        both = cv2.compare(cv2.absdiff(dense, self._centre[k]), self._half[k], cv2.CMP_LE)
+        inside8 = cv2.compare(both.view(np.uint16)[..., 0], 0xFFFF, cv2.CMP_EQ)
         roi = img[y0:y1, x0:x1]
         cv2.copyTo(grey, inside8, roi)
         # the emitter mask as uint8 0 / 1 (a bool view at the end), updated in place on
@@ -221,7 +222,7 @@ class ReliefPainter:
         if light is not None:  # a nearer patch hides the emitters behind it
             lroi = light[y0:y1, x0:x1]
             cv2.subtract(lroi, inside8, dst=lroi)  # 1 - 255 saturates to 0
-        if self.surfaces[k].saturates:
+        if self._saturates[k]:
             if light is None:
                 light = np.zeros(img.shape, np.uint8)
             lroi = light[y0:y1, x0:x1]
@@ -230,3 +231,20 @@ class ReliefPainter:
             cv2.bitwise_and(emit, inside8, dst=emit)
             cv2.bitwise_or(lroi, emit, dst=lroi)
         return light
+
+
+def _super_cell_pixels(nodes_px: np.ndarray, size: int) -> tuple[list[int], list[int]]:
+    """(first, stop) pixel of each super-cell along one axis of the grid.
+
+    Cell i spans the pixels between nodes i and i + 1, [ceil(u_i), floor(u_(i+1))];
+    super-cell I the cells HULL_CELLS I .. HULL_CELLS (I + 1) - 1 (clipped to the grid
+    and to [0, size)).
+    """
+    n_cells = len(nodes_px) - 1
+    L = HULL_CELLS
+    first, stop = [], []
+    for i in range(0, n_cells, L):
+        last = min(i + L, n_cells)
+        first.append(int(np.clip(np.ceil(nodes_px[i]), 0, size)))
+        stop.append(int(np.clip(np.floor(nodes_px[last]) + 1, 0, size)))
+    return first, stop

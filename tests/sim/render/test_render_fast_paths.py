@@ -2,7 +2,7 @@
 
 Each fast path of graphnav.sim.render.camera is compared with the straightforward computation
 it replaces, on inputs that reach its special cases (window rebuilds, tile wrap-around,
-relief blocks fully inside a patch, constant-grey interiors).
+constant-grey interiors). The relief compositing: tests/sim/render/test_relief_paint.py.
 """
 
 from __future__ import annotations
@@ -74,44 +74,6 @@ def _patch_field(n: int) -> tuple[ReliefPatch, ...]:
     return tuple(out)
 
 
-def test_heading_frame_culling_of_relief_patches_changes_no_pixel() -> None:
-    # rolling shutter + exposure, turning drives, barrel distortion: the culled render
-    # equals the render with the heading-frame test disabled (every candidate of the
-    # world-frame test painted), and the test does cull some patches
-    params = CameraParams(
-        pixel_noise_std=0.0, blur_sigma_px=0.0, readout_time_s=0.03, exposure_time_s=0.01,
-        distortion_k1=-0.34, distortion_k2=0.11,
-    )  # fmt: skip
-    world = WorldParams(texture_size_m=8.0, relief_patches=_patch_field(80))
-    cam = CeilingCamera(world, params)
-    ref = CeilingCamera(world, params, texture=cam.ceiling.texture)
-    counts = {"in": 0, "kept": 0}
-    heading_test = cam._relief._heading_frame_visible
-
-    def counting(cand, *args):
-        kept = heading_test(cand, *args)
-        counts["in"] += len(cand)
-        counts["kept"] += len(kept)
-        return kept
-
-    cam._relief._heading_frame_visible = counting
-    ref._relief._heading_frame_visible = lambda cand, *args: cand
-    for k, (v, w) in enumerate([(0.15, 0.3), (0.5, -1.0), (0.0, 2.0)]):
-
-        def pose_at(t, v=v, w=w, k=k):
-            t = np.asarray(t, dtype=float)
-            th = 0.7 * k + w * t
-            return 0.3 * k + v * t * np.cos(th), -0.2 * k + v * t * np.sin(th), th
-
-        for t_s in (0.5, 0.9, 1.3):
-            x, y, th = (float(q[0]) for q in pose_at(np.array([t_s])))
-            np.testing.assert_array_equal(
-                cam.render(x, y, th, t_s=t_s, pose_at=pose_at),
-                ref.render(x, y, th, t_s=t_s, pose_at=pose_at),
-            )
-    assert counts["kept"] < counts["in"]
-
-
 def test_motion_blur_mid_is_the_unblurred_render_at_mid_exposure() -> None:
     # motion_blur = "mid": the frame of a zero-exposure camera whose pose history is
     # shifted by half an exposure, bit for bit (rolling shutter, lens and relief on)
@@ -175,47 +137,6 @@ def _row_pose_sets(cam: CeilingCamera, n: int) -> list:
         return 0.3 + 0.5 * t * np.cos(th), -0.2 + 0.5 * t * np.sin(th), th
 
     return cam._row_poses_batch(pose_at, (0.0, 0.0, 0.0), [t_rows - 0.004 * j for j in range(n)])
-
-
-def test_relief_blocks_equal_the_full_grid_reference() -> None:
-    # the in-place node maps and the argmax ends of the near nodes against one-expression
-    # maps and flatnonzero, for every patch that passes the culling
-    from graphnav.sim.render.camera import R_world_camera
-
-    cam = _realistic_camera(80)
-    rays_M = cam._grid.rays @ R_world_camera(0.0, cam.R_robot_tilt(0.003, -0.002), 0.013).T
-    s, g, f_px = cam.ceiling.metres_per_texel, cam._grid.g, cam.params.fx_px
-    lam = 1.0 / rays_M[..., 2]
-    n_blocks = n_none = 0
-    for th, cx, cy in _row_pose_sets(cam, 3):
-        ox = lam * (np.cos(th) * rays_M[..., 0] - np.sin(th) * rays_M[..., 1])
-        oy = lam * (np.sin(th) * rays_M[..., 0] + np.cos(th) * rays_M[..., 1])
-        cand = np.arange(len(cam.surfaces))
-        ta, tb, blocks = cam._relief._relief_blocks(cand, ox, oy, cx, cy)
-        prm = cam._relief._surface_params[cand]
-        d = prm[:, 0, None, None]
-        ta_ref = (cx[None] + d * ox[None] - prm[:, 1, None, None]) * (1.0 / s)
-        tb_ref = (cy[None] + d * oy[None] - prm[:, 2, None, None]) * (1.0 / s)
-        np.testing.assert_array_equal(ta, ta_ref)
-        np.testing.assert_array_equal(tb, tb_ref)
-        m = 1.5 * g * d / (f_px * s)
-        near = (ta_ref >= prm[:, 3, None, None] - m) & (ta_ref <= prm[:, 4, None, None] + m)
-        near &= (tb_ref >= prm[:, 5, None, None] - m) & (tb_ref <= prm[:, 6, None, None] + m)
-        for n_c in range(len(cand)):
-            cols = np.flatnonzero(near[n_c].any(axis=0))
-            rows = np.flatnonzero(near[n_c].any(axis=1))
-            if len(cols) == 0:
-                assert blocks[n_c] is None
-                n_none += 1
-                continue
-            ext = g // 2 + 1
-            want = (max(0, int(np.floor(cam._grid.u[cols[0]])) - ext),
-                    min(640, int(np.ceil(cam._grid.u[cols[-1]])) + ext + 1),
-                    max(0, int(np.floor(cam._grid.v[rows[0]])) - ext),
-                    min(480, int(np.ceil(cam._grid.v[rows[-1]])) + ext + 1))  # fmt: skip
-            assert blocks[n_c] == want
-            n_blocks += 1
-    assert n_blocks >= 3 and n_none >= 3  # patches in view and out of it
 
 
 def test_batched_base_maps_equal_one_sub_exposure_at_a_time() -> None:
