@@ -113,22 +113,11 @@ def homography_solutions(
     square roots reduce it to ~sqrt(eps) |t|; planar robot motion (t _|_ n) is far from it.
     ``svd``: np.linalg.svd(H) if the caller has it.
     """
-    _, sv, Vt = np.linalg.svd(H) if svd is None else svd
-    s1, s3 = float(sv[0]) * float(sv[0]), float(sv[2]) * float(sv[2])
-    v1, v2, v3 = Vt[0], Vt[1], Vt[2]
-    a = math.sqrt(max(1.0 - s3, 0.0))
-    b = math.sqrt(max(s1 - 1.0, 0.0))
-    c = math.sqrt(s1 - s3)
+    svd = np.linalg.svd(H) if svd is None else svd
     out = []
-    Hv2 = H @ v2
-    for sgn in (1.0, -1.0):
-        u = (a * v1 + sgn * b * v3) / c
-        n = _cross3(v2, u)
-        U = np.array([v2, u, n])  # rows: U^T of U = [v2, u, n]
-        Hu = H @ u
-        W = np.array([Hv2, Hu, _cross3(Hv2, Hu)]).T  # columns
-        R = W @ U
-        t = (H - R) @ n
+    for u, _ in _solution_normals(H, svd):
+        R, t = _solution_from_u(H, svd[2][1], u)
+        n = _cross3(svd[2][1], u)
         out.append((R, t, n))
         out.append((R, -t, -n))
     return out
@@ -171,20 +160,56 @@ def decompose_discrete(
     sv = svd[1]
     if sv[0] - sv[2] < PURE_ROTATION_TOL:
         return decompose_known_normal(Hn, n_ref)
-    best: tuple[float, np.ndarray, np.ndarray] | None = None
     x_a = None if x_anchor is None else np.asarray(x_anchor, dtype=float)
-    for R_i, t_i, n_i in homography_solutions(Hn, svd):
-        if x_a is not None:
-            if x_a.shape[0] and (x_a @ n_i).min() <= 0.0:
-                continue
-        elif n_i @ n_ref <= 0.0:
-            continue
-        score = float(n_i @ n_ref)
-        if best is None or score > best[0]:
-            best = (score, R_i, t_i)
+    # The candidates in homography_solutions' order: (n+, -n+, n-, -n-); a strictly
+    # better score wins. Depth is tested on each normal's products with the points
+    # (those of -n are the negated ones), and R, t are built for the winner only.
+    best: tuple[float, float, np.ndarray] | None = None  # (score, sign, u)
+    for u, n_i in _solution_normals(Hn, svd):
+        if x_a is not None and x_a.shape[0]:
+            d = x_a @ n_i
+            ok_pos, ok_neg = d.min() > 0.0, d.max() < 0.0
+        elif x_a is not None:
+            ok_pos = ok_neg = True
+        else:
+            s_i = n_i @ n_ref
+            ok_pos, ok_neg = s_i > 0.0, -s_i > 0.0
+        for sign, ok in ((1.0, ok_pos), (-1.0, ok_neg)):
+            if ok:
+                score = float((n_i if sign > 0.0 else -n_i) @ n_ref)
+                if best is None or score > best[0]:
+                    best = (score, sign, u)
     if best is None:
         raise ValueError("homography: no decomposition has all points in front of the camera")
-    return best[1], best[2]
+    R, t = _solution_from_u(Hn, svd[2][1], best[2])
+    return (R, t) if best[1] > 0.0 else (R, -t)
+
+
+def _solution_normals(
+    H: np.ndarray, svd: tuple[np.ndarray, np.ndarray, np.ndarray]
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(u, n = v2 x u) for the signs +, - of :func:`homography_solutions`, same values."""
+    _, sv, Vt = svd
+    s1, s3 = float(sv[0]) * float(sv[0]), float(sv[2]) * float(sv[2])
+    v1, v2, v3 = Vt[0], Vt[1], Vt[2]
+    a = math.sqrt(max(1.0 - s3, 0.0))
+    b = math.sqrt(max(s1 - 1.0, 0.0))
+    c = math.sqrt(s1 - s3)
+    out = []
+    for sgn in (1.0, -1.0):
+        u = (a * v1 + sgn * b * v3) / c
+        out.append((u, _cross3(v2, u)))
+    return out
+
+
+def _solution_from_u(H: np.ndarray, v2: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R, t) of :func:`homography_solutions` for the unit vector ``u``, same operations."""
+    n = _cross3(v2, u)
+    U = np.array([v2, u, n])
+    Hv2, Hu = H @ v2, H @ u
+    W = np.array([Hv2, Hu, _cross3(Hv2, Hu)]).T
+    R = W @ U
+    return R, (H - R) @ n
 
 
 @dataclass(frozen=True)
