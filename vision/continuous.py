@@ -28,21 +28,13 @@ __all__ = [
     "estimate_velocity_known_normal",
     "estimate_velocity_planar",
     "known_normal_system",
+    "continuous_normal_equations",
 ]
 
 
 def skew(a: np.ndarray) -> np.ndarray:
     """[a]x for a (3,) vector."""
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-
-
-def _skew_batch(x: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) stack of [x_j]x."""
-    S = np.zeros((x.shape[0], 3, 3))
-    S[:, 0, 1], S[:, 0, 2] = -x[:, 2], x[:, 1]
-    S[:, 1, 0], S[:, 1, 2] = x[:, 2], -x[:, 0]
-    S[:, 2, 0], S[:, 2, 1] = -x[:, 1], x[:, 0]
-    return S
 
 
 def _check_xu(x: np.ndarray, u: np.ndarray, n_min: int) -> tuple[np.ndarray, np.ndarray]:
@@ -61,10 +53,13 @@ def estimate_continuous_homography(x: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Linear estimate of Hc from normalised points and their image velocities.
 
     Each point gives [x]x Hc x = [x]x u, i.e. (x^T kron [x]x) vec(Hc) = [x]x u
-    (column-stacked vec). vec(I) is always in the null space, so the least-squares
-    minimum-norm solution H_L is trace-free and Hc = H_L + xi I; xi is fixed by the
-    middle eigenvalue of Hc + Hc^T being zero (its eigenvalues are
-    (v^T N +- |v|)/d and 0):  Hc = H_L - 0.5 * gamma2(H_L + H_L^T) I.
+    (column-stacked vec). vec(I) is always in the null space, and the component of
+    the solution along it is removed afterwards: xi in Hc = H_L + xi I is fixed by
+    the middle eigenvalue of Hc + Hc^T being zero (its eigenvalues are
+    (v^T N +- |v|)/d and 0):  Hc = H_L - 0.5 * gamma2(H_L + H_L^T) I. The least
+    squares are solved by their 9x9 normal equations, summed in closed form
+    (docs/design/vision.md "Continuous homography"), with vec(I) vec(I)^T / 3 added
+    to make them regular (it moves H_L along I only).
 
     Args:
         x: (N, 3) normalised image points (x3 = 1), N >= 4 in general position.
@@ -74,14 +69,31 @@ def estimate_continuous_homography(x: np.ndarray, u: np.ndarray) -> np.ndarray:
         (3, 3) continuous homography Hc [1/s].
     """
     x, u = _check_xu(x, u, 4)
-    S = _skew_batch(x)
-    # A[j, a, 3c + r] = S[j, a, r] x[j, c]  ->  (S_j Hc x_j)_a
-    A = (S[:, :, None, :] * x[:, None, :, None]).reshape(-1, 9)  # the same products
-    b = np.einsum("jar,jr->ja", S, u).reshape(-1)
-    h, *_ = np.linalg.lstsq(A, b, rcond=None)
+    M, g = continuous_normal_equations(x, u)
+    M[_VEC_I_IDX] += 1.0 / 3.0
+    h = np.linalg.solve(M, g)
     H_L = h.reshape(3, 3, order="F")
     gamma = np.linalg.eigvalsh(H_L + H_L.T)
     return H_L - 0.5 * gamma[1] * np.eye(3)
+
+
+_VEC_I_IDX = np.ix_((0, 4, 8), (0, 4, 8))  # the entries of vec(I) vec(I)^T in a 9x9
+_I3 = np.eye(3)
+
+
+def continuous_normal_equations(x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A^T A (9, 9) and A^T b (9,) of the stacked rows [x_j]x Hc x_j = [x_j]x u_j.
+
+    Row block j of A is x_j^T kron S_j (S_j = [x_j]x), so with S^T S = |x|^2 I - x x^T:
+    A^T A = sum_j kron(x x^T, |x|^2 I - x x^T) = kron(sum |x|^2 x x^T, I) - Z^T Z with
+    Z_j = kron(x_j, x_j), and A^T b = sum_j kron(x_j, |x_j|^2 u_j - (x_j . u_j) x_j).
+    """
+    n2 = np.einsum("ij,ij->i", x, x)
+    Z = (x[:, :, None] * x[:, None, :]).reshape(-1, 9)
+    W = (x * n2[:, None]).T @ x
+    M = (W[:, None, :, None] * _I3[None, :, None, :]).reshape(9, 9) - Z.T @ Z  # kron(W, I)
+    w = u * n2[:, None] - x * np.einsum("ij,ij->i", x, u)[:, None]
+    return M, (x.T @ w).reshape(9)
 
 
 def _symmetric_split(Hc: np.ndarray, n_ref: np.ndarray) -> tuple:

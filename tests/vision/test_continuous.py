@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 from vision.chain import robot_velocity_from_camera
 from vision.continuous import (
+    continuous_normal_equations,
     decompose_continuous,
     estimate_continuous_homography,
     estimate_velocity_known_normal,
@@ -181,3 +182,21 @@ def test_decompose_continuous_equals_the_numpy_form_bit_for_bit():
         om, vt = decompose_continuous(Hc, n_ref)
         om_ref, vt_ref = _decompose_continuous_numpy(Hc, n_ref)
         assert np.array_equal(om, om_ref) and np.array_equal(vt, vt_ref)
+
+
+def test_normal_equations_are_those_of_the_stacked_rows():
+    # A's row block j is x_j^T kron [x_j]x, b's is [x_j]x u_j (the stacked form the
+    # closed-form sums replace); A vec(I) = 0, so the least-squares minimum-norm
+    # solution and the regularised normal equations give the same Hc.
+    rng = np.random.default_rng(3)
+    x = np.column_stack([rng.uniform(-0.5, 0.5, (40, 2)), np.ones(40)])
+    u = np.column_stack([rng.normal(0.0, 0.05, (40, 2)), np.zeros(40)])
+    S = np.stack([skew(xj) for xj in x])
+    A = (S[:, :, None, :] * x[:, None, :, None]).reshape(-1, 9)
+    b = np.einsum("jar,jr->ja", S, u).reshape(-1)
+    M, g = continuous_normal_equations(x, u)
+    np.testing.assert_allclose(M, A.T @ A, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(g, A.T @ b, rtol=0, atol=1e-14)
+    h = np.linalg.lstsq(A, b, rcond=None)[0].reshape(3, 3, order="F")
+    H_ls = h - 0.5 * np.linalg.eigvalsh(h + h.T)[1] * np.eye(3)
+    np.testing.assert_allclose(estimate_continuous_homography(x, u), H_ls, rtol=0, atol=1e-13)
