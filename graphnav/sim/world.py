@@ -65,6 +65,10 @@ _PROCESS_ORDER = ("gyro", "encoder", "camera", "groundtruth")
 _EMPTY_IMAGE = np.zeros((0, 0), dtype=np.uint8)
 
 
+def _stamp_order(item: tuple[float, int, object]) -> tuple[float, int]:
+    return item[0], item[1]
+
+
 class World:
     """Closed-loop simulator; see the module docstring."""
 
@@ -107,6 +111,12 @@ class World:
         }  # fmt: skip
         # Samples measured but not yet arrived: (stamp, stream order, sample).
         self._pending: list[tuple[float, int, WorldSample]] = []
+        # (name, stream order, clock, stamp model or None) in processing order
+        self._streams = [
+            (name, STREAM_ORDER.index(name), self._clocks[name], self._stamps.get(name))
+            for name in _PROCESS_ORDER
+        ]
+        self._clock_list = list(self._clocks.values())
         self._encoder = EncoderModel(
             s.encoder, r.wheel_radius_m, r.axle_track_m, stream_rng(self.seed, "encoder"),
             calibrated_radii_m=(calib.wheel_radius_left_m, calib.wheel_radius_right_m),
@@ -182,41 +192,47 @@ class World:
         )
         moving = v_cmd != 0.0 or w_cmd != 0.0
         act_period = 1.0 / r.actuation_noise_rate_hz
-        while self.t_s < until_t_s:
+        streams, clocks, pending = self._streams, self._clock_list, self._pending
+        hist, dt_max = self._pose_history, self._dt_max_s
+        t_s = self.t_s
+        while t_s < until_t_s:
             next_act = (self._act_tick + 1) * act_period
-            t_next = min(until_t_s, self.t_s + self._dt_max_s, next_act)
-            t_next = min(t_next, min(c.next_t_s for c in self._clocks.values()))
-            t_next = max(t_next, self.t_s)
+            t_next = min(until_t_s, t_s + dt_max, next_act)
+            t_next = min(t_next, min([c.next_t_s for c in clocks]))
+            t_next = max(t_next, t_s)
             if moving:
                 v, w = v_cmd + self._act_noise[0], w_cmd + self._act_noise[1]
             else:
                 v, w = 0.0, 0.0
             self._v_exec, self._w_exec = v, w
-            dt = t_next - self.t_s
+            dt = t_next - t_s
             if dt > 0:
                 self._x, self._y, self._theta = integrate_arc(
                     self._x, self._y, self._theta, v, w, dt
                 )
                 v_left, v_right = wheel_speeds(v, w, self._true_axle_track_m)
                 self._encoder.accumulate(v_left * dt, v_right * dt)
-            self.t_s = t_next
-            if self._pose_history is not None:
-                self._pose_history.append(t_next, self._x, self._y, self._theta)
+            self.t_s = t_s = t_next
+            if hist is not None:
+                hist.append(t_next, self._x, self._y, self._theta)
             if t_next >= next_act:
                 self._act_tick += 1
                 self._act_noise = self._draw_actuation()
-            for name in _PROCESS_ORDER:
-                order = STREAM_ORDER.index(name)
-                clock = self._clocks[name]
-                while clock.next_t_s <= self.t_s:
+            for name, order, clock, stamps in streams:
+                while clock.next_t_s <= t_s:
                     tick, t_k, dropped = clock.pop()
-                    stamp = self._stamps[name].stamp(t_k) if name in self._stamps else t_k
+                    stamp = stamps.stamp(t_k) if stamps is not None else t_k
                     sample = self._sample(name, tick, t_k, dropped, stamp)
                     if sample is not None:
-                        self._pending.append((stamp, order, sample))
-        out = [p for p in self._pending if p[0] <= until_t_s]
-        self._pending = [p for p in self._pending if p[0] > until_t_s]
-        out.sort(key=lambda item: (item[0], item[1]))
+                        pending.append((stamp, order, sample))
+        if not pending:
+            return []
+        out = [p for p in pending if p[0] <= until_t_s]
+        if len(out) < len(pending):
+            self._pending = [p for p in pending if p[0] > until_t_s]
+        else:
+            self._pending = []
+        out.sort(key=_stamp_order)
         return [s for _, _, s in out]
 
     def _sample(
