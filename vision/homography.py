@@ -130,7 +130,8 @@ def decompose_discrete(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Decompose a Euclidean homography H = R + T n^T / d (4), general normal.
 
-    H is normalised by its middle singular value (sign: det > 0); the four analytic
+    H is normalised by its middle singular value (sign: det > 0; one SVD of H serves
+    the normalisation and the decomposition); the four analytic
     solutions of :func:`homography_solutions` are filtered by positive depth
     (``n^T x > 0`` for every anchor point ``x_anchor`` if given, else ``n^T n_ref > 0``)
     and the one whose normal is closest to ``n_ref`` is returned. (Own SVD form rather
@@ -150,14 +151,18 @@ def decompose_discrete(
     Raises:
         ValueError: singular/non-finite H, or no solution passes the visibility test.
     """
-    Hn = normalise_homography(H)
     n_ref = np.asarray(n_ref, dtype=float)
     n_ref = n_ref / np.linalg.norm(n_ref)
-    # one SVD for the pure-rotation test and the solutions (the singular values of the
-    # full SVD, not of a values-only call: the test can differ only within rounding of
-    # the 1e-9 tolerance)
-    svd = np.linalg.svd(Hn)
-    sv = svd[1]
+    # one SVD for the normalisation, the pure-rotation test and the solutions: H / s2
+    # has the singular values s / s2 and the same V (a sign flip of H flips U only)
+    U, s, Vt = np.linalg.svd(np.asarray(H, dtype=float))
+    if not (math.isfinite(s[0]) and math.isfinite(s[2])) or s[1] <= 0.0:
+        raise ValueError("homography: singular or non-finite matrix")
+    Hn = H / s[1]
+    if det3(Hn) < 0.0:
+        Hn = -Hn
+    sv = s / s[1]
+    svd = (U, sv, Vt)
     if sv[0] - sv[2] < PURE_ROTATION_TOL:
         return decompose_known_normal(Hn, n_ref)
     x_a = None if x_anchor is None else np.asarray(x_anchor, dtype=float)
