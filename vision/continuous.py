@@ -58,8 +58,9 @@ def estimate_continuous_homography(x: np.ndarray, u: np.ndarray) -> np.ndarray:
     the middle eigenvalue of Hc + Hc^T being zero (its eigenvalues are
     (v^T N +- |v|)/d and 0):  Hc = H_L - 0.5 * gamma2(H_L + H_L^T) I. The least
     squares are solved by their 9x9 normal equations, summed in closed form
-    (docs/design/vision.md "Continuous homography"), with vec(I) vec(I)^T / 3 added
-    to make them regular (it moves H_L along I only).
+    (:func:`continuous_normal_equations`; equal to the SVD least squares within
+    rounding), with vec(I) vec(I)^T / 3 added to make them regular (it moves H_L
+    along I only).
 
     Args:
         x: (N, 3) normalised image points (x3 = 1), N >= 4 in general position.

@@ -49,6 +49,10 @@ class VisionDelivery:
         self._seq += 1
         return t_deliver
 
+    def pending(self, now_s: float) -> bool:
+        """Whether a sample is due by ``now_s`` (what :meth:`due` would release)."""
+        return bool(self._heap) and self._heap[0][0] <= now_s
+
     def due(self, now_s: float) -> list[VisionSample]:
         """Pop every sample whose delivery time is <= ``now_s``, in delivery order."""
         out = []
