@@ -243,7 +243,7 @@ def collinearity_ratio(pts: np.ndarray) -> float:
         return 0.0
     # Singular values of the centred cloud = square roots of the eigenvalues of its
     # 2x2 scatter matrix [[a, b], [b, c]] (closed form instead of an SVD).
-    d = pts - pts.mean(axis=0)
+    d = pts - pts.sum(axis=0) / pts.shape[0]  # = pts.mean(axis=0), bit for bit
     a, b, c = float(d[:, 0] @ d[:, 0]), float(d[:, 0] @ d[:, 1]), float(d[:, 1] @ d[:, 1])
     mid, rad = 0.5 * (a + c), math.hypot(0.5 * (a - c), b)
     l_max, l_min = mid + rad, max(mid - rad, 0.0)
@@ -292,14 +292,15 @@ def fit_homography(
         err = reprojection_errors_px(G, src, dst)
     else:
         err = reprojection_errors_px(G, src[inliers], dst[inliers])
-    rms = float(np.sqrt(np.mean(err**2))) if err.size else float("inf")
+    # (sum / n: np.mean's own operations, bit for bit)
+    rms = math.sqrt(float((err * err).sum()) / err.size) if err.size else float("inf")
     K = np.asarray(K, dtype=float)
     H = normalise_homography(np.linalg.solve(K, G) @ K)
     return HomographyFit(
         G_px=G,
         H=H,
         inlier_mask=inliers,
-        inlier_ratio=float(inliers.mean()),
+        inlier_ratio=np.count_nonzero(inliers) / inliers.size,
         reproj_rms_px=rms,
     )
 
@@ -308,6 +309,10 @@ def pixels_to_normalised(pts_px: np.ndarray, K: np.ndarray) -> np.ndarray:
     """(N, 2) pixels -> (N, 3) normalised homogeneous points (x3 = 1) with K^-1."""
     pts = np.asarray(pts_px, dtype=float).reshape(-1, 2)
     K = np.asarray(K, dtype=float)
-    x = (pts[:, 0] - K[0, 2] - K[0, 1] * (pts[:, 1] - K[1, 2]) / K[1, 1]) / K[0, 0]
-    y = (pts[:, 1] - K[1, 2]) / K[1, 1]
-    return np.column_stack([x, y, np.ones_like(x)])
+    out = np.empty((pts.shape[0], 3))
+    px, py = pts[:, 0], pts[:, 1]
+    (fx, sk, cx), (_, fy, cy) = K[0].tolist(), K[1].tolist()
+    out[:, 0] = (px - cx - sk * (py - cy) / fy) / fx
+    out[:, 1] = (py - cy) / fy
+    out[:, 2] = 1.0
+    return out
