@@ -7,11 +7,21 @@ median, p95 and max per frame, the median on chain-event frames (they also run t
 corner detector) and the median thread CPU time (less sensitive to a loaded machine than wall time).
 
     .venv/bin/python experiments/bench_vision.py [--renderer sim|test] [--frames 300]
+
+``--functions`` instead times the front-end's per-frame pure functions (homography
+fit, decompositions, continuous homography, point normalisation) on one fixed set of
+150 matched points, thread CPU per call, best of 7 runs; with ``--against TREE`` the
+same functions of another checkout (its vision/ modules, e.g. the reference tree) are
+timed in the same process, interleaved, with the largest difference of their results:
+
+    .venv/bin/python experiments/bench_vision.py --functions --against /work/ref
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
+import math
 import os
 import sys
 import time
@@ -71,6 +81,83 @@ def bench(K: np.ndarray, frames: list[CameraFrame], params: VisionParams) -> dic
     }
 
 
+def _load_tree(tree: Path, tag: str) -> tuple:
+    """(vision.homography, vision.continuous) of checkout ``tree`` under private names."""
+    mods = []
+    for name in ("homography", "continuous"):
+        spec = importlib.util.spec_from_file_location(
+            f"{tag}_{name}", tree / "vision" / f"{name}.py"
+        )
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = mod  # (dataclasses look their module up)
+        spec.loader.exec_module(mod)
+        mods.append(mod)
+    return tuple(mods)
+
+
+def _function_cases(hm, ct) -> dict:
+    """name -> zero-argument call of one front-end function on fixed inputs."""
+    rng = np.random.default_rng(0)
+    K = np.array([[500.0, 0.0, 320.0], [0.0, 500.0, 240.0], [0.0, 0.0, 1.0]])
+    px = rng.uniform([120, 120], [520, 360], (150, 2)).astype(np.float32)
+    c, s = math.cos(0.02), math.sin(0.02)
+    H = np.array([[c, -s, 0.01], [s, c, 0.003], [1e-4, 2e-4, 1.0]])
+    G = K @ H @ np.linalg.inv(K)
+    dst = np.hstack([px, np.ones((150, 1))]) @ G.T
+    dst = (dst[:, :2] / dst[:, 2:] + rng.normal(0.0, 0.1, (150, 2))).astype(np.float32)
+    x0, x1 = hm.pixels_to_normalised(px, K), hm.pixels_to_normalised(dst, K)
+    xm, u, n = 0.5 * (x0 + x1), 30.0 * (x1 - x0), np.array([0.0, 0.0, 1.0])
+    fit = hm.fit_homography(px, dst, K, 2.0, cv2.RANSAC)
+    Hc = ct.estimate_continuous_homography(xm, u)
+    return {
+        "fit_homography (incl. RANSAC)": lambda: hm.fit_homography(px, dst, K, 2.0, cv2.RANSAC),
+        "decompose_discrete": lambda: hm.decompose_discrete(fit.H, n, x0),
+        "estimate_continuous_homography": lambda: ct.estimate_continuous_homography(xm, u),
+        "decompose_continuous": lambda: ct.decompose_continuous(Hc, n),
+        "pixels_to_normalised": lambda: hm.pixels_to_normalised(px, K),
+        "collinearity_ratio": lambda: hm.collinearity_ratio(px),
+    }
+
+
+def _cpu_us(fn, n: int = 500) -> float:
+    fn()
+    best = math.inf
+    for _ in range(7):
+        c0 = time.thread_time()
+        for _ in range(n):
+            fn()
+        best = min(best, (time.thread_time() - c0) / n)
+    return 1e6 * best
+
+
+def _max_diff(a: object, b: object) -> float:
+    """Largest absolute difference of two results (arrays, floats, tuples, fits)."""
+    if hasattr(a, "H"):
+        a, b = (a.H, a.reproj_rms_px), (b.H, b.reproj_rms_px)
+    if isinstance(a, tuple):
+        return max(_max_diff(x, y) for x, y in zip(a, b, strict=True))
+    return float(np.max(np.abs(np.asarray(a, float) - np.asarray(b, float))))
+
+
+def functions(against: Path | None) -> None:
+    """The ``--functions`` table (module docstring)."""
+    trees = [("this", REPO)] + ([("other", against)] if against else [])
+    cases = {tag: _function_cases(*_load_tree(tree, tag)) for tag, tree in trees}
+    print(f"front-end functions, 150 points, thread CPU us per call (best of 7), cv2 threads 1,"
+          f" load average {os.getloadavg()[0]:.2f}")  # fmt: skip
+    head = f"{'function':<32}{'this':>9}"
+    print(head + (f"{'other':>9}{'max |diff|':>12}" if against else ""))
+    for name, fn in cases["this"].items():
+        if not against:
+            print(f"{name:<32}{_cpu_us(fn):>9.1f}")
+            continue
+        other = cases["other"][name]
+        # interleaved, the smaller of two turns each (a shared machine's load drifts)
+        t_this, t_other = zip(*((_cpu_us(fn), _cpu_us(other)) for _ in range(2)), strict=True)
+        print(f"{name:<32}{min(t_this):>9.1f}{min(t_other):>9.1f}"
+              f"{_max_diff(fn(), other()):>12.2g}")  # fmt: skip
+
+
 def _median(r: dict) -> float:
     return r["median"]
 
@@ -80,8 +167,13 @@ def main() -> None:
     ap.add_argument("--renderer", choices=["sim", "test"], default="sim")
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--functions", action="store_true", help="time the pure functions")
+    ap.add_argument("--against", type=Path, help="with --functions: another checkout")
     args = ap.parse_args()
     cv2.setNumThreads(1)
+    if args.functions:
+        functions(args.against)
+        return
     K, frames = render_frames(args.renderer, args.frames)
     print(f"vision front-end, 640x480, {len(frames)} frames, cv2 threads = 1, "
           f"renderer = {args.renderer}")  # fmt: skip
