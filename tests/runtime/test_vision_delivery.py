@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -45,10 +46,13 @@ def test_queue_releases_at_stamp_plus_latency_in_order() -> None:
     vis = [x for x in s if isinstance(x, VisionSample)][:3]
     for v in vis:
         q.push(v)
+    assert not q.pending(vis[0].t_s + 0.0499)  # the peek agrees with due
     assert q.due(vis[0].t_s + 0.0499) == []
+    assert q.pending(vis[1].t_s + 0.05)
     first = q.due(vis[1].t_s + 0.05)
     assert first == vis[:2]
     assert q.due(10.0) == vis[2:]
+    assert not q.pending(math.inf)  # empty
     np.testing.assert_allclose(q.delays_s(), 0.05, atol=1e-12)
     with pytest.raises(ValueError):
         VisionDelivery(-0.01)
