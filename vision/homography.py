@@ -113,22 +113,11 @@ def homography_solutions(
     square roots reduce it to ~sqrt(eps) |t|; planar robot motion (t _|_ n) is far from it.
     ``svd``: np.linalg.svd(H) if the caller has it.
     """
-    _, sv, Vt = np.linalg.svd(H) if svd is None else svd
-    s1, s3 = float(sv[0]) * float(sv[0]), float(sv[2]) * float(sv[2])
-    v1, v2, v3 = Vt[0], Vt[1], Vt[2]
-    a = math.sqrt(max(1.0 - s3, 0.0))
-    b = math.sqrt(max(s1 - 1.0, 0.0))
-    c = math.sqrt(s1 - s3)
+    svd = np.linalg.svd(H) if svd is None else svd
     out = []
-    Hv2 = H @ v2
-    for sgn in (1.0, -1.0):
-        u = (a * v1 + sgn * b * v3) / c
-        n = _cross3(v2, u)
-        U = np.array([v2, u, n])  # rows: U^T of U = [v2, u, n]
-        Hu = H @ u
-        W = np.array([Hv2, Hu, _cross3(Hv2, Hu)]).T  # columns
-        R = W @ U
-        t = (H - R) @ n
+    for u, _ in _solution_normals(H, svd):
+        R, t = _solution_from_u(H, svd[2][1], u)
+        n = _cross3(svd[2][1], u)
         out.append((R, t, n))
         out.append((R, -t, -n))
     return out
@@ -141,7 +130,8 @@ def decompose_discrete(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Decompose a Euclidean homography H = R + T n^T / d (4), general normal.
 
-    H is normalised by its middle singular value (sign: det > 0); the four analytic
+    H is normalised by its middle singular value (sign: det > 0; one SVD of H serves
+    the normalisation and the decomposition); the four analytic
     solutions of :func:`homography_solutions` are filtered by positive depth
     (``n^T x > 0`` for every anchor point ``x_anchor`` if given, else ``n^T n_ref > 0``)
     and the one whose normal is closest to ``n_ref`` is returned. (Own SVD form rather
@@ -161,30 +151,70 @@ def decompose_discrete(
     Raises:
         ValueError: singular/non-finite H, or no solution passes the visibility test.
     """
-    Hn = normalise_homography(H)
     n_ref = np.asarray(n_ref, dtype=float)
     n_ref = n_ref / np.linalg.norm(n_ref)
-    # one SVD for the pure-rotation test and the solutions (the singular values of the
-    # full SVD, not of a values-only call: the test can differ only within rounding of
-    # the 1e-9 tolerance)
-    svd = np.linalg.svd(Hn)
-    sv = svd[1]
+    # one SVD for the normalisation, the pure-rotation test and the solutions: H / s2
+    # has the singular values s / s2 and the same V (a sign flip of H flips U only)
+    U, s, Vt = np.linalg.svd(np.asarray(H, dtype=float))
+    if not (math.isfinite(s[0]) and math.isfinite(s[2])) or s[1] <= 0.0:
+        raise ValueError("homography: singular or non-finite matrix")
+    Hn = H / s[1]
+    if det3(Hn) < 0.0:
+        Hn = -Hn
+    sv = s / s[1]
+    svd = (U, sv, Vt)
     if sv[0] - sv[2] < PURE_ROTATION_TOL:
         return decompose_known_normal(Hn, n_ref)
-    best: tuple[float, np.ndarray, np.ndarray] | None = None
     x_a = None if x_anchor is None else np.asarray(x_anchor, dtype=float)
-    for R_i, t_i, n_i in homography_solutions(Hn, svd):
-        if x_a is not None:
-            if x_a.shape[0] and (x_a @ n_i).min() <= 0.0:
-                continue
-        elif n_i @ n_ref <= 0.0:
-            continue
-        score = float(n_i @ n_ref)
-        if best is None or score > best[0]:
-            best = (score, R_i, t_i)
+    # The candidates in homography_solutions' order: (n+, -n+, n-, -n-); a strictly
+    # better score wins. Depth is tested on each normal's products with the points
+    # (those of -n are the negated ones), and R, t are built for the winner only.
+    best: tuple[float, float, np.ndarray] | None = None  # (score, sign, u)
+    for u, n_i in _solution_normals(Hn, svd):
+        if x_a is not None and x_a.shape[0]:
+            d = x_a @ n_i
+            ok_pos, ok_neg = d.min() > 0.0, d.max() < 0.0
+        elif x_a is not None:
+            ok_pos = ok_neg = True
+        else:
+            s_i = n_i @ n_ref
+            ok_pos, ok_neg = s_i > 0.0, -s_i > 0.0
+        for sign, ok in ((1.0, ok_pos), (-1.0, ok_neg)):
+            if ok:
+                score = float((n_i if sign > 0.0 else -n_i) @ n_ref)
+                if best is None or score > best[0]:
+                    best = (score, sign, u)
     if best is None:
         raise ValueError("homography: no decomposition has all points in front of the camera")
-    return best[1], best[2]
+    R, t = _solution_from_u(Hn, svd[2][1], best[2])
+    return (R, t) if best[1] > 0.0 else (R, -t)
+
+
+def _solution_normals(
+    H: np.ndarray, svd: tuple[np.ndarray, np.ndarray, np.ndarray]
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(u, n = v2 x u) for the signs +, - of :func:`homography_solutions`, same values."""
+    _, sv, Vt = svd
+    s1, s3 = float(sv[0]) * float(sv[0]), float(sv[2]) * float(sv[2])
+    v1, v2, v3 = Vt[0], Vt[1], Vt[2]
+    a = math.sqrt(max(1.0 - s3, 0.0))
+    b = math.sqrt(max(s1 - 1.0, 0.0))
+    c = math.sqrt(s1 - s3)
+    out = []
+    for sgn in (1.0, -1.0):
+        u = (a * v1 + sgn * b * v3) / c
+        out.append((u, _cross3(v2, u)))
+    return out
+
+
+def _solution_from_u(H: np.ndarray, v2: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R, t) of :func:`homography_solutions` for the unit vector ``u``, same operations."""
+    n = _cross3(v2, u)
+    U = np.array([v2, u, n])
+    Hv2, Hu = H @ v2, H @ u
+    W = np.array([Hv2, Hu, _cross3(Hv2, Hu)]).T
+    R = W @ U
+    return R, (H - R) @ n
 
 
 @dataclass(frozen=True)
@@ -213,7 +243,7 @@ def collinearity_ratio(pts: np.ndarray) -> float:
         return 0.0
     # Singular values of the centred cloud = square roots of the eigenvalues of its
     # 2x2 scatter matrix [[a, b], [b, c]] (closed form instead of an SVD).
-    d = pts - pts.mean(axis=0)
+    d = pts - pts.sum(axis=0) / pts.shape[0]  # = pts.mean(axis=0), bit for bit
     a, b, c = float(d[:, 0] @ d[:, 0]), float(d[:, 0] @ d[:, 1]), float(d[:, 1] @ d[:, 1])
     mid, rad = 0.5 * (a + c), math.hypot(0.5 * (a - c), b)
     l_max, l_min = mid + rad, max(mid - rad, 0.0)
@@ -262,14 +292,15 @@ def fit_homography(
         err = reprojection_errors_px(G, src, dst)
     else:
         err = reprojection_errors_px(G, src[inliers], dst[inliers])
-    rms = float(np.sqrt(np.mean(err**2))) if err.size else float("inf")
+    # (sum / n: np.mean's own operations, bit for bit)
+    rms = math.sqrt(float((err * err).sum()) / err.size) if err.size else float("inf")
     K = np.asarray(K, dtype=float)
     H = normalise_homography(np.linalg.solve(K, G) @ K)
     return HomographyFit(
         G_px=G,
         H=H,
         inlier_mask=inliers,
-        inlier_ratio=float(inliers.mean()),
+        inlier_ratio=np.count_nonzero(inliers) / inliers.size,
         reproj_rms_px=rms,
     )
 
@@ -278,6 +309,10 @@ def pixels_to_normalised(pts_px: np.ndarray, K: np.ndarray) -> np.ndarray:
     """(N, 2) pixels -> (N, 3) normalised homogeneous points (x3 = 1) with K^-1."""
     pts = np.asarray(pts_px, dtype=float).reshape(-1, 2)
     K = np.asarray(K, dtype=float)
-    x = (pts[:, 0] - K[0, 2] - K[0, 1] * (pts[:, 1] - K[1, 2]) / K[1, 1]) / K[0, 0]
-    y = (pts[:, 1] - K[1, 2]) / K[1, 1]
-    return np.column_stack([x, y, np.ones_like(x)])
+    out = np.empty((pts.shape[0], 3))
+    px, py = pts[:, 0], pts[:, 1]
+    (fx, sk, cx), (_, fy, cy) = K[0].tolist(), K[1].tolist()
+    out[:, 0] = (px - cx - sk * (py - cy) / fy) / fx
+    out[:, 1] = (py - cy) / fy
+    out[:, 2] = 1.0
+    return out
