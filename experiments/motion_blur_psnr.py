@@ -30,7 +30,7 @@ REALISTIC = Path(__file__).resolve().parents[1] / "graphnav" / "configs" / "lab_
 # (speed m/s, turn rate rad/s): the paper's speed class on the bench arc
 # (experiments/bench_render.py), a turn on the spot and faster drives (the controller's
 # limits in default.toml are 0.75 m/s, 1.5 rad/s)
-MOTIONS = [(0.15, 0.15), (0.0, 0.5), (0.3, 0.3), (0.5, 0.0)]
+MOTIONS = [(0.15, 0.15), (0.0, 0.5), (0.3, 0.3), (0.5, 0.0), (0.35, 0.1), (0.0, 0.3)]
 
 
 def psnr_db(a: np.ndarray, b: np.ndarray) -> float:
@@ -56,12 +56,14 @@ def arc(v_mps: float, w_radps: float):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=30)
-    ap.add_argument("--mode", choices=("warp", "mid"), default="warp")
+    ap.add_argument("--mode", choices=("fold", "warp", "mid"), default="fold")
     args = ap.parse_args()
     cv2.setNumThreads(1)
     real = config.load(REALISTIC)
     cam_p = real.sensors.camera
-    exact = CeilingCamera(real.world, cam_p, str(REALISTIC.parent))
+    exact = CeilingCamera(
+        real.world, dataclasses.replace(cam_p, motion_blur="exact"), str(REALISTIC.parent)
+    )
     warp = CeilingCamera(
         real.world, dataclasses.replace(cam_p, motion_blur=args.mode), str(REALISTIC.parent),
         texture=exact.ceiling.texture,

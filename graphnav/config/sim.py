@@ -254,12 +254,17 @@ class CameraParams(StreamTiming):
     # 0 = instantaneous); timing convention in sim/render/camera.py.
     readout_time_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 0.2})
     exposure_time_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 0.1})
-    # Motion blur (sim/render/camera.py): "exact" renders every sub-exposure with its
+    # Motion blur (sim/render/camera.py): "fold" renders one image at the middle of the
+    # exposure and folds the blur along the image motion into the optics filter, or
+    # renders "exact" when the RMS image motion over the exposure exceeds
+    # fold_max_blur_px; "exact" (the reference) renders every sub-exposure with its
     # own remap; "warp" renders the first and warps it by the fitted affine image motion
     # to each later one (map path only); "mid" renders one image at the middle of the
-    # exposure (no motion blur). Their PSNR against "exact" and their CPU time:
-    # docs/results/simulator.md (experiments/motion_blur_psnr.py).
-    motion_blur: Literal["exact", "warp", "mid"] = "exact"
+    # exposure (no motion blur). "fold": >= 50 dB PSNR from "exact" on lab_realistic
+    # up to 0.75 px of motion, 1.5x the frames/s of "exact" at 0.15 m/s; figures:
+    # docs/results/simulator.md "Motion blur options" (experiments/motion_blur_psnr.py).
+    motion_blur: Literal["fold", "exact", "warp", "mid"] = "fold"
+    fold_max_blur_px: float = field(default=0.75, metadata={"ge": 0.0})
     # Photometry (sim/render/photometry.py), all off by default: vignetting as a
     # fraction of the cos^4 law; lamp flicker frequency [Hz] (2 x mains) and depth
     # (percent flicker / 100); auto-exposure target mean grey (0 = fixed gain), its

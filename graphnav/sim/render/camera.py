@@ -35,7 +35,7 @@ import numpy as np
 from graphnav.config.sim import CameraParams, WorldParams
 from graphnav.sim.render.ceiling import Ceiling, make_ceiling
 from graphnav.sim.render.lens import dist_coeffs, distort_normalized, is_distorted, undistort_pixels
-from graphnav.sim.render.maps import make_grid, plane_points, plane_points_cs, upsample_channels
+from graphnav.sim.render.maps import make_grid, plane_points, plane_points_cs, upsample_xy
 from graphnav.sim.render.prefilter import prefilter_sigma_texels, prefilter_texture
 from graphnav.sim.render.relief import PatchSurface, build_surfaces, random_patches
 from graphnav.sim.render.relief_paint import ReliefPainter
@@ -50,6 +50,7 @@ __all__ = [
     "MAX_SUB_EXPOSURES",
     "MISSING_BLUR_STD_PX",
     "MIN_BLUR_PX",
+    "COV_NODE_STEP",
     "WINDOW_SLACK_TEXELS",
     "camera_matrix",
     "R_world_camera",
@@ -61,9 +62,12 @@ __all__ = [
 
 R_ROBOT_CAMERA = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 PoseAt = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+# a frame of _render_frame: clean image, light mask or None, "fold" motion covariance or None
+_Frame = tuple[np.ndarray, np.ndarray | None, tuple[float, float, float] | None]
 MAX_SUB_EXPOSURES = 16
 MISSING_BLUR_STD_PX = 0.3  # blur std the midpoint rule may miss, L / (n sqrt 12)
 MIN_BLUR_PX = 0.05  # below this image motion over the exposure, one sample
+COV_NODE_STEP = 4  # node spacing (in grid nodes) of the motion covariance of "fold"
 # margin of the cached texture window around a crop (CeilingCamera._sample_crop): 32
 # texels = 13 cm at 4 mm texels, ~25 frames of travel at 0.15 m/s
 WINDOW_SLACK_TEXELS = 32
@@ -169,6 +173,17 @@ def texel_to_pixel_homography(
     return G / G[2, 2]
 
 
+def _variance_kernel(var_px2: float) -> np.ndarray:
+    """Symmetric 1-D kernel (sum 1) of variance ``var_px2`` [px^2]: the three taps
+    [S/2, 1 - S, S/2] up to S = 1/2 (the spread of a blur shorter than ~2.4 px), a
+    sampled Gaussian of that variance beyond."""
+    S = max(float(var_px2), 0.0)
+    if S <= 0.5:
+        return np.array([0.5 * S, 1.0 - S, 0.5 * S])
+    sd = math.sqrt(S)
+    return cv2.getGaussianKernel(2 * int(math.ceil(3.0 * sd)) + 1, sd, cv2.CV_64F).ravel()
+
+
 class CeilingCamera:
     """Renders 8-bit grayscale images (height_px, width_px) of the ceiling from a robot pose.
 
@@ -223,6 +238,16 @@ class CeilingCamera:
             border[[0, -1], :] = True
             border[:, [0, -1]] = True
             self._grid_border = np.nonzero(border)
+            # flat indices of the nodes of _motion_cov (every COV_NODE_STEP-th interior one)
+            nv, nu = self._grid.rays.shape[:2]
+            jv, iu = np.meshgrid(np.arange(1, nv - 1, COV_NODE_STEP),
+                                 np.arange(1, nu - 1, COV_NODE_STEP), indexing="ij")  # fmt: skip
+            self._cov_nodes = ((jv * nu + iu).ravel(), nu)
+            # row-time offsets t_row - t_s of the grid rows (module docstring "Timing")
+            v_out = np.minimum(self._grid.v_out, cam.height_px - 1.0)
+            self._row_dt = -(cam.readout_time_s * (cam.height_px - 1.0 - v_out) / cam.height_px)
+        self._rays_cache: tuple[bytes | None, np.ndarray] | None = None
+        self._optics_kernels: dict[float, np.ndarray] = {}  # _blur's, by sigma
         # Pad the tile by a wrapped margin so that any footprint crop is one slice.
         ratio = self.ceiling.d_star_m / self.ceiling.metres_per_texel
         diag_px = math.hypot(cam.width_px, cam.height_px)
@@ -484,8 +509,8 @@ class CeilingCamera:
         crop = self._sample_crop(a0, b0, cw, ch)
         # the map relative to the crop, (a - a0, b - b0) rounded to float32 as it is written
         # into the block to upsample (no float64 temporary; the caller keeps ab)
-        dense = upsample_channels(ab, self._grid.g, 0, w, 0, h, offsets=(a0, b0))
-        return cv2.remap(crop, dense, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        mx, my = upsample_xy(ab, self._grid.g, 0, w, 0, h, offsets=(a0, b0))
+        return cv2.remap(crop, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
     def _warp_base(
         self, first: tuple[tuple[np.ndarray, np.ndarray], np.ndarray],
@@ -526,55 +551,62 @@ class CeilingCamera:
         A = np.linalg.lstsq(X, Y, rcond=None)[0]  # (3, 2)
         return np.ascontiguousarray(A.T)
 
+    def _rays_M(self, R_tilt: np.ndarray | None) -> np.ndarray:
+        """The grid's rays rotated by M = R_tilt R_robot_camera Rz(mount_yaw), (nv, nu, 3)
+        (graphnav.sim.render.maps), kept while the tilt is unchanged (a level chassis:
+        once per run)."""
+        key = None if R_tilt is None else R_tilt.tobytes()
+        if self._rays_cache is None or self._rays_cache[0] != key:
+            M = R_world_camera(0.0, R_tilt, self._yaw)
+            self._rays_cache = (key, self._grid.rays @ M.T)
+        return self._rays_cache[1]
+
     def _render_frame(
         self, x_m: float, y_m: float, theta_rad: float, R_tilt: np.ndarray | None,
         t_s: float, pose_at: PoseAt | None, folded: bool = False,
-    ) -> tuple[np.ndarray, np.ndarray | None]:  # fmt: skip
-        """Clean image at OUTPUT resolution and the saturating light mask (or None);
-        ``folded``: the plain path's image with the optics blur (:meth:`_textures`)."""
+    ) -> _Frame:  # fmt: skip
+        """Clean image at OUTPUT resolution, the saturating light mask (or None) and, for
+        ``motion_blur`` = "fold", the image motion's covariance over the exposure
+        (:meth:`_motion_cov`; None otherwise); ``folded``: the plain path's image with the
+        optics blur (:meth:`_textures`)."""
         p = self.params
         if not self._use_maps:
             img = self._render_homography(x_m, y_m, theta_rad, R_tilt, folded)
             if self._f > 1:
                 img = cv2.resize(img, (p.width_px, p.height_px), interpolation=cv2.INTER_AREA)
-            return img, None
-        grid = self._grid
-        M = R_world_camera(0.0, R_tilt, self._yaw)
-        rays_M = grid.rays @ M.T
-        H = p.height_px
-        v_out = np.minimum(grid.v_out, H - 1.0)
-        t_rows = t_s - p.readout_time_s * (H - 1.0 - v_out) / H
+            return img, None, None
+        rays_M = self._rays_M(R_tilt)
+        t_rows = t_s + self._row_dt
         pose = (x_m, y_m, theta_rad)
-        plain_ok = not self._distorted and p.readout_time_s == 0.0
         e = p.exposure_time_s
+        if p.motion_blur in ("mid", "fold") or not (e > 0.0 and pose_at is not None):
+            single = self._render_single(pose, R_tilt, t_rows, t_s, pose_at, rays_M)
+            if single is not None:
+                return single
+        # "exact" / "warp" below: n sub-exposures (docs/design/simulator.md "Motion blur")
+        plain_ok = not self._distorted and p.readout_time_s == 0.0
         n = 1
         # the row poses a frame needs, looked up in two batches (element for element the
         # values of one look-up per instant): the blur-length ends and the relief's
         # mid-exposure, then the sub-exposures
-        # "mid" (opt-in): one sub-exposure, at the middle of the exposure (no blur)
-        blur_len = e > 0.0 and pose_at is not None and p.motion_blur != "mid"
-        first_batch = [t_rows, t_rows - e] if blur_len else []
+        first_batch = [t_rows, t_rows - e]
         if self._relief is not None:
-            first_batch.append(t_rows - 0.5 * e * (pose_at is not None))
+            first_batch.append(t_rows - 0.5 * e)
         row_poses = self._row_poses_batch(pose_at, pose, first_batch)
-        if blur_len:
-            # largest motion of the base plane over the exposure: a rigid motion moves the
-            # plane's points by an affine field, whose norm peaks on the footprint's border
-            jj, ii = self._grid_border
-            r = rays_M[jj, ii]
-            th0, cx0, cy0 = (q[jj, 0] for q in row_poses[0])
-            th1, cx1, cy1 = (q[jj, 0] for q in row_poses[1])
-            X0, Y0 = plane_points(r, th0, cx0, cy0, self.ceiling.d_star_m)
-            X1, Y1 = plane_points(r, th1, cx1, cy1, self.ceiling.d_star_m)
-            m_per_px = self.ceiling.d_star_m / (min(p.fx_px, p.fy_px) * self._f)
-            L_px = float(np.max(np.hypot(X1 - X0, Y1 - Y0))) / m_per_px
-            if L_px >= MIN_BLUR_PX:
-                k = int(math.ceil(L_px / (math.sqrt(12.0) * MISSING_BLUR_STD_PX) - 1e-9))
-                n = min(MAX_SUB_EXPOSURES, max(2, k))
-        if n == 1:
-            offsets = [-0.5 * e] if (e > 0.0 and pose_at is not None) else [0.0]
-        else:
-            offsets = [-e * (j + 0.5) / n for j in range(n)]
+        # largest motion of the base plane over the exposure: a rigid motion moves the
+        # plane's points by an affine field, whose norm peaks on the footprint's border
+        jj, ii = self._grid_border
+        r = rays_M[jj, ii]
+        th0, cx0, cy0 = (q[jj, 0] for q in row_poses[0])
+        th1, cx1, cy1 = (q[jj, 0] for q in row_poses[1])
+        X0, Y0 = plane_points(r, th0, cx0, cy0, self.ceiling.d_star_m)
+        X1, Y1 = plane_points(r, th1, cx1, cy1, self.ceiling.d_star_m)
+        m_per_px = self.ceiling.d_star_m / (min(p.fx_px, p.fy_px) * self._f)
+        L_px = float(np.max(np.hypot(X1 - X0, Y1 - Y0))) / m_per_px
+        if L_px >= MIN_BLUR_PX:
+            k = int(math.ceil(L_px / (math.sqrt(12.0) * MISSING_BLUR_STD_PX) - 1e-9))
+            n = min(MAX_SUB_EXPOSURES, max(2, k))
+        offsets = [-0.5 * e] if n == 1 else [-e * (j + 0.5) / n for j in range(n)]
         acc = None
         subs: list[np.ndarray] = []
         # "warp" (the map path only: a plain render is already one warp): the later
@@ -617,14 +649,100 @@ class CeilingCamera:
             # Relief at the middle of the exposure, unblurred (docs/design/simulator.md).
             th, cx, cy = row_poses[-1]
             light = self._relief.paint(acc, rays_M, th, cx, cy)
-        img = acc
-        if self._f > 1:
-            img = cv2.resize(img, (p.width_px, p.height_px), interpolation=cv2.INTER_AREA)
-            if light is not None:
-                lf = cv2.resize(light.astype(np.float32), (p.width_px, p.height_px),
-                                interpolation=cv2.INTER_AREA)  # fmt: skip
-                light = lf >= 0.5
+        img, light = self._to_output(acc, light)
+        return img, light, None
+
+    def _render_single(
+        self, pose: tuple[float, float, float], R_tilt: np.ndarray | None, t_rows: np.ndarray,
+        t_s: float, pose_at: PoseAt | None, rays_M: np.ndarray,
+    ) -> _Frame | None:  # fmt: skip
+        """:meth:`_render_frame` with one render at the middle of the exposure (``motion_blur``
+        "mid" or "fold", or a still exposure); base and relief share the row poses
+        (docs/design/simulator.md "Motion blur"). None for "fold" when the RMS image motion
+        over the exposure exceeds ``fold_max_blur_px`` (the caller renders "exact")."""
+        p = self.params
+        e = p.exposure_time_s
+        moving = e > 0.0 and pose_at is not None
+        tau = -0.5 * e if moving else 0.0
+        fold = moving and p.motion_blur == "fold"
+        times = [t_rows + tau, t_rows - e, t_rows] if fold else [t_rows + tau]
+        poses = self._row_poses_batch(pose_at, pose, times)
+        ab = cov = None
+        if self._distorted or p.readout_time_s > 0.0 or fold:
+            ab = self._base_coarse(rays_M, poses[:1])[0]
+        if fold:
+            cov = self._motion_cov(rays_M, ab, poses[1], poses[2])
+            if 12.0 * (cov[0] + cov[1]) > p.fold_max_blur_px**2:
+                return None
+        if self._distorted or p.readout_time_s > 0.0:
+            img = self._remap_base(ab)
+        else:  # the base plane of a pinhole global shutter is one homography
+            xs, ys, ts = pose if pose_at is None else (
+                float(v[0]) for v in pose_at(np.array([t_s + tau]))
+            )  # fmt: skip
+            img = self._render_homography(xs, ys, ts, R_tilt)
+        light = None
+        if self._relief is not None:
+            light = self._relief.paint(img, rays_M, *poses[0])
+        img, light = self._to_output(img, light)
+        return img, light, cov
+
+    def _motion_cov(
+        self, rays_M: np.ndarray, ab_mid: tuple[np.ndarray, np.ndarray],
+        start: tuple[np.ndarray, ...], end: tuple[np.ndarray, ...],
+    ) -> tuple[float, float, float]:  # fmt: skip
+        """(S_uu, S_vv, S_uv) [output px^2]: the covariance of a uniform motion blur,
+        S = mean over grid nodes of d d^T / 12, d the image motion [px] of the node over the
+        exposure (row poses ``start`` to ``end``), d = J^-1 (ab_end - ab_start) with J =
+        d ab / d u of the mid-exposure texel map ``ab_mid`` (central differences); every
+        COV_NODE_STEP-th interior node (docs/design/simulator.md "Motion blur")."""
+        idx, nu = self._cov_nodes
+        a, b = ab_mid[0].ravel(), ab_mid[1].ravel()
+        j11, j21 = a[idx + 1] - a[idx - 1], b[idx + 1] - b[idx - 1]  # 2 g d(a, b)/du
+        j12, j22 = a[idx + nu] - a[idx - nu], b[idx + nu] - b[idx - nu]  # 2 g d(a, b)/dv
+        r = rays_M.reshape(-1, 3)[idx]
+        rows = idx // nu
+        d = self.ceiling.d_star_m
+        X0, Y0 = plane_points(r, *(q[rows, 0] for q in start), d)
+        X1, Y1 = plane_points(r, *(q[rows, 0] for q in end), d)
+        s = self.ceiling.metres_per_texel
+        da, db = (X1 - X0) / s, (Y1 - Y0) / s
+        k = 2.0 * self._grid.g / (j11 * j22 - j12 * j21)
+        du = (j22 * da - j12 * db) * k
+        dv = (j11 * db - j21 * da) * k
+        w = 1.0 / (12.0 * self._f**2 * len(idx))
+        return float(du @ du) * w, float(dv @ dv) * w, float(du @ dv) * w
+
+    def _to_output(
+        self, img: np.ndarray, light: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray | None]:  # fmt: skip
+        """Render-resolution image and light mask shrunk to the output (INTER_AREA)."""
+        if self._f == 1:
+            return img, light
+        size = (self.params.width_px, self.params.height_px)
+        img = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
+        if light is not None:
+            light = cv2.resize(light.astype(np.float32), size, interpolation=cv2.INTER_AREA) >= 0.5
         return img, light
+
+    def _blur(
+        self, img: np.ndarray, cov: tuple[float, float, float] | None, sigma_px: float
+    ) -> np.ndarray:  # fmt: skip
+        """``img`` through the optics Gaussian of ``sigma_px`` and, with the "fold" motion
+        covariance ``cov`` = (S_uu, S_vv, S_uv) [px^2] (None = none), the motion blur
+        folded in: one separable filter whose kernel per axis is the optics' sampled
+        Gaussian convolved with a kernel of variance S_uu (S_vv), S_uv dropped
+        (docs/design/simulator.md "Motion blur"; PSNR: docs/results/simulator.md)."""
+        if cov is None:
+            return img if sigma_px <= 0.0 else cv2.GaussianBlur(img, (0, 0), sigma_px)
+        if sigma_px not in self._optics_kernels:
+            # the kernel of GaussianBlur(sigma) on uint8: cvRound(6 sigma + 1) | 1 taps
+            k = (int(round(6.0 * sigma_px + 1.0)) | 1) if sigma_px > 0.0 else 1
+            g = cv2.getGaussianKernel(k, sigma_px, cv2.CV_64F).ravel() if k > 1 else [1.0]
+            self._optics_kernels[sigma_px] = np.asarray(g, float)
+        base = self._optics_kernels[sigma_px]
+        kx, ky = (np.convolve(base, _variance_kernel(S)) for S in cov[:2])
+        return cv2.sepFilter2D(img, -1, kx, ky)
 
     def render_clean(
         self, x_m: float, y_m: float, theta_rad: float, *, roll_rad: float = 0.0,
@@ -637,7 +755,8 @@ class CeilingCamera:
         the pose (x_m, y_m, theta_rad) at every instant.
         """
         R_tilt = self.R_robot_tilt(roll_rad, pitch_rad)
-        return self._render_frame(x_m, y_m, theta_rad, R_tilt, t_s, pose_at)[0]
+        img, _, cov = self._render_frame(x_m, y_m, theta_rad, R_tilt, t_s, pose_at)
+        return img if cov is None else self._blur(img, cov, 0.0)
 
     def render(
         self,
@@ -665,7 +784,7 @@ class CeilingCamera:
         """
         R_tilt = self.R_robot_tilt(roll_rad, pitch_rad)
         fold = self._fold_blur
-        img, light = self._render_frame(x_m, y_m, theta_rad, R_tilt, t_s, pose_at, fold)
-        if self.params.blur_sigma_px > 0 and not fold:
-            img = cv2.GaussianBlur(img, (0, 0), self.params.blur_sigma_px)
+        img, light, cov = self._render_frame(x_m, y_m, theta_rad, R_tilt, t_s, pose_at, fold)
+        if not fold:
+            img = self._blur(img, cov, self.params.blur_sigma_px)
         return self._output.apply(img, light, t_s, rng)

@@ -41,6 +41,7 @@ __all__ = [
     "plane_points_cs",
     "upsample_block",
     "upsample_channels",
+    "upsample_xy",
 ]
 
 
@@ -153,6 +154,24 @@ def upsample_channels(
         else:
             np.subtract(node, offsets[k], out=block[..., k])
     return _enlarge(block, g, i0, j0, x0, x1, y0, y1)
+
+
+def upsample_xy(
+    channels: tuple[np.ndarray, np.ndarray], g: int, x0: int, x1: int, y0: int, y1: int,
+    offsets: tuple[float, float] = (0.0, 0.0),
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """The two channels of :func:`upsample_channels` as separate (y1 - y0, x1 - x0)
+    float32 maps (the x and y maps of ``cv2.remap(src, map_x, map_y)``), each enlarged
+    alone: two 1-channel resizes cost a third of one 2-channel resize
+    (docs/results/simulator.md "Render maps"). Same interpolation; the values may
+    differ from the 2-channel form in the last float32 bit."""
+    i0, i1, j0, j1 = _node_block(g, x0, x1, y0, y1)
+    out = []
+    for ch, off in zip(channels, offsets, strict=True):
+        block = np.empty((j1 + 1 - j0, i1 + 1 - i0), np.float32)
+        np.subtract(ch[j0 : j1 + 1, i0 : i1 + 1], off, out=block)
+        out.append(_enlarge(block, g, i0, j0, x0, x1, y0, y1)[..., 0])
+    return out[0], out[1]
 
 
 def _node_block(g: int, x0: int, x1: int, y0: int, y1: int) -> tuple[int, int, int, int]:
