@@ -5,7 +5,8 @@ frames of a drive along a 1 m-radius arc at 0.15 m/s (the paper's speed class), 
 the ideal lab with 2x supersampling and with the prefilter, each
 realistic-lab source alone (on top of the prefilter, figures of
 graphnav/configs/lab_realistic.toml), and all sources on (that file's
-[sensors.camera] and [world]). "fps cpu" is from time.process_time, what one
+[sensors.camera] and [world]; its ``motion_blur``, the default "fold", and the
+other modes). "fps cpu" is from time.process_time, what one
 uncontended core would do on a shared machine; "fps wall" from perf_counter. Usage:
 
     .venv/bin/python experiments/bench_render.py [--frames 300] [--texture-size-m 24]
@@ -95,6 +96,8 @@ def configurations(
         ("rolling shutter", world, rep(base, readout_time_s=r.readout_time_s)),
         ("ALL sources (lab_realistic)", rep(real_world, texture_size_m=world.texture_size_m),
          real_cam),
+        ("ALL sources, motion_blur=exact", rep(real_world, texture_size_m=world.texture_size_m),
+         rep(real_cam, motion_blur="exact")),
         ("ALL sources, motion_blur=warp", rep(real_world, texture_size_m=world.texture_size_m),
          rep(real_cam, motion_blur="warp")),
         ("ALL sources, motion_blur=mid", rep(real_world, texture_size_m=world.texture_size_m),
@@ -111,7 +114,7 @@ def main() -> None:
     cv2.setNumThreads(1)
     real = config.load(REALISTIC)
     world = WorldParams(texture_size_m=args.texture_size_m)
-    print(f"{'configuration':<30} {'fps wall':>9} {'fps cpu':>8} {'ms cpu':>7}")
+    print(f"{'configuration':<32} {'fps wall':>9} {'fps cpu':>8} {'ms cpu':>7}")
     textures: dict[str, np.ndarray] = {}
     for name, w, c in configurations(world, real.world, real.sensors.camera):
         if args.only and args.only not in name:
@@ -120,7 +123,7 @@ def main() -> None:
         cam = CeilingCamera(w, c, texture=textures.get(key))
         textures.setdefault(key, cam.ceiling.texture)
         fps_wall, fps_cpu = bench(cam, args.frames, c.rate_hz)
-        print(f"{name:<30} {fps_wall:>9.0f} {fps_cpu:>8.0f} {1e3 / fps_cpu:>7.2f}")
+        print(f"{name:<32} {fps_wall:>9.0f} {fps_cpu:>8.0f} {1e3 / fps_cpu:>7.2f}")
     print("(640x480, one OpenCV thread; CPU time of this process)")
 
 

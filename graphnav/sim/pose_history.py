@@ -7,12 +7,13 @@ the pose after every integration piece (<= 1 / robot.integration_rate_hz = 2.5 m
 :meth:`PoseHistory.pose_at` interpolates linearly between them: the pieces are exact
 arcs, and the chord error over 2.5 ms at 0.75 m/s and 1.5 rad/s is
 v dt (omega dt) / 8 < 1e-6 m. Times before the first entry give the first pose (the
-robot is at rest before t = 0); heading is unwrapped before interpolation.
+robot is at rest before t = 0); heading is unwrapped (continuous from entry to entry)
+before interpolation.
 """
 
 from __future__ import annotations
 
-from collections import deque
+import math
 
 import numpy as np
 
@@ -20,34 +21,47 @@ __all__ = [
     "PoseHistory",
 ]
 
+_CAPACITY = 256  # entries of the buffer before it is compacted (~0.6 s at 2.5 ms)
+
 
 class PoseHistory:
-    """(t_s, x_m, y_m, theta_rad) entries kept for ``keep_s`` seconds."""
+    """(t_s, x_m, y_m, theta_rad) entries kept for ``keep_s`` seconds.
+
+    The entries live in one (4, capacity) array, the heading stored unwrapped as it is
+    appended (theta_k = theta_{k-1} + remainder(raw - theta_{k-1}, 2 pi)), so a look-up
+    interpolates on array views without building anything; the kept entries are
+    [lo, hi), moved to the front when the buffer is full.
+    """
 
     def __init__(self, keep_s: float) -> None:
         self.keep_s = float(keep_s)
-        self._buf: deque[tuple[float, float, float, float]] = deque()
-        # (t, x, y, unwrapped theta) arrays of the buffer, built at the first look-up
-        # after a change (a frame's renderer looks up 3-5 times between two appends)
-        self._arrays: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._buf = np.empty((4, _CAPACITY))
+        self._lo = 0
+        self._hi = 0
 
     def append(self, t_s: float, x_m: float, y_m: float, theta_rad: float) -> None:
-        self._arrays = None
-        buf = self._buf
-        if buf and t_s <= buf[-1][0]:
-            buf.pop()  # same instant (a zero-length piece): keep the newest pose
-        buf.append((t_s, x_m, y_m, theta_rad))
-        while len(buf) > 2 and buf[1][0] < t_s - self.keep_s:
-            buf.popleft()
+        buf, lo, hi = self._buf, self._lo, self._hi
+        if hi > lo and t_s <= buf[0, hi - 1]:
+            hi -= 1  # same instant (a zero-length piece): keep the newest pose
+        if hi > lo:
+            prev = float(buf[3, hi - 1])
+            theta_rad = prev + math.remainder(theta_rad - prev, 2.0 * math.pi)
+        if hi == buf.shape[1]:  # full: move the kept entries to the front
+            buf[:, : hi - lo] = buf[:, lo:hi]
+            lo, hi = 0, hi - lo
+        buf[:, hi] = (t_s, x_m, y_m, theta_rad)
+        hi += 1
+        t_keep = t_s - self.keep_s
+        while hi - lo > 2 and buf[0, lo + 1] < t_keep:
+            lo += 1
+        self._lo, self._hi = lo, hi
 
     def pose_at(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(x, y, theta) arrays at the times ``t_s`` (clamped to the kept interval)."""
         t = np.asarray(t_s, dtype=float)
-        if len(self._buf) == 1:
-            _, x, y, th = self._buf[0]
+        lo, hi = self._lo, self._hi
+        if hi - lo == 1:
+            _, x, y, th = self._buf[:, lo]
             return np.full(t.shape, x), np.full(t.shape, y), np.full(t.shape, th)
-        if self._arrays is None:
-            arr = np.array(self._buf)
-            self._arrays = (arr[:, 0], arr[:, 1], arr[:, 2], np.unwrap(arr[:, 3]))
-        ts, xs, ys, ths = self._arrays
+        ts, xs, ys, ths = self._buf[:, lo:hi]
         return np.interp(t, ts, xs), np.interp(t, ts, ys), np.interp(t, ts, ths)

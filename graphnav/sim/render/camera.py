@@ -57,6 +57,7 @@ __all__ = [
     "camera_centre",
     "project_points",
     "texel_to_pixel_homography",
+    "variance_kernel",
     "CeilingCamera",
 ]
 
@@ -173,7 +174,7 @@ def texel_to_pixel_homography(
     return G / G[2, 2]
 
 
-def _variance_kernel(var_px2: float) -> np.ndarray:
+def variance_kernel(var_px2: float) -> np.ndarray:
     """Symmetric 1-D kernel (sum 1) of variance ``var_px2`` [px^2]: the three taps
     [S/2, 1 - S, S/2] up to S = 1/2 (the spread of a blur shorter than ~2.4 px), a
     sampled Gaussian of that variance beyond."""
@@ -181,7 +182,7 @@ def _variance_kernel(var_px2: float) -> np.ndarray:
     if S <= 0.5:
         return np.array([0.5 * S, 1.0 - S, 0.5 * S])
     sd = math.sqrt(S)
-    return cv2.getGaussianKernel(2 * int(math.ceil(3.0 * sd)) + 1, sd, cv2.CV_64F).ravel()
+    return cv2.getGaussianKernel(2 * int(math.ceil(4.0 * sd)) + 1, sd, cv2.CV_64F).ravel()
 
 
 class CeilingCamera:
@@ -741,7 +742,7 @@ class CeilingCamera:
             g = cv2.getGaussianKernel(k, sigma_px, cv2.CV_64F).ravel() if k > 1 else [1.0]
             self._optics_kernels[sigma_px] = np.asarray(g, float)
         base = self._optics_kernels[sigma_px]
-        kx, ky = (np.convolve(base, _variance_kernel(S)) for S in cov[:2])
+        kx, ky = (np.convolve(base, variance_kernel(S)) for S in cov[:2])
         return cv2.sepFilter2D(img, -1, kx, ky)
 
     def render_clean(

@@ -72,8 +72,11 @@ class AutoExposure:
             self.gain = max(self.gain / self.step, 1.0 / self.gain_max)
 
 
-def apply_gain(img: np.ndarray, gain: np.ndarray | float) -> np.ndarray:
-    """sat(round(img * gain)) as uint8; ``gain`` scalar or (H, W) float32."""
+def apply_gain(
+    img: np.ndarray, gain: np.ndarray | float, out: np.ndarray | None = None
+) -> np.ndarray:  # fmt: skip
+    """sat(round(img * gain)) as uint8; ``gain`` scalar or (H, W) float32; ``out``: the
+    (H, W) uint8 array to write the result into (may be ``img``; None = a new one)."""
     if np.isscalar(gain):
-        return cv2.convertScaleAbs(img, alpha=float(gain))
-    return cv2.multiply(img, gain, dtype=cv2.CV_8U)
+        return cv2.convertScaleAbs(img, dst=out, alpha=float(gain))
+    return cv2.multiply(img, gain, dst=out, dtype=cv2.CV_8U)

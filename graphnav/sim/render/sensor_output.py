@@ -58,6 +58,9 @@ class SensorOutput:
         if cam.ae_target_grey > 0.0:
             self._ae = AutoExposure(cam.ae_target_grey, cam.ae_step_db, cam.ae_gain_max)
         self.last_gain = 1.0
+        H = cam.height_px
+        # row-time offsets t_row - t_s of the output rows (graphnav.sim.render.camera "Timing")
+        self._row_dt = -(cam.readout_time_s * (H - 1.0 - np.arange(H)) / H)
         self._gain_buf: np.ndarray | None = None
         self._white: np.ndarray | None = None  # constant 255 image (saturate_emitters)
         self._noise_bank: np.ndarray | None = None
@@ -94,12 +97,10 @@ class SensorOutput:
         flick = p.flicker_hz > 0.0 and p.flicker_depth > 0.0
         if self._vignette is None and not flick:
             return img if gain_ae == 1.0 else apply_gain(img, gain_ae)
-        H = p.height_px
         gain: np.ndarray | float = gain_ae
         row = None
         if flick:
-            t_rows = t_s - p.readout_time_s * (H - 1.0 - np.arange(H)) / H
-            F = flicker_gain(t_rows, p.exposure_time_s, p.flicker_hz, p.flicker_depth,
+            F = flicker_gain(t_s + self._row_dt, p.exposure_time_s, p.flicker_hz, p.flicker_depth,
                              self.flicker_phase)  # fmt: skip
             if p.readout_time_s == 0.0:
                 gain = gain_ae * float(F[0])
@@ -114,7 +115,7 @@ class SensorOutput:
         elif row is not None:
             self._gain_buf[...] = row
             gain = self._gain_buf
-        return apply_gain(img, gain)
+        return apply_gain(img, gain, out=img)
 
     def add_noise(self, img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Add white Gaussian noise (std pixel_noise_std grey levels), saturate to uint8."""

@@ -121,7 +121,7 @@ def test_motion_blur_mid_is_the_unblurred_render_at_mid_exposure() -> None:
     world = WorldParams(texture_size_m=8.0, relief_patches=_patch_field(40))
     mid = CeilingCamera(world, CameraParams(**base, exposure_time_s=e, motion_blur="mid"))
     sharp = CeilingCamera(world, CameraParams(**base), texture=mid.ceiling.texture)
-    exact = CeilingCamera(world, CameraParams(**base, exposure_time_s=e),
+    exact = CeilingCamera(world, CameraParams(**base, exposure_time_s=e, motion_blur="exact"),
                           texture=mid.ceiling.texture)  # fmt: skip
 
     def pose_at(t):

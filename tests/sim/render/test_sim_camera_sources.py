@@ -16,7 +16,12 @@ import pytest
 from test_sim_camera import blob_centroids, dot_texture
 
 from graphnav.config.sim import CameraParams, ReliefPatch, WorldParams
-from graphnav.sim.render.camera import CeilingCamera, R_world_camera, camera_centre
+from graphnav.sim.render.camera import (
+    CeilingCamera,
+    R_world_camera,
+    camera_centre,
+    variance_kernel,
+)
 from graphnav.sim.render.tilt import camera_tilt_rotation
 
 CLEAN = CameraParams(pixel_noise_std=0.0, blur_sigma_px=0.0)
@@ -307,6 +312,87 @@ def test_motion_blur_spreads_a_dot_along_the_motion() -> None:
     assert abs(grow[0]) < 0.1
 
 
+@pytest.mark.parametrize("v_mps, fold_max", [(0.25, 0.75), (2.0, 10.0)])
+def test_motion_blur_fold_spreads_a_dot_by_the_motion_variance(v_mps, fold_max) -> None:
+    # "fold": one render at mid-exposure, then a kernel of variance L^2 / 12 along the
+    # motion (three taps at 0.56 px, a sampled Gaussian at 4.5 px): the dot's variance
+    # grows by that of a uniform blur of length L, on the map path (rolling shutter)
+    tex, ab = dots()
+    e, readout = 0.01, 0.03
+    rs = dataclasses.replace(CLEAN, readout_time_s=readout)
+    sharp = CeilingCamera(WorldParams(), rs, texture=tex)
+    fc = dataclasses.replace(rs, exposure_time_s=e, motion_blur="fold", fold_max_blur_px=fold_max)
+    fold = CeilingCamera(WorldParams(), fc, texture=tex)
+
+    def pose_at(t):
+        t = np.asarray(t, dtype=float)
+        return v_mps * t, 0.0 * t, 0.0 * t
+
+    def mid(t):
+        return pose_at(np.asarray(t, dtype=float) - e / 2)
+
+    t_s = 0.5
+    img_b = fold.render_clean(v_mps * t_s, 0.0, 0.0, t_s=t_s, pose_at=pose_at)
+    img_s = sharp.render_clean(v_mps * (t_s - e / 2), 0.0, 0.0, t_s=t_s, pose_at=mid)
+    L_px = v_mps * e * 500.0 / 2.22
+    grow = _dot_moments(img_b) - _dot_moments(img_s)
+    assert abs(grow[1] - L_px**2 / 12.0) < 0.15 * L_px**2 / 12.0 + 0.004, (grow, L_px**2 / 12)
+    assert abs(grow[0]) < 0.1 * L_px**2 / 12.0 + 0.004
+
+
+def test_motion_blur_fold_renders_exact_beyond_its_largest_motion() -> None:
+    # 2 m/s: 4.5 px of motion, above fold_max_blur_px: the "exact" sub-exposures, bit for bit
+    tex, _ = dots()
+    cam = dataclasses.replace(CLEAN, exposure_time_s=0.01, readout_time_s=0.03)
+    fold = CeilingCamera(WorldParams(), dataclasses.replace(cam, motion_blur="fold"), texture=tex)
+    exact = CeilingCamera(WorldParams(), dataclasses.replace(cam, motion_blur="exact"),
+                          texture=tex)  # fmt: skip
+
+    def pose_at(t):
+        t = np.asarray(t, dtype=float)
+        return 2.0 * t, 0.0 * t, 0.1 * t
+
+    kw = {"t_s": 0.5, "pose_at": pose_at}
+    np.testing.assert_array_equal(
+        fold.render(1.0, 0.0, 0.05, **kw), exact.render(1.0, 0.0, 0.05, **kw)
+    )
+
+
+def test_motion_blur_fold_psnr_against_exact() -> None:
+    # lab_realistic lens, readout and exposure at 0.25 m/s on a 1 m arc (~0.6 px of
+    # motion): "fold" within 45 dB of the exact sub-exposures after the optics blur
+    # (52-58 dB on the lab's texture, experiments/motion_blur_psnr.py), and closer to
+    # them than the sharp mid-exposure image ("mid") frame by frame
+    world = WorldParams(texture_size_m=8.0)
+    real = dict(D_REAL, readout_time_s=0.03, exposure_time_s=0.01, pixel_noise_std=0.0)
+    exact = CeilingCamera(world, CameraParams(**real, motion_blur="exact"))
+    tex = exact.ceiling.texture
+    fold = CeilingCamera(world, CameraParams(**real, motion_blur="fold"), texture=tex)
+    mid = CeilingCamera(world, CameraParams(**real, motion_blur="mid"), texture=tex)
+
+    def arc(t):
+        a = 0.25 * np.asarray(t, dtype=float)
+        return np.sin(a), 1.0 - np.cos(a), a
+
+    values, wrong = [], []
+    for i in range(4):
+        t_s = 1.0 + 0.37 * i
+        x, y, th = (float(q[0]) for q in arc(np.array([t_s])))
+        ref = exact.render(x, y, th, t_s=t_s, pose_at=arc)
+        values.append(psnr(ref, fold.render(x, y, th, t_s=t_s, pose_at=arc)))
+        wrong.append(psnr(ref, mid.render(x, y, th, t_s=t_s, pose_at=arc)))
+    assert min(values) >= 45.0, f"PSNR {np.round(values, 2)} dB"
+    assert np.all(np.array(wrong) < np.array(values)), (wrong, values)
+
+
+@pytest.mark.parametrize("var_px2", [0.0, 0.03, 0.2, 0.5, 0.8, 2.5])
+def test_variance_kernel_has_unit_sum_and_the_asked_variance(var_px2) -> None:
+    k = variance_kernel(var_px2)
+    x = np.arange(len(k)) - (len(k) - 1) / 2.0
+    assert abs(k.sum() - 1.0) < 1e-12 and np.all(k >= 0.0)
+    assert abs((k * x**2).sum() - var_px2) < 0.002 * max(var_px2, 1.0)
+
+
 def test_static_camera_exposure_changes_nothing() -> None:
     world = WorldParams(texture_size_m=8.0)
     a = CeilingCamera(world, CLEAN)
@@ -370,7 +456,7 @@ def test_motion_blur_warp_psnr_against_exact() -> None:
     # experiments/motion_blur_psnr.py) ...
     world = WorldParams(texture_size_m=8.0)
     real = dict(D_REAL, readout_time_s=0.03, exposure_time_s=0.01, pixel_noise_std=0.0)
-    exact = CeilingCamera(world, CameraParams(**real))
+    exact = CeilingCamera(world, CameraParams(**real, motion_blur="exact"))
     sharp = CeilingCamera(world, CameraParams(**dict(real, exposure_time_s=0.0)),
                           texture=exact.ceiling.texture)  # fmt: skip
     warp = CeilingCamera(world, CameraParams(**real, motion_blur="warp"),
