@@ -580,8 +580,9 @@ class CeilingCamera:
         t_rows = t_s + self._row_dt
         pose = (x_m, y_m, theta_rad)
         e = p.exposure_time_s
+        known = None  # the row poses "fold" looked up before handing over to "exact"
         if p.motion_blur in ("mid", "fold") or not (e > 0.0 and pose_at is not None):
-            single = self._render_single(pose, R_tilt, t_rows, t_s, pose_at, rays_M)
+            single, known = self._render_single(pose, R_tilt, t_rows, t_s, pose_at, rays_M)
             if single is not None:
                 return single
         # "exact" / "warp" below: n sub-exposures (docs/design/simulator.md "Motion blur")
@@ -590,10 +591,13 @@ class CeilingCamera:
         # the row poses a frame needs, looked up in two batches (element for element the
         # values of one look-up per instant): the blur-length ends and the relief's
         # mid-exposure, then the sub-exposures
-        first_batch = [t_rows, t_rows - e]
-        if self._relief is not None:
-            first_batch.append(t_rows - 0.5 * e)
-        row_poses = self._row_poses_batch(pose_at, pose, first_batch)
+        if known is not None:  # (mid, start, end) -> (end, start, mid): the same values
+            row_poses = [known[2], known[1], known[0]]
+        else:
+            first_batch = [t_rows, t_rows - e]
+            if self._relief is not None:
+                first_batch.append(t_rows - 0.5 * e)
+            row_poses = self._row_poses_batch(pose_at, pose, first_batch)
         # largest motion of the base plane over the exposure: a rigid motion moves the
         # plane's points by an affine field, whose norm peaks on the footprint's border
         jj, ii = self._grid_border
@@ -656,11 +660,12 @@ class CeilingCamera:
     def _render_single(
         self, pose: tuple[float, float, float], R_tilt: np.ndarray | None, t_rows: np.ndarray,
         t_s: float, pose_at: PoseAt | None, rays_M: np.ndarray,
-    ) -> _Frame | None:  # fmt: skip
-        """:meth:`_render_frame` with one render at the middle of the exposure (``motion_blur``
-        "mid" or "fold", or a still exposure); base and relief share the row poses
-        (docs/design/simulator.md "Motion blur"). None for "fold" when the RMS image motion
-        over the exposure exceeds ``fold_max_blur_px`` (the caller renders "exact")."""
+    ) -> tuple[_Frame | None, list | None]:  # fmt: skip
+        """(:meth:`_render_frame`'s frame, None) with one render at the middle of the
+        exposure (``motion_blur`` "mid" or "fold", or a still exposure); base and relief
+        share the row poses (docs/design/simulator.md "Motion blur"). (None, the row poses
+        at mid-exposure, its start and end) for "fold" when the RMS image motion over the
+        exposure exceeds ``fold_max_blur_px`` (the caller renders "exact")."""
         p = self.params
         e = p.exposure_time_s
         moving = e > 0.0 and pose_at is not None
@@ -674,7 +679,7 @@ class CeilingCamera:
         if fold:
             cov = self._motion_cov(rays_M, ab, poses[1], poses[2])
             if 12.0 * (cov[0] + cov[1]) > p.fold_max_blur_px**2:
-                return None
+                return None, poses
         if self._distorted or p.readout_time_s > 0.0:
             img = self._remap_base(ab)
         else:  # the base plane of a pinhole global shutter is one homography
@@ -686,7 +691,7 @@ class CeilingCamera:
         if self._relief is not None:
             light = self._relief.paint(img, rays_M, *poses[0])
         img, light = self._to_output(img, light)
-        return img, light, cov
+        return (img, light, cov), None
 
     def _motion_cov(
         self, rays_M: np.ndarray, ab_mid: tuple[np.ndarray, np.ndarray],
