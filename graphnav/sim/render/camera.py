@@ -185,6 +185,17 @@ def variance_kernel(var_px2: float) -> np.ndarray:
     return cv2.getGaussianKernel(2 * int(math.ceil(4.0 * sd)) + 1, sd, cv2.CV_64F).ravel()
 
 
+def _trim_taps(kernel: np.ndarray, tol: float = 1e-3) -> np.ndarray:
+    """``kernel`` (odd length, symmetric) without its end taps below ``tol``, renormalised
+    to sum 1 (a 7-tap optics x motion kernel of the lab is 5 taps: ~10 % less filtering;
+    the variance moves by < 2 tol (k/2)^2 px^2)."""
+    n = 0
+    while len(kernel) - 2 * n > 1 and kernel[n] < tol:
+        n += 1
+    k = kernel[n : len(kernel) - n] if n else kernel
+    return k / k.sum()
+
+
 class CeilingCamera:
     """Renders 8-bit grayscale images (height_px, width_px) of the ceiling from a robot pose.
 
@@ -239,11 +250,15 @@ class CeilingCamera:
             border[[0, -1], :] = True
             border[:, [0, -1]] = True
             self._grid_border = np.nonzero(border)
-            # flat indices of the nodes of _motion_cov (every COV_NODE_STEP-th interior one)
+            # the nodes of _motion_cov (every COV_NODE_STEP-th interior one) and their
+            # neighbours right, left, below, above, as slices of the (nv, nu) grid
             nv, nu = self._grid.rays.shape[:2]
-            jv, iu = np.meshgrid(np.arange(1, nv - 1, COV_NODE_STEP),
-                                 np.arange(1, nu - 1, COV_NODE_STEP), indexing="ij")  # fmt: skip
-            self._cov_nodes = ((jv * nu + iu).ravel(), nu)
+            k = COV_NODE_STEP
+
+            def sl(dj: int, di: int) -> tuple[slice, slice]:
+                return slice(1 + dj, nv - 1 + dj, k), slice(1 + di, nu - 1 + di, k)
+
+            self._cov_nodes = (sl(0, 0), sl(0, 1), sl(0, -1), sl(1, 0), sl(-1, 0))
             # row-time offsets t_row - t_s of the grid rows (module docstring "Timing")
             v_out = np.minimum(self._grid.v_out, cam.height_px - 1.0)
             self._row_dt = -(cam.readout_time_s * (cam.height_px - 1.0 - v_out) / cam.height_px)
@@ -702,22 +717,22 @@ class CeilingCamera:
         exposure (row poses ``start`` to ``end``), d = J^-1 (ab_end - ab_start) with J =
         d ab / d u of the mid-exposure texel map ``ab_mid`` (central differences); every
         COV_NODE_STEP-th interior node (docs/design/simulator.md "Motion blur")."""
-        idx, nu = self._cov_nodes
-        a, b = ab_mid[0].ravel(), ab_mid[1].ravel()
-        j11, j21 = a[idx + 1] - a[idx - 1], b[idx + 1] - b[idx - 1]  # 2 g d(a, b)/du
-        j12, j22 = a[idx + nu] - a[idx - nu], b[idx + nu] - b[idx - nu]  # 2 g d(a, b)/dv
-        r = rays_M.reshape(-1, 3)[idx]
-        rows = idx // nu
+        c, right, left, below, above = self._cov_nodes
+        a, b = ab_mid
+        j11, j21 = a[right] - a[left], b[right] - b[left]  # 2 g d(a, b)/du
+        j12, j22 = a[below] - a[above], b[below] - b[above]  # 2 g d(a, b)/dv
+        r = rays_M[c]
+        rows = c[0]
         d = self.ceiling.d_star_m
-        X0, Y0 = plane_points(r, *(q[rows, 0] for q in start), d)
-        X1, Y1 = plane_points(r, *(q[rows, 0] for q in end), d)
+        X0, Y0 = plane_points(r, *(q[rows] for q in start), d)
+        X1, Y1 = plane_points(r, *(q[rows] for q in end), d)
         s = self.ceiling.metres_per_texel
         da, db = (X1 - X0) / s, (Y1 - Y0) / s
         k = 2.0 * self._grid.g / (j11 * j22 - j12 * j21)
         du = (j22 * da - j12 * db) * k
         dv = (j11 * db - j21 * da) * k
-        w = 1.0 / (12.0 * self._f**2 * len(idx))
-        return float(du @ du) * w, float(dv @ dv) * w, float(du @ dv) * w
+        w = 1.0 / (12.0 * self._f**2 * du.size)
+        return float(np.vdot(du, du)) * w, float(np.vdot(dv, dv)) * w, float(np.vdot(du, dv)) * w
 
     def _to_output(
         self, img: np.ndarray, light: np.ndarray | None
@@ -747,7 +762,7 @@ class CeilingCamera:
             g = cv2.getGaussianKernel(k, sigma_px, cv2.CV_64F).ravel() if k > 1 else [1.0]
             self._optics_kernels[sigma_px] = np.asarray(g, float)
         base = self._optics_kernels[sigma_px]
-        kx, ky = (np.convolve(base, variance_kernel(S)) for S in cov[:2])
+        kx, ky = (_trim_taps(np.convolve(base, variance_kernel(S))) for S in cov[:2])
         return cv2.sepFilter2D(img, -1, kx, ky)
 
     def render_clean(
