@@ -1,24 +1,27 @@
-"""Interleaved A/B of the renderer's CPU time: another revision's graphnav vs this one.
+"""Interleaved A/B of the renderer: another revision's graphnav vs this one, per bench case.
 
-Loads the ``graphnav`` package of a reference checkout (e.g. ``git worktree add
-/tmp/ref REV``) as a separate package, ``graphnav_ref`` (a copy in a temporary folder
-with its ``graphnav`` imports renamed, so that its camera, relief painting, sensor
-output and render maps are all the reference's), builds one CeilingCamera of each on the
-realistic lab (graphnav/configs/lab_realistic.toml) and renders the frames of
-experiments/bench_render.py's arc alternately, printing the PSNR of this revision's images
-against the reference's (min / median; the pixel noise is the same draw on both sides)
-and each one's CPU time per frame (time.thread_time, one OpenCV thread; interleaving
-frame by frame makes the two see the same machine load). The reference camera gets this
-revision's [sensors.camera] (options it does not know fall back to its defaults' paths).
-Usage:
+Loads the ``graphnav`` package of a reference checkout (e.g. the tag render-reference
+checked out with ``git worktree add /tmp/ref render-reference``) as a separate package,
+``graphnav_ref`` (a copy in a temporary folder with its ``graphnav`` imports renamed, so
+that its camera, relief painting, sensor output and render maps are all the
+reference's). For each configuration of experiments/bench_render.py (``--only``: those
+whose name holds the text) it builds one CeilingCamera of each and renders the frames of
+bench_render's arc alternately, and prints each one's median CPU time per frame
+(time.thread_time, one OpenCV thread; interleaving frame by frame makes the two see the
+same machine load) and the PSNR of this revision's images against the reference's
+(min / median over the frames; the pixel noise is the same draw on both sides, so the
+PSNR is that of the noise-free images but for clipping at 0 and 255). The reference
+camera gets this revision's parameters (an option it does not know runs its own
+default path: "fold" there is "exact"). Usage (from experiments/):
 
-    PYTHONPATH=$PWD .venv/bin/python experiments/render_ab.py REF_CHECKOUT [--frames 300]
+    PYTHONPATH=.. ../.venv/bin/python render_ab.py REF_CHECKOUT [--frames 150] [--only ALL]
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import re
 import shutil
 import sys
@@ -28,10 +31,18 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from bench_render import REALISTIC, arc_pose
+from bench_render import REALISTIC, arc_pose, configurations
 
 import graphnav.sim.render.camera as camera_module
 from graphnav import config
+from graphnav.config.sim import WorldParams
+
+__all__ = [
+    "ab",
+    "load_reference_camera",
+    "main",
+    "psnr_db",
+]
 
 
 def load_reference_camera(checkout: Path, tmp: Path):
@@ -48,39 +59,58 @@ def load_reference_camera(checkout: Path, tmp: Path):
     return importlib.import_module("graphnav_ref.sim.render.camera")
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("reference", help="a checkout holding the reference graphnav/ package")
-    ap.add_argument("--frames", type=int, default=300)
-    args = ap.parse_args()
-    ref = load_reference_camera(Path(args.reference), Path(tempfile.mkdtemp(prefix="ab-")))
-    cv2.setNumThreads(1)
-    real = config.load(REALISTIC)
-    cams = {
-        "reference": ref.CeilingCamera(real.world, real.sensors.camera),
-        "this": camera_module.CeilingCamera(real.world, real.sensors.camera),
-    }
+def psnr_db(a: np.ndarray, b: np.ndarray) -> float:
+    """PSNR [dB] of two uint8 images (peak 255); inf when identical."""
+    mse = float(np.mean((a.astype(np.float64) - b) ** 2))
+    return float("inf") if mse == 0.0 else 10.0 * math.log10(255.0**2 / mse)
+
+
+def ab(ref_module, world, cam, frames: int, texture: np.ndarray | None):
+    """(reference ms, this ms, PSNR list): interleaved renders of bench_render's arc."""
+    cams = {"reference": ref_module.CeilingCamera(world, cam, texture=texture)}
+    cams["this"] = camera_module.CeilingCamera(
+        world, cam, texture=cams["reference"].ceiling.texture
+    )
     rngs = {k: np.random.default_rng(0) for k in cams}
     for k, c in cams.items():
         c.render(0.0, 0.0, 0.0, rngs[k], t_s=0.0)  # warm-up (noise bank)
+    timed = cams["this"].needs_pose_history
     cpu: dict[str, list[float]] = {k: [] for k in cams}
     psnr: list[float] = []
-    for i in range(args.frames):
-        t_s = 1.0 + i / real.sensors.camera.rate_hz
+    for i in range(frames):
+        t_s = 1.0 + i / cam.rate_hz
         x, y, th = (float(v[0]) for v in arc_pose(np.array([t_s])))
         out = {}
         for k, c in cams.items():
             c0 = time.thread_time()
-            out[k] = c.render(x, y, th, rngs[k], t_s=t_s, pose_at=arc_pose)
+            out[k] = c.render(x, y, th, rngs[k], t_s=t_s, pose_at=arc_pose if timed else None)
             cpu[k].append(time.thread_time() - c0)
-        mse = np.mean((out["reference"].astype(float) - out["this"]) ** 2)
-        psnr.append(float("inf") if mse == 0.0 else 10.0 * np.log10(255.0**2 / mse))
-    print(f"{args.frames} frames, PSNR this vs reference: min {min(psnr):.1f} dB, "
-          f"median {np.median(psnr):.1f} dB")  # fmt: skip
-    for k, v in cpu.items():
-        ms = 1e3 * np.asarray(v)
-        print(f"{k:<10} median {np.median(ms):6.2f} ms/frame ({1e3 / np.median(ms):4.0f} fps), "
-              f"p10 {np.percentile(ms, 10):6.2f} ms")  # fmt: skip
+        psnr.append(psnr_db(out["reference"], out["this"]))
+    ms = [1e3 * float(np.median(cpu[k])) for k in ("reference", "this")]
+    return ms[0], ms[1], psnr, cams["reference"].ceiling.texture
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("reference", help="a checkout holding the reference graphnav/ package")
+    ap.add_argument("--frames", type=int, default=150)
+    ap.add_argument("--only", default="", help="run only configurations whose name has this")
+    args = ap.parse_args()
+    ref = load_reference_camera(Path(args.reference), Path(tempfile.mkdtemp(prefix="ab-")))
+    cv2.setNumThreads(1)
+    real = config.load(REALISTIC)
+    world = WorldParams(texture_size_m=24.0)  # bench_render's default
+    print(f"{'configuration':<32} {'ref ms':>7} {'this ms':>8} {'ref fps':>8} {'this fps':>9}"
+          f" {'PSNR min':>9} {'median':>7}")  # fmt: skip
+    textures: dict[str, np.ndarray] = {}
+    for name, w, c in configurations(world, real.world, real.sensors.camera):
+        if args.only and args.only not in name:
+            continue
+        r_ms, t_ms, psnr, tex = ab(ref, w, c, args.frames, textures.get(w.texture))
+        textures.setdefault(w.texture, tex)
+        print(f"{name:<32} {r_ms:>7.2f} {t_ms:>8.2f} {1e3 / r_ms:>8.0f} {1e3 / t_ms:>9.0f}"
+              f" {min(psnr):>9.1f} {np.median(psnr):>7.1f}", flush=True)  # fmt: skip
+    print("(640x480, one OpenCV thread; CPU time of this thread, interleaved frame by frame)")
 
 
 if __name__ == "__main__":
