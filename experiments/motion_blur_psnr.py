@@ -1,13 +1,15 @@
 """PSNR of the motion-blur approximations against the exact sub-exposure renders.
 
 Renders frames of the realistic lab (graphnav/configs/lab_realistic.toml: every
-source on; ``motion_blur`` "exact" vs ``--mode``, "warp" or "mid", graphnav.sim.render.camera)
+source on; ``motion_blur`` "exact" vs ``--mode``, "fold", "warp" or "mid",
+graphnav.sim.render.camera; ``--fold-max-px``: its fold_max_blur_px)
 along arcs of the given speeds (m/s) and turn rates (rad/s), noise-free (``render``
 without rng: optics blur and photometry on; ``render_clean``: neither), and prints the
 PSNR per motion (min / median over the frames), and the median CPU time per ``render``
 of each mode, interleaved frame by frame (time.process_time, one OpenCV thread). Usage:
 
-    .venv/bin/python experiments/motion_blur_psnr.py [--frames 30] [--mode warp|mid]
+    .venv/bin/python experiments/motion_blur_psnr.py [--frames 30] [--mode fold|warp|mid]
+        [--fold-max-px PX]
 """
 
 from __future__ import annotations
@@ -57,15 +59,19 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=30)
     ap.add_argument("--mode", choices=("fold", "warp", "mid"), default="fold")
+    ap.add_argument("--fold-max-px", type=float, default=None,
+                    help="fold_max_blur_px of the compared camera")  # fmt: skip
     args = ap.parse_args()
     cv2.setNumThreads(1)
     real = config.load(REALISTIC)
     cam_p = real.sensors.camera
+    fold_max = {} if args.fold_max_px is None else {"fold_max_blur_px": args.fold_max_px}
     exact = CeilingCamera(
         real.world, dataclasses.replace(cam_p, motion_blur="exact"), str(REALISTIC.parent)
     )
     warp = CeilingCamera(
-        real.world, dataclasses.replace(cam_p, motion_blur=args.mode), str(REALISTIC.parent),
+        real.world, dataclasses.replace(cam_p, motion_blur=args.mode, **fold_max),
+        str(REALISTIC.parent),
         texture=exact.ceiling.texture,
     )  # fmt: skip
     head = ("v m/s", 6), ("w rad/s", 8), ("render min", 11), ("median", 7), ("clean min", 10)
