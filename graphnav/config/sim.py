@@ -260,9 +260,10 @@ class CameraParams(StreamTiming):
     # fold_max_blur_px; "exact" (the reference) renders every sub-exposure with its
     # own remap; "warp" renders the first and warps it by the fitted affine image motion
     # to each later one (map path only); "mid" renders one image at the middle of the
-    # exposure (no motion blur). "fold": >= 50 dB PSNR from "exact" on lab_realistic
-    # up to 0.75 px of motion, 1.5x the frames/s of "exact" at 0.15 m/s; figures:
-    # docs/results/simulator.md "Motion blur options" (experiments/motion_blur_psnr.py).
+    # exposure (no motion blur). "fold": >= 52 dB PSNR from "exact" on lab_realistic
+    # up to 0.75 px of RMS motion (43.7 dB beyond, on the exposure-only camera), 1.3x
+    # the frames/s of "exact" at 0.15 m/s; docs/results/simulator.md "Motion blur
+    # options", "Renderer speed" (experiments/motion_blur_psnr.py, render_ab.py).
     motion_blur: Literal["fold", "exact", "warp", "mid"] = "fold"
     fold_max_blur_px: float = field(default=0.75, metadata={"ge": 0.0})
     # Photometry (sim/render/photometry.py), all off by default: vignetting as a

@@ -769,7 +769,8 @@ class CeilingCamera:
         self, x_m: float, y_m: float, theta_rad: float, *, roll_rad: float = 0.0,
         pitch_rad: float = 0.0, t_s: float = 0.0, pose_at: PoseAt | None = None,
     ) -> np.ndarray:  # fmt: skip
-        """Noise-free anti-aliased image (H, W) uint8 (no blur, no photometry, no noise).
+        """Noise-free anti-aliased image (H, W) uint8: no optics blur, photometry or noise;
+        with its motion blur (for "fold" the motion part of :meth:`_blur`).
 
         ``t_s``: frame time (end of the last row's readout); ``pose_at``: times (N,) ->
         (x, y, theta) arrays of the TRUE past poses (rolling shutter, exposure); None =

@@ -71,7 +71,7 @@ class SensorOutput:
     ) -> np.ndarray:  # fmt: skip
         """The output image of the blurred clean ``img`` (uint8) of the frame at ``t_s``:
         gains, emitters of the mask ``light`` (bool, or None), the auto-exposure step, noise
-        from ``rng`` (None = no noise)."""
+        from ``rng`` (None = no noise); ``img`` may be overwritten."""
         img = self.photometry(img, t_s)
         if light is not None:
             img = self.saturate_emitters(img, light)
@@ -90,7 +90,8 @@ class SensorOutput:
         return cv2.copyTo(self._white, light.view(np.uint8), img)
 
     def photometry(self, img: np.ndarray, t_s: float) -> np.ndarray:
-        """Vignetting x flicker x auto-exposure gain (graphnav.sim.render.photometry)."""
+        """Vignetting x flicker x auto-exposure gain (graphnav.sim.render.photometry); with
+        a per-pixel gain the result is written into ``img`` (a frame the caller owns)."""
         p = self.params
         gain_ae = self._ae.gain if self._ae is not None else 1.0
         self.last_gain = gain_ae
