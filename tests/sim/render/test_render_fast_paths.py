@@ -12,7 +12,7 @@ import pytest
 
 from graphnav.config.sim import CameraParams, ReliefPatch, WorldParams
 from graphnav.sim.render.camera import WINDOW_SLACK_TEXELS, CeilingCamera
-from graphnav.sim.render.maps import grid_nodes, upsample_block, upsample_channels
+from graphnav.sim.render.maps import grid_nodes, upsample_block, upsample_channels, upsample_xy
 
 WORLD = WorldParams(texture_size_m=4.0)  # a small tile: crops wrap around it
 
@@ -59,6 +59,37 @@ def test_upsample_channels_equals_upsample_block() -> None:
                 upsample_channels((a, b), g, x0, x1, y0, y1),
                 upsample_block(coarse, g, x0, x1, y0, y1),
             )
+
+
+def test_upsample_xy_is_upsample_channels_per_channel() -> None:
+    # the x / y maps of cv2.remap(src, map_x, map_y): the same bilinear enlargement one
+    # channel at a time, equal to the 2-channel form up to a few float32 ulps (1.2e-4 at
+    # the coordinates ~1000-2000 here)
+    rng = np.random.default_rng(4)
+    g = 8
+    shape = (len(grid_nodes(480, g)), len(grid_nodes(640, g)))
+    a, b = rng.uniform(-500.0, 900.0, size=(2, *shape))
+    for x0, x1, y0, y1 in [(0, 640, 0, 480), (13, 77, 5, 300)]:
+        for off in [(0.0, 0.0), (-431.0, 187.0)]:
+            mx, my = upsample_xy((a, b), g, x0, x1, y0, y1, offsets=off)
+            want = upsample_channels((a, b), g, x0, x1, y0, y1, offsets=off)
+            assert mx.shape == my.shape == (y1 - y0, x1 - x0)
+            np.testing.assert_allclose(mx, want[..., 0], rtol=0, atol=5e-4)
+            np.testing.assert_allclose(my, want[..., 1], rtol=0, atol=5e-4)
+
+
+def test_rays_follow_the_tilt_from_frame_to_frame() -> None:
+    # the grid's rotated rays are kept while the tilt is unchanged: a tilted frame between
+    # two level ones renders as on fresh cameras
+    world = WorldParams(texture_size_m=8.0)
+    cam = CameraParams(pixel_noise_std=0.0, distortion_k1=-0.34, distortion_k2=0.11)
+    a = CeilingCamera(world, cam)
+    fresh = CeilingCamera(world, cam, texture=a.ceiling.texture)
+    level = a.render_clean(0.3, 0.2, 0.1)
+    tilted = a.render_clean(0.3, 0.2, 0.1, roll_rad=0.02)
+    np.testing.assert_array_equal(tilted, fresh.render_clean(0.3, 0.2, 0.1, roll_rad=0.02))
+    np.testing.assert_array_equal(a.render_clean(0.3, 0.2, 0.1), level)
+    assert not np.array_equal(tilted, level)
 
 
 def _patch_field(n: int) -> tuple[ReliefPatch, ...]:
