@@ -35,7 +35,7 @@ import numpy as np
 from graphnav.config.sim import CameraParams, WorldParams
 from graphnav.sim.render.ceiling import Ceiling, make_ceiling
 from graphnav.sim.render.lens import dist_coeffs, distort_normalized, is_distorted, undistort_pixels
-from graphnav.sim.render.maps import make_grid, plane_points, plane_points_cs, upsample_xy
+from graphnav.sim.render.maps import make_grid, plane_points, upsample_xy
 from graphnav.sim.render.prefilter import prefilter_sigma_texels, prefilter_texture
 from graphnav.sim.render.relief import PatchSurface, build_surfaces, random_patches
 from graphnav.sim.render.relief_paint import ReliefPainter
@@ -262,7 +262,8 @@ class CeilingCamera:
             # row-time offsets t_row - t_s of the grid rows (module docstring "Timing")
             v_out = np.minimum(self._grid.v_out, cam.height_px - 1.0)
             self._row_dt = -(cam.readout_time_s * (cam.height_px - 1.0 - v_out) / cam.height_px)
-        self._rays_cache: tuple[bytes | None, np.ndarray] | None = None
+        # (tilt key, rotated rays, (A_x, A_y) of _base_coarse) of the last tilt
+        self._rays_cache: tuple[bytes | None, np.ndarray, tuple[np.ndarray, ...]] | None = None
         self._optics_kernels: dict[float, np.ndarray] = {}  # _blur's, by sigma
         # Pad the tile by a wrapped margin so that any footprint crop is one slice.
         ratio = self.ceiling.d_star_m / self.ceiling.metres_per_texel
@@ -491,28 +492,29 @@ class CeilingCamera:
         return [(th[i : i + n], cx[i : i + n], cy[i : i + n]) for i in range(0, len(th), n)]
 
     def _base_coarse(
-        self, rays_M: np.ndarray, poses: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+        self, poses: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
     ) -> list[tuple[np.ndarray, np.ndarray]]:
         """Texel coordinates (a, b) = (X / s + c_a, Y / s + c_b) (nv, nu) each of the base
         plane at the grid nodes, for each sub-exposure's row poses (theta, cx, cy) of
-        ``poses``.
+        ``poses``, with the rays of the last :meth:`_rays_M`.
 
-        All sub-exposures in one set of (n, nv, nu) array operations, as two contiguous
-        channels (cos / sin taken per sub-exposure; the products and sums are elementwise
-        those of one sub-exposure at a time, so the values are the same).
+        With (A_x, A_y) = (d* / s) (r_x, r_y) / r_z of the rotated rays (graphnav.sim.render.maps),
+        a = cos(theta) A_x - sin(theta) A_y + cx / s + c_a and b = sin(theta) A_x +
+        cos(theta) A_y + cy / s + c_b; all sub-exposures in one set of (n, nv, nu) array
+        operations.
         """
+        Ax, Ay = self._rays_cache[2]
+        c_a, c_b = self.ceiling.centre_texel
+        inv_s = 1.0 / self.ceiling.metres_per_texel
         cos_t = np.stack([np.cos(th) for th, _, _ in poses])  # (n, nv, 1)
         sin_t = np.stack([np.sin(th) for th, _, _ in poses])
-        cx = np.stack([q[1] for q in poses])
-        cy = np.stack([q[2] for q in poses])
-        X, Y = plane_points_cs(rays_M, cos_t, sin_t, cx, cy, self.ceiling.d_star_m)
-        c_a, c_b = self.ceiling.centre_texel
-        s = self.ceiling.metres_per_texel
-        X /= s
-        X += c_a
-        Y /= s
-        Y += c_b
-        return list(zip(X, Y, strict=True))
+        a = cos_t * Ax
+        a -= sin_t * Ay
+        a += np.stack([q[1] for q in poses]) * inv_s + c_a
+        b = sin_t * Ax
+        b += cos_t * Ay
+        b += np.stack([q[2] for q in poses]) * inv_s + c_b
+        return list(zip(a, b, strict=True))
 
     def _remap_base(self, ab: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
         """The base plane from its texel coordinates ``ab`` = (a, b) (nv, nu) at the nodes."""
@@ -574,7 +576,10 @@ class CeilingCamera:
         key = None if R_tilt is None else R_tilt.tobytes()
         if self._rays_cache is None or self._rays_cache[0] != key:
             M = R_world_camera(0.0, R_tilt, self._yaw)
-            self._rays_cache = (key, self._grid.rays @ M.T)
+            rays_M = self._grid.rays @ M.T
+            # the base plane's texel offsets per unit heading (_base_coarse)
+            k = (self.ceiling.d_star_m / self.ceiling.metres_per_texel) / rays_M[..., 2]
+            self._rays_cache = (key, rays_M, (rays_M[..., 0] * k, rays_M[..., 1] * k))
         return self._rays_cache[1]
 
     def _render_frame(
@@ -635,7 +640,7 @@ class CeilingCamera:
         first: tuple[tuple[np.ndarray, np.ndarray], np.ndarray] | None = None
         sub_poses = self._row_poses_batch(pose_at, pose, [t_rows + tau for tau in offsets])
         # the base plane's node maps of every sub-exposure at once (the map path)
-        maps = None if plain_ok else self._base_coarse(rays_M, sub_poses)
+        maps = None if plain_ok else self._base_coarse(sub_poses)
         for j, tau in enumerate(offsets):
             if maps is None:  # the base plane of a pinhole global shutter is one homography
                 xs, ys, ts = pose if pose_at is None else (
@@ -690,9 +695,9 @@ class CeilingCamera:
         poses = self._row_poses_batch(pose_at, pose, times)
         ab = cov = None
         if self._distorted or p.readout_time_s > 0.0 or fold:
-            ab = self._base_coarse(rays_M, poses[:1])[0]
+            ab = self._base_coarse(poses[:1])[0]
         if fold:
-            cov = self._motion_cov(rays_M, ab, poses[1], poses[2])
+            cov = self._motion_cov(ab, poses[1], poses[2])
             if 12.0 * (cov[0] + cov[1]) > p.fold_max_blur_px**2:
                 return None, poses
         if self._distorted or p.readout_time_s > 0.0:
@@ -709,7 +714,7 @@ class CeilingCamera:
         return (img, light, cov), None
 
     def _motion_cov(
-        self, rays_M: np.ndarray, ab_mid: tuple[np.ndarray, np.ndarray],
+        self, ab_mid: tuple[np.ndarray, np.ndarray],
         start: tuple[np.ndarray, ...], end: tuple[np.ndarray, ...],
     ) -> tuple[float, float, float]:  # fmt: skip
         """(S_uu, S_vv, S_uv) [output px^2]: the covariance of a uniform motion blur,
@@ -721,13 +726,13 @@ class CeilingCamera:
         a, b = ab_mid
         j11, j21 = a[right] - a[left], b[right] - b[left]  # 2 g d(a, b)/du
         j12, j22 = a[below] - a[above], b[below] - b[above]  # 2 g d(a, b)/dv
-        r = rays_M[c]
-        rows = c[0]
-        d = self.ceiling.d_star_m
-        X0, Y0 = plane_points(r, *(q[rows] for q in start), d)
-        X1, Y1 = plane_points(r, *(q[rows] for q in end), d)
-        s = self.ceiling.metres_per_texel
-        da, db = (X1 - X0) / s, (Y1 - Y0) / s
+        Ax, Ay = (q[c] for q in self._rays_cache[2])
+        th0, cx0, cy0 = (q[c[0]] for q in start)
+        th1, cx1, cy1 = (q[c[0]] for q in end)
+        dc, ds = np.cos(th1) - np.cos(th0), np.sin(th1) - np.sin(th0)  # (rows, 1)
+        inv_s = 1.0 / self.ceiling.metres_per_texel
+        da = dc * Ax - ds * Ay + (cx1 - cx0) * inv_s  # ab_end - ab_start (_base_coarse)
+        db = ds * Ax + dc * Ay + (cy1 - cy0) * inv_s
         k = 2.0 * self._grid.g / (j11 * j22 - j12 * j21)
         du = (j22 * da - j12 * db) * k
         dv = (j11 * db - j21 * da) * k

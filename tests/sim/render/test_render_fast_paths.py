@@ -249,23 +249,24 @@ def test_relief_blocks_equal_the_full_grid_reference() -> None:
     assert n_blocks >= 3 and n_none >= 3  # patches in view and out of it
 
 
-def test_batched_base_maps_equal_one_sub_exposure_at_a_time() -> None:
-    # the base plane's node maps of n sub-exposures in one set of array operations
-    from graphnav.sim.render.camera import R_world_camera
+def test_batched_base_maps_equal_the_plane_intersection_of_each_sub_exposure() -> None:
+    # the base plane's node maps of n sub-exposures in one set of array operations (from
+    # the rays' texel offsets per unit heading): the ray-plane intersection of
+    # graphnav.sim.render.maps for each sub-exposure, to float64 rounding (1e-13 relative)
     from graphnav.sim.render.maps import plane_points
 
     cam = _realistic_camera(0)
-    rays_M = cam._grid.rays @ R_world_camera(0.0, cam.R_robot_tilt(-0.001, 0.002), 0.013).T
+    rays_M = cam._rays_M(cam.R_robot_tilt(-0.001, 0.002))
     c_a, c_b = cam.ceiling.centre_texel
     s = cam.ceiling.metres_per_texel
     for n in (1, 2, 5):
         poses = _row_pose_sets(cam, n)
-        got = cam._base_coarse(rays_M, poses)
+        got = cam._base_coarse(poses)
         assert len(got) == n
         for (a, b), (th, cx, cy) in zip(got, poses, strict=True):
             X, Y = plane_points(rays_M, th, cx, cy, cam.ceiling.d_star_m)
-            np.testing.assert_array_equal(a, X / s + c_a)
-            np.testing.assert_array_equal(b, Y / s + c_b)
+            np.testing.assert_allclose(a, X / s + c_a, rtol=0, atol=1e-8)
+            np.testing.assert_allclose(b, Y / s + c_b, rtol=0, atol=1e-8)
 
 
 def test_emitter_saturation_equals_the_masked_copy() -> None:
