@@ -119,7 +119,8 @@ class SensorOutput:
         return apply_gain(img, gain, out=img)
 
     def add_noise(self, img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Add white Gaussian noise (std pixel_noise_std grey levels), saturate to uint8."""
+        """Add white Gaussian noise (std pixel_noise_std grey levels), saturate to uint8 (with
+        the noise bank in place: ``img`` is overwritten)."""
         std = self.params.pixel_noise_std
         h, w = img.shape
         if not self.params.pixel_noise_bank:
@@ -137,5 +138,5 @@ class SensorOutput:
         # saturate(img + noise) = saturate(saturate(img + pos) - neg) bit for bit, since a
         # pixel has pos = 0 or neg = 0 (and |noise| >= 255 saturates either way): two
         # uint8 passes
-        out = cv2.add(img, self._noise_pos[i : i + h, j : j + w])
+        out = cv2.add(img, self._noise_pos[i : i + h, j : j + w], dst=img)
         return cv2.subtract(out, self._noise_neg[i : i + h, j : j + w], dst=out)
