@@ -58,6 +58,9 @@ class SensorOutput:
         if cam.ae_target_grey > 0.0:
             self._ae = AutoExposure(cam.ae_target_grey, cam.ae_step_db, cam.ae_gain_max)
         self.last_gain = 1.0
+        H = cam.height_px
+        # row-time offsets t_row - t_s of the output rows (graphnav.sim.render.camera "Timing")
+        self._row_dt = -(cam.readout_time_s * (H - 1.0 - np.arange(H)) / H)
         self._gain_buf: np.ndarray | None = None
         self._white: np.ndarray | None = None  # constant 255 image (saturate_emitters)
         self._noise_bank: np.ndarray | None = None
@@ -68,7 +71,7 @@ class SensorOutput:
     ) -> np.ndarray:  # fmt: skip
         """The output image of the blurred clean ``img`` (uint8) of the frame at ``t_s``:
         gains, emitters of the mask ``light`` (bool, or None), the auto-exposure step, noise
-        from ``rng`` (None = no noise)."""
+        from ``rng`` (None = no noise); ``img`` may be overwritten."""
         img = self.photometry(img, t_s)
         if light is not None:
             img = self.saturate_emitters(img, light)
@@ -87,19 +90,18 @@ class SensorOutput:
         return cv2.copyTo(self._white, light.view(np.uint8), img)
 
     def photometry(self, img: np.ndarray, t_s: float) -> np.ndarray:
-        """Vignetting x flicker x auto-exposure gain (graphnav.sim.render.photometry)."""
+        """Vignetting x flicker x auto-exposure gain (graphnav.sim.render.photometry); with
+        a per-pixel gain the result is written into ``img`` (a frame the caller owns)."""
         p = self.params
         gain_ae = self._ae.gain if self._ae is not None else 1.0
         self.last_gain = gain_ae
         flick = p.flicker_hz > 0.0 and p.flicker_depth > 0.0
         if self._vignette is None and not flick:
             return img if gain_ae == 1.0 else apply_gain(img, gain_ae)
-        H = p.height_px
         gain: np.ndarray | float = gain_ae
         row = None
         if flick:
-            t_rows = t_s - p.readout_time_s * (H - 1.0 - np.arange(H)) / H
-            F = flicker_gain(t_rows, p.exposure_time_s, p.flicker_hz, p.flicker_depth,
+            F = flicker_gain(t_s + self._row_dt, p.exposure_time_s, p.flicker_hz, p.flicker_depth,
                              self.flicker_phase)  # fmt: skip
             if p.readout_time_s == 0.0:
                 gain = gain_ae * float(F[0])
@@ -114,10 +116,11 @@ class SensorOutput:
         elif row is not None:
             self._gain_buf[...] = row
             gain = self._gain_buf
-        return apply_gain(img, gain)
+        return apply_gain(img, gain, out=img)
 
     def add_noise(self, img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Add white Gaussian noise (std pixel_noise_std grey levels), saturate to uint8."""
+        """Add white Gaussian noise (std pixel_noise_std grey levels), saturate to uint8 (with
+        the noise bank in place: ``img`` is overwritten)."""
         std = self.params.pixel_noise_std
         h, w = img.shape
         if not self.params.pixel_noise_bank:
@@ -135,5 +138,5 @@ class SensorOutput:
         # saturate(img + noise) = saturate(saturate(img + pos) - neg) bit for bit, since a
         # pixel has pos = 0 or neg = 0 (and |noise| >= 255 saturates either way): two
         # uint8 passes
-        out = cv2.add(img, self._noise_pos[i : i + h, j : j + w])
+        out = cv2.add(img, self._noise_pos[i : i + h, j : j + w], dst=img)
         return cv2.subtract(out, self._noise_neg[i : i + h, j : j + w], dst=out)

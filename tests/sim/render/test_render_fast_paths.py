@@ -12,7 +12,7 @@ import pytest
 
 from graphnav.config.sim import CameraParams, ReliefPatch, WorldParams
 from graphnav.sim.render.camera import WINDOW_SLACK_TEXELS, CeilingCamera
-from graphnav.sim.render.maps import grid_nodes, upsample_block, upsample_channels
+from graphnav.sim.render.maps import grid_nodes, upsample_block, upsample_channels, upsample_xy
 
 WORLD = WorldParams(texture_size_m=4.0)  # a small tile: crops wrap around it
 
@@ -61,6 +61,37 @@ def test_upsample_channels_equals_upsample_block() -> None:
             )
 
 
+def test_upsample_xy_is_upsample_channels_per_channel() -> None:
+    # the x / y maps of cv2.remap(src, map_x, map_y): the same bilinear enlargement one
+    # channel at a time, equal to the 2-channel form up to a few float32 ulps (1.2e-4 at
+    # the coordinates ~1000-2000 here)
+    rng = np.random.default_rng(4)
+    g = 8
+    shape = (len(grid_nodes(480, g)), len(grid_nodes(640, g)))
+    a, b = rng.uniform(-500.0, 900.0, size=(2, *shape))
+    for x0, x1, y0, y1 in [(0, 640, 0, 480), (13, 77, 5, 300)]:
+        for off in [(0.0, 0.0), (-431.0, 187.0)]:
+            mx, my = upsample_xy((a, b), g, x0, x1, y0, y1, offsets=off)
+            want = upsample_channels((a, b), g, x0, x1, y0, y1, offsets=off)
+            assert mx.shape == my.shape == (y1 - y0, x1 - x0)
+            np.testing.assert_allclose(mx, want[..., 0], rtol=0, atol=5e-4)
+            np.testing.assert_allclose(my, want[..., 1], rtol=0, atol=5e-4)
+
+
+def test_rays_follow_the_tilt_from_frame_to_frame() -> None:
+    # the grid's rotated rays are kept while the tilt is unchanged: a tilted frame between
+    # two level ones renders as on fresh cameras
+    world = WorldParams(texture_size_m=8.0)
+    cam = CameraParams(pixel_noise_std=0.0, distortion_k1=-0.34, distortion_k2=0.11)
+    a = CeilingCamera(world, cam)
+    fresh = CeilingCamera(world, cam, texture=a.ceiling.texture)
+    level = a.render_clean(0.3, 0.2, 0.1)
+    tilted = a.render_clean(0.3, 0.2, 0.1, roll_rad=0.02)
+    np.testing.assert_array_equal(tilted, fresh.render_clean(0.3, 0.2, 0.1, roll_rad=0.02))
+    np.testing.assert_array_equal(a.render_clean(0.3, 0.2, 0.1), level)
+    assert not np.array_equal(tilted, level)
+
+
 def _patch_field(n: int) -> tuple[ReliefPatch, ...]:
     """Patches of every kind around the origin, some just outside a 2.8 m x 2.1 m view."""
     rng = np.random.default_rng(5)
@@ -83,7 +114,7 @@ def test_motion_blur_mid_is_the_unblurred_render_at_mid_exposure() -> None:
     world = WorldParams(texture_size_m=8.0, relief_patches=_patch_field(40))
     mid = CeilingCamera(world, CameraParams(**base, exposure_time_s=e, motion_blur="mid"))
     sharp = CeilingCamera(world, CameraParams(**base), texture=mid.ceiling.texture)
-    exact = CeilingCamera(world, CameraParams(**base, exposure_time_s=e),
+    exact = CeilingCamera(world, CameraParams(**base, exposure_time_s=e, motion_blur="exact"),
                           texture=mid.ceiling.texture)  # fmt: skip
 
     def pose_at(t):
@@ -139,23 +170,24 @@ def _row_pose_sets(cam: CeilingCamera, n: int) -> list:
     return cam._row_poses_batch(pose_at, (0.0, 0.0, 0.0), [t_rows - 0.004 * j for j in range(n)])
 
 
-def test_batched_base_maps_equal_one_sub_exposure_at_a_time() -> None:
-    # the base plane's node maps of n sub-exposures in one set of array operations
-    from graphnav.sim.render.camera import R_world_camera
+def test_batched_base_maps_equal_the_plane_intersection_of_each_sub_exposure() -> None:
+    # the base plane's node maps of n sub-exposures in one set of array operations (from
+    # the rays' texel offsets per unit heading): the ray-plane intersection of
+    # graphnav.sim.render.maps for each sub-exposure, to float64 rounding (1e-13 relative)
     from graphnav.sim.render.maps import plane_points
 
     cam = _realistic_camera(0)
-    rays_M = cam._grid.rays @ R_world_camera(0.0, cam.R_robot_tilt(-0.001, 0.002), 0.013).T
+    rays_M = cam._rays_M(cam.R_robot_tilt(-0.001, 0.002))
     c_a, c_b = cam.ceiling.centre_texel
     s = cam.ceiling.metres_per_texel
     for n in (1, 2, 5):
         poses = _row_pose_sets(cam, n)
-        got = cam._base_coarse(rays_M, poses)
+        got = cam._base_coarse(poses)
         assert len(got) == n
         for (a, b), (th, cx, cy) in zip(got, poses, strict=True):
             X, Y = plane_points(rays_M, th, cx, cy, cam.ceiling.d_star_m)
-            np.testing.assert_array_equal(a, X / s + c_a)
-            np.testing.assert_array_equal(b, Y / s + c_b)
+            np.testing.assert_allclose(a, X / s + c_a, rtol=0, atol=1e-8)
+            np.testing.assert_allclose(b, Y / s + c_b, rtol=0, atol=1e-8)
 
 
 def test_emitter_saturation_equals_the_masked_copy() -> None:
