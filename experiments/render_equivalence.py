@@ -9,12 +9,13 @@ rule, prints a table per lab and check, exits 1 on FAIL. ``run`` records the ref
 subprocesses with their PYTHONPATH, then compares. ``capture`` / ``replay`` / ``samples``:
 the front-ends of two trees on the same stored frames, sample by sample.
 
-Rule (docs/design/equivalence.md): (a) every noise-free frame's PSNR against the
-reference >= 45 dB; (b) per lab and metric, the paired differences new - ref over the n
-drives (same seeds, starts, speeds): mean m, standard error SE = sd / sqrt(n). A check is
-within bound if |m| <= k SE, k = max(2, Bonferroni t quantile at family-wise 5 % over the
-run's vision checks, n - 1 dof); all differences 0 (identical inputs, SE = 0) passes; a
-nonzero m with SE = 0 fails. The table also flags |m| > 2 SE (the uncorrected bound).
+Rule (docs/design/equivalence.md): (a) every noise-free frame's PSNR against the reference
+(at the reference's auto-exposure gain) >= 45 dB; (b) per lab and metric, the paired
+differences new - ref over the n drives (same seeds, starts, speeds): mean m, standard
+error SE = sd / sqrt(n). A check is within bound if |m| <= k SE, k = max(2, Bonferroni t
+quantile at family-wise 5 % over the run's vision checks, n - 1 dof); all differences 0
+(identical inputs, SE = 0) passes; a nonzero m with SE = 0 fails. The table also flags
+|m| > 2 SE (the uncorrected bound).
 
     python experiments/render_equivalence.py run --reference-tree /work/ref
     python experiments/render_equivalence.py run --perturb-principal-point-px 1
@@ -60,6 +61,7 @@ __all__ = [
     "record",
     "replay",
     "run",
+    "save_record",
     "vision_bound",
 ]
 
@@ -175,30 +177,37 @@ def _world(cfg, seed: int, perturb_cx_px: float):
 
 
 def _drive(cfg, spec: DriveSpec, frames: int, perturb_cx_px: float, on_frame) -> np.ndarray:
-    """Run ``spec`` until ``frames`` camera frames; ``on_frame(frame, t_true)`` for each;
-    returns the ground truth rows (t, x, y, theta unwrapped)."""
+    """Run ``spec`` until ``frames`` camera frames; ``on_frame(frame, t_true, world, gain)``
+    for each (true tick time [s], auto-exposure gain of its render); returns the ground
+    truth rows (t, x, y, theta unwrapped). Steps of a third of the camera period hold at
+    most one camera tick (jitter is clipped to a quarter period), so ``last_gain`` after
+    a step is the gain of that step's tick."""
     from graphnav.core.measurements import CameraFrame, ControlCommand, GroundTruthSample
 
     world = _world(cfg, spec.seed, perturb_cx_px)
     world.displace(*spec.start)
     g = world.truth()
     gt = [(0.0, g.x_m, g.y_m, g.theta_rad)]
-    rate, t, n = cfg.sensors.camera.rate_hz, 0.0, 0
+    ticks: dict[int, tuple[float, float]] = {}  # tick -> (true time, AE gain)
+    step, i, n = 1.0 / (3.0 * cfg.sensors.camera.rate_hz), 0, 0
     while n < frames:
-        t += 1.0 / rate
+        i += 1
+        t, seen = i * step, len(world.tilt_log)
         cmd = ControlCommand(t, spec.v_mps, 0.3 * math.sin(0.8 * t))
-        for s in world.advance(t, cmd):
+        samples = world.advance(t, cmd)
+        for tick, t_true, _r, _p in world.tilt_log[seen:]:
+            ticks[tick] = (t_true, float(getattr(world.camera, "last_gain", 1.0)))
+        for s in samples:
             if isinstance(s, GroundTruthSample):
                 th = gt[-1][3] + math.remainder(s.theta_rad - gt[-1][3], 2 * math.pi)
                 gt.append((s.t_s, s.x_m, s.y_m, th))
             elif isinstance(s, CameraFrame) and n < frames:
-                t_true = {k: tt for k, tt, _r, _p in world.tilt_log[-8:]}[s.index]
-                on_frame(s, t_true, world)
+                t_true, gain = ticks.pop(s.index)
+                on_frame(s, t_true, world, gain)
                 n += 1
     g = world.truth()
-    gt.append(
-        (world.t_s, g.x_m, g.y_m, gt[-1][3] + math.remainder(g.theta_rad - gt[-1][3], 2 * math.pi))
-    )
+    th = gt[-1][3] + math.remainder(g.theta_rad - gt[-1][3], 2 * math.pi)
+    gt.append((world.t_s, g.x_m, g.y_m, th))
     return np.array(gt)
 
 
@@ -210,7 +219,7 @@ def drive_metrics(cfg, spec: DriveSpec, frames: int, perturb_cx_px: float = 0.0)
 
     rows: list[tuple] = []  # (sample, t_true)
 
-    def on_frame(frame, t_true, world) -> None:
+    def on_frame(frame, t_true, world, _gain) -> None:
         if not rows:  # the front-end as the closed loop builds it, told the calibrated copy
             calib = world.calibration
             est = SimpleNamespace(estimate=lambda _t=None: _truth_estimate(world, calib))
@@ -250,21 +259,26 @@ def _truth_estimate(world, calib) -> SimpleNamespace:
     )
 
 
-def noise_free_frames(cfg, spec: DriveSpec, n: int, every: int, perturb_cx_px: float = 0.0):
-    """Frames every ``every``-th camera tick (n of them) of ``spec``, pixel noise off."""
+def noise_free_frames(
+    cfg, spec: DriveSpec, n: int, every: int, perturb_cx_px: float = 0.0
+) -> tuple[np.ndarray, list[float]]:
+    """Frames (n, H, W) of every ``every``-th camera frame of ``spec`` with the pixel noise
+    off, and the auto-exposure gain each was rendered with."""
     from graphnav import config
 
     quiet = config.apply_overrides(cfg, ["sensors.camera.pixel_noise_std=0.0"])
     out: list[np.ndarray] = []
+    gains: list[float] = []
+    count = [0]
 
-    def on_frame(frame, _t, _w) -> None:
-        on_frame.k += 1
-        if on_frame.k % every == 0:
+    def on_frame(frame, _t, _w, gain: float) -> None:
+        count[0] += 1
+        if count[0] % every == 0:
             out.append(np.array(frame.image, copy=True))
+            gains.append(gain)
 
-    on_frame.k = 0
     _drive(quiet, spec, n * every, perturb_cx_px, on_frame)
-    return np.stack(out)
+    return np.stack(out), gains
 
 
 def record(
@@ -289,6 +303,7 @@ def record(
     print(f"graphnav from {graphnav.__file__}; {len(labs)} labs x {len(drives)} drives, "
           f"{frames} frames + {psnr_frames} noise-free", flush=True)  # fmt: skip
     arrays: dict[str, np.ndarray] = {}
+    gains: dict[str, list[float]] = {}
     vision: dict[str, dict] = {}
     c0 = time.process_time()
     for lab in labs:
@@ -297,7 +312,9 @@ def record(
         vision[lab] = {}
         for spec in drives:
             key = f"{lab}/{spec.name}"
-            arrays[key] = noise_free_frames(cfg, spec, psnr_frames, every, perturb_cx_px)
+            arrays[key], gains[key] = noise_free_frames(
+                cfg, spec, psnr_frames, every, perturb_cx_px
+            )
             vision[lab][spec.name] = drive_metrics(cfg, spec, frames, perturb_cx_px)
         print(f"  {lab:<16} done, {time.process_time() - c0:7.1f} s CPU", flush=True)
     meta = {
@@ -306,11 +323,13 @@ def record(
         "psnr_frames": psnr_frames, "every": every,
         "drives": [dataclasses.asdict(d) for d in drives],
     }  # fmt: skip
-    _save_record(out, arrays, {"meta": meta, "vision": vision})
+    save_record(out, arrays, {"meta": meta, "vision": vision, "ae_gains": gains})
     print(f"{sum(len(a) for a in arrays.values())} frames, metrics -> {out}", flush=True)
 
 
-def _save_record(out: Path, frames: dict[str, np.ndarray], doc: dict) -> None:
+def save_record(out: Path, frames: dict[str, np.ndarray], doc: dict) -> None:
+    """Write a record: ``out`` .npz (frames per "lab/drive") and .json beside it, or a
+    directory of PNGs ``<lab>__<drive>__<k>.png`` and vision.json (``doc``)."""
     import cv2
 
     text = json.dumps(doc, indent=1)
@@ -345,7 +364,8 @@ def load_record(path: Path) -> tuple[dict[str, np.ndarray], dict]:
 
 
 def psnr_db(a: np.ndarray, b: np.ndarray) -> float:
-    """PSNR [dB] of 8-bit image b against a: 10 log10(255^2 / MSE); inf when equal."""
+    """PSNR [dB] of image b against a (grey levels 0-255): 10 log10(255^2 / MSE); inf when
+    equal."""
     mse = float(np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2))
     return math.inf if mse == 0.0 else 10.0 * math.log10(255.0**2 / mse)
 
@@ -383,18 +403,26 @@ def evaluate(ref_path: Path, new_path: Path) -> tuple[float, list[dict[str, Any]
     labs = [lab for lab in jr if lab in jn]
     k = vision_bound(len(labs) * len(METRICS), max(len(jr[lab]) for lab in labs))
     rows: list[dict[str, Any]] = []
+    gr, gn = doc_r.get("ae_gains", {}), doc_n.get("ae_gains", {})
     for lab in labs:
         vals: list[float] = []
+        rescaled = 0
         for key in sorted(x for x in fr if x.startswith(f"{lab}/")):
             a, b = fr[key], fn.get(key)
             if b is None or a.shape != b.shape:
                 vals.append(-math.inf)  # a frame missing is a failed frame
                 continue
-            vals.extend(psnr_db(x, y) for x, y in zip(a, b, strict=True))
+            g_ref, g_new = gr.get(key, [1.0] * len(a)), gn.get(key, [1.0] * len(a))
+            for x, y, g0, g1 in zip(a, b, g_ref, g_new, strict=True):
+                if g0 != g1:  # the AE stepped at another frame: compare at the same gain
+                    y = np.clip(y * (g0 / g1), 0.0, 255.0)
+                    rescaled += 1
+                vals.append(psnr_db(x, y))
         lo = min(vals) if vals else -math.inf
         med = float(np.median(vals)) if vals else math.nan
         rows.append({"lab": lab, "check": "PSNR", "min_db": lo, "median_db": med,
-                     "n": len(vals), "ok": bool(vals) and lo >= PSNR_MIN_DB})  # fmt: skip
+                     "n": len(vals), "ae_rescaled": rescaled,
+                     "ok": bool(vals) and lo >= PSNR_MIN_DB})  # fmt: skip
         drives = list(jr[lab])
         for name, _label in METRICS:
             ref = [jr[lab][d][name] for d in drives]
@@ -418,7 +446,7 @@ def compare(ref_path: Path, new_path: Path) -> int:
         if r["check"] == "PSNR":
             print(f"{r['lab']:<16} {'PSNR min / median [dB]':<24} {r['min_db']:>11.2f}"
                   f" {r['median_db']:>11.2f} {r['n']:>10} {'':>7} {'':>4}  {res}"
-                  f" (>= {PSNR_MIN_DB:g})")  # fmt: skip
+                  f" (>= {PSNR_MIN_DB:g}; {r['ae_rescaled']} at another AE gain)")  # fmt: skip
             if not r["ok"]:
                 fails.append(f"{r['lab']} PSNR {r['min_db']:.2f} dB")
             continue

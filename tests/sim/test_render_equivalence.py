@@ -24,6 +24,7 @@ from experiments.render_equivalence import (
     paired_check,
     psnr_db,
     record,
+    save_record,
 )
 
 REFERENCE = Path(__file__).resolve().parents[1] / "data" / "render_reference"
@@ -79,3 +80,23 @@ def test_paired_rule_identical_shifted_and_noisy() -> None:
     assert noisy["ok"] and noisy["mean"] == pytest.approx(0.0, abs=1e-12)
     nan_moved = paired_check([1.0, math.nan, 3.0], [1.0, 2.0, 3.0], k=2.0)
     assert not nan_moved["ok"]
+
+
+def _record_of(path: Path, image: np.ndarray, gain: float) -> Path:
+    vision = {"ideal": {d: {name: 1.0 + i for name, _ in METRICS} for i, d in enumerate("ab")}}
+    doc = {"meta": {}, "vision": vision, "ae_gains": {"ideal/a": [gain]}}
+    save_record(path, {"ideal/a": image[None]}, doc)
+    return path
+
+
+def test_psnr_is_taken_at_the_reference_auto_exposure_gain(tmp_path: Path) -> None:
+    rng = np.random.default_rng(0)
+    ref_img = rng.integers(20, 200, size=(48, 64)).astype(np.uint8)
+    step = 10 ** (0.5 / 20)  # one 0.5 dB auto-exposure step
+    brighter = np.clip(np.rint(ref_img * step), 0, 255).astype(np.uint8)
+    ref = _record_of(tmp_path / "ref", ref_img, 1.0)
+    _k, rows = evaluate(ref, _record_of(tmp_path / "stepped", brighter, step))
+    assert rows[0]["ok"] and rows[0]["ae_rescaled"] == 1 and rows[0]["min_db"] > 50
+    assert all(r["ok"] for r in rows[1:])  # identical vision metrics pass
+    _k, rows = evaluate(ref, _record_of(tmp_path / "brighter", brighter, 1.0))
+    assert not rows[0]["ok"] and rows[0]["min_db"] < 35  # the same gain: a real change
