@@ -60,6 +60,9 @@ def test_principal_point_moved_by_one_pixel_fails(tmp_path: Path) -> None:
     _k, rows = evaluate(REFERENCE, out)
     psnr = [r for r in rows if r["check"] == "PSNR"]
     assert psnr and all(not r["ok"] and r["min_db"] < PSNR_MIN_DB for r in psnr)
+    # the vision check sees it too on the ideal lab (exact calibration): T/d grows ~70 %
+    (td,) = [r for r in rows if r["lab"] == "ideal" and r["check"] == "Td_rms"]
+    assert td["mean"] > 0.3 * td["reference"] and td["z"] > 2.0
 
 
 def test_psnr_against_its_definition() -> None:
