@@ -95,7 +95,7 @@ class DriveSpec:
     seed: int
 
 
-# the origin and three points of the relief area (central 12 m x 12 m of the realistic lab)
+# the origin and seven points of the relief area (central 12 m x 12 m of the realistic lab)
 _STARTS = (
     (0.0, 0.0, 0.0), (2.0, -1.5, 0.7), (-3.0, 2.5, 2.0), (1.0, 4.0, -1.2),
     (4.5, 3.0, 2.8), (-5.0, -4.0, -2.5), (-1.5, -5.0, 1.0), (5.0, -5.0, 0.3),
@@ -217,14 +217,15 @@ def drive_metrics(cfg, spec: DriveSpec, frames: int, perturb_cx_px: float = 0.0)
     continuous twist against the true mean rates between consecutive processed frames."""
     from graphnav.runtime import closed_loop
 
-    rows: list[tuple] = []  # (sample, t_true)
+    rows: list[tuple] = []  # (sample, true time, stamp) per processed frame
+    fe: list = []
 
     def on_frame(frame, t_true, world, _gain) -> None:
-        if not rows:  # the front-end as the closed loop builds it, told the calibrated copy
+        if not fe:  # the front-end as the closed loop builds it, told the calibrated copy
             calib = world.calibration
             est = SimpleNamespace(estimate=lambda _t=None: _truth_estimate(world, calib))
-            on_frame.fe = closed_loop.make_frontend(cfg, calib, est)
-        rows.append((on_frame.fe.process(frame), t_true, frame.t_s))
+            fe.append(closed_loop.make_frontend(cfg, calib, est))
+        rows.append((fe[0].process(frame), t_true, frame.t_s))
 
     gt = _drive(cfg, spec, frames, perturb_cx_px, on_frame)
     d = cfg.world.d_star_m
