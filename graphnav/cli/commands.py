@@ -15,18 +15,27 @@ import sys
 from pathlib import Path
 
 from graphnav import config as config_mod
+from graphnav.cli.console import compare_headline, run_summary
+from graphnav.cli.options import (
+    SET_EXAMPLE,
+    align_option,
+    backend_list,
+    backend_option,
+    config_options,
+    executor_options,
+    jobs_count,
+    jobs_option,
+    one_backend,
+    overlay_option,
+    rerun_option,
+    resume_option,
+    version_option,
+)
+from graphnav.cli.outputs import claim_out_dir, claim_out_file, force_option
 from graphnav.core.errors import EstimatorError, UserError
 from graphnav.logs.runlog import RunLogError
 
-__all__ = [
-    "align_option",
-    "build_parser",
-    "executor_options",
-    "images_every",
-    "main",
-    "overlay_option",
-    "resume_option",
-]
+__all__ = ["build_parser", "images_every", "main"]
 
 os.environ.setdefault("RERUN_TELEMETRY_ENABLED", "false")
 
@@ -35,31 +44,27 @@ def _load_config(path: str, args: argparse.Namespace) -> config_mod.Config:
     return config_mod.apply_overrides(config_mod.load(path), list(getattr(args, "set", None) or []))
 
 
-def overlay_option(sp: argparse.ArgumentParser) -> None:
-    """--overlay FILE (repeatable) of run."""
-    sp.add_argument(
-        "--overlay",
-        action="append",
-        metavar="FILE.toml",
-        help="set a config overlay's keys over the config (repeatable, before --set), e.g. "
-        "the noise.toml of `graphnav identify`",
-    )
-
-
-def align_option(sp: argparse.ArgumentParser) -> None:
-    """--align of run and replay ([evaluation] align)."""
-    sp.add_argument(
-        "--align",
-        choices=("none", "first_pose", "se2"),
-        default=None,
-        help="align the estimate to the truth before the metrics ([evaluation] align)",
-    )
+def _rerun_path(args: argparse.Namespace, out: Path) -> Path | None:
+    """The recording of run/replay: --rerun PATH, or OUT/run.rrd for a bare --rerun or
+    for --spawn alone (a viewer shows a recording); an existing PATH outside OUT is
+    refused unless --force."""
+    if args.rerun is None and not args.spawn:
+        return None
+    if not args.rerun:
+        return out / "run.rrd"
+    path = Path(args.rerun)
+    if path.suffix != ".rrd":
+        raise UserError(f"--rerun {path}: a Rerun recording is a .rrd file")
+    if out.resolve() not in path.resolve().parents:
+        claim_out_file(path, force=args.force)
+    return path
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     cfg = _load_config(args.config, args)
     from graphnav.sim.runner import simulate
 
+    claim_out_dir(Path(args.out), force=args.force)
     out = simulate(
         cfg,
         Path(args.out),
@@ -68,7 +73,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         image_encoding=args.image_format,
         progress=not args.quiet,
     )
-    print(f"run log written to {out}")
+    print(f"wrote {out} (run log)")
     return 0
 
 
@@ -161,24 +166,26 @@ def _cmd_run(args: argparse.Namespace) -> int:
     cfg = apply_layers(config_mod.load(args.config), overlays, args.set or [], layers, "run")
     for note in layers.notes:
         print(note, file=sys.stderr)
-    if args.backend:
-        cfg = config_mod.override(cfg, "estimator.backend", args.backend)
+    backend = one_backend(args.backend, "run")
+    if backend:
+        cfg = config_mod.override(cfg, "estimator.backend", backend)
     if args.align:
         cfg = config_mod.override(cfg, "evaluation.align", args.align)
     from graphnav.runtime.closed_loop import run_closed_loop
 
+    out = claim_out_dir(Path(args.out), force=args.force)
     result = run_closed_loop(
         cfg,
-        Path(args.out),
+        out,
         seed=args.seed,
-        rerun_path=Path(args.rerun) if args.rerun else None,
+        rerun_path=_rerun_path(args, out),
         spawn=args.spawn,
         progress=not args.quiet,
         save_images_every=images_every(args.save_images),
         image_encoding=args.image_format,
         config_layers=layers.as_dict(),
     )
-    _print_metrics(result)
+    print("\n".join(run_summary(result, out)))
     return 0
 
 
@@ -186,7 +193,10 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     from graphnav.io.calibration_overlay import write_overlay
 
     out = write_overlay(
-        Path(args.dir), Path(args.out), Path(args.extends) if args.extends else None
+        Path(args.dir),
+        claim_out_file(Path(args.out), force=args.force),
+        Path(args.extends) if args.extends else None,
+        with_depth=args.with_depth,
     )
     print(f"wrote {out}")
     return 0
@@ -199,20 +209,24 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     # files and --set apply to either (graphnav/runtime/overlays.py).
     cfg = config_mod.load(args.config) if args.config else None
     align = [f"evaluation.align={args.align}"] if args.align else []
+    backend = one_backend(args.backend, "replay")
+    if backend is None:
+        raise UserError("replay: --backend NAME is required, e.g. --backend smoother")
+    out = claim_out_dir(Path(args.out), force=args.force)
     result = replay(
         Path(args.dir),
-        args.backend,
-        Path(args.out),
+        backend,
+        out,
         cfg=cfg,
         overrides=list(args.set or []) + align,
         overlays=[Path(p) for p in args.overlay or []],
-        rerun_path=Path(args.rerun) if args.rerun else None,
+        rerun_path=_rerun_path(args, out),
         spawn=args.spawn,
         progress=not args.quiet,
     )
     for note in result.get("replay_notes", []):
         print(note, file=sys.stderr)
-    _print_metrics(result)
+    print("\n".join(run_summary(result, out)))
     return 0
 
 
@@ -220,11 +234,14 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     from graphnav.evaluation.identify import identify, write_overlay
     from graphnav.evaluation.identify_report import write_report
 
-    ident = identify(Path(args.dir))
-    out = write_overlay(ident, Path(args.out))
-    report, figure = write_report(
-        ident, Path(args.report) if args.report else out.with_suffix(".md")
+    out = claim_out_file(Path(args.out), force=args.force)
+    report_path = claim_out_file(
+        Path(args.report) if args.report else out.with_suffix(".md"), force=args.force
     )
+    claim_out_file(report_path.with_suffix(".png"), force=args.force)
+    ident = identify(Path(args.dir))
+    out = write_overlay(ident, out)
+    report, figure = write_report(ident, report_path)
     print(f"wrote {out} ({ident.truth} truth), report {report}, figure {figure}")
     return 0
 
@@ -235,21 +252,27 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
     variants, reference = None, None
     if args.variants:
-        if args.backends is not None:
-            raise UserError("--backends and --variants: give one (a variant names its back-end)")
+        if args.backend is not None:
+            raise UserError("--backend and --variants: give one (a variant names its back-end)")
         from graphnav.evaluation.variants import load_variants
 
         variants, reference = load_variants(Path(args.variants), cfg)
-    backends = [b.strip() for b in (args.backends or "ekf,smoother").split(",") if b.strip()]
+    if args.rerun:
+        raise UserError(
+            f"--rerun {args.rerun}: compare writes one recording per run (run.rrd in each "
+            "run folder); give --rerun without a path"
+        )
+    backends = backend_list(args.backend or "ekf,smoother")
+    out = claim_out_dir(Path(args.out), force=args.force, resume=args.resume)
     report = run_compare(
         cfg,
         config_path=Path(args.config),
-        out_dir=Path(args.out),
+        out_dir=out,
         backends=backends,
         runs=args.runs,
         jobs=args.jobs,
         first_seed=args.first_seed,
-        rerun=args.rerun,
+        rerun=args.rerun is not None,
         progress=not args.quiet,
         overrides=list(args.set or []),
         scheduler=args.scheduler,
@@ -258,7 +281,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         reference=reference,
         resume=args.resume,
     )
-    print(report)
+    print(f"wrote {out}")
+    print("\n".join(compare_headline(report, out / "report.md")))
     return 0
 
 
@@ -266,12 +290,13 @@ def _cmd_budget(args: argparse.Namespace) -> int:
     cfg = _load_config(args.config, args)
     from graphnav.evaluation.budget import run_budget
 
+    out = claim_out_dir(Path(args.out), force=args.force, resume=args.resume)
     report = run_budget(
         cfg,
         config_path=Path(args.config),
-        out_dir=Path(args.out),
+        out_dir=out,
         registry=Path(args.sources) if args.sources else None,
-        backends=[b.strip() for b in args.backends.split(",") if b.strip()],
+        backends=backend_list(args.backend),
         runs=args.runs,
         jobs=args.jobs,
         first_seed=args.first_seed,
@@ -283,15 +308,17 @@ def _cmd_budget(args: argparse.Namespace) -> int:
         resume=args.resume,
     )
     print(report)
+    print(f"wrote {out}, report {out / 'budget.md'}")
     return 0
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from graphnav.evaluation.sweep import run_sweep
 
+    out = claim_out_dir(Path(args.out), force=args.force, resume=args.resume)
     report = run_sweep(
         args.sweep,
-        out_dir=Path(args.out),
+        out_dir=out,
         scheduler=args.scheduler,
         jobs=args.jobs,
         resume=args.resume,
@@ -301,47 +328,21 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     )
     if not args.quiet:
         print(report)
-    out = Path(args.out)
-    print(f"sweep results: {out / 'results.parquet'}, report {out / 'sweep.md'}")
+    print(f"wrote {out}: results {out / 'results.parquet'}, report {out / 'sweep.md'}")
     return 0
-
-
-def resume_option(sp: argparse.ArgumentParser) -> None:
-    """--resume of compare, budget and faults (graphnav.evaluation.reuse)."""
-    sp.add_argument(
-        "--resume",
-        action="store_true",
-        help="reuse the runs in --out that finished with the same config, back-end, seed "
-        "and code (their task.json receipt); run only the others",
-    )
-
-
-def executor_options(sp: argparse.ArgumentParser) -> None:
-    """--scheduler and --no-shared-fs: where the runs of an experiment execute."""
-    sp.add_argument(
-        "--scheduler",
-        default=None,
-        metavar="ADDRESS",
-        help="Dask scheduler address (tcp://host:8786); default: a local process pool",
-    )
-    sp.add_argument(
-        "--no-shared-fs",
-        action="store_true",
-        help="with --scheduler: workers send metrics and report files back to this "
-        "machine instead of writing run folders to a shared --out path",
-    )
 
 
 def _cmd_faults(args: argparse.Namespace) -> int:
     cfg = _load_config(args.config, args)
     from graphnav.evaluation.faults import run_faults
 
-    backends = [b.strip() for b in args.backends.split(",") if b.strip()]
+    backends = backend_list(args.backend)
+    out = claim_out_dir(Path(args.out), force=args.force, resume=args.resume or args.report_only)
     print(
         run_faults(
             cfg,
             config_path=Path(args.config),
-            out_dir=Path(args.out),
+            out_dir=out,
             backends=backends,
             jobs=args.jobs,
             progress=not args.quiet,
@@ -353,13 +354,15 @@ def _cmd_faults(args: argparse.Namespace) -> int:
             resume=args.resume,
         )
     )
+    print(f"wrote {out}, report {out / 'faults.md'}")
     return 0
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
     from graphnav.evaluation.compare import rebuild_report
 
-    print(rebuild_report(Path(args.dir)))
+    text = rebuild_report(Path(args.dir))
+    print("\n".join(compare_headline(text, Path(args.dir) / "report.md")))
     return 0
 
 
@@ -367,7 +370,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     cfg = _load_config(args.config, args)
     from graphnav.evaluation.bench import run_bench
 
-    print(run_bench(cfg, duration_s=args.duration, backends=args.backends.split(",")))
+    print(run_bench(cfg, duration_s=args.duration, backends=backend_list(args.backend)))
     return 0
 
 
@@ -390,74 +393,48 @@ def _cmd_import(args: argparse.Namespace) -> int:
         return 0
     if not args.out:
         raise UserError("import: --out RUNDIR is required (or --list)")
-    record = import_log(source, Path(args.out), args.map)
+    out = claim_out_dir(Path(args.out), force=args.force)
+    if out.is_dir():
+        out.rmdir()  # empty (claimed): the import writes a fresh folder and renames it here
+    record = import_log(source, out, args.map)
     for note in record["notes"]:
         print(f"graphnav: note: {note}", file=sys.stderr)
     roles = ", ".join(
         f"{role}={m.get('topic', m.get('file'))}" for role, m in sorted(record["mapping"].items())
     )
-    print(f"run log written to {args.out} ({roles})")
+    print(f"wrote {out} (run log: {roles})")
     counts = ", ".join(f"{name} {n}" for name, n in record.get("counts", {}).items())
     print(f"streams: {counts}; config overlay {Path(args.out) / record['overlay']}")
     return 0
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from graphnav.io.export import export_run
+    from graphnav.io.export import export_format, export_run
 
-    summary = export_run(Path(args.dir), Path(args.out), fmt=args.format)
+    out = Path(args.out)
+    fmt = export_format(out, args.format)
+    summary = export_run(Path(args.dir), claim_out_file(out, force=args.force), fmt=fmt)
     print(
-        f"{args.format} bag written to {args.out}: "
-        + ", ".join(f"{t} ({n})" for t, n in summary["counts"].items())
+        f"wrote {out} ({fmt} bag): " + ", ".join(f"{t} ({n})" for t, n in summary["counts"].items())
     )
     return 0
-
-
-def _print_metrics(result: dict) -> None:
-    keys = (
-        "backend",
-        "seed",
-        "duration_s",
-        "distance_m",
-        "rms_l2_m",
-        "rms_theta_deg",
-        "path_rms_lateral_m",
-        "depth_final_m",
-    )
-    parts = []
-    for k in keys:
-        v = result.get(k)
-        parts.append(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}")
-    print(" ".join(parts))
-    lat = result.get("latency_us")
-    if lat:
-        print(
-            "latency per update [us]: "
-            + " ".join(f"{k}={v:.1f}" for k, v in lat.items() if isinstance(v, float | int))
-        )
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="graphnav",
         description="EKF vs factor-graph localisation from chained ceiling homographies.",
+        epilog=f"e.g. graphnav run graphnav/configs/default.toml --out runs/first "
+        f"--set {SET_EXAMPLE} --rerun",
     )
+    version_option(p)
     sub = p.add_subparsers(dest="command", required=True)
-
-    def common(sp: argparse.ArgumentParser, with_config: bool = True) -> None:
-        if with_config:
-            sp.add_argument("config", help="TOML config file, e.g. graphnav/configs/default.toml")
-        sp.add_argument(
-            "--set",
-            action="append",
-            metavar="KEY=VALUE",
-            help="override one config key (repeatable), e.g. --set run.duration_s=30",
-        )
-        sp.add_argument("--quiet", action="store_true", help="no progress bar")
+    out_help = "output folder (a non-empty one is refused unless --force)"
 
     s = sub.add_parser("simulate", help="scripted drive; write a run log")
-    common(s)
+    config_options(s)
     s.add_argument("--out", required=True, help="output folder for the run log")
+    force_option(s)
     s.add_argument("--seed", type=int, default=None, help="override run.seed")
     s.add_argument(
         "--save-images",
@@ -465,7 +442,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="all|N",
         help="store every frame (all) or every N-th in the run log (camera_images.zip)",
     )
-    s.add_argument("--image-format", choices=("png", "jpeg"), default="png")
+    s.add_argument(
+        "--image-format", choices=("png", "jpeg"), default="png", help="stored frames' encoding"
+    )
     s.set_defaults(func=_cmd_simulate)
 
     cal = sub.add_parser(
@@ -473,6 +452,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     cal.add_argument("dir", help="run folder (metrics.json with online_calibration)")
     cal.add_argument("--out", required=True, help="overlay to write, e.g. calibrated.toml")
+    force_option(cal, "file")
     cal.add_argument("--extends", default=None, help="config file the overlay extends")
     cal.add_argument(
         "--with-depth", action="store_true", help="also write d_star_m (the vision scale)"
@@ -480,17 +460,20 @@ def build_parser() -> argparse.ArgumentParser:
     cal.set_defaults(func=_cmd_calibrate)
 
     i = sub.add_parser("info", help="what a run log holds, like rosbag info")
-    i.add_argument("dir")
-    i.add_argument("--json", action="store_true")
+    i.add_argument("dir", help="run folder (written by run, simulate, replay or import)")
+    i.add_argument(
+        "--json", action="store_true", help="print the per-stream summary as JSON instead"
+    )
     i.set_defaults(func=_cmd_info)
 
     r = sub.add_parser("run", help="one closed-loop run")
-    common(r)
-    r.add_argument("--out", required=True)
-    r.add_argument("--backend", default=None, help="ekf | smoother | oracle | deadreckoning")
-    r.add_argument("--seed", type=int, default=None)
-    r.add_argument("--rerun", default=None, metavar="PATH.rrd", help="write a Rerun recording")
-    r.add_argument("--spawn", action="store_true", help="open a Rerun viewer if possible")
+    config_options(r)
+    r.add_argument("--out", required=True, help=out_help)
+    force_option(r)
+    backend_option(r, None, "back-end: ekf | smoother | oracle | deadreckoning "
+                   "(default: [estimator] backend)")  # fmt: skip
+    r.add_argument("--seed", type=int, default=None, help="override run.seed")
+    rerun_option(r)
     r.add_argument(
         "--save-images",
         nargs="?",
@@ -499,27 +482,22 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="all|N",
         help="store the camera frames in the run log (default all), for replay on frames",
     )
-    r.add_argument("--image-format", choices=("png", "jpeg"), default="png")
+    r.add_argument(
+        "--image-format", choices=("png", "jpeg"), default="png", help="stored frames' encoding"
+    )
     overlay_option(r)
     align_option(r)
     r.set_defaults(func=_cmd_run)
 
     rp = sub.add_parser("replay", help="feed a recorded run log to a back-end, open loop")
-    rp.add_argument("dir", help="run folder written by `graphnav run` or `simulate`")
-    rp.add_argument("--backend", required=True)
-    rp.add_argument("--out", required=True)
+    rp.add_argument("dir", help="run folder written by `graphnav run`, `simulate` or `import`")
+    backend_option(rp, None, "back-end to feed the log to: ekf | smoother | ... (required)")
+    rp.add_argument("--out", required=True, help=out_help)
+    force_option(rp)
     rp.add_argument("--config", default=None, help="config (default: the one stored in the log)")
-    rp.add_argument(
-        "--overlay",
-        action="append",
-        metavar="FILE.toml",
-        help="config overlay applied above the log's config and its import overlay, below "
-        "--set (repeatable), e.g. a graphnav identify file",
-    )
-    rp.add_argument("--set", action="append", metavar="KEY=VALUE")
-    rp.add_argument("--rerun", default=None, metavar="PATH.rrd")
-    rp.add_argument("--spawn", action="store_true")
-    rp.add_argument("--quiet", action="store_true")
+    overlay_option(rp, "the log's config and its import overlay")
+    config_options(rp, with_config=False)
+    rerun_option(rp)
     align_option(rp)
     rp.set_defaults(func=_cmd_replay)
 
@@ -528,25 +506,27 @@ def build_parser() -> argparse.ArgumentParser:
     )
     idn.add_argument("dir", help="run log with a groundtruth (or gps) stream")
     idn.add_argument("--out", required=True, help="overlay to write, e.g. noise.toml")
+    force_option(idn, "file")
     idn.add_argument(
         "--report", default=None, help="Markdown report (default: --out with .md; figure .png)"
     )
     idn.set_defaults(func=_cmd_identify)
 
     c = sub.add_parser("compare", help="N seeded closed-loop runs per back-end; tables, figures")
-    common(c)
-    c.add_argument("--out", required=True)
+    config_options(c)
+    c.add_argument("--out", required=True, help=out_help + " or --resume")
+    force_option(c)
     c.add_argument("--runs", type=int, default=8, help="runs per back-end (default 8, the paper's)")
-    c.add_argument("--backends", default=None, help="default ekf,smoother")
+    backend_option(c, None, "back-ends to compare, comma-separated (default ekf,smoother)")
     c.add_argument(
         "--variants",
         default=None,
         metavar="FILE.toml",
-        help="named back-end + overrides variants instead of --backends; adds an ablation",
+        help="named back-end + overrides variants instead of --backend; adds an ablation",
     )
-    c.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    jobs_option(c)
     c.add_argument("--first-seed", type=int, default=None, help="default: run.seed")
-    c.add_argument("--rerun", action="store_true", help="write one recording per run")
+    rerun_option(c, per_run=True)
     executor_options(c)
     resume_option(c)
     c.set_defaults(func=_cmd_compare)
@@ -554,11 +534,12 @@ def build_parser() -> argparse.ArgumentParser:
     bu = sub.add_parser(
         "budget", help="error budget: every source on, each alone, all but each (budget.md)"
     )
-    common(bu)
-    bu.add_argument("--out", required=True)
+    config_options(bu)
+    bu.add_argument("--out", required=True, help=out_help + " or --resume")
+    force_option(bu)
     bu.add_argument("--runs", type=int, default=4, help="seeds per variant and back-end")
-    bu.add_argument("--backends", default="ekf,smoother")
-    bu.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    backend_option(bu, "ekf,smoother", "back-ends, comma-separated (default ekf,smoother)")
+    jobs_option(bu)
     bu.add_argument("--first-seed", type=int, default=None, help="default: run.seed")
     bu.add_argument(
         "--sources",
@@ -579,8 +560,9 @@ def build_parser() -> argparse.ArgumentParser:
         "sweep", help="a grid of config overrides x back-ends x seeds; results.parquet"
     )
     sw.add_argument("sweep", help="sweep file, e.g. experiments/sweeps/latency.toml")
-    sw.add_argument("--out", required=True)
-    sw.add_argument("--jobs", type=int, default=None, help="local processes (default: CPU count)")
+    sw.add_argument("--out", required=True, help=out_help + " or --resume")
+    force_option(sw)
+    jobs_option(sw)
     sw.add_argument(
         "--resume", action="store_true", help="skip the tasks that finished ok in --out"
     )
@@ -595,10 +577,11 @@ def build_parser() -> argparse.ArgumentParser:
     sw.set_defaults(func=_cmd_sweep)
 
     f = sub.add_parser("faults", help="closed loop under each [[faults]] entry, per back-end")
-    common(f)
-    f.add_argument("--out", required=True)
-    f.add_argument("--backends", default="ekf,smoother")
-    f.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    config_options(f)
+    f.add_argument("--out", required=True, help=out_help + ", --resume or --report-only")
+    force_option(f)
+    backend_option(f, "ekf,smoother", "back-ends, comma-separated (default ekf,smoother)")
+    jobs_option(f)
     f.add_argument(
         "--report-only", action="store_true", help="rebuild faults.md/json from OUT's run folders"
     )
@@ -613,24 +596,31 @@ def build_parser() -> argparse.ArgumentParser:
 
     im = sub.add_parser("import", help="a ROS 1/2 bag or CSV/TUM folder -> a run log")
     im.add_argument("source", help=".bag, .mcap, .db3, a rosbag2 folder, or a CSV/TUM folder")
-    im.add_argument("--out", default=None, help="new run-log folder (never overwritten)")
+    im.add_argument("--out", default=None, help="new run-log folder (refused if not empty)")
+    force_option(im)
     im.add_argument("--map", default=None, metavar="topics.toml", help="topic/role map file")
     im.add_argument("--list", action="store_true", help="list topics, counts, rates, roles")
     im.set_defaults(func=_cmd_import)
 
     ex = sub.add_parser("export", help="a run folder -> a ROS 2 MCAP or ROS 1 bag")
     ex.add_argument("dir", help="run folder (written by run, simulate, replay or import)")
-    ex.add_argument("--out", required=True, help="run.mcap (ros2) or run.bag (ros1)")
-    ex.add_argument("--format", choices=("ros2", "ros1"), default="ros2")
+    ex.add_argument("--out", required=True, help="run.mcap (ROS 2) or run.bag (ROS 1)")
+    force_option(ex, "file")
+    ex.add_argument(
+        "--format",
+        choices=("ros2", "ros1"),
+        default=None,
+        help="bag flavour (default: from the --out suffix, .mcap -> ros2, .bag -> ros1)",
+    )
     ex.set_defaults(func=_cmd_export)
 
     b = sub.add_parser(
         "bench",
         help="render/front-end frames/s, back-end latency, closed-loop real-time factor vs floors",
     )
-    common(b)
+    config_options(b)
     b.add_argument("--duration", type=float, default=30.0, help="simulated seconds per back-end")
-    b.add_argument("--backends", default="ekf,smoother")
+    backend_option(b, "ekf,smoother", "back-ends, comma-separated (default ekf,smoother)")
     b.set_defaults(func=_cmd_bench)
     return p
 
@@ -639,6 +629,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        if getattr(args, "jobs", None) is not None:
+            args.jobs = jobs_count(args.jobs)
         return int(args.func(args) or 0)
     except (config_mod.ConfigError, UserError, RunLogError, ValueError) as exc:
         # ValueError covers the libraries' input errors (map files, paths, run logs);

@@ -22,7 +22,7 @@ import numpy as np
 
 from graphnav.core.errors import UserError
 
-__all__ = ["RosMessages", "export_run"]
+__all__ = ["RosMessages", "export_format", "export_run"]
 
 _TF2_MSG = "geometry_msgs/TransformStamped[] transforms"
 
@@ -253,6 +253,20 @@ def _camera_messages(
             yield (n, "/camera/image_raw", "sensor_msgs/msg/Image", msg)
             yield (n, "/camera/camera_info", "sensor_msgs/msg/CameraInfo",
                    m.camera_info(n, w, h, K, D))  # fmt: skip
+
+
+def export_format(out: Path, fmt: str | None = None) -> str:
+    """The bag flavour of an export to ``out``: ``fmt`` when given, else from the suffix
+    (``.bag`` -> "ros1", ``.mcap`` -> "ros2"); a :class:`UserError` for any other name."""
+    if fmt is not None:
+        return fmt
+    by_suffix = {".bag": "ros1", ".mcap": "ros2"}
+    if Path(out).suffix not in by_suffix:
+        raise UserError(
+            f"--out {out}: an export is a .mcap (ROS 2) or .bag (ROS 1) file; name it so "
+            "or give --format"
+        )
+    return by_suffix[Path(out).suffix]
 
 
 def export_run(run_dir: Path, out: Path, fmt: str = "ros2") -> dict[str, Any]:
