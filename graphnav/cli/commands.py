@@ -35,7 +35,7 @@ from graphnav.cli.outputs import claim_out_dir, claim_out_file, force_option
 from graphnav.core.errors import EstimatorError, UserError
 from graphnav.logs.runlog import RunLogError
 
-__all__ = ["build_parser", "images_every", "main"]
+__all__ = ["build_parser", "images_every", "main", "recording_path"]
 
 os.environ.setdefault("RERUN_TELEMETRY_ENABLED", "false")
 
@@ -44,7 +44,7 @@ def _load_config(path: str, args: argparse.Namespace) -> config_mod.Config:
     return config_mod.apply_overrides(config_mod.load(path), list(getattr(args, "set", None) or []))
 
 
-def _rerun_path(args: argparse.Namespace, out: Path) -> Path | None:
+def recording_path(args: argparse.Namespace, out: Path) -> Path | None:
     """The recording of run/replay: --rerun PATH, or OUT/run.rrd for a bare --rerun or
     for --spawn alone (a viewer shows a recording); an existing PATH outside OUT is
     refused unless --force."""
@@ -178,7 +178,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         cfg,
         out,
         seed=args.seed,
-        rerun_path=_rerun_path(args, out),
+        rerun_path=recording_path(args, out),
         spawn=args.spawn,
         progress=not args.quiet,
         save_images_every=images_every(args.save_images),
@@ -220,7 +220,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         cfg=cfg,
         overrides=list(args.set or []) + align,
         overlays=[Path(p) for p in args.overlay or []],
-        rerun_path=_rerun_path(args, out),
+        rerun_path=recording_path(args, out),
         spawn=args.spawn,
         progress=not args.quiet,
     )

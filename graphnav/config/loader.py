@@ -28,6 +28,7 @@ from graphnav.config.packaged import packaged_config
 from graphnav.config.schema import Config
 
 __all__ = [
+    "MAX_PROBLEMS",
     "ConfigError",
     "apply_overrides",
     "from_dict",
@@ -42,8 +43,28 @@ __all__ = [
 ]
 
 
+# How many problems of one config a ConfigError lists (the rest are counted).
+MAX_PROBLEMS = 20
+
+
 class ConfigError(ValueError):
-    """A configuration problem, with a one-line message naming file and key."""
+    """A configuration problem, with a one-line message naming file and key; or several
+    (``problems``, one line each), found in one pass over the config."""
+
+    def __init__(self, message: str, problems: list[str] | None = None) -> None:
+        super().__init__(message)
+        self.problems = list(problems) if problems else [message]
+
+    @classmethod
+    def of(cls, problems: list[str]) -> ConfigError:
+        """One error for all ``problems``: the line itself for one, else "N problems:"
+        and up to :data:`MAX_PROBLEMS` indented lines."""
+        if len(problems) == 1:
+            return cls(problems[0])
+        shown = problems[:MAX_PROBLEMS]
+        more = len(problems) - len(shown)
+        text = f"{len(problems)} problems:\n  " + "\n  ".join(shown)
+        return cls(text + (f"\n  ... and {more} more" if more else ""), problems)
 
 
 # ----------------------------------------------------------------------------- loader
@@ -136,14 +157,22 @@ def _build(cls: type, table: dict[str, Any], prefix: str) -> Any:
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     kwargs: dict[str, Any] = {}
+    problems: list[str] = []  # every key's problem, reported together
     for name, value in table.items():
         key = f"{prefix}.{name}" if prefix else name
         if name not in fields or name == "base_dir":
             known = ", ".join(sorted(n for n in fields if n != "base_dir"))
-            raise ConfigError(f"{key}: unknown key (known keys here: {known})")
-        converted = _convert(value, hints[name], key)
-        _check_bounds(converted, fields[name].metadata, key)
+            problems.append(f"{key}: unknown key (known keys here: {known})")
+            continue
+        try:
+            converted = _convert(value, hints[name], key)
+            _check_bounds(converted, fields[name].metadata, key)
+        except ConfigError as exc:
+            problems.extend(exc.problems)
+            continue
         kwargs[name] = converted
+    if problems:
+        raise ConfigError.of(problems)
     # Defaults are validated too (a default out of range is a programming error).
     try:
         return cls(**kwargs)
@@ -193,7 +222,7 @@ def from_dict(table: dict[str, Any], *, source: str = "<dict>", base_dir: str = 
     try:
         cfg = _build(Config, _migrated({k: v for k, v in table.items()}), "")
     except ConfigError as exc:
-        raise ConfigError(f"{source}: {exc}") from None
+        raise ConfigError(f"{source}: {exc}", [f"{source}: {p}" for p in exc.problems]) from None
     return dataclasses.replace(cfg, base_dir=base_dir)
 
 
@@ -301,6 +330,26 @@ def parse_value(raw: str) -> Any:
         return raw
 
 
+def _set_key(table: dict[str, Any], dotted_key: str, value: Any) -> None:
+    """Set ``dotted_key`` of a config table (:func:`to_dict`) to ``value``, converted
+    and bounds-checked now so that an error names this key, not the whole table."""
+    parts = dotted_key.split(".")
+    node: Any = table
+    cls: Any = Config
+    for i, name in enumerate(parts):
+        fields = {f.name: f for f in dataclasses.fields(cls)} if cls else {}
+        if name not in fields or name == "base_dir" or not isinstance(node, dict):
+            raise ConfigError(f"{dotted_key}: unknown key")
+        tp = typing.get_type_hints(cls)[name]
+        if i == len(parts) - 1:
+            converted = _convert(value, tp, dotted_key)
+            _check_bounds(converted, fields[name].metadata, dotted_key)
+            node[name] = value
+        else:
+            cls = tp if dataclasses.is_dataclass(tp) else None
+            node = node[name]
+
+
 def override_many(cfg: Config, items: Sequence[tuple[str, Any]]) -> Config:
     """Return a copy of ``cfg`` with several dotted keys replaced, validated ONCE.
 
@@ -314,23 +363,14 @@ def override_many(cfg: Config, items: Sequence[tuple[str, Any]]) -> Config:
         return cfg
     table = to_dict(cfg)
     base_dir = table.pop("base_dir")
+    problems: list[str] = []  # every override's problem, reported together
     for dotted_key, value in items:
-        parts = dotted_key.split(".")
-        node: Any = table
-        cls: Any = Config
-        for i, name in enumerate(parts):
-            fields = {f.name: f for f in dataclasses.fields(cls)} if cls else {}
-            if name not in fields or name == "base_dir" or not isinstance(node, dict):
-                raise ConfigError(f"{dotted_key}: unknown key")
-            tp = typing.get_type_hints(cls)[name]
-            if i == len(parts) - 1:
-                # Convert now so that the error names this key, not the whole table.
-                converted = _convert(value, tp, dotted_key)
-                _check_bounds(converted, fields[name].metadata, dotted_key)
-                node[name] = value
-            else:
-                cls = tp if dataclasses.is_dataclass(tp) else None
-                node = node[name]
+        try:
+            _set_key(table, dotted_key, value)
+        except ConfigError as exc:
+            problems.extend(exc.problems)
+    if problems:
+        raise ConfigError.of(problems)
     try:
         rebuilt = _build(Config, table, "")
     except ConfigError as exc:
@@ -345,7 +385,7 @@ def parse_overrides(items: Sequence[str]) -> list[tuple[str, Any]]:
     for item in items:
         key, sep, raw = item.partition("=")
         if not sep or not key.strip():
-            raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. run.duration_s=30")
+            raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. run.closed_loop_max_s=20")
         pairs.append((key.strip(), parse_value(raw.strip())))
     return pairs
 

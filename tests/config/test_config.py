@@ -115,3 +115,27 @@ def test_override_errors_name_the_key(items, needle):
     with pytest.raises(config.ConfigError) as info:
         config.apply_overrides(config.load(CONFIGS / "default.toml"), items)
     assert needle in str(info.value) and "\n" not in str(info.value)
+
+
+def test_every_config_problem_is_reported_at_once(tmp_path):
+    """Three bad keys in one file: one error lists all three, each naming its key; a
+    file with more than MAX_PROBLEMS lists that many and counts the rest."""
+    import pytest
+
+    from graphnav.config import ConfigError, load
+    from graphnav.config.loader import MAX_PROBLEMS, apply_overrides
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[run]\nseed = "x"\nnonsense = 1\n[estimator.smoother]\nlag_s = -1.0\n')
+    with pytest.raises(ConfigError) as err:
+        load(bad)
+    text = str(err.value)
+    assert text.startswith(f"{bad}: 3 problems:")
+    for key in ("run.seed: expected an integer", "run.nonsense: unknown key", "lag_s: must be"):
+        assert key in text, key
+    many = "[run]\n" + "".join(f"k{i} = 1\n" for i in range(MAX_PROBLEMS + 5))
+    bad.write_text(many)
+    with pytest.raises(ConfigError, match=r"25 problems:(\n  .*){20}\n  \.\.\. and 5 more$"):
+        load(bad)
+    with pytest.raises(ConfigError, match=r"2 problems:\n  foo.bar: unknown key\n  run.seed"):
+        apply_overrides(load(CONFIGS / "default.toml"), ["foo.bar=1", "run.seed=1.5"])

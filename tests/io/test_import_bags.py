@@ -201,9 +201,16 @@ def test_time_running_backwards(tmp_path, capsys) -> None:
 
 
 def test_existing_output_is_not_overwritten(ros1_bag, tmp_path, capsys) -> None:
-    (tmp_path / "out").mkdir()
-    code = main(["import", str(ros1_bag), "--out", str(tmp_path / "out")])
-    assert code == 2 and "exists already" in _one_line_error(capsys)
+    """A non-empty --out is refused; --force empties it and imports afresh."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "stale.npz").write_text("an older run's file")
+    code = main(["import", str(ros1_bag), "--out", str(out)])
+    assert code == 2 and "not empty" in _one_line_error(capsys)
+    assert sorted(p.name for p in out.iterdir()) == ["stale.npz"]
+    assert main(["import", str(ros1_bag), "--out", str(out), "--force"]) == 0
+    assert not (out / "stale.npz").exists() and (out / "meta.json").is_file()
+    assert capsys.readouterr().out.startswith(f"wrote {out} ")
 
 
 def test_header_stamps_by_default_receive_times_on_request(tmp_path) -> None:

@@ -422,9 +422,14 @@ def test_calibrate_writes_an_overlay_that_any_backend_loads(calib_run, tmp_path)
         assert getattr(cal, name) == entry["estimate"], name
     ekf = build_estimator(load(out), "ekf")
     assert ekf.gyro_scale == metrics["online_calibration"]["gyro_scale"]["estimate"]
+    # The overlay exists now: refused without --force, replaced with it.
+    assert main(["calibrate", str(run_dir), "--out", str(out)]) == 2
+    out.write_text("# stale")
+    assert main(["calibrate", str(run_dir), "--out", str(out), "--force"]) == 0
+    assert "stale" not in out.read_text()
     # A run folder without online calibration: a one-line error, exit code 2.
     (run_dir / "metrics.json").write_text("{}")
-    assert main(["calibrate", str(run_dir), "--out", str(out)]) == 2
+    assert main(["calibrate", str(run_dir), "--out", str(tmp_path / "other.toml")]) == 2
 
 
 def test_stamp_offsets_hold_vision_until_the_odometry_has_passed_it():
