@@ -370,7 +370,13 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     cfg = _load_config(args.config, args)
     from graphnav.evaluation.bench import run_bench
 
-    print(run_bench(cfg, duration_s=args.duration, backends=backend_list(args.backend)))
+    out = claim_out_file(Path(args.out), force=args.force) if args.out else None
+    text = run_bench(cfg, duration_s=args.duration, backends=backend_list(args.backend))
+    print(text)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text + "\n", encoding="utf-8")
+        print(f"wrote {out}")
     return 0
 
 
@@ -621,6 +627,10 @@ def build_parser() -> argparse.ArgumentParser:
     config_options(b)
     b.add_argument("--duration", type=float, default=30.0, help="simulated seconds per back-end")
     backend_option(b, "ekf,smoother", "back-ends, comma-separated (default ekf,smoother)")
+    b.add_argument(
+        "--out", default=None, metavar="FILE.md", help="also write the table to this file"
+    )
+    force_option(b, "file")
     b.set_defaults(func=_cmd_bench)
     return p
 

@@ -38,10 +38,27 @@ def _with_unit(value, unit: str, scale: float = 1.0) -> str:
     return text if text == "n/a" else f"{text} {unit}"
 
 
-def _latency_line(result: dict) -> str | None:
+def _by_kind_from_file(out_dir: Path) -> dict[str, dict]:
+    """latency_us_by_kind computed from OUT/latency.npz (a log without ground truth has
+    no such metric); {} without the file."""
+    import numpy as np
+
+    from graphnav.runtime.metrics import latency_stats_us
+
+    path = Path(out_dir) / "latency.npz"
+    if not path.is_file():
+        return {}
+    with np.load(path, allow_pickle=False) as data:
+        if "kind" not in data.files:
+            return {}
+        lat, kinds = data["latency_s"], data["kind"]
+    return {str(k): latency_stats_us(lat[kinds == k]) for k in sorted(set(kinds.tolist()))}
+
+
+def _latency_line(result: dict, out_dir: Path) -> str | None:
     """Latency per update kind [us]: median, p95 and count; the smoother's vision
     updates apart from the samples it only buffers. None when not recorded."""
-    by_kind = result.get("latency_us_by_kind") or {}
+    by_kind = result.get("latency_us_by_kind") or _by_kind_from_file(out_dir)
     parts = []
     for kind in sorted(by_kind, key=lambda k: (list(_KINDS).index(k) if k in _KINDS else 9, k)):
         s = by_kind[kind]
@@ -80,7 +97,7 @@ def run_summary(result: dict, out_dir: Path) -> list[str]:
         )
     head += f"; d* {_with_unit(result.get('depth_final_m'), 'm')}"
     lines.append(head)
-    latency = _latency_line(result)
+    latency = _latency_line(result, out_dir)
     return lines + ([latency] if latency else [])
 
 

@@ -276,7 +276,7 @@ def _run_bench(cfg: Config, duration_s: float, backends: list[str], default_thre
     if not backends:
         from graphnav.core.errors import UserError
 
-        raise UserError("--backends: name at least one back-end")
+        raise UserError("--backend: name at least one back-end")
     cv2.setNumThreads(1)
     cam = cfg.sensors.camera
     n_frames = int(min(300, max(10, round(duration_s * cam.rate_hz))))

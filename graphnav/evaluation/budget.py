@@ -84,7 +84,7 @@ def run_budget(
     unknown = [b for b in backends if b not in BACKENDS]
     if unknown or not backends:
         raise UserError(
-            f"--backends: unknown back-end(s) {', '.join(unknown) or '(none given)'}; "
+            f"--backend: unknown back-end(s) {', '.join(unknown) or '(none given)'}; "
             f"choose from {', '.join(sorted(BACKENDS))}"
         )
     if runs < 1:

@@ -135,7 +135,7 @@ def run_compare(
     unknown = [] if variants else [b for b in backends if b not in BACKENDS]
     if unknown:
         raise UserError(
-            f"--backends: unknown back-end(s) {', '.join(unknown)}; "
+            f"--backend: unknown back-end(s) {', '.join(unknown)}; "
             f"choose from {', '.join(sorted(BACKENDS))}"
         )
     if runs < 1:

@@ -69,7 +69,7 @@ class Variant:
 
 
 def plain(backends: list[str]) -> list[Variant]:
-    """One variant per back-end, without overrides (what ``--backends`` means)."""
+    """One variant per back-end, without overrides (what ``--backend a,b`` means)."""
     return [Variant(b, b) for b in backends]
 
 

@@ -147,3 +147,19 @@ def test_compare_headline_stops_after_the_side_by_side_table():
     lines = compare_headline(text, Path("o/report.md"))
     assert lines[-1] == "report: o/report.md" and "### ekf" not in lines
     assert "| a |" in lines and "Warning: w" in lines
+
+
+def test_latency_by_kind_is_read_from_the_run_folder_without_truth(tmp_path):
+    """A log without ground truth has no latency_us_by_kind metric: the line is built
+    from latency.npz, the smoother's vision updates apart from its buffered samples."""
+    import numpy as np
+
+    from graphnav.logs.runlog import write_npz
+
+    kinds = np.array(["GyroSample"] * 9 + ["VisionSample"], dtype="<U13")
+    lat = np.array([3e-6] * 9 + [1e-3])
+    write_npz(tmp_path / "latency.npz", {"latency_s": lat, "kind": kinds})
+    lines = run_summary({"backend": "smoother", "ground_truth": False}, tmp_path)
+    assert lines[-1] == (
+        "latency per update [us]: vision median 1000 p95 1000 (n 1); gyro median 3 p95 3 (n 9)"
+    )

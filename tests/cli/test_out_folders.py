@@ -129,3 +129,11 @@ def test_force_never_empties_the_working_directory(tmp_path, monkeypatch, capsys
     code = main(["run", DEFAULT, "--out", ".", "--force", *TINY])
     _refused(code, capsys, "refuses to empty")
     assert stale.exists()
+
+
+def test_bench_refuses_an_existing_out_file_before_measuring(tmp_path, capsys):
+    out = tmp_path / "bench.md"
+    out.write_text("an older table")
+    code = main(["bench", DEFAULT, "--duration", "1", "--out", str(out)])
+    _refused(code, capsys, "exists already")
+    assert out.read_text() == "an older table"
