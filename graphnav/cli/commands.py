@@ -477,7 +477,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", required=True, help=out_help)
     force_option(r)
     backend_option(r, None, "back-end: ekf | smoother | oracle | deadreckoning "
-                   "(default: [estimator] backend)")  # fmt: skip
+                   "(default: [estimator] backend)", alias=False)  # fmt: skip
     r.add_argument("--seed", type=int, default=None, help="override run.seed")
     rerun_option(r)
     r.add_argument(
@@ -497,7 +497,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     rp = sub.add_parser("replay", help="feed a recorded run log to a back-end, open loop")
     rp.add_argument("dir", help="run folder written by `graphnav run`, `simulate` or `import`")
-    backend_option(rp, None, "back-end to feed the log to: ekf | smoother | ... (required)")
+    backend_option(
+        rp, None, "back-end to feed the log to: ekf | smoother | ... (required)", alias=False
+    )
     rp.add_argument("--out", required=True, help=out_help)
     force_option(rp)
     rp.add_argument("--config", default=None, help="config (default: the one stored in the log)")

@@ -76,9 +76,14 @@ class _BackendsAlias(argparse.Action):
         setattr(namespace, self.dest, values)
 
 
-def backend_option(sp: argparse.ArgumentParser, default: str | None, help_text: str) -> None:
-    """--backend NAME[,NAME...] and its deprecated alias --backends."""
+def backend_option(
+    sp: argparse.ArgumentParser, default: str | None, help_text: str, alias: bool = True
+) -> None:
+    """--backend NAME[,NAME...] and, with ``alias`` (the commands that had it), its
+    deprecated alias --backends."""
     sp.add_argument("--backend", default=default, metavar="NAME[,NAME...]", help=help_text)
+    if not alias:
+        return
     sp.add_argument(
         "--backends",
         dest="backend",

@@ -94,7 +94,7 @@ def test_tiny_budget_writes_the_three_files(tmp_path: Path) -> None:
     out = tmp_path / "B"
     args = [
         "budget", str(DEFAULT), "--out", str(out), "--sources", str(reg), "--runs", "1",
-        "--backends", "ekf", "--jobs", "2", "--quiet",
+        "--backend", "ekf", "--jobs", "2", "--quiet",
         "--set", 'vision.mode="ideal"', "--set", "run.closed_loop_max_s=8",
         "--set", "sensors.camera.stamp_jitter_std_s=0.003",
     ]  # fmt: skip

@@ -48,7 +48,7 @@ def test_ctrl_c_stops_compare_cleanly_with_a_partial_report(tmp_path):
     # enough (20 s simulated) that the interrupt reaches it mid-run, not the final report.
     proc = subprocess.Popen(
         [sys.executable, "-m", "graphnav.cli", "compare", str(CONFIGS / "default.toml"),
-         "--out", str(out), "--runs", "2", "--jobs", "1", "--backends", "ekf", "--quiet",
+         "--out", str(out), "--runs", "2", "--jobs", "1", "--backend", "ekf", "--quiet",
          "--set", 'vision.mode="ideal"', "--set", "run.closed_loop_max_s=20"],
         env=env, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         start_new_session=True, preexec_fn=_sigint_default,

@@ -74,7 +74,7 @@ def _spawned_children(pid: int) -> list[int]:
 def test_sigterm_to_the_experiment_stops_its_busy_workers(tmp_path) -> None:
     cmd = [
         sys.executable, "-m", "graphnav.cli", "compare", str(CONFIGS / "paper_known_depth.toml"),
-        "--runs", "2", "--backends", "ekf", "--jobs", "2", "--out", str(tmp_path / "out"),
+        "--runs", "2", "--backend", "ekf", "--jobs", "2", "--out", str(tmp_path / "out"),
         "--quiet", "--set", "run.closed_loop_max_s=60",
     ]  # fmt: skip
     env = {**os.environ, "RERUN_TELEMETRY_ENABLED": "false"}

@@ -50,7 +50,7 @@ def test_faults_command_end_to_end(tmp_path, capsys):
     )
     # faults given as an override list: a blackout and a NaN/inf stretch.
     code = cli.main(
-        ["faults", str(cfg), "--out", str(tmp_path / "out"), "--backends", "ekf", "--jobs", "2",
+        ["faults", str(cfg), "--out", str(tmp_path / "out"), "--backend", "ekf", "--jobs", "2",
          "--quiet",
          "--set", 'faults=[{kind="vision_blackout", onset_s=2.0, duration_s=1.0},'
                   ' {kind="samples_nan_inf", onset_s=2.0, duration_s=1.0, every_n=3}]']

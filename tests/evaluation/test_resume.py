@@ -133,7 +133,7 @@ def test_compare_resume_from_the_command_line(tmp_path: Path, capsys) -> None:
     out = tmp_path / "cmp"
     args = [
         "compare", str(CONFIGS / "default.toml"), "--out", str(out), "--runs", "1",
-        "--backends", "ekf", "--jobs", "1", "--set", "run.closed_loop_max_s=0.5",
+        "--backend", "ekf", "--jobs", "1", "--set", "run.closed_loop_max_s=0.5",
     ]  # fmt: skip
     assert main(args) == 0
     first = json.loads((out / "summary.json").read_text())
