@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
+
+from graphnav.config.fieldmeta import meta
 
 __all__ = ["AlignKind", "EvaluationParams"]
 
@@ -20,4 +22,10 @@ class EvaluationParams:
     the plane, as ``evo_ape --align --project_to_plane xy``), for truth recorded in a
     frame whose heading is not the robot's start (GPS)."""
 
-    align: AlignKind = "none"
+    align: AlignKind = field(
+        default="none",
+        metadata=meta(
+            "dimensionless",
+            "alignment of estimate to truth before the metrics: none, first_pose or se2",
+        ),
+    )

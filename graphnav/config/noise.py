@@ -23,6 +23,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 from typing import Literal
 
+from graphnav.config.fieldmeta import meta
+
 __all__ = [
     "EncoderField",
     "EncoderNoiseParams",
@@ -47,10 +49,38 @@ class EncoderNoiseParams:
     """[estimator.noise.encoder]: (16) std = delta dt (|omega_w| + |v_w|) + floor
     (erratum 7); unset = from ``noise_from`` ([sensors.encoder] has the same keys)."""
 
-    delta_v: float | None = field(default=None, metadata={"ge": 0.0})
-    delta_omega: float | None = field(default=None, metadata={"ge": 0.0})
-    v_std_floor_mps: float | None = field(default=None, metadata={"gt": 0.0})
-    omega_std_floor_radps: float | None = field(default=None, metadata={"gt": 0.0})
+    delta_v: float | None = field(
+        default=None,
+        metadata=meta(
+            "1/s",
+            "(16) coefficient of the v std told to the estimators; unset = from noise_from",
+            ge=0.0,
+        ),
+    )
+    delta_omega: float | None = field(
+        default=None,
+        metadata=meta(
+            "1/s",
+            "(16) coefficient of the omega std told to estimators; unset = from noise_from",
+            ge=0.0,
+        ),
+    )
+    v_std_floor_mps: float | None = field(
+        default=None,
+        metadata=meta(
+            "m/s",
+            "floor of the encoder v std told to the estimators; unset = from noise_from",
+            gt=0.0,
+        ),
+    )
+    omega_std_floor_radps: float | None = field(
+        default=None,
+        metadata=meta(
+            "rad/s",
+            "floor of the encoder omega std told to the estimators; unset = from noise_from",
+            gt=0.0,
+        ),
+    )
 
 
 @dataclass(frozen=True)
@@ -59,13 +89,41 @@ class GyroNoiseParams:
     walk intensity = density^2 [rad^2/s^3]; unset = from ``noise_from`` ([sensors.gyro]
     has the first three keys)."""
 
-    noise_density_radps_sqrthz: float | None = field(default=None, metadata={"ge": 0.0})
-    rate_hz: float | None = field(default=None, metadata={"gt": 0.0})
-    bias_rw_density_radps_sqrts: float | None = field(default=None, metadata={"ge": 0.0})
+    noise_density_radps_sqrthz: float | None = field(
+        default=None,
+        metadata=meta(
+            "rad/s/sqrt(Hz)",
+            "gyro white-noise density told to the estimators; unset = from noise_from",
+            ge=0.0,
+        ),
+    )
+    rate_hz: float | None = field(
+        default=None,
+        metadata=meta(
+            "Hz",
+            "rate of the per-sample std, density x sqrt(rate); unset = from noise_from",
+            gt=0.0,
+        ),
+    )
+    bias_rw_density_radps_sqrts: float | None = field(
+        default=None,
+        metadata=meta(
+            "rad/s/sqrt(s)",
+            "gyro bias random-walk density told to the estimators; unset = from noise_from",
+            ge=0.0,
+        ),
+    )
     # The bias's start-up prior std [rad/s] for both back-ends. Unset: each back-end's
     # own start-up prior ([estimator.ekf] / [estimator.smoother] initial_bias_std_radps),
     # an initial-state setting like the pose's; [sensors.gyro] has no such figure.
-    bias_prior_std_radps: float | None = field(default=None, metadata={"gt": 0.0})
+    bias_prior_std_radps: float | None = field(
+        default=None,
+        metadata=meta(
+            "rad/s",
+            "start-up bias prior std of both back-ends; unset = initial_bias_std_radps",
+            gt=0.0,
+        ),
+    )
 
 
 @dataclass(frozen=True)
@@ -74,10 +132,28 @@ class VisionNoiseParams:
     ([vision] has the same keys: theta_d [rad], x_d/y_d [d*], omega_c [rad/s],
     v_c [1/s])."""
 
-    sigma_theta_d_rad: float | None = field(default=None, metadata={"gt": 0.0})
-    sigma_xy_d_over_d: float | None = field(default=None, metadata={"gt": 0.0})
-    sigma_omega_c_radps: float | None = field(default=None, metadata={"gt": 0.0})
-    sigma_v_c_over_d_per_s: float | None = field(default=None, metadata={"gt": 0.0})
+    sigma_theta_d_rad: float | None = field(
+        default=None,
+        metadata=meta(
+            "rad", "std of the anchor-relative heading theta_d; unset = from noise_from", gt=0.0
+        ),
+    )
+    sigma_xy_d_over_d: float | None = field(
+        default=None,
+        metadata=meta(
+            "d*", "std of the anchor-relative translation x_d, y_d; unset = from noise_from", gt=0.0
+        ),
+    )
+    sigma_omega_c_radps: float | None = field(
+        default=None,
+        metadata=meta(
+            "rad/s", "std of the vision yaw rate omega_c; unset = from noise_from", gt=0.0
+        ),
+    )
+    sigma_v_c_over_d_per_s: float | None = field(
+        default=None,
+        metadata=meta("1/s", "std of the vision speed v_c / d*; unset = from noise_from", gt=0.0),
+    )
 
 
 def unset_figures(section: object, optional: tuple[str, ...] = ()) -> list[str]:
@@ -94,13 +170,31 @@ def unset_figures(section: object, optional: tuple[str, ...] = ()) -> list[str]:
 class NoiseParams:
     """[estimator.noise] (module docstring)."""
 
-    noise_from: NoiseFrom = "sensors"
+    noise_from: NoiseFrom = field(
+        default="sensors",
+        metadata=meta(
+            "dimensionless", "where unset noise figures come from: sensors, message, file or config"
+        ),
+    )
     # noise_from = "file": the fragment's path, relative to the config file's folder.
-    file: str = ""
+    file: str = field(
+        default="",
+        metadata=meta(
+            "dimensionless",
+            'noise_from = "file": noise file of graphnav identify (relative to config)',
+        ),
+    )
     # The smallest variance a message may claim (in its own SI unit squared): 1e-9,
     # robot_localization's floor of a measurement variance (src/ekf.cpp, "Adding some
     # noise to maintain filter stability").
-    message_var_floor: float = field(default=1e-9, metadata={"gt": 0.0})
+    message_var_floor: float = field(
+        default=1e-9,
+        metadata=meta(
+            "SI unit^2",
+            "smallest variance a message may claim (robot_localization's floor)",
+            gt=0.0,
+        ),
+    )
     encoder: EncoderNoiseParams = field(default_factory=EncoderNoiseParams)
     gyro: GyroNoiseParams = field(default_factory=GyroNoiseParams)
     vision: VisionNoiseParams = field(default_factory=VisionNoiseParams)
@@ -129,9 +223,18 @@ class FuseParams:
     measures v or omega is an error; so is a repeated field.
     """
 
-    encoder: tuple[EncoderField, ...] = ("v", "omega")
-    gyro: tuple[GyroField, ...] = ("omega",)
-    vision: tuple[VisionField, ...] = ("pose", "velocity")
+    encoder: tuple[EncoderField, ...] = field(
+        default=("v", "omega"),
+        metadata=meta("dimensionless", 'encoder fields both back-ends fuse ("v", "omega")'),
+    )
+    gyro: tuple[GyroField, ...] = field(
+        default=("omega",),
+        metadata=meta("dimensionless", 'gyro fields both back-ends fuse ("omega")'),
+    )
+    vision: tuple[VisionField, ...] = field(
+        default=("pose", "velocity"),
+        metadata=meta("dimensionless", 'vision fields both back-ends fuse ("pose", "velocity")'),
+    )
 
     def __post_init__(self) -> None:
         for name in ("encoder", "gyro", "vision"):

@@ -15,6 +15,7 @@ from graphnav.config.absolute import OrientationParams, ZuptParams
 from graphnav.config.ekf import EkfParams
 from graphnav.config.evaluation import EvaluationParams
 from graphnav.config.faults import FaultSpec
+from graphnav.config.fieldmeta import meta
 from graphnav.config.noise import FuseParams, NoiseParams
 from graphnav.config.runtime import GateParams, LostParams
 from graphnav.config.sim import (
@@ -53,14 +54,27 @@ class DepthParams:
     ``initial_m`` and estimate (EKF 7th state (19)-(20); smoother depth variable).
     """
 
-    estimate: bool = False
-    initial_m: float = field(default=2.22, metadata={"gt": 0.0, "doc": "initial d* guess [m]"})
-    initial_std_m: float = field(default=1.0, metadata={"gt": 0.0, "doc": "prior std of d* [m]"})
+    estimate: bool = field(
+        default=False,
+        metadata=meta(
+            "dimensionless",
+            "estimate d*; false = known, from world.d_star_m (or the calibrated copy)",
+        ),
+    )
+    initial_m: float = field(
+        default=2.22, metadata=meta("m", "initial d* guess when estimated", gt=0.0)
+    )
+    initial_std_m: float = field(
+        default=1.0, metadata=meta("m", "prior std of d* when estimated", gt=0.0)
+    )
 
 
 @dataclass(frozen=True)
 class EstimatorParams:
-    backend: BackendName = "ekf"
+    backend: BackendName = field(
+        default="ekf",
+        metadata=meta("dimensionless", "the back-end: ekf, smoother, oracle or deadreckoning"),
+    )
     depth: DepthParams = field(default_factory=DepthParams)
     ekf: EkfParams = field(default_factory=EkfParams)
     smoother: SmootherParams = field(default_factory=SmootherParams)
@@ -80,19 +94,38 @@ class EstimatorParams:
     # reason, and counted. 0.5 s covers the realistic lab's camera delay (30 ms stamp
     # offset + 20 ms processing) ten times over and is robot_localization's order of
     # history_length (its examples use 0.5-1 s).
-    out_of_order_horizon_s: float = field(default=0.5, metadata={"ge": 0.0})
+    out_of_order_horizon_s: float = field(
+        default=0.5,
+        metadata=meta(
+            "s", "a sample older than the newest one by more than this is rejected", ge=0.0
+        ),
+    )
     # Loop closures for a filter (graphnav/estimators/rechain.py; not in the paper): at a revisit
     # ([vision.revisit] enabled) the vision world pose is re-derived from the old
     # anchor's and later poses of the chain are corrected by the same transform. For
     # back-ends that read the chained pose (ekf); the smoother takes revisits as factors.
-    rechain_at_revisits: bool = False
+    rechain_at_revisits: bool = field(
+        default=False,
+        metadata=meta(
+            "dimensionless",
+            "filters: re-derive the chained vision pose at a revisit (loop closure)",
+        ),
+    )
     # Where in the frame a vision sample's measurement lies, before the frame's capture
     # time (its stamp minus the camera's calibrated time offset, which refers to the END
     # of the readout of the last row): about readout / 2 + exposure / 2 for a rolling
     # shutter (docs/design/estimators.md "Stamp offsets"). 0 = the frame-end time. Used
     # where the stamps are corrected: the smoother's [estimator.smoother.calibration]
     # stamp_offsets or time_offset, the EKF's correct_time_offsets.
-    vision_time_before_frame_end_s: float = field(default=0.0, metadata={"ge": 0.0, "le": 0.2})
+    vision_time_before_frame_end_s: float = field(
+        default=0.0,
+        metadata=meta(
+            "s",
+            "where a vision measurement lies before the frame-end time; 0 = frame end",
+            ge=0.0,
+            le=0.2,
+        ),
+    )
 
     def __post_init__(self) -> None:
         cal = self.smoother.calibration
@@ -120,7 +153,10 @@ class Config:
     # What the front-end and the estimators are told (sim/calibration.py).
     calibration: CalibrationParams = field(default_factory=CalibrationParams)
     # [[faults]]: injected faults (sim/faults.py); default none.
-    faults: tuple[FaultSpec, ...] = ()
+    faults: tuple[FaultSpec, ...] = field(
+        default=(),
+        metadata=meta("dimensionless", "injected faults ([[faults]] tables); default none"),
+    )
     # How accuracy figures are computed (alignment of estimate and truth).
     evaluation: EvaluationParams = field(default_factory=EvaluationParams)
     # Directory of the config file, for resolving relative paths (texture images, maps).
