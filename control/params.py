@@ -99,7 +99,10 @@ class ControllerParams:
     )
     saturate: bool = field(
         default=True,
-        metadata={"unit": "dimensionless", "doc": "clip the commands to the robot's limits"},
+        metadata={
+            "unit": "dimensionless",
+            "doc": "clip omega_cmd to robot.omega_max_radps (outside Theorem 1)",
+        },
     )
     lookahead_m: float = field(
         default=0.4, metadata={"gt": 0.0, "unit": "m", "doc": "pure pursuit look-ahead distance"}

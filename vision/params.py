@@ -154,7 +154,7 @@ class VisionParams:
         metadata={
             "ge": 4,
             "unit": "dimensionless",
-            "doc": "most Shi-Tomasi features detected per anchor",
+            "doc": "most Shi-Tomasi corners kept per detection",
         },
     )
     quality_level: float = field(

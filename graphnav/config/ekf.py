@@ -57,7 +57,7 @@ class EkfParams:
     )  # the separate 1-D depth KF instead of the 7th state
     sigma_depth_meas_m: float = field(
         default=0.2,
-        metadata=meta("m", "std of a depth measurement (20) in the 1-D depth KF", gt=0.0),
+        metadata=meta("m", "constant std r_d of the depth measurement (20)", gt=0.0),
     )
     # Initial 1-sigma of the state (world frame = initial pose, so the pose is ~known).
     initial_pose_std_m: float = field(

@@ -294,7 +294,10 @@ class StreamTiming:
     time_offset_s: float = field(
         default=0.0,
         metadata=meta(
-            "s", "mean delay of the host stamp after the true sample time", ge=0.0, le=1.0
+            "s",
+            "delay of the host stamp after the true sample time, before stamp jitter",
+            ge=0.0,
+            le=1.0,
         ),
     )
     stamp_jitter_std_s: float = field(
@@ -645,129 +648,127 @@ class CalibrationValues:
 
     fx_px: float | None = field(
         default=None,
-        metadata=meta("px", "calibrated focal length x; unset = drawn (truth + [calibration] std)"),
+        metadata=meta("px", "calibrated focal length x; unset = drawn (base + [calibration] std)"),
     )
     fy_px: float | None = field(
         default=None,
-        metadata=meta("px", "calibrated focal length y; unset = drawn (truth + [calibration] std)"),
+        metadata=meta("px", "calibrated focal length y; unset = drawn (base + [calibration] std)"),
     )
     cx_px: float | None = field(
         default=None,
         metadata=meta(
-            "px", "calibrated principal point x; unset = drawn (truth + [calibration] std)"
+            "px", "calibrated principal point x; unset = drawn (base + [calibration] std)"
         ),
     )
     cy_px: float | None = field(
         default=None,
         metadata=meta(
-            "px", "calibrated principal point y; unset = drawn (truth + [calibration] std)"
+            "px", "calibrated principal point y; unset = drawn (base + [calibration] std)"
         ),
     )
     distortion_k1: float | None = field(
         default=None,
         metadata=meta(
-            "dimensionless", "calibrated distortion k1; unset = drawn (truth + [calibration] std)"
+            "dimensionless", "calibrated distortion k1; unset = drawn (base + [calibration] std)"
         ),
     )
     distortion_k2: float | None = field(
         default=None,
         metadata=meta(
-            "dimensionless", "calibrated distortion k2; unset = drawn (truth + [calibration] std)"
+            "dimensionless", "calibrated distortion k2; unset = drawn (base + [calibration] std)"
         ),
     )
     distortion_p1: float | None = field(
         default=None,
         metadata=meta(
-            "dimensionless", "calibrated distortion p1; unset = drawn (truth + [calibration] std)"
+            "dimensionless", "calibrated distortion p1; unset = drawn (base + [calibration] std)"
         ),
     )
     distortion_p2: float | None = field(
         default=None,
         metadata=meta(
-            "dimensionless", "calibrated distortion p2; unset = drawn (truth + [calibration] std)"
+            "dimensionless", "calibrated distortion p2; unset = drawn (base + [calibration] std)"
         ),
     )
     distortion_k3: float | None = field(
         default=None,
         metadata=meta(
-            "dimensionless", "calibrated distortion k3; unset = drawn (truth + [calibration] std)"
+            "dimensionless", "calibrated distortion k3; unset = drawn (base + [calibration] std)"
         ),
     )
     mount_roll_rad: float | None = field(
         default=None,
         metadata=meta(
-            "rad", "calibrated camera mount roll; unset = drawn (truth + [calibration] std)"
+            "rad", "calibrated camera mount roll; unset = drawn (base + [calibration] std)"
         ),
     )
     mount_pitch_rad: float | None = field(
         default=None,
         metadata=meta(
-            "rad", "calibrated camera mount pitch; unset = drawn (truth + [calibration] std)"
+            "rad", "calibrated camera mount pitch; unset = drawn (base + [calibration] std)"
         ),
     )
     mount_yaw_rad: float | None = field(
         default=None,
         metadata=meta(
-            "rad", "calibrated camera mount yaw; unset = drawn (truth + [calibration] std)"
+            "rad", "calibrated camera mount yaw; unset = drawn (base + [calibration] std)"
         ),
     )
     lever_arm_x_m: float | None = field(
         default=None,
         metadata=meta(
-            "m", "calibrated camera lever arm x; unset = drawn (truth + [calibration] std)"
+            "m", "calibrated camera lever arm x; unset = drawn (base + [calibration] std)"
         ),
     )
     lever_arm_y_m: float | None = field(
         default=None,
         metadata=meta(
-            "m", "calibrated camera lever arm y; unset = drawn (truth + [calibration] std)"
+            "m", "calibrated camera lever arm y; unset = drawn (base + [calibration] std)"
         ),
     )
     wheel_radius_left_m: float | None = field(
         default=None,
         metadata=meta(
-            "m", "calibrated left wheel radius; unset = drawn (truth + [calibration] std)"
+            "m", "calibrated left wheel radius; unset = drawn (base + [calibration] std)"
         ),
     )
     wheel_radius_right_m: float | None = field(
         default=None,
         metadata=meta(
-            "m", "calibrated right wheel radius; unset = drawn (truth + [calibration] std)"
+            "m", "calibrated right wheel radius; unset = drawn (base + [calibration] std)"
         ),
     )
     axle_track_m: float | None = field(
         default=None,
-        metadata=meta("m", "calibrated axle track; unset = drawn (truth + [calibration] std)"),
+        metadata=meta("m", "calibrated axle track; unset = drawn (base + [calibration] std)"),
     )
     gyro_scale: float | None = field(
         default=None,
         metadata=meta(
             "dimensionless",
-            "calibrated gyro scale factor; unset = drawn (truth + [calibration] std)",
+            "calibrated gyro scale factor; unset = drawn (base + [calibration] std)",
         ),
     )
     d_star_m: float | None = field(
         default=None,
-        metadata=meta(
-            "m", "calibrated ceiling depth d*; unset = drawn (truth + [calibration] std)"
-        ),
+        metadata=meta("m", "calibrated ceiling depth d*; unset = drawn (base + [calibration] std)"),
     )
     camera_time_offset_s: float | None = field(
         default=None,
         metadata=meta(
-            "s", "calibrated camera stamp offset; unset = drawn (truth + [calibration] std)"
+            "s", "calibrated camera stamp offset; unset = drawn (base + [calibration] std)"
         ),
     )
     encoder_time_offset_s: float | None = field(
         default=None,
         metadata=meta(
-            "s", "calibrated encoder stamp offset; unset = drawn (truth + [calibration] std)"
+            "s", "calibrated encoder stamp offset; unset = drawn (base + [calibration] std)"
         ),
     )
     gyro_time_offset_s: float | None = field(
         default=None,
         metadata=meta(
-            "s", "calibrated gyro stamp offset; unset = drawn (truth + [calibration] std)"
+            "s", "calibrated gyro stamp offset; unset = drawn (base + [calibration] std)"
         ),
     )
 
