@@ -21,9 +21,13 @@ import typing
 from collections.abc import Callable
 from pathlib import Path
 
-from graphnav.cli.commands import build_parser
-from graphnav.config.reference import config_reference_markdown
-from graphnav.logs import images, runlog
+# The tree this script belongs to comes first on the path: run as a script, its own
+# folder would be, and graphnav would be imported from wherever it is installed.
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+
+from graphnav.cli.commands import build_parser  # noqa: E402
+from graphnav.config.reference import config_reference_markdown  # noqa: E402
+from graphnav.logs import images, runlog  # noqa: E402
 
 __all__ = ["COMMAND", "REFERENCE_DIR", "cli_markdown", "main", "references", "run_log_markdown"]
 
