@@ -52,6 +52,7 @@ __all__ = [
     "MIN_BLUR_PX",
     "COV_NODE_STEP",
     "WINDOW_SLACK_TEXELS",
+    "REMAP_MAX_SIDE",
     "camera_matrix",
     "R_world_camera",
     "camera_centre",
@@ -72,6 +73,8 @@ COV_NODE_STEP = 4  # node spacing (in grid nodes) of the motion covariance of "f
 # margin of the cached texture window around a crop (CeilingCamera._sample_crop): 32
 # texels = 13 cm at 4 mm texels, ~25 frames of travel at 0.15 m/s
 WINDOW_SLACK_TEXELS = 32
+# cv2.remap's limit on its source image: each side below SHRT_MAX
+REMAP_MAX_SIDE = 32767
 
 
 def camera_matrix(cam: CameraParams) -> np.ndarray:
@@ -299,12 +302,22 @@ class CeilingCamera:
         self._textures(self._fold_blur)  # built now (set-up), not in the first frame
         # the relief patches' compositing (graphnav.sim.render.relief_paint); None without relief
         self._relief: ReliefPainter | None = None
+        # the texture window's side, bounded by the footprint's square (2 r_max d* / s
+        # and the crop's border) turned by 45 deg, plus the slack; first capacity of the
+        # remap source of _remap_relief
+        side = math.sqrt(2.0) * (2.0 * r_max * ratio + 6.0) + 2 * WINDOW_SLACK_TEXELS
+        self._source_cap = int(math.ceil(side))
+        self._source: np.ndarray | None = None
         if surfaces:
             self._relief = ReliefPainter(
                 surfaces, self._grid, self._size_ss, metres_per_texel=s,
                 f_render_px=min(cam.fx_px, cam.fy_px) * f,
                 prefilter_f_px=f_pre if self._prefilter else None,
+                atlas_width=self._source_cap,
             )  # fmt: skip
+        # the relief drawn by the base plane's remap (_remap_relief) on the map path of a
+        # single render, while the source image fits cv2.remap
+        self._relief_in_maps = self._relief is not None and self._source_fits(self._source_cap)
         w, h = self._size_ss
         self._corners_ss = np.array(
             [[-0.5, -0.5, 1.0], [w - 0.5, -0.5, 1.0], [w - 0.5, h - 0.5, 1.0], [-0.5, h - 0.5, 1.0]]
@@ -417,7 +430,9 @@ class CeilingCamera:
         The same texels as :meth:`_crop` with a short row stride (docs/results/simulator.md
         "Texture window"). The window is a square around the request's centre of side its
         diagonal (a footprint turning on the spot stays inside) plus
-        ``WINDOW_SLACK_TEXELS`` on each side, rebuilt when a request leaves it.
+        ``WINDOW_SLACK_TEXELS`` on each side, rebuilt when a request leaves it. With the
+        relief drawn by the base remap the unfolded window lives in the remap source
+        (:meth:`_source_window`).
         """
         win = self._windows.get(folded)
         if win is not None:
@@ -427,7 +442,12 @@ class CeilingCamera:
                 return arr[j : j + h, i : i + w]
         side = int(math.ceil(math.hypot(w, h))) + 2 * WINDOW_SLACK_TEXELS
         wa, wb = a0 - (side - w) // 2, b0 - (side - h) // 2
-        arr = np.ascontiguousarray(self._crop(wa, wb, side, side, *self._textures(folded)))
+        texels = self._crop(wa, wb, side, side, *self._textures(folded))
+        if folded or not self._relief_in_maps:
+            arr = np.ascontiguousarray(texels)
+        else:  # the top left of the remap source of _remap_relief
+            arr = self._source_window(side)
+            np.copyto(arr, texels)
         self._windows[folded] = (wa, wb, arr)
         return arr[b0 - wb : b0 - wb + h, a0 - wa : a0 - wa + w]
 
@@ -516,19 +536,63 @@ class CeilingCamera:
         b += np.stack([q[2] for q in poses]) * inv_s + c_b
         return list(zip(a, b, strict=True))
 
-    def _remap_base(self, ab: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
-        """The base plane from its texel coordinates ``ab`` = (a, b) (nv, nu) at the nodes."""
-        w, h = self._size_ss
+    def _crop_box(self, ab: tuple[np.ndarray, np.ndarray]) -> tuple[int, int, int, int]:
+        """(a0, b0, width, height): the texels that the texel coordinates ``ab`` = (a, b)
+        (nv, nu) at the nodes sample, with two texels to spare."""
         a, b = ab
         a0 = int(math.floor(a.min())) - 2
         b0 = int(math.floor(b.min())) - 2
-        cw = int(math.ceil(a.max())) + 3 - a0
-        ch = int(math.ceil(b.max())) + 3 - b0
+        return a0, b0, int(math.ceil(a.max())) + 3 - a0, int(math.ceil(b.max())) + 3 - b0
+
+    def _remap_base(self, ab: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        """The base plane from its texel coordinates ``ab`` = (a, b) (nv, nu) at the nodes."""
+        w, h = self._size_ss
+        a0, b0, cw, ch = self._crop_box(ab)
         crop = self._sample_crop(a0, b0, cw, ch)
         # the map relative to the crop, (a - a0, b - b0) rounded to float32 as it is written
         # into the block to upsample (no float64 temporary; the caller keeps ab)
         mx, my = upsample_xy(ab, self._grid.g, 0, w, 0, h, offsets=(a0, b0))
         return cv2.remap(crop, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+    def _remap_relief(
+        self, ab: tuple[np.ndarray, np.ndarray], rays_M: np.ndarray,
+        row_pose: tuple[np.ndarray, np.ndarray, np.ndarray],
+    ) -> tuple[np.ndarray, np.ndarray | None]:  # fmt: skip
+        """(image, light-emitter mask or None): the base plane of ``ab`` (as
+        :meth:`_remap_base`) with the relief patches at the row poses ``row_pose``, in one
+        cv2.remap of the source image that holds the texture window above the patches'
+        atlas (:meth:`_source_window`); the patches' maps are written into the base maps
+        where they are shown (ReliefPainter.write_maps)."""
+        w, h = self._size_ss
+        self._sample_crop(*self._crop_box(ab))  # the texture window, kept in the source
+        relief = self._relief
+        if not self._relief_in_maps:  # the window outgrew cv2.remap's limit: painted
+            img = self._remap_base(ab)
+            return img, relief.paint(img, rays_M, *row_pose)
+        wa, wb, _ = self._windows[False]
+        # the maps relative to the source's origin, texel (wa, wb) of the window
+        mx, my = upsample_xy(ab, self._grid.g, 0, w, 0, h, offsets=(wa, wb))
+        cand = relief.write_maps(mx, my, rays_M, *row_pose, (0, self._source_cap))
+        img = cv2.remap(self._source, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return img, relief.emitters(img, cand)
+
+    def _source_fits(self, cap: int) -> bool:
+        """True when a source of capacity ``cap`` (:meth:`_source_window`) fits cv2.remap."""
+        atlas = self._relief.atlas
+        return max(cap + atlas.shape[0], atlas.shape[1]) < REMAP_MAX_SIDE
+
+    def _source_window(self, side: int) -> np.ndarray:
+        """The (side, side) top left of the remap source of :meth:`_remap_relief`: rows
+        [0, cap) for the texture window, the relief's atlas from row cap (cap the source's
+        capacity, grown when a window does not fit; zero elsewhere)."""
+        if self._source is None or side > self._source_cap:
+            cap = self._source_cap if side <= self._source_cap else side + 2 * WINDOW_SLACK_TEXELS
+            atlas = self._relief.atlas
+            src = np.zeros((cap + atlas.shape[0], max(cap, atlas.shape[1])), np.uint8)
+            src[cap:, : atlas.shape[1]] = atlas
+            self._source, self._source_cap = src, cap
+            self._relief_in_maps = self._source_fits(cap)
+        return self._source[:side, :side]
 
     def _warp_base(
         self, first: tuple[tuple[np.ndarray, np.ndarray], np.ndarray],
@@ -700,16 +764,20 @@ class CeilingCamera:
             cov = self._motion_cov(ab, poses[1], poses[2])
             if 12.0 * (cov[0] + cov[1]) > p.fold_max_blur_px**2:
                 return None, poses
-        if self._distorted or p.readout_time_s > 0.0:
-            img = self._remap_base(ab)
-        else:  # the base plane of a pinhole global shutter is one homography
-            xs, ys, ts = pose if pose_at is None else (
-                float(v[0]) for v in pose_at(np.array([t_s + tau]))
-            )  # fmt: skip
-            img = self._render_homography(xs, ys, ts, R_tilt)
+        remapped = self._distorted or p.readout_time_s > 0.0
         light = None
-        if self._relief is not None:
-            light = self._relief.paint(img, rays_M, *poses[0])
+        if remapped and self._relief_in_maps:
+            img, light = self._remap_relief(ab, rays_M, poses[0])
+        else:
+            if remapped:
+                img = self._remap_base(ab)
+            else:  # the base plane of a pinhole global shutter is one homography
+                xs, ys, ts = pose if pose_at is None else (
+                    float(v[0]) for v in pose_at(np.array([t_s + tau]))
+                )  # fmt: skip
+                img = self._render_homography(xs, ys, ts, R_tilt)
+            if self._relief is not None:
+                light = self._relief.paint(img, rays_M, *poses[0])
         img, light = self._to_output(img, light)
         return (img, light, cov), None
 

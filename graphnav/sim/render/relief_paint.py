@@ -12,6 +12,14 @@ surface is pre-filtered with the pixel aperture at its own depth
 (graphnav.sim.render.prefilter). Each patch is drawn on the pixel block of the grid
 cells whose node hull meets its rectangle (conservative: the block holds every pixel of
 the patch, tests/sim/render/test_relief_paint.py); docs/results/relief_paint.md.
+
+On the map path of a single render (``motion_blur`` "fold" or "mid", or a still
+exposure) the camera composites the relief into the base plane's own remap instead
+(:meth:`ReliefPainter.write_maps`): the patch surfaces are packed once into an
+:attr:`ReliefPainter.atlas` that the camera keeps in the remap's source image below the
+base texture, each patch's texel map (offset to its place in the atlas) is written into
+the base maps where the patch is shown, and one cv2.remap draws base and patches
+(docs/design/simulator.md "Relief").
 """
 
 from __future__ import annotations
@@ -26,8 +34,10 @@ from graphnav.sim.render.prefilter import prefilter_sigma_texels, prefilter_text
 from graphnav.sim.render.relief import EMITTER_MIN_GREY, PatchSurface
 
 __all__ = [
+    "ATLAS_GAP_TEXELS",
     "HULL_CELLS",
     "ReliefPainter",
+    "pack_atlas",
 ]
 
 # side of the super-cells of the visibility test, in grid cells: the pixel blocks are
@@ -35,6 +45,11 @@ __all__ = [
 HULL_CELLS = 2
 # slack of the hull test [texels]: covers the float32 node maps and their upsampling
 _HULL_EPS_TEXELS = 1e-2
+# zero texels around each surface in the atlas: a bilinear sample of a shown pixel
+# reads at most the surface's one-texel edge border (graphnav.sim.render.relief)
+ATLAS_GAP_TEXELS = 2
+# a patch to draw: (index, pixel block (x0, x1, y0, y1), x map, y map, inside mask)
+_Drawn = tuple[int, tuple[int, int, int, int], np.ndarray, np.ndarray, np.ndarray]
 
 
 class ReliefPainter:
@@ -45,7 +60,8 @@ class ReliefPainter:
     smaller focal length at render resolution (kept for the callers; the blocks need no
     focal-length margin); ``prefilter_f_px``: the focal length of the pixel-aperture
     pre-filter of the patch surfaces, None = sampled unfiltered (``antialias`` =
-    "supersample").
+    "supersample"); ``atlas_width``: the width [texels] to pack the :attr:`atlas` to
+    (at least the widest surface plus its gaps).
     """
 
     def __init__(
@@ -56,6 +72,7 @@ class ReliefPainter:
         metres_per_texel: float,
         f_render_px: float,
         prefilter_f_px: float | None = None,
+        atlas_width: int = 2048,
     ) -> None:
         self.surfaces: list[PatchSurface] = list(surfaces)
         self._grid = grid
@@ -88,6 +105,9 @@ class ReliefPainter:
         self._cols = _super_cell_pixels(grid.u, size_px[0])
         self._rows = _super_cell_pixels(grid.v, size_px[1])
         self._kernel = np.ones((HULL_CELLS + 1, HULL_CELLS + 1), np.uint8)
+        # the surfaces packed into one image (write_maps); (column, row) of each one's
+        # texel (0, 0)
+        self.atlas, self._atlas_pos = pack_atlas(self._surface_tex, atlas_width)
 
     def paint(
         self, img: np.ndarray, rays_M: np.ndarray, th: np.ndarray, cx: np.ndarray,
@@ -97,6 +117,85 @@ class ReliefPainter:
 
         ``rays_M`` (nv, nu, 3): the node rays rotated by M (graphnav.sim.render.maps);
         ``th``, ``cx``, ``cy`` (nv, 1): the camera's heading and centre per grid row.
+        Each patch shown (:meth:`_drawn`) is sampled from its surface with one bilinear
+        cv2.remap of its pixel block and copied where it is inside its rectangle.
+        """
+        light = None
+        for k, (x0, x1, y0, y1), tx, ty, inside8 in self._drawn(rays_M, th, cx, cy, None):
+            grey = cv2.remap(self._surface_tex[k], tx, ty, cv2.INTER_LINEAR,
+                             borderMode=cv2.BORDER_CONSTANT)  # fmt: skip
+            cv2.copyTo(grey, inside8, img[y0:y1, x0:x1])
+            # the emitter mask as uint8 0 / 1 (a bool view at the end), updated in place on
+            # the block
+            if light is not None:  # a nearer patch hides the emitters behind it
+                lroi = light[y0:y1, x0:x1]
+                cv2.subtract(lroi, inside8, dst=lroi)  # 1 - 255 saturates to 0
+            if self._saturates[k]:
+                if light is None:
+                    light = np.zeros(img.shape, np.uint8)
+                lroi = light[y0:y1, x0:x1]
+                # grey >= EMITTER_MIN_GREY (uint8: > EMITTER_MIN_GREY - 1) -> 1
+                emit = cv2.threshold(grey, EMITTER_MIN_GREY - 1, 1, cv2.THRESH_BINARY)[1]
+                cv2.bitwise_and(emit, inside8, dst=emit)
+                cv2.bitwise_or(lroi, emit, dst=lroi)
+        return None if light is None else light.view(np.bool_)
+
+    def write_maps(
+        self, map_x: np.ndarray, map_y: np.ndarray, rays_M: np.ndarray, th: np.ndarray,
+        cx: np.ndarray, cy: np.ndarray, atlas_origin: tuple[int, int],
+    ) -> tuple[np.ndarray, tuple[int, int, int, int]] | None:  # fmt: skip
+        """Write the patches' texel maps into the remap maps ``map_x``, ``map_y`` (H, W)
+        float32, in place, where each patch is shown (far to near); the emitter candidates
+        (a uint8 mask, 255 where the pixel shows a light panel, and its bounding block
+        (x0, x1, y0, y1)), or None without a light in view.
+
+        ``atlas_origin`` (column, row): where the :attr:`atlas` sits in the remap's source
+        image; the written maps point into it. ``rays_M``, ``th``, ``cx``, ``cy`` as in
+        :meth:`paint`. The remap of the source then draws the patches' grey as
+        :meth:`paint` does; :meth:`emitters` gives the light-emitter mask from it.
+        """
+        label = None
+        box = [map_x.shape[1], 0, map_x.shape[0], 0]
+        for k, (x0, x1, y0, y1), tx, ty, inside8 in self._drawn(
+            rays_M, th, cx, cy, atlas_origin
+        ):  # fmt: skip
+            cv2.copyTo(tx, inside8, map_x[y0:y1, x0:x1])
+            cv2.copyTo(ty, inside8, map_y[y0:y1, x0:x1])
+            if label is not None:  # a nearer patch hides the emitters behind it
+                lroi = label[y0:y1, x0:x1]
+                cv2.subtract(lroi, inside8, dst=lroi)
+            if self._saturates[k]:
+                if label is None:
+                    label = np.zeros(map_x.shape, np.uint8)
+                lroi = label[y0:y1, x0:x1]
+                cv2.bitwise_or(lroi, inside8, dst=lroi)
+                box = [min(box[0], x0), max(box[1], x1), min(box[2], y0), max(box[3], y1)]
+        return None if label is None else (label, (box[0], box[1], box[2], box[3]))
+
+    @staticmethod
+    def emitters(
+        img: np.ndarray, candidates: tuple[np.ndarray, tuple[int, int, int, int]] | None
+    ) -> np.ndarray | None:  # fmt: skip
+        """The light-emitter mask (bool, ``img``'s shape) of the image remapped with the
+        maps of :meth:`write_maps`, from its emitter ``candidates``: the pixels showing a
+        light panel whose grey is at least EMITTER_MIN_GREY (as :meth:`paint`)."""
+        if candidates is None:
+            return None
+        label, (x0, x1, y0, y1) = candidates
+        light = np.zeros(img.shape, np.uint8)
+        roi = light[y0:y1, x0:x1]
+        cv2.threshold(img[y0:y1, x0:x1], EMITTER_MIN_GREY - 1, 1, cv2.THRESH_BINARY, dst=roi)
+        cv2.bitwise_and(roi, label[y0:y1, x0:x1], dst=roi)
+        return light.view(np.bool_)
+
+    def _drawn(
+        self, rays_M: np.ndarray, th: np.ndarray, cx: np.ndarray, cy: np.ndarray,
+        atlas_origin: tuple[int, int] | None,
+    ) -> list[_Drawn]:  # fmt: skip
+        """The patches to draw, far to near: (index, pixel block, x map, y map, inside
+        mask uint8 0 / 255) each, the maps in the surface's texels (``atlas_origin`` None)
+        or the atlas's at ``atlas_origin``.
+
         A plane at depth d is met at (X, Y) = c + d (o_x, o_y), o the ray offsets at unit
         depth (shared by every plane). Patches that cannot be in view are skipped by the
         footprint's world-frame box at their depth, then each patch's pixel block is the
@@ -114,17 +213,21 @@ class ReliefPainter:
         np.multiply(lam, sn * rays_M[..., 0] + c * rays_M[..., 1], out=oy)
         cand = self._world_frame_visible(ox, oy, cx, cy)
         if len(cand) == 0:
-            return None
+            return []
         blocks = self._blocks(cand, o, np.concatenate([cx, cy], axis=1))
         # node maps in texels: t = (d o + c - origin) / s = (d / s) o + c / s - origin / s
         cs = np.empty((nv, nu, 2))
         cs[..., 0] = cx * (1.0 / self._s)
         cs[..., 1] = cy * (1.0 / self._s)
-        light = None
+        out = []
         for k, block in zip(cand.tolist(), blocks, strict=True):
             if block is not None:
-                light = self._paint_patch(img, light, k, o, cs, block)
-        return None if light is None else light.view(np.bool_)
+                shift = (0, 0) if atlas_origin is None else (
+                    atlas_origin[0] + self._atlas_pos[k][0],
+                    atlas_origin[1] + self._atlas_pos[k][1],
+                )  # fmt: skip
+                out.append((k, block, *self._patch_maps(k, o, cs, block, shift)))
+        return out
 
     def _world_frame_visible(
         self, ox: np.ndarray, oy: np.ndarray, cx: np.ndarray, cy: np.ndarray
@@ -184,53 +287,61 @@ class ReliefPainter:
             blocks.append((x0, x1, y0, y1) if has and x0 < x1 and y0 < y1 else None)
         return blocks
 
-    def _paint_patch(
-        self, img: np.ndarray, light: np.ndarray | None, k: int, o: np.ndarray,
-        cs: np.ndarray, block: tuple[int, int, int, int],
-    ) -> np.ndarray | None:  # fmt: skip
-        """Paint patch ``k`` into the pixel ``block`` (x0, x1, y0, y1) of ``img``; the
-        emitter mask (uint8 0 / 1, None until a light).
+    def _patch_maps(
+        self, k: int, o: np.ndarray, cs: np.ndarray, block: tuple[int, int, int, int],
+        shift: tuple[int, int],
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+        """(x map, y map, inside mask) of patch ``k`` on the pixel ``block`` (x0, x1, y0,
+        y1): its texel coordinates plus ``shift`` (float32 views, one channel each) and the
+        mask (uint8, 255 where the pixel is inside the rectangle).
 
-        The node maps of the block's nodes only (float64, rounded to float32), enlarged
-        as graphnav.sim.render.maps.upsample_block does (the same node block and crop).
+        The node maps of the block's nodes only (float64, rounded to float32), each
+        channel enlarged as graphnav.sim.render.maps.upsample_xy does (the same node block
+        and crop).
         """
         x0, x1, y0, y1 = block
         g = self._grid.g
         # graphnav.sim.render.maps.node_index of the first and last pixel, in integers
         i0, i1 = (2 * x0 + g + 1) // (2 * g), (2 * x1 - 1 + g) // (2 * g) + 1
         j0, j1 = (2 * y0 + g + 1) // (2 * g), (2 * y1 - 1 + g) // (2 * g) + 1
+        nx, ny = self._neg_origin[k]
         nodes = cv2.add(
             cv2.scaleAdd(o[j0 : j1 + 1, i0 : i1 + 1], self._depth_texels[k],
                          cs[j0 : j1 + 1, i0 : i1 + 1]),
-            self._neg_origin[k], dtype=cv2.CV_32F,
+            (nx + shift[0], ny + shift[1]), dtype=cv2.CV_32F,
         )  # fmt: skip
-        nb_v, nb_u = j1 + 1 - j0, i1 + 1 - i0
-        full = cv2.resize(nodes, (nb_u * g, nb_v * g), interpolation=cv2.INTER_LINEAR)
+        size = ((i1 + 1 - i0) * g, (j1 + 1 - j0) * g)
         ox, oy = x0 - g * (i0 - 1), y0 - g * (j0 - 1)
-        # contiguous: OpenCV's arithmetic on a strided 2-channel view is ~7x slower
-        dense = np.ascontiguousarray(full[oy : oy + (y1 - y0), ox : ox + (x1 - x0)])
-        grey = cv2.remap(self._surface_tex[k], dense, None, cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_CONSTANT)  # fmt: skip
+        crop = (slice(oy, oy + (y1 - y0)), slice(ox, ox + (x1 - x0)))
+        (cx, cy), (hx, hy) = self._centre[k], self._half[k]
         # the pixel shows the patch where its (upsampled) map lies in the rectangle:
-        # |t - centre| <= half on both channels (255 255 = 0xFFFF as one uint16)
-        both = cv2.compare(cv2.absdiff(dense, self._centre[k]), self._half[k], cv2.CMP_LE)
-        inside8 = cv2.compare(both.view(np.uint16)[..., 0], 0xFFFF, cv2.CMP_EQ)
-        roi = img[y0:y1, x0:x1]
-        cv2.copyTo(grey, inside8, roi)
-        # the emitter mask as uint8 0 / 1 (a bool view at the end), updated in place on
-        # the block
-        if light is not None:  # a nearer patch hides the emitters behind it
-            lroi = light[y0:y1, x0:x1]
-            cv2.subtract(lroi, inside8, dst=lroi)  # 1 - 255 saturates to 0
-        if self._saturates[k]:
-            if light is None:
-                light = np.zeros(img.shape, np.uint8)
-            lroi = light[y0:y1, x0:x1]
-            # grey >= EMITTER_MIN_GREY (uint8: > EMITTER_MIN_GREY - 1) -> 1
-            emit = cv2.threshold(grey, EMITTER_MIN_GREY - 1, 1, cv2.THRESH_BINARY)[1]
-            cv2.bitwise_and(emit, inside8, dst=emit)
-            cv2.bitwise_or(lroi, emit, dst=lroi)
-        return light
+        # |t - centre| <= half on both channels
+        tx = cv2.resize(nodes[..., 0], size, interpolation=cv2.INTER_LINEAR)[crop]
+        ty = cv2.resize(nodes[..., 1], size, interpolation=cv2.INTER_LINEAR)[crop]
+        inside8 = cv2.compare(cv2.absdiff(tx, cx + shift[0]), hx, cv2.CMP_LE)
+        in_y = cv2.compare(cv2.absdiff(ty, cy + shift[1]), hy, cv2.CMP_LE)
+        return tx, ty, cv2.bitwise_and(inside8, in_y, dst=inside8)
+
+
+def pack_atlas(
+    surfaces: Sequence[np.ndarray], width: int
+) -> tuple[np.ndarray, list[tuple[int, int]]]:  # fmt: skip
+    """The surfaces (2-D uint8 each) packed on shelves into one zero image of ``width``
+    columns (widened to the widest surface), :data:`ATLAS_GAP_TEXELS` apart and from the
+    edges; (column, row) of each surface's texel (0, 0)."""
+    gap = ATLAS_GAP_TEXELS
+    width = max([width] + [t.shape[1] + 2 * gap for t in surfaces])
+    pos, col, row, shelf = [], gap, gap, 0
+    for t in surfaces:
+        h, w = t.shape
+        if col + w + gap > width:  # next shelf
+            col, row, shelf = gap, row + shelf + gap, 0
+        pos.append((col, row))
+        col, shelf = col + w + gap, max(shelf, h)
+    atlas = np.zeros((row + shelf + gap, width), np.uint8)
+    for t, (c, r) in zip(surfaces, pos, strict=True):
+        atlas[r : r + t.shape[0], c : c + t.shape[1]] = t
+    return atlas, pos
 
 
 def _super_cell_pixels(nodes_px: np.ndarray, size: int) -> tuple[list[int], list[int]]:

@@ -16,7 +16,7 @@ from graphnav.config.sim import CameraParams, ReliefPatch, WorldParams
 from graphnav.sim.render.camera import CeilingCamera, R_world_camera
 from graphnav.sim.render.maps import upsample_channels
 from graphnav.sim.render.relief import EMITTER_MIN_GREY
-from graphnav.sim.render.relief_paint import ReliefPainter
+from graphnav.sim.render.relief_paint import ATLAS_GAP_TEXELS, ReliefPainter, pack_atlas
 
 
 def _patch_field(n: int) -> tuple[ReliefPatch, ...]:
@@ -166,3 +166,51 @@ def test_emitters_are_the_bright_pixels_of_light_panels_not_hidden() -> None:
     assert np.count_nonzero(mask) > 10000
     assert not mask[240, 320]  # the fixture hides the panel's centre
     assert np.count_nonzero((img == 90) & mask) == 0
+
+
+def test_atlas_holds_every_surface_apart() -> None:
+    # each surface at its place, ATLAS_GAP_TEXELS of zeros around it (no overlap, no
+    # texel of a neighbour within a bilinear sample's reach)
+    rng = np.random.default_rng(2)
+    surfaces = [rng.integers(1, 256, size=rng.integers(2, 60, size=2), dtype=np.uint8)
+                for _ in range(40)]  # fmt: skip
+    atlas, pos = pack_atlas(surfaces, 150)
+    assert atlas.shape[1] == 150 and atlas.shape[0] < 40 * 64
+    gap = ATLAS_GAP_TEXELS
+    covered = np.zeros(atlas.shape, np.int32)
+    for t, (c, r) in zip(surfaces, pos, strict=True):
+        np.testing.assert_array_equal(atlas[r : r + t.shape[0], c : c + t.shape[1]], t)
+        assert r >= gap and c >= gap
+        covered[r - gap : r + t.shape[0] + gap, c - gap : c + t.shape[1] + gap] += 1
+        assert r + t.shape[0] + gap <= atlas.shape[0] and c + t.shape[1] + gap <= 150
+    # the surfaces' areas with their gaps overlap only in gap texels (zero)
+    assert np.count_nonzero(atlas) == sum(int(np.count_nonzero(t)) for t in surfaces)
+    assert np.all(atlas[covered == 0] == 0)
+
+
+def test_relief_in_the_base_remap_equals_the_painted_relief() -> None:
+    # the single remap of the base window and the atlas with the patches' maps written
+    # in (the map path of "fold") against the base remap then the painter: the same
+    # pixels and emitter mask up to the rounding of the maps' float32 coordinates (taken
+    # from the source's origin, not the crop's): one grey level at some 0.05 % of the
+    # pixels, a tie of the inside test at a pixel or two
+    cam = _realistic_camera(80)
+    assert cam._relief_in_maps
+    n_painted = n_light = 0
+    for rays_M, th, cx, cy in _frames(cam, 12):
+        # the base plane's texel offsets per unit heading of these rays (_rays_M)
+        k = (cam.ceiling.d_star_m / cam.ceiling.metres_per_texel) / rays_M[..., 2]
+        cam._rays_cache = (b"frame", rays_M, (rays_M[..., 0] * k, rays_M[..., 1] * k))
+        ab = cam._base_coarse([(th, cx, cy)])[0]
+        got, got_light = cam._remap_relief(ab, rays_M, (th, cx, cy))
+        want = cam._remap_base(ab)
+        base = want.copy()
+        want_light = cam._relief.paint(want, rays_M, th, cx, cy)
+        diff = np.abs(got.astype(np.int16) - want)
+        assert np.count_nonzero(diff) <= 300 and np.count_nonzero(diff > 1) <= 3
+        want_light = np.zeros(got.shape, bool) if want_light is None else want_light
+        got_light = np.zeros(got.shape, bool) if got_light is None else got_light
+        assert np.count_nonzero(got_light != want_light) <= 3
+        n_painted += int(np.count_nonzero(want != base) > 1000)
+        n_light += int(np.count_nonzero(want_light) > 100)
+    assert n_painted >= 8 and n_light >= 3  # patches and emitters in view
