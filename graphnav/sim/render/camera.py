@@ -267,6 +267,7 @@ class CeilingCamera:
             self._row_dt = -(cam.readout_time_s * (cam.height_px - 1.0 - v_out) / cam.height_px)
         # (tilt key, rotated rays, (A_x, A_y) of _base_coarse) of the last tilt
         self._rays_cache: tuple[bytes | None, np.ndarray, tuple[np.ndarray, ...]] | None = None
+        self._tilt_memo: tuple[tuple[float, float], np.ndarray | None] | None = None  # _tilt's
         self._optics_kernels: dict[float, np.ndarray] = {}  # _blur's, by sigma
         # Pad the tile by a wrapped margin so that any footprint crop is one slice.
         ratio = self.ceiling.d_star_m / self.ceiling.metres_per_texel
@@ -373,6 +374,14 @@ class CeilingCamera:
         """Chassis tilt composed with the mounting misalignment (3, 3); None when level."""
         p = self.params
         return camera_tilt_rotation(roll_rad, pitch_rad, p.mount_roll_rad, p.mount_pitch_rad)
+
+    def _tilt(self, roll_rad: float, pitch_rad: float) -> np.ndarray | None:
+        """:meth:`R_robot_tilt`, kept for the last (roll, pitch) (a level chassis: once per
+        run); the renderer's own copy, never modified."""
+        key = (roll_rad, pitch_rad)
+        if self._tilt_memo is None or self._tilt_memo[0] != key:
+            self._tilt_memo = (key, self.R_robot_tilt(roll_rad, pitch_rad))
+        return self._tilt_memo[1]
 
     def project_world_points(
         self,
@@ -849,7 +858,7 @@ class CeilingCamera:
         (x, y, theta) arrays of the TRUE past poses (rolling shutter, exposure); None =
         the pose (x_m, y_m, theta_rad) at every instant.
         """
-        R_tilt = self.R_robot_tilt(roll_rad, pitch_rad)
+        R_tilt = self._tilt(roll_rad, pitch_rad)
         img, _, cov = self._render_frame(x_m, y_m, theta_rad, R_tilt, t_s, pose_at)
         return img if cov is None else self._blur(img, cov, 0.0)
 
@@ -877,7 +886,7 @@ class CeilingCamera:
         uses a window of it at a random offset drawn from ``rng``. Auto-exposure state
         advances by one frame per call.
         """
-        R_tilt = self.R_robot_tilt(roll_rad, pitch_rad)
+        R_tilt = self._tilt(roll_rad, pitch_rad)
         fold = self._fold_blur
         img, light, cov = self._render_frame(x_m, y_m, theta_rad, R_tilt, t_s, pose_at, fold)
         if not fold:

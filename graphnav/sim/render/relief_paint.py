@@ -108,6 +108,8 @@ class ReliefPainter:
         # the surfaces packed into one image (write_maps); (column, row) of each one's
         # texel (0, 0)
         self.atlas, self._atlas_pos = pack_atlas(self._surface_tex, atlas_width)
+        # (rays_M, r_x / r_z, r_y / r_z) of the last rays (_drawn)
+        self._slopes: tuple[np.ndarray | None, np.ndarray, np.ndarray] = (None, *[np.empty(0)] * 2)
 
     def paint(
         self, img: np.ndarray, rays_M: np.ndarray, th: np.ndarray, cx: np.ndarray,
@@ -205,13 +207,15 @@ class ReliefPainter:
         every such super-cell is outside the patch.
         """
         nv, nu = rays_M.shape[:2]
-        lam = 1.0 / rays_M[..., 2]
+        if self._slopes[0] is not rays_M:  # (r_x / r_z, r_y / r_z), kept with the rays
+            lam = 1.0 / rays_M[..., 2]
+            self._slopes = (rays_M, rays_M[..., 0] * lam, rays_M[..., 1] * lam)
+        _, rx, ry = self._slopes
         c, sn = np.cos(th), np.sin(th)
         o = np.empty((nv, nu, 2))
-        ox, oy = o[..., 0], o[..., 1]
-        np.multiply(lam, c * rays_M[..., 0] - sn * rays_M[..., 1], out=ox)
-        np.multiply(lam, sn * rays_M[..., 0] + c * rays_M[..., 1], out=oy)
-        cand = self._world_frame_visible(ox, oy, cx, cy)
+        np.subtract(c * rx, sn * ry, out=o[..., 0])
+        np.add(sn * rx, c * ry, out=o[..., 1])
+        cand = self._world_frame_visible(o, cx, cy)
         if len(cand) == 0:
             return []
         blocks = self._blocks(cand, o, np.concatenate([cx, cy], axis=1))
@@ -229,11 +233,10 @@ class ReliefPainter:
                 out.append((k, block, *self._patch_maps(k, o, cs, block, shift)))
         return out
 
-    def _world_frame_visible(
-        self, ox: np.ndarray, oy: np.ndarray, cx: np.ndarray, cy: np.ndarray
-    ) -> np.ndarray:
+    def _world_frame_visible(self, o: np.ndarray, cx: np.ndarray, cy: np.ndarray) -> np.ndarray:
         """Indices of the patches whose rectangle meets the footprint's world-frame box at
-        their depth (the first test of :meth:`paint`)."""
+        their depth (the first test of :meth:`_drawn`; ``o`` (nv, nu, 2) the ray offsets)."""
+        ox, oy = o[..., 0], o[..., 1]
         ox_lo, ox_hi, oy_lo, oy_hi = ox.min(), ox.max(), oy.min(), oy.max()
         cx_lo, cx_hi, cy_lo, cy_hi = cx.min(), cx.max(), cy.min(), cy.max()
         rect = self._surface_rects  # (P, 4): x_min, x_max, y_min, y_max
