@@ -109,7 +109,11 @@ class ReliefPainter:
         # texel (0, 0)
         self.atlas, self._atlas_pos = pack_atlas(self._surface_tex, atlas_width)
         # (rays_M, r_x / r_z, r_y / r_z) of the last rays (_drawn)
-        self._slopes: tuple[np.ndarray | None, np.ndarray, np.ndarray] = (None, *[np.empty(0)] * 2)
+        self._slopes: tuple[np.ndarray | None, np.ndarray, np.ndarray] = (
+            None,
+            np.empty(0),
+            np.empty(0),
+        )
 
     def paint(
         self, img: np.ndarray, rays_M: np.ndarray, th: np.ndarray, cx: np.ndarray,

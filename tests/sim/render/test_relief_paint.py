@@ -196,6 +196,7 @@ def test_relief_in_the_base_remap_equals_the_painted_relief() -> None:
     # pixels, a tie of the inside test at a pixel or two
     cam = _realistic_camera(80)
     assert cam._relief_in_maps
+    cam._source_cap = 100  # a source too small for the window: grown on the first frame
     n_painted = n_light = 0
     for rays_M, th, cx, cy in _frames(cam, 12):
         # the base plane's texel offsets per unit heading of these rays (_rays_M)
@@ -214,3 +215,6 @@ def test_relief_in_the_base_remap_equals_the_painted_relief() -> None:
         n_painted += int(np.count_nonzero(want != base) > 1000)
         n_light += int(np.count_nonzero(want_light) > 100)
     assert n_painted >= 8 and n_light >= 3  # patches and emitters in view
+    cap = cam._source_cap
+    assert cap > 100 and np.array_equal(cam._source[cap:, : cam._relief.atlas.shape[1]],
+                                        cam._relief.atlas)  # fmt: skip
