@@ -46,7 +46,7 @@ def _check_xu(x: np.ndarray, u: np.ndarray, n_min: int) -> tuple[np.ndarray, np.
         raise ValueError(f"x, u: expected two (N, 3) arrays, got {x.shape} and {u.shape}")
     if x.shape[0] < n_min:
         raise ValueError(f"x: need >= {n_min} points, got {x.shape[0]}")
-    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
+    if not math.isfinite(float(x.sum()) + float(u.sum())):  # NaN / inf propagate
         raise ValueError("x, u: non-finite values")
     return x, u
 
@@ -73,14 +73,19 @@ def estimate_continuous_homography(x: np.ndarray, u: np.ndarray) -> np.ndarray:
     """
     x, u = _check_xu(x, u, 4)
     M, g = continuous_normal_equations(x, u)
-    M[_VEC_I_IDX] += 1.0 / 3.0
+    Mf = M.reshape(81)  # (a view: M is a fresh contiguous array)
+    for k in _VEC_I_FLAT:
+        Mf[k] += 1.0 / 3.0
     h = linalg.solve(M, g)
     H_L = h.reshape(3, 3, order="F")
     gamma = linalg.eigvalsh(H_L + H_L.T)
     return H_L - 0.5 * gamma[1] * _I3
 
 
-_VEC_I_IDX = np.ix_((0, 4, 8), (0, 4, 8))  # the entries of vec(I) vec(I)^T in a 9x9
+# the entries of vec(I) vec(I)^T in a 9x9, as flat indices
+_VEC_I_FLAT = tuple(9 * i + j for i in (0, 4, 8) for j in (0, 4, 8))
+# column pairs (a, b) of kron(x, x): entry 3 a + b is x_a x_b
+_KRON_A, _KRON_B = np.repeat(np.arange(3), 3), np.tile(np.arange(3), 3)
 _I3 = np.eye(3)
 
 
@@ -92,7 +97,7 @@ def continuous_normal_equations(x: np.ndarray, u: np.ndarray) -> tuple[np.ndarra
     Z_j = kron(x_j, x_j), and A^T b = sum_j kron(x_j, |x_j|^2 u_j - (x_j . u_j) x_j).
     """
     n2 = np.einsum("ij,ij->i", x, x)
-    Z = (x[:, :, None] * x[:, None, :]).reshape(-1, 9)
+    Z = x.take(_KRON_A, axis=1) * x.take(_KRON_B, axis=1)
     W = (x * n2[:, None]).T @ x
     M = (W[:, None, :, None] * _I3[None, :, None, :]).reshape(9, 9) - Z.T @ Z  # kron(W, I)
     w = u * n2[:, None] - x * np.einsum("ij,ij->i", x, u)[:, None]
@@ -108,7 +113,8 @@ def _symmetric_split(Hc: np.ndarray, n_ref: np.ndarray) -> tuple:
     n_ref = n_ref / math.sqrt(n_ref.dot(n_ref))  # = np.linalg.norm's operations
     lam, V = linalg.eigh(Hc + Hc.T)
     l3, l1 = min(lam[0], 0.0), max(lam[2], 0.0)
-    return Hc, n_ref, V, l3, l1, 0.5 * (l1 - l3), max(1.0, float(np.abs(Hc).max()))
+    scale = max(1.0, *(abs(h) for row in Hc.tolist() for h in row))
+    return Hc, n_ref, V, l3, l1, 0.5 * (l1 - l3), scale
 
 
 def decompose_continuous(Hc: np.ndarray, n_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -94,11 +94,12 @@ def decompose_known_normal(H: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np
     return R, t_over_d
 
 
-def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b for two (3,) vectors (np.cross without its argument handling)."""
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
+def _cross3(a: np.ndarray | list[float], b: np.ndarray | list[float]) -> np.ndarray:
+    """a x b for two (3,) vectors (np.cross without its argument handling; the same
+    IEEE operations on Python floats)."""
+    (a0, a1, a2) = a.tolist() if isinstance(a, np.ndarray) else a
+    (b0, b1, b2) = b.tolist() if isinstance(b, np.ndarray) else b
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def homography_solutions(
@@ -197,15 +198,17 @@ def _solution_normals(
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """(u, n = v2 x u) for the signs +, - of :func:`homography_solutions`, same values."""
     _, sv, Vt = svd
-    s1, s3 = float(sv[0]) * float(sv[0]), float(sv[2]) * float(sv[2])
-    v1, v2, v3 = Vt[0], Vt[1], Vt[2]
+    s0, _, s2 = sv.tolist()
+    s1, s3 = s0 * s0, s2 * s2
+    v1, v2, v3 = Vt.tolist()
     a = math.sqrt(max(1.0 - s3, 0.0))
     b = math.sqrt(max(s1 - 1.0, 0.0))
     c = math.sqrt(s1 - s3)
     out = []
     for sgn in (1.0, -1.0):
-        u = (a * v1 + sgn * b * v3) / c
-        out.append((u, _cross3(v2, u)))
+        k = sgn * b  # (a v1 + sgn b v3) / c per component, the numpy form's operations
+        u = [(a * v1[i] + k * v3[i]) / c for i in range(3)]
+        out.append((np.array(u), _cross3(v2, u)))
     return out
 
 
@@ -254,7 +257,9 @@ def collinearity_ratio(pts: np.ndarray) -> float:
 
 def reprojection_errors_px(G_px: np.ndarray, src_px: np.ndarray, dst_px: np.ndarray) -> np.ndarray:
     """Per-point |G src - dst| [px] for (N, 2) pixel arrays."""
-    src_h = np.hstack([src_px, np.ones((src_px.shape[0], 1))])
+    src_h = np.empty((src_px.shape[0], 3))  # [src, 1] (np.hstack's values)
+    src_h[:, :2] = src_px
+    src_h[:, 2] = 1.0
     proj = src_h @ G_px.T
     with np.errstate(divide="ignore", invalid="ignore"):
         proj = proj[:, :2] / proj[:, 2:3]
