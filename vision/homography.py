@@ -292,7 +292,7 @@ def fit_homography(
     if src.shape[0] < 4 or src.shape != dst.shape:
         raise ValueError(f"homography fit: need >= 4 matched points, got {src.shape[0]}")
     G, mask = cv2.findHomography(src, dst, method, float(threshold_px), maxIters=2000)
-    if G is None or mask is None or not np.all(np.isfinite(G)):
+    if G is None or mask is None or not math.isfinite(float(G.sum())):  # NaN / inf propagate
         raise ValueError("homography fit: robust estimation failed")
     inliers = mask.ravel().astype(bool)
     if inliers.all():  # (the usual case: no selection needed)

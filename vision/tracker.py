@@ -171,11 +171,12 @@ def track_against_anchor(
     win = (params.refine_window_px, params.refine_window_px)
     margin = (params.refine_window_px + 8) << max_level
     pred2 = pred.reshape(-1, 2)
-    finite = np.isfinite(pred2).all(axis=1)
-    fin = pred2 if finite.all() else pred2[finite]
-    if fin.shape[0] == 0:
-        return pred2, np.zeros(n, bool), pred2
-    (lx, ly), (hx, hy) = fin.min(axis=0).tolist(), fin.max(axis=0).tolist()
+    (lx, ly), (hx, hy) = pred2.min(axis=0).tolist(), pred2.max(axis=0).tolist()
+    if not math.isfinite(lx + ly + hx + hy):  # (NaN and inf reach the extremes)
+        fin = pred2[np.isfinite(pred2).all(axis=1)]
+        if fin.shape[0] == 0:
+            return pred2, np.zeros(n, bool), pred2
+        (lx, ly), (hx, hy) = fin.min(axis=0).tolist(), fin.max(axis=0).tolist()
     x0, y0 = max(math.floor(lx) - margin, 0), max(math.floor(ly) - margin, 0)
     x1, y1 = min(math.ceil(hx) + margin + 1, w), min(math.ceil(hy) + margin + 1, h)
     if x1 - x0 < 2 * win[0] or y1 - y0 < 2 * win[1]:  # all predicted outside the image
