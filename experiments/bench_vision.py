@@ -15,6 +15,12 @@ same functions of another checkout (its vision/ modules, e.g. the reference tree
 timed in the same process, interleaved, with the largest difference of their results:
 
     .venv/bin/python experiments/bench_vision.py --functions --against /work/ref
+
+``--stored F.npz --count N`` runs the front-end (built as ``render_equivalence.py
+replay`` builds it) over the first N frames that ``render_equivalence.py capture``
+stored, untimed: for an instruction count, which a loaded host does not disturb
+(docs/results/vision.md), as the difference of N frames and 1 frame under
+``valgrind --tool=callgrind``.
 """
 
 from __future__ import annotations
@@ -158,6 +164,23 @@ def functions(against: Path | None) -> None:
               f"{_max_diff(fn(), other()):>12.2g}")  # fmt: skip
 
 
+def stored(frames_npz: Path, count: int) -> None:
+    """The ``--stored`` run (module docstring): no output but the number of frames."""
+    import pickle
+
+    d = np.load(frames_npz)
+    params = pickle.loads(d["vision_params_pickle"].tobytes())
+    images, d_star_m = d["images"][:count], float(d["d_star_m"])
+    fe = Frontend(
+        params, d["K"], (images.shape[2], images.shape[1]), dist_coeffs=d["dist_coeffs"],
+        mount_yaw_rad=float(d["mount_yaw_rad"]), lever_arm_m=tuple(d["lever_arm_m"]),
+        d_star_callback=lambda _t: d_star_m,
+    )  # fmt: skip
+    for i, (t_s, img) in enumerate(zip(d["t_s"][:count], images, strict=True)):
+        fe.process(CameraFrame(float(t_s), i, img))
+    print(f"{images.shape[0]} stored frames processed")
+
+
 def _median(r: dict) -> float:
     return r["median"]
 
@@ -169,10 +192,15 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--functions", action="store_true", help="time the pure functions")
     ap.add_argument("--against", type=Path, help="with --functions: another checkout")
+    ap.add_argument("--stored", type=Path, help="frames of render_equivalence.py capture")
+    ap.add_argument("--count", type=int, default=200, help="with --stored: frames to run")
     args = ap.parse_args()
     cv2.setNumThreads(1)
     if args.functions:
         functions(args.against)
+        return
+    if args.stored:
+        stored(args.stored, args.count)
         return
     K, frames = render_frames(args.renderer, args.frames)
     print(f"vision front-end, 640x480, {len(frames)} frames, cv2 threads = 1, "
