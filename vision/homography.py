@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from vision import linalg
+
 __all__ = [
     "PURE_ROTATION_TOL",
     "det3",
@@ -51,7 +53,7 @@ def det3(M: np.ndarray) -> float:
 def normalise_homography(H: np.ndarray) -> np.ndarray:
     """Scale a 3x3 homography so its middle singular value is 1 and det(H) > 0."""
     H = np.asarray(H, dtype=float)
-    s = np.linalg.svd(H, compute_uv=False)
+    s = linalg.svd_values(H)
     if not (math.isfinite(s[0]) and math.isfinite(s[2])) or s[1] <= 0.0:
         raise ValueError("homography: singular or non-finite matrix")
     Hn = H / s[1]
@@ -62,7 +64,7 @@ def normalise_homography(H: np.ndarray) -> np.ndarray:
 
 def proper_procrustes(M: np.ndarray) -> np.ndarray:
     """Closest rotation (det +1) to M in the Frobenius sense."""
-    U, _, Vt = np.linalg.svd(M)
+    U, _, Vt = linalg.svd(M)
     UVt = U @ Vt
     if det3(UVt) >= 0.0:  # D = I (sign(det) or 1 = 1): U D Vt = U Vt
         return UVt
@@ -92,11 +94,12 @@ def decompose_known_normal(H: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np
     return R, t_over_d
 
 
-def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b for two (3,) vectors (np.cross without its argument handling)."""
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
+def _cross3(a: np.ndarray | list[float], b: np.ndarray | list[float]) -> np.ndarray:
+    """a x b for two (3,) vectors (np.cross without its argument handling; the same
+    IEEE operations on Python floats)."""
+    (a0, a1, a2) = a.tolist() if isinstance(a, np.ndarray) else a
+    (b0, b1, b2) = b.tolist() if isinstance(b, np.ndarray) else b
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def homography_solutions(
@@ -152,10 +155,10 @@ def decompose_discrete(
         ValueError: singular/non-finite H, or no solution passes the visibility test.
     """
     n_ref = np.asarray(n_ref, dtype=float)
-    n_ref = n_ref / np.linalg.norm(n_ref)
+    n_ref = n_ref / math.sqrt(n_ref.dot(n_ref))  # = np.linalg.norm's operations
     # one SVD for the normalisation, the pure-rotation test and the solutions: H / s2
     # has the singular values s / s2 and the same V (a sign flip of H flips U only)
-    U, s, Vt = np.linalg.svd(np.asarray(H, dtype=float))
+    U, s, Vt = linalg.svd(np.asarray(H, dtype=float))
     if not (math.isfinite(s[0]) and math.isfinite(s[2])) or s[1] <= 0.0:
         raise ValueError("homography: singular or non-finite matrix")
     Hn = H / s[1]
@@ -195,15 +198,17 @@ def _solution_normals(
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """(u, n = v2 x u) for the signs +, - of :func:`homography_solutions`, same values."""
     _, sv, Vt = svd
-    s1, s3 = float(sv[0]) * float(sv[0]), float(sv[2]) * float(sv[2])
-    v1, v2, v3 = Vt[0], Vt[1], Vt[2]
+    s0, _, s2 = sv.tolist()
+    s1, s3 = s0 * s0, s2 * s2
+    v1, v2, v3 = Vt.tolist()
     a = math.sqrt(max(1.0 - s3, 0.0))
     b = math.sqrt(max(s1 - 1.0, 0.0))
     c = math.sqrt(s1 - s3)
     out = []
     for sgn in (1.0, -1.0):
-        u = (a * v1 + sgn * b * v3) / c
-        out.append((u, _cross3(v2, u)))
+        k = sgn * b  # (a v1 + sgn b v3) / c per component, the numpy form's operations
+        u = [(a * v1[i] + k * v3[i]) / c for i in range(3)]
+        out.append((np.array(u), _cross3(v2, u)))
     return out
 
 
@@ -252,7 +257,9 @@ def collinearity_ratio(pts: np.ndarray) -> float:
 
 def reprojection_errors_px(G_px: np.ndarray, src_px: np.ndarray, dst_px: np.ndarray) -> np.ndarray:
     """Per-point |G src - dst| [px] for (N, 2) pixel arrays."""
-    src_h = np.hstack([src_px, np.ones((src_px.shape[0], 1))])
+    src_h = np.empty((src_px.shape[0], 3))  # [src, 1] (np.hstack's values)
+    src_h[:, :2] = src_px
+    src_h[:, 2] = 1.0
     proj = src_h @ G_px.T
     with np.errstate(divide="ignore", invalid="ignore"):
         proj = proj[:, :2] / proj[:, 2:3]
@@ -285,7 +292,7 @@ def fit_homography(
     if src.shape[0] < 4 or src.shape != dst.shape:
         raise ValueError(f"homography fit: need >= 4 matched points, got {src.shape[0]}")
     G, mask = cv2.findHomography(src, dst, method, float(threshold_px), maxIters=2000)
-    if G is None or mask is None or not np.all(np.isfinite(G)):
+    if G is None or mask is None or not math.isfinite(float(G.sum())):  # NaN / inf propagate
         raise ValueError("homography fit: robust estimation failed")
     inliers = mask.ravel().astype(bool)
     if inliers.all():  # (the usual case: no selection needed)
@@ -295,7 +302,7 @@ def fit_homography(
     # (sum / n: np.mean's own operations, bit for bit)
     rms = math.sqrt(float((err * err).sum()) / err.size) if err.size else float("inf")
     K = np.asarray(K, dtype=float)
-    H = normalise_homography(np.linalg.solve(K, G) @ K)
+    H = normalise_homography(linalg.solve(K, G) @ K)
     return HomographyFit(
         G_px=G,
         H=H,
