@@ -16,11 +16,14 @@ import numpy as np
 
 __all__ = ["eigh", "eigvalsh", "inv", "solve", "svd", "svd_values"]
 
-# numpy's own gufunc module (not public API: hence the check and the fallback)
-_ul = getattr(np.linalg, "_umath_linalg", None)
-_KERNELS = _ul is not None and all(
-    hasattr(_ul, n) for n in ("svd_f", "svd", "solve1", "solve", "eigh_lo", "eigvalsh_lo", "inv")
-)
+try:  # numpy >= 1.x keeps the gufuncs here; the wrappers are the fallback
+    from numpy.linalg import _umath_linalg as _ul
+
+    _KERNELS = all(
+        hasattr(_ul, n) for n in ("svd_f", "svd", "solve1", "eigh_lo", "eigvalsh_lo", "inv")
+    )
+except ImportError:  # pragma: no cover - another numpy layout
+    _KERNELS = False
 
 
 # a failed kernel sets NaN and the invalid flag: raised below instead of a warning
