@@ -31,7 +31,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vision import linalg
 from vision.chain import Pose2
 from vision.params import RevisitParams
 
@@ -83,7 +82,7 @@ def predicted_pixel_homography(rel: Pose2, K: np.ndarray, R_robot_camera: np.nda
     t_over_d = -R @ (Rrc.T @ np.array([x, y, 0.0]))
     H = R + np.outer(t_over_d, N_CEILING_CAM)  # (3)
     K = np.asarray(K, dtype=float)
-    return K @ H @ linalg.inv(K)
+    return K @ H @ np.linalg.inv(K)
 
 
 class AnchorStore:

@@ -26,8 +26,6 @@ from collections import OrderedDict
 import cv2
 import numpy as np
 
-from vision import linalg
-
 __all__ = [
     "Lens",
 ]
@@ -155,7 +153,7 @@ class Lens:
         i1 = min((x1 - 1 + step // 2) // step + 2, gw)
         j1 = min((y1 - 1 + step // 2) // step + 2, gh)
         nodes = self._grid_n.reshape(gh, gw, 3)[j0:j1, i0:i1].reshape(-1, 3)
-        Hinv = linalg.inv(np.asarray(G_px, dtype=float))
+        Hinv = np.linalg.inv(np.asarray(G_px, dtype=float))
         q = nodes @ Hinv.T
         # = distort_px(q[:, :2] / q[:, 2:3]) by columns (the same values)
         anchor_u, anchor_v = self._distort_uv(q[:, 0] / q[:, 2], q[:, 1] / q[:, 2])
