@@ -21,8 +21,6 @@ import math
 
 import numpy as np
 
-from vision import linalg
-
 __all__ = [
     "skew",
     "estimate_continuous_homography",
@@ -76,10 +74,10 @@ def estimate_continuous_homography(x: np.ndarray, u: np.ndarray) -> np.ndarray:
     Mf = M.reshape(81)  # (a view: M is a fresh contiguous array)
     for k in _VEC_I_FLAT:
         Mf[k] += 1.0 / 3.0
-    h = linalg.solve(M, g)
+    h = np.linalg.solve(M, g)
     H_L = h.reshape(3, 3, order="F")
-    gamma = linalg.eigvalsh(H_L + H_L.T)
-    return H_L - 0.5 * gamma[1] * _I3
+    gamma = np.linalg.eigvalsh(H_L + H_L.T)
+    return H_L - 0.5 * gamma[1] * np.eye(3)
 
 
 # the entries of vec(I) vec(I)^T in a 9x9, as flat indices
@@ -110,8 +108,8 @@ def _symmetric_split(Hc: np.ndarray, n_ref: np.ndarray) -> tuple:
     eigen-split both forms of :func:`decompose_continuous` start from."""
     Hc = np.asarray(Hc, dtype=float)
     n_ref = np.asarray(n_ref, dtype=float)
-    n_ref = n_ref / math.sqrt(n_ref.dot(n_ref))  # = np.linalg.norm's operations
-    lam, V = linalg.eigh(Hc + Hc.T)
+    n_ref = n_ref / np.linalg.norm(n_ref)
+    lam, V = np.linalg.eigh(Hc + Hc.T)
     l3, l1 = min(lam[0], 0.0), max(lam[2], 0.0)
     scale = max(1.0, *(abs(h) for row in Hc.tolist() for h in row))
     return Hc, n_ref, V, l3, l1, 0.5 * (l1 - l3), scale

@@ -23,8 +23,6 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from vision import linalg
-
 __all__ = [
     "PURE_ROTATION_TOL",
     "det3",
@@ -53,7 +51,7 @@ def det3(M: np.ndarray) -> float:
 def normalise_homography(H: np.ndarray) -> np.ndarray:
     """Scale a 3x3 homography so its middle singular value is 1 and det(H) > 0."""
     H = np.asarray(H, dtype=float)
-    s = linalg.svd_values(H)
+    s = np.linalg.svd(H, compute_uv=False)
     if not (math.isfinite(s[0]) and math.isfinite(s[2])) or s[1] <= 0.0:
         raise ValueError("homography: singular or non-finite matrix")
     Hn = H / s[1]
@@ -64,7 +62,7 @@ def normalise_homography(H: np.ndarray) -> np.ndarray:
 
 def proper_procrustes(M: np.ndarray) -> np.ndarray:
     """Closest rotation (det +1) to M in the Frobenius sense."""
-    U, _, Vt = linalg.svd(M)
+    U, _, Vt = np.linalg.svd(M)
     UVt = U @ Vt
     if det3(UVt) >= 0.0:  # D = I (sign(det) or 1 = 1): U D Vt = U Vt
         return UVt
@@ -155,10 +153,10 @@ def decompose_discrete(
         ValueError: singular/non-finite H, or no solution passes the visibility test.
     """
     n_ref = np.asarray(n_ref, dtype=float)
-    n_ref = n_ref / math.sqrt(n_ref.dot(n_ref))  # = np.linalg.norm's operations
+    n_ref = n_ref / np.linalg.norm(n_ref)
     # one SVD for the normalisation, the pure-rotation test and the solutions: H / s2
     # has the singular values s / s2 and the same V (a sign flip of H flips U only)
-    U, s, Vt = linalg.svd(np.asarray(H, dtype=float))
+    U, s, Vt = np.linalg.svd(np.asarray(H, dtype=float))
     if not (math.isfinite(s[0]) and math.isfinite(s[2])) or s[1] <= 0.0:
         raise ValueError("homography: singular or non-finite matrix")
     Hn = H / s[1]
@@ -302,7 +300,7 @@ def fit_homography(
     # (sum / n: np.mean's own operations, bit for bit)
     rms = math.sqrt(float((err * err).sum()) / err.size) if err.size else float("inf")
     K = np.asarray(K, dtype=float)
-    H = normalise_homography(linalg.solve(K, G) @ K)
+    H = normalise_homography(np.linalg.solve(K, G) @ K)
     return HomographyFit(
         G_px=G,
         H=H,
