@@ -194,37 +194,47 @@ class World:
         act_period = 1.0 / r.actuation_noise_rate_hz
         streams, clocks, pending = self._streams, self._clock_list, self._pending
         hist, dt_max = self._pose_history, self._dt_max_s
+        encoder, track = self._encoder, self._true_axle_track_m
+        # The pose in locals, written back before any stream samples it; the streams
+        # are scanned only at the earliest clock event (none fires before it).
+        x, y, th = self._x, self._y, self._theta
         t_s = self.t_s
+        t_event = min([c.next_t_s for c in clocks])
+        next_act = (self._act_tick + 1) * act_period
         while t_s < until_t_s:
-            next_act = (self._act_tick + 1) * act_period
             t_next = min(until_t_s, t_s + dt_max, next_act)
-            t_next = min(t_next, min([c.next_t_s for c in clocks]))
+            t_next = min(t_next, t_event)
             t_next = max(t_next, t_s)
             if moving:
                 v, w = v_cmd + self._act_noise[0], w_cmd + self._act_noise[1]
             else:
                 v, w = 0.0, 0.0
-            self._v_exec, self._w_exec = v, w
             dt = t_next - t_s
             if dt > 0:
-                self._x, self._y, self._theta = integrate_arc(
-                    self._x, self._y, self._theta, v, w, dt
-                )
-                v_left, v_right = wheel_speeds(v, w, self._true_axle_track_m)
-                self._encoder.accumulate(v_left * dt, v_right * dt)
-            self.t_s = t_s = t_next
+                x, y, th = integrate_arc(x, y, th, v, w, dt)
+                v_left, v_right = wheel_speeds(v, w, track)
+                encoder.accumulate(v_left * dt, v_right * dt)
+            t_s = t_next
             if hist is not None:
-                hist.append(t_next, self._x, self._y, self._theta)
+                hist.append(t_next, x, y, th)
             if t_next >= next_act:
                 self._act_tick += 1
                 self._act_noise = self._draw_actuation()
-            for name, order, clock, stamps in streams:
-                while clock.next_t_s <= t_s:
-                    tick, t_k, dropped = clock.pop()
-                    stamp = stamps.stamp(t_k) if stamps is not None else t_k
-                    sample = self._sample(name, tick, t_k, dropped, stamp)
-                    if sample is not None:
-                        pending.append((stamp, order, sample))
+                next_act = (self._act_tick + 1) * act_period
+            self._v_exec, self._w_exec = v, w
+            if t_s >= t_event:
+                self._x, self._y, self._theta = x, y, th
+                self.t_s = t_s
+                for name, order, clock, stamps in streams:
+                    while clock.next_t_s <= t_s:
+                        tick, t_k, dropped = clock.pop()
+                        stamp = stamps.stamp(t_k) if stamps is not None else t_k
+                        sample = self._sample(name, tick, t_k, dropped, stamp)
+                        if sample is not None:
+                            pending.append((stamp, order, sample))
+                t_event = min([c.next_t_s for c in clocks])
+        self._x, self._y, self._theta = x, y, th
+        self.t_s = t_s
         if not pending:
             return []
         out = [p for p in pending if p[0] <= until_t_s]
