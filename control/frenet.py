@@ -60,6 +60,25 @@ def frenet_control(
     return u1, -u2, u3
 
 
+def _frenet_scalar(
+    x_m: float, y_m: float, theta_rad: float, g: PathSample, u10: float, l2: float, l3: float
+) -> tuple[float, float, float, float]:
+    """(x1, x2, omega, s_dot) of :func:`frenet_errors` and :func:`frenet_control` for
+    one pose in floats: the same operations in the same order and the same numpy
+    trigonometry, so the same bits, without the 0-d array calls (a control tick)."""
+    dx = x_m - g.x_m
+    dy = y_m - g.y_m
+    c, s = np.cos(g.theta_rad), np.sin(g.theta_rad)
+    x1 = c * dx + s * dy  # (9a)
+    x2 = -s * dx + c * dy
+    x3 = np.angle(np.exp(1j * (theta_rad - g.theta_rad)))  # (9b), wrapped
+    kappa = g.kappa_per_m
+    cos3 = np.cos(x3)
+    u2 = x2 - u10 * kappa * cos3 + l2 * u10 * np.sin(x3) - l3 * kappa * x1  # (14b)
+    u3 = u10 * cos3 + l3 * x1  # (14c)
+    return float(x1), float(x2), float(-u2), float(u3)
+
+
 def lyapunov_v(
     x1: np.ndarray | float, x2: np.ndarray | float, x3: np.ndarray | float, u10: float
 ) -> np.ndarray:
@@ -139,16 +158,16 @@ class FrenetController:
         if prog.done:
             return self._stop(t_s)
         g = self.path.evaluate(s)
-        x1, x2, x3 = frenet_errors(x_m, y_m, theta_rad, g)
-        v, omega, s_dot = frenet_control(x1, x2, x3, g.kappa_per_m, p.u10_mps, p.lambda2, p.lambda3)
+        x1, x2, omega, s_dot = _frenet_scalar(
+            float(x_m), float(y_m), float(theta_rad), g, p.u10_mps, p.lambda2, p.lambda3
+        )
         if prog.at_end(s):
-            if float(x1) >= 0.0 or math.hypot(float(x1), float(x2)) <= p.stop_radius_m:
+            if x1 >= 0.0 or math.hypot(x1, x2) <= p.stop_radius_m:
                 return self._stop(t_s)
             s_dot = 0.0 * s_dot  # target frozen at the end
         if not self.path.closed and s <= 0.0:
             s_dot = np.maximum(s_dot, 0.0)  # the target cannot run off the start
-        omega = float(omega)
         if p.saturate:  # outside Theorem 1
             omega = min(max(omega, -self.omega_max_radps), self.omega_max_radps)
         self._s_dot = float(s_dot)
-        return ControlCommand(t_s=t_s, v_mps=float(v), omega_radps=omega, s_m=s)
+        return ControlCommand(t_s=t_s, v_mps=float(p.u10_mps), omega_radps=omega, s_m=s)

@@ -262,3 +262,22 @@ def test_linearisation_at_x_pi_is_the_appendix_matrix_and_unstable(kappa):
         ]
     )
     assert np.linalg.eigvals(J0).real.max() < 0.0
+
+
+def test_scalar_tick_equals_the_array_law_bit_for_bit():
+    """The control tick's float form (_frenet_scalar) gives the bits of frenet_errors
+    and frenet_control on one pose (the 0-d form the tick used), at poses around a path."""
+    from control.frenet import _frenet_scalar
+
+    path = lissajous_path(1.5, 1.0)
+    rng = np.random.default_rng(3)
+    p = GAINS
+    for _ in range(300):
+        g = path.evaluate(float(rng.uniform(0.0, path.length_m)))
+        x, y = g.x_m + rng.normal(0.0, 0.5), g.y_m + rng.normal(0.0, 0.5)
+        th = float(rng.uniform(-4.0, 4.0))
+        x1, x2, x3 = frenet_errors(x, y, th, g)
+        _, omega, s_dot = frenet_control(x1, x2, x3, g.kappa_per_m, p.u10_mps, p.lambda2, p.lambda3)
+        got = _frenet_scalar(x, y, th, g, p.u10_mps, p.lambda2, p.lambda3)
+        want = (float(x1), float(x2), float(omega), float(s_dot))
+        assert [v.hex() for v in got] == [v.hex() for v in want]
