@@ -30,7 +30,8 @@ def stamp_delay_s(offset_s: float, jitter_std_s: float, n: float, rate_hz: float
 
 
 class StampModel:
-    """Per-stream stamp delays: one normal draw per tick from ``rng``."""
+    """Per-stream stamp delays: one normal draw per tick from ``rng`` (none when not
+    :attr:`active`)."""
 
     def __init__(
         self, offset_s: float, jitter_std_s: float, rate_hz: float, rng: np.random.Generator
@@ -45,8 +46,8 @@ class StampModel:
         return self.offset_s > 0.0 or self.jitter_std_s > 0.0
 
     def stamp(self, t_true_s: float) -> float:
-        """The stamp of a tick measured at ``t_true_s`` (draws one normal)."""
-        n = float(self._rng.standard_normal())
-        if not self.active:
+        """The stamp of a tick measured at ``t_true_s`` (draws one normal when active)."""
+        if not self.active:  # the rng is this stream's own: undrawn, no other moves
             return t_true_s
+        n = float(self._rng.standard_normal())
         return t_true_s + stamp_delay_s(self.offset_s, self.jitter_std_s, n, self.rate_hz)

@@ -30,7 +30,8 @@ class StreamClock:
 
     Jitter is Gaussian with ``jitter_std_s``, clipped to +-0.25 / rate_hz so that
     samples stay in order; tick k is dropped with probability ``dropout_prob``.
-    Jitter and dropout come from ``rng`` (one normal and one uniform per tick).
+    Jitter and dropout come from ``rng`` (one normal and one uniform per tick; no
+    draw when both are off).
     """
 
     def __init__(
@@ -53,6 +54,12 @@ class StreamClock:
 
     def _draw_next(self) -> None:
         self.tick += 1
+        if self._jitter_std_s == 0.0 and self._dropout_prob == 0.0:
+            # no jitter, no dropout: the times the draws would give (the rng is this
+            # clock's own, so leaving it undrawn changes no other stream)
+            self.next_dropped = False
+            self.next_t_s = self.tick / self.rate_hz
+            return
         jitter = self._rng.standard_normal() * self._jitter_std_s
         limit = 0.25 / self.rate_hz
         jitter = min(max(jitter, -limit), limit)

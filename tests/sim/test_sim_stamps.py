@@ -118,3 +118,13 @@ def test_camera_offset_shows_in_the_run_log(tmp_path) -> None:
 def _same(a: object, b: object) -> bool:
     """Equal, NaN equal to NaN (the samples' unset message variances)."""
     return a == b or (a != a and b != b)
+
+
+def test_a_clock_without_jitter_or_dropout_ticks_at_k_over_rate() -> None:
+    """Jitter and dropout off: tick k at exactly k / rate, none dropped (the values
+    the draws give: a draw times 0 std adds +-0.0, a uniform is never below 0)."""
+    from graphnav.sim.streams import StreamClock, stream_rng
+
+    clock = StreamClock(30.0, stream_rng(0, "camera.timing"))
+    ticks = [clock.pop() for _ in range(500)]
+    assert ticks == [(k, k / 30.0, False) for k in range(1, 501)]
