@@ -124,8 +124,10 @@ def write_npz(path: str | Path, columns: Mapping[str, np.ndarray]) -> None:
 
 
 def _atomic_write_npz(path: Path, columns: Mapping[str, np.ndarray]) -> None:
+    """A partial chunk (read back by :func:`read_npz`, deleted by ``write``): stored, not
+    deflated (the run's own time; the final files stay deflated)."""
     tmp = path.with_name(path.name + ".tmp")
-    _write_npz_to(tmp, columns)
+    _write_npz_to(tmp, columns, zipfile.ZIP_STORED)
     os.replace(tmp, path)
 
 
@@ -135,13 +137,15 @@ def _atomic_write_text(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def _write_npz_to(path: str | Path, columns: Mapping[str, np.ndarray]) -> None:
-    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+def _write_npz_to(
+    path: str | Path, columns: Mapping[str, np.ndarray], compression: int = zipfile.ZIP_DEFLATED
+) -> None:
+    with zipfile.ZipFile(path, "w", compression=compression) as zf:
         for name, arr in columns.items():
             buf = io.BytesIO()
             np.lib.format.write_array(buf, np.asarray(arr), allow_pickle=False)
             info = zipfile.ZipInfo(f"{name}.npy", date_time=_FIXED_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
+            info.compress_type = compression
             info.external_attr = 0o644 << 16
             zf.writestr(info, buf.getvalue())
 
