@@ -9,8 +9,11 @@ stop: docs/design/runtime.md.
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import math
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 from graphnav.config import Config
@@ -121,7 +124,9 @@ def run_closed_loop(
         desc=f"run {backend} seed {seed}",
         progress=progress,
     )
-    with session:  # the recorder and the progress bar, closed whatever happens
+    # the recorder and the progress bar, closed whatever happens; the set-up's objects
+    # frozen out of the collector's scans while the loop runs
+    with session, _setup_frozen():
         recorder, trace = session.recorder, session.trace
         log.open(out_dir, cfg=cfg, seed=seed)  # incremental: a killed run leaves a partial log
         if save_images_every > 0 and frontend is not None:
@@ -185,6 +190,18 @@ def run_closed_loop(
             },
         )
     return metrics
+
+
+@contextlib.contextmanager
+def _setup_frozen() -> Iterator[None]:
+    """``gc.freeze()`` for the block, ``gc.unfreeze()`` after it: the objects made so
+    far (modules, config, world, estimator) stay out of the cyclic collector's scans
+    while the loop allocates, and are collectable again afterwards. Numbers unchanged."""
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 def _record_tick(
