@@ -74,12 +74,11 @@ def test_bad_image_and_option_errors(tmp_path) -> None:
 def test_simulate_save_images_all_replays_through_the_front_end(tmp_path) -> None:
     """`simulate --save-images all` -> replay runs the front-end on every frame and
     evaluates at every ground-truth time (the log's commands are segment changes)."""
-    from bag_helpers import DEFAULT
-
     from graphnav.cli import main
+    from graphnav.config.packaged import CONFIG_DIR
     from graphnav.runtime.replay import replay
 
-    code = main(["simulate", str(DEFAULT), "--set", "run.duration_s=1.5",
+    code = main(["simulate", str(CONFIG_DIR / "default.toml"), "--set", "run.duration_s=1.5",
                  "--save-images", "all", "--out", str(tmp_path / "sim"), "--quiet"])  # fmt: skip
     assert code == 0
     meta = runlog.read_meta(tmp_path / "sim")
