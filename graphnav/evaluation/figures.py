@@ -45,6 +45,7 @@ from graphnav.evaluation.figure_data import (
     unwrap_nan,
     wrap_pi,
 )
+from graphnav.logs.runlog import read_npz
 
 __all__ = [
     "DEPTH_BAND_FRACTION",
@@ -55,6 +56,7 @@ __all__ = [
     "average_path",
     "circular_mean",
     "fig_depth_vs_time",
+    "fig_errors_vs_time",
     "fig_latency_hist",
     "fig_map_path",
     "fig_path_xy",
@@ -127,6 +129,33 @@ def fig_xy_theta_vs_time(estimate: Columns, truth: Columns, *, title: str) -> Fi
             err = scale * (np.asarray(es) - np.asarray(tr))
         _rms_note(ax, f"RMS error {rms_finite(err):.1f} {unit}")
     axes[-1].set_xlabel("time t [s]")
+    fig.suptitle(title)
+    return fig
+
+
+def fig_errors_vs_time(
+    errors: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]], *, title: str
+) -> Figure:
+    """Position error (L2, mm) and heading error (|wrapped|, deg) of every back-end on one
+    time axis, one line per back-end in both panels.
+
+    ``errors``: label -> (t_s (N,), L2 error (N,) mm, heading error (N,) deg). Each
+    label's legend entry gives its RMS over the run.
+    """
+    fig = new_figure(10.0, 6.5)
+    ax_l2, ax_th = fig.subplots(2, 1, sharex=True)
+    colors = matplotlib.colormaps["tab10"].colors
+    for i, (name, (t, l2_mm, th_deg)) in enumerate(errors.items()):
+        c = colors[i % len(colors)]
+        ax_l2.plot(t, l2_mm, color=c, lw=1.2, label=f"{name}: RMS {rms_finite(l2_mm):.1f} mm")
+        ax_th.plot(t, th_deg, color=c, lw=1.2, label=f"{name}: RMS {rms_finite(th_deg):.3f} deg")
+    ax_l2.set_ylabel("position error (L2) [mm]")
+    ax_th.set_ylabel("heading error |theta| [deg]")
+    for ax in (ax_l2, ax_th):
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper left", fontsize=9)
+        ax.set_ylim(bottom=0.0)
+    ax_th.set_xlabel("time t [s]")
     fig.suptitle(title)
     return fig
 
@@ -320,11 +349,11 @@ def fig_map_path(
 
 
 def fig_latency_hist(latencies_s: Mapping[str, np.ndarray], *, title: str) -> Figure:
-    """Histogram of per-update estimator latency per back-end, log-spaced bins in us.
+    """Histogram of per-update estimator latency, log-spaced bins in microseconds.
 
-    ``latencies_s``: back-end -> 1-D latencies (s) pooled over its runs. Heights are
-    the fraction of that back-end's updates per bin (back-ends with different update
-    counts compare directly). The legend gives median / p99 / max per back-end;
+    ``latencies_s``: label (back-end and update kind) -> 1-D latencies (s) pooled over
+    runs. Heights are the fraction of that label's updates per bin (labels with different
+    counts compare directly). The legend gives median / p99 / max in µs and the count;
     dashed lines mark the medians.
     """
     fig = new_figure(10.0, 5.5)
@@ -347,14 +376,14 @@ def fig_latency_hist(latencies_s: Mapping[str, np.ndarray], *, title: str) -> Fi
             histtype="step",
             lw=1.6,
             color=c,
-            label=f"{name}: median {med:.0f}, p99 {p99:.0f}, max {v.max():.0f} us (n={v.size})",
+            label=f"{name}: median {med:.0f}, p99 {p99:.0f}, max {v.max():.0f} µs (n={v.size})",
         )
         ax.axvline(med, color=c, ls="--", lw=1.0)
     ax.set_xscale("log")
-    ax.set_xlabel("estimator update latency [us] (log scale)")
+    ax.set_xlabel("estimator update latency [µs] (log scale)")
     ax.set_ylabel("fraction of updates per bin [-]")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(loc="upper right", fontsize=9)
+    fig.legend(loc="outside lower center", ncol=2, fontsize=8)
     ax.set_title(title)
     return fig
 
@@ -388,6 +417,55 @@ def _load_all(compare_dir: Path, backends: Sequence[str], seeds: Sequence[int]) 
     return runs
 
 
+def _flat(d_m: np.ndarray) -> bool:
+    """True when the finite entries of a d* track [m] are all equal (d* was not estimated)."""
+    d = np.asarray(d_m, dtype=float)
+    d = d[np.isfinite(d)]
+    return d.size == 0 or float(np.ptp(d)) == 0.0
+
+
+def _run_errors(run: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t_s, L2 position error [mm], |heading error| wrapped [deg]) of one loaded run."""
+    est, tru = run["estimate"], run["truth"]
+    l2_mm = 1000.0 * np.hypot(*(_xy(est) - _xy(tru)).T)
+    th = np.asarray(est["theta_rad"], dtype=float) - np.asarray(tru["theta_rad"], dtype=float)
+    return np.asarray(tru["t_s"], dtype=float), l2_mm, np.abs(np.degrees(wrap_pi(th)))
+
+
+def _errors_by_backend(runs: Mapping[str, list[tuple[int, dict]]]) -> tuple[dict, str]:
+    """Per back-end the errors of :func:`_run_errors`, averaged sample by sample over its
+    seeds (truncated to the shortest run); and what the lines are ("mean over seeds" or
+    "seed N" when every back-end has one run)."""
+    errors = {}
+    for b, rs in runs.items():
+        per_run = [_run_errors(r) for _, r in rs]
+        m = min(len(t) for t, _, _ in per_run)
+        t = per_run[0][0][:m]
+        l2 = np.mean([e[1][:m] for e in per_run], axis=0)
+        th = np.mean([e[2][:m] for e in per_run], axis=0)
+        label = b if len(rs) == 1 else f"{b} (mean of {len(rs)} seeds)"
+        errors[label] = (t, l2, th)
+    seeds = {s for rs in runs.values() for s, _ in rs}
+    if all(len(rs) == 1 for rs in runs.values()):
+        return errors, "seed " + ", ".join(map(str, sorted(seeds)))
+    return errors, "mean over seeds"
+
+
+def _latency_by_kind(runs: Mapping[str, list[tuple[int, dict]]]) -> dict[str, np.ndarray]:
+    """ "<back-end>: <update kind>" -> latencies [s] pooled over its runs' ``latency.npz``
+    (a file without a ``kind`` column counts as kind "all updates")."""
+    pooled: dict[str, list[np.ndarray]] = {}
+    for b, rs in runs.items():
+        for _, r in rs:
+            if r["latency_s"] is None:
+                continue
+            cols = read_npz(Path(r["dir"]) / "latency.npz")
+            kinds = np.asarray(cols.get("kind", np.full(r["latency_s"].size, "all updates")))
+            for k in sorted(set(kinds.astype(str).tolist())):
+                pooled.setdefault(f"{b}: {k}", []).append(r["latency_s"][kinds.astype(str) == k])
+    return {k: np.concatenate(v) for k, v in pooled.items()}
+
+
 def make_figures(
     compare_dir: Path,
     backends: list[str],
@@ -399,15 +477,16 @@ def make_figures(
 ) -> list[Path]:
     """Write the comparison figures into ``compare_dir/figures/``; return the PNG paths.
 
-    Per back-end: ``xy_theta_vs_time_<b>.png`` (first seed; Figs. 7, 15),
-    ``xy_theta_average_<b>.png`` (average path; Figs. 10, 17), ``velocities_<b>.png``
-    (first seed; Fig. 9). All back-ends: ``path_xy.png`` (Figs. 8, 16),
-    ``path_xy_average.png`` (Figs. 11, 18), ``depth_vs_time.png`` (Figs. 13, 14),
-    ``map_path.png`` (Fig. 12; only with ``walls`` or ``regions``), ``latency_hist.png``
-    (only if some run has ``latency.npz``). "First seed" is the first of ``seeds`` the
-    back-end has a run for; runs without ``estimate.npz`` are left out with a logged
-    warning, as are figures without data. ``true_depth_m`` defaults to the
-    ``depth_true_m`` of the first run's ``metrics.json``.
+    Per back-end: ``xy_theta_vs_time_<b>.png`` and ``velocities_<b>.png`` (first seed;
+    Figs. 7, 9, 15), ``xy_theta_average_<b>.png`` (average path, Figs. 10, 17; only with
+    >= 2 runs). All back-ends: ``errors_vs_time.png`` (L2 and heading errors on one time
+    axis), ``path_xy.png`` (Figs. 8, 16), ``path_xy_average.png`` (Figs. 11, 18; back-ends
+    with >= 2 runs), ``depth_vs_time.png`` (Figs. 13, 14; only when some run's d* varies,
+    i.e. d* is estimated), ``map_path.png`` (Fig. 12; only with ``walls`` or ``regions``),
+    ``latency_hist.png`` (by update kind; only if some run has ``latency.npz``). "First
+    seed" is the first of ``seeds`` the back-end has a run for; runs without
+    ``estimate.npz`` are left out with a logged warning. ``true_depth_m`` defaults to
+    the ``depth_true_m`` of the first run's ``metrics.json``.
 
     Raises :class:`UserError` when no run folder has data.
     """
@@ -428,35 +507,44 @@ def make_figures(
     for b, (seed, run) in first.items():
         est, tru = run["estimate"], run["truth"]
         fig = fig_xy_theta_vs_time(
-            est, tru, title=f"Fig. 7/15 analogue: X, Y, theta vs time - back-end {b}, seed {seed}"
+            est, tru, title=f"X, Y and heading vs time, estimate and truth: {b}, seed {seed}"
         )
         _save(fig, out / f"xy_theta_vs_time_{_safe(b)}.png", written)
         avg = averages[b]
-        fig = fig_xy_theta_vs_time(
-            avg["estimate"],
-            avg["truth"],
-            title=f"Fig. 10/17 analogue: average X, Y, theta vs time - back-end {b}, "
-            f"mean of {avg['n_runs']} runs (circular mean for theta)",
-        )
-        _save(fig, out / f"xy_theta_average_{_safe(b)}.png", written)
+        if avg["n_runs"] >= 2:  # the average of one run is that run
+            fig = fig_xy_theta_vs_time(
+                avg["estimate"],
+                avg["truth"],
+                title=f"Average X, Y and heading vs time over {avg['n_runs']} seeds "
+                f"(circular mean for heading): {b}",
+            )
+            _save(fig, out / f"xy_theta_average_{_safe(b)}.png", written)
         fig = fig_velocities(
             est,
             tru,
-            title=f"Fig. 9 analogue: linear and angular velocity - back-end {b}, seed {seed}",
+            title=f"Linear and angular velocity, estimate and truth: {b}, seed {seed}",
         )
         _save(fig, out / f"velocities_{_safe(b)}.png", written)
+
+    errors, what = _errors_by_backend(runs)
+    fig = fig_errors_vs_time(
+        errors, title=f"Position error (L2) and heading error vs time, every back-end ({what})"
+    )
+    _save(fig, out / "errors_vs_time.png", written)
 
     tracks = {
         f"{b} (seed {s})": (_xy(r["estimate"]), _xy(r["truth"])) for b, (s, r) in first.items()
     }
-    fig = fig_path_xy(path_xy, tracks, title="Fig. 8/16 analogue: XY path, one run per back-end")
+    fig = fig_path_xy(path_xy, tracks, title="XY path: intended, true and estimated, one seed")
     _save(fig, out / "path_xy.png", written)
     tracks = {
-        f"{b} (mean of {a['n_runs']} runs)": (_xy(a["estimate"]), _xy(a["truth"]))
+        f"{b} (mean of {a['n_runs']} seeds)": (_xy(a["estimate"]), _xy(a["truth"]))
         for b, a in averages.items()
+        if a["n_runs"] >= 2
     }
-    fig = fig_path_xy(path_xy, tracks, title="Fig. 11/18 analogue: XY of the average path")
-    _save(fig, out / "path_xy_average.png", written)
+    if tracks:
+        fig = fig_path_xy(path_xy, tracks, title="XY of the average path over the seeds")
+        _save(fig, out / "path_xy_average.png", written)
 
     if true_depth_m is None:
         true_depth_m = next(iter(first.values()))[1]["metrics"].get("depth_true_m")
@@ -468,16 +556,16 @@ def make_figures(
         ]
         for b, rs in runs.items()
     }
-    depth = {b: v for b, v in depth.items() if v}
+    depth = {b: v for b, v in depth.items() if v and not all(_flat(d) for _, d in v)}
     if depth:
         fig = fig_depth_vs_time(
             depth,
             true_depth_m=None if true_depth_m is None else float(true_depth_m),
-            title="Fig. 13/14 analogue: ceiling distance d* estimate vs time, all runs",
+            title="Estimated ceiling distance d* vs time, every run",
         )
         _save(fig, out / "depth_vs_time.png", written)
     else:
-        log.warning("figures: no d_star_m column in any estimate.npz; depth_vs_time.png skipped")
+        log.info("figures: d* not estimated (no or constant d_star_m); depth_vs_time.png skipped")
 
     if walls or regions:
         driven = {f"{b}, seed {s}": _xy(r["truth"]) for b, (s, r) in first.items()}
@@ -486,7 +574,7 @@ def make_figures(
             regions,
             path_xy,
             driven,
-            title="Fig. 12 analogue: deployment map and driven path",
+            title="Deployment map: walls, forbidden regions, intended and driven paths",
         )
         _save(fig, out / "map_path.png", written)
 
@@ -503,17 +591,13 @@ def make_figures(
             )
             _save(fig, out / f"calibration_vs_time_{_safe(b)}.png", written)
 
-    lat = {
-        b: np.concatenate([r["latency_s"] for _, r in rs if r["latency_s"] is not None])
-        for b, rs in runs.items()
-        if any(r["latency_s"] is not None for _, r in rs)
-    }
+    lat = _latency_by_kind(runs)
     if lat:
-        n_runs = {b: sum(r["latency_s"] is not None for _, r in runs[b]) for b in lat}
-        fig = fig_latency_hist(
-            {f"{b} ({n_runs[b]} runs)": v for b, v in lat.items()},
-            title="Estimator update latency per back-end (no paper analogue)",
-        )
+        title = "Estimator update latency by back-end and update kind"
+        if any(b.startswith("smoother") for b in runs):
+            title += "\n(the smoother only buffers encoder and gyro samples; its graph update "
+            title += "runs at each VisionSample)"
+        fig = fig_latency_hist(lat, title=title)
         _save(fig, out / "latency_hist.png", written)
     else:
         log.warning("figures: no latency.npz in any run folder; latency_hist.png skipped")

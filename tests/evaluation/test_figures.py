@@ -15,6 +15,8 @@ from graphnav.core.errors import UserError
 from graphnav.evaluation.figures import (
     average_path,
     circular_mean,
+    fig_errors_vs_time,
+    fig_latency_hist,
     fig_xy_theta_vs_time,
     load_run,
     make_figures,
@@ -98,7 +100,7 @@ def test_make_figures_writes_all_pngs(compare_dir: Path) -> None:
     paths = make_figures(compare_dir, BACKENDS, SEEDS, walls=walls, regions=regions)
     names = {p.name for p in paths}
     expected = {"path_xy.png", "path_xy_average.png", "depth_vs_time.png", "map_path.png"}
-    expected |= {"latency_hist.png"}
+    expected |= {"latency_hist.png", "errors_vs_time.png"}
     for b in BACKENDS:
         expected |= {f"xy_theta_vs_time_{b}.png", f"xy_theta_average_{b}.png"}
         expected |= {f"velocities_{b}.png"}
@@ -203,8 +205,76 @@ def test_unwrap_nan_keeps_nans_local() -> None:
 
 def test_figure_function_is_pure_and_titled() -> None:
     tr = _figure_eight(50)
-    fig = fig_xy_theta_vs_time(tr, tr, title="Fig. 7 analogue: test")
-    assert fig._suptitle.get_text().startswith("Fig. 7")
+    fig = fig_xy_theta_vs_time(tr, tr, title="X, Y and heading vs time: test")
+    assert fig._suptitle.get_text().startswith("X, Y and heading")
     labels = [ax.get_ylabel() for ax in fig.axes]
     assert labels == ["X position [m]", "Y position [m]", "orientation theta [deg]"]
     assert fig.axes[-1].get_xlabel() == "time t [s]"
+
+
+def _one_run_dir(root: Path, *, flat_depth: bool) -> Path:
+    for b in BACKENDS:
+        d = root / "runs" / b / "0"
+        _write_run(d, np.random.default_rng(3), n=200, latency=True)
+        if flat_depth:  # d* known: the estimate's d* column is a constant
+            est = dict(np.load(d / "estimate.npz"))
+            est["d_star_m"] = np.full(200, TRUE_DEPTH_M)
+            np.savez(d / "estimate.npz", **est)
+    return root
+
+
+def test_one_run_known_depth_skips_average_and_depth(tmp_path: Path) -> None:
+    names = {p.name for p in make_figures(_one_run_dir(tmp_path, flat_depth=True), BACKENDS, [0])}
+    assert "errors_vs_time.png" in names and "latency_hist.png" in names
+    assert "depth_vs_time.png" not in names  # flat lines when d* is known
+    assert "path_xy_average.png" not in names  # the average of one run is that run
+    assert not any(n.startswith("xy_theta_average_") for n in names)
+
+
+def test_estimated_depth_of_one_run_is_drawn(tmp_path: Path) -> None:
+    names = {p.name for p in make_figures(_one_run_dir(tmp_path, flat_depth=False), BACKENDS, [0])}
+    assert "depth_vs_time.png" in names
+
+
+def test_errors_vs_time_has_one_line_per_backend_in_each_panel() -> None:
+    t = np.linspace(0.0, 5.0, 50)
+    errors = {b: (t, np.full(50, 3.0), np.full(50, 0.5)) for b in BACKENDS}
+    fig = fig_errors_vs_time(errors, title="Position and heading error vs time (seed 0)")
+    l2, th = fig.axes
+    assert [len(ax.get_lines()) for ax in (l2, th)] == [2, 2]
+    assert l2.get_ylabel() == "position error (L2) [mm]"
+    assert th.get_ylabel() == "heading error |theta| [deg]"
+    assert "ekf: RMS 3.0 mm" in [x.get_text() for x in l2.get_legend().get_texts()]
+
+
+def test_latency_hist_in_microseconds_by_kind(compare_dir: Path) -> None:
+    from graphnav.evaluation.figures import _latency_by_kind
+
+    runs = {b: [(s, load_run(compare_dir / "runs" / b / str(s))) for s in SEEDS] for b in BACKENDS}
+    lat = _latency_by_kind(runs)
+    assert set(lat) == {f"{b}: {k}" for b in BACKENDS for k in ("encoder", "vision")}
+    assert lat["smoother: vision"].size == 2 * 167  # seed 2 has no latency.npz
+    fig = fig_latency_hist(lat, title="latency")
+    assert fig.axes[0].get_xlabel() == "estimator update latency [µs] (log scale)"
+    texts = [x.get_text() for x in fig.legends[0].get_texts()]
+    assert all(" µs (n=" in x and " us " not in x for x in texts), texts
+
+
+def test_titles_say_what_is_plotted(tmp_path: Path, monkeypatch) -> None:
+    import graphnav.evaluation.figures as figures_module
+
+    titles: list[str] = []
+    save = figures_module._save
+
+    def record(fig, path, written) -> None:
+        sup = fig._suptitle.get_text() if fig._suptitle else ""
+        titles.append(" ".join([sup] + [ax.get_title() for ax in fig.axes]))
+        for leg in fig.legends + [ax.get_legend() for ax in fig.axes if ax.get_legend()]:
+            titles.extend(x.get_text() for x in leg.get_texts())
+        save(fig, path, written)
+
+    monkeypatch.setattr(figures_module, "_save", record)
+    make_figures(_one_run_dir(tmp_path, flat_depth=False), BACKENDS, [0])
+    assert len(titles) > 8
+    text = "\n".join(titles)
+    assert "analogue" not in text and "1 runs" not in text and " us " not in text, text
