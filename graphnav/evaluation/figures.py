@@ -62,6 +62,7 @@ __all__ = [
     "fig_path_xy",
     "fig_velocities",
     "fig_xy_theta_vs_time",
+    "latency_by_kind",
     "load_run",
     "make_figures",
     "new_figure",
@@ -451,7 +452,7 @@ def _errors_by_backend(runs: Mapping[str, list[tuple[int, dict]]]) -> tuple[dict
     return errors, "mean over seeds"
 
 
-def _latency_by_kind(runs: Mapping[str, list[tuple[int, dict]]]) -> dict[str, np.ndarray]:
+def latency_by_kind(runs: Mapping[str, list[tuple[int, dict]]]) -> dict[str, np.ndarray]:
     """ "<back-end>: <update kind>" -> latencies [s] pooled over its runs' ``latency.npz``
     (a file without a ``kind`` column counts as kind "all updates")."""
     pooled: dict[str, list[np.ndarray]] = {}
@@ -591,7 +592,7 @@ def make_figures(
             )
             _save(fig, out / f"calibration_vs_time_{_safe(b)}.png", written)
 
-    lat = _latency_by_kind(runs)
+    lat = latency_by_kind(runs)
     if lat:
         title = "Estimator update latency by back-end and update kind"
         if any(b.startswith("smoother") for b in runs):

@@ -266,31 +266,47 @@ def _f(x: float | None, scale: float = 1.0, digits: int = 1) -> str:
     return "n/a" if x is None or not math.isfinite(x) else f"{x * scale:.{digits}f}"
 
 
-def paper_table(name: str, e: dict, paper: dict) -> list[str]:
-    """One back-end's table in the layout of Tables I/II (mm and degrees); "-" in the paper
-    columns when the protocol is not one of the paper's tables."""
+def _std(e: dict, key: str, scale: float, digits: int) -> str:
+    """The STD over runs as the tables print it: "n/a" for one run (no spread to state)."""
+    return "n/a" if e.get("runs_ok", 0) < 2 else _f(e.get(key), scale, digits)
 
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" + ("" if n == 1 else "s")
+
+
+def paper_table(name: str, e: dict, paper: dict) -> list[str]:
+    """One back-end's table in the layout of Tables I/II (mm and degrees); the paper's
+    columns only when the protocol is one of the paper's tables (``paper`` has figures)."""
+    with_paper = "rms_l2_mm" in paper
+
+    def cells(*keys: str) -> str:
+        if not with_paper:
+            return ""
+        return "".join(f" {_paper_fig(paper, k) if k else '-'} |" for k in keys)
+
+    head = "| | X [mm] | Y [mm] | theta [deg] | L2 [mm] |"
+    head += " paper theta [deg] | paper L2 [mm] |" if with_paper else ""
     rows = [
         f"### {name}: average RMS error and RMS error of the average path",
         "",
-        "| | X [mm] | Y [mm] | theta [deg] | L2 [mm] | paper theta [deg] | paper L2 [mm] |",
-        "|---|---:|---:|---:|---:|---:|---:|",
+        head,
+        "|---|" + "---:|" * (6 if with_paper else 4),
         f"| mean of per-run RMS | {_f(e['rms_x_m_mean'], 1000, 2)} "
         f"| {_f(e['rms_y_m_mean'], 1000, 2)} "
-        f"| {_f(e['rms_theta_deg_mean'], 1, 3)} | {_f(e['rms_l2_m_mean'], 1000, 2)} "
-        f"| {_paper_fig(paper, 'rms_theta_deg')} | {_paper_fig(paper, 'rms_l2_mm')} |",
-        f"| STD of per-run RMS | {_f(e['rms_x_m_std'], 1000, 2)} | {_f(e['rms_y_m_std'], 1000, 2)} "
-        f"| {_f(e['rms_theta_deg_std'], 1, 3)} | {_f(e['rms_l2_m_std'], 1000, 2)} | - | - |",
+        f"| {_f(e['rms_theta_deg_mean'], 1, 3)} | {_f(e['rms_l2_m_mean'], 1000, 2)} |"
+        + cells("rms_theta_deg", "rms_l2_mm"),
+        f"| STD of per-run RMS | {_std(e, 'rms_x_m_std', 1000, 2)} "
+        f"| {_std(e, 'rms_y_m_std', 1000, 2)} | {_std(e, 'rms_theta_deg_std', 1, 3)} "
+        f"| {_std(e, 'rms_l2_m_std', 1000, 2)} |" + cells("", ""),
         f"| RMS of the average path | {_f(e['avg_path_rms_x_m'], 1000, 2)} "
         f"| {_f(e['avg_path_rms_y_m'], 1000, 2)} | {_f(e['avg_path_rms_theta_deg'], 1, 3)} "
-        f"| {_f(e['avg_path_rms_l2_m'], 1000, 2)} | {_paper_fig(paper, 'avg_path_rms_theta_deg')} "
-        f"| {_paper_fig(paper, 'avg_path_rms_l2_mm')} |",
+        f"| {_f(e['avg_path_rms_l2_m'], 1000, 2)} |"
+        + cells("avg_path_rms_theta_deg", "avg_path_rms_l2_mm"),
         f"| % (mean RMS / distance or rotation) | | | {_f(e['pct_theta_of_rotation'], 1, 3)} "
-        f"| {_f(e['pct_l2_of_distance'], 1, 3)} | {_paper_fig(paper, 'pct_theta')} "
-        f"| {_paper_fig(paper, 'pct_l2')} |",
+        f"| {_f(e['pct_l2_of_distance'], 1, 3)} |" + cells("pct_theta", "pct_l2"),
         f"| % (average path) | | | {_f(e['pct_avg_path_theta_of_rotation'], 1, 3)} "
-        f"| {_f(e['pct_avg_path_l2_of_distance'], 1, 3)} | {_paper_fig(paper, 'pct_avg_theta')} "
-        f"| {_paper_fig(paper, 'pct_avg_l2')} |",
+        f"| {_f(e['pct_avg_path_l2_of_distance'], 1, 3)} |" + cells("pct_avg_theta", "pct_avg_l2"),
         "",
         f"Runs: {e['runs_ok']}; distance travelled {_f(e['distance_m_mean'], 1, 2)} m, "
         f"total rotation {_f(e['rotation_deg_mean'], 1, 0)} deg (means over runs).",
@@ -302,16 +318,19 @@ def paper_table(name: str, e: dict, paper: dict) -> list[str]:
 def side_by_side(summary: dict) -> list[str]:
     bs = [b for b, e in summary["backends"].items() if e.get("runs_ok")]
     paper = paper_figures(summary["protocol"])
+    with_paper = "rms_l2_mm" in paper  # the paper's column only for its own protocols
     lines = [
         "## Side by side",
         "",
-        "| metric | " + " | ".join(bs) + f" | paper, {paper['table']} |",
-        "|---|" + "---:|" * (len(bs) + 1),
+        "| metric | " + " | ".join(bs) + (f" | paper, {paper['table']} |" if with_paper else " |"),
+        "|---|" + "---:|" * (len(bs) + with_paper),
     ]
 
     def row(label: str, key: str, scale: float, digits: int, paper_key: str = "") -> str:
-        vals = " | ".join(_f(summary["backends"][b].get(key), scale, digits) for b in bs)
-        return f"| {label} | {vals} | {_paper_fig(paper, paper_key)} |"
+        fmt = _std if key.endswith("_std") else (lambda e, k, s, d: _f(e.get(k), s, d))
+        vals = " | ".join(fmt(summary["backends"][b], key, scale, digits) for b in bs)
+        tail = f" {_paper_fig(paper, paper_key)} |" if with_paper else ""
+        return f"| {label} | {vals} |{tail}"
 
     lines += [
         row("mean RMS X [mm]", "rms_x_m_mean", 1000, 2),
@@ -359,7 +378,7 @@ def side_by_side(summary: dict) -> list[str]:
 def _reused_text(exp: dict) -> str:
     """ " (N runs reused by --resume)" when some runs were read, not run, else ""."""
     n = int(exp.get("reused_runs") or 0)
-    return f" ({n} runs reused from earlier, --resume)" if n else ""
+    return f" ({_plural(n, 'run')} reused from earlier, --resume)" if n else ""
 
 
 def header(summary: dict) -> list[str]:
@@ -488,7 +507,7 @@ def write_report(out_dir: Path, summary: dict, figures: list[Path]) -> str:
         else:
             lines += [f"### {b}: no successful run", ""]
     lines += [
-        "## Latency per estimator update (all runs) [us]",
+        "## Latency per estimator update (all runs) [µs]",
         "",
         "| back-end | median | p95 | p99 | max | updates |",
         "|---|---:|---:|---:|---:|---:|",

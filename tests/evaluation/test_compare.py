@@ -80,8 +80,9 @@ def test_report_has_both_tables_and_figures(compare_out):
     assert "graphnav 0.1.0" in report.splitlines()[2]  # the code version in the header
     metrics = json.loads((out / "runs" / "ekf" / "10" / "metrics.json").read_text())
     assert metrics["code_version"]["package"] == "0.1.0"
-    for name in ("path_xy.png", "depth_vs_time.png", "latency_hist.png"):
+    for name in ("path_xy.png", "errors_vs_time.png", "latency_hist.png"):
         assert (out / "figures" / name).stat().st_size > 10_000
+    assert not (out / "figures" / "depth_vs_time.png").exists()  # d* known: flat lines
     for backend, seed in (("ekf", 10), ("smoother", 12), ("oracle", 11)):
         assert (out / "runs" / backend / str(seed) / "metrics.json").exists()
 

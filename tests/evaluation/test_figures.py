@@ -18,6 +18,7 @@ from graphnav.evaluation.figures import (
     fig_errors_vs_time,
     fig_latency_hist,
     fig_xy_theta_vs_time,
+    latency_by_kind,
     load_run,
     make_figures,
     unwrap_nan,
@@ -248,10 +249,8 @@ def test_errors_vs_time_has_one_line_per_backend_in_each_panel() -> None:
 
 
 def test_latency_hist_in_microseconds_by_kind(compare_dir: Path) -> None:
-    from graphnav.evaluation.figures import _latency_by_kind
-
     runs = {b: [(s, load_run(compare_dir / "runs" / b / str(s))) for s in SEEDS] for b in BACKENDS}
-    lat = _latency_by_kind(runs)
+    lat = latency_by_kind(runs)
     assert set(lat) == {f"{b}: {k}" for b in BACKENDS for k in ("encoder", "vision")}
     assert lat["smoother: vision"].size == 2 * 167  # seed 2 has no latency.npz
     fig = fig_latency_hist(lat, title="latency")

@@ -43,21 +43,39 @@ def _entry() -> dict:
     return {**dict.fromkeys(keys, 0.1), "runs_ok": 2}
 
 
-def test_a_path_without_a_paper_table_gets_no_paper_figures():
+def test_a_path_without_a_paper_table_gets_no_paper_columns():
     rows = "\n".join(report.paper_table("ekf", _entry(), report.paper_figures("map")))
-    assert "124.147" not in rows and "9.231" not in rows
+    assert "124.147" not in rows and "paper" not in rows.split("\n", 2)[2]
+    head = next(r for r in rows.splitlines() if r.startswith("| | X"))
+    assert head == "| | X [mm] | Y [mm] | theta [deg] | L2 [mm] |"
     first = next(r for r in rows.splitlines() if r.startswith("| mean of per-run RMS"))
-    assert first.endswith("| - | - |")
+    assert first.count("|") == 6
     table_one = "\n".join(report.paper_table("ekf", _entry(), report.paper_figures("known")))
-    assert "124.147" in table_one and "9.231" in table_one
+    assert "124.147" in table_one and "9.231" in table_one and "paper L2 [mm]" in table_one
+    table_two = "\n".join(report.paper_table("ekf", _entry(), report.paper_figures("estimated")))
+    assert "124.147" not in table_two and report.PAPER["estimated"]["table"].startswith("Table II")
 
 
-def test_side_by_side_names_no_paper_table_for_a_map_run():
+def test_side_by_side_has_no_paper_column_for_a_map_run():
     summary = {"protocol": "map", "backends": {"ekf": _entry()}}
     text = "\n".join(report.side_by_side(summary))
-    assert "paper, none" in text
+    assert "paper" not in text
     row = next(r for r in text.splitlines() if r.startswith("| mean RMS L2 [mm]"))
-    assert row.endswith("| - |")
+    assert row == "| mean RMS L2 [mm] | 100.00 |"
+    known = "\n".join(report.side_by_side({**summary, "protocol": "known"}))
+    assert "| paper, Table I (known d*) |" in known and "124.147" in known
+
+
+def test_one_run_has_no_std():
+    one = {**_entry(), "runs_ok": 1, "rms_l2_m_std": 0.0}
+    text = "\n".join(report.side_by_side({"protocol": "map", "backends": {"ekf": one}}))
+    assert "| STD RMS L2 [mm] | n/a |" in text
+    rows = report.paper_table("ekf", one, report.paper_figures("map"))
+    std = next(r for r in rows if r.startswith("| STD of per-run RMS"))
+    assert std == "| STD of per-run RMS | n/a | n/a | n/a | n/a |"
+    two = "\n".join(report.side_by_side({"protocol": "map", "backends": {"ekf": _entry()}}))
+    assert "| STD RMS L2 [mm] | 100.00 |" in two
+    assert report._reused_text({"reused_runs": 1}) == " (1 run reused from earlier, --resume)"
 
 
 def test_code_version_names_the_commit_in_a_git_checkout():
