@@ -39,6 +39,7 @@ __all__ = [
     "paired_difference",
     "paired_stats",
     "paper_figures",
+    "paired_text",
     "paper_table",
     "protocol_of",
     "sensor_model_table",
@@ -475,6 +476,26 @@ def sensor_model_table(summary: dict) -> list[str]:
     return lines
 
 
+def paired_text(paired: dict | None) -> list[str]:
+    """The report's sentence on the paired smoother - EKF RMS L2 difference (mm); no
+    standard error for one seed; [] without a paired difference."""
+    if not paired:
+        return []
+    if paired["n"] < 2:
+        return [
+            f"One seed both completed: smoother - EKF RMS L2 = {_f(paired['mean'], 1000, 2)} mm "
+            "(no standard error from one seed).",
+            "",
+        ]
+    return [
+        f"Paired over the {paired['n']} seeds both completed: smoother - EKF RMS L2 = "
+        f"{_f(paired['mean'], 1000, 2)} +- {_f(paired['sem'], 1000, 2)} mm "
+        f"(mean +- standard error); the smoother is lower on {paired['a_lower']} of "
+        f"{paired['n']} seeds.",
+        "",
+    ]
+
+
 def write_report(out_dir: Path, summary: dict, figures: list[Path]) -> str:
     paper = paper_figures(summary["protocol"])
     lines = header(summary)
@@ -489,15 +510,7 @@ def write_report(out_dir: Path, summary: dict, figures: list[Path]) -> str:
             f"**Smoother / EKF mean RMS L2 ratio: {summary['smoother_over_ekf_rms_l2']:.3f}**",
             "",
         ]
-    paired = summary.get("smoother_minus_ekf_rms_l2_m")
-    if paired:
-        lines += [
-            f"Paired over the {paired['n']} seeds both completed: smoother - EKF RMS L2 = "
-            f"{_f(paired['mean'], 1000, 2)} +- {_f(paired['sem'], 1000, 2)} mm "
-            f"(mean +- standard error); the smoother is lower on {paired['a_lower']} of "
-            f"{paired['n']} seeds.",
-            "",
-        ]
+    lines += paired_text(summary.get("smoother_minus_ekf_rms_l2_m"))
     lines += side_by_side(summary)
     if summary.get("ablation"):
         lines += ablation_table(summary["ablation"])

@@ -141,3 +141,12 @@ def test_consistency_table_says_by_how_much_and_on_which_axis():
     assert why.startswith("Over-confident (a, d):") and "independent" in why
     assert not any(r.startswith("Over-confident") for r in report.consistency_table(
         {"backends": {"b": ok}}))  # fmt: skip
+
+
+def test_a_paired_difference_of_one_seed_has_no_standard_error():
+    one = "\n".join(report.paired_text({"n": 1, "mean": 0.002, "sem": None, "a_lower": 0}))
+    assert one.startswith("One seed both completed: smoother - EKF RMS L2 = 2.00 mm")
+    assert "+- n/a" not in one and "1 seeds" not in one
+    two = "\n".join(report.paired_text({"n": 2, "mean": 0.002, "sem": 0.001, "a_lower": 1}))
+    assert "2.00 +- 1.00 mm" in two and "lower on 1 of 2 seeds" in two
+    assert report.paired_text(None) == []
