@@ -114,7 +114,7 @@ def test_paired_difference_uses_only_seeds_both_back_ends_completed(compare_out)
     ekf = json.loads((runs / "ekf" / "10" / "metrics.json").read_text())["rms_l2_m"]
     smoother = json.loads((runs / "smoother" / "10" / "metrics.json").read_text())["rms_l2_m"]
     assert paired["mean"] == pytest.approx(smoother - ekf, abs=1e-12)
-    assert "Paired over the 1 seeds" in (out / "report.md").read_text()
+    assert "One seed both completed: smoother - EKF RMS L2" in (out / "report.md").read_text()
 
 
 def test_paired_difference_statistics():

@@ -141,7 +141,7 @@ def test_compare_resume_from_the_command_line(tmp_path: Path, capsys) -> None:
     assert main([*args[:5], "2", *args[6:], "--resume"]) == 0
     printed = capsys.readouterr().out
     assert "1 of 2 runs reused" in printed
-    assert "(1 runs reused from earlier, --resume)" in (out / "report.md").read_text()
+    assert "(1 run reused from earlier, --resume)" in (out / "report.md").read_text()
     second = json.loads((out / "summary.json").read_text())
     assert second["experiment"]["reused_runs"] == 1
     assert first["experiment"].get("reused_runs") == 0
