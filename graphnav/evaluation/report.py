@@ -4,7 +4,9 @@ Layout of Tables I/II (Tick et al. 2013): per-run RMS of X, Y, theta and the L2
 position error, as mean and STD over the runs; the RMS of the "average path" (the
 runs averaged sample by sample); and percentages: L2 RMS / distance travelled and
 theta RMS / total rotation. The paper's own figures (its Tables I and II give only the
-L2 and theta ones) are printed beside ours, labelled as the paper's.
+L2 and theta ones) are printed beside ours, labelled as the paper's, only when the run
+follows one of the paper's protocols (:func:`protocol_of`: Table I's for known d*, Table
+II's for estimated d*); other runs get no paper column. A STD over one run is "n/a".
 
 Consistency: the average NEES of the pose (x, y, theta; 3 dof) over all control
 ticks and runs, against the two-sided 95 % band of the average of ``n_runs``
