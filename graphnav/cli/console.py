@@ -56,7 +56,7 @@ def _by_kind_from_file(out_dir: Path) -> dict[str, dict]:
 
 
 def _latency_line(result: dict, out_dir: Path) -> str | None:
-    """Latency per update kind [us]: median, p95 and count; the smoother's vision
+    """Latency per update kind [µs]: median, p95 and count; the smoother's vision
     updates apart from the samples it only buffers. None when not recorded."""
     by_kind = result.get("latency_us_by_kind") or _by_kind_from_file(out_dir)
     parts = []
@@ -71,7 +71,7 @@ def _latency_line(result: dict, out_dir: Path) -> str | None:
         parts.append(
             f"all median {fmt(s.get('median'))} p95 {fmt(s.get('p95'))} (n {fmt(s.get('n'))})"
         )
-    return "latency per update [us]: " + "; ".join(parts) if parts else None
+    return "latency per update [µs]: " + "; ".join(parts) if parts else None
 
 
 def run_summary(result: dict, out_dir: Path) -> list[str]:

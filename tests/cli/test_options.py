@@ -161,5 +161,5 @@ def test_latency_by_kind_is_read_from_the_run_folder_without_truth(tmp_path):
     write_npz(tmp_path / "latency.npz", {"latency_s": lat, "kind": kinds})
     lines = run_summary({"backend": "smoother", "ground_truth": False}, tmp_path)
     assert lines[-1] == (
-        "latency per update [us]: vision median 1000 p95 1000 (n 1); gyro median 3 p95 3 (n 9)"
+        "latency per update [µs]: vision median 1000 p95 1000 (n 1); gyro median 3 p95 3 (n 9)"
     )

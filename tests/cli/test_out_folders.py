@@ -48,7 +48,7 @@ def test_run_refuses_a_non_empty_out_and_force_empties_it(tmp_path, capsys):
     assert not stale.exists() and (out / "metrics.json").is_file()
     printed = capsys.readouterr().out.splitlines()
     assert printed[0] == f"wrote {out}" and "RMS L2" in printed[1] and "None" not in printed[1]
-    assert printed[2].startswith("latency per update [us]: vision median")
+    assert printed[2].startswith("latency per update [µs]: vision median")
 
 
 def test_replay_refuses_a_non_empty_out_and_force_empties_it(run_log, tmp_path, capsys):
@@ -102,7 +102,7 @@ def test_compare_refuses_force_empties_and_resume_continues(tmp_path, capsys):
     assert f"report: {out / 'report.md'}" in printed and "## Side by side" in printed
     assert "## Latency per estimator update" not in printed  # the rest stays in report.md
     assert main([*args, "--resume"]) == 0
-    assert "1 runs reused" in (out / "report.md").read_text()
+    assert "1 run reused" in (out / "report.md").read_text()
 
 
 def test_budget_faults_and_sweep_refuse_a_non_empty_out(tmp_path, capsys):
