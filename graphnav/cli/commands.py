@@ -212,14 +212,23 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     backend = one_backend(args.backend, "replay")
     if backend is None:
         raise UserError("replay: --backend NAME is required, e.g. --backend smoother")
+    run_dir = Path(args.dir)
+    overrides = list(args.set or []) + align
+    overlays = [Path(p) for p in args.overlay or []]
+    if run_dir.is_dir():
+        # the replay's config checked before --force empties --out (a bad --set keeps it)
+        from graphnav.logs.runlog import read_meta
+        from graphnav.runtime.overlays import build_replay_config
+
+        build_replay_config(run_dir, read_meta(run_dir), cfg, overlays, overrides)
     out = claim_out_dir(Path(args.out), force=args.force)
     result = replay(
-        Path(args.dir),
+        run_dir,
         backend,
         out,
         cfg=cfg,
-        overrides=list(args.set or []) + align,
-        overlays=[Path(p) for p in args.overlay or []],
+        overrides=overrides,
+        overlays=overlays,
         rerun_path=recording_path(args, out),
         spawn=args.spawn,
         progress=not args.quiet,

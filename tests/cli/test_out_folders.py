@@ -62,6 +62,15 @@ def test_replay_refuses_a_non_empty_out_and_force_empties_it(run_log, tmp_path, 
     assert capsys.readouterr().out.startswith(f"wrote {out}\n")
 
 
+def test_replay_with_a_bad_set_keeps_the_out_folder_despite_force(run_log, tmp_path, capsys):
+    out = tmp_path / "replay"
+    stale = _stale(out)
+    args = ["replay", str(run_log), "--backend", "ekf", "--out", str(out), "--force", "--quiet"]
+    code = main([*args, "--set", "estimator.no_such_key=1"])
+    err = capsys.readouterr().err
+    assert code == 2 and "no_such_key" in err and stale.exists()
+
+
 def test_simulate_refuses_a_non_empty_out_and_force_empties_it(tmp_path, capsys):
     out = tmp_path / "sim"
     stale = _stale(out)
