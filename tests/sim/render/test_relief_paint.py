@@ -11,36 +11,13 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+from relief_cases import realistic_camera
 
 from graphnav.config.sim import CameraParams, ReliefPatch, WorldParams
 from graphnav.sim.render.camera import CeilingCamera, R_world_camera
 from graphnav.sim.render.maps import upsample_channels
 from graphnav.sim.render.relief import EMITTER_MIN_GREY
 from graphnav.sim.render.relief_paint import ATLAS_GAP_TEXELS, ReliefPainter, pack_atlas
-
-
-def _patch_field(n: int) -> tuple[ReliefPatch, ...]:
-    """Patches of every kind around the origin, some just outside a 2.8 m x 2.1 m view."""
-    rng = np.random.default_rng(5)
-    out = []
-    for i in range(n):
-        x, y = rng.uniform(-2.6, 2.6, size=2)
-        half = rng.uniform(0.05, 0.4)
-        dz = rng.uniform(0.03, 0.09) if i % 2 else -rng.uniform(0.01, 0.05)
-        out.append(ReliefPatch(x - half, y - half / 2, x + half, y + half / 2, dz,
-                               ("light", "vent", "texture", "fixture")[i % 4]))  # fmt: skip
-    return tuple(out)
-
-
-def _realistic_camera(n_patches: int) -> CeilingCamera:
-    """Rolling shutter, exposure, barrel distortion, mount yaw and lever arm, relief."""
-    params = CameraParams(
-        pixel_noise_std=0.0, blur_sigma_px=0.0, readout_time_s=0.03, exposure_time_s=0.01,
-        distortion_k1=-0.34, distortion_k2=0.11, mount_yaw_rad=0.013, lever_arm_x_m=0.04,
-        lever_arm_y_m=0.01,
-    )  # fmt: skip
-    world = WorldParams(texture_size_m=8.0, relief_patches=_patch_field(n_patches))
-    return CeilingCamera(world, params)
 
 
 def _frames(cam: CeilingCamera, n: int) -> list:
@@ -97,7 +74,7 @@ def _plain_paint(painter: ReliefPainter, img: np.ndarray, frame) -> np.ndarray:
 def test_paint_equals_the_plain_form() -> None:
     # culled, blocked painting against every patch over the whole image: the same
     # pixels and emitter mask up to float32 ties of the inside test
-    cam = _realistic_camera(80)
+    cam = realistic_camera(80)
     painter = cam._relief
     rng = np.random.default_rng(3)
     n_painted = n_light = 0
@@ -117,7 +94,7 @@ def test_paint_equals_the_plain_form() -> None:
 def test_blocks_hold_every_pixel_of_their_patch_and_little_more() -> None:
     # every pixel whose whole-image map lies in the rectangle is in the patch's block
     # (None: no such pixel); the block ends within a super-cell and a node of them
-    cam = _realistic_camera(80)
+    cam = realistic_camera(80)
     painter = cam._relief
     g = cam._grid.g
     slack = (2 * 2 + 1) * g  # a super-cell of 2 cells each side, plus the hull's cell
@@ -194,7 +171,7 @@ def test_relief_in_the_base_remap_equals_the_painted_relief() -> None:
     # pixels and emitter mask up to the rounding of the maps' float32 coordinates (taken
     # from the source's origin, not the crop's): one grey level at some 0.05 % of the
     # pixels, a tie of the inside test at a pixel or two
-    cam = _realistic_camera(80)
+    cam = realistic_camera(80)
     assert cam._relief_in_maps
     cam._source_cap = 100  # a source too small for the window: grown on the first frame
     n_painted = n_light = 0

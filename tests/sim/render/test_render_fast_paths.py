@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from relief_cases import patch_field, realistic_camera
 
-from graphnav.config.sim import CameraParams, ReliefPatch, WorldParams
+from graphnav.config.sim import CameraParams, WorldParams
 from graphnav.sim.render.camera import WINDOW_SLACK_TEXELS, CeilingCamera
 from graphnav.sim.render.maps import grid_nodes, upsample_block, upsample_channels, upsample_xy
 
@@ -92,26 +93,13 @@ def test_rays_follow_the_tilt_from_frame_to_frame() -> None:
     assert not np.array_equal(tilted, level)
 
 
-def _patch_field(n: int) -> tuple[ReliefPatch, ...]:
-    """Patches of every kind around the origin, some just outside a 2.8 m x 2.1 m view."""
-    rng = np.random.default_rng(5)
-    out = []
-    for i in range(n):
-        x, y = rng.uniform(-2.6, 2.6, size=2)
-        half = rng.uniform(0.05, 0.4)
-        dz = rng.uniform(0.03, 0.09) if i % 2 else -rng.uniform(0.01, 0.05)
-        out.append(ReliefPatch(x - half, y - half / 2, x + half, y + half / 2, dz,
-                               ("light", "vent", "texture", "fixture")[i % 4]))  # fmt: skip
-    return tuple(out)
-
-
 def test_motion_blur_mid_is_the_unblurred_render_at_mid_exposure() -> None:
     # motion_blur = "mid": the frame of a zero-exposure camera whose pose history is
     # shifted by half an exposure, bit for bit (rolling shutter, lens and relief on)
     e = 0.01
     base = dict(pixel_noise_std=0.0, blur_sigma_px=0.0, readout_time_s=0.03,
                 distortion_k1=-0.34, distortion_k2=0.11)  # fmt: skip
-    world = WorldParams(texture_size_m=8.0, relief_patches=_patch_field(40))
+    world = WorldParams(texture_size_m=8.0, relief_patches=patch_field(40))
     mid = CeilingCamera(world, CameraParams(**base, exposure_time_s=e, motion_blur="mid"))
     sharp = CeilingCamera(world, CameraParams(**base), texture=mid.ceiling.texture)
     exact = CeilingCamera(world, CameraParams(**base, exposure_time_s=e, motion_blur="exact"),
@@ -146,17 +134,6 @@ def test_upsample_channels_with_offsets_equals_upsample_block_of_the_difference(
         )
 
 
-def _realistic_camera(n_patches: int) -> CeilingCamera:
-    """Rolling shutter, exposure, barrel distortion, mount yaw and lever arm, relief."""
-    params = CameraParams(
-        pixel_noise_std=0.0, blur_sigma_px=0.0, readout_time_s=0.03, exposure_time_s=0.01,
-        distortion_k1=-0.34, distortion_k2=0.11, mount_yaw_rad=0.013, lever_arm_x_m=0.04,
-        lever_arm_y_m=0.01,
-    )  # fmt: skip
-    world = WorldParams(texture_size_m=8.0, relief_patches=_patch_field(n_patches))
-    return CeilingCamera(world, params)
-
-
 def _row_pose_sets(cam: CeilingCamera, n: int) -> list:
     """n row-pose sets (theta, cx, cy) of a turning drive, as the renderer looks them up."""
     H = cam.params.height_px
@@ -176,7 +153,7 @@ def test_batched_base_maps_equal_the_plane_intersection_of_each_sub_exposure() -
     # graphnav.sim.render.maps for each sub-exposure, to float64 rounding (1e-13 relative)
     from graphnav.sim.render.maps import plane_points
 
-    cam = _realistic_camera(0)
+    cam = realistic_camera(0)
     rays_M = cam._rays_M(cam.R_robot_tilt(-0.001, 0.002))
     c_a, c_b = cam.ceiling.centre_texel
     s = cam.ceiling.metres_per_texel

@@ -358,6 +358,26 @@ def test_motion_blur_fold_renders_exact_beyond_its_largest_motion() -> None:
     )
 
 
+def _psnr_on_arc(
+    ref: CeilingCamera, cams: list[CeilingCamera], rate_radps: float
+) -> list[list[float]]:
+    """PSNR of each of ``cams`` against ``ref`` at 4 instants of a 1 m-radius arc turning at
+    ``rate_radps`` (the arc is the renderers' pose history)."""
+
+    def arc(t):
+        a = rate_radps * np.asarray(t, dtype=float)
+        return np.sin(a), 1.0 - np.cos(a), a
+
+    out: list[list[float]] = [[] for _ in cams]
+    for i in range(4):
+        t_s = 1.0 + 0.37 * i
+        x, y, th = (float(q[0]) for q in arc(np.array([t_s])))
+        want = ref.render(x, y, th, t_s=t_s, pose_at=arc)
+        for values, cam in zip(out, cams, strict=True):
+            values.append(psnr(want, cam.render(x, y, th, t_s=t_s, pose_at=arc)))
+    return out
+
+
 def test_motion_blur_fold_psnr_against_exact() -> None:
     # lab_realistic lens, readout and exposure at 0.25 m/s on a 1 m arc (~0.6 px of
     # motion): "fold" within 45 dB of the exact sub-exposures after the optics blur
@@ -369,18 +389,7 @@ def test_motion_blur_fold_psnr_against_exact() -> None:
     tex = exact.ceiling.texture
     fold = CeilingCamera(world, CameraParams(**real, motion_blur="fold"), texture=tex)
     mid = CeilingCamera(world, CameraParams(**real, motion_blur="mid"), texture=tex)
-
-    def arc(t):
-        a = 0.25 * np.asarray(t, dtype=float)
-        return np.sin(a), 1.0 - np.cos(a), a
-
-    values, wrong = [], []
-    for i in range(4):
-        t_s = 1.0 + 0.37 * i
-        x, y, th = (float(q[0]) for q in arc(np.array([t_s])))
-        ref = exact.render(x, y, th, t_s=t_s, pose_at=arc)
-        values.append(psnr(ref, fold.render(x, y, th, t_s=t_s, pose_at=arc)))
-        wrong.append(psnr(ref, mid.render(x, y, th, t_s=t_s, pose_at=arc)))
+    values, wrong = _psnr_on_arc(exact, [fold, mid], 0.25)
     assert min(values) >= 45.0, f"PSNR {np.round(values, 2)} dB"
     assert np.all(np.array(wrong) < np.array(values)), (wrong, values)
 
@@ -461,18 +470,7 @@ def test_motion_blur_warp_psnr_against_exact() -> None:
                           texture=exact.ceiling.texture)  # fmt: skip
     warp = CeilingCamera(world, CameraParams(**real, motion_blur="warp"),
                          texture=exact.ceiling.texture)  # fmt: skip
-
-    def arc(t):
-        a = 0.15 * np.asarray(t, dtype=float)
-        return np.sin(a), 1.0 - np.cos(a), a
-
-    values, wrong = [], []
-    for i in range(4):
-        t_s = 1.0 + 0.37 * i
-        x, y, th = (float(q[0]) for q in arc(np.array([t_s])))
-        ref = exact.render(x, y, th, t_s=t_s, pose_at=arc)
-        values.append(psnr(ref, warp.render(x, y, th, t_s=t_s, pose_at=arc)))
-        # ... and the test can fail: the image without motion blur is further away
-        wrong.append(psnr(ref, sharp.render(x, y, th, t_s=t_s, pose_at=arc)))
+    # ... and the test can fail: the image without motion blur is further away
+    values, wrong = _psnr_on_arc(exact, [warp, sharp], 0.15)
     assert min(values) >= 40.0, f"PSNR {np.round(values, 2)} dB"
     assert max(wrong) < min(values) - 5.0, (wrong, values)
