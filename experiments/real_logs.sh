@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The real-log figures of docs/run_on_your_robot.md "Worked example": test2 (final position vs robot_localization's
+# The real-log figures of docs/results/your_robot.md (the worked example of docs/guide/your_robot.md): test2 (final position vs robot_localization's
 # reference) and test1 (SE(2)-aligned RMS against the GPS track), every back-end and mask.
 set -u
 cd "$(dirname "$0")/.."; export RERUN_TELEMETRY_ENABLED=false MPLBACKEND=Agg; G=.venv/bin/graphnav; O=${OUT:-out/real_logs}

@@ -7,7 +7,7 @@ step, a 0.3 m / 20 deg kidnap, a 5 s clock jump, bursts of 100 samples, a depth 
 3x off, 50 % of frames dropped, a wrong homography every 10th frame); they are test
 inputs, not measured sensor figures. Where a figure is not the catalogue's, the
 comment beside the field says where it comes from. The kinds: :data:`FaultKind`;
-docs/faults.md describes each.
+docs/guide/faults.md describes each.
 """
 
 from __future__ import annotations
@@ -64,7 +64,8 @@ class FaultSpec:
     """
 
     kind: FaultKind = field(
-        default="vision_blackout", metadata=meta("dimensionless", "the fault (docs/faults.md)")
+        default="vision_blackout",
+        metadata=meta("dimensionless", "the fault (docs/guide/faults.md)"),
     )
     onset_s: float = field(default=15.0, metadata=meta("s", "time the fault starts", ge=0.0))
     duration_s: float = field(

@@ -8,7 +8,7 @@ type, except orientation, which is imported only when mapped; ``""`` is not impo
 (``mount_rpy_rad``: the IMU frame in base_link, docs/design/import.md "Mount"),
 ``[encoder]`` (wheel_radius_m, axle_track_m, ticks_per_rev, left_joint, right_joint) and
 ``[config]`` (graphnav config overrides, dotted keys). An example and the roles' message
-types: docs/run_on_your_robot.md. A topic may fill two roles only when the map says so
+types: docs/guide/your_robot.md. A topic may fill two roles only when the map says so
 (e.g. an Imu as gyro and orientation, or wheel odometry as encoder and reference).
 """
 
