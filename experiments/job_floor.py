@@ -46,7 +46,7 @@ __all__ = [
 ]
 
 # Mean simulated length of a Table I run [s] (the 16 runs of `graphnav compare
-# graphnav/configs/paper_known_depth.toml`: 129.4-131.5 s; README.md)
+# graphnav/configs/paper_known_depth.toml`: 129.4-131.5 s, their duration_s)
 TABLE1_RUN_S = 130.7
 BACKENDS = ("ekf", "smoother")
 

@@ -1,7 +1,7 @@
 """Revisits: the front-end's loop closures against older anchors (graphnav addition).
 
 Not in the paper, whose chain (17) only ever links an anchor to the one before it, so
-its error is a random walk over chain events (README "Error budget"). On a path that
+its error is a random walk over chain events (docs/results/error_budget.md). On a path that
 comes back (the Lissajous of Tables I and II runs three circuits) a new anchor frame
 often sees the ceiling of an older anchor again. With ``[vision.revisit] enabled`` the
 front-end keeps every anchor's image and feature points (:class:`AnchorStore`), and at
