@@ -100,6 +100,13 @@ def test_the_readme_has_exactly_one_date() -> None:
     assert len(found) == 1, f"README.md: {len(found)} dates, expected one (its results'): {found}"
 
 
+def test_the_readme_gives_exactly_what_ci_runs() -> None:
+    """The test command of "The two commands of a fresh machine" is .ci/run's last line."""
+    ci = (REPO / ".ci" / "run").read_text().strip().splitlines()[-1]
+    assert ci.startswith("python3 -m venv .venv"), f".ci/run: last line {ci!r}"
+    assert ci in README.read_text().splitlines(), "README.md lacks .ci/run's command verbatim"
+
+
 @pytest.mark.parametrize("doc", [README, *GUIDE], ids=rel)
 def test_no_commit_hash_or_issue_number(doc: Path) -> None:
     text = doc.read_text()
