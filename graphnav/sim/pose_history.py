@@ -38,18 +38,27 @@ class PoseHistory:
         self._buf = np.empty((4, _CAPACITY))
         self._lo = 0
         self._hi = 0
+        # (t, unwrapped theta) of the newest entry and of the one before it, as Python
+        # floats: append reads them without indexing the buffer
+        self._last: tuple[float, float] = (math.nan, math.nan)
+        self._before: tuple[float, float] = (math.nan, math.nan)
 
     def append(self, t_s: float, x_m: float, y_m: float, theta_rad: float) -> None:
+        """Add the pose at ``t_s`` [s] (at or after the newest entry; at the same instant
+        it replaces that entry)."""
         buf, lo, hi = self._buf, self._lo, self._hi
-        if hi > lo and t_s <= buf[0, hi - 1]:
+        last = self._last
+        if hi > lo and t_s <= last[0]:
             hi -= 1  # same instant (a zero-length piece): keep the newest pose
+            last = self._before
         if hi > lo:
-            prev = float(buf[3, hi - 1])
+            prev = last[1]
             theta_rad = prev + math.remainder(theta_rad - prev, 2.0 * math.pi)
         if hi == buf.shape[1]:  # full: move the kept entries to the front
             buf[:, : hi - lo] = buf[:, lo:hi]
             lo, hi = 0, hi - lo
         buf[:, hi] = (t_s, x_m, y_m, theta_rad)
+        self._before, self._last = last, (t_s, theta_rad)
         hi += 1
         t_keep = t_s - self.keep_s
         while hi - lo > 2 and buf[0, lo + 1] < t_keep:

@@ -108,8 +108,11 @@ class EncoderModel:
         self._inc_left_m += d_left_m
         self._inc_right_m += d_right_m
 
-    def sample(self, t_s: float, dropped: bool = False) -> EncoderSample | None:
-        """Encoder tick at t_s: applies slip, quantises; None when ``dropped``."""
+    def sample(
+        self, t_s: float, dropped: bool = False, stamp_s: float | None = None
+    ) -> EncoderSample | None:
+        """Encoder tick at the true time t_s [s]: applies slip, quantises; None when
+        ``dropped``. The sample carries the stamp ``stamp_s`` (None: t_s)."""
         slip = (self._rng.standard_normal(2) * self.params.slip_std).tolist()
         inc_left, inc_right = self._inc_left_m, self._inc_right_m
         if self._burst_rng is not None and self.params.slip_burst_rate_per_m > 0.0:
@@ -132,8 +135,9 @@ class EncoderModel:
         v, w = self._twist(ticks[0] - self._last_ticks[0], ticks[1] - self._last_ticks[1], dt)
         self._last_t_s, self._last_ticks = t_s, ticks
         return EncoderSample(
-            t_s=t_s, ticks_left=ticks[0], ticks_right=ticks[1], dt_s=dt, v_mps=v, omega_radps=w
-        )
+            t_s=t_s if stamp_s is None else stamp_s, ticks_left=ticks[0], ticks_right=ticks[1],
+            dt_s=dt, v_mps=v, omega_radps=w,
+        )  # fmt: skip
 
     def _twist(self, d_left: int, d_right: int, dt_s: float) -> tuple[float, float]:
         """(2a), (2b) from tick increments with the calibrated radii and track."""
@@ -179,9 +183,11 @@ class GyroModel:
         self._last_t_s = 0.0
 
     def sample(
-        self, t_s: float, omega_true_radps: float, dropped: bool = False
-    ) -> GyroSample | None:
-        """Gyro tick at t_s: bias random-walk step, then omega_g = omega + b + n."""
+        self, t_s: float, omega_true_radps: float, dropped: bool = False,
+        stamp_s: float | None = None,
+    ) -> GyroSample | None:  # fmt: skip
+        """Gyro tick at the true time t_s [s]: bias random-walk step, then omega_g = omega +
+        b + n. The sample carries the stamp ``stamp_s`` (None: t_s)."""
         n = self._rng.standard_normal(2).tolist()
         dt = max(t_s - self._last_t_s, 0.0)
         self._last_t_s = t_s
@@ -194,4 +200,4 @@ class GyroModel:
         lsb = self.params.quantisation_lsb_radps
         if lsb > 0.0:
             omega = round(omega / lsb) * lsb
-        return GyroSample(t_s=t_s, omega_radps=omega)
+        return GyroSample(t_s=t_s if stamp_s is None else stamp_s, omega_radps=omega)

@@ -26,7 +26,6 @@ poses for the renderer (graphnav.sim.pose_history).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from functools import cached_property
 
@@ -251,14 +250,10 @@ class World:
         """The sample of tick ``tick`` measured at the true time ``t_s``, stamped ``stamp_s``."""
         if name == "groundtruth":
             return self.truth()
-        if name in ("encoder", "gyro"):
-            if name == "encoder":
-                meas = self._encoder.sample(t_s, dropped)
-            else:
-                meas = self._gyro.sample(t_s, self._w_exec, dropped)
-            if meas is None or stamp_s == t_s:
-                return meas
-            return dataclasses.replace(meas, t_s=stamp_s)
+        if name == "encoder":
+            return self._encoder.sample(t_s, dropped, stamp_s)
+        if name == "gyro":
+            return self._gyro.sample(t_s, self._w_exec, dropped, stamp_s)
         # camera tick: the tilt process steps on every tick (a function of (seed, tick))
         roll, pitch = self.camera_tilt = self._tilt.step()
         self.tilt_log.append((tick, t_s, roll, pitch))
