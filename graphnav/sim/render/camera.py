@@ -649,7 +649,8 @@ class CeilingCamera:
         key = None if R_tilt is None else R_tilt.tobytes()
         if self._rays_cache is None or self._rays_cache[0] != key:
             M = R_world_camera(0.0, R_tilt, self._yaw)
-            rays_M = self._grid.rays @ M.T
+            rays = self._grid.rays  # one (N, 3) product: the values of rays @ M.T per row
+            rays_M = (rays.reshape(-1, 3) @ M.T).reshape(rays.shape)
             # the base plane's texel offsets per unit heading (_base_coarse)
             k = (self.ceiling.d_star_m / self.ceiling.metres_per_texel) / rays_M[..., 2]
             self._rays_cache = (key, rays_M, (rays_M[..., 0] * k, rays_M[..., 1] * k))
