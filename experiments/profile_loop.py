@@ -13,11 +13,13 @@ quote on a shared machine:
     .venv/bin/python experiments/profile_loop.py graphnav/configs/default.toml \
         [--backend ekf|smoother] [--duration 30] [--set KEY=VALUE ...] [--cprofile N]
 
-``--cprofile N`` also prints cProfile's N hottest functions (tottime). ``--kernels``
-adds the thread-CPU time per frame spent inside OpenCV calls (every ``cv2`` function the
-loop calls, timed at the call) and their sum per frame: the compiled image kernels,
-which no Python-side change removes; that sum plus the estimator's row bounds from
-below what the same kernels can do per frame (the wrappers cost about 1 us per call).
+The frames that "fold" hands to "exact" (more image motion than ``fold_max_blur_px``)
+are counted and printed after the table. ``--cprofile N`` also prints cProfile's N
+hottest functions (tottime). ``--kernels`` adds the thread-CPU time per frame spent
+inside OpenCV calls (every ``cv2`` function the loop calls, timed at the call) and their
+sum per frame: the compiled image kernels, which no Python-side change removes; that sum
+plus the estimator's row bounds from below what the same kernels can do per frame (the
+wrappers cost about 1 us per call).
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ sys.path.insert(0, str(REPO))
 __all__ = [
     "REPO",
     "StageTimer",
+    "count_handovers",
     "install",
     "install_kernel_timers",
     "main",
@@ -55,6 +58,7 @@ class StageTimer:
         self.cpu_s: dict[str, float] = defaultdict(float)
         self.calls: dict[str, int] = defaultdict(int)
         self.kernel_cpu_s: dict[str, float] = defaultdict(float)  # OpenCV, per stage
+        self.events: dict[str, int] = defaultdict(int)  # counts (count_handovers)
         self._stack: list[list[float]] = []  # [child_wall, child_cpu] per open stage
         self._names: list[str] = []  # the open stages' names, innermost last
 
@@ -108,6 +112,25 @@ def install_kernel_timers(timer: StageTimer) -> None:
         builtin = type(fn).__name__ == "builtin_function_or_method"
         if builtin and attr[:1].islower() and attr not in ("setNumThreads", "getNumThreads"):
             setattr(cv2, attr, timer.wrap_kernel(fn))
+
+
+def count_handovers(timer: StageTimer) -> None:
+    """Count in ``timer.events`` the camera's single renders ("single") and those that
+    "fold" hands to "exact" ("handed to exact": over ``fold_max_blur_px`` of motion), by
+    wrapping ``CeilingCamera._render_single`` (untimed: its time stays its caller's)."""
+    from graphnav.sim.render.camera import CeilingCamera
+
+    orig = getattr(CeilingCamera, "_render_single", None)
+    if orig is None:  # (older revisions)
+        return
+
+    def single(*args, **kwargs):
+        out = orig(*args, **kwargs)
+        timer.events["single"] += 1
+        timer.events["handed to exact"] += out[0] is None
+        return out
+
+    CeilingCamera._render_single = single
 
 
 def _patch(obj, attr: str, timer: StageTimer, name: str) -> None:
@@ -212,6 +235,7 @@ def main() -> None:
     cfg = config_mod.apply_overrides(cfg, [f"estimator.backend={args.backend!r}", *args.set])
     timer = StageTimer()
     install(timer)
+    count_handovers(timer)
     if args.kernels:
         install_kernel_timers(timer)
     loop = timer.wrap("python overhead", run_closed_loop)
@@ -251,6 +275,12 @@ def main() -> None:
             f"OpenCV kernels of the loop (set-up and finish aside): {k_loop:.3f} ms/frame; "
             f"with the estimator's {est:.3f}: {k_loop + est:.3f} ms/frame"
         )
+    ev = timer.events
+    if ev["single"]:
+        print(
+            f'"fold" frames handed to "exact": {ev["handed to exact"]} of {ev["single"]} '
+            f"single renders ({ev['handed to exact'] / ev['single']:.1%})"
+        )
     if args.json:
         setup_finish = ("setup (world, camera + texture)", "finish (write run folder, metrics)")
         per_frame = {k: 1e3 * timer.cpu_s[k] / n_frames for k in order}
@@ -265,6 +295,7 @@ def main() -> None:
             ),
             "estimator_ms_per_frame": per_frame.get("estimator", 0.0),
             "rms_l2_m": m["rms_l2_m"],
+            "fold_handed_to_exact": ev["handed to exact"], "single_renders": ev["single"],
         }, indent=1))  # fmt: skip
     rtf_cpu = m["duration_s"] / cpu_total
     print(
