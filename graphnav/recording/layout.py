@@ -27,8 +27,11 @@ from graphnav.core.measurements import GroundTruthSample, StateEstimate, wrap_an
 
 __all__ = [
     "Edge",
+    "FACTOR_LABELS",
     "FACTOR_TYPES",
     "GraphDrawing",
+    "LABEL_BOX",
+    "LabelBox",
     "Node",
     "PALETTE",
     "RecordingOptions",
@@ -38,6 +41,8 @@ __all__ = [
     "VARIABLE_KINDS",
     "covariance_ellipse_xy",
     "factor_color",
+    "factor_label",
+    "factor_legend",
     "graph_drawing",
     "newest_keyframes",
     "pose_errors",
@@ -230,17 +235,165 @@ def newest_keyframes(
     return kept_nodes, kept_edges
 
 
+#: The factor labels drawn in the graph view (the node id keeps the full type name;
+#: :func:`factor_legend` spells them out). A type not listed is drawn by its name.
+FACTOR_LABELS: Mapping[str, str] = MappingProxyType(
+    {
+        "motion": "mot",
+        "velocity_rw": "vrw",
+        "bias_rw": "brw",
+        "encoder": "enc",
+        "gyro": "gyro",
+        "continuous_homography": "CH",
+        "discrete_homography": "DH",
+        "prior": "prior",
+        "marginal": "marg",
+        "revisit": "rev",
+    }
+)
+
+
+@dataclass(frozen=True)
+class LabelBox:
+    """How large the graph view draws a node's label box, in graph units.
+
+    The graph view scales text with its zoom, so a box is the same size in graph units
+    (= screen px at zoom 1) at every zoom, the default one included. The figures bound
+    what Rerun 0.2x draws (measured on docs/rerun_graph.png at zoom 1: about 6.8 px a
+    character plus 13 px of padding, 22 px high) with a margin.
+    """
+
+    char_w: float = 8.0  # [graph units] per character (proportional font: an upper bound)
+    pad_w: float = 16.0  # [graph units] left + right padding of the box
+    line_h: float = 24.0  # [graph units] box height (one line of text)
+
+    def size(self, label: str) -> tuple[float, float]:
+        """(width, height) of ``label``'s box [graph units]."""
+        return self.char_w * len(label) + self.pad_w, self.line_h
+
+
+LABEL_BOX = LabelBox()
+_GAP_X, _GAP_Y, _GROUP_GAP_Y = 14.0, 8.0, 22.0  # [graph units] between boxes / bands
+
+
+def factor_label(factor_type: str) -> str:
+    """The short label of a factor node (:data:`FACTOR_LABELS`, else the type itself)."""
+    return FACTOR_LABELS.get(factor_type, factor_type)
+
+
+def factor_legend(factor_types: Sequence[str] = FACTOR_TYPES) -> str:
+    """A markdown legend: each short factor label and the factor type it stands for."""
+    lines = ["| label | factor |", "| --- | --- |"]
+    names = [f.replace("_rw", "_random_walk").replace("_", " ") for f in factor_types]
+    lines += [f"| {factor_label(f)} | {n} |" for f, n in zip(factor_types, names, strict=True)]
+    return "\n".join(lines)
+
+
+def _band(kinds: set[str]) -> int:
+    """The horizontal band of a factor by the kinds of its keyframe variables: 0 above
+    the pose row, 1 pose-velocity, 2 velocity only, 3 velocity-bias, 4 bias only, 5 the
+    rest (pose-bias), 6 window-only (beside the depth row)."""
+    rows = {_KIND_ROW[k] for k in kinds if k not in _WINDOW_KINDS}
+    if not rows:
+        return 6
+    if rows == {0.0}:
+        return 0
+    if 0.0 in rows:
+        return 1 if 1.0 in rows else 5
+    if rows == {1.0}:
+        return 2
+    return 3 if 1.0 in rows else 4
+
+
+# The vertical order of variable rows ("v:<kind>") and factor bands ("f:<n>").
+_STACK = ("f:0", "v:pose", "f:1", "f:5", "v:velocity", "f:2", "f:3", "v:bias", "f:4",
+          "f:6", "v:depth", "v:calibration")  # fmt: skip
+
+
+def _time_layout(
+    var_keys: Sequence[str],
+    kind_of: Mapping[str, str],
+    t_of: Mapping[str, float],
+    factor_keys: Sequence[Sequence[str]],
+    labels: Sequence[str],
+    box: LabelBox,
+) -> np.ndarray:
+    """Positions (N, 2) [graph units] of the ``"time"`` layout; see :func:`graph_drawing`."""
+    pose_t = np.sort([t_of[k] for k in var_keys if kind_of[k] == "pose"])
+    pose_t = pose_t[np.isfinite(pose_t)]
+    n_col = max(len(pose_t), 1)
+    centre = (n_col - 1) / 2
+
+    def column(key: str) -> float:
+        t_s = t_of[key]
+        if kind_of[key] in _WINDOW_KINDS:
+            return centre  # window slots hold nothing else: a half column is fine there
+        if not math.isfinite(t_s) or not len(pose_t):
+            return float(math.floor(centre))
+        i = int(np.searchsorted(pose_t, t_s))  # the pose column nearest in time
+        nearer_next = i < n_col and pose_t[i] - t_s < t_s - pose_t[i - 1]
+        return float(i if i == 0 or nearer_next else i - 1)
+
+    # cell (slot in _STACK, column) -> node indices, in order
+    cells: dict[tuple[str, float], list[int]] = {}
+    var_col = {k: column(k) for k in var_keys}
+    for i, key in enumerate(var_keys):
+        cells.setdefault((f"v:{kind_of[key]}", var_col[key]), []).append(i)
+    for j, keys in enumerate(factor_keys, start=len(var_keys)):
+        kinds = {kind_of[k] for k in keys}
+        timed = [var_col[k] for k in keys if kind_of[k] not in _WINDOW_KINDS]
+        col = max(timed) if timed else centre  # the keyframe the factor came with
+        cells.setdefault((f"f:{_band(kinds)}", col), []).append(j)
+    widths = [box.size(label)[0] for label in labels]
+    # Column widths from the widest label in the column; newest column at x = 0.
+    col_w = np.zeros(n_col)
+    for (_, col), members in cells.items():
+        if col == int(col):
+            col_w[int(col)] = max(col_w[int(col)], *(widths[i] for i in members))
+    col_x = np.zeros(n_col)
+    for c in range(n_col - 2, -1, -1):
+        col_x[c] = col_x[c + 1] - (col_w[c] + col_w[c + 1]) / 2 - _GAP_X
+
+    def x_of(col: float) -> float:
+        lo, hi = math.floor(col), math.ceil(col)
+        return float((col_x[lo] + col_x[hi]) / 2)
+
+    # Each slot is as tall as its fullest cell (one line per node); y grows downwards.
+    pitch = box.line_h + _GAP_Y
+    depth = {slot: 0 for slot in _STACK}
+    for (slot, _), members in cells.items():
+        depth[slot] = max(depth[slot], len(members))
+    slot_y, y = {}, 0.0
+    for slot in _STACK:
+        if depth[slot]:
+            slot_y[slot] = y
+            y += depth[slot] * pitch + _GROUP_GAP_Y
+    xy = np.empty((len(labels), 2))
+    for (slot, col), members in cells.items():
+        for line, i in enumerate(members):
+            xy[i] = (x_of(col), slot_y[slot] + line * pitch)
+    return xy
+
+
 def graph_drawing(
-    nodes: Sequence[Node], edges: Sequence[Edge], layout: Literal["time", "force"] = "time"
+    nodes: Sequence[Node],
+    edges: Sequence[Edge],
+    layout: Literal["time", "force"] = "time",
+    box: LabelBox = LABEL_BOX,
 ) -> GraphDrawing:
     """Turn a smoother ``graph_snapshot()`` into a drawing (factors as labelled nodes).
 
     Factor node ids are ``"<type>[k1,k2,...]#n"`` (n counts repeats of the same type on
-    the same keys), so a factor keeps its id while it stays in the window. In the
-    ``"time"`` layout a keyframe column is assigned by sorting the pose nodes by t_s;
-    velocity/bias nodes take the column of the pose with the nearest t_s; depth nodes
-    (and nodes with NaN t_s) go to the middle column. Raises ValueError naming the
-    node or factor for an unknown kind, a duplicate key or a factor on an unknown key.
+    the same keys), so a factor keeps its id while it stays in the window; its label is
+    the short :func:`factor_label`. The ``"time"`` layout: one column per pose keyframe
+    (by t_s, newest at x = 0), velocity/bias in the column of the pose nearest in t_s,
+    depth/calibration (and NaN t_s) in the middle column; rows from the top: factors on
+    poses only, poses, pose-velocity factors, velocities, velocity factors, bias
+    factors, biases, window factors, depth, calibration. A factor sits in the column of
+    its newest keyframe. Nodes sharing a row and column are stacked one line apart and
+    columns are as wide as their widest ``box`` label, so no two label boxes overlap.
+    Raises ValueError naming the node or factor for an unknown kind, a duplicate key
+    or a factor on an unknown key.
     """
     kind_of: dict[str, str] = {}
     t_of: dict[str, float] = {}
@@ -254,7 +407,6 @@ def graph_drawing(
     factor_ids: list[str] = []
     factor_types: list[str] = []
     factor_keys: list[list[str]] = []
-    factor_repeat: list[int] = []
     seen: dict[str, int] = {}
     for i, (ftype, keys) in enumerate(edges):
         keys = list(keys)
@@ -271,47 +423,17 @@ def graph_drawing(
         factor_ids.append(f"{base}#{n}")
         factor_types.append(ftype)
         factor_keys.append(keys)
-        factor_repeat.append(n)
 
     var_keys = list(kind_of)
+    labels = var_keys + [factor_label(f) for f in factor_types]
     positions = None
     if layout == "time":
-        col_x, row_y = 100.0, 120.0
-        pose_t = np.sort([t_of[k] for k in var_keys if kind_of[k] == "pose"])
-        pose_t = pose_t[np.isfinite(pose_t)] if len(pose_t) else pose_t
-        if len(pose_t) == 0:
-            pose_t = np.zeros(1)
-        n_col = len(pose_t)
-        var_xy: dict[str, tuple[float, float]] = {}
-        for key in var_keys:
-            t_s = t_of[key]
-            if kind_of[key] in _WINDOW_KINDS or not math.isfinite(t_s):
-                col = (n_col - 1) / 2
-            else:  # the pose column nearest in time
-                i = int(np.searchsorted(pose_t, t_s))
-                col = (
-                    i if i == 0 or (i < n_col and pose_t[i] - t_s < t_s - pose_t[i - 1]) else i - 1
-                )
-            var_xy[key] = ((col - (n_col - 1)) * col_x, _KIND_ROW[kind_of[key]] * row_y)
-        xy = np.empty((len(var_keys) + len(factor_ids), 2))
-        xy[: len(var_keys)] = [var_xy[k] for k in var_keys]
-        for j, (fid, keys, repeat) in enumerate(
-            zip(factor_ids, factor_keys, factor_repeat, strict=True), start=len(var_keys)
-        ):
-            pts = [var_xy[k] for k in keys]
-            x = sum(p[0] for p in pts) / len(pts) + 12.0 * repeat
-            y = sum(p[1] for p in pts) / len(pts)
-            one_row = all(kind_of[k] == "pose" for k in keys)
-            y += (
-                -0.45 * row_y if len(keys) == 1 or one_row else 0.15 * row_y
-            )  # unary/pose-pose: above
-            xy[j] = (x, y + 8.0 * (zlib.crc32(fid.encode()) % 5 - 2))
-        positions = xy
+        positions = _time_layout(var_keys, kind_of, t_of, factor_keys, labels, box)
     colors = [_KIND_COLORS[kind_of[k]] for k in var_keys] + [factor_color(f) for f in factor_types]
     pairs = [(fid, k) for fid, keys in zip(factor_ids, factor_keys, strict=True) for k in keys]
     return GraphDrawing(
         node_ids=var_keys + factor_ids,
-        labels=var_keys + factor_types,
+        labels=labels,
         colors=np.asarray(colors, np.uint8).reshape(-1, 3),
         radii=np.array([9.0] * len(var_keys) + [5.0] * len(factor_ids), np.float32),
         positions=positions,

@@ -10,7 +10,9 @@ are re-exported here.
 One timeline, ``sim_time`` (:data:`TIMELINE`, simulated seconds since the run start).
 The world view ``/world`` is in the world frame (= initial robot pose, metres, REP-103),
 drawn y up; the camera view ``/camera`` in image pixels (u right, v down); the factor
-graph ``/graph/window`` one column per keyframe; time series under ``/series``, events
+graph ``/graph/window`` one column per keyframe, factors by short labels (``DH``, ``CH``,
+``enc``, ...: the markdown legend ``/graph/legend``; a node's id keeps the full type);
+time series under ``/series``, events
 under ``/events``. The entity paths and the conventions in full: docs/design/runtime.md,
 "Recording".
 """
@@ -41,6 +43,7 @@ from graphnav.core.measurements import (  # noqa: E402
     StateEstimate,
 )
 from graphnav.recording.layout import (  # noqa: E402
+    FACTOR_LABELS,
     FACTOR_TYPES,
     PALETTE,
     VARIABLE_KINDS,
@@ -53,6 +56,8 @@ from graphnav.recording.layout import (  # noqa: E402
     Segment,
     covariance_ellipse_xy,
     factor_color,
+    factor_label,
+    factor_legend,
     graph_drawing,
     newest_keyframes,
     pose_errors,
@@ -63,6 +68,7 @@ from graphnav.recording.layout import (  # noqa: E402
 from graphnav.recording.null import NullRecorder  # noqa: E402
 
 __all__ = [
+    "FACTOR_LABELS",
     "FACTOR_TYPES",
     "TEXT_LOG_LEVELS",
     "TIMELINE",
@@ -78,6 +84,8 @@ __all__ = [
     "covariance_ellipse_xy",
     "default_blueprint",
     "factor_color",
+    "factor_label",
+    "factor_legend",
     "graph_drawing",
     "list_entity_paths",
     "newest_keyframes",
@@ -198,7 +206,10 @@ def default_blueprint(options: RecordingOptions | None = None) -> rrb.Blueprint:
             rrb.Vertical(
                 rrb.Horizontal(
                     rrb.Spatial2DView(origin="/camera", name="Camera (px)"),
-                    rrb.GraphView(origin="/graph", name="Factor graph (window)"),
+                    rrb.Tabs(
+                        rrb.GraphView(origin="/graph", name="Factor graph (window)"),
+                        rrb.TextDocumentView(origin="/graph/legend", name="Factor legend"),
+                    ),
                 ),
                 rrb.Tabs(
                     rrb.Vertical(
@@ -372,6 +383,8 @@ class Recorder:
             stream.send_recording_name(recording_name)
         # Display only: 2D views draw y down; mirror the world so that y (left) points up.
         stream.log("world", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
+        legend = rr.TextDocument(factor_legend(), media_type=rr.MediaType.MARKDOWN)
+        stream.log("graph/legend", legend, static=True)
         return recorder
 
     # ------------------------------------------------------------------ internals

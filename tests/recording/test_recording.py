@@ -23,6 +23,7 @@ from graphnav.recording.recorder import (
     RecordingOptions,
     covariance_ellipse_xy,
     default_blueprint,
+    factor_label,
     graph_drawing,
     list_entity_paths,
     open_recorder,
@@ -85,8 +86,11 @@ def test_graph_nodes_and_edges_carry_factor_types(session) -> None:
     assert counts.graph_logged == pytest.approx(DURATION_S / period_s + 1, abs=1.0)
     last_labels, last_ids, last_edges = labels[-1], ids[-1], edges[-1]
     for ftype in ("motion", "encoder", "gyro", "continuous_homography", "discrete_homography"):
-        assert ftype in last_labels
-    assert {"prior", "marginal"} <= set(last_labels)
+        assert factor_label(ftype) in last_labels
+        assert any(i.startswith(f"{ftype}[") for i in last_ids)
+    assert {"prior", "marg", "DH", "CH", "enc"} <= set(last_labels)
+    (legend,) = read_component(path, "/graph/legend", "TextDocument:text")
+    assert "| DH | discrete homography |" in legend[0]
     # Every edge joins one factor node to one variable node of the same snapshot.
     nodes, _ = graph_window(counts.graph_last_t_s)
     variables = {k for k, _, _ in nodes}
@@ -225,7 +229,8 @@ def test_graph_drawing_layout_and_ids() -> None:
     nodes, edges = graph_window(3.0)
     d = graph_drawing(nodes, edges, "time")
     assert len(d.node_ids) == len(set(d.node_ids)) == len(nodes) + len(edges)
-    assert d.labels[len(nodes) :] == [e[0] for e in edges]
+    assert d.labels[len(nodes) :] == [factor_label(e[0]) for e in edges]
+    assert factor_label("discrete_homography") == "DH" and factor_label("new_kind") == "new_kind"
     pos = dict(zip(d.node_ids, d.positions.tolist(), strict=True))
     assert pos["x6"][0] == 0.0 and pos["x2"][0] < pos["x5"][0] < pos["x6"][0]  # newest at x = 0
     assert pos["v6"][0] == pos["x6"][0] and pos["v6"][1] > pos["x6"][1]  # same column, row below
