@@ -33,6 +33,8 @@ __all__ = [
     "LABEL_BOX",
     "LabelBox",
     "Node",
+    "WORLD_LABEL_BOX",
+    "WORLD_VIEW_PX",
     "PALETTE",
     "RecordingOptions",
     "Rgb",
@@ -44,10 +46,12 @@ __all__ = [
     "factor_label",
     "factor_legend",
     "graph_drawing",
+    "metres_per_px",
     "newest_keyframes",
     "pose_errors",
     "rerun_cli_path",
     "source_color",
+    "spread_labels",
     "viewer_status",
 ]
 
@@ -439,6 +443,54 @@ def graph_drawing(
         positions=positions,
         edges=np.array(pairs, dtype=str).reshape(-1, 2),
     )
+
+
+#: The world view's label boxes [screen px] (Rerun 0.2x draws about 7 px a character
+#: and 18 px high in a 2D view; these bound it) and the smallest view the spacing is
+#: made for [px]: the world view of the default blueprint in a 1280 x 720 window.
+WORLD_LABEL_BOX = LabelBox(char_w=8.0, pad_w=12.0, line_h=22.0)
+WORLD_VIEW_PX = (560.0, 420.0)
+
+
+def metres_per_px(
+    lo_xy_m: Sequence[float], hi_xy_m: Sequence[float], view_px: Sequence[float] = WORLD_VIEW_PX
+) -> float:
+    """Scale [m/px] of a 2D view at its default zoom, which fits the scene's bounding
+    box ``lo_xy_m``..``hi_xy_m`` [m] into ``view_px`` (W, H) [px]; spans under 1 m count
+    as 1 m."""
+    span = np.maximum(np.asarray(hi_xy_m, float) - np.asarray(lo_xy_m, float), 1.0)
+    return float(max(span[0] / view_px[0], span[1] / view_px[1]))
+
+
+def spread_labels(
+    anchors_xy_m: np.ndarray,
+    labels: Sequence[str],
+    m_per_px: float,
+    box: LabelBox = WORLD_LABEL_BOX,
+    offset_px: float = 18.0,
+) -> np.ndarray:
+    """Label positions (N, 2) [m] near their anchors (e.g. the robots' poses) with no
+    two ``box`` label boxes overlapping at ``m_per_px``: each label starts with its box
+    ``offset_px`` right of its anchor; in order of y, a label whose box meets one
+    already placed moves up by a line until it meets none (deterministic)."""
+    xy = np.asarray(anchors_xy_m, float).reshape(-1, 2) / m_per_px  # [px]
+    widths = np.array([box.size(s)[0] for s in labels])
+    xy[:, 0] += offset_px + widths / 2
+    pitch = box.line_h + 2.0
+    placed: list[int] = []
+    for i in sorted(range(len(xy)), key=lambda i: (xy[i, 1], xy[i, 0], i)):
+        while True:
+            hits = [
+                j
+                for j in placed
+                if abs(xy[i, 0] - xy[j, 0]) < (widths[i] + widths[j]) / 2
+                and abs(xy[i, 1] - xy[j, 1]) < pitch - 1e-6  # round-off: one pitch is apart
+            ]
+            if not hits:
+                break
+            xy[i, 1] = max(xy[j, 1] for j in hits) + pitch
+        placed.append(i)
+    return xy * m_per_px
 
 
 def viewer_status(env: Mapping[str, str], platform: str, cli: Path | None) -> tuple[bool, str]:

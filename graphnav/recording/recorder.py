@@ -59,10 +59,12 @@ from graphnav.recording.layout import (  # noqa: E402
     factor_label,
     factor_legend,
     graph_drawing,
+    metres_per_px,
     newest_keyframes,
     pose_errors,
     rerun_cli_path,
     source_color,
+    spread_labels,
     viewer_status,
 )
 from graphnav.recording.null import NullRecorder  # noqa: E402
@@ -336,6 +338,7 @@ class Recorder:
         self._image_tokens_b = 0.0
         self._image_token_t_s: float | None = None
         self._chain_clear_at_s: float | None = None
+        self._scene_lo_hi: tuple[np.ndarray, np.ndarray] | None = None  # map + path [m]
         self._closed = False
         self.spawned = False
         self.spawn_message = ""
@@ -450,7 +453,19 @@ class Recorder:
         style = lambda: rr.Points2D.from_fields(colors=[color], radii=[radius_m])  # noqa: E731
         self._buffer(entity, (float(x_m), float(y_m)), style)
 
+    def _extend_scene(self, points_xy_m: np.ndarray) -> None:
+        """Grow the static scene's bounding box (what the world view's zoom fits)."""
+        pts = np.asarray(points_xy_m, float).reshape(-1, 2)
+        if len(pts) == 0:
+            return
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        if self._scene_lo_hi is not None:
+            lo, hi = np.minimum(lo, self._scene_lo_hi[0]), np.maximum(hi, self._scene_lo_hi[1])
+        self._scene_lo_hi = (lo, hi)
+
     def _update_current(self, source: str, t_s: float, x: float, y: float, theta: float) -> None:
+        """Heading arrows of every source and, beside them, their names, spread so that
+        no two label boxes overlap at the default zoom (layout.spread_labels)."""
         self._current[source] = (x, y, theta)
         if not self._due("current", t_s, self.options.current_period_s):
             return
@@ -458,14 +473,19 @@ class Recorder:
         pose = np.array([self._current[n] for n in names], float)
         length_m = 0.3
         vectors = length_m * np.stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])], axis=1)
+        colors = [source_color(n.split("/")[-1]) for n in names]
+        labels = [n.split("/")[-1] for n in names]
+        lo_hi = self._scene_lo_hi
+        scale = metres_per_px(*lo_hi) if lo_hi is not None else metres_per_px((0, 0), (1, 1))
         self._log(
             "world/current",
-            rr.Arrows2D(
-                origins=pose[:, :2],
-                vectors=vectors,
-                colors=[source_color(n.split("/")[-1]) for n in names],
-                labels=names,
-                radii=0.015,
+            rr.Arrows2D(origins=pose[:, :2], vectors=vectors, colors=colors, radii=0.015),
+            rr.Points2D(
+                spread_labels(pose[:, :2], labels, scale),
+                colors=colors,
+                labels=labels,
+                radii=0.004,
+                show_labels=True,
             ),
         )
 
@@ -482,18 +502,18 @@ class Recorder:
         self._rec.log(
             "world/walls", rr.LineStrips2D(segs, colors=[(0, 0, 0)], radii=0.03), static=True
         )
+        self._extend_scene(segs.reshape(-1, 2))
         polys = []
         for i, region in enumerate(regions):
             poly = np.asarray(region, float)
             if poly.ndim != 2 or poly.shape[1] != 2 or len(poly) < 3 or not np.isfinite(poly).all():
                 raise ValueError(f"log_map: region {i} must be a finite (K>=3, 2) polygon")
             polys.append(np.vstack([poly, poly[:1]]))
+            self._extend_scene(poly)
+        # No text on the map and the path (red = forbidden, grey = path: docs/guide/rerun.md),
+        # so that the robots' labels, spread among themselves, meet no other label.
         self._rec.log(
-            "world/regions",
-            rr.LineStrips2D(
-                polys, colors=[(220, 40, 40)], radii=0.02, labels=["forbidden"] * len(polys)
-            ),
-            static=True,
+            "world/regions", rr.LineStrips2D(polys, colors=[(220, 40, 40)], radii=0.02), static=True
         )
 
     def log_path(self, points_xy: np.ndarray, t_s: float | None = None) -> None:
@@ -501,7 +521,8 @@ class Recorder:
         pts = np.asarray(points_xy, float)
         if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2 or not np.isfinite(pts).all():
             raise ValueError(f"log_path: expected finite (N>=2, 2) points, got shape {pts.shape}")
-        strip = rr.LineStrips2D([pts], colors=[(120, 120, 120)], radii=0.01, labels=["path"])
+        strip = rr.LineStrips2D([pts], colors=[(120, 120, 120)], radii=0.01)
+        self._extend_scene(pts)
         if t_s is None:
             self._rec.log("world/path", strip, static=True)
         else:

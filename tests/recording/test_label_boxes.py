@@ -1,4 +1,4 @@
-"""No two label boxes overlap in the factor-graph view at its default zoom.
+"""No two label boxes overlap at the default zoom: the factor-graph and the world view.
 
 The windows are the smoother's own (tests/recording/data/window_*.json, written by
 capture_window.py from closed-loop runs of packaged configs) and the made-up session's;
@@ -10,6 +10,12 @@ label as a box centred on its position, ``8 x len(label) + 16`` graph units wide
 24 high; it scales text with its zoom, so a box has that size in graph units at every
 zoom, the default one included (docs/rerun_graph.png, drawn at zoom 1: about 6.8 px a
 character plus 13 px, 22 px high).
+
+World view: the labels of the current poses (truth and every back-end, a few cm apart)
+are read back per logged row. Assumption (layout.WORLD_LABEL_BOX, WORLD_VIEW_PX): the
+2D view draws text at a fixed screen size, a box ``8 x len(label) + 12`` px wide and
+22 px high, placed the same way for every label of an entity; its default zoom fits the
+scene's bounding box (walls, regions, path) into a view of at least 560 x 420 px.
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from recording_session import graph_window
+from recording_session import BACKENDS, graph_window, run_session
 
 from graphnav.recording.layout import LABEL_BOX
 from graphnav.recording.recorder import Recorder, read_component
@@ -28,6 +34,9 @@ from graphnav.recording.recorder import Recorder, read_component
 DATA = Path(__file__).resolve().parent / "data"
 WINDOWS = sorted(DATA.glob("window_*.json"))
 CHAR_W_PX, PAD_W_PX, LINE_H_PX = 8.0, 16.0, 24.0  # the assumption above, stated here again
+WORLD_CHAR_W_PX, WORLD_PAD_W_PX, WORLD_LINE_H_PX = 8.0, 12.0, 22.0
+WORLD_VIEW = (560.0, 420.0)  # [px]
+SESSION_LO_HI_M = ((-1.0, -1.0), (5.0, 5.0))  # the session's walls hold its path and region
 
 
 def _load(path: Path) -> tuple[float, list, list]:
@@ -84,3 +93,32 @@ def test_the_check_finds_an_overlap() -> None:
     assert overlapping_boxes(pos, labels, CHAR_W_PX, PAD_W_PX, LINE_H_PX) == [
         ("discrete_homography", "x1")
     ]
+
+
+def _world_label_rows(path: Path) -> list[tuple[np.ndarray, list[str]]]:
+    """(positions [m], labels) of every logged row of ``/world/current``: the label
+    points, or, for a recording that labels the arrows, the arrows' origins."""
+    labels = read_component(path, "/world/current", "Points2D:labels")
+    if labels:
+        positions = read_component(path, "/world/current", "Points2D:positions")
+    else:
+        labels = read_component(path, "/world/current", "Arrows2D:labels")
+        positions = read_component(path, "/world/current", "Arrows2D:origins")
+    return [(np.asarray(p, float), list(t)) for p, t in zip(positions, labels, strict=True)]
+
+
+def test_world_labels_of_close_poses_do_not_overlap(tmp_path: Path) -> None:
+    path = tmp_path / "world.rrd"
+    with Recorder.create(path) as rec:
+        run_session(rec, 2.0)
+    rows = _world_label_rows(path)
+    assert len(rows) > 10
+    (lo, hi) = np.array(SESSION_LO_HI_M)
+    m_per_px = max((hi - lo) / np.array(WORLD_VIEW))
+    assert {s.split("/")[-1] for s in rows[-1][1]} == {"truth", *BACKENDS}  # a few cm apart
+    for positions, labels in rows:
+        boxes = overlapping_boxes(
+            positions / m_per_px, labels, WORLD_CHAR_W_PX, WORLD_PAD_W_PX, WORLD_LINE_H_PX
+        )
+        assert boxes == []
+    assert not read_component(path, "/world/path", "LineStrips2D:labels")  # no text on the map
