@@ -203,15 +203,17 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from graphnav.runtime.replay import replay
+    from graphnav.runtime.replay import replay, replay_many
 
     # Without --config the log's own config and its import overlay are used; --overlay
     # files and --set apply to either (graphnav/runtime/overlays.py).
     cfg = config_mod.load(args.config) if args.config else None
     align = [f"evaluation.align={args.align}"] if args.align else []
-    backend = one_backend(args.backend, "replay")
-    if backend is None:
-        raise UserError("replay: --backend NAME is required, e.g. --backend smoother")
+    backends = backend_list(args.backend)
+    if not backends:
+        raise UserError("replay: --backend NAME[,NAME...] is required, e.g. --backend smoother")
+    if len(set(backends)) != len(backends):
+        raise UserError(f"--backend {args.backend}: give each back-end once")
     run_dir = Path(args.dir)
     overrides = list(args.set or []) + align
     overlays = [Path(p) for p in args.overlay or []]
@@ -222,10 +224,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
         build_replay_config(run_dir, read_meta(run_dir), cfg, overlays, overrides)
     out = claim_out_dir(Path(args.out), force=args.force)
-    result = replay(
-        run_dir,
-        backend,
-        out,
+    options = dict(
         cfg=cfg,
         overrides=overrides,
         overlays=overlays,
@@ -233,9 +232,18 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         spawn=args.spawn,
         progress=not args.quiet,
     )
-    for note in result.get("replay_notes", []):
+    if len(backends) == 1:  # one back-end: OUT is its run folder
+        results = {backends[0]: (replay(run_dir, backends[0], out, **options), out)}
+    else:  # several, on the same samples: OUT/<backend>/ each, one recording
+        many = replay_many(run_dir, backends, out, **options)
+        results = {b: (r, out / b) for b, r in many.items()}
+    notes = next(iter(results.values()))[0].get("replay_notes", [])
+    for note in notes:
         print(note, file=sys.stderr)
-    print("\n".join(run_summary(result, out)))
+    for result, folder in results.values():
+        print("\n".join(run_summary(result, folder)))
+    if len(backends) > 1 and options["rerun_path"] is not None:
+        print(f"wrote {options['rerun_path']} (one recording of {', '.join(backends)})")
     return 0
 
 
@@ -507,9 +515,18 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("replay", help="feed a recorded run log to a back-end, open loop")
     rp.add_argument("dir", help="run folder written by `graphnav run`, `simulate` or `import`")
     backend_option(
-        rp, None, "back-end to feed the log to: ekf | smoother | ... (required)", alias=False
+        rp,
+        None,
+        "back-end(s) to feed the log to: ekf | smoother | ..., or a comma list such as "
+        "ekf,smoother, fed the same samples in one pass: OUT/<backend>/ each and one "
+        "recording (required)",
+        alias=False,
     )
-    rp.add_argument("--out", required=True, help=out_help)
+    rp.add_argument(
+        "--out",
+        required=True,
+        help=out_help + "; with several back-ends, one run folder per back-end inside it",
+    )
     force_option(rp)
     rp.add_argument("--config", default=None, help="config (default: the one stored in the log)")
     overlay_option(rp, "the log's config and its import overlay")

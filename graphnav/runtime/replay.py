@@ -8,9 +8,11 @@ way; the outputs are a run's (graphnav/runtime/output.py).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 from graphnav import config as config_mod
@@ -29,7 +31,7 @@ from graphnav.runtime.session import RunSession, run_frontend
 from graphnav.runtime.setup import make_frontend, prepare_out_dir
 from graphnav.sim.calibration import calibrated_copy, calibration_report
 
-__all__ = ["replay"]
+__all__ = ["replay", "replay_many"]
 
 
 def replay(
@@ -62,9 +64,66 @@ def replay(
     one (samples the run never delivered are skipped), else at stamp +
     ``vision.processing_latency_s``.
     """
+    (result,) = _replay(
+        run_dir, [backend], [out_dir], cfg, overrides, overlays, rerun_path, spawn, progress
+    )
+    return result
+
+
+def replay_many(
+    run_dir: Path,
+    backends: Sequence[str],
+    out_dir: Path,
+    *,
+    cfg: Config | None = None,
+    overrides: Sequence[str] = (),
+    overlays: Sequence[Path] = (),
+    rerun_path: Path | None = None,
+    spawn: bool = False,
+    progress: bool = True,
+) -> dict[str, dict]:
+    """:func:`replay` of one log through several back-ends in one pass: each back-end is
+    fed the same samples in the same order and writes ``out_dir/<backend>/`` (a run
+    folder, as :func:`replay`'s); all of them go into ONE recording (``rerun_path``)
+    on its one timeline, per back-end under ``/world/estimate/<backend>`` and
+    ``/series/<quantity>/<backend>`` (the camera view: the first back-end's front-end).
+    Returns {backend: its result}. A back-end listed twice is refused."""
+    backends = list(backends)
+    if not backends or len(set(backends)) != len(backends):
+        raise UserError(f"--backend {','.join(backends)}: give each back-end once")
+    outs = [Path(out_dir) / b for b in backends]
+    args = (cfg, overrides, overlays, rerun_path, spawn, progress)
+    return dict(zip(backends, _replay(run_dir, backends, outs, *args), strict=True))
+
+
+@dataclass
+class _Lane:
+    """One back-end of a replay: its config, estimator, front-end, session and folder."""
+
+    backend: str
+    cfg: Config
+    estimator: object
+    frontend: object
+    session: RunSession
+    out_dir: Path
+    wall_s: float = 0.0
+
+
+def _replay(
+    run_dir: Path,
+    backends: Sequence[str],
+    out_dirs: Sequence[Path],
+    cfg: Config | None,
+    overrides: Sequence[str],
+    overlays: Sequence[Path],
+    rerun_path: Path | None,
+    spawn: bool,
+    progress: bool,
+) -> list[dict]:
+    """The replay of :func:`replay` for each of ``backends`` at once, into ``out_dirs``."""
     from control.factory import make_path
     from graphnav.logs.images import open_images
-    from graphnav.logs.runlog import copy_streams, read_meta, samples_from_runlog, stored_streams
+    from graphnav.logs.runlog import read_meta, samples_from_runlog, stored_streams
     from graphnav.sim.faults import estimator_config
 
     run_dir = Path(run_dir)
@@ -72,7 +131,6 @@ def replay(
         raise UserError(f"{run_dir}: no such run folder")
     meta = read_meta(run_dir)
     cfg, layers = build_replay_config(run_dir, meta, cfg, overlays, overrides)
-    cfg = config_mod.override(cfg, "estimator.backend", backend)
     seed = int(meta.get("seed", cfg.run.seed))
     images = open_images(run_dir) if cfg.vision.mode == "real" else None
     if images is not None and len(images) == 0:
@@ -100,11 +158,84 @@ def replay(
         samples = _with_evaluation_ticks(samples, cfg.controller.rate_hz)
         commands = [s for s in samples if isinstance(s, ControlCommand)]
     has_truth = "groundtruth" in stored
-    out_dir = prepare_out_dir(out_dir)
     path, scene = make_path(cfg.path, cfg.base_dir)
-    calib = calibrated_copy(cfg, seed)
-    estimator = build_estimator(estimator_config(cfg), calibration=calib)
-    frontend = make_frontend(cfg, calib, estimator) if images is not None else None
+    recorded = _recorded_delivery(run_dir)
+    lanes: list[_Lane] = []
+    for i, (backend, out_dir) in enumerate(zip(backends, out_dirs, strict=True)):
+        lane_cfg = config_mod.override(cfg, "estimator.backend", backend)
+        calib = calibrated_copy(lane_cfg, seed)
+        estimator = build_estimator(estimator_config(lane_cfg), calibration=calib)
+        frontend = make_frontend(lane_cfg, calib, estimator) if images is not None else None
+        session = RunSession(
+            lane_cfg,
+            estimator,
+            _vision_input(images, frontend, lambda: lanes[0].session.recorder, camera=i == 0),
+            path=path,
+            scene=scene,
+            latency_s=cfg.vision.processing_latency_s if recorded is None else 0.0,
+            recorded_delivery=recorded,
+            real_vision=frontend is not None,
+            rerun_path=rerun_path if i == 0 else None,
+            spawn=spawn and i == 0,
+            app_id=f"graphnav-replay-{'-'.join(backends)}",
+            ticks=len(commands),
+            desc=f"replay {','.join(backends)}",
+            progress=progress and i == 0,
+        )
+        lanes.append(
+            _Lane(backend, lane_cfg, estimator, frontend, session, prepare_out_dir(out_dir))
+        )
+
+    try:
+        truth_at = _truth_at_control(run_dir)
+        truth_last: GroundTruthSample | None = None
+        with contextlib.ExitStack() as stack:
+            for lane in lanes:
+                stack.enter_context(lane.session)
+            _share_recorder([lane.session for lane in lanes])
+            recorder, bar = lanes[0].session.recorder, lanes[0].session.bar
+            wall0 = time.perf_counter()
+            for sample in samples:
+                if not isinstance(sample, ControlCommand) or not math.isfinite(sample.t_s):
+                    finite = math.isfinite(sample.t_s)
+                    if finite and isinstance(sample, GroundTruthSample):
+                        truth_last = sample
+                    for lane in lanes:
+                        t0 = time.perf_counter()
+                        if finite:
+                            lane.session.step(sample)
+                        else:  # refused with its reason, never queued
+                            feed_sample(lane.estimator, sample, lane.session.stats, recorder)
+                        lane.wall_s += time.perf_counter() - t0
+                    continue
+                bar.update(1)
+                truth = truth_at.get(round(sample.t_s, 6), truth_last) if has_truth else None
+                for lane in lanes:
+                    t0 = time.perf_counter()
+                    lane.session.deliver(sample.t_s)
+                    if not has_truth or truth is not None:  # else nothing to evaluate against yet
+                        est = estimate_at(lane.estimator, sample.t_s)
+                        lane.session.trace.add(est, sample, truth)
+                        if truth is not None and abs(truth.t_s - sample.t_s) < 1e-6:
+                            recorder.log_estimate(lane.backend, est, truth)
+                    lane.wall_s += time.perf_counter() - t0
+            if len(lanes) == 1:  # one back-end: the whole loop, as a run's wall time
+                lanes[0].wall_s = time.perf_counter() - wall0
+            return [
+                _finish(lane, run_dir, seed, layers, noise_from, missing, has_truth, images)
+                for lane in lanes
+            ]
+    finally:
+        if images is not None:
+            images.close()
+
+
+def _vision_input(images, frontend, recorder: Callable[[], object], *, camera: bool):
+    """A lane's camera frame / vision sample -> vision samples (graphnav.runtime.session.
+    VisionInput); only the ``camera`` lane's front-end draws the camera view."""
+    from graphnav.recording.null import NullRecorder
+
+    quiet = NullRecorder()
 
     def vision_input(sample: CameraFrame | VisionSample):
         if isinstance(sample, VisionSample):
@@ -112,75 +243,43 @@ def replay(
         if sample.index not in images:
             return []  # a frame whose image was not stored (save every N-th)
         frame = CameraFrame(sample.t_s, sample.index, images.get(sample.index))
-        return [(run_frontend(frontend, session.recorder, frame)[0], 0.0)]
+        return [(run_frontend(frontend, recorder() if camera else quiet, frame)[0], 0.0)]
 
-    try:
-        recorded = _recorded_delivery(run_dir)
-        session = RunSession(
-            cfg,
-            estimator,
-            vision_input,
-            path=path,
-            scene=scene,
-            latency_s=cfg.vision.processing_latency_s if recorded is None else 0.0,
-            recorded_delivery=recorded,
-            real_vision=frontend is not None,
-            rerun_path=rerun_path,
-            spawn=spawn,
-            app_id=f"graphnav-replay-{backend}",
-            ticks=len(commands),
-            desc=f"replay {backend}",
-            progress=progress,
-        )
-        trace = session.trace
-        truth_at = _truth_at_control(run_dir)
-        truth_last: GroundTruthSample | None = None
-        with session:
-            wall0 = time.perf_counter()
-            for sample in samples:
-                if not math.isfinite(sample.t_s):  # refused with its reason, never queued
-                    feed_sample(estimator, sample, session.stats, session.recorder)
-                    continue
-                if not isinstance(sample, ControlCommand):
-                    if isinstance(sample, GroundTruthSample):
-                        truth_last = sample
-                    session.step(sample)
-                    continue
-                session.deliver(sample.t_s)
-                session.bar.update(1)
-                if not has_truth:
-                    trace.add(estimate_at(estimator, sample.t_s), sample, None)
-                    continue
-                truth = truth_at.get(round(sample.t_s, 6), truth_last)
-                if truth is None:
-                    continue  # nothing to evaluate against yet
-                est = estimate_at(estimator, sample.t_s)
-                trace.add(est, sample, truth)
-                if abs(truth.t_s - sample.t_s) < 1e-6:
-                    session.recorder.log_estimate(backend, est, truth)
-            wall_s = time.perf_counter() - wall0
-            if has_truth:  # the replay's own copy of the ground truth for the output folder
-                copy_streams(run_dir, out_dir)
-            if "gps" in stored_streams(run_dir):  # GPS truth, for the evaluation
-                copy_streams(run_dir, out_dir, ("gps",))
-            extra = {
-                "replayed_from": str(run_dir),
-                "vision_source": "frames"
-                if images is not None
-                else ("vision samples" if "vision" in stored else "none"),
-                "missing_streams": missing,
-                "ground_truth": has_truth,
-                "calibration": calibration_report(cfg, seed),
-                "config_layers": layers.as_dict(),
-                "noise_figures_from": noise_from,
-                "replay_notes": layers.notes,
-            }
-            return session.finish(
-                out_dir, backend, seed, wall_s=wall_s, extra=extra, has_truth=has_truth
-            )
-    finally:
-        if images is not None:
-            images.close()
+    return vision_input
+
+
+def _share_recorder(sessions: Sequence[RunSession]) -> None:
+    """Every session logs to the first one's recorder (one recording, one timeline);
+    the others were opened without one. Truth and the current poses are logged once per
+    time there (the recorder decimates by source), each back-end's estimate under its
+    name."""
+    for session in sessions[1:]:
+        session.recorder, session.rec_on = sessions[0].recorder, sessions[0].rec_on
+
+
+def _finish(lane: _Lane, run_dir, seed, layers, noise_from, missing, has_truth, images) -> dict:
+    """Write one lane's run folder and metrics.json (its own loop wall time)."""
+    from graphnav.logs.runlog import copy_streams, stored_streams
+
+    if has_truth:  # the replay's own copy of the ground truth for the output folder
+        copy_streams(run_dir, lane.out_dir)
+    if "gps" in stored_streams(run_dir):  # GPS truth, for the evaluation
+        copy_streams(run_dir, lane.out_dir, ("gps",))
+    extra = {
+        "replayed_from": str(run_dir),
+        "vision_source": "frames"
+        if images is not None
+        else ("vision samples" if "vision" in stored_streams(run_dir) else "none"),
+        "missing_streams": missing,
+        "ground_truth": has_truth,
+        "calibration": calibration_report(lane.cfg, seed),
+        "config_layers": layers.as_dict(),
+        "noise_figures_from": noise_from,
+        "replay_notes": layers.notes,
+    }
+    return lane.session.finish(
+        lane.out_dir, lane.backend, seed, wall_s=lane.wall_s, extra=extra, has_truth=has_truth
+    )
 
 
 def _missing_streams(stored: Sequence[str], has_frames: bool) -> list[str]:
