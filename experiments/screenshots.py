@@ -1,15 +1,19 @@
-"""Screenshots of the Rerun web viewer on a run, for the README (docs/*.png).
+"""Screenshots of the Rerun web viewer, without its chrome, for the docs (docs/images/).
 
-Runs a short closed loop with the smoother (``--rerun``), then, per view (world,
-camera with features and ROIs, factor graph, time series), writes a one-view
-blueprint, serves the recording and the blueprint with ``rerun --serve-web``, opens the
-web viewer in headless Chromium driven by Playwright, and saves a PNG.
+Runs a short closed loop with the smoother (``--rerun``: camera, factor graph) and
+replays its log through the EKF and the smoother into one recording (world view and
+time series of both back-ends); then, per view, writes a one-view blueprint with the
+viewer's panels hidden, serves the recording and the blueprint with ``rerun
+--serve-web``, opens the web viewer in headless Chromium driven by Playwright and saves
+a PNG, cropped by ``--crop`` px at the top and bottom (any notice the viewer draws
+there).
 
 Needs the ``docs`` extra (``pip install -e '.[docs]'``: playwright) and Debian's
 chromium (``apt-get install chromium``); Playwright's own browsers are not used.
+Never spawns a desktop viewer.
 
-    python experiments/screenshots.py --out docs [--duration 8] [--wait 25]
-    python experiments/screenshots.py --out docs --mcap run.mcap --wait 60
+    python experiments/screenshots.py [--out docs/images] [--duration 8] [--wait 25]
+    python experiments/screenshots.py --out docs/images --mcap run.mcap --wait 60
 """
 
 from __future__ import annotations
@@ -49,7 +53,8 @@ def _rerun_cli() -> str:
 
 
 def record_run(out_dir: Path, duration_s: float) -> tuple[Path, str]:
-    """A short closed-loop smoother run with a recording; (rrd path, application id)."""
+    """A short closed-loop smoother run with a recording; (rrd path, application id).
+    Its run log is ``out_dir/run``."""
     from graphnav import config as config_mod
     from graphnav.runtime.closed_loop import run_closed_loop
 
@@ -60,6 +65,24 @@ def record_run(out_dir: Path, duration_s: float) -> tuple[Path, str]:
     rrd = out_dir / "run.rrd"
     run_closed_loop(cfg, out_dir / "run", rerun_path=rrd, progress=False)
     return rrd, f"graphnav-smoother-{cfg.run.seed}"
+
+
+def record_replay(out_dir: Path, backends: tuple[str, ...] = ("ekf", "smoother")):
+    """The run log ``out_dir/run`` replayed through ``backends`` into one recording
+    (``graphnav replay --backend ekf,smoother``); (rrd path, application id)."""
+    from graphnav.runtime.replay import replay_many
+
+    rrd = out_dir / "both.rrd"
+    replay_many(out_dir / "run", backends, out_dir / "replay", rerun_path=rrd, progress=False)
+    return rrd, f"graphnav-replay-{'-'.join(backends)}"
+
+
+def crop(png: Path, top_px: int, bottom_px: int) -> None:
+    """Cut ``top_px`` and ``bottom_px`` rows off a PNG, in place."""
+    import cv2
+
+    img = cv2.imread(str(png), cv2.IMREAD_UNCHANGED)
+    cv2.imwrite(str(png), img[top_px : img.shape[0] - bottom_px])
 
 
 @contextlib.contextmanager
@@ -108,11 +131,12 @@ def screenshot(url: str, png: Path, wait_s: float, size: tuple[int, int]) -> Non
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="docs", help="folder for the PNGs (default docs)")
+    ap.add_argument("--out", default="docs/images", help="folder for the PNGs")
     ap.add_argument("--duration", type=float, default=8.0, help="simulated seconds")
     ap.add_argument("--wait", type=float, default=25.0, help="seconds to let the viewer load")
     ap.add_argument("--views", default=",".join(VIEWS))
     ap.add_argument("--size", default="1200x760", help="viewport WxH in px")
+    ap.add_argument("--crop", default="0,0", help="px cut off at the top,bottom of each PNG")
     ap.add_argument(
         "--mcap",
         default=None,
@@ -131,13 +155,17 @@ def main(argv: list[str] | None = None) -> int:
             screenshot(url, png, args.wait, size)
             print(f"{png}: {png.stat().st_size // 1024} KB")
         return 0
+    top, bottom = (int(v) for v in args.crop.split(","))
     with tempfile.TemporaryDirectory(prefix="graphnav-shots-") as tmp:
-        rrd, app_id = record_run(Path(tmp), args.duration)
+        closed_loop = record_run(Path(tmp), args.duration)
+        both = record_replay(Path(tmp))
         for view in args.views.split(","):
+            rrd, app_id = both if view in ("world", "series") else closed_loop
             rbl = save_blueprint(single_view_blueprint(view), app_id, Path(tmp) / f"{view}.rbl")
             with serve(rrd, rbl) as url:
                 png = out / f"rerun_{view}.png"
                 screenshot(url, png, args.wait, size)
+                crop(png, top, bottom)
                 print(f"{png}: {png.stat().st_size // 1024} KB")
     return 0
 

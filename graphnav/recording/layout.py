@@ -471,14 +471,16 @@ def spread_labels(
 ) -> np.ndarray:
     """Label positions (N, 2) [m] near their anchors (e.g. the robots' poses) with no
     two ``box`` label boxes overlapping at ``m_per_px``: each label starts with its box
-    ``offset_px`` right of its anchor; in order of y, a label whose box meets one
-    already placed moves up by a line until it meets none (deterministic)."""
+    ``offset_px`` right of its anchor; in the given order, a label whose box meets one
+    already placed moves a line along +y until it meets none. The order, not the
+    anchors' small differences, decides the stack, so that the rows a view shows
+    together (a slowly moving robot, 0.1 s apart) stack alike."""
     xy = np.asarray(anchors_xy_m, float).reshape(-1, 2) / m_per_px  # [px]
     widths = np.array([box.size(s)[0] for s in labels])
     xy[:, 0] += offset_px + widths / 2
     pitch = box.line_h + 2.0
     placed: list[int] = []
-    for i in sorted(range(len(xy)), key=lambda i: (xy[i, 1], xy[i, 0], i)):
+    for i in range(len(xy)):
         while True:
             hits = [
                 j

@@ -245,8 +245,10 @@ def default_blueprint(options: RecordingOptions | None = None) -> rrb.Blueprint:
 
 
 def single_view_blueprint(view: str, options: RecordingOptions | None = None) -> rrb.Blueprint:
-    """One view of :func:`default_blueprint` filling the viewer (for screenshots):
-    ``world``, ``camera``, ``graph`` or ``series`` (position and heading error, depth)."""
+    """One view of :func:`default_blueprint` filling the viewer, without the viewer's
+    chrome (top, blueprint, selection and time panels hidden; no title bar on the
+    world, camera and graph views), for screenshots: ``world``, ``camera``, ``graph``
+    or ``series`` (position and heading error, depth, titled)."""
     options = options or RecordingOptions()
     if view == "world":
         everything = rrb.VisibleTimeRange(
@@ -265,11 +267,12 @@ def single_view_blueprint(view: str, options: RecordingOptions | None = None) ->
             name="World (top view, m)",
             time_ranges=everything,
             overrides={"/world/current": rrb.VisibleTimeRanges([latest])},
+            titlebar=False,
         )
     elif view == "camera":
-        body = rrb.Spatial2DView(origin="/camera", name="Camera (px)")
+        body = rrb.Spatial2DView(origin="/camera", name="Camera (px)", titlebar=False)
     elif view == "graph":
-        body = rrb.GraphView(origin="/graph", name="Factor graph (window)")
+        body = rrb.GraphView(origin="/graph", name="Factor graph (window)", titlebar=False)
     elif view == "series":
         body = rrb.Vertical(
             rrb.TimeSeriesView(origin="/series/position_error_m", name="Position error [m]"),
@@ -280,9 +283,10 @@ def single_view_blueprint(view: str, options: RecordingOptions | None = None) ->
         raise ValueError(f"view {view!r}: expected world, camera, graph or series")
     return rrb.Blueprint(
         body,
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="collapsed", timeline=TIMELINE, play_state="following"),
+        rrb.TopPanel(state="hidden"),
+        rrb.BlueprintPanel(state="hidden"),
+        rrb.SelectionPanel(state="hidden"),
+        rrb.TimePanel(state="hidden", timeline=TIMELINE, play_state="following"),
     )
 
 

@@ -121,4 +121,12 @@ def test_world_labels_of_close_poses_do_not_overlap(tmp_path: Path) -> None:
             positions / m_per_px, labels, WORLD_CHAR_W_PX, WORLD_PAD_W_PX, WORLD_LINE_H_PX
         )
         assert boxes == []
+    # The view shows the rows of the last 1.5 current_period_s, two at most: a label of
+    # one row meets no other label of the row before it either.
+    for (p0, l0), (p1, l1) in zip(rows[:-1], rows[1:], strict=True):
+        positions, labels = np.vstack([p0, p1]) / m_per_px, [*l0, *l1]
+        pairs = overlapping_boxes(
+            positions, labels, WORLD_CHAR_W_PX, WORLD_PAD_W_PX, WORLD_LINE_H_PX
+        )
+        assert [(a, b) for a, b in pairs if a != b] == []
     assert not read_component(path, "/world/path", "LineStrips2D:labels")  # no text on the map
