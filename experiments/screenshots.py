@@ -12,7 +12,7 @@ Needs the ``docs`` extra (``pip install -e '.[docs]'``: playwright) and Debian's
 chromium (``apt-get install chromium``); Playwright's own browsers are not used.
 Never spawns a desktop viewer.
 
-    python experiments/screenshots.py [--out docs/images] [--duration 8] [--wait 25]
+    python experiments/screenshots.py [--out docs/images] [--duration 8] [--wait 45]
     python experiments/screenshots.py --out docs/images --mcap run.mcap --wait 60
 """
 
@@ -133,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="docs/images", help="folder for the PNGs")
     ap.add_argument("--duration", type=float, default=8.0, help="simulated seconds")
-    ap.add_argument("--wait", type=float, default=25.0, help="seconds to let the viewer load")
+    ap.add_argument("--wait", type=float, default=45.0, help="seconds to let the viewer load")
     ap.add_argument("--views", default=",".join(VIEWS))
     ap.add_argument("--size", default="1200x760", help="viewport WxH in px")
     ap.add_argument("--crop", default="0,0", help="px cut off at the top,bottom of each PNG")
