@@ -387,3 +387,14 @@ def test_verify_rejects_a_corrupt_file(tmp_path) -> None:
         verify_rrd(bad)
     with pytest.raises(FileNotFoundError):
         verify_rrd(tmp_path / "missing.rrd")
+
+
+@pytest.mark.parametrize("view", ["world", "camera", "graph", "series"])
+def test_single_view_blueprint_hides_the_viewers_chrome(view) -> None:
+    from graphnav.recording.recorder import single_view_blueprint
+
+    bp = single_view_blueprint(view)
+    panels = (bp.top_panel, bp.blueprint_panel, bp.selection_panel, bp.time_panel)
+    assert [p.state for p in panels] == ["hidden"] * 4  # no notices, latency, timeline
+    with pytest.raises(ValueError, match="expected world"):
+        single_view_blueprint("map")
