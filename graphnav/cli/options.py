@@ -100,7 +100,8 @@ def backend_list(value: str | None) -> list[str]:
 
 
 def one_backend(value: str | None, command: str) -> str | None:
-    """The one back-end of run/replay's --backend; a list is refused in one line."""
+    """The one back-end of run's --backend (a closed loop drives one robot; replay and
+    compare take a list); a list is refused in one line."""
     names = backend_list(value)
     if len(names) > 1:
         raise UserError(
