@@ -89,11 +89,19 @@ def test_each_backend_has_its_run_folder(both, log, tmp_path, capsys) -> None:
         assert metrics["backend"] == b and metrics["replayed_from"] == str(log)
     # the same samples as a replay of one back-end: the same EKF figures
     single = tmp_path / "ekf"
-    assert main(["replay", str(log), "--backend", "ekf", "--out", str(single), "--quiet"]) == 0
+    args = ["replay", str(log), "--backend", "ekf", "--out", str(single), "--rerun", "--quiet"]
+    assert main(args) == 0
     one = json.loads((single / "metrics.json").read_text())
     two = json.loads((out / "ekf" / "metrics.json").read_text())
     keys = [k for k, v in one.items() if isinstance(v, float) and "rms" in k]
     assert keys and {k: one[k] for k in keys} == {k: two[k] for k in keys}
+    # the truth once in the shared recording, as in a recording of one back-end
+    from graphnav.recording.recorder import read_component
+
+    for entity, column in (("/world/truth/trail", "Points2D:positions"),
+                           ("/world/current", "Arrows2D:origins")):  # fmt: skip
+        rows = [len(read_component(r, entity, column)) for r in (single / "run.rrd", both[1])]
+        assert rows[0] == rows[1] > 10, entity
 
 
 def test_two_backends_refuse_a_non_empty_out_and_force_empties_it(log, tmp_path, capsys) -> None:
