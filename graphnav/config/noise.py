@@ -28,6 +28,7 @@ from graphnav.config.fieldmeta import meta
 __all__ = [
     "EncoderField",
     "EncoderNoiseParams",
+    "EncoderTwistTime",
     "FuseParams",
     "GyroField",
     "GyroNoiseParams",
@@ -39,9 +40,12 @@ __all__ = [
 ]
 
 NoiseFrom = Literal["sensors", "message", "file", "config"]
+EncoderTwistTime = Literal["interval_midpoint", "stamp"]
 EncoderField = Literal["v", "omega"]
 GyroField = Literal["omega"]
 VisionField = Literal["pose", "velocity"]
+# Figures that noise_from = "config" does not require (each has a stated fallback).
+_OPTIONAL = ("bias_prior_std_radps", "v_scale")
 
 
 @dataclass(frozen=True)
@@ -78,6 +82,18 @@ class EncoderNoiseParams:
         metadata=meta(
             "rad/s",
             "floor of the encoder omega std told to the estimators; unset = from noise_from",
+            gt=0.0,
+        ),
+    )
+    # The forward speed the back-ends take is v_scale x the reported one (a wheel radius
+    # or a slip the odometry does not know). Unset: 1, the speed as reported ([sensors.*]
+    # has no such figure). On a real log: graphnav identify's "encoder v scale" against
+    # ground truth. Dead reckoning, the raw baseline, ignores it.
+    v_scale: float | None = field(
+        default=None,
+        metadata=meta(
+            "dimensionless",
+            "scale on the encoder's forward speed told to the estimators; unset = 1",
             gt=0.0,
         ),
     )
@@ -195,6 +211,18 @@ class NoiseParams:
             gt=0.0,
         ),
     )
+    # When an encoder sample's twist holds: "interval_midpoint", t - dt / 2 (a mean over
+    # its interval (t - dt, t], as the simulated encoders give it); "stamp", t (a twist
+    # already placed in time, e.g. an imported odometry whose lag behind the gyro was
+    # measured from its stamps: graphnav/io/stream_lag.py). Read by the smoother; the
+    # EKF reads every sample at its stamp.
+    encoder_twist_time: EncoderTwistTime = field(
+        default="interval_midpoint",
+        metadata=meta(
+            "dimensionless",
+            "time of an encoder sample's twist in the smoother: interval_midpoint or stamp",
+        ),
+    )
     encoder: EncoderNoiseParams = field(default_factory=EncoderNoiseParams)
     gyro: GyroNoiseParams = field(default_factory=GyroNoiseParams)
     vision: VisionNoiseParams = field(default_factory=VisionNoiseParams)
@@ -206,7 +234,7 @@ class NoiseParams:
             raise ValueError(f'file: {self.file!r} is read only with noise_from = "file"')
         if self.noise_from == "config":
             for name in ("encoder", "gyro", "vision"):
-                unset = unset_figures(getattr(self, name), ("bias_prior_std_radps",))
+                unset = unset_figures(getattr(self, name), _OPTIONAL)
                 if unset:
                     raise ValueError(
                         f'{name}.{unset[0]}: not set (noise_from = "config" takes every '

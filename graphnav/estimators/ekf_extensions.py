@@ -51,7 +51,13 @@ from graphnav.core.measurements import (
     validate_sample,
 )
 from graphnav.estimators.ekf_absolute import AbsoluteState, EkfAbsolute
-from graphnav.estimators.noise import MessageCounts, SensorModel, encoder_stds, message_var
+from graphnav.estimators.noise import (
+    MessageCounts,
+    SensorModel,
+    encoder_stds,
+    message_var,
+    scaled_encoder,
+)
 
 __all__ = ["EkfExtensions", "GraphnavEkf", "innovation_distance2", "seed_twist"]
 
@@ -192,6 +198,9 @@ class GraphnavEkf:
             any(k != math.inf for k in self._gate_k) or per_sample or masked or bool(self._unseeded)
         )
         self._offsets_on = any(o > 0.0 for o in extensions.time_offsets_s)
+        # the history still starts at the filter's initial state (no entry dropped, no
+        # restart): a sample older than it moves the start back (_insert_late)
+        self._hist_from_start = True
         # tested / rejected per group: part of the state (a rewind restores them, so a
         # re-applied sample is not counted twice)
         self._gate_tested = (0, 0, 0, 0)
@@ -265,6 +274,8 @@ class GraphnavEkf:
             return  # orientation fusion off: ignored, counted
         if self._message_counts is not None:
             self._message_counts.add(sample)
+        if isinstance(sample, EncoderSample) and self.sensors is not None:
+            sample = scaled_encoder(self.sensors, sample)
         if self._offsets_on:
             sample = self._at_capture_time(sample)
         t = float(sample.t_s)
@@ -314,6 +325,7 @@ class GraphnavEkf:
         self._ekf.restore(state._replace(anchor_id=None, anchor_pose=None))
         if self._hist is not None:
             self._hist.clear()
+        self._hist_from_start = False
         self.gap_restarts += 1
 
     def _step(self, sample: _Sample) -> None:
@@ -438,6 +450,12 @@ class GraphnavEkf:
         i = len(hist)
         while i > 0 and hist[i - 1].t_s > t:  # same stamp: after those already applied
             i -= 1
+        if i == 0 and hist and hist[0].before.ekf.t_s > t and self._hist_from_start:
+            # a stream whose offset moved it before the first sample applied (stamp
+            # offsets): the initial state, a prior, holds as well at the earlier time
+            first = hist[0]
+            start = first.before._replace(ekf=first.before.ekf._replace(t_s=t))
+            hist[0] = first._replace(before=start)
         if i == 0 and (not hist or hist[0].before.ekf.t_s > t):
             self.out_of_order["rejected_before_history"] += 1
             oldest = hist[0].before.ekf.t_s if hist else self._ekf.t_s
@@ -477,6 +495,7 @@ class GraphnavEkf:
         t_min = self._ekf.t_s - self.extensions.history_length_s
         while hist and hist[0].t_s < t_min:
             hist.popleft()
+            self._hist_from_start = False
         self.max_history_samples = max(self.max_history_samples, len(hist))
 
     # ------------------------------------------------------------------ counters

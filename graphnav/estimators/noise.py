@@ -28,17 +28,26 @@ __all__ = [
     "encoder_stds",
     "message_var",
     "resolve_sensor_model",
+    "scaled_encoder",
 ]
+
+# Figures with a fallback of their own when no source gives them: name -> (value, source).
+_FALLBACK = {
+    "v_scale": (1.0, "nominal (unset: 1, the speed as reported)"),
+    "bias_prior_std_radps": (None, "estimator.ekf|estimator.smoother initial_bias_std_radps"),
+}
 
 
 @dataclass(frozen=True)
 class EncoderModel:
-    """(16): std = delta dt (|omega_w| + |v_w|) + floor (erratum 7); which fields fuse."""
+    """(16): std = delta dt (|omega_w| + |v_w|) + floor (erratum 7); the forward-speed
+    scale ``v_scale`` (taken speed = v_scale x reported); which fields fuse."""
 
     delta_v: float
     delta_omega: float
     v_std_floor_mps: float
     omega_std_floor_radps: float
+    v_scale: float = 1.0
     fuse_v: bool = True
     fuse_omega: bool = True
 
@@ -81,7 +90,9 @@ class VisionModel:
 class SensorModel:
     """What both back-ends are told (module docstring). ``per_sample``: the samples'
     own variances are used where given (noise_from = "message"), floored at
-    ``message_var_floor``; ``noise_source``: figure name -> where it came from."""
+    ``message_var_floor``; ``noise_source``: figure name -> where it came from;
+    ``encoder_twist_at_stamp``: an encoder twist holds at its stamp, not at the middle of
+    its interval ([estimator.noise] encoder_twist_time)."""
 
     encoder: EncoderModel
     gyro: GyroModel
@@ -90,6 +101,7 @@ class SensorModel:
     per_sample: bool = False
     message_var_floor: float = 1e-9
     noise_source: dict[str, str] = field(default_factory=dict)
+    encoder_twist_at_stamp: bool = False
 
     @property
     def fuses_everything(self) -> bool:
@@ -114,6 +126,7 @@ class SensorModel:
         }
         return {
             "noise_from": self.noise_from,
+            "encoder_twist_time": "stamp" if self.encoder_twist_at_stamp else "interval_midpoint",
             "figures": figures,
             "noise_source": dict(self.noise_source),
             "fuse": fuse,
@@ -144,6 +157,15 @@ def encoder_stds(model: SensorModel, s: EncoderSample) -> tuple[float, float]:
         sv = sv if var_v is None else math.sqrt(var_v)
         sw = sw if var_w is None else math.sqrt(var_w)
     return sv, sw
+
+
+def scaled_encoder(model: SensorModel, s: EncoderSample) -> EncoderSample:
+    """``s`` as the back-ends take it: the forward speed times ``v_scale`` (its own
+    variance times v_scale^2); ``s`` itself when the scale is 1."""
+    k = model.encoder.v_scale
+    if k == 1.0:
+        return s
+    return dataclasses.replace(s, v_mps=k * s.v_mps, v_var_m2ps2=k * k * s.v_var_m2ps2)
 
 
 class MessageCounts:
@@ -192,8 +214,8 @@ def resolve_sensor_model(cfg: Config) -> SensorModel:
                 value, src = getattr(getattr(overlay, part), name), "file"
             if value is None and hasattr(truth[part], name):
                 value, src = getattr(truth[part], name), "sensors"
-            if value is None:  # the bias prior: each back-end's start-up prior
-                src = "estimator.ekf|estimator.smoother initial_bias_std_radps"
+            if value is None:  # the bias prior, the speed scale: _FALLBACK
+                value, src = _FALLBACK[name]
             out[name], sources[key] = value, src
         return out
 
@@ -212,4 +234,5 @@ def resolve_sensor_model(cfg: Config) -> SensorModel:
         per_sample=noise.noise_from == "message",
         message_var_floor=noise.message_var_floor,
         noise_source=sources,
+        encoder_twist_at_stamp=noise.encoder_twist_time == "stamp",
     )

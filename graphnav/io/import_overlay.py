@@ -8,7 +8,11 @@ rate). Each figure is the square root of the median of the stream's finite
 per-message variances (the run log keeps every one, and ``noise_from = "message"``
 uses them per sample); a stream whose messages give none has no figure (the config's
 applies, and the import said so). ``[estimator.ekf] twist_from_first_sample``: a log
-may start in motion, so the EKF's twist starts at its first measurement.
+may start in motion, so the EKF's twist starts at its first measurement. When the
+encoder's stamps lag the gyro's by an identified amount (graphnav/io/stream_lag.py),
+that lag as the later stream's ``[calibration.value] *_time_offset_s``, read by both
+back-ends (``correct_time_offsets`` with a history that spans it; the smoother's
+``stamp_offsets``), and the encoder twist placed at its stamp minus the lag.
 ``graphnav replay`` loads the overlay above the log's config and below ``--set``
 (graphnav/runtime/overlays.py; docs/design/import.md "The overlay").
 """
@@ -24,6 +28,7 @@ import numpy as np
 
 from graphnav.core.errors import read_toml
 from graphnav.core.measurements import EncoderSample, GyroSample, OrientationSample
+from graphnav.io.stream_lag import LAG_SEGMENTS, yaw_rate_lag
 
 __all__ = ["IMPORT_OVERLAY", "flatten", "noise_figures", "overlay_text", "read_overlay"]
 
@@ -85,11 +90,14 @@ def overlay_text(samples: Sequence[Any], record: dict[str, Any]) -> str:
         "twist_from_first_sample = true  # a log may start in motion: v and omega start at"
         " their first measurement, not at rest (docs/design/estimators.md)"
     ]
+    lines += _lag_rows(samples, tables)
     figures = noise_figures(samples)
     if figures:
-        tables["estimator.noise"] = [
-            'noise_from = "message"  # the run log\'s per-message variances; NaN: the figures below'
-        ]
+        tables.setdefault("estimator.noise", []).insert(
+            0,
+            'noise_from = "message"  # the run log\'s per-message variances; NaN: '
+            "the figures below",
+        )
     for (section, key), f in figures.items():
         spread = f"std {f['min']:.4g}..{f['max']:.4g}" if f["min"] != f["max"] else "constant"
         why = f"sqrt(median) of {f['source']}, {f['n']} of {f['of']} messages, {spread}"
@@ -103,6 +111,47 @@ def overlay_text(samples: Sequence[Any], record: dict[str, Any]) -> str:
     for section, rows in tables.items():
         lines += ["", f"[{section}]", *rows]
     return "\n".join(lines) + "\n"
+
+
+def _lag_rows(samples: Sequence[Any], tables: dict[str, list[str]]) -> list[str]:
+    """The encoder-gyro stamp lag (graphnav/io/stream_lag.py): when identified, its keys
+    added to ``tables``; always a comment line (returned) with the figures."""
+    enc = [s for s in samples if type(s) is EncoderSample]
+    lag = yaw_rate_lag(enc, [s for s in samples if type(s) is GyroSample])
+    if lag is None:
+        return []
+    how = (
+        f"peak correlation {lag.r:.3f} of the odometry's yaw rate with the gyro's at "
+        f"{lag.lag_s:+.3f} s, standard error {lag.se_s:.3f} s over {LAG_SEGMENTS} segments"
+    )
+    if not lag.identified:
+        why = (
+            f"not identified: standard error >= half the encoder interval {lag.encoder_dt_s:.3g} s"
+        )
+        return [f"# encoder stamp lag behind the gyro: {how}; {why}; no offset applied"]
+    stream = "encoder" if lag.lag_s >= 0.0 else "gyro"
+    offset = round(abs(lag.lag_s), 3)
+    span = round(offset + 2.0 * lag.encoder_dt_s, 3)  # the offset plus two encoder intervals
+    tables.setdefault("calibration.value", []).append(
+        f"{stream}_time_offset_s = {offset!r}  # measured: {how}"
+    )
+    tables.setdefault("estimator.ekf", []).extend(
+        [
+            "correct_time_offsets = true  # place each sample at stamp - its offset above",
+            f"history_length_s = {max(span, 0.5)!r}  # spans the offset + 2 encoder intervals",
+        ]
+    )
+    if span > 0.5:  # [estimator] out_of_order_horizon_s's default
+        tables.setdefault("estimator", []).append(
+            f"out_of_order_horizon_s = {span!r}  # the offset + 2 encoder intervals"
+        )
+    tables.setdefault("estimator.smoother.calibration", []).append(
+        "stamp_offsets = true  # every stream's stamps moved back by its offset above"
+    )
+    tables.setdefault("estimator.noise", []).append(
+        'encoder_twist_time = "stamp"  # the lag was measured from the stamps'
+    )
+    return [f"# encoder stamp lag behind the gyro: {how}; applied as {stream}_time_offset_s"]
 
 
 def _model_keys(section: str, key: str, std: float, rate_hz: float) -> list[tuple[str, float, str]]:

@@ -39,9 +39,11 @@ def encoder_sigmas(
     )
 
 
-def encoder_time_s(sample: EncoderSample) -> float:
-    """An encoder sample averages the velocity over [t - dt, t]: its time is the midpoint."""
-    return sample.t_s - 0.5 * sample.dt_s
+def encoder_time_s(sample: EncoderSample, at_stamp: bool = False) -> float:
+    """The time of an encoder sample's twist [s]: the midpoint of [t - dt, t], over which
+    it averages the velocity; with ``at_stamp`` its stamp t (a twist already placed in
+    time: [estimator.noise] encoder_twist_time = "stamp")."""
+    return sample.t_s if at_stamp else sample.t_s - 0.5 * sample.dt_s
 
 
 def mean(values: list[float]) -> float:

@@ -22,6 +22,7 @@ from graphnav.core.measurements import (
     as_current,
     stream_name,
 )
+from graphnav.estimators.noise import scaled_encoder
 from graphnav.estimators.smoother import samples
 from graphnav.estimators.smoother.keyframe import SAME_TIME_S
 from graphnav.estimators.smoother.keys import pose_key, velocity_key
@@ -65,6 +66,8 @@ class IntakeMixin:
             samples.validate(sample, None)  # raises SampleError naming the type
         if self._message_counts is not None:
             self._message_counts.add(sample)
+        if isinstance(sample, EncoderSample):
+            sample = scaled_encoder(self.sensors, sample)
         if isinstance(sample, VisionSample):
             sample = samples.fused_vision(sample, self.sensors.vision)
         if not self._stamp_offsets:  # every stream on its own clock (the default)
@@ -83,10 +86,27 @@ class IntakeMixin:
             self._held.append(sample)
             self._held.sort(key=lambda v: v.t_s)
         else:
-            self._feed_checked(sample)
-            key = "encoder" if isinstance(sample, EncoderSample) else "gyro"
-            self._odometry_newest[key] = max(self._odometry_newest.get(key, -math.inf), sample.t_s)
+            self._feed_odometry(sample)
         self._release_held()
+
+    def _feed_odometry(self, sample: EncoderSample | GyroSample) -> None:
+        """An odometry sample on the capture clock, through the reorder buffer
+        (graphnav/estimators/reorder.py) when the odometry offsets differ; the first
+        SampleError of the samples it releases is raised after all are fed."""
+        if not math.isfinite(sample.t_s):
+            return self._feed_checked(sample)  # raises SampleError naming the field
+        ready = [sample] if self._reorder is None else self._reorder.push(sample)
+        error: SampleError | None = None
+        for s in ready:
+            try:
+                self._feed_checked(s)
+            except SampleError as exc:
+                error = error or exc
+                continue
+            key = "encoder" if isinstance(s, EncoderSample) else "gyro"
+            self._odometry_newest[key] = max(self._odometry_newest.get(key, -math.inf), s.t_s)
+        if error is not None:
+            raise error
 
     def _release_held(self) -> None:
         """Feed the held vision samples whose time every odometry stream has passed."""

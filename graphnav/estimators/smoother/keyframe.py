@@ -113,7 +113,12 @@ class KeyframeMixin:
             c = self._calib
             radii = (c.wheel_radius_left_m, c.wheel_radius_right_m)
             sig = enc_sig
-            w = [factors.interpolation_weight(aggregate.encoder_time_s(s), t_prev, t) for s in enc]
+            w = [
+                factors.interpolation_weight(
+                    aggregate.encoder_time_s(s, self.sensors.encoder_twist_at_stamp), t_prev, t
+                )
+                for s in enc
+            ]
             f = calibvars.encoder_calibration_factor(
                 vk_prev,
                 vk,
@@ -129,7 +134,12 @@ class KeyframeMixin:
             self._add(graph, f, "encoder")
         elif enc:
             sig = enc_sig
-            w = [factors.interpolation_weight(aggregate.encoder_time_s(s), t_prev, t) for s in enc]
+            w = [
+                factors.interpolation_weight(
+                    aggregate.encoder_time_s(s, self.sensors.encoder_twist_at_stamp), t_prev, t
+                )
+                for s in enc
+            ]
             f = factors.encoder_factor(
                 vk_prev,
                 vk,
@@ -221,7 +231,7 @@ class KeyframeMixin:
         k2 = self._sp.encoder_rejection_threshold**2
         keep, keep_sig = [], []
         for s, (sv, sw) in zip(enc, sig, strict=True):
-            dt = max(aggregate.encoder_time_s(s) - t_prev, 0.0)
+            dt = max(aggregate.encoder_time_s(s, self.sensors.encoder_twist_at_stamp) - t_prev, 0.0)
             z = np.array([s.v_mps, 0.0, s.omega_radps])[idx]
             r = np.array([sv * sv, 0.0, sw * sw])[idx]
             y = z - pred  # y = z - h(x)

@@ -40,6 +40,7 @@ from graphnav.core.measurements import (
     VisionSample,
 )
 from graphnav.estimators.noise import MessageCounts, SensorModel, resolve_sensor_model
+from graphnav.estimators.reorder import ReorderBuffer
 from graphnav.estimators.smoother import calibration as calibvars
 from graphnav.estimators.smoother import factors, reseed, samples, snapshot
 from graphnav.estimators.smoother.absolute import AbsoluteMixin
@@ -231,6 +232,9 @@ class Smoother(AbsoluteMixin, IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFa
             if sw.time_offset or sw.stamp_offsets
             else {}
         )
+        # odometry streams with different offsets: fed in capture-time order (reorder.py)
+        spread = abs(calib.encoder_time_offset_s - calib.gyro_time_offset_s)
+        self._reorder = ReorderBuffer(spread) if self._stamp_offsets and spread > 0.0 else None
         self._last_vision_arrival_t = -math.inf  # newest time when a vision sample came
         self._held: list[VisionSample] = []  # vision held for the odometry (stamp_offsets)
         self._odometry_newest: dict[str, float] = {}  # newest time per odometry stream
