@@ -15,7 +15,7 @@ from graphnav.core.measurements import EncoderSample, GyroSample, SampleError
 from graphnav.estimators import zupt
 from graphnav.estimators.smoother import build_smoother
 from graphnav.sim.calibration import calibrated_copy
-from tests.estimators.absolute_drive import make_drive, run_backend
+from tests.estimators.absolute_drive import heading_errors, make_drive, run_backend
 
 BACKENDS = ["ekf", "smoother"]
 ON = [("estimator.zupt.enabled", True)]
@@ -115,3 +115,23 @@ def test_a_rejected_encoder_sample_leaves_the_detector_as_it_was() -> None:
         sm.feed(EncoderSample(0.1, 0, 0, 0.02, 0.0, 0.0))  # beyond the horizon
     assert sm._standstill == before
     assert math.isinf(before.last_s)
+
+
+def test_the_smoother_holds_a_gyro_only_bias_until_the_first_standstill() -> None:
+    """Gyro the only rate sensor (encoder ["v"]): before the first zero-velocity update
+    nothing observes the bias, so the smoother holds it at its prior mean (0) exactly,
+    as without ZUPT; from the standstill on it is the gyro's reading there, and the
+    heading then drifts less than with the bias held throughout."""
+    drive = make_drive(30.0, _stop_and_go, _turning, gyro_bias_radps=BIAS, gyro_std_radps=0.01)
+    mask = [("estimator.fuse.encoder", ("v",))]
+    _, held = run_backend("smoother", drive, mask)
+    est, zupted = run_backend("smoother", drive, [*mask, *ON])
+    before = [e.gyro_bias_radps for e in zupted if e.t_s < 5.0]
+    assert before and all(b == 0.0 for b in before)
+    assert all(e.gyro_bias_radps == 0.0 for e in held)
+    assert abs(zupted[-1].gyro_bias_radps - BIAS) < 2e-3, zupted[-1].gyro_bias_radps
+    after = [e for e in zupted if e.t_s > 16.0]
+    drift_zupt = heading_errors(drive, after)
+    drift_held = heading_errors(drive, [e for e in held if e.t_s > 16.0])
+    assert drift_zupt[-1] - drift_zupt[0] < 0.2 * (drift_held[-1] - drift_held[0])
+    assert est.resets == 0

@@ -16,6 +16,7 @@ import gtsam
 import numpy as np
 
 from graphnav.core.measurements import EncoderSample, GyroSample
+from graphnav.estimators import zupt
 from graphnav.estimators.noise import encoder_stds, message_var
 from graphnav.estimators.smoother import aggregate, factors
 from graphnav.estimators.smoother import calibration as calibvars
@@ -160,7 +161,7 @@ class KeyframeMixin:
                 self._add(graph, f, "gyro")
             else:
                 sigma = self._gyro_sigmas(gyro) if m.per_sample else self._gyro_sigma
-                if self._bias_observable():
+                if self._bias_observable(t):
                     f = factors.gyro_factor(vk_prev, vk, bk, w, z, sigma, lin)
                     keys = (vk, bk) if vk_prev is None else (vk_prev, vk, bk)
                 else:  # the bias held at its estimate: omega = omega_g - b
@@ -179,17 +180,21 @@ class KeyframeMixin:
             stamps[key] = stamp
         self._kf_t.append(t)
 
-    def _bias_observable(self) -> bool:
-        """Whether a sensor besides the gyro measures omega: the encoder's omega, absolute
-        yaw or ZUPT fused, or a fused vision sample received. Otherwise omega and the bias
+    def _bias_observable(self, t: float) -> bool:
+        """Whether a sensor besides the gyro measures omega by keyframe time ``t``: the
+        encoder's omega or absolute yaw fused, a fused vision sample received, or a
+        zero-velocity update made (at ``t`` or before). Otherwise omega and the bias
         are separated by the priors only, and the gyro factor holds the bias at its
         estimate (docs/design/estimators.md "The bias without a second rate sensor")."""
         m = self.sensors
         vision = m.vision.fuse_velocity or m.vision.fuse_pose
+        zupt_seen = self._zupt.enabled and (
+            self.zupt_updates > 0 or zupt.at_standstill(self._standstill, t, self._zupt)
+        )
         return (
             m.encoder.fuse_omega
             or self._orient.enabled
-            or self._zupt.enabled
+            or zupt_seen
             or (vision and self._last_vision_t > -math.inf)
         )
 
