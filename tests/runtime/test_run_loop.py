@@ -194,7 +194,7 @@ def test_closed_loop_rerun_recording_holds_every_view(tmp_path):
         "/events",
     ):
         assert entity in paths, entity
-    labels = {str(x) for x in read_component(rrd, "/graph/window", "GraphNodes:labels")}
+    labels = {str(x) for x in read_component(rrd, "/graph/window", "GraphNodes:node_ids")}
     joined = " ".join(labels)
     for factor in ("motion", "encoder", "gyro", "discrete", "continuous"):
         assert factor in joined, factor
