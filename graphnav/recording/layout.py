@@ -263,7 +263,7 @@ class LabelBox:
 
     The graph view scales text with its zoom, so a box is the same size in graph units
     (= screen px at zoom 1) at every zoom, the default one included. The figures bound
-    what Rerun 0.2x draws (measured on docs/rerun_graph.png at zoom 1: about 6.8 px a
+    what Rerun 0.2x draws (measured on a screenshot of the web viewer at zoom 1: about 6.8 px a
     character plus 13 px of padding, 22 px high) with a margin.
     """
 

@@ -8,7 +8,7 @@ read back from the file, as the viewer gets them.
 Assumption (graphnav.recording.layout.LabelBox): the graph view draws a node with a
 label as a box centred on its position, ``8 x len(label) + 16`` graph units wide and
 24 high; it scales text with its zoom, so a box has that size in graph units at every
-zoom, the default one included (docs/rerun_graph.png, drawn at zoom 1: about 6.8 px a
+zoom, the default one included (a screenshot of the web viewer at zoom 1: about 6.8 px a
 character plus 13 px, 22 px high).
 
 World view: the labels of the current poses (truth and every back-end, a few cm apart)
