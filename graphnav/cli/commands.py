@@ -263,9 +263,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     if args.variants:
         if args.backend is not None:
             raise UserError("--backend and --variants: give one (a variant names its back-end)")
-        from graphnav.evaluation.variants import load_variants
+        from graphnav.evaluation.variants import load_variants, variants_path
 
-        variants, reference = load_variants(Path(args.variants), cfg)
+        path = variants_path(args.variants)
+        variants, reference = load_variants(path, cfg, list(args.set or []))
     if args.rerun:
         raise UserError(
             f"--rerun {args.rerun}: compare writes one recording per run (run.rrd in each "
@@ -538,8 +539,10 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument(
         "--variants",
         default=None,
-        metavar="FILE.toml",
-        help="named back-end + overrides variants instead of --backend; adds an ablation",
+        metavar="NAME|FILE.toml",
+        help="named back-end + overrides variants instead of --backend, from a file or a "
+        "packaged variants file by name (main_job: the main job's four estimators); adds "
+        "a side-by-side table and an ablation against the file's reference",
     )
     jobs_option(c)
     c.add_argument("--first-seed", type=int, default=None, help="default: run.seed")

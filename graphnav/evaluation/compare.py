@@ -86,7 +86,7 @@ def execute_runs(
 
 def run_line(out: RunOutcome, i: int, n: int) -> str:
     # the variant's label (its tag), so two variants of one back-end are told apart
-    head = f"[{i}/{n}] {out.tag or out.backend:<13} seed {out.seed:<4}"
+    head = f"[{i}/{n}] {out.tag or out.backend:<14} seed {out.seed:<4}"
     if not out.ok:
         return f"{head} FAILED: {out.error}"
     m = out.metrics or {}

@@ -24,6 +24,7 @@ import numpy as np
 from graphnav.config import Config
 from graphnav.core.provenance import describe
 from graphnav.evaluation.figure_data import average_path
+from graphnav.evaluation.report_variants import variants_table
 from graphnav.runtime.metrics import chi2_band, latency_stats_us, rms, wrap
 
 __all__ = [
@@ -507,6 +508,7 @@ def write_report(out_dir: Path, summary: dict, figures: list[Path]) -> str:
             f"- {f['backend']} seed {f['seed']}: {f['error']}" for f in summary["failed_runs"]
         ]
         lines.append("")
+    lines += variants_table(summary)
     if "smoother_over_ekf_rms_l2" in summary:
         lines += [
             f"**Smoother / EKF mean RMS L2 ratio: {summary['smoother_over_ekf_rms_l2']:.3f}**",
@@ -685,9 +687,11 @@ def ablation_table(ablation: dict) -> list[str]:
         )
 
     for r in ablation["variants"]:
-        sets = ", ".join(f"`{k}={v}`" for k, v in r.get("set", {}).items()) or "-"
+        sets = ", ".join(f"`{k}={v}`" for k, v in r.get("set", {}).items())
+        if r.get("config"):
+            sets = f"config `{r['config']}`" + (f"; {sets}" if sets else "")
         lines.append(
-            f"| {r['label']} | {r['backend']} | {sets} | {r['runs_ok']} "
+            f"| {r['label']} | {r['backend']} | {sets or '-'} | {r['runs_ok']} "
             f"| {_f(r['rms_l2_m_mean'], 1000, 2)} +- {_f(r['rms_l2_m_std'], 1000, 2)} "
             f"| {_f(r.get('rms_l2_ratio_to_reference'), 1, 3)} "
             f"| {paired(r.get('paired_rms_l2_m'), 1000, 2)} "
@@ -695,9 +699,8 @@ def ablation_table(ablation: dict) -> list[str]:
             f"| {paired(r.get('paired_rms_theta_deg'), 1, 3)} "
             f"| {_f(r['nees_pose_mean_mean'], 1, 2)} |"
         )
-    notes = [f"- `{r['label']}`: {r['note']}" for r in ablation["variants"] if r.get("note")]
-    if notes:
-        lines += ["", *notes]
+    if any(r.get("note") for r in ablation["variants"]):
+        lines += ["", "What each variant is: the notes under the report's first table."]
     counter_names = sorted({k for r in ablation["variants"] for k in r["counters"]})
     if counter_names:
         labels = [r["label"] for r in ablation["variants"]]

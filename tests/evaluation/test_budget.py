@@ -1,4 +1,4 @@
-"""``graphnav budget`` (issue 12 item 4): registry validation, share arithmetic and a
+"""``graphnav budget``: registry validation, share arithmetic and a
 tiny end-to-end budget."""
 
 from __future__ import annotations

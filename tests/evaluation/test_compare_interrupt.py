@@ -1,4 +1,4 @@
-"""Ctrl-C on `graphnav compare` (issue 17): exit 130, no process left, a partial report."""
+"""Ctrl-C on `graphnav compare`: exit 130, no process left, a partial report."""
 
 from __future__ import annotations
 
