@@ -1,6 +1,7 @@
 """A non-editable install runs the main job: ``pip install .`` into a fresh virtualenv
-outside the checkout, then ``graphnav compare paper_known_depth`` (a packaged config,
-found by name) from a folder that is no checkout, for 20 s of closed loop.
+outside the checkout, then the main job ``graphnav compare paper_known_depth --variants
+main_job`` (a packaged config and a packaged variants file, found by name) from a folder
+that is no checkout, for 20 s of closed loop.
 
 Slow (a minute of installing wheels from pip's cache): .ci/run runs it after the
 default suite, ``pytest -m slow tests/test_install.py``.
@@ -51,12 +52,18 @@ def test_a_non_editable_install_runs_the_main_job(tmp_path: Path) -> None:
                  elsewhere, env, 60).stdout.strip()  # fmt: skip
     assert Path(where).is_relative_to(venv), where
     out = elsewhere / "job"
-    cmd = [str(venv / "bin" / "graphnav"), "compare", "paper_known_depth", "--out", str(out)]
+    cmd = [str(venv / "bin" / "graphnav"), "compare", "paper_known_depth", "--variants", "main_job"]
+    cmd += ["--out", str(out)]
     cmd += ["--runs", "1", "--jobs", "2", "--quiet", "--set", "run.closed_loop_max_s=20"]
     _run(cmd, elsewhere, env, 900)
 
     summary = json.loads((out / "summary.json").read_text())
-    assert {b: e["runs_ok"] for b, e in summary["backends"].items()} == {"ekf": 1, "smoother": 1}
+    assert {b: e["runs_ok"] for b, e in summary["backends"].items()} == {
+        "ekf": 1,
+        "smoother": 1,
+        "smoother_graph": 1,
+        "ekf_same_info": 1,
+    }
     metrics = json.loads((out / "runs" / "ekf" / "0" / "metrics.json").read_text())
     assert 19.9 <= metrics["duration_s"] <= 20.1
     assert metrics["code_version"]["checkout"] == "none (not a git checkout)"
