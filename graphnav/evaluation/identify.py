@@ -53,6 +53,7 @@ OVERLAY_KEYS = {
     "encoder.v_std_floor_mps": "(16) floor of v [m/s] (the constant std when delta_v = 0)",
     "encoder.delta_omega": "(16) coefficient of omega (0 when a constant std fits better)",
     "encoder.omega_std_floor_radps": "(16) floor of omega [rad/s]",
+    "encoder.v_scale": "true / reported forward speed (the v fit's 1 / scale, or the GPS chords')",
     "gyro.noise_density_radps_sqrthz": "white rate noise N (Allan deviation)",
     "gyro.rate_hz": "the gyro's sample rate (per-sample std = N sqrt(rate))",
     "gyro.bias_rw_density_radps_sqrts": "bias random walk K (Allan), when the record shows it",
@@ -230,6 +231,10 @@ def overlay_values(ident: Identification) -> dict[str, dict[str, float]]:
         inflate = math.sqrt(fit.white.tau_int)
         out["encoder"][delta_key] = fit.chosen.delta * inflate
         out["encoder"][floor_key] = fit.chosen.floor * inflate
+    if "v" in ident.encoder and ident.encoder["v"].scale > 0.0:
+        out["encoder"]["v_scale"] = 1.0 / ident.encoder["v"].scale  # measured = scale * true
+    elif ident.gps_scale is not None:
+        out["encoder"]["v_scale"] = ident.gps_scale.scale  # |chord_gps| = scale * |chord_enc|
     g = ident.gyro
     if g is not None and g.noise is not None:
         out["gyro"]["noise_density_radps_sqrthz"] = g.noise.white_density

@@ -236,12 +236,16 @@ def paired_stats(a_by_seed: dict[int, float], b_by_seed: dict[int, float]) -> di
 
 
 def protocol_of(cfg: Config) -> str:
-    """ "known" / "estimated" (Table I / II: three circuits of the Lissajous path), else the
-    path it ran ("map", "waypoints", "lissajous x1" ...), which the paper has no table for."""
+    """ "known" / "estimated" for a config that follows the paper's Table I / II
+    (``[evaluation] paper_table``, three circuits of the Lissajous path, d* known /
+    estimated as that table's), else the path it ran ("map", "waypoints", "lissajous x3"
+    ...), which the paper has no table for."""
     path = cfg.path
-    if path.kind != "lissajous" or path.circuits != 3:
-        return path.kind if path.kind != "lissajous" else f"lissajous x{path.circuits}"
-    return "estimated" if cfg.estimator.depth.estimate else "known"
+    depth = "estimated" if cfg.estimator.depth.estimate else "known"
+    table = {"I": "known", "II": "estimated"}.get(cfg.evaluation.paper_table)
+    if path.kind == "lissajous" and path.circuits == 3 and table == depth:
+        return depth
+    return path.kind if path.kind != "lissajous" else f"lissajous x{path.circuits}"
 
 
 def paper_figures(protocol: str) -> dict:

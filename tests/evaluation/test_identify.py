@@ -275,7 +275,8 @@ def test_gps_truth_gives_the_speed_scale_and_the_gyro_at_standstill(sim_log, tmp
         cfg.sensors.gyro.noise_density_radps_sqrthz, rel=0.05
     )
     table = tomllib.loads(overlay_text(got))
-    assert "encoder" not in table["estimator"]["noise"]
+    # position-only truth: of the encoder, only its speed scale (true / reported)
+    assert table["estimator"]["noise"]["encoder"] == {"v_scale": pytest.approx(s.scale, rel=1e-5)}
     # 9 s stretches cannot show the random walk: no K in the overlay, a note says why
     assert "bias_rw_density_radps_sqrts" not in table["estimator"]["noise"]["gyro"]
     assert any("record too short" in n for n in g.notes)

@@ -27,10 +27,19 @@ from tests.conftest import CONFIGS, REPO
         ("paper_estimated_depth.toml", "estimated"),
         ("deployment_rooms.toml", "map"),
         ("depth_2p22.toml", "lissajous x1"),
+        # the paper's path and d* known, but the ideal lab: no paper table
+        ("default.toml", "lissajous x3"),
+        ("lab_realistic.toml", "lissajous x3"),
     ],
 )
-def test_protocol_follows_the_path_and_the_depth_mode(name, protocol):
+def test_protocol_follows_the_config_s_paper_table_the_path_and_the_depth_mode(name, protocol):
     assert report.protocol_of(config_mod.load(CONFIGS / name)) == protocol
+
+
+def test_a_paper_table_whose_depth_mode_the_config_does_not_follow_is_not_claimed():
+    cfg = config_mod.load(CONFIGS / "paper_known_depth.toml")
+    cfg = config_mod.override(cfg, "estimator.depth.estimate", True)
+    assert report.protocol_of(cfg) == "lissajous x3"
 
 
 def _entry() -> dict:
