@@ -8,7 +8,7 @@ One run measures on this machine and prints one table (tests check its structure
   ``cv2.remap`` of the image size;
 * **front-end** [frames/s] of ``vision.frontend.Frontend`` on those frames; floor: one
   warp, one level-0 KLT of ``max_features`` points, one RANSAC homography;
-* **back-end update latency** [us] (median / p95 / p99 / max per sample kind) of every
+* **back-end update latency** [µs] (median / p95 / p99 / max per sample kind) of every
   back-end on one replayed closed-loop log; floors: the EKF's predict (15a) and one
   scalar update (15b), and the smoother's cheapest fixed-lag update
   (graphnav.estimators.smoother.floor) on the sample kind that makes keyframes;
@@ -326,7 +326,7 @@ def _run_bench(cfg: Config, duration_s: float, backends: list[str], default_thre
     )
     lines += [
         "",
-        f"Per-update latency [us] on one replayed log (from the {backends[0]} closed loop)",
+        f"Per-update latency [µs] on one replayed log (from the {backends[0]} closed loop)",
         f"{'back-end':<12}{'sample kind':<16}{'median':>9}{'p95':>9}{'p99':>9}{'max':>10}"
         f"{'n':>7}{'floor':>9}",
     ]
@@ -360,7 +360,7 @@ def _run_bench(cfg: Config, duration_s: float, backends: list[str], default_thre
         ]
     lines += [
         "",
-        f"floors [us]: warpPerspective {1e6 * floors.warp_s:.0f}, remap "
+        f"floors [µs]: warpPerspective {1e6 * floors.warp_s:.0f}, remap "
         f"{1e6 * floors.remap_s:.0f}, KLT {1e6 * floors.klt_s:.0f}, "
         f"RANSAC {1e6 * floors.ransac_s:.0f}, EKF predict+update "
         f"{1e6 * floors.ekf_update_s:.1f}, GTSAM fixed-lag update "
