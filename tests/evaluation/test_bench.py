@@ -42,7 +42,7 @@ def test_bench_table_has_every_stage_and_backend():
             assert 0.0 <= setup_s < wall_s and rtf_loop >= rtf_wall > 0.0
             rms.add(rms_mm)
         assert len(rms) == 1  # the same run whatever the threads
-    assert any(ln.startswith("floors [us]") for ln in lines)
+    assert any(ln.startswith("floors [µs]") for ln in lines)
     assert ("as `graphnav run` runs it" in text) == (threads > 1)
 
 
