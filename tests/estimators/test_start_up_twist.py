@@ -111,11 +111,11 @@ def test_smoother_holds_an_unobservable_bias_and_estimates_an_observable_one() -
     # Gyro the only rate sensor: the bias stays at its prior mean, the heading is the
     # integrated rate.
     held, est = _smoother_drive(CFG, 0.0)
-    assert not held._bias_observable()
+    assert not held._bias_observable(est.t_s)
     assert est.gyro_bias_radps == 0.0
     assert abs(math.remainder(est.theta_rad - OMEGA * est.t_s, 2 * math.pi)) < 0.01
     # The encoder's omega fused too: a 0.02 rad/s bias is estimated.
     both = config_mod.apply_overrides(CFG, ['estimator.fuse.encoder=["v", "omega"]'])
     sm, est = _smoother_drive(both, 0.02)
-    assert sm._bias_observable()
+    assert sm._bias_observable(est.t_s)
     assert math.isclose(est.gyro_bias_radps, 0.02, abs_tol=0.005)
