@@ -26,7 +26,8 @@ class ReadoutMixin:
     # ------------------------------------------------------------------ protocol
 
     def estimate(self, t_s: float | None = None) -> StateEstimate:
-        """Newest keyframe extrapolated with constant twist (the WNOA mean) to ``t_s``."""
+        """Newest keyframe extrapolated with constant twist (the WNOA mean) to ``t_s``;
+        its pose covariance grown over the interval dt (:meth:`_extrapolated_cov`)."""
         t_kf = self._kf_t[-1] if self._kf_t else (self._last_t or 0.0)
         t_default = self._last_t if self._last_t is not None else t_kf
         t = t_s if t_s is not None else t_default
@@ -41,10 +42,12 @@ class ReadoutMixin:
                 # GTSAM cannot marginalise this window (an indeterminate system: the slow
                 # fuzz profile's absurd sequences): this keyframe's covariance is
                 # unknown, NaN as when it is not computed; the estimate itself stands
-                self._cov = (np.full((3, 3), np.nan), math.nan)
+                self._cov = (np.full((3, 3), np.nan), math.nan, np.full((3, 3), np.nan))
                 self._cov_k = len(self._kf_t)
         if self._cov is not None and (n or self._cov_k == len(self._kf_t)):
-            P, d_var = self._cov
+            P, d_var, twist_cov = self._cov
+            if dt > 0:
+                P = self._extrapolated_cov(P, twist_cov, dt, pose.theta())
         else:
             P, d_var = np.full((3, 3), np.nan), math.nan
         recent = t - self._last_vision_t <= self._sp.vision_timeout_s
@@ -62,6 +65,23 @@ class ReadoutMixin:
             d_star_var_m2=d_var if self._depth_estimated else 0.0,
             mode=mode,
         )
+
+    def _extrapolated_cov(
+        self, P_world: np.ndarray, twist_cov: np.ndarray, dt_s: float, theta_rad: float
+    ) -> np.ndarray:
+        """The pose covariance [world x, y, theta] dt_s [s] after the newest keyframe, of
+        X Exp(V dt): P + J (dt^2 Sigma_V + dt^3 / 3 diag(q)) J^T, Sigma_V the twist's
+        marginal (body frame), q the motion prior's white-noise intensities (its
+        pose-pose block, factors.motion_factor), J = blockdiag(R(theta_rad), 1). The
+        pose-twist cross-covariance is left out (two marginal queries, not a joint one);
+        the start prior's pose and twist are independent, so there it is exact. A
+        twist marginal that is not known (NaN) leaves P as it is."""
+        if not np.all(np.isfinite(twist_cov)):
+            return P_world
+        grow = dt_s * dt_s * twist_cov + (dt_s**3 / 3.0) * np.diag(self._q_psd)
+        c, s = math.cos(theta_rad), math.sin(theta_rad)
+        J = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        return P_world + J @ grow @ J.T
 
     def _best_estimate(self) -> gtsam.Values:
         """The window's fully back-substituted solution.
@@ -125,11 +145,13 @@ class ReadoutMixin:
         l_var = math.nan
         if isinstance(self._fls, gtsam.IncrementalFixedLagSmoother):
             P_local = self._fls.marginalCovariance(pose_key(k))
+            twist_cov = np.asarray(self._fls.marginalCovariance(velocity_key(k)))
             if with_depth:
                 l_var = float(self._fls.marginalCovariance(self._dkey)[0, 0])
         else:
             marg = gtsam.Marginals(self._fls.getFactors(), self._fls.calculateEstimate())
             P_local = marg.marginalCovariance(pose_key(k))
+            twist_cov = np.asarray(marg.marginalCovariance(velocity_key(k)))
             if with_depth:
                 l_var = float(marg.marginalCovariance(self._dkey)[0, 0])
         d_var = l_var * self._depth**2
@@ -137,7 +159,7 @@ class ReadoutMixin:
         c, s = math.cos(theta), math.sin(theta)
         J = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         P = J @ P_local @ J.T
-        self._cov = (P, d_var)
+        self._cov = (P, d_var, twist_cov)
         self._cov_k = len(self._kf_t)
         return P, d_var
 

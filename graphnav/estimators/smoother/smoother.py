@@ -201,7 +201,8 @@ class Smoother(AbsoluteMixin, IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFa
         self._twist = np.zeros(3)
         self._bias = 0.0
         self._depth = self._depth_prior[0]
-        self._cov: tuple[np.ndarray, float] | None = None
+        # newest keyframe's pose covariance (world), depth variance, twist covariance
+        self._cov: tuple[np.ndarray, float, np.ndarray] | None = None
         self._cov_k = 0  # number of keyframes when self._cov was computed
         self.last_update_latency_s = float("nan")
         self.update_latencies_s: list[float] = []

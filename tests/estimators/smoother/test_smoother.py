@@ -416,3 +416,31 @@ def test_late_opening_sample_attached_to_a_keyframe_keeps_the_heading():
     assert len(errors) > 10
     mean_deg = math.degrees(float(np.mean(errors)))
     assert abs(mean_deg) < 0.01, mean_deg
+
+
+def test_the_covariance_grows_over_the_interval_after_the_newest_keyframe(known_depth_run):
+    # P(t_kf + dt) = P_kf + J (dt^2 Sigma_V + dt^3 / 3 diag(q)) J^T, J = blockdiag(R, 1)
+    sm = known_depth_run.smoother
+    t_kf = sm._kf_t[-1]
+    P_kf = sm.estimate(t_kf).P_pose
+    _, _, twist_cov = sm._cov
+    assert np.all(np.linalg.eigvalsh(twist_cov) > 0.0)
+    for dt in (0.01, 0.1, 1.0):
+        est = sm.estimate(t_kf + dt)
+        c, s = math.cos(est.theta_rad), math.sin(est.theta_rad)
+        J = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        grow = dt**2 * twist_cov + dt**3 / 3.0 * np.diag(sm._q_psd)
+        np.testing.assert_allclose(est.P_pose, P_kf + J @ grow @ J.T, rtol=1e-9, atol=1e-15)
+        assert np.all(np.linalg.eigvalsh(est.P_pose - P_kf) > 0.0)  # strictly larger
+    # one second of extrapolation: the heading's variance grows by at least the twist's
+    assert sm.estimate(t_kf + 1.0).P_pose[2, 2] >= P_kf[2, 2] + twist_cov[2, 2]
+
+
+def test_before_the_first_update_the_start_prior_grows_with_the_twist_prior():
+    # The first keyframe holds the start priors (pose and twist independent): a moving
+    # robot's estimate 0.067 s later is the prior pose, and its covariance says so.
+    sm = build_smoother(make_cfg(duration_s=1.0))
+    sm.feed(GyroSample(0.0, 0.0))
+    P0 = sm.estimate(0.0).P_pose
+    P1 = sm.estimate(0.067).P_pose
+    assert P1[2, 2] > 100.0 * P0[2, 2]
