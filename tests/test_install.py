@@ -1,7 +1,7 @@
 """A non-editable install runs the main job: ``pip install .`` into a fresh virtualenv
 outside the checkout, then the main job ``graphnav compare paper_known_depth --variants
 main_job`` (a packaged config and a packaged variants file, found by name) from a folder
-that is no checkout, for 20 s of closed loop.
+that is no checkout, for 10 s of closed loop per row.
 
 Slow (a minute of installing wheels from pip's cache): .ci/run runs it after the
 default suite, ``pytest -m slow tests/test_install.py``.
@@ -54,7 +54,7 @@ def test_a_non_editable_install_runs_the_main_job(tmp_path: Path) -> None:
     out = elsewhere / "job"
     cmd = [str(venv / "bin" / "graphnav"), "compare", "paper_known_depth", "--variants", "main_job"]
     cmd += ["--out", str(out)]
-    cmd += ["--runs", "1", "--jobs", "2", "--quiet", "--set", "run.closed_loop_max_s=20"]
+    cmd += ["--runs", "1", "--jobs", "2", "--quiet", "--set", "run.closed_loop_max_s=10"]
     _run(cmd, elsewhere, env, 900)
 
     summary = json.loads((out / "summary.json").read_text())
@@ -65,7 +65,7 @@ def test_a_non_editable_install_runs_the_main_job(tmp_path: Path) -> None:
         "ekf_same_info": 1,
     }
     metrics = json.loads((out / "runs" / "ekf" / "0" / "metrics.json").read_text())
-    assert 19.9 <= metrics["duration_s"] <= 20.1
+    assert 9.9 <= metrics["duration_s"] <= 10.1
     assert metrics["code_version"]["checkout"] == "none (not a git checkout)"
     report = (out / "report.md").read_text()
     assert "none (not a git checkout)" in report
