@@ -135,9 +135,10 @@ def _replay(
     images = open_images(run_dir) if cfg.vision.mode == "real" else None
     if images is not None and len(images) == 0:
         images = None
+    in_log = stored_streams(run_dir)
     stored = [
         name
-        for name in stored_streams(run_dir)
+        for name in in_log
         if name in ("groundtruth", "encoder", "gyro", "orientation", "vision", "command")
     ]
     noise_from = noise_sources(run_dir, meta, layers, cfg, stored)
@@ -221,9 +222,19 @@ def _replay(
                     lane.wall_s += time.perf_counter() - t0
             if len(lanes) == 1:  # one back-end: the whole loop, as a run's wall time
                 lanes[0].wall_s = time.perf_counter() - wall0
+            extra = {
+                "replayed_from": str(run_dir),
+                "vision_source": "frames"
+                if images is not None
+                else ("vision samples" if "vision" in in_log else "none"),
+                "missing_streams": missing,
+                "ground_truth": has_truth,
+                "config_layers": layers.as_dict(),
+                "noise_figures_from": noise_from,
+                "replay_notes": layers.notes,
+            }
             return [
-                _finish(lane, run_dir, seed, layers, noise_from, missing, has_truth, images)
-                for lane in lanes
+                _finish(lane, run_dir, seed, extra, has_truth, "gps" in in_log) for lane in lanes
             ]
     finally:
         if images is not None:
@@ -257,26 +268,18 @@ def _share_recorder(sessions: Sequence[RunSession]) -> None:
         session.recorder, session.rec_on = sessions[0].recorder, sessions[0].rec_on
 
 
-def _finish(lane: _Lane, run_dir, seed, layers, noise_from, missing, has_truth, images) -> dict:
-    """Write one lane's run folder and metrics.json (its own loop wall time)."""
-    from graphnav.logs.runlog import copy_streams, stored_streams
+def _finish(
+    lane: _Lane, run_dir: Path, seed: int, extra: dict, has_truth: bool, has_gps: bool
+) -> dict:
+    """Write one lane's run folder and metrics.json (its own loop wall time); ``extra``:
+    the metrics.json entries every lane shares, its own calibration report added."""
+    from graphnav.logs.runlog import copy_streams
 
     if has_truth:  # the replay's own copy of the ground truth for the output folder
         copy_streams(run_dir, lane.out_dir)
-    if "gps" in stored_streams(run_dir):  # GPS truth, for the evaluation
+    if has_gps:  # GPS truth, for the evaluation
         copy_streams(run_dir, lane.out_dir, ("gps",))
-    extra = {
-        "replayed_from": str(run_dir),
-        "vision_source": "frames"
-        if images is not None
-        else ("vision samples" if "vision" in stored_streams(run_dir) else "none"),
-        "missing_streams": missing,
-        "ground_truth": has_truth,
-        "calibration": calibration_report(lane.cfg, seed),
-        "config_layers": layers.as_dict(),
-        "noise_figures_from": noise_from,
-        "replay_notes": layers.notes,
-    }
+    extra = {**extra, "calibration": calibration_report(lane.cfg, seed)}
     return lane.session.finish(
         lane.out_dir, lane.backend, seed, wall_s=lane.wall_s, extra=extra, has_truth=has_truth
     )

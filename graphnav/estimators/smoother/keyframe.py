@@ -110,16 +110,15 @@ class KeyframeMixin:
         lateral = factors.lateral_velocity_factor(vk, sp.lateral_velocity_std_mps, lin)
         self._add(graph, lateral, "prior", (vk,))
         odo_calib = WHEEL_RADII in self._calib_priors or AXLE_TRACK in self._calib_priors
+        at_stamp = self.sensors.encoder_twist_at_stamp
+        w = [
+            factors.interpolation_weight(aggregate.encoder_time_s(s, at_stamp), t_prev, t)
+            for s in enc
+        ]
         if enc and odo_calib:
             c = self._calib
             radii = (c.wheel_radius_left_m, c.wheel_radius_right_m)
             sig = enc_sig
-            w = [
-                factors.interpolation_weight(
-                    aggregate.encoder_time_s(s, self.sensors.encoder_twist_at_stamp), t_prev, t
-                )
-                for s in enc
-            ]
             f = calibvars.encoder_calibration_factor(
                 vk_prev,
                 vk,
@@ -135,12 +134,6 @@ class KeyframeMixin:
             self._add(graph, f, "encoder")
         elif enc:
             sig = enc_sig
-            w = [
-                factors.interpolation_weight(
-                    aggregate.encoder_time_s(s, self.sensors.encoder_twist_at_stamp), t_prev, t
-                )
-                for s in enc
-            ]
             f = factors.encoder_factor(
                 vk_prev,
                 vk,

@@ -20,6 +20,12 @@ from graphnav.estimators.smoother.keys import bias_key, key_kind, pose_key, velo
 __all__ = ["ReadoutMixin"]
 
 
+def _body_to_world(theta_rad: float) -> np.ndarray:
+    """J = blockdiag(R(theta_rad), 1): a Pose2 tangent (body x, y, theta) to world axes."""
+    c, s = math.cos(theta_rad), math.sin(theta_rad)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 class ReadoutMixin:
     """:meth:`estimate`, :meth:`smoothed` and the extras that read the window."""
 
@@ -79,8 +85,7 @@ class ReadoutMixin:
         if not np.all(np.isfinite(twist_cov)):
             return P_world
         grow = dt_s * dt_s * twist_cov + (dt_s**3 / 3.0) * np.diag(self._q_psd)
-        c, s = math.cos(theta_rad), math.sin(theta_rad)
-        J = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        J = _body_to_world(theta_rad)
         return P_world + J @ grow @ J.T
 
     def _best_estimate(self) -> gtsam.Values:
@@ -155,9 +160,7 @@ class ReadoutMixin:
             if with_depth:
                 l_var = float(marg.marginalCovariance(self._dkey)[0, 0])
         d_var = l_var * self._depth**2
-        theta = self._pose.theta()
-        c, s = math.cos(theta), math.sin(theta)
-        J = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        J = _body_to_world(self._pose.theta())
         P = J @ P_local @ J.T
         self._cov = (P, d_var, twist_cov)
         self._cov_k = len(self._kf_t)
