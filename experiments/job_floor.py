@@ -1,8 +1,9 @@
 """How fast could the main job and the error budget be with the kernels they call?
 
-For each job's runs (the README's main job: ``graphnav compare CONFIG``, 8 seeds x the
-back-ends; the error budget: ``graphnav budget CONFIG --runs 4``, every variant of the
-source registry x the back-ends), one short closed loop per (variant, back-end) is
+For each job's runs (the README's main job: ``graphnav compare CONFIG --variants
+main_job``, 8 seeds x its variants, or with ``--variants none`` 8 seeds x the back-ends
+ekf and smoother; the error budget: ``graphnav budget CONFIG --runs 4``, every variant of
+the source registry x the back-ends), one short closed loop per (variant, back-end) is
 profiled in its own process with experiments/profile_loop.py ``--kernels``: the loop's
 CPU per frame, the part of it spent inside OpenCV calls, and the estimator's. Scaled
 to the job (runs x frames per run / cores) these give
@@ -16,7 +17,8 @@ A job whose floor is above its target cannot meet the target by any Python-side
 change: it needs faster image kernels or fewer of them (a lab of lower fidelity).
 
     .venv/bin/python experiments/job_floor.py graphnav/configs/paper_known_depth.toml \\
-        [--job main|budget|both] [--duration 30] [--jobs CORES] [--cores CORES]
+        [--job main|budget|both] [--variants main_job|none|FILE] [--duration 30]
+        [--jobs CORES] [--cores CORES]
 """
 
 from __future__ import annotations
@@ -62,17 +64,39 @@ class Profiled:
         return self.opencv_ms + self.estimator_ms
 
 
-def variants(config: Path, job: str, registry: Path) -> list[tuple[str, list[str], int]]:
-    """(name, overrides, runs) of each variant of ``job``: "main" (the config itself, 8
-    seeds) or "budget" (graphnav.evaluation.budget_registry's variants, 4 seeds)."""
+def variants(
+    config: Path, job: str, registry: Path, variants_file: str = "none"
+) -> list[tuple[str, Path, list[str], str, int]]:
+    """(name, config, overrides, back-end, runs) of each run kind of ``job``: "main" (the
+    variants of ``variants_file``, or the config with each of BACKENDS, 8 seeds) or
+    "budget" (graphnav.evaluation.budget_registry's variants x BACKENDS, 4 seeds)."""
+    if job == "main" and variants_file != "none":
+        from graphnav import config as config_mod
+        from graphnav.config.packaged import CONFIG_DIR
+        from graphnav.evaluation.variants import load_variants, variants_path
+
+        found, _ = load_variants(variants_path(variants_file), config_mod.load(config))
+        return [
+            (v.label, CONFIG_DIR / f"{v.config_name}.toml" if v.config_name else config,
+             [f"{k}={_toml(x)}" for k, x in v.overrides], v.backend, 8)
+            for v in found
+        ]  # fmt: skip
     if job == "main":
-        return [("main job", [], 8)]
+        return [("main job", config, [], b, 8) for b in BACKENDS]
     from graphnav.evaluation.budget_registry import load_registry, variant_sources
 
     return [
-        (name, [o for src in off for o in src.off], 4)
+        (name, config, [o for src in off for o in src.off], b, 4)
         for name, _, _, off in variant_sources(load_registry(registry))
+        for b in BACKENDS
     ]
+
+
+def _toml(value: object) -> str:
+    """A --set value as TOML (booleans lower case, strings quoted)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(value) if isinstance(value, str) else str(value)
 
 
 def profile(config: Path, overrides: list[str], backend: str, duration_s: float) -> dict:
@@ -104,20 +128,21 @@ def main() -> None:
     )
     ap.add_argument("--sources", type=Path,
                     default=DEFAULT_REGISTRY)  # fmt: skip
+    ap.add_argument("--variants", default="main_job",
+                    help="the main job's variants file, or none: ekf and smoother")  # fmt: skip
     args = ap.parse_args()
 
     from concurrent.futures import ThreadPoolExecutor
 
     jobs = ["main", "budget"] if args.job == "both" else [args.job]
-    todo = {j: variants(args.config, j, args.sources) for j in jobs}
-    # one profile per distinct config and back-end (the main job is the budget's "all")
-    unique = {tuple(o) for j in jobs for _, o, _ in todo[j]}
-    keys = sorted({(o, b) for o in unique for b in BACKENDS})
+    todo = {j: variants(args.config, j, args.sources, args.variants) for j in jobs}
+    # one profile per distinct (config, overrides, back-end)
+    keys = sorted({(str(c), tuple(o), b) for j in jobs for _, c, o, b, _ in todo[j]})
     print(f"{len(keys)} profiles of {args.duration:g} s ({args.jobs} at once) ...", flush=True)
 
     def one(key):
-        o, b = key
-        d = profile(args.config, list(o), b, args.duration)
+        c, o, b = key
+        d = profile(Path(c), list(o), b, args.duration)
         return key, Profiled(d["loop_cpu_ms_per_frame"], d["loop_opencv_ms_per_frame"],
                              d["estimator_ms_per_frame"])  # fmt: skip
 
@@ -134,13 +159,12 @@ def main() -> None:
         print(f"{'variant':<26}{'backend':<10}{'runs':>5}{'loop ms':>9}{'OpenCV ms':>11}"
               f"{'estim. ms':>11}{'floor ms':>10}")  # fmt: skip
         loop_s = floor_s = 0.0
-        for n, o, runs in todo[j]:
-            for b in BACKENDS:
-                p = results[(tuple(o), b)]
-                print(f"{n:<26}{b:<10}{runs:>5}{p.loop_ms:>9.2f}{p.opencv_ms:>11.2f}"
-                      f"{p.estimator_ms:>11.2f}{p.floor_ms:>10.2f}")  # fmt: skip
-                loop_s += runs * frames * p.loop_ms / 1e3
-                floor_s += runs * frames * p.floor_ms / 1e3
+        for n, c, o, b, runs in todo[j]:
+            p = results[(str(c), tuple(o), b)]
+            print(f"{n:<26}{b:<10}{runs:>5}{p.loop_ms:>9.2f}{p.opencv_ms:>11.2f}"
+                  f"{p.estimator_ms:>11.2f}{p.floor_ms:>10.2f}")  # fmt: skip
+            loop_s += runs * frames * p.loop_ms / 1e3
+            floor_s += runs * frames * p.floor_ms / 1e3
         print(f"{j}: projected wall at the loop's speed {loop_s / args.cores / 60:.1f} min; "
               f"floor (OpenCV + estimator only) {floor_s / args.cores / 60:.1f} min")  # fmt: skip
 
