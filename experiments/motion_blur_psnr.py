@@ -10,6 +10,12 @@ of each mode, interleaved frame by frame (time.process_time, one OpenCV thread).
 
     .venv/bin/python experiments/motion_blur_psnr.py [--frames 30] [--mode fold|warp|mid]
         [--fold-max-px PX]
+
+``--by-blur``: "fold" forced (no hand-over to "exact") against "exact" on the realistic
+lab and on the exposure-only camera (default.toml with lab_realistic's exposure: the
+equivalence harness's "exposure" lab), on the arcs of BLUR_DRIVES, noise-free ``render``
+frames binned by the frame's RMS image motion sqrt(12 (S_uu + S_vv)) [px] (the figure
+``fold_max_blur_px`` bounds); prints min / median PSNR and the frame count per bin.
 """
 
 from __future__ import annotations
@@ -33,6 +39,11 @@ REALISTIC = Path(__file__).resolve().parents[1] / "graphnav" / "configs" / "lab_
 # (experiments/bench_render.py), a turn on the spot and faster drives (the controller's
 # limits in default.toml are 0.75 m/s, 1.5 rad/s)
 MOTIONS = [(0.15, 0.15), (0.0, 0.5), (0.3, 0.3), (0.5, 0.0), (0.35, 0.1), (0.0, 0.3)]
+DEFAULT = REALISTIC.parent / "default.toml"
+# --by-blur: arcs of 0.1-0.7 m/s and 0-0.75 rad/s (beyond the paper's drives, to fill
+# the bins up to 1.5 px) and the bin edges [px] of RMS image motion
+BLUR_DRIVES = [(0.1 * k, w) for k in range(1, 8) for w in (0.0, 0.25, 0.5, 0.75)]
+BLUR_EDGES = (0.5, 0.75, 0.875, 1.0, 1.0625, 1.125, 1.25, 1.5)
 
 
 def psnr_db(a: np.ndarray, b: np.ndarray) -> float:
@@ -55,14 +66,60 @@ def arc(v_mps: float, w_radps: float):
     return pose_at
 
 
+def rms_motion_px(cam: CeilingCamera, x: float, y: float, th: float, **kw) -> float:
+    """The RMS image motion [px] that a forced-"fold" camera ``cam`` folds into its filter
+    for this frame (its motion covariance; the camera's internal frame render)."""
+    cov = cam._render_frame(x, y, th, cam._tilt(0.0, 0.0), kw["t_s"], kw["pose_at"])[2]
+    return float(np.sqrt(12.0 * (cov[0] + cov[1])))
+
+
+def by_blur(frames: int) -> None:
+    """The ``--by-blur`` table (module docstring)."""
+    real = config.load(REALISTIC)
+    ideal = config.load(DEFAULT)
+    cams = {
+        "lab_realistic": (real.world, real.sensors.camera, REALISTIC.parent),
+        "exposure only": (ideal.world, dataclasses.replace(
+            ideal.sensors.camera, exposure_time_s=real.sensors.camera.exposure_time_s),
+            DEFAULT.parent),
+    }  # fmt: skip
+    print(f"{'camera':<14} {'RMS motion px':>14} {'frames':>7} {'min dB':>7} {'median dB':>10}")
+    for name, (world, cam_p, base) in cams.items():
+        exact = CeilingCamera(world, dataclasses.replace(cam_p, motion_blur="exact"), str(base))
+        fold = CeilingCamera(
+            world, dataclasses.replace(cam_p, motion_blur="fold", fold_max_blur_px=100.0),
+            str(base), texture=exact.ceiling.texture,
+        )  # fmt: skip
+        rows: list[tuple[float, float]] = []
+        for v, w in BLUR_DRIVES:
+            pose_at = arc(v, w)
+            for i in range(frames):
+                t_s = 1.0 + 7 * i / cam_p.rate_hz
+                x, y, th = (float(q[0]) for q in pose_at(np.array([t_s])))
+                kw = {"t_s": t_s, "pose_at": pose_at}
+                db = psnr_db(exact.render(x, y, th, **kw), fold.render(x, y, th, **kw))
+                rows.append((rms_motion_px(fold, x, y, th, **kw), db))
+        px, db = np.array(rows).T
+        for lo, hi in zip(BLUR_EDGES[:-1], BLUR_EDGES[1:], strict=True):
+            sel = db[(px >= lo) & (px < hi)]
+            if sel.size:
+                print(f"{name:<14} {f'{lo:.3f}-{hi:.3f}':>14} {sel.size:>7} "
+                      f"{sel.min():>7.1f} {np.median(sel):>10.1f}")  # fmt: skip
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=30)
     ap.add_argument("--mode", choices=("fold", "warp", "mid"), default="fold")
     ap.add_argument("--fold-max-px", type=float, default=None,
                     help="fold_max_blur_px of the compared camera")  # fmt: skip
+    ap.add_argument("--by-blur", action="store_true",
+                    help="forced fold vs exact binned by RMS image motion")  # fmt: skip
     args = ap.parse_args()
     cv2.setNumThreads(1)
+    if args.by_blur:
+        by_blur(args.frames)
+        return
     real = config.load(REALISTIC)
     cam_p = real.sensors.camera
     fold_max = {} if args.fold_max_px is None else {"fold_max_blur_px": args.fold_max_px}

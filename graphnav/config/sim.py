@@ -538,10 +538,12 @@ class CameraParams(StreamTiming):
     # fold_max_blur_px; "exact" (the reference) renders every sub-exposure with its
     # own remap; "warp" renders the first and warps it by the fitted affine image motion
     # to each later one (map path only); "mid" renders one image at the middle of the
-    # exposure (no motion blur). "fold": >= 52 dB PSNR from "exact" on lab_realistic
-    # up to 0.75 px of RMS motion (43.7 dB beyond, on the exposure-only camera), 1.3x
-    # the frames/s of "exact" at 0.15 m/s; docs/results/simulator.md "Motion blur
-    # options", "Renderer speed" (experiments/motion_blur_psnr.py, render_ab.py).
+    # exposure (no motion blur). "fold" against "exact", noise-free frames binned by RMS
+    # motion: >= 47.4 dB on lab_realistic and >= 47.1 dB on the exposure-only camera up
+    # to 1.0 px (hence fold_max_blur_px = 1.0), 44.7 dB at 1.125-1.25 px (below the
+    # 45 dB rule); 1.3x the frames/s of "exact" at 0.15 m/s; docs/results/simulator.md
+    # "Motion blur options", "Renderer speed" (experiments/motion_blur_psnr.py
+    # --by-blur, render_ab.py).
     motion_blur: Literal["fold", "exact", "warp", "mid"] = field(
         default="fold",
         metadata=meta(
@@ -550,7 +552,7 @@ class CameraParams(StreamTiming):
         ),
     )
     fold_max_blur_px: float = field(
-        default=0.75,
+        default=1.0,
         metadata=meta(
             "px",
             'motion_blur = "fold": RMS image motion above which a frame is rendered exactly',
