@@ -27,8 +27,13 @@ from graphnav.sim.render.photometry import AutoExposure, apply_gain, flicker_gai
 from graphnav.sim.streams import stream_rng
 
 __all__ = [
+    "GAIN_CACHE",
     "SensorOutput",
 ]
+
+# per-pixel gain images kept (SensorOutput._gain_image): two auto-exposure gains times
+# a flicker phase that repeats every frame, or a few phases
+GAIN_CACHE = 4
 
 
 class SensorOutput:
@@ -61,7 +66,8 @@ class SensorOutput:
         H = cam.height_px
         # row-time offsets t_row - t_s of the output rows (graphnav.sim.render.camera "Timing")
         self._row_dt = -(cam.readout_time_s * (H - 1.0 - np.arange(H)) / H)
-        self._gain_buf: np.ndarray | None = None
+        # per-pixel gain images by their row gains (_gain_image), oldest first
+        self._gain_cache: dict[bytes | float, np.ndarray] = {}
         self._white: np.ndarray | None = None  # constant 255 image (saturate_emitters)
         self._noise_bank: np.ndarray | None = None
 
@@ -107,16 +113,30 @@ class SensorOutput:
                 gain = gain_ae * float(F[0])
             else:
                 row = (F * np.float32(gain_ae))[:, None]
-        if self._gain_buf is None:
-            self._gain_buf = np.empty(img.shape, np.float32)
+        if self._vignette is None and row is None:
+            return apply_gain(img, gain, out=img)
+        return apply_gain(img, self._gain_image(row if row is not None else gain), out=img)
+
+    def _gain_image(self, row: np.ndarray | float) -> np.ndarray:
+        """The per-pixel gain (H, W) float32: the vignette (or ones) times ``row`` (the
+        row gains (H, 1) float32, or a scalar), kept for the last GAIN_CACHE row gains
+        (a flicker of a multiple of the frame rate repeats them from frame to frame)."""
+        key = row.tobytes() if isinstance(row, np.ndarray) else float(row)
+        cached = self._gain_cache.get(key)
+        if cached is not None:
+            return cached
+        shape = (self.params.height_px, self.params.width_px)
+        if len(self._gain_cache) >= GAIN_CACHE:  # drop the oldest
+            buf = self._gain_cache.pop(next(iter(self._gain_cache)))
+        else:
+            buf = np.empty(shape, np.float32)
         if self._vignette is not None:
-            np.multiply(self._vignette, row if row is not None else np.float32(gain),
-                        out=self._gain_buf)  # fmt: skip
-            gain = self._gain_buf
-        elif row is not None:
-            self._gain_buf[...] = row
-            gain = self._gain_buf
-        return apply_gain(img, gain, out=img)
+            r = row if isinstance(row, np.ndarray) else np.float32(row)
+            np.multiply(self._vignette, r, out=buf)
+        else:
+            buf[...] = row
+        self._gain_cache[key] = buf
+        return buf
 
     def add_noise(self, img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Add white Gaussian noise (std pixel_noise_std grey levels), saturate to uint8 (with
