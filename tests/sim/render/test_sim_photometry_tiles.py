@@ -12,7 +12,8 @@ import pytest
 from graphnav.config.sim import CameraParams, WorldParams
 from graphnav.core.measurements import CameraFrame, ControlCommand, GroundTruthSample
 from graphnav.sim.render.camera import CeilingCamera
-from graphnav.sim.render.photometry import AutoExposure, flicker_gain
+from graphnav.sim.render.photometry import AutoExposure, apply_gain, flicker_gain
+from graphnav.sim.render.sensor_output import GAIN_CACHE, SensorOutput
 from graphnav.sim.render.tiles import tiles_texture
 from graphnav.sim.world import World
 from tests.sim.sim_helpers import make_cfg
@@ -66,6 +67,30 @@ def test_flicker_bands_under_rolling_shutter_and_frames_differ() -> None:
     assert other._output.flicker_phase != cam._output.flicker_phase
     again = CeilingCamera(WorldParams(), params, texture=FLAT, seed=5)
     np.testing.assert_array_equal(again.render(0.0, 0.0, 0.0, t_s=1.0), img.astype(np.uint8))
+
+
+def test_cached_gain_images_equal_the_product_of_each_frame() -> None:
+    """SensorOutput.photometry with its kept gain images gives, frame after frame, the
+    vignette x flicker row gain x AE gain of that frame bit for bit: repeating phases
+    (120 Hz at 30 Hz), new phases beyond GAIN_CACHE, and a changed AE gain."""
+    cam = dataclasses.replace(
+        CLEAN, vignetting=0.3, flicker_hz=120.0, flicker_depth=0.3, readout_time_s=0.03,
+        exposure_time_s=0.01, ae_target_grey=200.0, ae_step_db=0.5,
+    )  # fmt: skip
+    K = np.array([[500.0, 0.0, 319.5], [0.0, 500.0, 239.5], [0.0, 0.0, 1.0]])
+    out = SensorOutput(cam, K, np.zeros(5), seed=3)
+    img = np.random.default_rng(0).integers(0, 256, (480, 640), dtype=np.uint8)
+    V = out._vignette  # the vignette's own (H, W) gain
+    row_dt = -(0.03 * (479.0 - np.arange(480)) / 480)
+    times = [k / 30.0 for k in range(4)] + [0.001 * k for k in range(GAIN_CACHE + 2)] + [0.0]
+    for i, t in enumerate(times):
+        if i == len(times) - 1:
+            out._ae.gain = 1.25  # a changed gain: a new product
+        g = np.float32(out._ae.gain)
+        F = flicker_gain(t + row_dt, 0.01, 120.0, 0.3, out.flicker_phase)
+        want = apply_gain(img, V * (F * g)[:, None])
+        assert np.array_equal(out.photometry(img.copy(), t), want), (i, t)
+    assert len(out._gain_cache) <= GAIN_CACHE
 
 
 def test_auto_exposure_steps_to_the_target() -> None:
