@@ -535,15 +535,21 @@ class CeilingCamera:
         Ax, Ay = self._rays_cache[2]
         c_a, c_b = self.ceiling.centre_texel
         inv_s = 1.0 / self.ceiling.metres_per_texel
-        cos_t = np.stack([np.cos(th) for th, _, _ in poses])  # (n, nv, 1)
-        sin_t = np.stack([np.sin(th) for th, _, _ in poses])
+        if len(poses) == 1:  # one set of row poses ((nv, 1) each): no stacking
+            th, cx, cy = poses[0]
+            cos_t, sin_t = np.cos(th), np.sin(th)
+        else:
+            cos_t = np.stack([np.cos(th) for th, _, _ in poses])  # (n, nv, 1)
+            sin_t = np.stack([np.sin(th) for th, _, _ in poses])
+            cx = np.stack([q[1] for q in poses])
+            cy = np.stack([q[2] for q in poses])
         a = cos_t * Ax
         a -= sin_t * Ay
-        a += np.stack([q[1] for q in poses]) * inv_s + c_a
+        a += cx * inv_s + c_a
         b = sin_t * Ax
         b += cos_t * Ay
-        b += np.stack([q[2] for q in poses]) * inv_s + c_b
-        return list(zip(a, b, strict=True))
+        b += cy * inv_s + c_b
+        return [(a, b)] if len(poses) == 1 else list(zip(a, b, strict=True))
 
     def _crop_box(self, ab: tuple[np.ndarray, np.ndarray]) -> tuple[int, int, int, int]:
         """(a0, b0, width, height): the texels that the texel coordinates ``ab`` = (a, b)
