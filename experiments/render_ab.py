@@ -12,14 +12,19 @@ same machine load) and the PSNR of this revision's images against the reference'
 (min / median over the frames; the pixel noise is the same draw on both sides, so the
 PSNR is that of the noise-free images but for clipping at 0 and 255). The reference
 camera gets this revision's parameters (an option it does not know runs its own
-default path: "fold" there is "exact"). Usage (from experiments/):
+default path: "fold" there is "exact"). ``--arc V W``: a constant-twist drive of V m/s and
+W rad/s from the origin instead of bench_render's arc (faster drives reach the hand-over
+of "fold" to "exact"); ``--reference-fold-max-px PX``: the reference camera's
+``fold_max_blur_px`` (another threshold on the same frames). Usage (from experiments/):
 
     PYTHONPATH=.. ../.venv/bin/python render_ab.py REF_CHECKOUT [--frames 150] [--only ALL]
+        [--arc V W] [--reference-fold-max-px PX]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
 import math
 import re
@@ -39,6 +44,7 @@ from graphnav.config.sim import WorldParams
 
 __all__ = [
     "ab",
+    "constant_twist",
     "load_reference_camera",
     "main",
     "psnr_db",
@@ -65,9 +71,29 @@ def psnr_db(a: np.ndarray, b: np.ndarray) -> float:
     return float("inf") if mse == 0.0 else 10.0 * math.log10(255.0**2 / mse)
 
 
-def ab(ref_module, world, cam, frames: int, texture: np.ndarray | None):
-    """(reference ms, this ms, PSNR list): interleaved renders of bench_render's arc."""
-    cams = {"reference": ref_module.CeilingCamera(world, cam, texture=texture)}
+def constant_twist(v_mps: float, w_radps: float):
+    """Pose history (vectorised) of a drive at v [m/s] and w [rad/s] from the origin."""
+
+    def pose_at(t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        t = np.asarray(t_s, dtype=float)
+        th = w_radps * t
+        if w_radps == 0.0:
+            return v_mps * t, np.zeros_like(t), th
+        r = v_mps / w_radps
+        return r * np.sin(th), r * (1.0 - np.cos(th)), th
+
+    return pose_at
+
+
+def ab(ref_module, world, cam, frames: int, texture: np.ndarray | None, pose_at=arc_pose,
+       ref_fold_max_px: float | None = None):  # fmt: skip
+    """(reference ms, this ms, PSNR list, texture): interleaved renders along ``pose_at``
+    (bench_render's arc by default); ``ref_fold_max_px``: the reference camera's
+    fold_max_blur_px (None = this revision's parameters)."""
+    ref_cam = cam if ref_fold_max_px is None else dataclasses.replace(
+        cam, fold_max_blur_px=ref_fold_max_px
+    )  # fmt: skip
+    cams = {"reference": ref_module.CeilingCamera(world, ref_cam, texture=texture)}
     cams["this"] = camera_module.CeilingCamera(
         world, cam, texture=cams["reference"].ceiling.texture
     )
@@ -79,11 +105,11 @@ def ab(ref_module, world, cam, frames: int, texture: np.ndarray | None):
     psnr: list[float] = []
     for i in range(frames):
         t_s = 1.0 + i / cam.rate_hz
-        x, y, th = (float(v[0]) for v in arc_pose(np.array([t_s])))
+        x, y, th = (float(v[0]) for v in pose_at(np.array([t_s])))
         out = {}
         for k, c in cams.items():
             c0 = time.thread_time()
-            out[k] = c.render(x, y, th, rngs[k], t_s=t_s, pose_at=arc_pose if timed else None)
+            out[k] = c.render(x, y, th, rngs[k], t_s=t_s, pose_at=pose_at if timed else None)
             cpu[k].append(time.thread_time() - c0)
         psnr.append(psnr_db(out["reference"], out["this"]))
     ms = [1e3 * float(np.median(cpu[k])) for k in ("reference", "this")]
@@ -95,7 +121,17 @@ def main() -> None:
     ap.add_argument("reference", help="a checkout holding the reference graphnav/ package")
     ap.add_argument("--frames", type=int, default=150)
     ap.add_argument("--only", default="", help="run only configurations whose name has this")
+    ap.add_argument(
+        "--arc",
+        nargs=2,
+        type=float,
+        metavar=("V", "W"),
+        help="drive at V m/s and W rad/s instead of bench_render's arc",
+    )
+    ap.add_argument("--reference-fold-max-px", type=float,
+                    help="the reference camera's fold_max_blur_px")  # fmt: skip
     args = ap.parse_args()
+    pose_at = arc_pose if args.arc is None else constant_twist(*args.arc)
     ref = load_reference_camera(Path(args.reference), Path(tempfile.mkdtemp(prefix="ab-")))
     cv2.setNumThreads(1)
     real = config.load(REALISTIC)
@@ -106,7 +142,8 @@ def main() -> None:
     for name, w, c in configurations(world, real.world, real.sensors.camera):
         if args.only and args.only not in name:
             continue
-        r_ms, t_ms, psnr, tex = ab(ref, w, c, args.frames, textures.get(w.texture))
+        r_ms, t_ms, psnr, tex = ab(ref, w, c, args.frames, textures.get(w.texture), pose_at,
+                                   args.reference_fold_max_px)  # fmt: skip
         textures.setdefault(w.texture, tex)
         print(f"{name:<32} {r_ms:>7.2f} {t_ms:>8.2f} {1e3 / r_ms:>8.0f} {1e3 / t_ms:>9.0f}"
               f" {min(psnr):>9.1f} {np.median(psnr):>7.1f}", flush=True)  # fmt: skip

@@ -539,7 +539,7 @@ class CameraParams(StreamTiming):
     # own remap; "warp" renders the first and warps it by the fitted affine image motion
     # to each later one (map path only); "mid" renders one image at the middle of the
     # exposure (no motion blur). "fold" against "exact", noise-free frames binned by RMS
-    # motion: >= 47.4 dB on lab_realistic and >= 47.1 dB on the exposure-only camera up
+    # motion: >= 47.4 dB on lab_realistic and >= 47.9 dB on the exposure-only camera up
     # to 1.0 px (hence fold_max_blur_px = 1.0), 44.7 dB at 1.125-1.25 px (below the
     # 45 dB rule); 1.3x the frames/s of "exact" at 0.15 m/s; docs/results/simulator.md
     # "Motion blur options", "Renderer speed" (experiments/motion_blur_psnr.py
