@@ -93,6 +93,10 @@ class ReliefPainter:
             [[ps.x_min_m, ps.x_max_m, ps.y_min_m, ps.y_max_m] for ps in surfaces]
         ).reshape(-1, 4)
         self._depth_texels = (self._depth / s).tolist()
+        # the rectangles widened by the hull test's slack, (4, P): x_min - eps, x_max +
+        # eps, y_min - eps, y_max + eps [m] (_blocks)
+        eps = _HULL_EPS_TEXELS * s
+        self._rect_eps = np.ascontiguousarray((self._surface_rects + [-eps, eps, -eps, eps]).T)
         self._neg_origin = [(-ps.origin_x_m / s, -ps.origin_y_m / s) for ps in surfaces]
         # inside test |t - centre| <= half on the float32 bounds of each rectangle
         self._centre: list[tuple[float, float]] = []
@@ -266,15 +270,12 @@ class ReliefPainter:
         hi = cv2.dilate(o32, K, anchor=(0, 0))[0 : nv - 1 : L, 0 : nu - 1 : L]
         c_lo = cv2.erode(c_rows, K[:, :1], anchor=(0, 0))[0 : nv - 1 : L, None]
         c_hi = cv2.dilate(c_rows, K[:, :1], anchor=(0, 0))[0 : nv - 1 : L, None]
-        eps = _HULL_EPS_TEXELS * self._s
-        rect = self._surface_rects[cand, None, None]  # (P, 1, 1, 4)
-        d = self._depth[cand, None, None]
-        # the super-cell's hull of d o + c meets [x_min, x_max] x [y_min, y_max]
+        # the super-cell's hull of d o + c meets [x_min, x_max] x [y_min, y_max]: the
+        # bounds (rect -+ eps - c) / d on o, c the row hull's far end per bound (4, J, 1)
+        c4 = np.stack([c_hi[..., 0], c_lo[..., 0], c_hi[..., 1], c_lo[..., 1]])
         bnd = np.empty((4, len(cand), lo.shape[0], 1), np.float32)
-        np.divide(rect[..., 0] - eps - c_hi[None, ..., 0], d, out=bnd[0])
-        np.divide(rect[..., 1] + eps - c_lo[None, ..., 0], d, out=bnd[1])
-        np.divide(rect[..., 2] - eps - c_hi[None, ..., 1], d, out=bnd[2])
-        np.divide(rect[..., 3] + eps - c_lo[None, ..., 1], d, out=bnd[3])
+        np.divide(self._rect_eps[:, cand, None, None] - c4[:, None],
+                  self._depth[cand, None, None], out=bnd)  # fmt: skip
         hit = hi[..., 0] >= bnd[0]  # (P, J, I)
         hit &= lo[..., 0] <= bnd[1]
         hit &= hi[..., 1] >= bnd[2]
