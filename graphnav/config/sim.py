@@ -538,12 +538,8 @@ class CameraParams(StreamTiming):
     # fold_max_blur_px; "exact" (the reference) renders every sub-exposure with its
     # own remap; "warp" renders the first and warps it by the fitted affine image motion
     # to each later one (map path only); "mid" renders one image at the middle of the
-    # exposure (no motion blur). "fold" against "exact", noise-free frames binned by RMS
-    # motion: >= 47.4 dB on lab_realistic and >= 47.9 dB on the exposure-only camera up
-    # to 1.0 px (hence fold_max_blur_px = 1.0), 44.7 dB at 1.125-1.25 px (below the
-    # 45 dB rule); 1.3x the frames/s of "exact" at 0.15 m/s; docs/results/simulator.md
-    # "Motion blur options", "Renderer speed" (experiments/motion_blur_psnr.py
-    # --by-blur, render_ab.py).
+    # exposure (no motion blur). 1.3x the frames/s of "exact" at 0.15 m/s:
+    # docs/results/simulator.md "Renderer speed" (experiments/render_ab.py).
     motion_blur: Literal["fold", "exact", "warp", "mid"] = field(
         default="fold",
         metadata=meta(
@@ -551,6 +547,10 @@ class CameraParams(StreamTiming):
             "how motion blur is rendered: fold, exact (the reference), warp, or mid (none)",
         ),
     )
+    # "fold" against "exact" by RMS motion (noise-free frames): >= 47.4 dB on
+    # lab_realistic and >= 47.9 dB on the exposure-only camera up to 1.0 px, 44.7 dB at
+    # 1.125-1.25 px, below the 45 dB rule (docs/results/simulator.md "Fold threshold",
+    # experiments/motion_blur_psnr.py --by-blur)
     fold_max_blur_px: float = field(
         default=1.0,
         metadata=meta(
