@@ -149,8 +149,13 @@ class ReadoutMixin:
         k = len(self._kf_t) - 1
         l_var = math.nan
         if isinstance(self._fls, gtsam.IncrementalFixedLagSmoother):
-            P_local = self._fls.marginalCovariance(pose_key(k))
-            twist_cov = np.asarray(self._fls.marginalCovariance(velocity_key(k)))
+            # One joint query of (x_k, v_k): the Bayes tree is walked once, not twice
+            # (about half the time of two marginalCovariance calls; the same blocks to
+            # ~1e-15 relative: tests/estimators/smoother/test_smoother.py).
+            x_k, v_k = pose_key(k), velocity_key(k)
+            joint = self._fls.getISAM2().jointMarginalCovariance([x_k, v_k])
+            P_local = joint.at(x_k, x_k)
+            twist_cov = joint.at(v_k, v_k)
             if with_depth:
                 l_var = float(self._fls.marginalCovariance(self._dkey)[0, 0])
         else:

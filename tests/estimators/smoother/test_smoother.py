@@ -18,6 +18,7 @@ from graphnav.core.measurements import (
     VisionSample,
 )
 from graphnav.estimators.smoother import Smoother, build_smoother
+from graphnav.estimators.smoother.keys import pose_key, velocity_key
 
 from .scenario import l2_errors, make_cfg, rms, run, smoothed_l2_errors
 
@@ -63,6 +64,21 @@ def test_smoothed_keeps_final_values(known_depth_run):
     assert key == [
         (e.t_s, e.x_m, e.y_m, e.theta_rad, e.v_mps, e.gyro_bias_radps) for e in again[:100]
     ]
+
+
+def test_newest_covariance_equals_per_key_marginals(known_depth_run):
+    """The read-out's one joint query gives the pose and twist marginals that two
+    marginalCovariance calls give (to rounding), the pose rotated to the world frame."""
+    sm = known_depth_run.smoother
+    P, _ = sm.newest_covariance(with_depth=False)
+    twist_cov = sm._cov[2]
+    k = len(sm._kf_t) - 1
+    fls = sm.fixed_lag_smoother
+    c, s = math.cos(sm._pose.theta()), math.sin(sm._pose.theta())
+    J = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    P_want = J @ fls.marginalCovariance(pose_key(k)) @ J.T
+    np.testing.assert_allclose(P, P_want, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(twist_cov, fls.marginalCovariance(velocity_key(k)), rtol=1e-9)
 
 
 def test_graph_snapshot(known_depth_run):
