@@ -64,12 +64,34 @@ if TYPE_CHECKING:
 __all__ = ["Smoother", "SmootherError"]
 
 
-def _new_fixed_lag_smoother(sp, factorization: str) -> gtsam.FixedLagSmoother:
+def _relinearize_thresholds(threshold: float) -> gtsam.ISAM2ThresholdMap:
+    """iSAM2's per-variable thresholds: ``threshold`` on the poses (x) and the depth (d),
+    none (infinite) on the twists (v) and the gyro biases (b). Only for a window whose
+    every factor is linear in the twists and biases for fixed poses (see
+    :meth:`Smoother._linear_in_twist`): relinearising them then leaves each factor's
+    value and its twist and bias Jacobians as they are (up to rounding); it refreshes
+    only the WNOA factor's pose Jacobian, whose J_r^-1(xi) V_k term is bilinear (a
+    second-order change). Every key character of such a window is in the map (GTSAM
+    requires it)."""
+    out = gtsam.ISAM2ThresholdMap()
+    for char, dim, value in (("x", 3, threshold), ("d", 1, threshold)):
+        out.insert((char, np.full(dim, value)))
+    for char, dim in (("v", 3), ("b", 1)):
+        out.insert((char, np.full(dim, math.inf)))
+    return out
+
+
+def _new_fixed_lag_smoother(
+    sp, factorization: str, linear_in_twist: bool = False
+) -> gtsam.FixedLagSmoother:
     """An empty GTSAM fixed-lag smoother for the [estimator.smoother] settings ``sp``,
-    factorising by ``factorization`` ("qr" or "cholesky")."""
+    factorising by ``factorization`` ("qr" or "cholesky"); with ``linear_in_twist``
+    (incremental only) the twists and biases are not relinearised
+    (:func:`_relinearize_thresholds`)."""
     if sp.kind == "incremental":
         isam = gtsam.ISAM2Params()
-        isam.setRelinearizeThreshold(sp.relinearize_threshold)
+        th = sp.relinearize_threshold
+        isam.setRelinearizeThreshold(_relinearize_thresholds(th) if linear_in_twist else th)
         isam.relinearizeSkip = sp.relinearize_skip
         isam.findUnusedFactorSlots = True
         isam.setFactorization(factorization.upper())
@@ -163,7 +185,6 @@ class Smoother(AbsoluteMixin, IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFa
 
         # the configured factorisation; "qr" after a window reset (_reset_window)
         self.factorization = sp.factorization
-        self._fls: gtsam.FixedLagSmoother = _new_fixed_lag_smoother(sp, self.factorization)
         self.resets = 0  # window re-initialisations after a GTSAM failure (_reset_window)
         self.gap_restarts = 0  # window restarts after a gap (_restart_after_gap)
 
@@ -210,6 +231,9 @@ class Smoother(AbsoluteMixin, IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFa
         # Online calibration, late / out-of-order samples, gating.
         self._calib = calib
         self._calib_priors = calibvars.priors(cfg, calib)
+        self._fls: gtsam.FixedLagSmoother = _new_fixed_lag_smoother(
+            sp, self.factorization, self._linear_in_twist()
+        )
         self._calib_keys = list(self._calib_priors)
         # the camera-mount variables the pose factors carry (yaw key, lever key; None = off)
         self._mount_keys = tuple(
@@ -267,6 +291,17 @@ class Smoother(AbsoluteMixin, IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFa
         )
 
     # ------------------------------------------------------------------ internals
+
+    def _linear_in_twist(self) -> bool:
+        """Whether every factor this window can hold is linear in the twists and the
+        gyro biases for fixed poses, so that they need no relinearisation
+        (:func:`_relinearize_thresholds`): the known-depth built-in vision factors
+        without a robust kernel (a robust weight moves with the twist residual) and no
+        online calibration variable (their factors multiply a twist by one). The
+        odometry, lateral, bias, yaw and zero-velocity factors and the marginals are
+        linear in both; the WNOA factor's errors are linear in both twists for fixed
+        poses."""
+        return self._builtin and self._sp.robust_kernel == "none" and not self._calib_priors
 
     def _add(
         self,
@@ -418,7 +453,7 @@ class Smoother(AbsoluteMixin, IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFa
         # The honest marginal seeds a window that Cholesky could not factorise (a fresh
         # window on test1.bag failed again): QR from here on.
         self.factorization = "qr"
-        self._fls = _new_fixed_lag_smoother(self._sp, self.factorization)
+        self._fls = _new_fixed_lag_smoother(self._sp, self.factorization, self._linear_in_twist())
         self.resets += 1
         try:
             self._fls.update(fresh, fresh_values, dict(self._stamps))
@@ -493,7 +528,9 @@ class Smoother(AbsoluteMixin, IntakeMixin, ReadoutMixin, KeyframeMixin, VisionFa
                 j, self._fls.getFactors(), best, no_factors, no_values
             )
             self._stamp_floor = min(self._stamps.values())
-            self._fls = _new_fixed_lag_smoother(self._sp, self.factorization)
+            self._fls = _new_fixed_lag_smoother(
+                self._sp, self.factorization, self._linear_in_twist()
+            )
             self._fls.update(fresh, fresh_values, dict(self._stamps))
         except (RuntimeError, ValueError, np.linalg.LinAlgError) as exc:
             raise SmootherError(f"{where}: {_first_lines(exc)}") from exc
