@@ -1,29 +1,35 @@
 """Per-update latency (and accuracy) of the GTSAM smoother on a simulated run.
 
-Drives the simulator open loop with the config's scripted drive ([run].script),
-ideal vision (30 Hz keyframes), feeds every sample to the smoother and prints, per
-back-end kind, the median / p95 / p99 / max wall time of one keyframe update
-(factor building + GTSAM update + bookkeeping; and the process CPU time of
-each, which other processes' load does not inflate) and the L2 RMS of estimate(t) and
-of the smoothed keyframes vs truth. Wall times include the machine's load: the
-1-minute load average is printed alongside.
+Default: the config's scripted drive open loop, ideal vision (30 Hz keyframes); per
+back-end kind the median / p95 / p99 / max wall time of one keyframe update (and its
+process CPU time, robust to other processes' load), the L2 RMS of estimate(t) and of
+the smoothed keyframes vs truth, and the 1-minute load average. With
+--covariance-every N the newest pose's marginal is computed every N keyframes (its
+time in "wall_s" and the "cov_*" rows, not in the update latencies).
 
     .venv/bin/python experiments/bench_smoother.py [--duration 60] [--lag 2.0]
         [--kinds incremental,batch] [--estimate-depth] [--covariance-every N]
         [--config graphnav/configs/x.toml]
 
-With --covariance-every N, estimate() (called at the ground-truth rate) computes the
-newest pose's marginal every N keyframes; that time is in "wall_s" and in the
-"cov_*" rows (per estimate() call that computed it), not in the update latencies.
+A/B of two checkouts on the closed loop's own estimator input: --record FILE.pkl
+(with --config, --duration) runs the closed loop with the smoother (one OpenCV
+thread) and pickles the smoother's arguments and every feed / estimate call;
+``PYTHONPATH=CHECKOUT python CHECKOUT/experiments/bench_smoother.py --replay FILE.pkl``
+feeds them to fresh smoothers (3 times) and prints the thread CPU time per camera
+frame (best of 3), the update latencies and a digest of every estimate (pose, twist,
+P_pose): equal digests mean bit-identical estimates.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import math
 import os
+import pickle
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -96,6 +102,72 @@ def bench(cfg: gconfig.Config) -> dict[str, float]:
     }
 
 
+def record(cfg: gconfig.Config, duration_s: float, out: Path) -> int:
+    """Run the closed loop of ``cfg`` with the smoother for ``duration_s`` and pickle
+    its constructor arguments and feed / estimate calls to ``out``; the call count."""
+    import cv2
+
+    from graphnav.estimators.smoother.smoother import Smoother
+    from graphnav.runtime.closed_loop import run_closed_loop
+
+    calls: list[tuple[str, object]] = []
+    init, feed, estimate = Smoother.__init__, Smoother.feed, Smoother.estimate
+    args: list[tuple] = []
+
+    def init_rec(self, *a) -> None:
+        args.append(a)
+        init(self, *a)
+
+    def feed_rec(self, sample) -> None:
+        calls.append(("feed", sample))
+        feed(self, sample)
+
+    def estimate_rec(self, t_s=None):
+        calls.append(("estimate", t_s))
+        return estimate(self, t_s)
+
+    Smoother.__init__, Smoother.feed, Smoother.estimate = init_rec, feed_rec, estimate_rec
+    cv2.setNumThreads(1)
+    cfg = gconfig.override(cfg, "estimator.backend", "smoother")
+    with tempfile.TemporaryDirectory(prefix="bench-smoother-") as tmp:
+        run_closed_loop(cfg, Path(tmp) / "run", max_duration_s=duration_s, progress=False)
+    with out.open("wb") as f:
+        pickle.dump({"args": args[0], "calls": calls}, f)
+    return len(calls)
+
+
+def replay(path: Path, repeats: int = 3) -> None:
+    """Feed the recorded calls of ``path`` to fresh smoothers; print the figures of the
+    module docstring."""
+    from graphnav.estimators.smoother.smoother import Smoother
+
+    with path.open("rb") as f:
+        rec = pickle.load(f)
+    frames = sum(1 for k, x in rec["calls"] if k == "feed" and isinstance(x, VisionSample))
+    best, digest, sm = math.inf, "", None
+    for _ in range(repeats):
+        sm = Smoother(*rec["args"])
+        h = hashlib.sha1()
+        c0 = time.thread_time()
+        for kind, x in rec["calls"]:
+            if kind == "feed":
+                sm.feed(x)
+                continue
+            e = sm.estimate(x)
+            h.update(np.array([e.x_m, e.y_m, e.theta_rad, e.v_mps, e.omega_radps]).tobytes())
+            h.update(np.asarray(e.P_pose, dtype=float).tobytes())
+        best = min(best, time.thread_time() - c0)
+        digest = h.hexdigest()[:12]
+    cpu = np.array(sm.update_cpu_s) * 1e6
+    print(
+        f"replay {path.name}: {frames} camera frames, {len(cpu)} keyframe updates, "
+        f"load avg {os.getloadavg()[0]:.2f}\n"
+        f"cpu per frame {1e3 * best / max(frames, 1):.3f} ms (best of {repeats}); "
+        f"update cpu median {np.median(cpu):.0f} us, p95 {np.percentile(cpu, 95):.0f} us; "
+        f"estimate digest {digest}"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", default=None, help="TOML config (default: built-in defaults)")
@@ -109,8 +181,15 @@ def main() -> None:
         default=None,
         help="P_pose every N keyframes (0: never; default: the config's)",
     )
+    ap.add_argument("--record", type=Path, help="record the closed loop's smoother calls")
+    ap.add_argument("--replay", type=Path, help="time a --record file on this checkout")
     args = ap.parse_args()
+    if args.replay:
+        return replay(args.replay)
     cfg = gconfig.load(args.config) if args.config else gconfig.from_dict({})
+    if args.record:
+        n = record(cfg, args.duration, args.record)
+        return print(f"wrote {args.record}: {n} calls of {args.duration:g} s of closed loop")
     cfg = gconfig.override(cfg, "vision.mode", "ideal")
     cfg = gconfig.override(cfg, "run.duration_s", args.duration)
     cfg = gconfig.override(cfg, "estimator.smoother.lag_s", args.lag)
