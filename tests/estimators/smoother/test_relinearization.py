@@ -7,10 +7,11 @@ from __future__ import annotations
 
 import math
 
+import gtsam
 import numpy as np
 import pytest
 
-from graphnav.estimators.smoother import Smoother
+from graphnav.estimators.smoother import Smoother, factors
 
 from .scenario import make_cfg, run
 
@@ -32,6 +33,26 @@ def _feed(cfg, samples, linear_in_twist: bool, monkeypatch) -> tuple[Smoother, l
     for s in samples:
         sm.feed(s)
     return sm, reelim
+
+
+def test_motion_factor_is_affine_in_the_twists():
+    """The premise for the WNOA factor: for fixed poses its error is affine in
+    (V_1, V_2), e(a + b) + e(0) = e(a) + e(b)."""
+    f = factors.motion_factor(1, 2, 0.0, 3, 4, 0.05, [1.0, 0.1, 2.0])
+    rng = np.random.default_rng(0)
+
+    def error(v1: np.ndarray, v2: np.ndarray) -> np.ndarray:
+        values = gtsam.Values()
+        values.insert(1, gtsam.Pose2(0.1, 0.2, 0.3))
+        values.insert(3, gtsam.Pose2(0.11, 0.21, 0.32))
+        values.insert(2, v1)
+        values.insert(4, v2)
+        return f.unwhitenedError(values)
+
+    a1, a2, b1, b2 = (rng.normal(size=3) for _ in range(4))
+    zero = np.zeros(3)
+    got = error(a1 + b1, a2 + b2) + error(zero, zero)
+    np.testing.assert_allclose(got, error(a1, a2) + error(b1, b2), atol=1e-12)
 
 
 def test_linear_in_twist_only_where_every_factor_is():
