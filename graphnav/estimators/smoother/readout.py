@@ -79,8 +79,9 @@ class ReadoutMixin:
         X Exp(V dt): P + J (dt^2 Sigma_V + dt^3 / 3 diag(q)) J^T, Sigma_V the twist's
         marginal (body frame), q the motion prior's white-noise intensities (its
         pose-pose block, factors.motion_factor), J = blockdiag(R(theta_rad), 1). The
-        pose-twist cross-covariance is left out (two marginal queries, not a joint one);
-        the start prior's pose and twist are independent, so there it is exact. A
+        pose-twist cross-covariance is left out (:meth:`newest_covariance` keeps the two
+        diagonal blocks of its joint query); the start prior's pose and twist are
+        independent, so there it is exact. A
         twist marginal that is not known (NaN) leaves P as it is."""
         if not np.all(np.isfinite(twist_cov)):
             return P_world
