@@ -79,8 +79,9 @@ class ReadoutMixin:
         X Exp(V dt): P + J (dt^2 Sigma_V + dt^3 / 3 diag(q)) J^T, Sigma_V the twist's
         marginal (body frame), q the motion prior's white-noise intensities (its
         pose-pose block, factors.motion_factor), J = blockdiag(R(theta_rad), 1). The
-        pose-twist cross-covariance is left out (two marginal queries, not a joint one);
-        the start prior's pose and twist are independent, so there it is exact. A
+        pose-twist cross-covariance is left out (:meth:`newest_covariance` keeps the two
+        diagonal blocks of its joint query); the start prior's pose and twist are
+        independent, so there it is exact. A
         twist marginal that is not known (NaN) leaves P as it is."""
         if not np.all(np.isfinite(twist_cov)):
             return P_world
@@ -149,8 +150,13 @@ class ReadoutMixin:
         k = len(self._kf_t) - 1
         l_var = math.nan
         if isinstance(self._fls, gtsam.IncrementalFixedLagSmoother):
-            P_local = self._fls.marginalCovariance(pose_key(k))
-            twist_cov = np.asarray(self._fls.marginalCovariance(velocity_key(k)))
+            # One joint query of (x_k, v_k): the Bayes tree is walked once, not twice
+            # (about half the time of two marginalCovariance calls; the same blocks to
+            # ~1e-15 relative: tests/estimators/smoother/test_smoother.py).
+            x_k, v_k = pose_key(k), velocity_key(k)
+            joint = self._fls.getISAM2().jointMarginalCovariance([x_k, v_k])
+            P_local = joint.at(x_k, x_k)
+            twist_cov = joint.at(v_k, v_k)
             if with_depth:
                 l_var = float(self._fls.marginalCovariance(self._dkey)[0, 0])
         else:
