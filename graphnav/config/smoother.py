@@ -220,7 +220,9 @@ class SmootherParams:
         default=0.01,
         metadata=meta(
             "dimensionless",
-            "iSAM2 relinearisation threshold on a variable's update (tangent space)",
+            "iSAM2 relinearisation threshold on a variable's update (tangent space), for "
+            "poses and depth; twists and gyro biases are relinearised only where a factor "
+            "is nonlinear in them",
             gt=0.0,
         ),
     )
