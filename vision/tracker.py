@@ -146,7 +146,8 @@ def track_against_anchor(
     image warped into the current view, :meth:`vision.undistort.Lens.warp_anchor`) and
     ``pred_px`` (distort(G undistort(x*)), :meth:`vision.undistort.Lens.predict_px`),
     or instead of ``warped_anchor`` ``warp_box``: the anchor warped into the given pixel
-    box (x0, y0, x1, y1) only (the same pixels, bit for bit; the KLT reads only the box).
+    box (x0, y0, x1, y1) only (the same pixels, bit for bit; the KLT reads only the box;
+    at ``max_level`` 0 only the box around its windows).
 
     Returns:
         tracked (N, 2) float32 current-frame points [px]; keep (N,) bool (converged,
@@ -181,7 +182,17 @@ def track_against_anchor(
     x1, y1 = min(math.ceil(hx) + margin + 1, w), min(math.ceil(hy) + margin + 1, h)
     if x1 - x0 < 2 * win[0] or y1 - y0 < 2 * win[1]:  # all predicted outside the image
         return pred2, np.zeros(n, bool), pred2
-    if warp_box is not None:
+    if warp_box is not None and max_level == 0:
+        # A level-0 KLT reads the warped anchor only in each point's window (from
+        # floor(p - (win - 1) / 2), win + 1 px for the bilinear weights, 1 px more each
+        # side for the Scharr derivative): only the points' box plus win // 2 + 3 px is
+        # warped, the rest of the crop left 0 (the same tracks, bit for bit).
+        r = params.refine_window_px // 2 + 3
+        ix0, iy0 = max(math.floor(lx) - r, x0), max(math.floor(ly) - r, y0)
+        ix1, iy1 = min(math.ceil(hx) + r + 1, x1), min(math.ceil(hy) + r + 1, y1)
+        warped = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        warped[iy0 - y0 : iy1 - y0, ix0 - x0 : ix1 - x0] = warp_box((ix0, iy0, ix1, iy1))
+    elif warp_box is not None:
         warped = warp_box((x0, y0, x1, y1))
     elif warped_anchor is None:
         T_crop = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])
