@@ -62,7 +62,6 @@ from vision.revisit import AnchorStore, StoredAnchor, predicted_pixel_homography
 from vision.tracker import (
     Rect,
     detect_corners,
-    inside,
     roi_rects,
     track_against_anchor,
     track_forward_backward,
@@ -237,9 +236,9 @@ class Frontend:
             return f"degenerate geometry (collinear features, spread ratio {ratio:.3g})"
         return ""
 
-    def _undistort(self, pts_px: np.ndarray) -> np.ndarray:
+    def _undistort(self, pts_px: np.ndarray, memo: bool = True) -> np.ndarray:
         """Raw tracked pixels -> undistorted pixels (identity without distortion)."""
-        return pts_px if self.lens is None else self.lens.undistort_px(pts_px)
+        return pts_px if self.lens is None else self.lens.undistort_px(pts_px, memo)
 
     def _lever_arm_over_d(self, t_s: float) -> tuple[float, float]:
         d_star_m = float(self.d_star_callback(t_s))
@@ -427,7 +426,7 @@ class Frontend:
                 cur_px, anchor_px = cur_px[keep], anchor_px[keep]
                 anchor_und, prev_n, anchor_n = anchor_und[keep], prev_n[keep], anchor_n[keep]
             # undistorted / normalised rows in step with the raw ones (see __init__)
-            cur_und = self._undistort(cur_px)
+            cur_und = self._undistort(cur_px, memo=False)  # (fresh tracks: never seen again)
             cur_n = pixels_to_normalised(cur_und, self.K)
             pose_q, rel, inl, ratio, rms, G_px = self._pose(
                 anchor_px, cur_px, t_s, und=(anchor_und, cur_und, anchor_n)
@@ -457,7 +456,7 @@ class Frontend:
                 self._anchor_n = self._cur_n = np.zeros((0, 3))
 
         has_set_now = self._cur_px.shape[0] > 0
-        roi_exit = has_set_now and not bool(np.all(inside(self._cur_px, self.outer_roi_px)))
+        roi_exit = has_set_now and not _all_inside(self._cur_px, self.outer_roi_px)
         refresh = has_set_now and self._cur_px.shape[0] < p.refresh_min_features
         if not has_set_now or roi_exit or refresh:
             new_pts = detect_corners(image, self.inner_roi_px, p)
@@ -575,6 +574,14 @@ def _revisit_fields(revisit: tuple[StoredAnchor, Pose2] | None) -> dict:
         "revisit_rel_y_over_d": rel[1],
         "revisit_rel_theta_rad": rel[2],
     }
+
+
+def _all_inside(pts_px: np.ndarray, rect: Rect) -> bool:
+    """Whether every (N, 2) point, N >= 1, lies inside ``rect`` (= inside(...).all(), by
+    the extremes: a NaN fails both)."""
+    x0, y0, x1, y1 = rect
+    (lx, ly), (hx, hy) = pts_px.min(axis=0).tolist(), pts_px.max(axis=0).tolist()
+    return lx >= x0 and ly >= y0 and hx < x1 and hy < y1
 
 
 def _frame_time(frame: object) -> float:

@@ -66,15 +66,24 @@ class Lens:
         # the fit). (The front-end's tracking path keeps per-point undistorted copies.)
         self._memo: OrderedDict[bytes, np.ndarray] = OrderedDict()
 
-    def undistort_px(self, pts_px: np.ndarray) -> np.ndarray:
+    def undistort_px(self, pts_px: np.ndarray, memo: bool = True) -> np.ndarray:
         """(N, 2) raw pixels -> (N, 2) undistorted pixels (same K).
 
         Each point is undistorted on its own (cv2.undistortPoints iterates per point), so
         a memoised result is the one a fresh call returns, bit for bit; a copy is returned.
+        ``memo=False``: neither looked up nor kept (points seen once, e.g. fresh tracks).
         """
         pts = np.ascontiguousarray(pts_px, dtype=np.float64).reshape(-1, 1, 2)
         if pts.shape[0] == 0:
             return np.zeros((0, 2), np.float32)
+        if not memo:
+            return (
+                cv2.undistortPoints(
+                    pts, self.K, self.dist_coeffs, None, None, self.K, _UNDISTORT_CRITERIA
+                )
+                .reshape(-1, 2)
+                .astype(np.float32)
+            )
         key = pts.tobytes()
         hit = self._memo.get(key)
         if hit is not None:
