@@ -21,6 +21,8 @@ import math
 
 import numpy as np
 
+from vision import lapack
+
 __all__ = [
     "skew",
     "estimate_continuous_homography",
@@ -74,9 +76,9 @@ def estimate_continuous_homography(x: np.ndarray, u: np.ndarray) -> np.ndarray:
     Mf = M.reshape(81)  # (a view: M is a fresh contiguous array)
     for k in _VEC_I_FLAT:
         Mf[k] += 1.0 / 3.0
-    h = np.linalg.solve(M, g)
+    h = lapack.solve(M, g)
     H_L = h.reshape(3, 3, order="F")
-    gamma = np.linalg.eigvalsh(H_L + H_L.T)
+    gamma = lapack.eigvalsh(H_L + H_L.T)
     return H_L - 0.5 * gamma[1] * np.eye(3)
 
 
@@ -108,8 +110,8 @@ def _symmetric_split(Hc: np.ndarray, n_ref: np.ndarray) -> tuple:
     eigen-split both forms of :func:`decompose_continuous` start from."""
     Hc = np.asarray(Hc, dtype=float)
     n_ref = np.asarray(n_ref, dtype=float)
-    n_ref = n_ref / np.linalg.norm(n_ref)
-    lam, V = np.linalg.eigh(Hc + Hc.T)
+    n_ref = n_ref / math.sqrt(float(n_ref @ n_ref))  # = np.linalg.norm(n_ref)
+    lam, V = lapack.eigh(Hc + Hc.T)
     l3, l1 = min(lam[0], 0.0), max(lam[2], 0.0)
     scale = max(1.0, *(abs(h) for row in Hc.tolist() for h in row))
     return Hc, n_ref, V, l3, l1, 0.5 * (l1 - l3), scale

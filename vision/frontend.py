@@ -34,6 +34,7 @@ import cv2
 import numpy as np
 
 from graphnav.core.measurements import CameraFrame, VisionSample
+from vision import lapack
 from vision.chain import (
     R_ROBOT_CAMERA,
     Pose2,
@@ -360,7 +361,7 @@ class Frontend:
             self._G_prev_px, self._delta_px = None, None
             return
         if self._G_prev_px is not None:
-            self._delta_px = G_px @ np.linalg.inv(self._G_prev_px)
+            self._delta_px = G_px @ lapack.inv(self._G_prev_px)
         else:
             self._delta_px = None
         self._G_prev_px = self._G_last_px = G_px

@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from vision import lapack
+
 __all__ = [
     "PURE_ROTATION_TOL",
     "det3",
@@ -51,7 +53,7 @@ def det3(M: np.ndarray) -> float:
 def normalise_homography(H: np.ndarray) -> np.ndarray:
     """Scale a 3x3 homography so its middle singular value is 1 and det(H) > 0."""
     H = np.asarray(H, dtype=float)
-    s = np.linalg.svd(H, compute_uv=False)
+    s = lapack.singular_values(H)
     if not (math.isfinite(s[0]) and math.isfinite(s[2])) or s[1] <= 0.0:
         raise ValueError("homography: singular or non-finite matrix")
     Hn = H / s[1]
@@ -62,7 +64,7 @@ def normalise_homography(H: np.ndarray) -> np.ndarray:
 
 def proper_procrustes(M: np.ndarray) -> np.ndarray:
     """Closest rotation (det +1) to M in the Frobenius sense."""
-    U, _, Vt = np.linalg.svd(M)
+    U, _, Vt = lapack.svd(M)
     UVt = U @ Vt
     if det3(UVt) >= 0.0:  # D = I (sign(det) or 1 = 1): U D Vt = U Vt
         return UVt
@@ -85,7 +87,7 @@ def decompose_known_normal(H: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np
     """
     Hn = normalise_homography(H)
     n = np.asarray(n, dtype=float)
-    n = n / np.linalg.norm(n)
+    n = n / math.sqrt(float(n @ n))  # = np.linalg.norm(n)
     P = np.eye(3) - np.outer(n, n)
     R = proper_procrustes(Hn @ P)
     t_over_d = Hn @ n - R @ n  # (4)
@@ -112,9 +114,9 @@ def homography_solutions(
     n = v2 x u, t = (H - R) n; and the same with (n, t) -> (-n, -t).
     Precision is ~1e-15 except when t is nearly along n (s1 or s3 -> 1), where the
     square roots reduce it to ~sqrt(eps) |t|; planar robot motion (t _|_ n) is far from it.
-    ``svd``: np.linalg.svd(H) if the caller has it.
+    ``svd``: np.linalg.svd(H) (:func:`vision.lapack.svd`) if the caller has it.
     """
-    svd = np.linalg.svd(H) if svd is None else svd
+    svd = lapack.svd(np.asarray(H, dtype=float)) if svd is None else svd
     out = []
     for u, _ in _solution_normals(H, svd):
         R, t = _solution_from_u(H, svd[2][1], u)
@@ -153,10 +155,10 @@ def decompose_discrete(
         ValueError: singular/non-finite H, or no solution passes the visibility test.
     """
     n_ref = np.asarray(n_ref, dtype=float)
-    n_ref = n_ref / np.linalg.norm(n_ref)
+    n_ref = n_ref / math.sqrt(float(n_ref @ n_ref))  # = np.linalg.norm(n_ref)
     # one SVD for the normalisation, the pure-rotation test and the solutions: H / s2
     # has the singular values s / s2 and the same V (a sign flip of H flips U only)
-    U, s, Vt = np.linalg.svd(np.asarray(H, dtype=float))
+    U, s, Vt = lapack.svd(np.asarray(H, dtype=float))
     if not (math.isfinite(s[0]) and math.isfinite(s[2])) or s[1] <= 0.0:
         raise ValueError("homography: singular or non-finite matrix")
     Hn = H / s[1]
@@ -300,7 +302,7 @@ def fit_homography(
     # (sum / n: np.mean's own operations, bit for bit)
     rms = math.sqrt(float((err * err).sum()) / err.size) if err.size else float("inf")
     K = np.asarray(K, dtype=float)
-    H = normalise_homography(np.linalg.solve(K, G) @ K)
+    H = normalise_homography(lapack.solve(K, G) @ K)
     return HomographyFit(
         G_px=G,
         H=H,

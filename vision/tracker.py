@@ -145,9 +145,8 @@ def track_against_anchor(
     on undistorted pixels): the caller then passes ``warped_anchor`` (the whole anchor
     image warped into the current view, :meth:`vision.undistort.Lens.warp_anchor`) and
     ``pred_px`` (distort(G undistort(x*)), :meth:`vision.undistort.Lens.predict_px`),
-    or instead of ``warped_anchor`` ``warp_box``: the anchor warped into the given pixel
-    box (x0, y0, x1, y1) only (the same pixels, bit for bit; the KLT reads only the box;
-    at ``max_level`` 0 only the box around its windows).
+    or instead of ``warped_anchor`` ``warp_box``: the anchor warped into a pixel box
+    (x0, y0, x1, y1) only (the same pixels bit for bit; the box the KLT reads).
 
     Returns:
         tracked (N, 2) float32 current-frame points [px]; keep (N,) bool (converged,

@@ -26,6 +26,8 @@ from collections import OrderedDict
 import cv2
 import numpy as np
 
+from vision import lapack
+
 __all__ = [
     "Lens",
 ]
@@ -162,7 +164,7 @@ class Lens:
         i1 = min((x1 - 1 + step // 2) // step + 2, gw)
         j1 = min((y1 - 1 + step // 2) // step + 2, gh)
         nodes = self._grid_n.reshape(gh, gw, 3)[j0:j1, i0:i1].reshape(-1, 3)
-        Hinv = np.linalg.inv(np.asarray(G_px, dtype=float))
+        Hinv = lapack.inv(np.asarray(G_px, dtype=float))
         q = nodes @ Hinv.T
         # = distort_px(q[:, :2] / q[:, 2:3]) by columns (the same values)
         anchor_u, anchor_v = self._distort_uv(q[:, 0] / q[:, 2], q[:, 1] / q[:, 2])
