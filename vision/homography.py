@@ -267,8 +267,12 @@ def reprojection_errors_px(G_px: np.ndarray, src_px: np.ndarray, dst_px: np.ndar
     src_h[:, :2] = src_px
     src_h[:, 2] = 1.0
     proj = src_h @ G_px.T
-    with np.errstate(divide="ignore", invalid="ignore"):
-        proj = proj[:, :2] / proj[:, 2:3]
+    w = proj[:, 2:3]
+    if w.all():  # (the usual case: no division by zero to silence)
+        proj = proj[:, :2] / w
+    else:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            proj = proj[:, :2] / w
     d = proj - dst_px
     dx, dy = d[:, 0], d[:, 1]
     return np.sqrt(dx * dx + dy * dy)  # = np.linalg.norm(d, axis=1), bit for bit
