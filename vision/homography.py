@@ -173,17 +173,14 @@ def decompose_discrete(
     # better score wins. Depth is tested on each normal's products with the points
     # (those of -n are the negated ones), and R, t are built for the winner only.
     best: tuple[float, float, np.ndarray] | None = None  # (score, sign, u)
-    sols = _solution_normals(Hn, svd)
     have_pts = x_a is not None and x_a.shape[0] > 0
-    if have_pts:  # both normals' depths in one product
-        d = x_a @ np.array([sols[0][1], sols[1][1]]).T
-        d_min, d_max = d.min(axis=0).tolist(), d.max(axis=0).tolist()
     nr = n_ref.tolist()
-    for k, (u, n_i) in enumerate(sols):
+    for u, n_i in _solution_normals(Hn, svd):
         ni = n_i.tolist()
         s_i = ni[0] * nr[0] + ni[1] * nr[1] + ni[2] * nr[2]  # (-n_i) . n_ref = -s_i
         if have_pts:
-            ok_pos, ok_neg = d_min[k] > 0.0, d_max[k] < 0.0
+            d = x_a @ n_i
+            ok_pos, ok_neg = d.min() > 0.0, d.max() < 0.0
         elif x_a is not None:
             ok_pos = ok_neg = True
         else:
