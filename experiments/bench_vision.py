@@ -2,25 +2,25 @@
 
 Frames are pre-rendered (not timed) along a 10 s drive at 0.15 m/s with a gentle arc,
 then ``Frontend.process`` is timed per frame for 100, 200 and 300 features and each
-homography method pair (cv2.setNumThreads(1)), best of ``--repeats`` runs. Prints
-median, p95 and max per frame, the median on chain-event frames (they also run the
-corner detector) and the median thread CPU time (less sensitive to a loaded machine than wall time).
+homography method pair (cv2.setNumThreads(1)), best of ``--repeats`` runs: median, p95,
+max, the median on chain-event frames (they also detect corners), median thread CPU.
 
     .venv/bin/python experiments/bench_vision.py [--renderer sim|test] [--frames 300]
 
-``--functions`` instead times the front-end's per-frame pure functions (homography
-fit, decompositions, continuous homography, point normalisation) on one fixed set of
-150 matched points, thread CPU per call, best of 7 runs; with ``--against TREE`` the
-same functions of another checkout (its vision/ modules, e.g. the reference tree) are
-timed in the same process, interleaved, with the largest difference of their results:
+``--functions``: the per-frame pure functions (fit, decompositions, normalisation) on
+150 fixed matched points, thread CPU per call, best of 7; ``--against TREE`` times
+another checkout's (its vision/ modules) interleaved, with the largest difference:
 
     .venv/bin/python experiments/bench_vision.py --functions --against /work/ref
 
-``--stored F.npz --count N`` runs the front-end (built as ``render_equivalence.py
-replay`` builds it) over the first N frames that ``render_equivalence.py capture``
-stored, untimed: for an instruction count, which a loaded host does not disturb
-(docs/results/vision.md), as the difference of N frames and 1 frame under
-``valgrind --tool=callgrind``.
+``--stored F.npz --count N``: the front-end (built as ``render_equivalence.py replay``
+builds it) over the first N frames ``render_equivalence.py capture`` stored, untimed,
+for an instruction count under ``valgrind --tool=callgrind`` (N frames minus 1 frame;
+docs/results/vision.md). With ``--against TREE``: this tree's and TREE's front-ends
+timed over them interleaved in one process (``--rounds``, alternating which goes first),
+thread CPU per frame in and outside OpenCV calls, medians of the per-round ratios:
+
+    .venv/bin/python experiments/bench_vision.py --stored F.npz --count 600 --against /work/main
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ import math
 import os
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import cv2
@@ -164,21 +165,92 @@ def functions(against: Path | None) -> None:
               f"{_max_diff(fn(), other()):>12.2g}")  # fmt: skip
 
 
-def stored(frames_npz: Path, count: int) -> None:
-    """The ``--stored`` run (module docstring): no output but the number of frames."""
+def _stored_frames(frames_npz: Path, count: int) -> tuple[Callable[[type], object], list]:
+    """(make: Frontend class -> front-end built as ``render_equivalence.py replay`` builds
+    it, the first ``count`` stored frames as CameraFrames)."""
     import pickle
 
     d = np.load(frames_npz)
     params = pickle.loads(d["vision_params_pickle"].tobytes())
     images, d_star_m = d["images"][:count], float(d["d_star_m"])
-    fe = Frontend(
-        params, d["K"], (images.shape[2], images.shape[1]), dist_coeffs=d["dist_coeffs"],
-        mount_yaw_rad=float(d["mount_yaw_rad"]), lever_arm_m=tuple(d["lever_arm_m"]),
-        d_star_callback=lambda _t: d_star_m,
-    )  # fmt: skip
-    for i, (t_s, img) in enumerate(zip(d["t_s"][:count], images, strict=True)):
-        fe.process(CameraFrame(float(t_s), i, img))
-    print(f"{images.shape[0]} stored frames processed")
+    frames = [
+        CameraFrame(float(t_s), i, img)
+        for i, (t_s, img) in enumerate(zip(d["t_s"][:count], images, strict=True))
+    ]
+    K, dist, yaw, lever = d["K"], d["dist_coeffs"], float(d["mount_yaw_rad"]), d["lever_arm_m"]
+
+    def make(frontend_cls: type) -> object:
+        return frontend_cls(
+            params, K, (images.shape[2], images.shape[1]), dist_coeffs=dist,
+            mount_yaw_rad=yaw, lever_arm_m=tuple(lever), d_star_callback=lambda _t: d_star_m,
+        )  # fmt: skip
+
+    return make, frames
+
+
+def stored(frames_npz: Path, count: int) -> None:
+    """The ``--stored`` run (module docstring): no output but the number of frames."""
+    make, frames = _stored_frames(frames_npz, count)
+    fe = make(Frontend)
+    for f in frames:
+        fe.process(f)
+    print(f"{len(frames)} stored frames processed")
+
+
+def _frontend_of(tree: Path) -> type:
+    """``vision.frontend.Frontend`` of checkout ``tree``, imported beside this tree's (the
+    ``vision`` modules swapped in ``sys.modules`` for the import, then restored)."""
+    mine = {m: sys.modules.pop(m) for m in list(sys.modules) if m.split(".")[0] == "vision"}
+    sys.path.insert(0, str(tree))
+    try:
+        return importlib.import_module("vision.frontend").Frontend
+    finally:
+        sys.path.remove(str(tree))
+        for m in [m for m in sys.modules if m.split(".")[0] == "vision"]:
+            del sys.modules[m]
+        sys.modules.update(mine)
+
+
+def stored_against(frames_npz: Path, count: int, against: Path, rounds: int) -> None:
+    """The ``--stored --against`` table (module docstring)."""
+    make, frames = _stored_frames(frames_npz, count)
+    classes = {"this": Frontend, "other": _frontend_of(against)}
+    kernel = [0.0]
+    for name in dir(cv2):  # thread CPU inside every OpenCV call
+        fn = getattr(cv2, name)
+        if type(fn).__name__ == "builtin_function_or_method" and name[:1].islower():
+            setattr(cv2, name, _kernel_timed(fn, kernel))
+    cpu: dict[str, list[tuple[float, float]]] = {"this": [], "other": []}
+    for r in range(rounds):
+        for tag in ("this", "other") if r % 2 == 0 else ("other", "this"):
+            fe, kernel[0] = make(classes[tag]), 0.0
+            c0 = time.thread_time()
+            for f in frames:
+                fe.process(f)
+            total = time.thread_time() - c0
+            cpu[tag].append((1e3 * total / len(frames), 1e3 * kernel[0] / len(frames)))
+    print(f"front-end on {len(frames)} stored frames of {frames_npz}, thread CPU ms per frame,"
+          f" {rounds} rounds interleaved, load average {os.getloadavg()[0]:.2f}")  # fmt: skip
+    print(f"{'':<26}{'this':>9}{'other':>9}{'this / other':>14}")
+    a, b = np.array(cpu["this"]), np.array(cpu["other"])
+    for label, fa, fb in (
+        ("total", a[:, 0], b[:, 0]),
+        ("in OpenCV calls", a[:, 1], b[:, 1]),
+        ("outside OpenCV calls", a[:, 0] - a[:, 1], b[:, 0] - b[:, 1]),
+    ):
+        print(f"{label:<26}{np.median(fa):>9.3f}{np.median(fb):>9.3f}"
+              f"{np.median(fa / fb):>14.3f}")  # fmt: skip
+
+
+def _kernel_timed(fn: Callable, acc: list[float]) -> Callable:
+    def timed(*args, **kwargs):
+        c0 = time.thread_time()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            acc[0] += time.thread_time() - c0
+
+    return timed
 
 
 def _median(r: dict) -> float:
@@ -191,13 +263,17 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--functions", action="store_true", help="time the pure functions")
-    ap.add_argument("--against", type=Path, help="with --functions: another checkout")
+    ap.add_argument("--against", type=Path, help="with --functions / --stored: another checkout")
     ap.add_argument("--stored", type=Path, help="frames of render_equivalence.py capture")
     ap.add_argument("--count", type=int, default=200, help="with --stored: frames to run")
+    ap.add_argument("--rounds", type=int, default=8, help="with --stored --against: rounds")
     args = ap.parse_args()
     cv2.setNumThreads(1)
     if args.functions:
         functions(args.against)
+        return
+    if args.stored and args.against:
+        stored_against(args.stored, args.count, args.against, args.rounds)
         return
     if args.stored:
         stored(args.stored, args.count)
