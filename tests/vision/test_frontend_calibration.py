@@ -302,3 +302,31 @@ def test_warp_anchor_box_equals_the_whole_image_warp_cropped_bit_for_bit() -> No
         np.testing.assert_array_equal(
             lens.warp_anchor(anchor, G, (x0, y0, x1, y1)), whole[y0:y1, x0:x1]
         )
+
+
+def test_tracking_on_the_windows_box_equals_tracking_on_the_whole_warp() -> None:
+    # at KLT level 0 only the points' box plus the windows' reach is warped (the rest
+    # of the crop 0): the tracks, flags and predictions equal those on the whole warp
+    from vision.tracker import track_against_anchor
+
+    lens = Lens(K, DIST, (W, H))
+    G = np.array([[math.cos(0.02), -math.sin(0.02), 3.0],
+                  [math.sin(0.02), math.cos(0.02), -2.0], [0.0, 0.0, 1.0]])  # fmt: skip
+    rng = np.random.default_rng(7)
+    anchor = cv2.GaussianBlur(rng.integers(0, 256, (H, W), dtype=np.uint8), (5, 5), 1.2)
+    current = lens.warp_anchor(anchor, G)
+    current = np.clip(current + rng.normal(0.0, 2.0, current.shape), 0, 255).astype(np.uint8)
+    pts = rng.uniform([130, 130], [W - 130, H - 130], (150, 2)).astype(np.float32)
+    pred = lens.predict_px(pts, G)
+    p = VisionParams()
+    box = track_against_anchor(
+        anchor, current, pts, G, p, max_level=0, pred_px=pred,
+        warp_box=lambda b: lens.warp_anchor(anchor, G, b),
+    )  # fmt: skip
+    whole = track_against_anchor(
+        anchor, current, pts, G, p, max_level=0, pred_px=pred,
+        warped_anchor=lens.warp_anchor(anchor, G),
+    )  # fmt: skip
+    assert box[1].sum() > 100  # most points tracked
+    for got, want in zip(box, whole, strict=True):
+        np.testing.assert_array_equal(got, want)
