@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from vision import lapack
+
 __all__ = [
     "PURE_ROTATION_TOL",
     "det3",
@@ -51,7 +53,7 @@ def det3(M: np.ndarray) -> float:
 def normalise_homography(H: np.ndarray) -> np.ndarray:
     """Scale a 3x3 homography so its middle singular value is 1 and det(H) > 0."""
     H = np.asarray(H, dtype=float)
-    s = np.linalg.svd(H, compute_uv=False)
+    s = lapack.singular_values(H)
     if not (math.isfinite(s[0]) and math.isfinite(s[2])) or s[1] <= 0.0:
         raise ValueError("homography: singular or non-finite matrix")
     Hn = H / s[1]
@@ -62,7 +64,7 @@ def normalise_homography(H: np.ndarray) -> np.ndarray:
 
 def proper_procrustes(M: np.ndarray) -> np.ndarray:
     """Closest rotation (det +1) to M in the Frobenius sense."""
-    U, _, Vt = np.linalg.svd(M)
+    U, _, Vt = lapack.svd(M)
     UVt = U @ Vt
     if det3(UVt) >= 0.0:  # D = I (sign(det) or 1 = 1): U D Vt = U Vt
         return UVt
@@ -85,7 +87,7 @@ def decompose_known_normal(H: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np
     """
     Hn = normalise_homography(H)
     n = np.asarray(n, dtype=float)
-    n = n / np.linalg.norm(n)
+    n = n / math.sqrt(float(n @ n))  # = np.linalg.norm(n)
     P = np.eye(3) - np.outer(n, n)
     R = proper_procrustes(Hn @ P)
     t_over_d = Hn @ n - R @ n  # (4)
@@ -112,9 +114,9 @@ def homography_solutions(
     n = v2 x u, t = (H - R) n; and the same with (n, t) -> (-n, -t).
     Precision is ~1e-15 except when t is nearly along n (s1 or s3 -> 1), where the
     square roots reduce it to ~sqrt(eps) |t|; planar robot motion (t _|_ n) is far from it.
-    ``svd``: np.linalg.svd(H) if the caller has it.
+    ``svd``: np.linalg.svd(H) (:func:`vision.lapack.svd`) if the caller has it.
     """
-    svd = np.linalg.svd(H) if svd is None else svd
+    svd = lapack.svd(np.asarray(H, dtype=float)) if svd is None else svd
     out = []
     for u, _ in _solution_normals(H, svd):
         R, t = _solution_from_u(H, svd[2][1], u)
@@ -153,10 +155,10 @@ def decompose_discrete(
         ValueError: singular/non-finite H, or no solution passes the visibility test.
     """
     n_ref = np.asarray(n_ref, dtype=float)
-    n_ref = n_ref / np.linalg.norm(n_ref)
+    n_ref = n_ref / math.sqrt(float(n_ref @ n_ref))  # = np.linalg.norm(n_ref)
     # one SVD for the normalisation, the pure-rotation test and the solutions: H / s2
     # has the singular values s / s2 and the same V (a sign flip of H flips U only)
-    U, s, Vt = np.linalg.svd(np.asarray(H, dtype=float))
+    U, s, Vt = lapack.svd(np.asarray(H, dtype=float))
     if not (math.isfinite(s[0]) and math.isfinite(s[2])) or s[1] <= 0.0:
         raise ValueError("homography: singular or non-finite matrix")
     Hn = H / s[1]
@@ -171,18 +173,21 @@ def decompose_discrete(
     # better score wins. Depth is tested on each normal's products with the points
     # (those of -n are the negated ones), and R, t are built for the winner only.
     best: tuple[float, float, np.ndarray] | None = None  # (score, sign, u)
+    have_pts = x_a is not None and x_a.shape[0] > 0
+    nr = n_ref.tolist()
     for u, n_i in _solution_normals(Hn, svd):
-        if x_a is not None and x_a.shape[0]:
+        ni = n_i.tolist()
+        s_i = ni[0] * nr[0] + ni[1] * nr[1] + ni[2] * nr[2]  # (-n_i) . n_ref = -s_i
+        if have_pts:
             d = x_a @ n_i
             ok_pos, ok_neg = d.min() > 0.0, d.max() < 0.0
         elif x_a is not None:
             ok_pos = ok_neg = True
         else:
-            s_i = n_i @ n_ref
             ok_pos, ok_neg = s_i > 0.0, -s_i > 0.0
         for sign, ok in ((1.0, ok_pos), (-1.0, ok_neg)):
             if ok:
-                score = float((n_i if sign > 0.0 else -n_i) @ n_ref)
+                score = s_i if sign > 0.0 else -s_i
                 if best is None or score > best[0]:
                     best = (score, sign, u)
     if best is None:
@@ -259,8 +264,12 @@ def reprojection_errors_px(G_px: np.ndarray, src_px: np.ndarray, dst_px: np.ndar
     src_h[:, :2] = src_px
     src_h[:, 2] = 1.0
     proj = src_h @ G_px.T
-    with np.errstate(divide="ignore", invalid="ignore"):
-        proj = proj[:, :2] / proj[:, 2:3]
+    w = proj[:, 2:3]
+    if w.all():  # (the usual case: no division by zero to silence)
+        proj = proj[:, :2] / w
+    else:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            proj = proj[:, :2] / w
     d = proj - dst_px
     dx, dy = d[:, 0], d[:, 1]
     return np.sqrt(dx * dx + dy * dy)  # = np.linalg.norm(d, axis=1), bit for bit
@@ -300,7 +309,7 @@ def fit_homography(
     # (sum / n: np.mean's own operations, bit for bit)
     rms = math.sqrt(float((err * err).sum()) / err.size) if err.size else float("inf")
     K = np.asarray(K, dtype=float)
-    H = normalise_homography(np.linalg.solve(K, G) @ K)
+    H = normalise_homography(lapack.solve(K, G) @ K)
     return HomographyFit(
         G_px=G,
         H=H,

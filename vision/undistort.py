@@ -26,6 +26,8 @@ from collections import OrderedDict
 import cv2
 import numpy as np
 
+from vision import lapack
+
 __all__ = [
     "Lens",
 ]
@@ -66,15 +68,24 @@ class Lens:
         # the fit). (The front-end's tracking path keeps per-point undistorted copies.)
         self._memo: OrderedDict[bytes, np.ndarray] = OrderedDict()
 
-    def undistort_px(self, pts_px: np.ndarray) -> np.ndarray:
+    def undistort_px(self, pts_px: np.ndarray, memo: bool = True) -> np.ndarray:
         """(N, 2) raw pixels -> (N, 2) undistorted pixels (same K).
 
         Each point is undistorted on its own (cv2.undistortPoints iterates per point), so
         a memoised result is the one a fresh call returns, bit for bit; a copy is returned.
+        ``memo=False``: neither looked up nor kept (points seen once, e.g. fresh tracks).
         """
         pts = np.ascontiguousarray(pts_px, dtype=np.float64).reshape(-1, 1, 2)
         if pts.shape[0] == 0:
             return np.zeros((0, 2), np.float32)
+        if not memo:
+            return (
+                cv2.undistortPoints(
+                    pts, self.K, self.dist_coeffs, None, None, self.K, _UNDISTORT_CRITERIA
+                )
+                .reshape(-1, 2)
+                .astype(np.float32)
+            )
         key = pts.tobytes()
         hit = self._memo.get(key)
         if hit is not None:
@@ -153,7 +164,7 @@ class Lens:
         i1 = min((x1 - 1 + step // 2) // step + 2, gw)
         j1 = min((y1 - 1 + step // 2) // step + 2, gh)
         nodes = self._grid_n.reshape(gh, gw, 3)[j0:j1, i0:i1].reshape(-1, 3)
-        Hinv = np.linalg.inv(np.asarray(G_px, dtype=float))
+        Hinv = lapack.inv(np.asarray(G_px, dtype=float))
         q = nodes @ Hinv.T
         # = distort_px(q[:, :2] / q[:, 2:3]) by columns (the same values)
         anchor_u, anchor_v = self._distort_uv(q[:, 0] / q[:, 2], q[:, 1] / q[:, 2])
