@@ -74,6 +74,14 @@ _POSE_BUFFER_LEN = 1024
 D_MIN_M = 0.05
 
 
+def _finite_psd(x: np.ndarray, P: np.ndarray) -> bool:
+    """Every entry of x and P finite and P's diagonal >= 0. A finite sum has no inf or
+    NaN term, so the element-wise test runs only when a sum is not finite."""
+    if math.isfinite(sum(x.tolist())) and math.isfinite(sum(P.ravel().tolist())):
+        return min(P.diagonal().tolist()) >= 0.0
+    return bool(np.isfinite(x).all() and np.isfinite(P).all() and P.diagonal().min() >= 0.0)
+
+
 class EkfState(NamedTuple):
     """The filter's state between two samples, everything :meth:`Ekf.restore` sets back.
 
@@ -146,7 +154,8 @@ class Ekf:
         self._pose_t: deque[float] = deque(maxlen=_POSE_BUFFER_LEN)
         self._pose_buf: deque[tuple[float, float, float]] = deque(maxlen=_POSE_BUFFER_LEN)
         self._history: list[StateEstimate] = []
-        self._pose_idx = np.ix_([X, Y, TH], [X, Y, TH])
+        # flat indices into P of the (x, y, theta) block, row-major
+        self._pose_flat = np.array([i * n + j for i in (X, Y, TH) for j in (X, Y, TH)])
         self._q = (noise.q_omega, noise.q_v, noise.q_bias, noise.q_depth, opt.paper_literal_F)
 
     # ------------------------------------------------------------------ accessors
@@ -232,7 +241,7 @@ class Ekf:
             x[D] = D_MIN_M
         if self._depth_kf:
             d_new = max(d_new, D_MIN_M)
-        if not (np.isfinite(x).all() and np.isfinite(P).all() and P.diagonal().min() >= 0.0):
+        if not _finite_psd(x, P):
             # Values within the sample bounds can still overflow in combination (a huge
             # v over a huge dt): a backstop behind validate_sample.
             raise SampleError(
@@ -242,11 +251,12 @@ class Ekf:
         # ---- commit (nothing above mutates self)
         self._x, self._P, self._t = x, P, t
         self._d_m, self._d_var = d_new, d_var
+        xs = x.tolist()
         if self._pose_t and self._pose_t[-1] == t:
-            self._pose_buf[-1] = (float(x[TH]), float(x[X]), float(x[Y]))
+            self._pose_buf[-1] = (xs[TH], xs[X], xs[Y])
         else:
             self._pose_t.append(t)
-            self._pose_buf.append((float(x[TH]), float(x[X]), float(x[Y])))
+            self._pose_buf.append((xs[TH], xs[X], xs[Y]))
         if isinstance(sample, VisionSample):
             self._after_vision(sample, anchor_now, pose_applied)
         if (
@@ -392,18 +402,19 @@ class Ekf:
         return self._pose_buf[i]
 
     def _make_estimate(self, x: np.ndarray, P: np.ndarray, t_s: float) -> StateEstimate:
-        d_m = float(x[D]) if self._depth_state else self._d_m
-        d_var = float(P[D, D]) if self._depth_state else self._d_var
+        xs = x.tolist()
+        d_m = xs[D] if self._depth_state else self._d_m
+        d_var = P.item(D, D) if self._depth_state else self._d_var
         return StateEstimate(
             t_s=t_s,
-            x_m=float(x[X]),
-            y_m=float(x[Y]),
-            theta_rad=float(x[TH]),
-            v_mps=float(x[V]),
-            omega_radps=float(x[W]),
-            gyro_bias_radps=float(x[B]),
+            x_m=xs[X],
+            y_m=xs[Y],
+            theta_rad=xs[TH],
+            v_mps=xs[V],
+            omega_radps=xs[W],
+            gyro_bias_radps=xs[B],
             d_star_m=d_m,
-            P_pose=P[self._pose_idx],  # fancy indexing: a copy
+            P_pose=P.take(self._pose_flat).reshape(3, 3),  # a copy
             d_star_var_m2=d_var,
             mode=self._mode,
         )

@@ -91,32 +91,33 @@ def update_rows_inplace(x: np.ndarray, P: np.ndarray, rows: list[Row], x_prior: 
     ``x`` (read only). P stays bitwise symmetric: the correction is
     outer(P h', P h') * (1 / S), and P h' is taken as row j of the symmetric P.
     """
+    # scalars as Python floats (.item): the same IEEE arithmetic as numpy's, cheaper
     first = True
     for r in rows:
         coeffs = r.coeffs
         if len(coeffs) == 1:
             j, c = coeffs[0]
             PHt = P[j].copy() if c == 1.0 else P[j] * c  # P h' (row j of symmetric P)
-            S = r.var + c * PHt[j]  # S = h P h' + r
-            pred = r.hx if first else r.hx + c * (x[j] - x_prior[j])
+            S = r.var + c * PHt.item(j)  # S = h P h' + r
+            pred = r.hx if first else r.hx + c * (x.item(j) - x_prior.item(j))
         else:
             PHt = np.zeros(x.shape[0])
             pred = r.hx
             for j, c in coeffs:
                 PHt += c * P[j]
                 if not first:
-                    pred += c * (x[j] - x_prior[j])
+                    pred += c * (x.item(j) - x_prior.item(j))
             S = r.var
             for j, c in coeffs:
-                S += c * PHt[j]
+                S += c * PHt.item(j)
         y = r.z - pred  # y = z - h(x)
         if r.angle:
             y = math.remainder(y, 2.0 * math.pi)
-        inv_s = 1.0 / S
+        inv_s = 1.0 / S if S != 0.0 else math.copysign(math.inf, S)  # as numpy's 1 / 0
         x += PHt * (y * inv_s)  # x = x + K y,  K = P h' / S
         P -= (PHt[:, None] * PHt) * inv_s  # P = P - K h P
         first = False
-    x[TH] = math.remainder(x[TH], 2.0 * math.pi)
+    x[TH] = math.remainder(x.item(TH), 2.0 * math.pi)
 
 
 def nees(x_true: np.ndarray, x_est: np.ndarray, P: np.ndarray) -> float:

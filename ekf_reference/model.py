@@ -68,6 +68,16 @@ class Row(NamedTuple):
 # ----------------------------------------------------------------------------- motion
 
 
+def _read_only_eye(n: int) -> np.ndarray:
+    eye = np.eye(n)
+    eye.flags.writeable = False
+    return eye
+
+
+# identities of the 6- and 7-state filters (copied by motion_jacobian)
+_EYES = {n: _read_only_eye(n) for n in (6, 7)}
+
+
 def motion_model(x: np.ndarray, dt_s: float, midpoint: bool = True) -> np.ndarray:
     """Nonlinear unicycle prediction (1a)-(1c) over ``dt_s`` (erratum 5).
 
@@ -78,11 +88,12 @@ def motion_model(x: np.ndarray, dt_s: float, midpoint: bool = True) -> np.ndarra
     array; theta is wrapped.
     """
     out = x.copy()
-    th, w, v = x[TH], x[W], x[V]
+    xs = x.tolist()  # Python floats: the same IEEE arithmetic as numpy's scalars, faster
+    th, w, v = xs[TH], xs[W], xs[V]
     th_m = th + 0.5 * w * dt_s if midpoint else th
     out[TH] = math.remainder(th + w * dt_s, 2.0 * math.pi)
-    out[X] = x[X] + v * dt_s * math.cos(th_m)
-    out[Y] = x[Y] + v * dt_s * math.sin(th_m)
+    out[X] = xs[X] + v * dt_s * math.cos(th_m)
+    out[Y] = xs[Y] + v * dt_s * math.sin(th_m)
     return out
 
 
@@ -94,9 +105,10 @@ def motion_jacobian(x: np.ndarray, dt_s: float, paper_literal_F: bool = False) -
     step with theta held fixed. Otherwise the true Jacobian of the midpoint model.
     """
     n = x.shape[0]
-    F = np.zeros((n, n))
-    F.flat[:: n + 1] = 1.0  # identity (cheaper than np.eye on the hot path)
-    th, w, v = x[TH], x[W], x[V]
+    eye = _EYES.get(n)
+    F = eye.copy() if eye is not None else np.eye(n)  # a kept identity: cheaper than np.eye
+    xs = x.tolist()
+    th, w, v = xs[TH], xs[W], xs[V]
     F[TH, W] = dt_s
     if paper_literal_F:
         F[X, V] = math.cos(th) * dt_s
@@ -130,7 +142,8 @@ def process_noise(
     Q[TH, W] = Q[W, TH] = q_omega * dt2
     Q[W, W] = q_omega * dt_s
     Q[B, B] = q_bias * dt_s
-    c, s = math.cos(x[TH]), math.sin(x[TH])
+    th = x.item(TH)
+    c, s = math.cos(th), math.sin(th)
     Q[X, X] = Q[Y, Y] = q_v * dt3
     Q[X, V] = Q[V, X] = c * q_v * dt2
     Q[Y, V] = Q[V, Y] = s * q_v * dt2
@@ -187,16 +200,15 @@ def encoder_rows(x: np.ndarray, omega_w: float, v_w: float, dt_s: float, noise) 
     s_w = encoder_std(noise.delta_omega, dt_s, omega_w, v_w, noise.omega_std_floor_radps)
     s_v = encoder_std(noise.delta_v, dt_s, omega_w, v_w, noise.v_std_floor_mps)
     return [
-        Row("omega_w", omega_w, float(x[W]), ((W, 1.0),), s_w * s_w),
-        Row("v_w", v_w, float(x[V]), ((V, 1.0),), s_v * s_v),
+        Row("omega_w", omega_w, x.item(W), ((W, 1.0),), s_w * s_w),
+        Row("v_w", v_w, x.item(V), ((V, 1.0),), s_v * s_v),
     ]
 
 
 def gyro_rows(x: np.ndarray, omega_g: float, noise) -> list[Row]:
     """Row omega_g = b + omega (erratum 8)."""
-    return [
-        Row("omega_g", omega_g, float(x[B] + x[W]), ((B, 1.0), (W, 1.0)), noise.gyro_std_radps**2)
-    ]
+    hx = x.item(B) + x.item(W)
+    return [Row("omega_g", omega_g, hx, ((B, 1.0), (W, 1.0)), noise.gyro_std_radps**2)]
 
 
 def vision_velocity_rows(
@@ -214,8 +226,8 @@ def vision_velocity_rows(
     if coupled:
         coeffs = ((V, 1.0), (D, -float(x[V]) / d_hat_m))
     return [
-        Row("omega_c", omega_c, float(x[W]), ((W, 1.0),), noise.sigma_omega_c_radps**2),
-        Row("v_c", v_over_d * d_hat_m, float(x[V]), coeffs, s_v * s_v),
+        Row("omega_c", omega_c, x.item(W), ((W, 1.0),), noise.sigma_omega_c_radps**2),
+        Row("v_c", v_over_d * d_hat_m, x.item(V), coeffs, s_v * s_v),
     ]
 
 
@@ -241,9 +253,9 @@ def vision_pose_rows(
         cx = ((X, 1.0), (D, -float(x[X]) / d_hat_m))
         cy = ((Y, 1.0), (D, -float(x[Y]) / d_hat_m))
     return [
-        Row("theta_d", theta_d, float(x[TH]), ((TH, 1.0),), noise.sigma_theta_d_rad**2, True),
-        Row("x_d", x_over_d * d_hat_m, float(x[X]), cx, s_xy * s_xy),
-        Row("y_d", y_over_d * d_hat_m, float(x[Y]), cy, s_xy * s_xy),
+        Row("theta_d", theta_d, x.item(TH), ((TH, 1.0),), noise.sigma_theta_d_rad**2, True),
+        Row("x_d", x_over_d * d_hat_m, x.item(X), cx, s_xy * s_xy),
+        Row("y_d", y_over_d * d_hat_m, x.item(Y), cy, s_xy * s_xy),
     ]
 
 
