@@ -22,6 +22,7 @@ import dataclasses
 import io
 import json
 import math
+import operator
 import os
 import shutil
 import zipfile
@@ -118,6 +119,36 @@ def _column_array(name: str, values: list[Any]) -> np.ndarray:
     return np.asarray(values, dtype=np.float64)
 
 
+def _columns(cols: tuple[str, ...], rows: Sequence[Any]) -> dict[str, np.ndarray]:
+    """The column arrays of the samples ``rows`` (one attrgetter per row, transposed)."""
+    if len(cols) < 2 or not rows:
+        return {c: _column_array(c, [getattr(s, c) for s in rows]) for c in cols}
+    table = zip(*map(operator.attrgetter(*cols), rows), strict=True)
+    return {c: _column_array(c, list(v)) for c, v in zip(cols, table, strict=True)}
+
+
+# .npy headers by (dtype, shape) of C-ordered arrays: a header depends on nothing else
+_NPY_HEADERS: dict[tuple[str, tuple[int, ...]], bytes] = {}
+_NPY_HEADERS_MAX = 256
+
+
+def _npy_bytes(arr: np.ndarray) -> bytes:
+    """``arr`` as ``.npy`` bytes, the same bytes as ``np.lib.format.write_array`` writes
+    (its header kept per dtype and shape for C-ordered arrays of plain dtypes)."""
+    key = (arr.dtype.str, arr.shape)
+    header = _NPY_HEADERS.get(key)
+    if header is not None and arr.flags.c_contiguous:
+        return header + arr.tobytes()
+    buf = io.BytesIO()
+    np.lib.format.write_array(buf, arr, allow_pickle=False)
+    data = buf.getvalue()
+    if arr.flags.c_contiguous and not arr.dtype.hasobject and arr.dtype.names is None:
+        if len(_NPY_HEADERS) >= _NPY_HEADERS_MAX:
+            _NPY_HEADERS.clear()
+        _NPY_HEADERS[key] = data[: len(data) - arr.nbytes]
+    return data
+
+
 def write_npz(path: str | Path, columns: Mapping[str, np.ndarray]) -> None:
     """Deterministic ``.npz``: one ``<column>.npy`` per column, fixed zip dates, deflated."""
     _write_npz_to(path, columns)
@@ -140,14 +171,15 @@ def _atomic_write_text(path: Path, text: str) -> None:
 def _write_npz_to(
     path: str | Path, columns: Mapping[str, np.ndarray], compression: int = zipfile.ZIP_DEFLATED
 ) -> None:
-    with zipfile.ZipFile(path, "w", compression=compression) as zf:
+    """The archive is built in memory and written in one call (the same bytes, no seeks)."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=compression) as zf:
         for name, arr in columns.items():
-            buf = io.BytesIO()
-            np.lib.format.write_array(buf, np.asarray(arr), allow_pickle=False)
             info = zipfile.ZipInfo(f"{name}.npy", date_time=_FIXED_DATE)
             info.compress_type = compression
             info.external_attr = 0o644 << 16
-            zf.writestr(info, buf.getvalue())
+            zf.writestr(info, _npy_bytes(np.asarray(arr)))
+    Path(path).write_bytes(buf.getvalue())
 
 
 def _json_default(obj: Any) -> Any:
@@ -186,6 +218,7 @@ def _config_table(cfg: Any) -> tuple[dict[str, Any], str | None]:
 
 
 PARTIAL_DIR = "partial"
+_BY_TIME = operator.attrgetter("t_s")
 
 
 class RunLogWriter:
@@ -248,9 +281,9 @@ class RunLogWriter:
     def _flush_stream(self, name: str) -> None:
         _, cols = STREAMS[name]
         rows = self._rows[name][self._flushed[name] :]
-        rows = sorted(rows, key=lambda s: s.t_s)
+        rows = sorted(rows, key=_BY_TIME)
         path = self._dir / PARTIAL_DIR / f"{name}.{self._chunks[name]:06d}.npz"
-        _atomic_write_npz(path, {c: _column_array(c, [getattr(s, c) for s in rows]) for c in cols})
+        _atomic_write_npz(path, _columns(cols, rows))
         self._chunks[name] += 1
         self._flushed[name] = len(self._rows[name])
 
@@ -267,8 +300,8 @@ class RunLogWriter:
         """The column arrays of one stream, time-sorted; a :data:`VARIANCE_COLUMNS`
         column that is NaN throughout is left out (read back as NaN)."""
         _, cols = STREAMS[stream]
-        rows = sorted(self._rows[stream], key=lambda s: s.t_s)
-        out = {c: _column_array(c, [getattr(s, c) for s in rows]) for c in cols}
+        rows = sorted(self._rows[stream], key=_BY_TIME)
+        out = _columns(cols, rows)
         return {
             c: a for c, a in out.items() if c not in VARIANCE_COLUMNS or not np.all(np.isnan(a))
         }
