@@ -21,56 +21,64 @@ __all__ = [
     "PoseHistory",
 ]
 
-_CAPACITY = 256  # entries of the buffer before it is compacted (~0.6 s at 2.5 ms)
+_CAPACITY = 256  # entries dropped before the lists are compacted (~0.6 s at 2.5 ms)
 
 
 class PoseHistory:
     """(t_s, x_m, y_m, theta_rad) entries kept for ``keep_s`` seconds.
 
-    The entries live in one (4, capacity) array, the heading stored unwrapped as it is
-    appended (theta_k = theta_{k-1} + remainder(raw - theta_{k-1}, 2 pi)), so a look-up
-    interpolates on array views without building anything; the kept entries are
-    [lo, hi), moved to the front when the buffer is full.
+    The entries live in four lists of Python floats (an append is four list appends, no
+    array write), the heading stored unwrapped as it is appended (theta_k = theta_{k-1}
+    + remainder(raw - theta_{k-1}, 2 pi)); the kept entries are [lo, len), and the
+    dropped ones are deleted once there are ``_CAPACITY`` of them. A look-up builds the
+    arrays of the kept entries and interpolates on them.
     """
 
     def __init__(self, keep_s: float) -> None:
         self.keep_s = float(keep_s)
-        self._buf = np.empty((4, _CAPACITY))
+        self._t: list[float] = []
+        self._x: list[float] = []
+        self._y: list[float] = []
+        self._th: list[float] = []
         self._lo = 0
-        self._hi = 0
-        # (t, unwrapped theta) of the newest entry and of the one before it, as Python
-        # floats: append reads them without indexing the buffer
-        self._last: tuple[float, float] = (math.nan, math.nan)
-        self._before: tuple[float, float] = (math.nan, math.nan)
 
     def append(self, t_s: float, x_m: float, y_m: float, theta_rad: float) -> None:
         """Add the pose at ``t_s`` [s] (at or after the newest entry; at the same instant
         it replaces that entry)."""
-        buf, lo, hi = self._buf, self._lo, self._hi
-        last = self._last
-        if hi > lo and t_s <= last[0]:
-            hi -= 1  # same instant (a zero-length piece): keep the newest pose
-            last = self._before
-        if hi > lo:
-            prev = last[1]
+        ts, xs, ys, ths, lo = self._t, self._x, self._y, self._th, self._lo
+        n = len(ts)
+        if n > lo and t_s <= ts[-1]:
+            n -= 1  # same instant (a zero-length piece): keep the newest pose
+            ts.pop()
+            xs.pop()
+            ys.pop()
+            ths.pop()
+        if n > lo:
+            prev = ths[-1]
             theta_rad = prev + math.remainder(theta_rad - prev, 2.0 * math.pi)
-        if hi == buf.shape[1]:  # full: move the kept entries to the front
-            buf[:, : hi - lo] = buf[:, lo:hi]
-            lo, hi = 0, hi - lo
-        buf[:, hi] = (t_s, x_m, y_m, theta_rad)
-        self._before, self._last = last, (t_s, theta_rad)
-        hi += 1
+        ts.append(t_s)
+        xs.append(x_m)
+        ys.append(y_m)
+        ths.append(theta_rad)
+        n += 1
         t_keep = t_s - self.keep_s
-        while hi - lo > 2 and buf[0, lo + 1] < t_keep:
+        while n - lo > 2 and ts[lo + 1] < t_keep:
             lo += 1
-        self._lo, self._hi = lo, hi
+        if lo >= _CAPACITY:
+            del ts[:lo], xs[:lo], ys[:lo], ths[:lo]
+            lo = 0
+        self._lo = lo
 
     def pose_at(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(x, y, theta) arrays at the times ``t_s`` (clamped to the kept interval)."""
         t = np.asarray(t_s, dtype=float)
-        lo, hi = self._lo, self._hi
-        if hi - lo == 1:
-            _, x, y, th = self._buf[:, lo]
+        lo = self._lo
+        if len(self._t) - lo == 1:
+            x, y, th = self._x[lo], self._y[lo], self._th[lo]
             return np.full(t.shape, x), np.full(t.shape, y), np.full(t.shape, th)
-        ts, xs, ys, ths = self._buf[:, lo:hi]
-        return np.interp(t, ts, xs), np.interp(t, ts, ys), np.interp(t, ts, ths)
+        ts = np.array(self._t[lo:])
+        return (
+            np.interp(t, ts, np.array(self._x[lo:])),
+            np.interp(t, ts, np.array(self._y[lo:])),
+            np.interp(t, ts, np.array(self._th[lo:])),
+        )

@@ -113,7 +113,9 @@ class EncoderModel:
     ) -> EncoderSample | None:
         """Encoder tick at the true time t_s [s]: applies slip, quantises; None when
         ``dropped``. The sample carries the stamp ``stamp_s`` (None: t_s)."""
-        slip = (self._rng.standard_normal(2) * self.params.slip_std).tolist()
+        n = self._rng.standard_normal(2).tolist()
+        k = self.params.slip_std
+        slip = (n[0] * k, n[1] * k)  # Python floats: the same products as numpy's
         inc_left, inc_right = self._inc_left_m, self._inc_right_m
         if self._burst_rng is not None and self.params.slip_burst_rate_per_m > 0.0:
             inc_left, inc_right = self._slip_burst(t_s, inc_left, inc_right)

@@ -201,9 +201,9 @@ class World:
         t_event = min([c.next_t_s for c in clocks])
         next_act = (self._act_tick + 1) * act_period
         while t_s < until_t_s:
-            t_next = min(until_t_s, t_s + dt_max, next_act)
-            t_next = min(t_next, t_event)
-            t_next = max(t_next, t_s)
+            t_next = min(until_t_s, t_s + dt_max, next_act, t_event)
+            if t_next < t_s:
+                t_next = t_s
             if moving:
                 v, w = v_cmd + self._act_noise[0], w_cmd + self._act_noise[1]
             else:
