@@ -61,18 +61,26 @@ def frenet_control(
 
 
 def _frenet_scalar(
-    x_m: float, y_m: float, theta_rad: float, g: PathSample, u10: float, l2: float, l3: float
+    x_m: float,
+    y_m: float,
+    theta_rad: float,
+    g: tuple[float, float, float, float],
+    u10: float,
+    l2: float,
+    l3: float,
 ) -> tuple[float, float, float, float]:
     """(x1, x2, omega, s_dot) of :func:`frenet_errors` and :func:`frenet_control` for
-    one pose in floats: the same operations in the same order and the same numpy
-    trigonometry, so the same bits, without the 0-d array calls (a control tick)."""
-    dx = x_m - g.x_m
-    dy = y_m - g.y_m
-    c, s = np.cos(g.theta_rad), np.sin(g.theta_rad)
+    one pose and the path sample ``g`` = (x_m, y_m, theta_rad, kappa_per_m) as float64
+    scalars (``Path.evaluate_floats``): the same operations in the same order and the
+    same numpy trigonometry, so the same bits, without the 0-d array calls (a tick)."""
+    gx, gy, gth, kappa = g
+    dx = x_m - gx
+    dy = y_m - gy
+    c, s = np.cos(gth), np.sin(gth)
     x1 = c * dx + s * dy  # (9a)
     x2 = -s * dx + c * dy
-    x3 = np.angle(np.exp(1j * (theta_rad - g.theta_rad)))  # (9b), wrapped
-    kappa = g.kappa_per_m
+    z = np.exp(1j * (theta_rad - gth))
+    x3 = np.arctan2(z.imag, z.real)  # (9b), wrapped: np.angle's own arithmetic
     cos3 = np.cos(x3)
     u2 = x2 - u10 * kappa * cos3 + l2 * u10 * np.sin(x3) - l3 * kappa * x1  # (14b)
     u3 = u10 * cos3 + l3 * x1  # (14c)
@@ -114,6 +122,7 @@ class FrenetController:
         self.progress = PathProgress(path)
         self._s_dot = 0.0
         self._t_prev = math.nan
+        self._gains = (params.u10_mps, params.lambda2, params.lambda3)  # read once per run
 
     @property
     def s_m(self) -> float:
@@ -157,9 +166,9 @@ class FrenetController:
         self._t_prev = t_s
         if prog.done:
             return self._stop(t_s)
-        g = self.path.evaluate(s)
+        gx, gy, gth, kappa, _ = self.path.evaluate_floats(s)
         x1, x2, omega, s_dot = _frenet_scalar(
-            float(x_m), float(y_m), float(theta_rad), g, p.u10_mps, p.lambda2, p.lambda3
+            float(x_m), float(y_m), float(theta_rad), (gx, gy, gth, kappa), *self._gains
         )
         if prog.at_end(s):
             if x1 >= 0.0 or math.hypot(x1, x2) <= p.stop_radius_m:

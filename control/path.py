@@ -245,8 +245,23 @@ class Path:
         return self._poly(*self._locate(np.asarray(s_m, dtype=float)), 1)[0]
 
     def _evaluate_scalar(self, s_m: float) -> PathSample:
-        """:meth:`evaluate` at one arclength in plain float arithmetic (the control tick's
-        one path evaluation; its cost: docs/results/runtime.md).
+        """:meth:`evaluate` at one arclength: :meth:`evaluate_floats` as 0-d arrays."""
+        x, y, theta, kappa, dkappa = self.evaluate_floats(s_m)
+        return PathSample(
+            s_m=np.asarray(s_m, dtype=float),
+            x_m=np.asarray(x),
+            y_m=np.asarray(y),
+            theta_rad=np.asarray(theta),
+            kappa_per_m=np.asarray(kappa),
+            dkappa_ds_per_m2=np.asarray(dkappa),
+        )
+
+    def evaluate_floats(
+        self, s_m: float
+    ) -> tuple[np.float64, np.float64, np.float64, np.float64, np.float64]:
+        """(x_m, y_m, theta_rad, kappa_per_m, dkappa_ds_per_m2) of :meth:`evaluate` at one
+        finite arclength, as numpy float64 scalars, in plain float arithmetic (the
+        control tick's one path evaluation; its cost: docs/results/runtime.md).
 
         The same operations in the same order as :meth:`_locate`, :meth:`_poly` and
         :meth:`evaluate` (bisect for searchsorted, sqrt(x^2 + y^2) as np.linalg.norm
@@ -292,14 +307,8 @@ class Path:
         kappa = c / speed**3  # signed curvature (erratum 2)
         dkappa_du = c_prime / speed**3 - 3.0 * c * dot12 / speed**5
         f = np.float64
-        return PathSample(
-            s_m=np.asarray(s_m, dtype=float),
-            x_m=np.asarray(f(px)),
-            y_m=np.asarray(f(py)),
-            theta_rad=np.asarray(np.arctan2(f(vy), f(vx))),  # (8), numpy's atan2 as before
-            kappa_per_m=np.asarray(f(kappa)),
-            dkappa_ds_per_m2=np.asarray(f(dkappa_du / speed)),
-        )
+        theta = np.arctan2(f(vy), f(vx))  # (8), numpy's atan2 as before
+        return f(px), f(py), theta, f(kappa), f(dkappa_du / speed)
 
     def evaluate(self, s_m: np.ndarray | float) -> PathSample:
         """Position, heading (8), signed curvature (erratum 2) and dkappa/ds at s."""

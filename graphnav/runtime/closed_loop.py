@@ -33,6 +33,8 @@ from graphnav.sim.calibration import calibration_report
 
 __all__ = ["run_closed_loop"]
 
+_VISION_INPUTS = (CameraFrame, VisionSample)
+
 
 def run_closed_loop(
     cfg: Config,
@@ -139,13 +141,14 @@ def run_closed_loop(
         command = ControlCommand(0.0, 0.0, 0.0)
         graph_on = session.rec_on and hasattr(estimator, "graph_snapshot")
         blackouts = cfg.world.camera_blackouts_s
+        rate_hz = cfg.controller.rate_hz
         for k in range(1, n_ticks + 1):
-            t_k = k / cfg.controller.rate_hz  # the same form as the sensor clocks (k / rate)
+            t_k = k / rate_hz  # the same form as the sensor clocks (k / rate)
             faults.before_advance(world, t_k)
             for sample in faults.sensor_stage(world.advance(t_k, command)):
                 if blackouts:
                     sample = apply_blackouts(sample, blackouts)
-                if not isinstance(sample, CameraFrame | VisionSample):
+                if not isinstance(sample, _VISION_INPUTS):
                     log.add(sample)
                 session.step(sample, t_k)
             session.deliver(t_k)

@@ -26,6 +26,8 @@ from graphnav.runtime.setup import open_recorder, progress_bar
 
 __all__ = ["RunSession", "VisionInput", "run_frontend"]
 
+_VISION_INPUTS = (CameraFrame, VisionSample)
+
 #: What becomes of a camera frame or an ideal vision sample before delivery: the
 #: vision samples to queue, each with its processing time [s] (added to its delay).
 VisionInput = Callable[[CameraFrame | VisionSample], Iterable[tuple[VisionSample, float]]]
@@ -108,6 +110,8 @@ class RunSession:
         self.trace = Trace()
         self._recording = (rerun_path, spawn, app_id)
         self._bar_args = (ticks, desc, progress)
+        # ground truth is fed only to a back-end that reads it (the oracle)
+        self._wants_truth = bool(getattr(estimator, "wants_truth", False))
         self.recorder = None
         self.rec_on = False  # recording on: the per-tick recorder work is done at all
         self.bar = None
@@ -173,14 +177,15 @@ class RunSession:
         is recorded (and fed: the oracle reads it); any other sample is fed."""
         t_s = min(sample.t_s, t_now_s)
         self.deliver(t_s)
-        if isinstance(sample, CameraFrame | VisionSample):
+        if isinstance(sample, _VISION_INPUTS):
             for vs, processing_s in self.vision_input(sample):
                 self.push(vs, processing_s, t_now_s)
             self.deliver(t_s)
         elif isinstance(sample, GroundTruthSample):
             if self.rec_on:
                 self.recorder.log_truth(sample.t_s, sample.x_m, sample.y_m, sample.theta_rad)
-            feed_sample(self.estimator, sample, self.stats, self.recorder)
+            if self._wants_truth:
+                feed_sample(self.estimator, sample, self.stats, self.recorder)
         else:
             self._outcome(
                 feed_sample(

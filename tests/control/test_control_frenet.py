@@ -273,11 +273,16 @@ def test_scalar_tick_equals_the_array_law_bit_for_bit():
     rng = np.random.default_rng(3)
     p = GAINS
     for _ in range(300):
-        g = path.evaluate(float(rng.uniform(0.0, path.length_m)))
+        s = float(rng.uniform(0.0, path.length_m))
+        g = path.evaluate(s)
         x, y = g.x_m + rng.normal(0.0, 0.5), g.y_m + rng.normal(0.0, 0.5)
         th = float(rng.uniform(-4.0, 4.0))
         x1, x2, x3 = frenet_errors(x, y, th, g)
         _, omega, s_dot = frenet_control(x1, x2, x3, g.kappa_per_m, p.u10_mps, p.lambda2, p.lambda3)
-        got = _frenet_scalar(x, y, th, g, p.u10_mps, p.lambda2, p.lambda3)
+        gx, gy, gth, kappa, dkappa = path.evaluate_floats(s)
+        assert [float(v).hex() for v in (gx, gy, gth, kappa, dkappa)] == [
+            float(v).hex() for v in (g.x_m, g.y_m, g.theta_rad, g.kappa_per_m, g.dkappa_ds_per_m2)
+        ]
+        got = _frenet_scalar(x, y, th, (gx, gy, gth, kappa), p.u10_mps, p.lambda2, p.lambda3)
         want = (float(x1), float(x2), float(omega), float(s_dot))
         assert [v.hex() for v in got] == [v.hex() for v in want]
