@@ -97,7 +97,9 @@ def update_rows_inplace(x: np.ndarray, P: np.ndarray, rows: list[Row], x_prior: 
         coeffs = r.coeffs
         if len(coeffs) == 1:
             j, c = coeffs[0]
-            PHt = P[j].copy() if c == 1.0 else P[j] * c  # P h' (row j of symmetric P)
+            # P h' (row j of the symmetric P; a view: the update of P below reads it
+            # whole before it writes, and nothing reads it after)
+            PHt = P[j] if c == 1.0 else P[j] * c
             S = r.var + c * PHt.item(j)  # S = h P h' + r
             pred = r.hx if first else r.hx + c * (x.item(j) - x_prior.item(j))
         else:

@@ -370,13 +370,18 @@ def validate_sample(s: object) -> None:
             check_finite(stream, s.t_s, v_mps=s.v_mps, omega_radps=s.omega_radps, dt_s=s.dt_s)
         if s.dt_s <= 0.0:
             raise SampleError(f"encoder sample at t={s.t_s:.6f} s: dt_s = {s.dt_s} must be > 0")
-        _bound(stream, s.t_s, "v_mps", s.v_mps, MAX_ODOMETRY_V_MPS, "m/s")
-        _bound(stream, s.t_s, "omega_radps", s.omega_radps, MAX_ODOMETRY_OMEGA_RADPS, "rad/s")
+        if not (
+            -MAX_ODOMETRY_V_MPS <= s.v_mps <= MAX_ODOMETRY_V_MPS
+            and -MAX_ODOMETRY_OMEGA_RADPS <= s.omega_radps <= MAX_ODOMETRY_OMEGA_RADPS
+        ):  # the bounds' messages only for a sample beyond them
+            _bound(stream, s.t_s, "v_mps", s.v_mps, MAX_ODOMETRY_V_MPS, "m/s")
+            _bound(stream, s.t_s, "omega_radps", s.omega_radps, MAX_ODOMETRY_OMEGA_RADPS, "rad/s")
     elif isinstance(s, GyroSample):
         stream = "gyro"
         if not _plain(s.t_s, s.omega_radps):
             check_finite(stream, s.t_s, omega_radps=s.omega_radps)
-        _bound(stream, s.t_s, "omega_radps", s.omega_radps, MAX_ODOMETRY_OMEGA_RADPS, "rad/s")
+        if not -MAX_ODOMETRY_OMEGA_RADPS <= s.omega_radps <= MAX_ODOMETRY_OMEGA_RADPS:
+            _bound(stream, s.t_s, "omega_radps", s.omega_radps, MAX_ODOMETRY_OMEGA_RADPS, "rad/s")
     elif isinstance(s, VisionSample):
         stream = "vision"
         check_finite(stream, s.t_s)
