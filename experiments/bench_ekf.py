@@ -9,12 +9,18 @@ difference between the two filters (they implement the same maths).
 
     .venv/bin/python experiments/bench_ekf.py [--seed 0] [--repeats 3]
 
+``--against TREE`` instead times this checkout's ``Ekf`` and that of another checkout
+(its ekf_reference package, this checkout's graphnav) on the same samples in one
+process, interleaved, thread CPU per sample (best of ``--repeats``), and says whether
+their states and filtered histories are bit for bit the same.
+
 No assertions: a benchmark prints a table (the machine may be shared).
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import math
 import os
 import sys
@@ -138,16 +144,69 @@ def run_ours(samples: list, noise, opt) -> tuple[np.ndarray, np.ndarray, np.ndar
     return times, ekf.x, ekf.P
 
 
+def _tree_ekf(tree: Path) -> type:
+    """The ``Ekf`` class of checkout ``tree``'s ekf_reference (imported from there under
+    its own name, then this checkout's modules put back; graphnav stays this one's)."""
+
+    def ours() -> dict:
+        return {k: m for k, m in sys.modules.items() if k.partition(".")[0] == "ekf_reference"}
+
+    saved = ours()
+    for k in saved:
+        del sys.modules[k]
+    sys.path.insert(0, str(tree))
+    try:
+        return importlib.import_module("ekf_reference.ekf").Ekf
+    finally:
+        sys.path.remove(str(tree))
+        for k in ours():
+            del sys.modules[k]
+        sys.modules.update(saved)
+
+
+def _replay_cpu_s(cls: type, samples: list, noise, opt) -> tuple[float, bytes]:
+    """Thread CPU [s] of feeding ``samples`` to a new ``cls`` filter, and the bytes of its
+    final state and filtered history."""
+    ekf = cls(noise, opt)
+    c0 = time.thread_time()
+    for s in samples:
+        ekf.feed(s)
+    cpu = time.thread_time() - c0
+    hist = [(e.t_s, e.x_m, e.y_m, e.theta_rad, e.v_mps, e.P_pose.tobytes()) for e in ekf.smoothed()]
+    return cpu, ekf.x.tobytes() + ekf.P.tobytes() + repr(hist).encode()
+
+
+def against(tree: Path, samples: list, noise, opt, repeats: int) -> None:
+    """The ``--against`` table (module docstring)."""
+    classes = {"this": Ekf, "other": _tree_ekf(tree)}
+    best = dict.fromkeys(classes, math.inf)
+    state = {}
+    for _ in range(repeats):
+        for name, cls in classes.items():
+            cpu, state[name] = _replay_cpu_s(cls, samples, noise, opt)
+            best[name] = min(best[name], cpu)
+    n = len(samples)
+    print(f"{n} samples (60 s scripted run, ideal vision); thread CPU us per sample, best of "
+          f"{repeats}, interleaved; load average {os.getloadavg()[0]:.1f}")  # fmt: skip
+    print(f"this {1e6 * best['this'] / n:.2f}  other ({tree}) {1e6 * best['other'] / n:.2f}  "
+          f"ratio {best['this'] / best['other']:.3f}; state and history bit for bit the same: "
+          f"{'yes' if state['this'] == state['other'] else 'NO'}")  # fmt: skip
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--repeats", type=int, default=3, help="take the fastest repeat per filter")
+    ap.add_argument("--against", type=Path, help="another checkout: A/B of the two filters")
     args = ap.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     cfg = gconfig.from_dict({"vision": {"mode": "ideal"}})
     noise, opt = ekf_noise_from_config(cfg), ekf_options_from_config(cfg)
     samples = simulate_samples(cfg, args.seed)
+    if args.against is not None:
+        against(args.against, samples, noise, opt, args.repeats)
+        return
     kinds = np.array([type(s).__name__ for s in samples])
     results = {}
     for name, fn in (("ekf_reference", run_ours), ("filterpy", run_filterpy)):
