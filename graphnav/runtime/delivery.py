@@ -30,6 +30,9 @@ class VisionDelivery:
         self.latency_s = float(latency_s)
         self._heap: list[tuple[float, int, VisionSample]] = []
         self._seq = 0
+        #: The earliest delivery time queued [s], what :meth:`pending` compares; NaN when
+        #: none is (NaN <= t is false for every t, inf included).
+        self.next_due_s = math.nan
         #: (stamp, delivery time) of every released sample, in release order.
         self.delivered: list[tuple[float, float]] = []
 
@@ -47,11 +50,12 @@ class VisionDelivery:
             t_deliver = sample.t_s + self.latency_s + max(float(extra_s), 0.0)
         heapq.heappush(self._heap, (t_deliver, self._seq, sample))
         self._seq += 1
+        self.next_due_s = self._heap[0][0]
         return t_deliver
 
     def pending(self, now_s: float) -> bool:
         """Whether a sample is due by ``now_s`` (what :meth:`due` would release)."""
-        return bool(self._heap) and self._heap[0][0] <= now_s
+        return self.next_due_s <= now_s
 
     def due(self, now_s: float) -> list[VisionSample]:
         """Pop every sample whose delivery time is <= ``now_s``, in delivery order."""
@@ -60,6 +64,7 @@ class VisionDelivery:
             t_deliver, _, sample = heapq.heappop(self._heap)
             self.delivered.append((sample.t_s, t_deliver))
             out.append(sample)
+        self.next_due_s = self._heap[0][0] if self._heap else math.nan
         return out
 
     def delays_s(self) -> list[float]:

@@ -29,8 +29,13 @@ __all__ = ["SafeStop", "estimate_is_finite", "position_std_m"]
 
 def estimate_is_finite(est: StateEstimate) -> bool:
     """True when the fields a controller uses are finite."""
-    return all(
-        math.isfinite(v) for v in (est.x_m, est.y_m, est.theta_rad, est.v_mps, est.omega_radps)
+    finite = math.isfinite
+    return (
+        finite(est.x_m)
+        and finite(est.y_m)
+        and finite(est.theta_rad)
+        and finite(est.v_mps)
+        and finite(est.omega_radps)
     )
 
 
