@@ -108,6 +108,16 @@ class EncoderModel:
         self._inc_left_m += d_left_m
         self._inc_right_m += d_right_m
 
+    @property
+    def travel_since_tick_m(self) -> tuple[float, float]:
+        """(left, right) true wheel travel [m] accumulated since the last tick; setting
+        it replaces them (a caller that sums the pieces itself, in the same order)."""
+        return self._inc_left_m, self._inc_right_m
+
+    @travel_since_tick_m.setter
+    def travel_since_tick_m(self, travel: tuple[float, float]) -> None:
+        self._inc_left_m, self._inc_right_m = travel
+
     def sample(
         self, t_s: float, dropped: bool = False, stamp_s: float | None = None
     ) -> EncoderSample | None:

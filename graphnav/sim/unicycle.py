@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import math
 
-from graphnav.core.measurements import wrap_angle
-
 __all__ = [
     "integrate_arc",
     "apply_limits",
@@ -41,7 +39,8 @@ def integrate_arc(
         d = v_mps * dt_s * (1.0 - dth * dth / 24.0)
         x = x_m + d * math.cos(theta_rad + 0.5 * dth)  # (1a)
         y = y_m + d * math.sin(theta_rad + 0.5 * dth)  # (1b)
-    return x, y, wrap_angle(theta_rad + dth)  # (1c)
+    th = math.remainder(theta_rad + dth, 2.0 * math.pi)  # (1c), wrap_angle inline
+    return x, y, (math.pi if th == -math.pi else th)
 
 
 def apply_limits(

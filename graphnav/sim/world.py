@@ -48,7 +48,7 @@ from graphnav.sim.render.tilt import TiltProcess
 from graphnav.sim.sensors import EncoderModel, GyroModel
 from graphnav.sim.stamps import StampModel
 from graphnav.sim.streams import StreamClock, stream_rng
-from graphnav.sim.unicycle import apply_limits, integrate_arc, wheel_speeds
+from graphnav.sim.unicycle import apply_limits, integrate_arc
 
 __all__ = [
     "WorldSample",
@@ -197,6 +197,9 @@ class World:
         # The pose in locals, written back before any stream samples it; the streams
         # are scanned only at the earliest clock event (none fires before it).
         x, y, th = self._x, self._y, self._theta
+        # the wheels' travel summed here piece by piece (the encoder's own sum, in the
+        # same order), handed to the encoder before it samples
+        inc_l, inc_r = encoder.travel_since_tick_m
         t_s = self.t_s
         t_event = min([c.next_t_s for c in clocks])
         next_act = (self._act_tick + 1) * act_period
@@ -211,8 +214,9 @@ class World:
             dt = t_next - t_s
             if dt > 0:
                 x, y, th = integrate_arc(x, y, th, v, w, dt)
-                v_left, v_right = wheel_speeds(v, w, track)
-                encoder.accumulate(v_left * dt, v_right * dt)
+                half = 0.5 * track * w  # wheel_speeds, inline
+                inc_l += (v - half) * dt
+                inc_r += (v + half) * dt
             t_s = t_next
             if hist is not None:
                 hist.append(t_next, x, y, th)
@@ -224,6 +228,7 @@ class World:
             if t_s >= t_event:
                 self._x, self._y, self._theta = x, y, th
                 self.t_s = t_s
+                encoder.travel_since_tick_m = (inc_l, inc_r)
                 for name, order, clock, stamps in streams:
                     while clock.next_t_s <= t_s:
                         tick, t_k, dropped = clock.pop()
@@ -232,8 +237,10 @@ class World:
                         if sample is not None:
                             pending.append((stamp, order, sample))
                 t_event = min([c.next_t_s for c in clocks])
+                inc_l, inc_r = encoder.travel_since_tick_m
         self._x, self._y, self._theta = x, y, th
         self.t_s = t_s
+        encoder.travel_since_tick_m = (inc_l, inc_r)
         if not pending:
             return []
         out = [p for p in pending if p[0] <= until_t_s]
