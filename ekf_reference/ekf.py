@@ -154,6 +154,9 @@ class Ekf:
         self._pose_t: deque[float] = deque(maxlen=_POSE_BUFFER_LEN)
         self._pose_buf: deque[tuple[float, float, float]] = deque(maxlen=_POSE_BUFFER_LEN)
         self._history: list[StateEstimate] = []
+        # the estimate of the committed state, built once per state (step and restore
+        # reset it; the state's arrays are never changed in place)
+        self._now_est: StateEstimate | None = None
         # flat indices into P of the (x, y, theta) block, row-major
         self._pose_flat = np.array([i * n + j for i in (X, Y, TH) for j in (X, Y, TH)])
         self._q = (noise.q_omega, noise.q_v, noise.q_bias, noise.q_depth, opt.paper_literal_F)
@@ -266,12 +269,17 @@ class Ekf:
             self._depth_converged = True
         h = self.options.history
         if h == "all" or (h == "vision" and isinstance(sample, VisionSample)):
-            self._history.append(self._make_estimate(self._x, self._P, t))
+            self._now_est = self._make_estimate(self._x, self._P, t)
+            self._history.append(self._now_est)
+        else:
+            self._now_est = None
 
     def estimate(self, t_s: float | None = None) -> StateEstimate:
         """Current estimate, extrapolated to ``t_s`` with the motion model (state unchanged)."""
         if t_s is None or t_s == self._t:
-            return self._make_estimate(self._x, self._P, self._t)
+            if self._now_est is None:
+                self._now_est = self._make_estimate(self._x, self._P, self._t)
+            return self._now_est
         if not math.isfinite(t_s) or t_s < self._t:
             raise SampleError(
                 f"estimate requested at t={t_s!r} s, before the last sample t={self._t:.6f} s"
@@ -306,6 +314,7 @@ class Ekf:
         entries after ``s.t_s`` (and gets back its entry at ``s.t_s``), the filtered
         history its later estimates."""
         self._x, self._P, self._t = s.x, s.P, s.t_s
+        self._now_est = None
         self._d_m, self._d_var = s.d_m, s.d_var
         self._depth_converged, self._mode = s.depth_converged, s.mode
         self._anchor_id, self._anchor_pose = s.anchor_id, s.anchor_pose

@@ -3,7 +3,8 @@
 Measures, per sample, on a synthetic 2:1:2 mix of gyro, encoder and ground-truth
 samples (the default rates 100 / 50 / 100 Hz): ``graphnav.runtime.feed.feed_sample`` with
 a no-op estimator (isinstance dispatch, latency bookkeeping), ``RunLogWriter.add``
-(the run log; graphnav/logs/runlog.py), and the EKF's and the smoother's ``feed`` on a
+(the run log, in memory and with an opened folder, whose partial chunks are written as
+they fill; graphnav/logs/runlog.py), and the EKF's and the smoother's ``feed`` on a
 replay of the same encoder/gyro stream (buffered by the smoother between keyframes).
 Best of ``--repeats``.
 
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -73,6 +75,13 @@ def main() -> None:
         for s in samples:
             log.add(s)
 
+    def runlog_add_open() -> None:
+        with tempfile.TemporaryDirectory() as d:
+            log = RunLogWriter()
+            log.open(d)
+            for s in samples:
+                log.add(s)
+
     cfg = config_mod.load(CONFIG_DIR / "default.toml")
 
     def backend(name: str):
@@ -89,6 +98,8 @@ def main() -> None:
     us = _best_us(feed_noop, n, args.repeats)
     print(f"{'feed_sample, no-op estimator (runtime/feed.py)':<46}{us:>10.2f}")
     print(f"{'RunLogWriter.add (runlog.py)':<46}{_best_us(runlog_add, n, args.repeats):>10.2f}")
+    us = _best_us(runlog_add_open, n, args.repeats)
+    print(f"{'RunLogWriter.add, opened folder (chunks written)':<46}{us:>10.2f}")
     for b in ("ekf", "smoother"):
         us = _best_us(backend(b), m, args.repeats)
         print(f"{b + '.feed, encoder + gyro only':<46}{us:>10.2f}")
