@@ -29,6 +29,7 @@ from graphnav.estimators.registry import build_estimator  # noqa: E402
 from graphnav.logs.runlog import RunLogWriter  # noqa: E402
 from graphnav.recording.null import NullRecorder  # noqa: E402
 from graphnav.runtime.feed import FeedStats, feed_sample  # noqa: E402
+from graphnav.sim.calibration import calibrated_copy  # noqa: E402
 
 
 class _Noop:
@@ -86,7 +87,8 @@ def main() -> None:
 
     def backend(name: str):
         def run() -> None:
-            est = build_estimator(config_mod.override(cfg, "estimator.backend", name))
+            cfg_b = config_mod.override(cfg, "estimator.backend", name)
+            est = build_estimator(cfg_b, calibration=calibrated_copy(cfg_b, 0))
             for s in sensor:
                 est.feed(s)
 
@@ -99,7 +101,7 @@ def main() -> None:
     print(f"{'feed_sample, no-op estimator (runtime/feed.py)':<46}{us:>10.2f}")
     print(f"{'RunLogWriter.add (runlog.py)':<46}{_best_us(runlog_add, n, args.repeats):>10.2f}")
     us = _best_us(runlog_add_open, n, args.repeats)
-    print(f"{'RunLogWriter.add, opened folder (chunks written)':<46}{us:>10.2f}")
+    print(f"{'RunLogWriter.add, opened folder (chunks)':<46}{us:>10.2f}")
     for b in ("ekf", "smoother"):
         us = _best_us(backend(b), m, args.repeats)
         print(f"{b + '.feed, encoder + gyro only':<46}{us:>10.2f}")
