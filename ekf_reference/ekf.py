@@ -74,6 +74,14 @@ _POSE_BUFFER_LEN = 1024
 D_MIN_M = 0.05
 
 
+def _finite_psd(x: np.ndarray, P: np.ndarray) -> bool:
+    """Every entry of x and P finite and P's diagonal >= 0. A finite sum has no inf or
+    NaN term, so the element-wise test runs only when a sum is not finite."""
+    if math.isfinite(sum(x.tolist())) and math.isfinite(sum(P.ravel().tolist())):
+        return min(P.diagonal().tolist()) >= 0.0
+    return bool(np.isfinite(x).all() and np.isfinite(P).all() and P.diagonal().min() >= 0.0)
+
+
 class EkfState(NamedTuple):
     """The filter's state between two samples, everything :meth:`Ekf.restore` sets back.
 
@@ -146,7 +154,11 @@ class Ekf:
         self._pose_t: deque[float] = deque(maxlen=_POSE_BUFFER_LEN)
         self._pose_buf: deque[tuple[float, float, float]] = deque(maxlen=_POSE_BUFFER_LEN)
         self._history: list[StateEstimate] = []
-        self._pose_idx = np.ix_([X, Y, TH], [X, Y, TH])
+        # the estimate of the committed state, built once per state (step and restore
+        # reset it; the state's arrays are never changed in place)
+        self._now_est: StateEstimate | None = None
+        # flat indices into P of the (x, y, theta) block, row-major
+        self._pose_flat = np.array([i * n + j for i in (X, Y, TH) for j in (X, Y, TH)])
         self._q = (noise.q_omega, noise.q_v, noise.q_bias, noise.q_depth, opt.paper_literal_F)
 
     # ------------------------------------------------------------------ accessors
@@ -232,7 +244,7 @@ class Ekf:
             x[D] = D_MIN_M
         if self._depth_kf:
             d_new = max(d_new, D_MIN_M)
-        if not (np.isfinite(x).all() and np.isfinite(P).all() and P.diagonal().min() >= 0.0):
+        if not _finite_psd(x, P):
             # Values within the sample bounds can still overflow in combination (a huge
             # v over a huge dt): a backstop behind validate_sample.
             raise SampleError(
@@ -242,11 +254,12 @@ class Ekf:
         # ---- commit (nothing above mutates self)
         self._x, self._P, self._t = x, P, t
         self._d_m, self._d_var = d_new, d_var
+        xs = x.tolist()
         if self._pose_t and self._pose_t[-1] == t:
-            self._pose_buf[-1] = (float(x[TH]), float(x[X]), float(x[Y]))
+            self._pose_buf[-1] = (xs[TH], xs[X], xs[Y])
         else:
             self._pose_t.append(t)
-            self._pose_buf.append((float(x[TH]), float(x[X]), float(x[Y])))
+            self._pose_buf.append((xs[TH], xs[X], xs[Y]))
         if isinstance(sample, VisionSample):
             self._after_vision(sample, anchor_now, pose_applied)
         if (
@@ -256,12 +269,17 @@ class Ekf:
             self._depth_converged = True
         h = self.options.history
         if h == "all" or (h == "vision" and isinstance(sample, VisionSample)):
-            self._history.append(self._make_estimate(self._x, self._P, t))
+            self._now_est = self._make_estimate(self._x, self._P, t)
+            self._history.append(self._now_est)
+        else:
+            self._now_est = None
 
     def estimate(self, t_s: float | None = None) -> StateEstimate:
         """Current estimate, extrapolated to ``t_s`` with the motion model (state unchanged)."""
         if t_s is None or t_s == self._t:
-            return self._make_estimate(self._x, self._P, self._t)
+            if self._now_est is None:
+                self._now_est = self._make_estimate(self._x, self._P, self._t)
+            return self._now_est
         if not math.isfinite(t_s) or t_s < self._t:
             raise SampleError(
                 f"estimate requested at t={t_s!r} s, before the last sample t={self._t:.6f} s"
@@ -296,6 +314,7 @@ class Ekf:
         entries after ``s.t_s`` (and gets back its entry at ``s.t_s``), the filtered
         history its later estimates."""
         self._x, self._P, self._t = s.x, s.P, s.t_s
+        self._now_est = None
         self._d_m, self._d_var = s.d_m, s.d_var
         self._depth_converged, self._mode = s.depth_converged, s.mode
         self._anchor_id, self._anchor_pose = s.anchor_id, s.anchor_pose
@@ -392,18 +411,19 @@ class Ekf:
         return self._pose_buf[i]
 
     def _make_estimate(self, x: np.ndarray, P: np.ndarray, t_s: float) -> StateEstimate:
-        d_m = float(x[D]) if self._depth_state else self._d_m
-        d_var = float(P[D, D]) if self._depth_state else self._d_var
+        xs = x.tolist()
+        d_m = xs[D] if self._depth_state else self._d_m
+        d_var = P.item(D, D) if self._depth_state else self._d_var
         return StateEstimate(
             t_s=t_s,
-            x_m=float(x[X]),
-            y_m=float(x[Y]),
-            theta_rad=float(x[TH]),
-            v_mps=float(x[V]),
-            omega_radps=float(x[W]),
-            gyro_bias_radps=float(x[B]),
+            x_m=xs[X],
+            y_m=xs[Y],
+            theta_rad=xs[TH],
+            v_mps=xs[V],
+            omega_radps=xs[W],
+            gyro_bias_radps=xs[B],
             d_star_m=d_m,
-            P_pose=P[self._pose_idx],  # fancy indexing: a copy
+            P_pose=P.take(self._pose_flat).reshape(3, 3),  # a copy
             d_star_var_m2=d_var,
             mode=self._mode,
         )

@@ -3,7 +3,8 @@
 Measures, per sample, on a synthetic 2:1:2 mix of gyro, encoder and ground-truth
 samples (the default rates 100 / 50 / 100 Hz): ``graphnav.runtime.feed.feed_sample`` with
 a no-op estimator (isinstance dispatch, latency bookkeeping), ``RunLogWriter.add``
-(the run log; graphnav/logs/runlog.py), and the EKF's and the smoother's ``feed`` on a
+(the run log, in memory and with an opened folder, whose partial chunks are written as
+they fill; graphnav/logs/runlog.py), and the EKF's and the smoother's ``feed`` on a
 replay of the same encoder/gyro stream (buffered by the smoother between keyframes).
 Best of ``--repeats``.
 
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -27,6 +29,7 @@ from graphnav.estimators.registry import build_estimator  # noqa: E402
 from graphnav.logs.runlog import RunLogWriter  # noqa: E402
 from graphnav.recording.null import NullRecorder  # noqa: E402
 from graphnav.runtime.feed import FeedStats, feed_sample  # noqa: E402
+from graphnav.sim.calibration import calibrated_copy  # noqa: E402
 
 
 class _Noop:
@@ -73,11 +76,19 @@ def main() -> None:
         for s in samples:
             log.add(s)
 
+    def runlog_add_open() -> None:
+        with tempfile.TemporaryDirectory() as d:
+            log = RunLogWriter()
+            log.open(d)
+            for s in samples:
+                log.add(s)
+
     cfg = config_mod.load(CONFIG_DIR / "default.toml")
 
     def backend(name: str):
         def run() -> None:
-            est = build_estimator(config_mod.override(cfg, "estimator.backend", name))
+            cfg_b = config_mod.override(cfg, "estimator.backend", name)
+            est = build_estimator(cfg_b, calibration=calibrated_copy(cfg_b, 0))
             for s in sensor:
                 est.feed(s)
 
@@ -89,6 +100,8 @@ def main() -> None:
     us = _best_us(feed_noop, n, args.repeats)
     print(f"{'feed_sample, no-op estimator (runtime/feed.py)':<46}{us:>10.2f}")
     print(f"{'RunLogWriter.add (runlog.py)':<46}{_best_us(runlog_add, n, args.repeats):>10.2f}")
+    us = _best_us(runlog_add_open, n, args.repeats)
+    print(f"{'RunLogWriter.add, opened folder (chunks)':<46}{us:>10.2f}")
     for b in ("ekf", "smoother"):
         us = _best_us(backend(b), m, args.repeats)
         print(f"{b + '.feed, encoder + gyro only':<46}{us:>10.2f}")
