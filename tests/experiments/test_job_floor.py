@@ -16,15 +16,35 @@ CONFIG = CONFIGS / "paper_known_depth.toml"
 def test_the_budget_variants_are_the_budgets():
     sources = load_registry(REGISTRY)
     v = variants(CONFIG, "budget", REGISTRY)
-    assert len(v) == 2 + 2 * len(sources) and len({n for n, _, _ in v}) == len(v)
-    assert all(runs == 4 for _, _, runs in v)
-    by_name = {n: o for n, o, _ in v}
+    kinds = {(n, b) for n, _, _, b, _ in v}
+    assert len(v) == 2 * (2 + 2 * len(sources)) == len(kinds)
+    assert {b for _, b in kinds} == {"ekf", "smoother"}
+    assert all(runs == 4 and c == CONFIG for _, c, _, _, runs in v)
+    by_name = {n: o for n, _, o, _, _ in v}
     every_off = [o for s in sources for o in s.off]
     assert by_name["all"] == [] and by_name["none"] == every_off
     first = sources[0]
     assert by_name[f"allbut:{first.name}"] == list(first.off)
     assert not set(first.off) & set(by_name[f"alone:{first.name}"])
-    assert variants(CONFIG, "main", REGISTRY) == [("main job", [], 8)]
+    assert variants(CONFIG, "main", REGISTRY) == [
+        ("main job", CONFIG, [], "ekf", 8),
+        ("main job", CONFIG, [], "smoother", 8),
+    ]
+
+
+def test_the_main_job_variants_are_the_readmes():
+    v = variants(CONFIG, "main", REGISTRY, "main_job")
+    assert [(n, b, runs) for n, _, _, b, runs in v] == [
+        ("ekf", "ekf", 8),
+        ("smoother", "smoother", 8),
+        ("smoother_graph", "smoother", 8),
+        ("ekf_same_info", "ekf", 8),
+    ]
+    graph = CONFIGS / "paper_known_depth_graph.toml"
+    assert [c for _, c, _, _, _ in v] == [CONFIG, CONFIG, graph, graph]
+    same_info = dict(o.split("=", 1) for o in v[3][2])
+    assert same_info["estimator.rechain_at_revisits"] == "true"
+    assert float(same_info["estimator.ekf.history_length_s"]) == 0.5
 
 
 def _burn(s: float) -> None:
