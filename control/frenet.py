@@ -19,7 +19,14 @@ from control.path import Path, PathSample
 from control.progress import PathProgress, check_pose
 from graphnav.core.measurements import ControlCommand
 
-__all__ = ["FrenetController", "frenet_control", "frenet_errors", "lyapunov_v", "lyapunov_v_dot"]
+__all__ = [
+    "FrenetController",
+    "frenet_control",
+    "frenet_errors",
+    "frenet_scalar",
+    "lyapunov_v",
+    "lyapunov_v_dot",
+]
 
 
 def frenet_errors(
@@ -60,7 +67,7 @@ def frenet_control(
     return u1, -u2, u3
 
 
-def _frenet_scalar(
+def frenet_scalar(
     x_m: float,
     y_m: float,
     theta_rad: float,
@@ -167,7 +174,7 @@ class FrenetController:
         if prog.done:
             return self._stop(t_s)
         gx, gy, gth, kappa, _ = self.path.evaluate_floats(s)
-        x1, x2, omega, s_dot = _frenet_scalar(
+        x1, x2, omega, s_dot = frenet_scalar(
             float(x_m), float(y_m), float(theta_rad), (gx, gy, gth, kappa), *self._gains
         )
         if prog.at_end(s):

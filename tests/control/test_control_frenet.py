@@ -265,9 +265,9 @@ def test_linearisation_at_x_pi_is_the_appendix_matrix_and_unstable(kappa):
 
 
 def test_scalar_tick_equals_the_array_law_bit_for_bit():
-    """The control tick's float form (_frenet_scalar) gives the bits of frenet_errors
+    """The control tick's float form (frenet_scalar) gives the bits of frenet_errors
     and frenet_control on one pose (the 0-d form the tick used), at poses around a path."""
-    from control.frenet import _frenet_scalar
+    from control.frenet import frenet_scalar
 
     path = lissajous_path(1.5, 1.0)
     rng = np.random.default_rng(3)
@@ -283,6 +283,6 @@ def test_scalar_tick_equals_the_array_law_bit_for_bit():
         assert [float(v).hex() for v in (gx, gy, gth, kappa, dkappa)] == [
             float(v).hex() for v in (g.x_m, g.y_m, g.theta_rad, g.kappa_per_m, g.dkappa_ds_per_m2)
         ]
-        got = _frenet_scalar(x, y, th, (gx, gy, gth, kappa), p.u10_mps, p.lambda2, p.lambda3)
+        got = frenet_scalar(x, y, th, (gx, gy, gth, kappa), p.u10_mps, p.lambda2, p.lambda3)
         want = (float(x1), float(x2), float(omega), float(s_dot))
         assert [v.hex() for v in got] == [v.hex() for v in want]

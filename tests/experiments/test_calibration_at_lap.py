@@ -36,7 +36,7 @@ def test_the_estimate_is_read_at_the_first_tick_past_one_lap(tmp_path):
     d = _run(tmp_path)
     i = lap_end_index(d)
     assert i == 126  # t = 12.6 s: the first tick with 0.5 t >= 2 pi (polyline, 400 chords)
-    # (not s >= 2 pi, at t = 4.6 s: the definition before 2026-12-18)
+    # (not s >= 2 pi, at t = 4.6 s: an earlier definition)
     lap, std, end, told = run_errors(d)["gyro scale"]
     assert lap == pytest.approx((1.0 + 0.001 * 12.6 - 1.01) / 1.01 * 100.0)
     assert end == pytest.approx((1.0 + 0.001 * 19.9 - 1.01) / 1.01 * 100.0)

@@ -1,4 +1,4 @@
-"""Truth and calibration split (issue 12 item 1): graphnav/sim/calibration.py."""
+"""Truth and calibration split : graphnav/sim/calibration.py."""
 
 from __future__ import annotations
 
