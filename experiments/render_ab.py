@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import importlib
-import math
 import re
 import shutil
 import sys
@@ -37,18 +36,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 from bench_render import REALISTIC, arc_pose, configurations
+from motion_blur_psnr import arc as constant_twist
+from motion_blur_psnr import psnr_db
 
 import graphnav.sim.render.camera as camera_module
 from graphnav import config
 from graphnav.config.sim import WorldParams
 
-__all__ = [
-    "ab",
-    "constant_twist",
-    "load_reference_camera",
-    "main",
-    "psnr_db",
-]
+__all__ = ["ab", "load_reference_camera", "main"]
 
 
 def load_reference_camera(checkout: Path, tmp: Path):
@@ -63,26 +58,6 @@ def load_reference_camera(checkout: Path, tmp: Path):
         path.write_text(pattern.sub(r"\1 graphnav_ref", path.read_text()))
     sys.path.insert(0, str(tmp))
     return importlib.import_module("graphnav_ref.sim.render.camera")
-
-
-def psnr_db(a: np.ndarray, b: np.ndarray) -> float:
-    """PSNR [dB] of two uint8 images (peak 255); inf when identical."""
-    mse = float(np.mean((a.astype(np.float64) - b) ** 2))
-    return float("inf") if mse == 0.0 else 10.0 * math.log10(255.0**2 / mse)
-
-
-def constant_twist(v_mps: float, w_radps: float):
-    """Pose history (vectorised) of a drive at v [m/s] and w [rad/s] from the origin."""
-
-    def pose_at(t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        t = np.asarray(t_s, dtype=float)
-        th = w_radps * t
-        if w_radps == 0.0:
-            return v_mps * t, np.zeros_like(t), th
-        r = v_mps / w_radps
-        return r * np.sin(th), r * (1.0 - np.cos(th)), th
-
-    return pose_at
 
 
 def ab(ref_module, world, cam, frames: int, texture: np.ndarray | None, pose_at=arc_pose,
