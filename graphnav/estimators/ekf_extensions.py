@@ -198,12 +198,6 @@ class GraphnavEkf:
             any(k != math.inf for k in self._gate_k) or per_sample or masked or bool(self._unseeded)
         )
         self._offsets_on = any(o > 0.0 for o in extensions.time_offsets_s)
-        # an in-order odometry or vision sample is the paper's step and nothing else
-        self._paper_step = (
-            not self._hook_on
-            and extensions.history_length_s <= 0.0
-            and not self.absolute.odometry_hooks
-        )
         # the history still starts at the filter's initial state (no entry dropped, no
         # restart): a sample older than it moves the start back (_insert_late)
         self._hist_from_start = True
@@ -289,10 +283,7 @@ class GraphnavEkf:
         if t >= now:
             if 0.0 < self.extensions.max_gap_s < t - now:
                 self._restart_after_gap()
-            if self._paper_step and not isinstance(sample, OrientationSample):
-                self._ekf.step(sample)  # what _apply_recorded comes to without extensions
-            else:
-                self._apply_recorded(sample)
+            self._apply_recorded(sample)
             return
         stream = stream_name(sample)
         lateness = now - t

@@ -142,7 +142,7 @@ class RunSession:
     def deliver(self, now_s: float) -> None:
         """Feed the vision samples due by ``now_s`` [s], each gated against the estimate
         it meets (graphnav/runtime/vision_gate.py) and re-chained at revisits."""
-        if not self.delivery.next_due_s <= now_s:  # VisionDelivery.pending, inline
+        if not self.delivery.pending(now_s):
             return
         for vs in self.delivery.due(now_s):
             ok = feed_sample(

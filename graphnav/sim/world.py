@@ -48,7 +48,7 @@ from graphnav.sim.render.tilt import TiltProcess
 from graphnav.sim.sensors import EncoderModel, GyroModel
 from graphnav.sim.stamps import StampModel
 from graphnav.sim.streams import StreamClock, stream_rng
-from graphnav.sim.unicycle import apply_limits, integrate_arc
+from graphnav.sim.unicycle import apply_limits, integrate_arc, wheel_speeds
 
 __all__ = [
     "WorldSample",
@@ -214,9 +214,9 @@ class World:
             dt = t_next - t_s
             if dt > 0:
                 x, y, th = integrate_arc(x, y, th, v, w, dt)
-                half = 0.5 * track * w  # wheel_speeds, inline
-                inc_l += (v - half) * dt
-                inc_r += (v + half) * dt
+                v_left, v_right = wheel_speeds(v, w, track)
+                inc_l += v_left * dt
+                inc_r += v_right * dt
             t_s = t_next
             if hist is not None:
                 hist.append(t_next, x, y, th)
